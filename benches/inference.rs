@@ -1,13 +1,17 @@
-//! TCN inference throughput through tract: time steps per second for batch sizes 1 to 64 on 1
-//! and 2 threads (independent batches in parallel), and GFLOP/s beside the machine's f32
-//! matrix-multiply rate measured in the same run.
+//! TCN inference throughput of each engine: tract, and the native kernel with each instruction
+//! set this CPU has. Time steps per second for batch sizes 1 to 16 on 1 and 2 threads
+//! (independent batches in parallel), the speed-up over tract at the same batch, and GFLOP/s
+//! beside the machine's f32 matrix-multiply rate measured in the same run.
 //!
 //! `cargo bench --bench inference`
 
-use flightrisk::energy::{FeatureRow, FeatureSequence, load_model};
+use flightrisk::energy::tcn::{Isa, NativeTcn, OnnxEnergyModel, Runtime, weights_from_onnx};
+use flightrisk::energy::{EnergyModel, FeatureRow, FeatureSequence};
 use rayon::prelude::*;
 use std::path::Path;
 use std::time::Instant;
+
+type Engine = Box<dyn Fn(&[FeatureSequence]) + Sync>;
 
 #[path = "case1.rs"]
 #[allow(dead_code)]
@@ -43,39 +47,54 @@ fn main() {
             println!("{manifest}: not present, skipped");
             continue;
         }
-        let model = load_model(&path).unwrap();
-        let flops = model.info().flops_per_step.unwrap();
+        let (tract, m) = OnnxEnergyModel::load_with(&path, Runtime::Tract).unwrap();
+        let flops = tract.info().flops_per_step.unwrap();
+        let bytes = std::fs::read(path.with_file_name(&m.onnx_file)).unwrap();
+        let weights = weights_from_onnx(&bytes).expect("our exporter's layout");
+        let mut engines: Vec<(String, Engine)> = vec![(
+            "tract".into(),
+            Box::new(move |b: &[FeatureSequence]| drop(tract.predict_power_w(b).unwrap())),
+        )];
+        for isa in [Isa::Portable, Isa::Avx2Fma, Isa::Avx512] {
+            if isa.is_supported() {
+                let net = NativeTcn::with_isa(&weights, isa);
+                engines.push((
+                    format!("native-{}", isa.as_str()),
+                    Box::new(move |b: &[FeatureSequence]| {
+                        b.iter().for_each(|s| drop(net.forward(s)))
+                    }),
+                ));
+            }
+        }
         for threads in [1usize, 2] {
             let pool = rayon::ThreadPoolBuilder::new()
                 .num_threads(threads)
                 .build()
                 .unwrap();
-            for batch in [1usize, 4, 16, 64] {
+            for batch in [1usize, 4, 16] {
                 let batches: Vec<Vec<FeatureSequence>> = (0..threads)
                     .map(|j| (0..batch).map(|k| sequence(steps, k + j)).collect())
                     .collect();
-                let run = || {
-                    pool.install(|| {
-                        batches
-                            .par_iter()
-                            .for_each(|b| drop(model.predict_power_w(b).unwrap()))
-                    })
-                };
-                run();
-                let reps = (64 / batch).clamp(2, 16);
-                let t = Instant::now();
-                for _ in 0..reps {
+                let mut tract_rate = None;
+                for (name, engine) in &engines {
+                    let run = || pool.install(|| batches.par_iter().for_each(|b| engine(b)));
                     run();
+                    let reps = (64 / batch).clamp(4, 16);
+                    let t = Instant::now();
+                    for _ in 0..reps {
+                        run();
+                    }
+                    let secs = t.elapsed().as_secs_f64();
+                    let rate = (reps * threads * batch * steps) as f64 / secs;
+                    let base = *tract_rate.get_or_insert(rate);
+                    let gflops = flops * rate / 1e9;
+                    println!(
+                        "{:6} | {name:15} | {threads} thread(s) | batch {batch:2} x {steps} steps | {rate:.2e} steps/s = {:.1} x tract | {gflops:.1} GFLOP/s = {:.0} % of {threads} x matmul peak",
+                        m.name,
+                        rate / base,
+                        100.0 * gflops / (peak * threads as f64)
+                    );
                 }
-                let secs = t.elapsed().as_secs_f64();
-                let total_steps = (reps * threads * batch * steps) as f64;
-                let gflops = flops * total_steps / secs / 1e9;
-                println!(
-                    "{:6} | {threads} thread(s) | batch {batch:2} x {steps} steps | {:.2e} steps/s | {gflops:.1} GFLOP/s = {:.0} % of {threads} x matmul peak",
-                    model.info().name,
-                    total_steps / secs,
-                    100.0 * gflops / (peak * threads as f64)
-                );
             }
         }
     }

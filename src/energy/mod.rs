@@ -31,6 +31,9 @@ pub struct ModelInfo {
     /// reports against the machine's peak).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub flops_per_step: Option<f64>,
+    /// What executes the model where that is a choice (`native-avx512`, `tract`, ...).
+    #[serde(default, skip_serializing_if = "String::is_empty")]
+    pub runtime: String,
 }
 
 /// A power model over feature sequences. Implementations are shared across rayon workers.

@@ -102,6 +102,7 @@ pub fn fit_liu_manifest(flights_dir: &Path, split: &Split) -> Result<LiuManifest
                 version: "1".into(),
                 sample_period_s: 0.1,
                 flops_per_step: None,
+                runtime: String::new(),
             },
             params,
         },

@@ -208,6 +208,7 @@ pub fn train_and_ship_tcn(
         version: "1".into(),
         sample_period_s: SAMPLE_PERIOD_S,
         flops_per_step: None,
+        runtime: String::new(),
     };
     let runtime = OnnxEnergyModel::from_onnx_bytes(&onnx, info)?;
     verify_export(&runtime, &net, &validation)?;

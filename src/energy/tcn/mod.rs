@@ -1,6 +1,6 @@
 //! The temporal convolutional network (TCN) energy model: its weights in a framework-neutral
-//! form, a plain reference forward pass, the ONNX exporter, and the tract-onnx runtime (the only
-//! code in the crate that touches tract).
+//! form, a plain reference forward pass, the ONNX exporter and reader, the tract-onnx runtime
+//! (the only code in the crate that runs tract), and the native kernel checked against it.
 //!
 //! Architecture (the paper's s-TCN / b-TCN, evaluated causally over whole sequences): residual
 //! blocks of two causal dilated convolutions (kernel 2, dilations 1, 2, 4, 8, 16, ReLU), a 1x1
@@ -9,12 +9,16 @@
 //! concatenated with the static features (written as the sum of two matrix products, which is the
 //! same thing), ReLU, and a linear output. Inputs and output are normalised inside the model.
 
+mod native;
 mod onnx_export;
+mod onnx_import;
 mod onnx_model;
 mod weights;
 
+pub use native::{Isa, NativeTcn};
 pub use onnx_export::export_onnx;
-pub use onnx_model::{FeatureSpec, OnnxEnergyModel, TcnManifest};
+pub use onnx_import::weights_from_onnx;
+pub use onnx_model::{FeatureSpec, OnnxEnergyModel, Runtime, TcnManifest};
 pub use weights::{
     BlockWeights, ConvWeights, Normalisation, STATIC_FEATURES, TIME_VARYING_FEATURES, TcnWeights,
 };

@@ -1,7 +1,11 @@
-//! The TCN run by tract-onnx: one shared decluttered graph with symbolic N and T, and plans
-//! optimised per concrete batch shape, cached behind a mutex and shared through `Arc`, so rayon
-//! workers can call it concurrently.
+//! The ONNX TCN. tract-onnx loads every file: one shared decluttered graph with symbolic N and
+//! T, and plans optimised per concrete batch shape, cached behind a mutex and shared through
+//! `Arc`, so rayon workers can call it concurrently. When the file has our exporter's layout its
+//! weights also go to the [`NativeTcn`] kernel, which is checked against tract on a probe flight
+//! at load and then runs the inference (several times faster; `cargo bench --bench inference`).
+//! [`Runtime::Tract`] keeps tract for everything.
 
+use super::native::NativeTcn;
 use super::{STATIC_FEATURES, TIME_VARYING_FEATURES};
 use crate::energy::{EnergyError, EnergyModel, FeatureSequence, ModelInfo};
 use std::collections::{BTreeMap, HashMap};
@@ -69,11 +73,24 @@ impl TcnManifest {
     }
 }
 
+/// Largest relative difference between the native kernel and tract on the load-time probe.
+const NATIVE_TOLERANCE: f32 = 1e-4;
+
+/// Which engine runs the inference.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Runtime {
+    /// The native kernel where the file has our layout and agrees with tract, else tract.
+    Fastest,
+    /// tract for everything.
+    Tract,
+}
+
 /// An ONNX power model.
 pub struct OnnxEnergyModel {
     info: ModelInfo,
     graph: TypedModel,
     plans: Mutex<HashMap<(usize, usize), Arc<TypedSimplePlan>>>,
+    native: Option<NativeTcn>,
 }
 
 impl std::fmt::Debug for OnnxEnergyModel {
@@ -94,6 +111,14 @@ fn load_err(path: &Path, e: impl std::fmt::Display) -> EnergyError {
 impl OnnxEnergyModel {
     /// Loads a manifest and its ONNX file, checking the input contract.
     pub fn load(manifest_path: &Path) -> Result<(Self, TcnManifest), EnergyError> {
+        Self::load_with(manifest_path, Runtime::Fastest)
+    }
+
+    /// [`Self::load`] with a choice of runtime.
+    pub fn load_with(
+        manifest_path: &Path,
+        runtime: Runtime,
+    ) -> Result<(Self, TcnManifest), EnergyError> {
         let text =
             std::fs::read_to_string(manifest_path).map_err(|e| load_err(manifest_path, e))?;
         let manifest: TcnManifest =
@@ -116,22 +141,59 @@ impl OnnxEnergyModel {
             sample_period_s: manifest.sample_period_s,
             // Every weight is one multiply-add per step.
             flops_per_step: Some(2.0 * manifest.parameters as f64),
+            runtime: String::new(),
         };
-        let model = Self::from_onnx_bytes(&bytes, info).map_err(|e| load_err(&onnx_path, e))?;
+        let model = Self::from_onnx_bytes_with(&bytes, info, runtime)
+            .map_err(|e| load_err(&onnx_path, e))?;
         Ok((model, manifest))
     }
 
     /// Builds the model from ONNX bytes (symbolic N and T kept until a batch shape is known).
     pub fn from_onnx_bytes(bytes: &[u8], info: ModelInfo) -> TractResult<Self> {
+        Self::from_onnx_bytes_with(bytes, info, Runtime::Fastest)
+    }
+
+    /// [`Self::from_onnx_bytes`] with a choice of runtime.
+    pub fn from_onnx_bytes_with(
+        bytes: &[u8],
+        mut info: ModelInfo,
+        runtime: Runtime,
+    ) -> TractResult<Self> {
         let graph = tract_onnx::onnx()
             .model_for_read(&mut &bytes[..])?
             .into_typed()?
             .into_decluttered()?;
-        Ok(Self {
+        info.runtime = "tract".into();
+        let mut model = Self {
             info,
             graph,
             plans: Mutex::new(HashMap::new()),
-        })
+            native: None,
+        };
+        if runtime == Runtime::Fastest
+            && let Some(w) = super::onnx_import::weights_from_onnx(bytes)
+        {
+            let native = NativeTcn::new(&w);
+            let probe = [probe_sequence()];
+            let want = model.run(&probe)?;
+            let got = native.forward(&probe[0]);
+            let worst = got
+                .iter()
+                .zip(&want[0])
+                .map(|(a, b)| (a - b).abs() / b.abs().max(1.0))
+                .fold(0.0f32, f32::max);
+            if worst <= NATIVE_TOLERANCE {
+                model.info.runtime = format!("native-{}", native.isa().as_str());
+                model.native = Some(native);
+            } else {
+                tracing::warn!(
+                    model = %model.info.name,
+                    worst,
+                    "native TCN kernel disagrees with tract on the probe; using tract"
+                );
+            }
+        }
+        Ok(model)
     }
 
     /// The plan for batches of `n` sequences of `t` steps, optimised for that shape.
@@ -192,6 +254,9 @@ impl EnergyModel for OnnxEnergyModel {
     }
 
     fn predict_power_w(&self, batch: &[FeatureSequence]) -> Result<Vec<Vec<f32>>, EnergyError> {
+        if let Some(native) = &self.native {
+            return Ok(batch.iter().map(|s| native.forward(s)).collect());
+        }
         let mut out = Vec::with_capacity(batch.len());
         for part in batch.chunks(SUB_BATCH) {
             out.extend(self.run(part).map_err(|e| EnergyError::Inference {
@@ -200,6 +265,30 @@ impl EnergyModel for OnnxEnergyModel {
             })?);
         }
         Ok(out)
+    }
+}
+
+/// A deterministic 40 s flight-like sequence (take-off, cruise with a turn, descent) that
+/// exercises every input across its usual range.
+fn probe_sequence() -> FeatureSequence {
+    use crate::energy::FeatureRow;
+    FeatureSequence {
+        rows: (0..400)
+            .map(|k| {
+                let t = k as f32 * 0.1;
+                let speed = 10.0 * (t / 20.0 * std::f32::consts::PI).sin().abs();
+                let heading = 0.05 * t;
+                FeatureRow {
+                    airspeed_mps: speed,
+                    airspeed_x_mps: speed * heading.cos(),
+                    airspeed_y_mps: speed * heading.sin(),
+                    vertspd_mps: 2.0 * (t / 7.0).cos(),
+                    aoa_rad: -0.02 * speed + 0.01 * (t / 3.0).sin(),
+                }
+            })
+            .collect(),
+        density_kgpm3: 1.2,
+        payload_kg: 0.3,
     }
 }
 
@@ -215,16 +304,25 @@ mod tests {
             version: "0".into(),
             sample_period_s: 0.1,
             flops_per_step: None,
+            runtime: String::new(),
         }
     }
 
-    /// Export, load with tract, and compare with the reference forward pass, for a batch of
-    /// sequences of different lengths (so padding and plan caching are exercised).
+    /// Export, load with each runtime, and compare with the reference forward pass, for a batch
+    /// of sequences of different lengths (so padding and plan caching are exercised).
     #[test]
     fn onnx_round_trip_matches_reference_forward() {
-        for filters in [16, 64] {
+        for (filters, runtime) in [16, 64]
+            .into_iter()
+            .flat_map(|f| [(f, Runtime::Tract), (f, Runtime::Fastest)])
+        {
             let w = random_tcn(filters, 11);
-            let model = OnnxEnergyModel::from_onnx_bytes(&export_onnx(&w, "test"), info()).unwrap();
+            let bytes = export_onnx(&w, "test");
+            let model = OnnxEnergyModel::from_onnx_bytes_with(&bytes, info(), runtime).unwrap();
+            match runtime {
+                Runtime::Tract => assert_eq!(model.info().runtime, "tract"),
+                Runtime::Fastest => assert!(model.info().runtime.starts_with("native-")),
+            }
             let batch: Vec<FeatureSequence> = [150, 300, 77]
                 .iter()
                 .enumerate()

@@ -1,0 +1,404 @@
+//! A direct TCN forward pass for the shapes this crate ships (kernel 2, 16 to 64 channels),
+//! where tract spends as long on im2col and per-op overhead as on arithmetic.
+//!
+//! Each convolution is computed in place of an im2col + GEMM: for a tile of [`TILE_STEPS`] time
+//! steps and [`LANES`] output channels, the accumulators stay in registers while the inputs of
+//! both taps (`t` and `t - dilation`) are broadcast against one packed weight row. Activations
+//! are `[time][channel]` with [`LANES`]-padded rows and zero rows in front, so the causal
+//! history before the first step needs no branch. The same code is compiled three times (AVX-512,
+//! AVX2 + FMA, portable) and the widest the CPU supports is picked once at construction, so a
+//! model gives the same numbers for the life of a process on one machine. It is checked against
+//! [`super::TcnWeights::forward`] in tests and against tract on every load.
+
+use super::TcnWeights;
+use crate::energy::FeatureSequence;
+
+/// Output channels per register tile (one AVX-512 register of f32).
+pub const LANES: usize = 16;
+/// Time steps per register tile.
+pub const TILE_STEPS: usize = 4;
+
+/// The instruction set a [`NativeTcn`] runs with.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Isa {
+    Avx512,
+    Avx2Fma,
+    Portable,
+}
+
+impl Isa {
+    /// The widest instruction set this CPU supports.
+    pub fn detect() -> Self {
+        #[cfg(target_arch = "x86_64")]
+        {
+            if is_x86_feature_detected!("avx512f") {
+                return Isa::Avx512;
+            }
+            if is_x86_feature_detected!("avx2") && is_x86_feature_detected!("fma") {
+                return Isa::Avx2Fma;
+            }
+        }
+        Isa::Portable
+    }
+
+    /// Whether this CPU can run `self`.
+    pub fn is_supported(self) -> bool {
+        match self {
+            Isa::Portable => true,
+            #[cfg(target_arch = "x86_64")]
+            Isa::Avx512 => is_x86_feature_detected!("avx512f"),
+            #[cfg(target_arch = "x86_64")]
+            Isa::Avx2Fma => is_x86_feature_detected!("avx2") && is_x86_feature_detected!("fma"),
+            #[cfg(not(target_arch = "x86_64"))]
+            _ => false,
+        }
+    }
+
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Isa::Avx512 => "avx512",
+            Isa::Avx2Fma => "avx2-fma",
+            Isa::Portable => "portable",
+        }
+    }
+}
+
+/// A convolution's weights packed as `[tap][input][output padded to LANES]`, tap 0 the oldest.
+#[derive(Debug, Clone)]
+struct PackedConv {
+    inputs: usize,
+    taps: usize,
+    dilation: usize,
+    w: Vec<f32>,
+    /// Bias, padded to the row width.
+    b: Vec<f32>,
+    relu: bool,
+}
+
+impl PackedConv {
+    fn new(c: &super::ConvWeights, dilation: usize, relu: bool) -> Self {
+        let stride = row_width(c.outputs);
+        let mut w = vec![0.0; c.taps * c.inputs * stride];
+        for o in 0..c.outputs {
+            for i in 0..c.inputs {
+                for k in 0..c.taps {
+                    w[(k * c.inputs + i) * stride + o] = c.w[(o * c.inputs + i) * c.taps + k];
+                }
+            }
+        }
+        let mut b = c.b.clone();
+        b.resize(stride, 0.0);
+        Self {
+            inputs: c.inputs,
+            taps: c.taps,
+            dilation,
+            w,
+            b,
+            relu,
+        }
+    }
+
+    /// Steps back the oldest tap reads.
+    fn reach(&self) -> usize {
+        (self.taps - 1) * self.dilation
+    }
+}
+
+/// Row width of an activation with `channels` channels.
+fn row_width(channels: usize) -> usize {
+    channels.next_multiple_of(LANES)
+}
+
+/// `[time][channel]` activations with `history` zero rows in front.
+struct Activations {
+    data: Vec<f32>,
+    width: usize,
+}
+
+impl Activations {
+    fn row(&self, r: usize) -> &[f32] {
+        &self.data[r * self.width..(r + 1) * self.width]
+    }
+}
+
+#[derive(Debug, Clone)]
+struct Block {
+    conv1: PackedConv,
+    conv2: PackedConv,
+    shortcut: Option<PackedConv>,
+}
+
+/// The network packed for [`NativeTcn::forward`].
+#[derive(Debug, Clone)]
+pub struct NativeTcn {
+    blocks: Vec<Block>,
+    /// Embedding to hidden layer, as a one-tap convolution whose bias is set per sequence.
+    dense: PackedConv,
+    dense_static: Vec<f32>,
+    out_w: Vec<f32>,
+    weights: TcnWeights,
+    /// Zero rows in front of every activation: the longest reach of any convolution.
+    history: usize,
+    isa: Isa,
+}
+
+impl NativeTcn {
+    /// Packs `w` for the widest instruction set of this CPU.
+    pub fn new(w: &TcnWeights) -> Self {
+        Self::with_isa(w, Isa::detect())
+    }
+
+    /// Packs `w` for `isa`; falls back to portable code where the CPU lacks it.
+    pub fn with_isa(w: &TcnWeights, isa: Isa) -> Self {
+        let isa = if isa.is_supported() {
+            isa
+        } else {
+            Isa::Portable
+        };
+        let blocks: Vec<Block> = w
+            .blocks
+            .iter()
+            .map(|b| Block {
+                conv1: PackedConv::new(&b.conv1, b.dilation, true),
+                conv2: PackedConv::new(&b.conv2, b.dilation, true),
+                shortcut: b.shortcut.as_ref().map(|c| PackedConv::new(c, 1, false)),
+            })
+            .collect();
+        let hidden = w.hidden();
+        let dense = PackedConv::new(
+            &super::ConvWeights {
+                outputs: hidden,
+                inputs: w.channels(),
+                taps: 1,
+                // ConvWeights order is [output][input][tap]; the dense matrix is [input][output].
+                w: (0..hidden * w.channels())
+                    .map(|k| w.dense_embedding[(k % w.channels()) * hidden + k / w.channels()])
+                    .collect(),
+                b: vec![0.0; hidden],
+            },
+            1,
+            true,
+        );
+        let history = blocks
+            .iter()
+            .flat_map(|b| [b.conv1.reach(), b.conv2.reach()])
+            .max()
+            .unwrap_or(0);
+        Self {
+            blocks,
+            dense,
+            dense_static: w.dense_static.clone(),
+            out_w: w.out_w.clone(),
+            weights: w.clone(),
+            history,
+            isa,
+        }
+    }
+
+    pub fn isa(&self) -> Isa {
+        self.isa
+    }
+
+    /// Power, W, at every step of `seq`.
+    pub fn forward(&self, seq: &FeatureSequence) -> Vec<f32> {
+        let t_len = seq.rows.len();
+        if t_len == 0 {
+            return Vec::new();
+        }
+        let norm = &self.weights.norm;
+        let rows = self.history + t_len.next_multiple_of(TILE_STEPS);
+        let new = |channels: usize| Activations {
+            data: vec![0.0; rows * row_width(channels)],
+            width: row_width(channels),
+        };
+        let mut x = new(5);
+        for (t, r) in seq.rows.iter().enumerate() {
+            let at = (self.history + t) * x.width;
+            x.data[at..at + 5].copy_from_slice(&norm.time_varying(r));
+        }
+        let c = self.weights.channels();
+        let (mut h1, mut h2, mut short, mut skip) = (new(c), new(c), new(c), new(c));
+        for b in &self.blocks {
+            if h1.width != row_width(c) {
+                h1 = new(c); // the first block's input buffer came back narrower
+            }
+            self.conv(&b.conv1, &b.conv1.b, &x, &mut h1, t_len);
+            self.conv(&b.conv2, &b.conv2.b, &h1, &mut h2, t_len);
+            let short = match &b.shortcut {
+                Some(sc) => {
+                    self.conv(sc, &sc.b, &x, &mut short, t_len);
+                    &short
+                }
+                None => &x,
+            };
+            // Block output relu(h2 + shortcut) goes into h1 (free after conv2); skip += h2.
+            let live = self.history * h2.width..(self.history + t_len) * h2.width;
+            for (((n, s), &h), &r) in h1.data[live.clone()]
+                .iter_mut()
+                .zip(&mut skip.data[live.clone()])
+                .zip(&h2.data[live.clone()])
+                .zip(&short.data[live])
+            {
+                *s += h;
+                *n = (h + r).max(0.0);
+            }
+            std::mem::swap(&mut x, &mut h1);
+        }
+        // Hidden layer: its bias is the static features' share, constant over the sequence.
+        let st = norm.static_features(seq.density_kgpm3, seq.payload_kg);
+        let hidden = self.weights.hidden();
+        let mut bias = self.dense.b.clone();
+        for (j, b) in bias.iter_mut().enumerate().take(hidden) {
+            *b = self.weights.dense_bias[j]
+                + st[0] * self.dense_static[j]
+                + st[1] * self.dense_static[hidden + j];
+        }
+        let mut hid = new(hidden);
+        self.conv(&self.dense, &bias, &skip, &mut hid, t_len);
+        (0..t_len)
+            .map(|t| {
+                let h = &hid.row(self.history + t)[..self.out_w.len()];
+                let y =
+                    h.iter().zip(&self.out_w).map(|(a, b)| a * b).sum::<f32>() + self.weights.out_b;
+                y * norm.power_std_w + norm.power_mean_w
+            })
+            .collect()
+    }
+
+    /// `out = c(x)` over the first `t_len` steps, with `bias` in place of the packed one.
+    fn conv(
+        &self,
+        c: &PackedConv,
+        bias: &[f32],
+        x: &Activations,
+        out: &mut Activations,
+        t_len: usize,
+    ) {
+        assert!(c.reach() <= self.history && x.width >= c.inputs && bias.len() == out.width);
+        let h = self.history;
+        match self.isa {
+            #[cfg(target_arch = "x86_64")]
+            // SAFETY: `with_isa` keeps Avx512 only where the CPU reports avx512f.
+            Isa::Avx512 => unsafe { conv_avx512(c, bias, x, out, h, t_len) },
+            #[cfg(target_arch = "x86_64")]
+            // SAFETY: `with_isa` keeps Avx2Fma only where the CPU reports avx2 and fma.
+            Isa::Avx2Fma => unsafe { conv_avx2(c, bias, x, out, h, t_len) },
+            _ => conv_tiles::<false>(c, bias, x, out, h, t_len),
+        }
+    }
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx512f,avx2,fma")]
+fn conv_avx512(
+    c: &PackedConv,
+    b: &[f32],
+    x: &Activations,
+    out: &mut Activations,
+    h: usize,
+    t: usize,
+) {
+    conv_tiles::<true>(c, b, x, out, h, t)
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,fma")]
+fn conv_avx2(
+    c: &PackedConv,
+    b: &[f32],
+    x: &Activations,
+    out: &mut Activations,
+    h: usize,
+    t: usize,
+) {
+    conv_tiles::<true>(c, b, x, out, h, t)
+}
+
+/// `out[t] = act(b + sum_k W_k x[t - (taps - 1 - k) d])` for `t < t_len`, tile by tile.
+/// `FMA` selects fused multiply-add (only where the CPU has it; otherwise it is a libm call).
+#[inline(always)]
+fn conv_tiles<const FMA: bool>(
+    c: &PackedConv,
+    bias: &[f32],
+    x: &Activations,
+    out: &mut Activations,
+    history: usize,
+    t_len: usize,
+) {
+    let width = out.width;
+    for t0 in (0..t_len).step_by(TILE_STEPS) {
+        for lane0 in (0..width).step_by(LANES) {
+            let bias: &[f32; LANES] = bias[lane0..lane0 + LANES].try_into().expect("tile");
+            let mut acc = [*bias; TILE_STEPS];
+            for k in 0..c.taps {
+                let back = (c.taps - 1 - k) * c.dilation;
+                let xs: [&[f32]; TILE_STEPS] =
+                    std::array::from_fn(|r| &x.row(history + t0 + r - back)[..c.inputs]);
+                let wk = &c.w[k * c.inputs * width..(k + 1) * c.inputs * width];
+                for (i, wrow) in wk.chunks_exact(width).enumerate() {
+                    let w: &[f32; LANES] = wrow[lane0..lane0 + LANES].try_into().expect("tile");
+                    for (a, xr) in acc.iter_mut().zip(&xs) {
+                        let v = xr[i];
+                        for (al, &wl) in a.iter_mut().zip(w) {
+                            *al = if FMA {
+                                v.mul_add(wl, *al)
+                            } else {
+                                v * wl + *al
+                            };
+                        }
+                    }
+                }
+            }
+            for (r, a) in acc.iter().enumerate() {
+                let at = (history + t0 + r) * width + lane0;
+                let dst = &mut out.data[at..at + LANES];
+                if c.relu {
+                    for (d, &v) in dst.iter_mut().zip(a) {
+                        *d = v.max(0.0);
+                    }
+                } else {
+                    dst.copy_from_slice(a);
+                }
+            }
+        }
+    }
+    // The last tile's spill-over past the sequence end cannot reach valid outputs (causality);
+    // zeroing it keeps the buffers' contents defined.
+    let end = (history + t_len) * width;
+    out.data[end..].fill(0.0);
+}
+
+#[cfg(test)]
+mod tests {
+    use super::super::weights::tests::{random_sequence, random_tcn};
+    use super::*;
+
+    /// Every instruction set this CPU has matches the reference forward pass, for lengths that
+    /// do and do not fill the last tile.
+    #[test]
+    fn native_matches_reference_forward() {
+        for filters in [16, 64] {
+            let w = random_tcn(filters, 5);
+            for isa in [Isa::Portable, Isa::Avx2Fma, Isa::Avx512] {
+                let net = NativeTcn::with_isa(&w, isa);
+                for len in [1, 3, 4, 97, 300] {
+                    let seq = random_sequence(len, len as u64);
+                    let (got, want) = (net.forward(&seq), w.forward(&seq));
+                    assert_eq!(got.len(), len);
+                    for (t, (a, b)) in got.iter().zip(&want).enumerate() {
+                        assert!(
+                            (a - b).abs() <= 1e-4 * b.abs().max(1.0),
+                            "{filters} filters, {:?}, len {len}, step {t}: {a} vs {b}",
+                            net.isa()
+                        );
+                    }
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn detected_isa_is_supported() {
+        assert!(Isa::detect().is_supported());
+    }
+}
