@@ -5,26 +5,33 @@
 //! `cargo bench --bench case1` (needs ../shared/data or FLIGHTRISK_DATA_DIR).
 
 use flightrisk::assess::{AssessContext, Limits, assess, dto::AssessmentRequest};
-use flightrisk::energy::load_model;
+use flightrisk::energy::tcn::{OnnxEnergyModel, Runtime};
+use flightrisk::energy::{EnergyModel, load_model};
 use flightrisk::site::SiteCatalog;
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
 use std::time::Instant;
 
-/// Single-thread f32 GEMM rate (nalgebra / matrixmultiply, 512^3), GFLOP/s.
+/// Single-thread f32 GEMM rate (nalgebra / matrixmultiply, 512^3), GFLOP/s: the best of 5
+/// trials, since a shared machine's first trial is often slowed by a neighbour.
 pub fn matmul_gflops() -> f64 {
     let n = 512;
     let a = nalgebra::DMatrix::<f32>::from_fn(n, n, |i, j| ((i * 7 + j * 3) % 11) as f32 * 0.1);
     let b = a.transpose();
     let mut c = nalgebra::DMatrix::<f32>::zeros(n, n);
-    let reps = 20;
+    let reps = 8;
     a.mul_to(&b, &mut c);
-    let t = Instant::now();
-    for _ in 0..reps {
-        a.mul_to(&b, &mut c);
-    }
+    let best = (0..5)
+        .map(|_| {
+            let t = Instant::now();
+            for _ in 0..reps {
+                a.mul_to(&b, &mut c);
+            }
+            t.elapsed().as_secs_f64()
+        })
+        .fold(f64::INFINITY, f64::min);
     std::hint::black_box(&c);
-    2.0 * (n as f64).powi(3) * reps as f64 / t.elapsed().as_secs_f64() / 1e9
+    2.0 * (n as f64).powi(3) * reps as f64 / best / 1e9
 }
 
 fn main() {
@@ -40,13 +47,28 @@ fn main() {
     let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
     let peak = matmul_gflops();
     println!("machine: {cores} cores; f32 matmul 512^3 (1 thread): {peak:.1} GFLOP/s");
-    for manifest in ["liu.json", "s-tcn.json", "b-tcn.json"] {
+    // Each TCN twice: with the runtime the service uses, and through tract as the baseline.
+    let runs = [
+        ("liu.json", None),
+        ("s-tcn.json", None),
+        ("s-tcn.json", Some(Runtime::Tract)),
+        ("b-tcn.json", None),
+        ("b-tcn.json", Some(Runtime::Tract)),
+    ];
+    for (manifest, runtime) in runs {
         let path = root.join("models").join(manifest);
         if !path.exists() {
             println!("{manifest}: not present, skipped");
             continue;
         }
-        let model = load_model(&path).unwrap();
+        let model: Arc<dyn EnergyModel> = match runtime {
+            None => load_model(&path).unwrap(),
+            Some(rt) => Arc::new(OnnxEnergyModel::load_with(&path, rt).unwrap().0),
+        };
+        let label = match model.info().runtime.as_str() {
+            "" => model.info().name.clone(),
+            rt => format!("{} ({rt})", model.info().name),
+        };
         let flops_per_step = model.info().flops_per_step;
         let ctx = AssessContext {
             sites: sites.clone(),
@@ -75,8 +97,7 @@ fn main() {
                 r.flight_time_s.as_ref().map_or(0.0, |t| t.mean) / 0.1 * r.completed_runs as f64;
             let gflops = flops_per_step.map(|f| f * steps / (inf / 1e3) / 1e9);
             println!(
-                "{:8} | {threads} thread(s) | {} runs | wall median {:.3} s (min {:.3}) | {:.0} runs/s | simulation {:.0} % / inference {:.0} % of CPU | {}",
-                r.model.name,
+                "{label:22} | {threads} thread(s) | {} runs | wall median {:.3} s (min {:.3}) | {:.0} runs/s | simulation {:.0} % / inference {:.0} % of CPU | {}",
                 r.runs,
                 wall,
                 walls[0],

@@ -221,6 +221,9 @@ pub struct RouteAssessment {
 pub struct ModelRef {
     pub name: String,
     pub version: String,
+    /// What executed it (`native-avx512`, `tract`, ...); absent for analytical models.
+    #[serde(skip_serializing_if = "String::is_empty")]
+    pub runtime: String,
 }
 
 /// Risk statistics over all runs (failed runs at `max_risk`).

@@ -171,6 +171,7 @@ pub fn summarise_route(
         model: ModelRef {
             name: info.name.clone(),
             version: info.version.clone(),
+            runtime: info.runtime.clone(),
         },
         seed: v.seed,
         runs: mc.runs.len() as u64,

@@ -131,6 +131,8 @@ pub struct Guidance {
     state: GuidanceState,
     /// Heading held on vertical legs and hovers, rad.
     yaw_hold_rad: f64,
+    /// `(sin, cos)` of `yaw_hold_rad`, kept with it (the attitude command needs it every step).
+    yaw_hold_sc: (f64, f64),
 }
 
 impl Guidance {
@@ -184,6 +186,7 @@ impl Guidance {
             tan_max_tilt: vehicle.max_tilt_deg.to_radians().tan(),
             state,
             yaw_hold_rad,
+            yaw_hold_sc: yaw_hold_rad.sin_cos(),
         }
     }
 
@@ -241,7 +244,11 @@ impl Guidance {
         let force = total_mass_kg * (a_des + Vec3::new(0.0, 0.0, GRAVITY_MPS2)) - drag_ff;
         let force = limit_tilt(force, self.tan_max_tilt);
         ActuatorCommand {
-            attitude: Attitude::from_thrust_direction(&force, self.yaw_hold_rad),
+            attitude: Attitude::from_thrust_direction_sc(
+                &force,
+                self.yaw_hold_rad,
+                self.yaw_hold_sc,
+            ),
             thrust_n: force.norm().min(vehicle.max_thrust_n),
         }
     }
@@ -297,8 +304,11 @@ impl Guidance {
         if leg.len_m < 1e-9 {
             return self.hold_velocity(leg.end_m, s);
         }
-        if let Some(h) = leg.heading_rad {
+        if let Some(h) = leg.heading_rad
+            && h != self.yaw_hold_rad
+        {
             self.yaw_hold_rad = h;
+            self.yaw_hold_sc = h.sin_cos();
         }
         let mut speed = leg_speed_mps(&leg.dir, wind, self.cruise_airspeed_mps, &self.params);
         if leg.stops {

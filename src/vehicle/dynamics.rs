@@ -32,7 +32,14 @@ impl Attitude {
 
     /// Roll and pitch that point the thrust axis along `dir` (world) at heading `yaw_rad`.
     pub fn from_thrust_direction(dir: &Vec3, yaw_rad: f64) -> Self {
-        let n = rot_z(-yaw_rad) * dir.normalize();
+        Self::from_thrust_direction_sc(dir, yaw_rad, yaw_rad.sin_cos())
+    }
+
+    /// [`Self::from_thrust_direction`] with `(sin, cos)` of the yaw already known.
+    pub fn from_thrust_direction_sc(dir: &Vec3, yaw_rad: f64, (sy, cy): (f64, f64)) -> Self {
+        let d = dir.normalize();
+        // Rz(-yaw) d
+        let n = Vec3::new(cy * d.x + sy * d.y, -sy * d.x + cy * d.y, d.z);
         Self {
             roll_rad: (-n.y).clamp(-1.0, 1.0).asin(),
             pitch_rad: n.x.atan2(n.z),

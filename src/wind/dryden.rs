@@ -43,9 +43,10 @@ pub fn dryden_scales(h_m: f64, w20_mps: f64) -> DrydenScales {
     let h_ft = (h_m / M_PER_FT).clamp(10.0, 1000.0);
     let base = 0.177 + 0.000_823 * h_ft;
     let l_w_ft = h_ft;
-    let l_uv_ft = h_ft / base.powf(1.2);
+    let base_04 = base.powf(0.4); // one pow in the inner loop: base^1.2 = (base^0.4)^3
+    let l_uv_ft = h_ft / (base_04 * base_04 * base_04);
     let sigma_w = 0.1 * w20_mps;
-    let sigma_uv = sigma_w / base.powf(0.4);
+    let sigma_uv = sigma_w / base_04;
     DrydenScales {
         sigma_u_mps: sigma_uv,
         sigma_v_mps: sigma_uv,
@@ -136,7 +137,7 @@ fn step_pair<R: Rng + ?Sized>(x: &mut [f64; 2], h: f64, t: f64, rng: &mut R) {
     let e = (-h / t).exp();
     let x1 = e * x[0];
     let x2 = e * (h / t * x[0] + x[1]);
-    let (q11, q12, q22) = pair_noise_cov(h, t);
+    let (q11, q12, q22) = pair_noise_cov(h, t, e);
     let (l11, l21, l22) = cholesky2(q11, q12, q22);
     let (n1, n2) = (normal(rng), normal(rng));
     x[0] = x1 + l11 * n1;
@@ -145,7 +146,8 @@ fn step_pair<R: Rng + ?Sized>(x: &mut [f64; 2], h: f64, t: f64, rng: &mut R) {
 
 /// Process-noise covariance of one step: `(q / T^2) int_0^h e^(-2 tau / T) [1, tau/T; tau/T,
 /// (tau/T)^2] d tau` with q = T, in closed form (series for tiny h/T to avoid cancellation).
-fn pair_noise_cov(h: f64, t: f64) -> (f64, f64, f64) {
+/// `e_h = e^(-h/T)`, which the caller has already computed.
+fn pair_noise_cov(h: f64, t: f64, e_h: f64) -> (f64, f64, f64) {
     let a = 2.0 / t;
     let ah = a * h;
     let (i0, i1, i2) = if ah < 1e-4 {
@@ -155,9 +157,9 @@ fn pair_noise_cov(h: f64, t: f64) -> (f64, f64, f64) {
             h.powi(3) / 3.0 - a * h.powi(4) / 4.0,
         )
     } else {
-        let e = (-ah).exp();
+        let e = e_h * e_h;
         (
-            -(-ah).exp_m1() / a,
+            (1.0 - e) / a,
             (1.0 - e * (1.0 + ah)) / (a * a),
             (2.0 - e * (2.0 + 2.0 * ah + ah * ah)) / (a * a * a),
         )
@@ -198,14 +200,15 @@ mod tests {
 
     #[test]
     fn noise_covariance_tends_to_stationary() {
-        let (a, b, c) = pair_noise_cov(1e4, 1.0);
+        let cov = |h: f64, t: f64| pair_noise_cov(h, t, (-h / t).exp());
+        let (a, b, c) = cov(1e4, 1.0);
         assert_relative_eq!(a, 0.5, epsilon = 1e-12);
         assert_relative_eq!(b, 0.25, epsilon = 1e-12);
         assert_relative_eq!(c, 0.25, epsilon = 1e-12);
         // Series and closed form agree at the switch-over.
         let t = 10.0;
-        let lo = pair_noise_cov(0.999e-4 * t / 2.0, t);
-        let hi = pair_noise_cov(1.001e-4 * t / 2.0, t);
+        let lo = cov(0.999e-4 * t / 2.0, t);
+        let hi = cov(1.001e-4 * t / 2.0, t);
         assert_relative_eq!(lo.0, hi.0, max_relative = 1e-2);
         assert_relative_eq!(lo.2, hi.2, max_relative = 1e-2);
     }
