@@ -12,13 +12,24 @@
 //! * [`train`]: the Matrice 100 flight data, the fixed split, model fitting.
 //! * [`assess`]: the request/response schema shared by the CLI and the HTTP API, and the
 //!   assessment use case that ties the above together.
+//! * [`store`]: the SQLite job store (the only SQL).
+//! * [`jobs`]: the rayon offload for async callers, durable job workers.
+//! * [`api`]: the axum HTTP service, problem+json errors, auth, metrics, OpenAPI.
+//! * [`config`]: service settings from flags, environment and TOML.
+//!
+//! The domain core (math, vehicle, wind, site, energy, sim, risk) knows nothing of HTTP, tokio
+//! or OpenAPI; `assess::dto` is the wire schema and carries the OpenAPI derives.
 
+pub mod api;
 pub mod assess;
+pub mod config;
 pub mod energy;
+pub mod jobs;
 pub mod math;
 pub mod risk;
 pub mod sim;
 pub mod site;
+pub mod store;
 pub mod train;
 pub mod vehicle;
 pub mod wind;

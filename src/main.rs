@@ -55,6 +55,10 @@ enum Command {
         #[arg(long)]
         compact: bool,
     },
+    /// Run the HTTP service on the loaded model and wind fields (JSON logs on stderr).
+    Serve(flightrisk::config::ServeArgs),
+    /// Print the OpenAPI document (the committed openapi/flightrisk.json).
+    Openapi,
     /// Energy-model tooling.
     #[command(subcommand)]
     Model(ModelCommand),
@@ -111,14 +115,29 @@ enum ModelCommand {
 }
 
 fn main() -> Result<()> {
-    tracing_subscriber::fmt()
-        .with_writer(std::io::stderr)
-        .with_env_filter(
-            tracing_subscriber::EnvFilter::try_from_default_env().unwrap_or_else(|_| "warn".into()),
-        )
-        .init();
     let cli = Cli::parse();
+    let filter = |default: &str| {
+        tracing_subscriber::EnvFilter::try_from_default_env().unwrap_or_else(|_| default.into())
+    };
+    if matches!(cli.command, Command::Serve(_)) {
+        tracing_subscriber::fmt()
+            .json()
+            .with_current_span(true)
+            .with_writer(std::io::stderr)
+            .with_env_filter(filter("info"))
+            .init();
+    } else {
+        tracing_subscriber::fmt()
+            .with_writer(std::io::stderr)
+            .with_env_filter(filter("warn"))
+            .init();
+    }
     match cli.command {
+        Command::Serve(args) => serve(&cli.data_dir, &cli.model, &args),
+        Command::Openapi => {
+            print!("{}", flightrisk::api::openapi::openapi_json());
+            Ok(())
+        }
         Command::Assess {
             request,
             runs,
@@ -245,6 +264,55 @@ fn run_assess(
     };
     println!("{out}");
     Ok(())
+}
+
+fn serve(data_dir: &Path, model: &Path, args: &flightrisk::config::ServeArgs) -> Result<()> {
+    let config = flightrisk::config::ServerConfig::resolve(args)?;
+    let manifest: serde_json::Value = serde_json::from_str(
+        &std::fs::read_to_string(model).with_context(|| format!("reading {}", model.display()))?,
+    )
+    .with_context(|| format!("parsing {}", model.display()))?;
+    let ctx = AssessContext {
+        sites: Arc::new(SiteCatalog::load_data_dir(data_dir)?),
+        model: flightrisk::energy::load_model(model)?,
+        limits: config.limits(),
+    };
+    tracing::info!(
+        model = %ctx.model.info().name,
+        runtime = %ctx.model.info().runtime,
+        sites = ?ctx.sites.names(),
+        "model and wind fields loaded"
+    );
+    tokio::runtime::Builder::new_multi_thread()
+        .enable_all()
+        .build()?
+        .block_on(async move {
+            let server = flightrisk::api::start(config, ctx, manifest).await?;
+            server.run_until(shutdown_signal()).await?;
+            Ok(())
+        })
+}
+
+/// Ctrl-C or SIGTERM.
+async fn shutdown_signal() {
+    let ctrl_c = async {
+        let _ = tokio::signal::ctrl_c().await;
+    };
+    #[cfg(unix)]
+    let term = async {
+        match tokio::signal::unix::signal(tokio::signal::unix::SignalKind::terminate()) {
+            Ok(mut s) => {
+                s.recv().await;
+            }
+            Err(_) => std::future::pending().await,
+        }
+    };
+    #[cfg(not(unix))]
+    let term = std::future::pending::<()>();
+    tokio::select! {
+        _ = ctrl_c => {}
+        _ = term => {}
+    }
 }
 
 fn write_json<T: serde::Serialize>(path: &Path, value: &T) -> Result<()> {

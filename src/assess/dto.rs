@@ -1,13 +1,17 @@
 //! The JSON schema of an assessment: what `flightrisk assess` reads and prints, and what
 //! `POST /v1/assessments` takes and returns. snake_case, SI units in the field names.
+//!
+//! These are wire types: the domain types they carry (vehicle parameters, energy statistics,
+//! histograms) are mirrored here so that the OpenAPI derive stays out of the domain core.
 
-use crate::risk::{EnergySummary, Histogram};
+use crate::risk::{EnergySummary, Histogram, Quantiles};
 use crate::vehicle::VehicleParams;
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
+use utoipa::ToSchema;
 
 /// One or more routes assessed together (a fleet is one query).
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
 #[serde(deny_unknown_fields)]
 pub struct AssessmentRequest {
     pub routes: Vec<RouteRequest>,
@@ -21,7 +25,7 @@ fn default_bins() -> usize {
 }
 
 /// A route and its conditions. Everything but `waypoints` has a default.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
 #[serde(deny_unknown_fields)]
 pub struct RouteRequest {
     /// Caller's label, echoed back.
@@ -37,7 +41,7 @@ pub struct RouteRequest {
     pub cruise_airspeed_mps: f64,
     /// Vehicle parameters; omitted fields take Matrice 100 defaults.
     #[serde(default)]
-    pub vehicle: VehicleParams,
+    pub vehicle: VehicleDto,
     /// Payload, kg. Default 0.
     #[serde(default)]
     pub payload_kg: f64,
@@ -70,7 +74,7 @@ fn default_runs() -> u64 {
 
 /// A waypoint. `alt_m` is the height above the site's ground datum (z = 0 of its frame), or
 /// above the take-off point when there is no site.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
 #[serde(deny_unknown_fields)]
 pub struct WaypointDto {
     #[serde(default, skip_serializing_if = "Option::is_none")]
@@ -88,7 +92,7 @@ pub struct WaypointDto {
 }
 
 /// The battery.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
 #[serde(deny_unknown_fields)]
 pub struct BatteryDto {
     /// Usable energy b, kJ. Default 369.36 (the paper's Matrice 100 case study).
@@ -104,7 +108,7 @@ impl Default for BatteryDto {
 }
 
 /// A normal distribution.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, ToSchema)]
 #[serde(deny_unknown_fields)]
 pub struct NormalDto {
     pub mean: f64,
@@ -113,7 +117,7 @@ pub struct NormalDto {
 }
 
 /// Wind: per-run inlet direction and speed distributions, and turbulence.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
 #[serde(deny_unknown_fields)]
 pub struct WindDto {
     /// Compass bearing the wind blows FROM, degrees (0 = from North, 90 = from East). Default
@@ -146,7 +150,7 @@ impl Default for WindDto {
 }
 
 /// Dryden turbulence (MIL-F-8785C low altitude).
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
 #[serde(deny_unknown_fields)]
 pub struct TurbulenceDto {
     /// Default true.
@@ -171,7 +175,7 @@ impl Default for TurbulenceDto {
 }
 
 /// Risk profile `G(e, b) = exp(gamma / max(b - e, lambda)) - 1` and CVaR level.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default, ToSchema)]
 #[serde(deny_unknown_fields)]
 pub struct RiskDto {
     /// gamma, kJ. Default `lambda ln 2` (risk 1 at the reserve).
@@ -186,13 +190,13 @@ pub struct RiskDto {
 }
 
 /// Result for all routes, in request order.
-#[derive(Debug, Clone, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
 pub struct AssessmentResponse {
     pub routes: Vec<RouteAssessment>,
 }
 
 /// Result for one route.
-#[derive(Debug, Clone, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
 pub struct RouteAssessment {
     pub id: Option<String>,
     /// What the steady wind came from: a site name, or "uniform".
@@ -206,9 +210,9 @@ pub struct RouteAssessment {
     /// Failed runs by reason.
     pub failures: BTreeMap<String, u64>,
     /// Energy of completed runs, kJ; absent when every run failed.
-    pub energy_kj: Option<EnergySummary>,
+    pub energy_kj: Option<DistributionDto>,
     /// Flight time of completed runs, s.
-    pub flight_time_s: Option<EnergySummary>,
+    pub flight_time_s: Option<DistributionDto>,
     pub risk: RiskReport,
     /// Route length, m.
     pub route_length_m: f64,
@@ -217,7 +221,7 @@ pub struct RouteAssessment {
 }
 
 /// Energy model used.
-#[derive(Debug, Clone, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
 pub struct ModelRef {
     pub name: String,
     pub version: String,
@@ -227,7 +231,7 @@ pub struct ModelRef {
 }
 
 /// Risk statistics over all runs (failed runs at `max_risk`).
-#[derive(Debug, Clone, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
 pub struct RiskReport {
     pub nu: f64,
     pub mean: f64,
@@ -240,15 +244,134 @@ pub struct RiskReport {
     pub battery_kj: f64,
     /// Expected number of runs in the tail, N (1 - nu).
     pub tail_samples: f64,
-    pub histogram: Histogram,
+    pub histogram: HistogramDto,
 }
 
 /// Where the time went, ms.
-#[derive(Debug, Clone, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
 pub struct Timing {
     pub wall_ms: f64,
     /// Flight simulation, CPU time summed over threads.
     pub simulation_cpu_ms: f64,
     /// Energy model, CPU time summed over threads.
     pub inference_cpu_ms: f64,
+}
+
+/// Vehicle parameters (the wire form of [`VehicleParams`]; the same fields, units and defaults).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, ToSchema)]
+#[serde(default, deny_unknown_fields)]
+pub struct VehicleDto {
+    /// Mass with battery, without payload, kg. Default 3.71 (Matrice 100).
+    pub mass_kg: f64,
+    /// Maximum tilt of the thrust vector from vertical, degrees. Default 35.
+    pub max_tilt_deg: f64,
+    /// Drag coefficient on the air-relative velocity. Default 0.65.
+    pub drag_coefficient: f64,
+    /// Reference area for drag, m^2. Default 0.25.
+    pub drag_area_m2: f64,
+    /// Time constant of roll and pitch following their commands, s. Default 0.2.
+    pub attitude_time_constant_s: f64,
+    /// Maximum yaw rate, deg/s. Default 90.
+    pub max_yaw_rate_dps: f64,
+    /// Maximum total thrust, N. Default 72.8.
+    pub max_thrust_n: f64,
+    /// Standard deviation of the dynamics noise on each acceleration axis, m/s^2. Default 0.1.
+    pub accel_noise_std_mps2: f64,
+}
+
+impl Default for VehicleDto {
+    fn default() -> Self {
+        VehicleParams::default().into()
+    }
+}
+
+impl From<VehicleParams> for VehicleDto {
+    fn from(p: VehicleParams) -> Self {
+        Self {
+            mass_kg: p.mass_kg,
+            max_tilt_deg: p.max_tilt_deg,
+            drag_coefficient: p.drag_coefficient,
+            drag_area_m2: p.drag_area_m2,
+            attitude_time_constant_s: p.attitude_time_constant_s,
+            max_yaw_rate_dps: p.max_yaw_rate_dps,
+            max_thrust_n: p.max_thrust_n,
+            accel_noise_std_mps2: p.accel_noise_std_mps2,
+        }
+    }
+}
+
+impl From<VehicleDto> for VehicleParams {
+    fn from(d: VehicleDto) -> Self {
+        Self {
+            mass_kg: d.mass_kg,
+            max_tilt_deg: d.max_tilt_deg,
+            drag_coefficient: d.drag_coefficient,
+            drag_area_m2: d.drag_area_m2,
+            attitude_time_constant_s: d.attitude_time_constant_s,
+            max_yaw_rate_dps: d.max_yaw_rate_dps,
+            max_thrust_n: d.max_thrust_n,
+            accel_noise_std_mps2: d.accel_noise_std_mps2,
+        }
+    }
+}
+
+/// Distribution of a per-run quantity over the completed runs.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
+pub struct DistributionDto {
+    pub mean: f64,
+    /// Sample standard deviation (N - 1 denominator; 0 for one sample).
+    pub std: f64,
+    pub min: f64,
+    pub max: f64,
+    pub quantiles: QuantilesDto,
+    pub histogram: HistogramDto,
+}
+
+/// Quantiles by linear interpolation between order statistics (NumPy's default).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
+pub struct QuantilesDto {
+    pub p05: f64,
+    pub p25: f64,
+    pub p50: f64,
+    pub p75: f64,
+    pub p95: f64,
+    pub p99: f64,
+}
+
+/// Equal-width histogram: `counts[i]` samples in `[edges[i], edges[i + 1])` (the last bin
+/// closed).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
+pub struct HistogramDto {
+    pub edges: Vec<f64>,
+    pub counts: Vec<u64>,
+}
+
+impl From<&Histogram> for HistogramDto {
+    fn from(h: &Histogram) -> Self {
+        Self {
+            edges: h.edges.clone(),
+            counts: h.counts.clone(),
+        }
+    }
+}
+
+impl From<&EnergySummary> for DistributionDto {
+    fn from(e: &EnergySummary) -> Self {
+        let q: &Quantiles = &e.quantiles;
+        Self {
+            mean: e.mean,
+            std: e.std,
+            min: e.min,
+            max: e.max,
+            quantiles: QuantilesDto {
+                p05: q.p05,
+                p25: q.p25,
+                p50: q.p50,
+                p75: q.p75,
+                p95: q.p95,
+                p99: q.p99,
+            },
+            histogram: (&e.histogram).into(),
+        }
+    }
 }

@@ -8,11 +8,12 @@ pub use validate::{FieldError, ValidRoute, validate_route};
 
 use crate::energy::EnergyModel;
 use crate::risk::{EnergySummary, Histogram, summarise_risk};
-use crate::sim::{MonteCarloResult, run_monte_carlo};
+use crate::sim::{MonteCarloError, MonteCarloResult, run_monte_carlo};
 use crate::site::SiteCatalog;
 use dto::{AssessmentRequest, AssessmentResponse, ModelRef, RiskReport, RouteAssessment, Timing};
 use std::collections::BTreeMap;
 use std::sync::Arc;
+use std::sync::atomic::AtomicBool;
 
 /// Size limits of one request.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -49,6 +50,9 @@ pub enum AssessError {
     /// The engine failed (a bug or a broken model), not the caller.
     #[error("engine failure: {0}")]
     Engine(String),
+    /// The caller cancelled it.
+    #[error("cancelled")]
+    Cancelled,
 }
 
 /// Validates every route of the request, collecting all errors.
@@ -101,15 +105,33 @@ pub fn assess(
     ctx: &AssessContext,
     progress: &(dyn Fn(usize, usize) + Sync),
 ) -> Result<AssessmentResponse, AssessError> {
+    assess_cancellable(req, ctx, progress, &AtomicBool::new(false))
+}
+
+/// [`assess`] that stops with [`AssessError::Cancelled`] soon after `cancel` is set.
+pub fn assess_cancellable(
+    req: &AssessmentRequest,
+    ctx: &AssessContext,
+    progress: &(dyn Fn(usize, usize) + Sync),
+    cancel: &AtomicBool,
+) -> Result<AssessmentResponse, AssessError> {
     let routes = validate_request(req, ctx)?;
     let total: usize = routes.iter().map(|r| r.runs.get()).sum();
     let mut done_before = 0;
     let mut out = Vec::with_capacity(routes.len());
     for (v, r) in routes.iter().zip(&req.routes) {
-        let mc = run_monte_carlo(&v.scenario, v.runs, v.seed, ctx.model.as_ref(), &|d| {
-            progress(done_before + d, total)
-        })
-        .map_err(|e| AssessError::Engine(e.to_string()))?;
+        let mc = run_monte_carlo(
+            &v.scenario,
+            v.runs,
+            v.seed,
+            ctx.model.as_ref(),
+            &|d| progress(done_before + d, total),
+            cancel,
+        )
+        .map_err(|e| match e {
+            MonteCarloError::Cancelled => AssessError::Cancelled,
+            MonteCarloError::Energy(e) => AssessError::Engine(e.to_string()),
+        })?;
         done_before += v.runs.get();
         out.push(summarise_route(
             r.id.clone(),
@@ -181,12 +203,12 @@ pub fn summarise_route(
         energy_kj: if energies.is_empty() {
             None
         } else {
-            Some(EnergySummary::new(&energies, bins).map_err(engine)?)
+            Some((&EnergySummary::new(&energies, bins).map_err(engine)?).into())
         },
         flight_time_s: if times.is_empty() {
             None
         } else {
-            Some(EnergySummary::new(&times, bins).map_err(engine)?)
+            Some((&EnergySummary::new(&times, bins).map_err(engine)?).into())
         },
         risk: RiskReport {
             nu: summary.nu,
@@ -198,7 +220,7 @@ pub fn summarise_route(
             lambda_kj: v.profile.lambda_kj(),
             battery_kj: v.profile.battery_kj(),
             tail_samples: summary.tail_samples,
-            histogram: Histogram::new(&risks, bins),
+            histogram: (&Histogram::new(&risks, bins)).into(),
         },
         route_length_m: v.scenario.route.length_m(),
         warnings,

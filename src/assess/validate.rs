@@ -85,7 +85,8 @@ pub fn validate_route(
             format!("{} kg must be in [0, 50]", r.payload_kg),
         ));
     }
-    r.vehicle
+    let vehicle = crate::vehicle::VehicleParams::from(r.vehicle);
+    vehicle
         .validate(r.payload_kg)
         .map_err(|e| err(&at, &format!("vehicle.{}", e.field), &e))?;
     if !(r.air_density_kgpm3.is_finite() && (0.5..=1.5).contains(&r.air_density_kgpm3)) {
@@ -146,7 +147,7 @@ pub fn validate_route(
         })?;
     let scenario = Scenario {
         route,
-        vehicle: r.vehicle,
+        vehicle,
         controller: ControllerParams::default(),
         payload_kg: r.payload_kg,
         density_kgpm3: r.air_density_kgpm3,

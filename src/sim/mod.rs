@@ -8,7 +8,8 @@ mod scenario;
 
 pub use flight::{FailureKind, FlightOutcome, simulate_flight};
 pub use monte_carlo::{
-    MonteCarloResult, RunCount, RunCountError, RunOutcome, run_monte_carlo, run_rng,
+    MonteCarloError, MonteCarloResult, RunCount, RunCountError, RunOutcome, run_monte_carlo,
+    run_rng,
 };
 pub use route::{Route, RouteError};
 pub use scenario::{Scenario, SimParams, TurbulenceSpec, WindSpec};

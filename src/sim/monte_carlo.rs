@@ -10,6 +10,7 @@ use crate::wind::InletCondition;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use rayon::prelude::*;
+use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
 
 /// Runs simulated and inferred together, one rayon task each.
@@ -74,26 +75,40 @@ pub fn run_rng(seed: u64, run: u64) -> ChaCha8Rng {
     rng
 }
 
+/// Why a Monte Carlo stopped without a result.
+#[derive(Debug, thiserror::Error)]
+pub enum MonteCarloError {
+    #[error(transparent)]
+    Energy(#[from] EnergyError),
+    /// The caller set the cancel flag; no chunk starts after that.
+    #[error("cancelled")]
+    Cancelled,
+}
+
 /// Runs the Monte Carlo on the current rayon pool. `progress` is called with the number of runs
-/// finished so far (from worker threads).
+/// finished so far (from worker threads); setting `cancel` stops it within one chunk per thread.
 pub fn run_monte_carlo(
     scn: &Scenario,
     runs: RunCount,
     seed: u64,
     model: &dyn EnergyModel,
     progress: &(dyn Fn(usize) + Sync),
-) -> Result<MonteCarloResult, EnergyError> {
+    cancel: &AtomicBool,
+) -> Result<MonteCarloResult, MonteCarloError> {
     let start = Instant::now();
     let n = runs.get();
     let done = std::sync::atomic::AtomicUsize::new(0);
     let chunks: Vec<ChunkResult> = (0..n.div_ceil(CHUNK_RUNS))
         .into_par_iter()
         .map(|c| {
+            if cancel.load(Ordering::Relaxed) {
+                return Err(MonteCarloError::Cancelled);
+            }
             let range = c * CHUNK_RUNS..((c + 1) * CHUNK_RUNS).min(n);
             let len = range.len();
-            let r = run_chunk(scn, range, seed, model);
-            progress(done.fetch_add(len, std::sync::atomic::Ordering::Relaxed) + len);
-            r
+            let r = run_chunk(scn, range, seed, model)?;
+            progress(done.fetch_add(len, Ordering::Relaxed) + len);
+            Ok(r)
         })
         .collect::<Result<_, _>>()?;
     let mut result = MonteCarloResult {

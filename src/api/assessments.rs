@@ -1,0 +1,156 @@
+//! `POST /v1/assessments` (synchronous) and `POST /v1/assessment-jobs` (durable job).
+
+use super::AppState;
+use super::extract::ApiJson;
+use super::jobs::{JobStatusDto, job_status};
+use super::problem::{ApiError, Problem};
+use crate::assess::dto::{AssessmentRequest, AssessmentResponse};
+use crate::assess::validate_request;
+use crate::jobs::{ASSESSMENT, CancelOnDrop};
+use crate::store::Insert;
+use axum::extract::State;
+use axum::http::{HeaderMap, HeaderValue, StatusCode, header};
+use axum::response::{IntoResponse, Response};
+use std::sync::Arc;
+use std::sync::atomic::AtomicBool;
+
+/// Total runs asked for, validated routes only.
+fn total_runs(req: &AssessmentRequest) -> usize {
+    req.routes.iter().map(|r| r.runs as usize).sum()
+}
+
+/// Assess routes now.
+///
+/// For requests within the synchronous budget of runs (`sync_max_runs`); larger ones get 422
+/// with a pointer to `/v1/assessment-jobs`. When all synchronous slots are busy the answer is
+/// 429 with `Retry-After`.
+#[utoipa::path(
+    post,
+    path = "/v1/assessments",
+    tag = "assessments",
+    request_body(content = AssessmentRequest, example = json!(super::openapi::example_request())),
+    responses(
+        (status = 200, description = "Per-route energy distribution and risk", body = AssessmentResponse,
+         example = json!(super::openapi::example_response())),
+        (status = 400, description = "Malformed body", body = Problem, content_type = "application/problem+json"),
+        (status = 401, description = "Missing or wrong API key", body = Problem, content_type = "application/problem+json"),
+        (status = 413, description = "Body too large", body = Problem, content_type = "application/problem+json"),
+        (status = 415, description = "Not JSON", body = Problem, content_type = "application/problem+json"),
+        (status = 422, description = "Invalid request, or too large for a synchronous answer", body = Problem, content_type = "application/problem+json"),
+        (status = 429, description = "Saturated; retry later", body = Problem, content_type = "application/problem+json"),
+        (status = 503, description = "Timed out or not ready", body = Problem, content_type = "application/problem+json"),
+    ),
+    security(("bearer" = []), ())
+)]
+pub async fn create_assessment(
+    State(state): State<AppState>,
+    ApiJson(req): ApiJson<AssessmentRequest>,
+) -> Result<axum::Json<AssessmentResponse>, ApiError> {
+    validate_request(&req, &state.engine.ctx)?;
+    let runs = total_runs(&req);
+    if runs > state.config.sync_max_runs {
+        return Err(ApiError::TooLargeForSync {
+            runs,
+            max: state.config.sync_max_runs,
+        });
+    }
+    let _slot = state.sync_slots.clone().try_acquire_owned().map_err(|_| {
+        ApiError::TooManyRequests {
+            retry_after_s: 1,
+            detail: format!(
+                "{} synchronous assessments are running; retry shortly or use /v1/assessment-jobs",
+                state.config.max_concurrent_sync
+            ),
+        }
+    })?;
+    let cancel = Arc::new(AtomicBool::new(false));
+    let _guard = CancelOnDrop(cancel.clone());
+    let timeout = std::time::Duration::from_secs_f64(state.config.request_timeout_s);
+    let started = std::time::Instant::now();
+    let run = state
+        .engine
+        .assess(Arc::new(req), Arc::new(|_, _| {}), cancel);
+    let out = tokio::time::timeout(timeout, run)
+        .await
+        .map_err(|_| ApiError::Timeout {
+            seconds: state.config.request_timeout_s,
+        })??;
+    metrics::counter!("flightrisk_mc_runs_total").increment(runs as u64);
+    metrics::histogram!("flightrisk_assessment_seconds", "mode" => "sync")
+        .record(started.elapsed().as_secs_f64());
+    Ok(axum::Json(out))
+}
+
+/// Queue an assessment as a durable job.
+///
+/// The request is validated first (an invalid one never becomes a job). 202 with
+/// `Location: /v1/jobs/{id}`. With an `Idempotency-Key` header a retried POST returns the first
+/// job (200) instead of creating a second one; the same key with a different body is a 422.
+#[utoipa::path(
+    post,
+    path = "/v1/assessment-jobs",
+    tag = "jobs",
+    request_body(content = AssessmentRequest, example = json!(super::openapi::example_request())),
+    params(("Idempotency-Key" = Option<String>, Header, description = "Makes retries of this POST return the first job")),
+    responses(
+        (status = 202, description = "Job accepted", body = JobStatusDto,
+         headers(("Location" = String, description = "The job's status URL"))),
+        (status = 200, description = "Same Idempotency-Key and body as an earlier POST: that job", body = JobStatusDto),
+        (status = 400, description = "Malformed body", body = Problem, content_type = "application/problem+json"),
+        (status = 401, description = "Missing or wrong API key", body = Problem, content_type = "application/problem+json"),
+        (status = 413, description = "Body too large", body = Problem, content_type = "application/problem+json"),
+        (status = 415, description = "Not JSON", body = Problem, content_type = "application/problem+json"),
+        (status = 422, description = "Invalid request, or Idempotency-Key reused with another body", body = Problem, content_type = "application/problem+json"),
+        (status = 429, description = "Queue full; retry later", body = Problem, content_type = "application/problem+json"),
+    ),
+    security(("bearer" = []), ())
+)]
+pub async fn create_assessment_job(
+    State(state): State<AppState>,
+    headers: HeaderMap,
+    ApiJson(req): ApiJson<AssessmentRequest>,
+) -> Result<Response, ApiError> {
+    validate_request(&req, &state.engine.ctx)?;
+    let key = match headers.get("idempotency-key") {
+        Some(v) => Some(
+            v.to_str()
+                .ok()
+                .filter(|k| !k.is_empty() && k.len() <= 255)
+                .ok_or(ApiError::MalformedBody {
+                    field: "Idempotency-Key".into(),
+                    detail: "must be 1 to 255 visible ASCII characters".into(),
+                })?
+                .to_string(),
+        ),
+        None => None,
+    };
+    let body = serde_json::to_string(&req).map_err(|e| ApiError::Internal(e.to_string()))?;
+    let id = uuid::Uuid::new_v4().simple().to_string();
+    let max_queued = state.config.max_queued_jobs;
+    let outcome = state
+        .store
+        .call(move |s| s.insert(&id, ASSESSMENT, &body, key.as_deref(), max_queued))
+        .await?;
+    let (job, status) = match outcome {
+        Insert::QueueFull { waiting } => {
+            return Err(ApiError::TooManyRequests {
+                retry_after_s: 5,
+                detail: format!("{waiting} jobs are waiting; retry later"),
+            });
+        }
+        Insert::KeyConflict => return Err(ApiError::IdempotencyMismatch),
+        Insert::Existing(job) => (job, StatusCode::OK),
+        Insert::Created(job) => {
+            state.runner.notify();
+            tracing::info!(job_id = %job.id, "assessment job accepted");
+            (job, StatusCode::ACCEPTED)
+        }
+    };
+    let location = format!("/v1/jobs/{}", job.id);
+    let dto = job_status(&state, &job);
+    let mut resp = (status, axum::Json(dto)).into_response();
+    if let Ok(v) = HeaderValue::from_str(&location) {
+        resp.headers_mut().insert(header::LOCATION, v);
+    }
+    Ok(resp)
+}

@@ -1,0 +1,53 @@
+//! A JSON body extractor whose every rejection is a problem response naming the field.
+
+use super::problem::ApiError;
+use axum::extract::{FromRequest, Request};
+use axum::http::header;
+use serde::de::DeserializeOwned;
+
+/// Like `axum::Json`, but malformed bodies name the JSON path that broke (`routes[0].runs`) and
+/// oversized bodies get 413, all as problem+json.
+pub struct ApiJson<T>(pub T);
+
+impl<S, T> FromRequest<S> for ApiJson<T>
+where
+    S: Send + Sync,
+    T: DeserializeOwned,
+{
+    type Rejection = ApiError;
+
+    async fn from_request(req: Request, state: &S) -> Result<Self, Self::Rejection> {
+        let json = req
+            .headers()
+            .get(header::CONTENT_TYPE)
+            .and_then(|v| v.to_str().ok())
+            .is_some_and(|ct| {
+                let mime = ct.split(';').next().unwrap_or("").trim();
+                mime.eq_ignore_ascii_case("application/json")
+            });
+        if !json {
+            return Err(ApiError::UnsupportedMediaType);
+        }
+        let limit = req
+            .extensions()
+            .get::<BodyLimit>()
+            .map_or(usize::MAX, |l| l.0);
+        let bytes = axum::body::Bytes::from_request(req, state)
+            .await
+            .map_err(|_| ApiError::PayloadTooLarge { max_bytes: limit })?;
+        let de = &mut serde_json::Deserializer::from_slice(&bytes);
+        serde_path_to_error::deserialize(de)
+            .map(ApiJson)
+            .map_err(|e| {
+                let path = e.path().to_string();
+                ApiError::MalformedBody {
+                    field: if path == "." { String::new() } else { path },
+                    detail: e.into_inner().to_string(),
+                }
+            })
+    }
+}
+
+/// The configured body limit, carried in request extensions for error messages.
+#[derive(Debug, Clone, Copy)]
+pub struct BodyLimit(pub usize);

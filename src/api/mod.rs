@@ -1,0 +1,222 @@
+//! The HTTP API: shared state, the router, and the server's lifecycle. Handlers are thin: they
+//! map DTOs to the domain (`assess`), the job store and the runner, and errors to problem+json.
+
+mod assessments;
+mod auth;
+mod catalog;
+mod extract;
+mod jobs;
+pub mod openapi;
+mod ops;
+pub mod problem;
+
+pub use auth::ApiKeys;
+pub use ops::prometheus;
+
+use crate::config::ServerConfig;
+use crate::jobs::{Engine, JobRunner};
+use crate::store::JobStore;
+use axum::Router;
+use axum::extract::DefaultBodyLimit;
+use axum::http::{HeaderName, HeaderValue, Method, Request};
+use axum::routing::{get, post};
+use problem::ApiError;
+use std::future::Future;
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
+use tower_http::catch_panic::CatchPanicLayer;
+use tower_http::cors::{AllowOrigin, CorsLayer};
+use tower_http::request_id::{
+    MakeRequestId, PropagateRequestIdLayer, RequestId, SetRequestIdLayer,
+};
+use tower_http::trace::TraceLayer;
+use utoipa::OpenApi;
+use utoipa_swagger_ui::SwaggerUi;
+
+/// What every handler shares; cheap to clone.
+#[derive(Clone)]
+pub struct AppState {
+    pub engine: Engine,
+    pub store: JobStore,
+    pub runner: Arc<JobRunner>,
+    pub config: Arc<ServerConfig>,
+    /// Permits for synchronous assessments in flight; none left means 429.
+    pub sync_slots: Arc<tokio::sync::Semaphore>,
+    /// The loaded model's manifest, for `GET /v1/models`.
+    pub model_manifest: Arc<serde_json::Value>,
+    pub shutting_down: Arc<AtomicBool>,
+}
+
+const REQUEST_ID: HeaderName = HeaderName::from_static("x-request-id");
+
+/// Request ids: the process start time and a counter, unique and sortable.
+#[derive(Clone)]
+struct NextRequestId {
+    prefix: String,
+    counter: Arc<AtomicU64>,
+}
+
+impl MakeRequestId for NextRequestId {
+    fn make_request_id<B>(&mut self, _: &Request<B>) -> Option<RequestId> {
+        let n = self.counter.fetch_add(1, Ordering::Relaxed);
+        HeaderValue::from_str(&format!("{}-{n}", self.prefix))
+            .ok()
+            .map(RequestId::new)
+    }
+}
+
+fn cors(origins: &[String]) -> CorsLayer {
+    let allow = if origins.iter().any(|o| o == "*") {
+        AllowOrigin::any()
+    } else {
+        AllowOrigin::list(origins.iter().filter_map(|o| HeaderValue::from_str(o).ok()))
+    };
+    CorsLayer::new()
+        .allow_origin(allow)
+        .allow_methods([Method::GET, Method::POST, Method::DELETE])
+        .allow_headers([
+            axum::http::header::AUTHORIZATION,
+            axum::http::header::CONTENT_TYPE,
+            HeaderName::from_static("idempotency-key"),
+            REQUEST_ID,
+        ])
+        .expose_headers([axum::http::header::LOCATION, REQUEST_ID])
+}
+
+/// Every route with its layers: auth, limits, request ids, tracing, metrics, panics, CORS.
+pub fn router(state: AppState, keys: ApiKeys) -> Router {
+    let max_body = state.config.max_body_bytes;
+    let api = Router::new()
+        .route("/v1/assessments", post(assessments::create_assessment))
+        .route(
+            "/v1/assessment-jobs",
+            post(assessments::create_assessment_job),
+        )
+        .route("/v1/jobs", get(jobs::list_jobs))
+        .route("/v1/jobs/{id}", get(jobs::get_job).delete(jobs::delete_job))
+        .route("/v1/jobs/{id}/result", get(jobs::get_job_result))
+        .route("/v1/sites", get(catalog::list_sites))
+        .route("/v1/models", get(catalog::list_models))
+        .route("/healthz", get(ops::healthz))
+        .route("/readyz", get(ops::readyz))
+        .route("/metrics", get(ops::metrics_text))
+        .route(
+            "/openapi.json",
+            get(|| async {
+                (
+                    [(axum::http::header::CONTENT_TYPE, "application/json")],
+                    openapi::openapi_json(),
+                )
+            }),
+        )
+        .fallback(|| async { ApiError::NotFound("no such endpoint".into()) })
+        .method_not_allowed_fallback(|| async { ApiError::MethodNotAllowed })
+        .with_state(state.clone());
+    let prefix = format!("{:x}", crate::store::now_ms());
+    Router::new()
+        .merge(SwaggerUi::new("/docs").url("/docs/openapi.json", openapi::ApiDoc::openapi()))
+        .merge(api)
+        .layer(axum::middleware::from_fn_with_state(keys, auth::require_key))
+        .layer(axum::middleware::from_fn(ops::track))
+        .layer(DefaultBodyLimit::max(max_body))
+        .layer(axum::Extension(extract::BodyLimit(max_body)))
+        .layer(CatchPanicLayer::custom(|_: Box<dyn std::any::Any + Send>| {
+            use axum::response::IntoResponse;
+            ApiError::Internal("handler panicked".into()).into_response()
+        }))
+        .layer(
+            TraceLayer::new_for_http().make_span_with(|req: &Request<axum::body::Body>| {
+                let id = req
+                    .headers()
+                    .get(REQUEST_ID)
+                    .and_then(|v| v.to_str().ok())
+                    .unwrap_or("");
+                tracing::info_span!("request", request_id = %id, method = %req.method(), path = %req.uri().path())
+            }),
+        )
+        .layer(PropagateRequestIdLayer::new(REQUEST_ID))
+        .layer(SetRequestIdLayer::new(
+            REQUEST_ID,
+            NextRequestId {
+                prefix,
+                counter: Arc::new(AtomicU64::new(0)),
+            },
+        ))
+        .layer(cors(&state.config.cors_origins))
+}
+
+/// A running server: its address, and how to stop it.
+pub struct Server {
+    pub addr: std::net::SocketAddr,
+    shutdown: tokio::sync::watch::Sender<bool>,
+    task: tokio::task::JoinHandle<std::io::Result<()>>,
+}
+
+impl Server {
+    /// Stops accepting, lets in-flight requests finish, puts running jobs back in the queue.
+    pub async fn stop(self) -> std::io::Result<()> {
+        let _ = self.shutdown.send(true);
+        self.task.await.map_err(std::io::Error::other)?
+    }
+
+    /// Runs until `signal` resolves, then stops gracefully.
+    pub async fn run_until(self, signal: impl Future<Output = ()>) -> std::io::Result<()> {
+        signal.await;
+        tracing::info!("shutting down: finishing requests, re-queueing running jobs");
+        self.stop().await
+    }
+}
+
+/// Binds, starts the job workers and serves. The model and sites in `ctx` are loaded already.
+pub async fn start(
+    config: ServerConfig,
+    ctx: crate::assess::AssessContext,
+    model_manifest: serde_json::Value,
+) -> anyhow::Result<Server> {
+    let _ = prometheus();
+    let config = Arc::new(config);
+    let store = JobStore::open(&config.db_path)?;
+    let engine = Engine::new(ctx, config.threads)?;
+    let runner = JobRunner::new(store.clone(), engine.clone()).await?;
+    let workers = runner.spawn_workers(config.job_workers);
+    let retention = runner.spawn_retention(config.job_retention_s);
+    let keys = ApiKeys::new(&config.api_keys);
+    let bind = config.effective_bind();
+    if !keys.is_enabled() {
+        tracing::warn!(
+            %bind,
+            "no API keys configured: authentication is off and the server listens on loopback only"
+        );
+    }
+    let state = AppState {
+        engine,
+        store,
+        runner: runner.clone(),
+        sync_slots: Arc::new(tokio::sync::Semaphore::new(config.max_concurrent_sync)),
+        config: config.clone(),
+        model_manifest: Arc::new(model_manifest),
+        shutting_down: Arc::new(AtomicBool::new(false)),
+    };
+    let shutting_down = state.shutting_down.clone();
+    let app = router(state, keys);
+    let listener = tokio::net::TcpListener::bind(bind).await?;
+    let addr = listener.local_addr()?;
+    tracing::info!(%addr, threads = config.threads, "flightrisk listening");
+    let (tx, mut rx) = tokio::sync::watch::channel(false);
+    let task = tokio::spawn(async move {
+        let served = axum::serve(listener, app)
+            .with_graceful_shutdown(async move {
+                let _ = rx.wait_for(|stop| *stop).await;
+                shutting_down.store(true, Ordering::Relaxed);
+            })
+            .await;
+        runner.shutdown(workers).await;
+        retention.abort();
+        served
+    });
+    Ok(Server {
+        addr,
+        shutdown: tx,
+        task,
+    })
+}

@@ -1,0 +1,127 @@
+//! Operations endpoints: liveness, readiness, Prometheus metrics, and the request metrics layer.
+
+use super::AppState;
+use super::problem::{ApiError, Problem};
+use axum::extract::{MatchedPath, Request, State};
+use axum::http::{HeaderValue, header};
+use axum::middleware::Next;
+use axum::response::{IntoResponse, Response};
+use metrics_exporter_prometheus::{PrometheusBuilder, PrometheusHandle};
+use serde::{Deserialize, Serialize};
+use std::sync::OnceLock;
+use utoipa::ToSchema;
+
+/// The process-wide Prometheus recorder (a recorder can be installed once per process).
+pub fn prometheus() -> &'static PrometheusHandle {
+    static HANDLE: OnceLock<PrometheusHandle> = OnceLock::new();
+    HANDLE.get_or_init(|| {
+        let recorder = PrometheusBuilder::new()
+            .set_buckets(&[
+                0.001, 0.005, 0.01, 0.025, 0.05, 0.1, 0.25, 0.5, 1.0, 2.5, 5.0, 10.0, 30.0, 60.0,
+                300.0,
+            ])
+            .expect("static buckets")
+            .build_recorder();
+        let handle = recorder.handle();
+        if metrics::set_global_recorder(recorder).is_err() {
+            tracing::warn!("a metrics recorder was already installed; /metrics will be empty");
+        }
+        handle
+    })
+}
+
+/// Liveness and readiness body.
+#[derive(Debug, Clone, Serialize, Deserialize, ToSchema)]
+#[schema(example = json!({"status": "ok"}))]
+pub struct Health {
+    /// `ok`.
+    pub status: String,
+}
+
+/// The process is up.
+#[utoipa::path(get, path = "/healthz", tag = "operations", responses((status = 200, body = Health)))]
+pub async fn healthz() -> axum::Json<Health> {
+    axum::Json(Health {
+        status: "ok".into(),
+    })
+}
+
+/// The model and wind fields are loaded and the job store answers.
+#[utoipa::path(
+    get,
+    path = "/readyz",
+    tag = "operations",
+    responses(
+        (status = 200, body = Health),
+        (status = 503, body = Problem, content_type = "application/problem+json"),
+    )
+)]
+pub async fn readyz(State(state): State<AppState>) -> Result<axum::Json<Health>, ApiError> {
+    if state
+        .shutting_down
+        .load(std::sync::atomic::Ordering::Relaxed)
+    {
+        return Err(ApiError::Unavailable("shutting down".into()));
+    }
+    state
+        .store
+        .call(|s| s.count_by_status())
+        .await
+        .map_err(|e| ApiError::Unavailable(format!("job store: {e}")))?;
+    Ok(axum::Json(Health {
+        status: "ok".into(),
+    }))
+}
+
+/// Prometheus text exposition: request counts and latency, Monte Carlo runs, assessment
+/// durations, queue depth, jobs by state, synchronous slots in use.
+#[utoipa::path(
+    get,
+    path = "/metrics",
+    tag = "operations",
+    responses(
+        (status = 200, description = "Prometheus text format", body = String, content_type = "text/plain"),
+        (status = 401, body = Problem, content_type = "application/problem+json"),
+    ),
+    security(("bearer" = []), ())
+)]
+pub async fn metrics_text(State(state): State<AppState>) -> Result<Response, ApiError> {
+    let counts = state.store.call(|s| s.count_by_status()).await?;
+    for (status, n) in &counts {
+        metrics::gauge!("flightrisk_jobs", "state" => status.as_str()).set(*n as f64);
+    }
+    let queued = counts
+        .iter()
+        .find(|(s, _)| *s == crate::store::JobStatus::Accepted)
+        .map_or(0, |(_, n)| *n);
+    metrics::gauge!("flightrisk_job_queue_depth").set(queued as f64);
+    let in_use = state.config.max_concurrent_sync - state.sync_slots.available_permits();
+    metrics::gauge!("flightrisk_sync_assessments_in_flight").set(in_use as f64);
+    let handle = prometheus();
+    handle.run_upkeep();
+    Ok((
+        [(
+            header::CONTENT_TYPE,
+            HeaderValue::from_static("text/plain; version=0.0.4"),
+        )],
+        handle.render(),
+    )
+        .into_response())
+}
+
+/// Counts and times every request by method, route template and status.
+pub async fn track(req: Request, next: Next) -> Response {
+    let route = req
+        .extensions()
+        .get::<MatchedPath>()
+        .map_or_else(|| "unmatched".to_string(), |p| p.as_str().to_string());
+    let method = req.method().to_string();
+    let started = std::time::Instant::now();
+    let resp = next.run(req).await;
+    let status = resp.status().as_u16().to_string();
+    metrics::counter!("flightrisk_http_requests_total", "method" => method.clone(), "route" => route.clone(), "status" => status)
+        .increment(1);
+    metrics::histogram!("flightrisk_http_request_seconds", "method" => method, "route" => route)
+        .record(started.elapsed().as_secs_f64());
+    resp
+}

@@ -1,0 +1,254 @@
+//! The one HTTP error type, rendered as RFC 9457 `application/problem+json`.
+
+use crate::assess::FieldError;
+use axum::http::{HeaderValue, StatusCode, header};
+use axum::response::{IntoResponse, Response};
+use serde::Serialize;
+use utoipa::ToSchema;
+
+/// RFC 9457 problem details.
+#[derive(Debug, Clone, Serialize, serde::Deserialize, ToSchema)]
+#[schema(example = json!({
+    "type": "https://flightrisk.dev/problems/validation",
+    "title": "invalid request",
+    "status": 422,
+    "detail": "1 field is invalid",
+    "errors": [{"field": "routes[0].waypoints", "detail": "at least two waypoints are needed"}]
+}))]
+pub struct Problem {
+    /// URI naming the problem type.
+    #[serde(rename = "type")]
+    pub kind: String,
+    pub title: String,
+    pub status: u16,
+    pub detail: String,
+    /// Field-level errors of an invalid request: JSON paths into the body.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub errors: Vec<ProblemField>,
+}
+
+/// One invalid field.
+#[derive(Debug, Clone, Serialize, serde::Deserialize, ToSchema)]
+pub struct ProblemField {
+    /// JSON path into the request body, e.g. `routes[0].battery.usable_energy_kj`.
+    pub field: String,
+    pub detail: String,
+}
+
+/// Everything a handler can answer besides success.
+#[derive(Debug)]
+pub enum ApiError {
+    /// The body is not the JSON the endpoint takes (syntax or shape).
+    MalformedBody {
+        field: String,
+        detail: String,
+    },
+    /// The request is well-formed but invalid.
+    Invalid(Vec<FieldError>),
+    /// Too large for a synchronous answer: use the job endpoint.
+    TooLargeForSync {
+        runs: usize,
+        max: usize,
+    },
+    PayloadTooLarge {
+        max_bytes: usize,
+    },
+    UnsupportedMediaType,
+    NotFound(String),
+    MethodNotAllowed,
+    /// The resource is not in a state that allows this.
+    Conflict(String),
+    /// An idempotency key reused with a different body.
+    IdempotencyMismatch,
+    Unauthorized,
+    /// Saturated: retry after the given seconds.
+    TooManyRequests {
+        retry_after_s: u64,
+        detail: String,
+    },
+    /// The request took longer than the configured timeout.
+    Timeout {
+        seconds: f64,
+    },
+    /// Not ready (loading or shutting down).
+    Unavailable(String),
+    /// A bug or a broken dependency; the detail is logged, not sent.
+    Internal(String),
+}
+
+const BASE: &str = "https://flightrisk.dev/problems/";
+
+impl ApiError {
+    pub fn status(&self) -> StatusCode {
+        match self {
+            ApiError::MalformedBody { .. } => StatusCode::BAD_REQUEST,
+            ApiError::Invalid(_) | ApiError::TooLargeForSync { .. } => {
+                StatusCode::UNPROCESSABLE_ENTITY
+            }
+            ApiError::IdempotencyMismatch => StatusCode::UNPROCESSABLE_ENTITY,
+            ApiError::PayloadTooLarge { .. } => StatusCode::PAYLOAD_TOO_LARGE,
+            ApiError::UnsupportedMediaType => StatusCode::UNSUPPORTED_MEDIA_TYPE,
+            ApiError::NotFound(_) => StatusCode::NOT_FOUND,
+            ApiError::MethodNotAllowed => StatusCode::METHOD_NOT_ALLOWED,
+            ApiError::Conflict(_) => StatusCode::CONFLICT,
+            ApiError::Unauthorized => StatusCode::UNAUTHORIZED,
+            ApiError::TooManyRequests { .. } => StatusCode::TOO_MANY_REQUESTS,
+            ApiError::Timeout { .. } | ApiError::Unavailable(_) => StatusCode::SERVICE_UNAVAILABLE,
+            ApiError::Internal(_) => StatusCode::INTERNAL_SERVER_ERROR,
+        }
+    }
+
+    fn problem(&self) -> Problem {
+        let (kind, title, detail, errors) = match self {
+            ApiError::MalformedBody { field, detail } => (
+                "malformed-body",
+                "malformed request body",
+                detail.clone(),
+                vec![ProblemField {
+                    field: field.clone(),
+                    detail: detail.clone(),
+                }],
+            ),
+            ApiError::Invalid(errs) => (
+                "validation",
+                "invalid request",
+                format!(
+                    "{} field{} invalid",
+                    errs.len(),
+                    if errs.len() == 1 { " is" } else { "s are" }
+                ),
+                errs.iter()
+                    .map(|e| ProblemField {
+                        field: e.field.clone(),
+                        detail: e.detail.clone(),
+                    })
+                    .collect(),
+            ),
+            ApiError::TooLargeForSync { runs, max } => (
+                "too-large-for-sync",
+                "too many runs for a synchronous assessment",
+                format!(
+                    "{runs} runs in total; synchronous requests take at most {max}. POST the same body to /v1/assessment-jobs"
+                ),
+                vec![ProblemField {
+                    field: "routes".into(),
+                    detail: format!("{runs} runs in total exceed {max}"),
+                }],
+            ),
+            ApiError::PayloadTooLarge { max_bytes } => (
+                "payload-too-large",
+                "request body too large",
+                format!("the body exceeds {max_bytes} bytes"),
+                vec![],
+            ),
+            ApiError::UnsupportedMediaType => (
+                "unsupported-media-type",
+                "unsupported media type",
+                "send Content-Type: application/json".into(),
+                vec![],
+            ),
+            ApiError::NotFound(what) => ("not-found", "not found", what.clone(), vec![]),
+            ApiError::MethodNotAllowed => (
+                "method-not-allowed",
+                "method not allowed",
+                "this endpoint does not take this method".into(),
+                vec![],
+            ),
+            ApiError::Conflict(what) => ("conflict", "conflict", what.clone(), vec![]),
+            ApiError::IdempotencyMismatch => (
+                "idempotency-key-reused",
+                "idempotency key reused with a different body",
+                "this Idempotency-Key was used for a different request; use a new key".into(),
+                vec![ProblemField {
+                    field: "Idempotency-Key".into(),
+                    detail: "already used with a different body".into(),
+                }],
+            ),
+            ApiError::Unauthorized => (
+                "unauthorized",
+                "unauthorized",
+                "send Authorization: Bearer <api key>".into(),
+                vec![],
+            ),
+            ApiError::TooManyRequests { detail, .. } => (
+                "too-many-requests",
+                "too many requests",
+                detail.clone(),
+                vec![],
+            ),
+            ApiError::Timeout { seconds } => (
+                "timeout",
+                "request timed out",
+                format!(
+                    "not finished within {seconds} s; use /v1/assessment-jobs for long requests"
+                ),
+                vec![],
+            ),
+            ApiError::Unavailable(why) => {
+                ("unavailable", "service unavailable", why.clone(), vec![])
+            }
+            ApiError::Internal(_) => (
+                "internal",
+                "internal error",
+                "the server failed; the error is logged with this request's id".into(),
+                vec![],
+            ),
+        };
+        Problem {
+            kind: format!("{BASE}{kind}"),
+            title: title.into(),
+            status: self.status().as_u16(),
+            detail,
+            errors,
+        }
+    }
+}
+
+impl From<crate::store::StoreError> for ApiError {
+    fn from(e: crate::store::StoreError) -> Self {
+        ApiError::Internal(e.to_string())
+    }
+}
+
+impl From<crate::assess::AssessError> for ApiError {
+    fn from(e: crate::assess::AssessError) -> Self {
+        use crate::assess::AssessError;
+        match e {
+            AssessError::Invalid(errs) => ApiError::Invalid(errs),
+            AssessError::Engine(e) => ApiError::Internal(e),
+            AssessError::Cancelled => ApiError::Unavailable("the assessment was cancelled".into()),
+        }
+    }
+}
+
+/// Renders a problem with the right media type.
+pub fn problem_response(status: StatusCode, problem: &Problem) -> Response {
+    let body = serde_json::to_vec(problem).unwrap_or_default();
+    (
+        status,
+        [(
+            header::CONTENT_TYPE,
+            HeaderValue::from_static("application/problem+json"),
+        )],
+        body,
+    )
+        .into_response()
+}
+
+impl IntoResponse for ApiError {
+    fn into_response(self) -> Response {
+        if let ApiError::Internal(e) = &self {
+            tracing::error!(error = %e, "internal error");
+        }
+        let mut resp = problem_response(self.status(), &self.problem());
+        if let ApiError::TooManyRequests { retry_after_s, .. } = &self {
+            resp.headers_mut()
+                .insert(header::RETRY_AFTER, HeaderValue::from(*retry_after_s));
+        }
+        if matches!(self, ApiError::Unauthorized) {
+            resp.headers_mut()
+                .insert(header::WWW_AUTHENTICATE, HeaderValue::from_static("Bearer"));
+        }
+        resp
+    }
+}

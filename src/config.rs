@@ -1,0 +1,357 @@
+//! Service settings from flags, environment variables and an optional TOML file, in that order
+//! of precedence, over documented defaults.
+
+use serde::Deserialize;
+use std::net::SocketAddr;
+use std::path::{Path, PathBuf};
+
+/// `flightrisk serve` flags; each also reads the environment variable it names. Unset ones fall
+/// back to the TOML file given by `--config`, then to [`ServerConfig::default`].
+#[derive(Debug, Clone, Default, clap::Args)]
+pub struct ServeArgs {
+    /// TOML file with any of the settings below (snake_case keys, e.g. `bind = "0.0.0.0:8080"`).
+    #[arg(long, env = "FLIGHTRISK_CONFIG")]
+    pub config: Option<PathBuf>,
+    /// Address to listen on. Default 127.0.0.1:8080.
+    #[arg(long, env = "FLIGHTRISK_BIND")]
+    pub bind: Option<SocketAddr>,
+    /// SQLite file holding the jobs. Default flightrisk-jobs.sqlite.
+    #[arg(long, env = "FLIGHTRISK_DB")]
+    pub db: Option<PathBuf>,
+    /// Comma-separated bearer API keys. Without keys the server listens on loopback only.
+    #[arg(long, env = "FLIGHTRISK_API_KEYS", hide_env_values = true)]
+    pub api_keys: Option<String>,
+    /// File with one API key per line (# comments allowed), added to `--api-keys`.
+    #[arg(long, env = "FLIGHTRISK_API_KEYS_FILE")]
+    pub api_keys_file: Option<PathBuf>,
+    /// Comma-separated origins allowed by CORS (`*` for any). Default: none.
+    #[arg(long, env = "FLIGHTRISK_CORS_ORIGINS")]
+    pub cors_origins: Option<String>,
+    /// Largest request body, bytes. Default 1048576.
+    #[arg(long, env = "FLIGHTRISK_MAX_BODY_BYTES")]
+    pub max_body_bytes: Option<usize>,
+    /// Routes per request. Default 100.
+    #[arg(long, env = "FLIGHTRISK_MAX_ROUTES")]
+    pub max_routes: Option<usize>,
+    /// Waypoints per route. Default 1000.
+    #[arg(long, env = "FLIGHTRISK_MAX_WAYPOINTS")]
+    pub max_waypoints: Option<usize>,
+    /// Runs per route. Default 100000.
+    #[arg(long, env = "FLIGHTRISK_MAX_RUNS_PER_ROUTE")]
+    pub max_runs_per_route: Option<usize>,
+    /// Total runs a synchronous POST /v1/assessments may ask for; larger requests go to
+    /// /v1/assessment-jobs. Default 20000.
+    #[arg(long, env = "FLIGHTRISK_SYNC_MAX_RUNS")]
+    pub sync_max_runs: Option<usize>,
+    /// Synchronous assessments computed at once; more get 429. Default 4.
+    #[arg(long, env = "FLIGHTRISK_MAX_CONCURRENT_SYNC")]
+    pub max_concurrent_sync: Option<usize>,
+    /// Jobs waiting to run; more get 429. Default 100.
+    #[arg(long, env = "FLIGHTRISK_MAX_QUEUED_JOBS")]
+    pub max_queued_jobs: Option<usize>,
+    /// Jobs run at once. Default 1.
+    #[arg(long, env = "FLIGHTRISK_JOB_WORKERS")]
+    pub job_workers: Option<usize>,
+    /// Seconds a synchronous request may take before it is abandoned with 503. Default 30.
+    #[arg(long, env = "FLIGHTRISK_REQUEST_TIMEOUT_S")]
+    pub request_timeout_s: Option<f64>,
+    /// Seconds a finished job and its result are kept. Default 604800 (7 days).
+    #[arg(long, env = "FLIGHTRISK_JOB_RETENTION_S")]
+    pub job_retention_s: Option<u64>,
+    /// Monte Carlo threads. Default: all cores.
+    #[arg(long, env = "FLIGHTRISK_THREADS")]
+    pub threads: Option<usize>,
+}
+
+/// The TOML file: the same settings as [`ServeArgs`], API keys as a list.
+#[derive(Debug, Clone, Default, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct FileConfig {
+    bind: Option<SocketAddr>,
+    db: Option<PathBuf>,
+    api_keys: Option<Vec<String>>,
+    api_keys_file: Option<PathBuf>,
+    cors_origins: Option<Vec<String>>,
+    max_body_bytes: Option<usize>,
+    max_routes: Option<usize>,
+    max_waypoints: Option<usize>,
+    max_runs_per_route: Option<usize>,
+    sync_max_runs: Option<usize>,
+    max_concurrent_sync: Option<usize>,
+    max_queued_jobs: Option<usize>,
+    job_workers: Option<usize>,
+    request_timeout_s: Option<f64>,
+    job_retention_s: Option<u64>,
+    threads: Option<usize>,
+}
+
+/// Resolved settings of the service.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ServerConfig {
+    pub bind: SocketAddr,
+    pub db_path: PathBuf,
+    /// Bearer keys; empty means no authentication (and loopback only).
+    pub api_keys: Vec<String>,
+    pub cors_origins: Vec<String>,
+    pub max_body_bytes: usize,
+    pub max_routes: usize,
+    pub max_waypoints: usize,
+    pub max_runs_per_route: usize,
+    pub sync_max_runs: usize,
+    pub max_concurrent_sync: usize,
+    pub max_queued_jobs: usize,
+    pub job_workers: usize,
+    pub request_timeout_s: f64,
+    pub job_retention_s: u64,
+    pub threads: Option<usize>,
+}
+
+impl Default for ServerConfig {
+    fn default() -> Self {
+        Self {
+            bind: SocketAddr::from(([127, 0, 0, 1], 8080)),
+            db_path: PathBuf::from("flightrisk-jobs.sqlite"),
+            api_keys: Vec::new(),
+            cors_origins: Vec::new(),
+            max_body_bytes: 1 << 20,
+            max_routes: 100,
+            max_waypoints: 1000,
+            max_runs_per_route: 100_000,
+            sync_max_runs: 20_000,
+            max_concurrent_sync: 4,
+            max_queued_jobs: 100,
+            job_workers: 1,
+            request_timeout_s: 30.0,
+            job_retention_s: 7 * 24 * 3600,
+            threads: None,
+        }
+    }
+}
+
+/// A setting that cannot be used.
+#[derive(Debug, thiserror::Error)]
+pub enum ConfigError {
+    #[error("cannot read {path}: {source}")]
+    Read {
+        path: String,
+        source: std::io::Error,
+    },
+    #[error("{path}: {source}")]
+    Toml {
+        path: String,
+        source: Box<toml::de::Error>,
+    },
+    #[error("{field}: {detail}")]
+    Invalid { field: &'static str, detail: String },
+}
+
+fn split_list(s: &str) -> Vec<String> {
+    s.split(',')
+        .map(str::trim)
+        .filter(|s| !s.is_empty())
+        .map(String::from)
+        .collect()
+}
+
+fn read_keys_file(path: &Path) -> Result<Vec<String>, ConfigError> {
+    let text = std::fs::read_to_string(path).map_err(|source| ConfigError::Read {
+        path: path.display().to_string(),
+        source,
+    })?;
+    Ok(text
+        .lines()
+        .map(str::trim)
+        .filter(|l| !l.is_empty() && !l.starts_with('#'))
+        .map(String::from)
+        .collect())
+}
+
+impl ServerConfig {
+    /// Flags and environment over the TOML file over the defaults, validated.
+    pub fn resolve(args: &ServeArgs) -> Result<Self, ConfigError> {
+        let file = match &args.config {
+            Some(path) => {
+                let text = std::fs::read_to_string(path).map_err(|source| ConfigError::Read {
+                    path: path.display().to_string(),
+                    source,
+                })?;
+                toml::from_str::<FileConfig>(&text).map_err(|e| ConfigError::Toml {
+                    path: path.display().to_string(),
+                    source: Box::new(e),
+                })?
+            }
+            None => FileConfig::default(),
+        };
+        let d = Self::default();
+        let mut api_keys = match &args.api_keys {
+            Some(s) => split_list(s),
+            None => file.api_keys.clone().unwrap_or_default(),
+        };
+        if let Some(path) = args.api_keys_file.as_ref().or(file.api_keys_file.as_ref()) {
+            api_keys.extend(read_keys_file(path)?);
+        }
+        let c = Self {
+            bind: args.bind.or(file.bind).unwrap_or(d.bind),
+            db_path: args.db.clone().or(file.db).unwrap_or(d.db_path),
+            api_keys,
+            cors_origins: match &args.cors_origins {
+                Some(s) => split_list(s),
+                None => file.cors_origins.unwrap_or_default(),
+            },
+            max_body_bytes: args
+                .max_body_bytes
+                .or(file.max_body_bytes)
+                .unwrap_or(d.max_body_bytes),
+            max_routes: args.max_routes.or(file.max_routes).unwrap_or(d.max_routes),
+            max_waypoints: args
+                .max_waypoints
+                .or(file.max_waypoints)
+                .unwrap_or(d.max_waypoints),
+            max_runs_per_route: args
+                .max_runs_per_route
+                .or(file.max_runs_per_route)
+                .unwrap_or(d.max_runs_per_route),
+            sync_max_runs: args
+                .sync_max_runs
+                .or(file.sync_max_runs)
+                .unwrap_or(d.sync_max_runs),
+            max_concurrent_sync: args
+                .max_concurrent_sync
+                .or(file.max_concurrent_sync)
+                .unwrap_or(d.max_concurrent_sync),
+            max_queued_jobs: args
+                .max_queued_jobs
+                .or(file.max_queued_jobs)
+                .unwrap_or(d.max_queued_jobs),
+            job_workers: args
+                .job_workers
+                .or(file.job_workers)
+                .unwrap_or(d.job_workers),
+            request_timeout_s: args
+                .request_timeout_s
+                .or(file.request_timeout_s)
+                .unwrap_or(d.request_timeout_s),
+            job_retention_s: args
+                .job_retention_s
+                .or(file.job_retention_s)
+                .unwrap_or(d.job_retention_s),
+            threads: args.threads.or(file.threads),
+        };
+        c.validate()?;
+        Ok(c)
+    }
+
+    fn validate(&self) -> Result<(), ConfigError> {
+        let positive = [
+            ("max_body_bytes", self.max_body_bytes),
+            ("max_routes", self.max_routes),
+            ("max_waypoints", self.max_waypoints),
+            ("max_runs_per_route", self.max_runs_per_route),
+            ("sync_max_runs", self.sync_max_runs),
+            ("max_concurrent_sync", self.max_concurrent_sync),
+            ("max_queued_jobs", self.max_queued_jobs),
+            ("job_workers", self.job_workers),
+        ];
+        for (field, v) in positive {
+            if v == 0 {
+                return Err(ConfigError::Invalid {
+                    field,
+                    detail: "must be at least 1".into(),
+                });
+            }
+        }
+        if self.max_runs_per_route > crate::sim::RunCount::MAX {
+            return Err(ConfigError::Invalid {
+                field: "max_runs_per_route",
+                detail: format!("at most {}", crate::sim::RunCount::MAX),
+            });
+        }
+        if !(self.request_timeout_s.is_finite() && self.request_timeout_s > 0.0) {
+            return Err(ConfigError::Invalid {
+                field: "request_timeout_s",
+                detail: format!("{} must be a positive number", self.request_timeout_s),
+            });
+        }
+        if self.threads == Some(0) {
+            return Err(ConfigError::Invalid {
+                field: "threads",
+                detail: "must be at least 1".into(),
+            });
+        }
+        Ok(())
+    }
+
+    /// The engine's per-request limits.
+    pub fn limits(&self) -> crate::assess::Limits {
+        crate::assess::Limits {
+            max_routes: self.max_routes,
+            max_waypoints: self.max_waypoints,
+            max_runs_per_route: self.max_runs_per_route,
+        }
+    }
+
+    /// The address actually bound: without API keys, the loopback interface only.
+    pub fn effective_bind(&self) -> SocketAddr {
+        if self.api_keys.is_empty() && !self.bind.ip().is_loopback() {
+            SocketAddr::from(([127, 0, 0, 1], self.bind.port()))
+        } else {
+            self.bind
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn flags_override_the_file_which_overrides_defaults() {
+        let dir = std::env::temp_dir().join(format!("flightrisk-config-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let file = dir.join("c.toml");
+        std::fs::write(
+            &file,
+            "max_routes = 7\nsync_max_runs = 500\napi_keys = [\"k1\"]\nbind = \"0.0.0.0:9000\"\n",
+        )
+        .unwrap();
+        let args = ServeArgs {
+            config: Some(file.clone()),
+            sync_max_runs: Some(900),
+            ..Default::default()
+        };
+        let c = ServerConfig::resolve(&args).unwrap();
+        assert_eq!(c.max_routes, 7);
+        assert_eq!(c.sync_max_runs, 900);
+        assert_eq!(c.api_keys, ["k1"]);
+        assert_eq!(c.max_waypoints, ServerConfig::default().max_waypoints);
+        assert_eq!(c.effective_bind(), "0.0.0.0:9000".parse().unwrap());
+        std::fs::write(&file, "max_rutes = 7\n").unwrap();
+        let e = ServerConfig::resolve(&args).unwrap_err().to_string();
+        assert!(e.contains("max_rutes"), "{e}");
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+
+    #[test]
+    fn without_keys_only_loopback_is_bound() {
+        let c = ServerConfig {
+            bind: "0.0.0.0:8123".parse().unwrap(),
+            ..Default::default()
+        };
+        assert_eq!(c.effective_bind(), "127.0.0.1:8123".parse().unwrap());
+    }
+
+    #[test]
+    fn nonsense_limits_are_refused() {
+        let args = ServeArgs {
+            job_workers: Some(0),
+            ..Default::default()
+        };
+        assert!(matches!(
+            ServerConfig::resolve(&args),
+            Err(ConfigError::Invalid {
+                field: "job_workers",
+                ..
+            })
+        ));
+    }
+}

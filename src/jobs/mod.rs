@@ -1,0 +1,264 @@
+//! Durable background jobs: kinds with stable names, the workers that claim them from the
+//! [`JobStore`], run them on the [`Engine`], and record the outcome.
+//!
+//! Durability: a job is in the database before its 202 is sent; a worker claims it atomically;
+//! at shutdown running jobs go back to `accepted`, and at start-up any job left `running` (a
+//! crash) is re-queued, so no accepted job is lost. Runs are seeded, so a re-run gives the same
+//! result.
+
+mod engine;
+
+pub use engine::{CancelOnDrop, Engine, Progress};
+
+use crate::assess::AssessError;
+use crate::assess::dto::AssessmentRequest;
+use crate::store::{JobRecord, JobStore, StoreError, now_ms};
+use std::collections::HashMap;
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
+use std::sync::{Arc, Mutex};
+use std::time::Duration;
+use tokio::sync::{Notify, watch};
+
+/// Stable kind name of an assessment job.
+pub const ASSESSMENT: &str = "assessment";
+
+/// How often a running job's progress is written to the store.
+const PROGRESS_PERIOD: Duration = Duration::from_millis(500);
+/// How often workers look for work when nobody notifies them (jobs from another replica).
+const POLL_PERIOD: Duration = Duration::from_secs(1);
+
+/// Why a job failed, as stored and shown in its status.
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize, utoipa::ToSchema)]
+pub struct JobError {
+    pub title: String,
+    pub detail: String,
+}
+
+/// A job running in this process.
+struct Live {
+    cancel: Arc<AtomicBool>,
+    /// f64 bits of the progress in [0, 1].
+    progress: Arc<AtomicU64>,
+}
+
+/// The workers and what they are running.
+pub struct JobRunner {
+    store: JobStore,
+    engine: Engine,
+    notify: Notify,
+    live: Mutex<HashMap<String, Live>>,
+    stop: watch::Sender<bool>,
+}
+
+impl JobRunner {
+    /// Re-queues jobs a previous process left running, then returns the runner (no workers yet).
+    pub async fn new(store: JobStore, engine: Engine) -> Result<Arc<Self>, StoreError> {
+        let requeued = store.call(|s| s.requeue_all_running()).await?;
+        if requeued > 0 {
+            tracing::warn!(
+                requeued,
+                "jobs interrupted by the last shutdown are queued again"
+            );
+        }
+        Ok(Arc::new(Self {
+            store,
+            engine,
+            notify: Notify::new(),
+            live: Mutex::new(HashMap::new()),
+            stop: watch::channel(false).0,
+        }))
+    }
+
+    /// Starts `n` workers.
+    pub fn spawn_workers(self: &Arc<Self>, n: usize) -> Vec<tokio::task::JoinHandle<()>> {
+        (0..n)
+            .map(|i| {
+                let me = self.clone();
+                tokio::spawn(async move { me.worker(i).await })
+            })
+            .collect()
+    }
+
+    /// Wakes a worker (a job was just stored).
+    pub fn notify(&self) {
+        self.notify.notify_one();
+    }
+
+    /// Stops the job's Monte Carlo if it runs here.
+    pub fn cancel(&self, id: &str) {
+        if let Some(l) = self.live.lock().expect("live jobs").get(id) {
+            l.cancel.store(true, Ordering::Relaxed);
+        }
+    }
+
+    /// Progress of a job running in this process.
+    pub fn live_progress(&self, id: &str) -> Option<f64> {
+        self.live
+            .lock()
+            .expect("live jobs")
+            .get(id)
+            .map(|l| f64::from_bits(l.progress.load(Ordering::Relaxed)))
+    }
+
+    /// Stops claiming, interrupts running jobs (they go back to the queue) and waits for the
+    /// workers.
+    pub async fn shutdown(&self, workers: Vec<tokio::task::JoinHandle<()>>) {
+        let _ = self.stop.send(true);
+        for l in self.live.lock().expect("live jobs").values() {
+            l.cancel.store(true, Ordering::Relaxed);
+        }
+        for w in workers {
+            let _ = w.await;
+        }
+    }
+
+    fn stopping(&self) -> bool {
+        *self.stop.borrow()
+    }
+
+    async fn worker(self: Arc<Self>, index: usize) {
+        let mut stop = self.stop.subscribe();
+        while !self.stopping() {
+            match self.store.call(|s| s.claim_next()).await {
+                Ok(Some(job)) => self.run(job).await,
+                Ok(None) => {
+                    tokio::select! {
+                        _ = self.notify.notified() => {}
+                        _ = tokio::time::sleep(POLL_PERIOD) => {}
+                        _ = stop.changed() => {}
+                    }
+                }
+                Err(e) => {
+                    tracing::error!(worker = index, error = %e, "cannot claim a job");
+                    tokio::time::sleep(POLL_PERIOD).await;
+                }
+            }
+        }
+    }
+
+    #[tracing::instrument(skip_all, fields(job_id = %job.id, kind = %job.kind, attempt = job.attempts))]
+    async fn run(&self, job: JobRecord) {
+        let started = std::time::Instant::now();
+        let cancel = Arc::new(AtomicBool::new(false));
+        let progress = Arc::new(AtomicU64::new(0f64.to_bits()));
+        self.live.lock().expect("live jobs").insert(
+            job.id.clone(),
+            Live {
+                cancel: cancel.clone(),
+                progress: progress.clone(),
+            },
+        );
+        let outcome = self.execute(&job, cancel.clone(), progress).await;
+        self.live.lock().expect("live jobs").remove(&job.id);
+        let id = job.id.clone();
+        let write = match outcome {
+            Ok(result) => {
+                tracing::info!(
+                    elapsed_s = started.elapsed().as_secs_f64(),
+                    "job successful"
+                );
+                self.store.call(move |s| s.finish(&id, Ok(&result))).await
+            }
+            Err(AssessError::Cancelled) if self.stopping() => {
+                tracing::info!("job interrupted by shutdown; queued again");
+                self.store.call(move |s| s.requeue(&id)).await
+            }
+            Err(AssessError::Cancelled) => {
+                tracing::info!("job dismissed");
+                Ok(())
+            }
+            Err(e) => {
+                tracing::warn!(error = %e, "job failed");
+                let error = job_error(&e);
+                self.store.call(move |s| s.finish(&id, Err(&error))).await
+            }
+        };
+        if let Err(e) = write {
+            tracing::error!(error = %e, "cannot record the job's outcome");
+        }
+    }
+
+    /// Runs the job, persisting progress meanwhile; the result as JSON.
+    async fn execute(
+        &self,
+        job: &JobRecord,
+        cancel: Arc<AtomicBool>,
+        progress: Arc<AtomicU64>,
+    ) -> Result<String, AssessError> {
+        if job.kind != ASSESSMENT {
+            return Err(AssessError::Engine(format!(
+                "unknown job kind '{}'",
+                job.kind
+            )));
+        }
+        let req: AssessmentRequest = serde_json::from_str(&job.request)
+            .map_err(|e| AssessError::Engine(format!("stored request unreadable: {e}")))?;
+        let p = progress.clone();
+        let report: Progress = Arc::new(move |done, total| {
+            p.store(
+                (done as f64 / total.max(1) as f64).to_bits(),
+                Ordering::Relaxed,
+            );
+        });
+        let run = self.engine.assess(Arc::new(req), report, cancel);
+        tokio::pin!(run);
+        let mut tick = tokio::time::interval(PROGRESS_PERIOD);
+        let result = loop {
+            tokio::select! {
+                r = &mut run => break r,
+                _ = tick.tick() => {
+                    let (id, value) = (job.id.clone(), f64::from_bits(progress.load(Ordering::Relaxed)));
+                    if let Err(e) = self.store.call(move |s| s.set_progress(&id, value)).await {
+                        tracing::warn!(error = %e, "cannot store progress");
+                    }
+                }
+            }
+        }?;
+        metrics::counter!("flightrisk_mc_runs_total")
+            .increment(result.routes.iter().map(|r| r.runs).sum());
+        serde_json::to_string(&result).map_err(|e| AssessError::Engine(e.to_string()))
+    }
+
+    /// Deletes finished jobs older than the retention, every minute, until shutdown.
+    pub fn spawn_retention(self: &Arc<Self>, retention_s: u64) -> tokio::task::JoinHandle<()> {
+        let me = self.clone();
+        tokio::spawn(async move {
+            let mut stop = me.stop.subscribe();
+            let mut tick = tokio::time::interval(Duration::from_secs(60));
+            loop {
+                tokio::select! {
+                    _ = tick.tick() => {}
+                    _ = stop.changed() => return,
+                }
+                let cutoff = now_ms() - (retention_s as i64).saturating_mul(1000);
+                match me
+                    .store
+                    .call(move |s| s.purge_finished_before(cutoff))
+                    .await
+                {
+                    Ok(0) => {}
+                    Ok(n) => tracing::info!(purged = n, "expired jobs deleted"),
+                    Err(e) => tracing::warn!(error = %e, "cannot purge expired jobs"),
+                }
+            }
+        })
+    }
+}
+
+fn job_error(e: &AssessError) -> String {
+    let err = match e {
+        AssessError::Invalid(errors) => JobError {
+            title: "invalid request".into(),
+            detail: errors
+                .iter()
+                .map(ToString::to_string)
+                .collect::<Vec<_>>()
+                .join("; "),
+        },
+        other => JobError {
+            title: "engine failure".into(),
+            detail: other.to_string(),
+        },
+    };
+    serde_json::to_string(&err).unwrap_or_default()
+}
