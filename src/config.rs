@@ -43,6 +43,10 @@ pub struct ServeArgs {
     /// /v1/assessment-jobs. Default 20000.
     #[arg(long, env = "FLIGHTRISK_SYNC_MAX_RUNS")]
     pub sync_max_runs: Option<usize>,
+    /// Simulated flight time (runs x route duration) a synchronous request may ask for, hours.
+    /// Default 500 (Case 1 with 1000 runs is 22 h).
+    #[arg(long, env = "FLIGHTRISK_SYNC_MAX_FLIGHT_HOURS")]
+    pub sync_max_flight_hours: Option<f64>,
     /// Synchronous assessments computed at once; more get 429. Default 4.
     #[arg(long, env = "FLIGHTRISK_MAX_CONCURRENT_SYNC")]
     pub max_concurrent_sync: Option<usize>,
@@ -77,6 +81,7 @@ struct FileConfig {
     max_waypoints: Option<usize>,
     max_runs_per_route: Option<usize>,
     sync_max_runs: Option<usize>,
+    sync_max_flight_hours: Option<f64>,
     max_concurrent_sync: Option<usize>,
     max_queued_jobs: Option<usize>,
     job_workers: Option<usize>,
@@ -98,6 +103,7 @@ pub struct ServerConfig {
     pub max_waypoints: usize,
     pub max_runs_per_route: usize,
     pub sync_max_runs: usize,
+    pub sync_max_flight_hours: f64,
     pub max_concurrent_sync: usize,
     pub max_queued_jobs: usize,
     pub job_workers: usize,
@@ -118,6 +124,7 @@ impl Default for ServerConfig {
             max_waypoints: 1000,
             max_runs_per_route: 100_000,
             sync_max_runs: 20_000,
+            sync_max_flight_hours: 500.0,
             max_concurrent_sync: 4,
             max_queued_jobs: 100,
             job_workers: 1,
@@ -215,6 +222,10 @@ impl ServerConfig {
                 .sync_max_runs
                 .or(file.sync_max_runs)
                 .unwrap_or(d.sync_max_runs),
+            sync_max_flight_hours: args
+                .sync_max_flight_hours
+                .or(file.sync_max_flight_hours)
+                .unwrap_or(d.sync_max_flight_hours),
             max_concurrent_sync: args
                 .max_concurrent_sync
                 .or(file.max_concurrent_sync)
@@ -264,6 +275,12 @@ impl ServerConfig {
             return Err(ConfigError::Invalid {
                 field: "max_runs_per_route",
                 detail: format!("at most {}", crate::sim::RunCount::MAX),
+            });
+        }
+        if !(self.sync_max_flight_hours.is_finite() && self.sync_max_flight_hours > 0.0) {
+            return Err(ConfigError::Invalid {
+                field: "sync_max_flight_hours",
+                detail: format!("{} must be a positive number", self.sync_max_flight_hours),
             });
         }
         if !(self.request_timeout_s.is_finite() && self.request_timeout_s > 0.0) {

@@ -14,15 +14,10 @@ use axum::response::{IntoResponse, Response};
 use std::sync::Arc;
 use std::sync::atomic::AtomicBool;
 
-/// Total runs asked for, validated routes only.
-fn total_runs(req: &AssessmentRequest) -> usize {
-    req.routes.iter().map(|r| r.runs as usize).sum()
-}
-
 /// Assess routes now.
 ///
-/// For requests within the synchronous budget of runs (`sync_max_runs`); larger ones get 422
-/// with a pointer to `/v1/assessment-jobs`. When all synchronous slots are busy the answer is
+/// For requests within the synchronous budget (`sync_max_runs` runs and `sync_max_flight_hours`
+/// of simulated flight in total); larger ones get 422 with a pointer to `/v1/assessment-jobs`. When all synchronous slots are busy the answer is
 /// 429 with `Retry-After`.
 #[utoipa::path(
     post,
@@ -46,12 +41,28 @@ pub async fn create_assessment(
     State(state): State<AppState>,
     ApiJson(req): ApiJson<AssessmentRequest>,
 ) -> Result<axum::Json<AssessmentResponse>, ApiError> {
-    validate_request(&req, &state.engine.ctx)?;
-    let runs = total_runs(&req);
+    let valid = validate_request(&req, &state.engine.ctx)?;
+    let runs: usize = valid.iter().map(|v| v.runs.get()).sum();
     if runs > state.config.sync_max_runs {
         return Err(ApiError::TooLargeForSync {
-            runs,
-            max: state.config.sync_max_runs,
+            detail: format!(
+                "{runs} runs in total; synchronous requests take at most {}",
+                state.config.sync_max_runs
+            ),
+        });
+    }
+    // Runs times route duration bounds the work, whatever the mix of runs and route lengths.
+    let flight_hours: f64 = valid
+        .iter()
+        .map(|v| v.runs.get() as f64 * v.scenario.nominal_duration_s())
+        .sum::<f64>()
+        / 3600.0;
+    if flight_hours > state.config.sync_max_flight_hours {
+        return Err(ApiError::TooLargeForSync {
+            detail: format!(
+                "{flight_hours:.0} h of simulated flight in total; synchronous requests take at most {} h",
+                state.config.sync_max_flight_hours
+            ),
         });
     }
     let _slot = state.sync_slots.clone().try_acquire_owned().map_err(|_| {

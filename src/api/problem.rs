@@ -47,8 +47,7 @@ pub enum ApiError {
     Invalid(Vec<FieldError>),
     /// Too large for a synchronous answer: use the job endpoint.
     TooLargeForSync {
-        runs: usize,
-        max: usize,
+        detail: String,
     },
     PayloadTooLarge {
         max_bytes: usize,
@@ -124,15 +123,13 @@ impl ApiError {
                     })
                     .collect(),
             ),
-            ApiError::TooLargeForSync { runs, max } => (
+            ApiError::TooLargeForSync { detail } => (
                 "too-large-for-sync",
-                "too many runs for a synchronous assessment",
-                format!(
-                    "{runs} runs in total; synchronous requests take at most {max}. POST the same body to /v1/assessment-jobs"
-                ),
+                "too large for a synchronous assessment",
+                format!("{detail}; POST the same body to /v1/assessment-jobs"),
                 vec![ProblemField {
                     field: "routes".into(),
-                    detail: format!("{runs} runs in total exceed {max}"),
+                    detail: detail.clone(),
                 }],
             ),
             ApiError::PayloadTooLarge { max_bytes } => (

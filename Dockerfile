@@ -1,0 +1,34 @@
+# flightrisk service image: release binary (service build, no training code) on a slim Debian.
+#   docker build -t flightrisk .
+#   docker run -p 8080:8080 -e FLIGHTRISK_API_KEYS=change-me \
+#     -v /path/to/shared/data:/data:ro -v flightrisk-jobs:/var/lib/flightrisk flightrisk
+# Without API keys the server listens on loopback only, so a container needs FLIGHTRISK_API_KEYS
+# (or FLIGHTRISK_API_KEYS_FILE) to be reachable. The external CFD map (hawkins) comes from the
+# data volume; models/ ships inside the image.
+
+FROM rust:1.95-slim-bookworm AS build
+WORKDIR /src
+COPY Cargo.toml Cargo.lock ./
+COPY src ./src
+COPY benches ./benches
+COPY examples ./examples
+RUN cargo build --release --locked --no-default-features --bin flightrisk
+
+FROM debian:bookworm-slim
+RUN apt-get update \
+    && apt-get install -y --no-install-recommends ca-certificates curl \
+    && rm -rf /var/lib/apt/lists/* \
+    && useradd --system --uid 10001 --home-dir /var/lib/flightrisk --create-home flightrisk
+WORKDIR /opt/flightrisk
+COPY --from=build /src/target/release/flightrisk /usr/local/bin/flightrisk
+COPY models ./models
+USER flightrisk
+ENV FLIGHTRISK_BIND=0.0.0.0:8080 \
+    FLIGHTRISK_DB=/var/lib/flightrisk/jobs.sqlite \
+    FLIGHTRISK_DATA_DIR=/data \
+    FLIGHTRISK_MODEL=/opt/flightrisk/models/s-tcn.json
+EXPOSE 8080
+HEALTHCHECK --interval=30s --timeout=3s --start-period=10s \
+    CMD curl -fsS http://127.0.0.1:8080/healthz || exit 1
+ENTRYPOINT ["flightrisk"]
+CMD ["serve"]

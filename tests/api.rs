@@ -1,0 +1,647 @@
+//! The HTTP service end to end: a real server on a loopback port, a real HTTP client, a fresh
+//! SQLite file per test. Routes fly in uniform wind unless a test needs the hawkins site.
+
+mod common;
+
+use flightrisk::api;
+use flightrisk::assess::AssessContext;
+use flightrisk::config::ServerConfig;
+use flightrisk::site::SiteCatalog;
+use reqwest::StatusCode;
+use serde_json::{Value, json};
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+use std::time::{Duration, Instant};
+
+struct App {
+    base: String,
+    client: reqwest::Client,
+    server: api::Server,
+    db: PathBuf,
+}
+
+fn temp_db(tag: &str) -> PathBuf {
+    static N: std::sync::atomic::AtomicUsize = std::sync::atomic::AtomicUsize::new(0);
+    let n = N.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+    std::env::temp_dir().join(format!(
+        "flightrisk-api-{}-{tag}-{n}.sqlite",
+        std::process::id()
+    ))
+}
+
+fn context(config: &ServerConfig) -> (AssessContext, Value) {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+    let data = std::env::var_os("FLIGHTRISK_DATA_DIR")
+        .map(PathBuf::from)
+        .unwrap_or_else(|| root.join("../shared/data"));
+    let manifest = root.join("models/s-tcn.json");
+    let ctx = AssessContext {
+        sites: Arc::new(SiteCatalog::load_data_dir(&data).unwrap()),
+        model: flightrisk::energy::load_model(&manifest).unwrap(),
+        limits: config.limits(),
+    };
+    let m = serde_json::from_str(&std::fs::read_to_string(manifest).unwrap()).unwrap();
+    (ctx, m)
+}
+
+/// Starts a server on an ephemeral loopback port; `db` reuses a database (restart tests).
+async fn spawn_app(config: ServerConfig, db: Option<PathBuf>) -> App {
+    let db = db.unwrap_or_else(|| temp_db("app"));
+    let config = ServerConfig {
+        bind: "127.0.0.1:0".parse().unwrap(),
+        db_path: db.clone(),
+        threads: Some(2),
+        ..config
+    };
+    let (ctx, manifest) = context(&config);
+    let server = api::start(config, ctx, manifest).await.unwrap();
+    App {
+        base: format!("http://{}", server.addr),
+        client: reqwest::Client::new(),
+        server,
+        db,
+    }
+}
+
+impl App {
+    async fn post(&self, path: &str, body: &Value) -> reqwest::Response {
+        self.client
+            .post(format!("{}{path}", self.base))
+            .json(body)
+            .send()
+            .await
+            .unwrap()
+    }
+
+    async fn get(&self, path: &str) -> reqwest::Response {
+        self.client
+            .get(format!("{}{path}", self.base))
+            .send()
+            .await
+            .unwrap()
+    }
+
+    async fn delete(&self, path: &str) -> reqwest::Response {
+        self.client
+            .delete(format!("{}{path}", self.base))
+            .send()
+            .await
+            .unwrap()
+    }
+
+    /// Polls a job until `done(status)` or the deadline.
+    async fn wait_for(&self, id: &str, done: impl Fn(&str) -> bool, secs: u64) -> Value {
+        let deadline = Instant::now() + Duration::from_secs(secs);
+        loop {
+            let s: Value = self
+                .get(&format!("/v1/jobs/{id}"))
+                .await
+                .json()
+                .await
+                .unwrap();
+            if done(s["status"].as_str().unwrap()) || Instant::now() > deadline {
+                return s;
+            }
+            tokio::time::sleep(Duration::from_millis(50)).await;
+        }
+    }
+
+    async fn stop(self) -> PathBuf {
+        self.server.stop().await.unwrap();
+        self.db
+    }
+}
+
+/// A short out-and-back in a uniform wind; `runs` sets the cost.
+fn request(runs: u64, seed: u64) -> Value {
+    json!({
+        "routes": [{
+            "id": "test",
+            "waypoints": [
+                {"east_m": 0.0, "north_m": 0.0, "alt_m": 0.0},
+                {"east_m": 0.0, "north_m": 0.0, "alt_m": 20.0},
+                {"east_m": 200.0, "north_m": 0.0, "alt_m": 20.0, "hover_s": 2.0},
+                {"east_m": 0.0, "north_m": 0.0, "alt_m": 20.0},
+                {"east_m": 0.0, "north_m": 0.0, "alt_m": 0.0}
+            ],
+            "wind": {"direction_from_deg": {"mean": 270.0, "std": 20.0},
+                     "speed_mps": {"mean": 4.0, "std": 1.0}},
+            "runs": runs,
+            "seed": seed
+        }]
+    })
+}
+
+/// A request long enough to be caught running (several seconds of Monte Carlo).
+fn long_request() -> Value {
+    let mut r = request(50_000, 3);
+    r["routes"][0]["waypoints"][2]["east_m"] = json!(1500.0);
+    r
+}
+
+fn without_timing(mut v: Value) -> Value {
+    for r in v["routes"].as_array_mut().unwrap() {
+        r.as_object_mut().unwrap().remove("timing");
+    }
+    v
+}
+
+async fn problem(resp: reqwest::Response, status: StatusCode) -> Value {
+    assert_eq!(resp.status(), status);
+    assert_eq!(
+        resp.headers()["content-type"],
+        "application/problem+json",
+        "problems are RFC 9457"
+    );
+    let p: Value = resp.json().await.unwrap();
+    assert_eq!(p["status"], status.as_u16());
+    assert!(p["type"].as_str().unwrap().starts_with("https://"));
+    p
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn assessment_happy_path_with_request_ids() {
+    let app = spawn_app(ServerConfig::default(), None).await;
+    let resp = app
+        .client
+        .post(format!("{}/v1/assessments", app.base))
+        .header("x-request-id", "dispatch-42")
+        .json(&request(64, 1))
+        .send()
+        .await
+        .unwrap();
+    assert_eq!(resp.status(), StatusCode::OK);
+    assert_eq!(resp.headers()["x-request-id"], "dispatch-42");
+    let body: Value = resp.json().await.unwrap();
+    let r = &body["routes"][0];
+    assert_eq!(r["runs"], 64);
+    assert_eq!(r["model"]["name"], "s-tcn");
+    let mean = r["energy_kj"]["mean"].as_f64().unwrap();
+    assert!((5.0..100.0).contains(&mean), "{mean} kJ for 600 m");
+    let cvar = r["risk"]["cvar"].as_f64().unwrap();
+    assert!(cvar >= r["risk"]["var"].as_f64().unwrap());
+    // Without an id, the server makes one.
+    let resp = app.get("/v1/sites").await;
+    assert!(!resp.headers()["x-request-id"].is_empty());
+    let models: Value = app.get("/v1/models").await.json().await.unwrap();
+    assert_eq!(models[0]["manifest"]["name"], "s-tcn");
+    assert!(models[0]["runtime"].as_str().unwrap().len() > 2);
+    app.stop().await;
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn every_kind_of_bad_input_gets_a_problem_naming_the_field() {
+    let config = ServerConfig {
+        sync_max_runs: 1000,
+        sync_max_flight_hours: 5.0,
+        max_runs_per_route: 5000,
+        max_body_bytes: 64 * 1024,
+        ..Default::default()
+    };
+    let app = spawn_app(config, None).await;
+    let with = |path: &str, v: Value| {
+        let mut r = request(10, 1);
+        let mut cur = &mut r;
+        let parts: Vec<&str> = path.split('.').collect();
+        for p in &parts[..parts.len() - 1] {
+            cur = match p.parse::<usize>() {
+                Ok(i) => &mut cur[i],
+                Err(_) => &mut cur[*p],
+            };
+        }
+        cur[parts[parts.len() - 1]] = v;
+        r
+    };
+    let cases: Vec<(Value, StatusCode, &str)> = vec![
+        (
+            json!({"routes": []}),
+            StatusCode::UNPROCESSABLE_ENTITY,
+            "routes",
+        ),
+        (
+            with("routes.0.runs", json!(0)),
+            StatusCode::UNPROCESSABLE_ENTITY,
+            "routes[0].runs",
+        ),
+        (
+            with("routes.0.runs", json!(6000)),
+            StatusCode::UNPROCESSABLE_ENTITY,
+            "routes[0].runs",
+        ),
+        (
+            with("routes.0.runs", json!(-1)),
+            StatusCode::BAD_REQUEST,
+            "routes[0].runs",
+        ),
+        (
+            with("routes.0.runs", json!("many")),
+            StatusCode::BAD_REQUEST,
+            "routes[0].runs",
+        ),
+        (
+            with("routes.0.battery", json!({"usable_energy_kj": -5.0})),
+            StatusCode::UNPROCESSABLE_ENTITY,
+            "routes[0].battery.usable_energy_kj",
+        ),
+        (
+            with(
+                "routes.0.waypoints",
+                json!([{"east_m": 0.0, "north_m": 0.0, "alt_m": 5.0}]),
+            ),
+            StatusCode::UNPROCESSABLE_ENTITY,
+            "routes[0].waypoints",
+        ),
+        (
+            with("routes.0.waypoints.1.alt_m", json!(1e308 * 10.0)),
+            StatusCode::BAD_REQUEST,
+            "routes[0].waypoints[1].alt_m",
+        ),
+        (
+            with("routes.0.risk", json!({"nu": 1.5})),
+            StatusCode::UNPROCESSABLE_ENTITY,
+            "routes[0].risk.nu",
+        ),
+        (
+            with("routes.0.site", json!("atlantis")),
+            StatusCode::UNPROCESSABLE_ENTITY,
+            "routes[0].site",
+        ),
+        (
+            with("routes.0.rnus", json!(5)),
+            StatusCode::BAD_REQUEST,
+            "routes[0]",
+        ),
+        (
+            with("routes.0.cruise_airspeed_mps", json!(0.0)),
+            StatusCode::UNPROCESSABLE_ENTITY,
+            "routes[0].cruise_airspeed_mps",
+        ),
+    ];
+    for (body, status, field) in cases {
+        let p = problem(app.post("/v1/assessments", &body).await, status).await;
+        let fields: Vec<&str> = p["errors"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|e| e["field"].as_str().unwrap())
+            .collect();
+        assert!(
+            fields.iter().any(|f| f.starts_with(field)),
+            "{body}: expected a field starting with {field}, got {p}"
+        );
+    }
+    // Larger than the synchronous budget: pointed to the job endpoint.
+    let p = problem(
+        app.post("/v1/assessments", &request(2000, 1)).await,
+        StatusCode::UNPROCESSABLE_ENTITY,
+    )
+    .await;
+    assert!(
+        p["detail"]
+            .as_str()
+            .unwrap()
+            .contains("/v1/assessment-jobs")
+    );
+    // Syntax error, wrong media type, oversized body, unknown path, wrong method.
+    let resp = app
+        .client
+        .post(format!("{}/v1/assessments", app.base))
+        .header("content-type", "application/json")
+        .body("{\"routes\": [")
+        .send()
+        .await
+        .unwrap();
+    problem(resp, StatusCode::BAD_REQUEST).await;
+    let resp = app
+        .client
+        .post(format!("{}/v1/assessments", app.base))
+        .header("content-type", "text/plain")
+        .body("{}")
+        .send()
+        .await
+        .unwrap();
+    problem(resp, StatusCode::UNSUPPORTED_MEDIA_TYPE).await;
+    let mut big = request(10, 1);
+    big["routes"][0]["id"] = json!("x".repeat(100 * 1024));
+    problem(
+        app.post("/v1/assessments", &big).await,
+        StatusCode::PAYLOAD_TOO_LARGE,
+    )
+    .await;
+    problem(app.get("/v1/nothing").await, StatusCode::NOT_FOUND).await;
+    problem(
+        app.delete("/v1/sites").await,
+        StatusCode::METHOD_NOT_ALLOWED,
+    )
+    .await;
+    problem(app.get("/v1/jobs/unknown").await, StatusCode::NOT_FOUND).await;
+    problem(
+        app.get("/v1/jobs?limit=0").await,
+        StatusCode::UNPROCESSABLE_ENTITY,
+    )
+    .await;
+    app.stop().await;
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn api_keys_guard_everything_but_probes_and_docs() {
+    let config = ServerConfig {
+        api_keys: vec!["s3cret".into()],
+        ..Default::default()
+    };
+    let app = spawn_app(config, None).await;
+    let resp = app.get("/v1/sites").await;
+    assert_eq!(resp.headers()["www-authenticate"], "Bearer");
+    problem(resp, StatusCode::UNAUTHORIZED).await;
+    let wrong = app
+        .client
+        .get(format!("{}/v1/sites", app.base))
+        .bearer_auth("s3cre")
+        .send()
+        .await
+        .unwrap();
+    problem(wrong, StatusCode::UNAUTHORIZED).await;
+    let right = app
+        .client
+        .get(format!("{}/v1/sites", app.base))
+        .bearer_auth("s3cret")
+        .send()
+        .await
+        .unwrap();
+    assert_eq!(right.status(), StatusCode::OK);
+    problem(
+        app.post("/v1/assessments", &request(10, 1)).await,
+        StatusCode::UNAUTHORIZED,
+    )
+    .await;
+    problem(app.get("/metrics").await, StatusCode::UNAUTHORIZED).await;
+    for open in ["/healthz", "/readyz", "/openapi.json", "/docs/"] {
+        assert_eq!(app.get(open).await.status(), StatusCode::OK, "{open}");
+    }
+    app.stop().await;
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn saturation_answers_429_with_retry_after() {
+    let config = ServerConfig {
+        max_concurrent_sync: 1,
+        sync_max_runs: 1_000_000,
+        max_runs_per_route: 1_000_000,
+        max_queued_jobs: 1,
+        ..Default::default()
+    };
+    let app = Arc::new(spawn_app(config, None).await);
+    // Synchronous: one slot, four concurrent long requests.
+    let calls: Vec<_> = (0..4)
+        .map(|_| {
+            let app = app.clone();
+            tokio::spawn(async move {
+                let mut r = long_request();
+                r["routes"][0]["runs"] = json!(3000);
+                app.post("/v1/assessments", &r).await
+            })
+        })
+        .collect();
+    let mut statuses = Vec::new();
+    for c in calls {
+        let resp = c.await.unwrap();
+        if resp.status() == StatusCode::TOO_MANY_REQUESTS {
+            assert!(resp.headers().contains_key("retry-after"));
+        }
+        statuses.push(resp.status());
+    }
+    assert!(statuses.contains(&StatusCode::OK), "{statuses:?}");
+    assert!(
+        statuses.contains(&StatusCode::TOO_MANY_REQUESTS),
+        "{statuses:?}"
+    );
+    // Jobs: one runs, one waits, the third finds the queue full.
+    let first: Value = app
+        .post("/v1/assessment-jobs", &long_request())
+        .await
+        .json()
+        .await
+        .unwrap();
+    app.wait_for(first["id"].as_str().unwrap(), |s| s != "accepted", 30)
+        .await;
+    let second = app.post("/v1/assessment-jobs", &long_request()).await;
+    assert_eq!(second.status(), StatusCode::ACCEPTED);
+    let third = app.post("/v1/assessment-jobs", &long_request()).await;
+    assert!(third.headers().contains_key("retry-after"));
+    problem(third, StatusCode::TOO_MANY_REQUESTS).await;
+    let metrics = app.get("/metrics").await.text().await.unwrap();
+    assert!(
+        metrics.contains("flightrisk_job_queue_depth 1"),
+        "{metrics}"
+    );
+    assert!(metrics.contains("flightrisk_http_requests_total"));
+    let second: Value = second.json().await.unwrap();
+    for id in [&first["id"], &second["id"]] {
+        app.delete(&format!("/v1/jobs/{}", id.as_str().unwrap()))
+            .await;
+    }
+    Arc::try_unwrap(app).ok().unwrap().stop().await;
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn job_lifecycle_idempotency_cancel_and_paging() {
+    let app = spawn_app(ServerConfig::default(), None).await;
+    let body = request(96, 5);
+    let resp = app
+        .client
+        .post(format!("{}/v1/assessment-jobs", app.base))
+        .header("idempotency-key", "order-1")
+        .json(&body)
+        .send()
+        .await
+        .unwrap();
+    assert_eq!(resp.status(), StatusCode::ACCEPTED);
+    let location = resp.headers()["location"].to_str().unwrap().to_string();
+    let job: Value = resp.json().await.unwrap();
+    let id = job["id"].as_str().unwrap().to_string();
+    assert_eq!(location, format!("/v1/jobs/{id}"));
+    // A retry with the same key and body is the same job; another body is refused.
+    let retry = app
+        .client
+        .post(format!("{}/v1/assessment-jobs", app.base))
+        .header("idempotency-key", "order-1")
+        .json(&body)
+        .send()
+        .await
+        .unwrap();
+    assert_eq!(retry.status(), StatusCode::OK);
+    assert_eq!(retry.json::<Value>().await.unwrap()["id"], id.as_str());
+    let other = app
+        .client
+        .post(format!("{}/v1/assessment-jobs", app.base))
+        .header("idempotency-key", "order-1")
+        .json(&request(97, 5))
+        .send()
+        .await
+        .unwrap();
+    problem(other, StatusCode::UNPROCESSABLE_ENTITY).await;
+    let done = app.wait_for(&id, |s| s == "successful", 60).await;
+    assert_eq!(done["status"], "successful", "{done}");
+    assert_eq!(done["progress"], 1.0);
+    for t in ["created_at", "started_at", "finished_at"] {
+        let ts = done[t].as_str().unwrap();
+        assert!(
+            ts.ends_with('Z') && humantime::parse_rfc3339(ts).is_ok(),
+            "{t}: {ts}"
+        );
+    }
+    // The job's result is exactly what the synchronous endpoint answers (seeded runs).
+    let from_job: Value = app
+        .get(&format!("/v1/jobs/{id}/result"))
+        .await
+        .json()
+        .await
+        .unwrap();
+    let direct: Value = app
+        .post("/v1/assessments", &body)
+        .await
+        .json()
+        .await
+        .unwrap();
+    assert_eq!(without_timing(from_job), without_timing(direct));
+    problem(
+        app.delete(&format!("/v1/jobs/{id}")).await,
+        StatusCode::CONFLICT,
+    )
+    .await;
+    // Cancel a running job.
+    let long: Value = app
+        .post("/v1/assessment-jobs", &long_request())
+        .await
+        .json()
+        .await
+        .unwrap();
+    let long_id = long["id"].as_str().unwrap().to_string();
+    let running = app.wait_for(&long_id, |s| s == "running", 30).await;
+    assert_eq!(running["status"], "running");
+    let cancelled = app.delete(&format!("/v1/jobs/{long_id}")).await;
+    assert_eq!(cancelled.status(), StatusCode::OK);
+    assert_eq!(
+        cancelled.json::<Value>().await.unwrap()["status"],
+        "dismissed"
+    );
+    problem(
+        app.get(&format!("/v1/jobs/{long_id}/result")).await,
+        StatusCode::CONFLICT,
+    )
+    .await;
+    // The worker is free again: a new job completes.
+    let next: Value = app
+        .post("/v1/assessment-jobs", &request(32, 1))
+        .await
+        .json()
+        .await
+        .unwrap();
+    let next_done = app
+        .wait_for(next["id"].as_str().unwrap(), |s| s == "successful", 60)
+        .await;
+    assert_eq!(next_done["status"], "successful");
+    // Paging, newest first.
+    let page: Value = app.get("/v1/jobs?limit=2").await.json().await.unwrap();
+    assert_eq!(page["total"], 3);
+    assert_eq!(page["jobs"].as_array().unwrap().len(), 2);
+    assert_eq!(page["jobs"][0]["id"], next["id"]);
+    assert_eq!(page["next"], "/v1/jobs?limit=2&offset=2");
+    app.stop().await;
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn jobs_survive_shutdown_and_crash() {
+    // Graceful shutdown mid-run: the job goes back to the queue and the next process runs it.
+    let app = spawn_app(ServerConfig::default(), None).await;
+    let mut body = long_request();
+    body["routes"][0]["runs"] = json!(6000);
+    let job: Value = app
+        .post("/v1/assessment-jobs", &body)
+        .await
+        .json()
+        .await
+        .unwrap();
+    let id = job["id"].as_str().unwrap().to_string();
+    assert_eq!(
+        app.wait_for(&id, |s| s == "running", 30).await["status"],
+        "running"
+    );
+    let db = app.stop().await;
+    let app = spawn_app(ServerConfig::default(), Some(db)).await;
+    let done = app.wait_for(&id, |s| s == "successful", 120).await;
+    assert_eq!(done["status"], "successful", "{done}");
+    assert_eq!(done["attempts"], 2);
+    let db = app.stop().await;
+    // A crash leaves a job marked running; the next start re-queues and finishes it.
+    {
+        let mut store = flightrisk::store::Store::open(&db).unwrap();
+        let request = serde_json::to_string(&request(32, 9)).unwrap();
+        store
+            .insert("crashed", "assessment", &request, None, 10)
+            .unwrap();
+        store.claim_next().unwrap().unwrap();
+    }
+    let app = spawn_app(ServerConfig::default(), Some(db)).await;
+    let done = app.wait_for("crashed", |s| s == "successful", 60).await;
+    assert_eq!(done["status"], "successful", "{done}");
+    let db = app.stop().await;
+    let _ = std::fs::remove_file(db);
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn hawkins_case_study_through_http() {
+    if common::data_dir().is_none() {
+        return;
+    }
+    let app = spawn_app(ServerConfig::default(), None).await;
+    let mut body: Value = serde_json::from_str(
+        &std::fs::read_to_string(concat!(
+            env!("CARGO_MANIFEST_DIR"),
+            "/examples/hawkins-case1.json"
+        ))
+        .unwrap(),
+    )
+    .unwrap();
+    body["routes"][0]["runs"] = json!(100);
+    let out: Value = app
+        .post("/v1/assessments", &body)
+        .await
+        .json()
+        .await
+        .unwrap();
+    assert_eq!(out["routes"][0]["wind_field"], "hawkins");
+    let sites: Value = app.get("/v1/sites").await.json().await.unwrap();
+    assert_eq!(sites[0]["name"], "hawkins");
+    assert_eq!(
+        sites[0]["inlet_directions_from_deg"]
+            .as_array()
+            .unwrap()
+            .len(),
+        36
+    );
+    app.stop().await;
+}
+
+/// The committed contract is the one the code generates (`flightrisk openapi`).
+#[test]
+fn committed_openapi_matches_the_code() {
+    let path = concat!(env!("CARGO_MANIFEST_DIR"), "/openapi/flightrisk.json");
+    let committed = std::fs::read_to_string(path).unwrap();
+    let generated = api::openapi::openapi_json();
+    assert!(
+        committed == generated,
+        "openapi/flightrisk.json is stale: run `cargo run --bin flightrisk -- openapi > openapi/flightrisk.json`"
+    );
+    let doc: Value = serde_json::from_str(&generated).unwrap();
+    assert!(doc["openapi"].as_str().unwrap().starts_with("3.1"));
+    for p in [
+        "/v1/assessments",
+        "/v1/assessment-jobs",
+        "/v1/jobs/{id}",
+        "/v1/sites",
+        "/metrics",
+    ] {
+        assert!(doc["paths"].get(p).is_some(), "{p} missing");
+    }
+}
