@@ -15,6 +15,8 @@ COPY examples ./examples
 RUN cargo build --release --locked --no-default-features --bin flightrisk
 
 FROM debian:bookworm-slim
+# Unpinned on purpose: bookworm-slim's ca-certificates and curl take security updates.
+# hadolint ignore=DL3008
 RUN apt-get update \
     && apt-get install -y --no-install-recommends ca-certificates curl \
     && rm -rf /var/lib/apt/lists/* \
@@ -22,13 +24,13 @@ RUN apt-get update \
 WORKDIR /opt/flightrisk
 COPY --from=build /src/target/release/flightrisk /usr/local/bin/flightrisk
 COPY models ./models
-USER flightrisk
+USER 10001
 ENV FLIGHTRISK_BIND=0.0.0.0:8080 \
     FLIGHTRISK_DB=/var/lib/flightrisk/jobs.sqlite \
     FLIGHTRISK_DATA_DIR=/data \
     FLIGHTRISK_MODEL=/opt/flightrisk/models/s-tcn.json
 EXPOSE 8080
 HEALTHCHECK --interval=30s --timeout=3s --start-period=10s \
-    CMD curl -fsS http://127.0.0.1:8080/healthz || exit 1
+    CMD ["curl", "-fsS", "http://127.0.0.1:8080/healthz"]
 ENTRYPOINT ["flightrisk"]
 CMD ["serve"]

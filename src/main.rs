@@ -56,7 +56,7 @@ enum Command {
         compact: bool,
     },
     /// Run the HTTP service on the loaded model and wind fields (JSON logs on stderr).
-    Serve(flightrisk::config::ServeArgs),
+    Serve(Box<flightrisk::config::ServeArgs>),
     /// Print the OpenAPI document (the committed openapi/flightrisk.json).
     Openapi,
     /// Energy-model tooling.

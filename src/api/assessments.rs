@@ -6,7 +6,7 @@ use super::jobs::{JobStatusDto, job_status};
 use super::problem::{ApiError, Problem};
 use crate::assess::dto::{AssessmentRequest, AssessmentResponse};
 use crate::assess::validate_request;
-use crate::jobs::{ASSESSMENT, CancelOnDrop};
+use crate::jobs::{ASSESSMENT, CancelOnDrop, Lane};
 use crate::store::Insert;
 use axum::extract::State;
 use axum::http::{HeaderMap, HeaderValue, StatusCode, header};
@@ -78,9 +78,12 @@ pub async fn create_assessment(
     let _guard = CancelOnDrop(cancel.clone());
     let timeout = std::time::Duration::from_secs_f64(state.config.request_timeout_s);
     let started = std::time::Instant::now();
-    let run = state
-        .engine
-        .assess(Arc::new(req), Arc::new(|_, _| {}), cancel);
+    let run = state.engine.assess(
+        Lane::Interactive,
+        Arc::new(req),
+        Arc::new(|_, _| {}),
+        cancel,
+    );
     let out = tokio::time::timeout(timeout, run)
         .await
         .map_err(|_| ApiError::Timeout {

@@ -87,8 +87,10 @@ pub struct JobList {
 #[into_params(parameter_in = Query)]
 pub struct Paging {
     /// Jobs per page, 1..=100. Default 20.
+    #[param(minimum = 1, maximum = 100)]
     pub limit: Option<usize>,
     /// Jobs to skip. Default 0.
+    #[param(minimum = 0, maximum = 1000000000)]
     pub offset: Option<usize>,
 }
 
@@ -244,8 +246,9 @@ pub async fn delete_job(
     params(Paging),
     responses(
         (status = 200, body = JobList),
-        (status = 400, body = Problem, content_type = "application/problem+json"),
+        (status = 400, description = "Unreadable query", body = Problem, content_type = "application/problem+json"),
         (status = 401, body = Problem, content_type = "application/problem+json"),
+        (status = 422, description = "limit or offset out of range", body = Problem, content_type = "application/problem+json"),
     ),
     security(("bearer" = []), ())
 )]
@@ -265,6 +268,12 @@ pub async fn list_jobs(
         }]));
     }
     let offset = paging.offset.unwrap_or(0);
+    if offset > 1_000_000_000 {
+        return Err(ApiError::Invalid(vec![crate::assess::FieldError {
+            field: "offset".into(),
+            detail: format!("{offset} must be at most 1000000000"),
+        }]));
+    }
     let (jobs, total) = state.store.call(move |s| s.list(limit, offset)).await?;
     let next = (offset + jobs.len() < total)
         .then(|| format!("/v1/jobs?limit={limit}&offset={}", offset + jobs.len()));

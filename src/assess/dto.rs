@@ -14,9 +14,11 @@ use utoipa::ToSchema;
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
 #[serde(deny_unknown_fields)]
 pub struct AssessmentRequest {
+    #[schema(min_items = 1)]
     pub routes: Vec<RouteRequest>,
     /// Histogram bins for energy and risk. Default 20.
     #[serde(default = "default_bins")]
+    #[schema(minimum = 1, maximum = 1000)]
     pub histogram_bins: usize,
 }
 
@@ -35,6 +37,7 @@ pub struct RouteRequest {
     #[serde(default)]
     pub site: Option<String>,
     /// Waypoints, either all local (`east_m`, `north_m`) or all WGS84 (`lat_deg`, `lon_deg`).
+    #[schema(min_items = 2)]
     pub waypoints: Vec<WaypointDto>,
     /// Cruise airspeed, m/s. Default 10.
     #[serde(default = "default_airspeed")]
@@ -56,6 +59,7 @@ pub struct RouteRequest {
     pub risk: RiskDto,
     /// Monte Carlo runs. Default 1000.
     #[serde(default = "default_runs")]
+    #[schema(minimum = 1, maximum = 1000000)]
     pub runs: u64,
     /// Seed of all randomness; the same seed gives the same answer. Default 0.
     #[serde(default)]
@@ -186,6 +190,7 @@ pub struct RiskDto {
     pub lambda_kj: Option<f64>,
     /// CVaR level nu in (0, 1). Default 0.95.
     #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[schema(exclusive_minimum = 0.0, exclusive_maximum = 1.0)]
     pub nu: Option<f64>,
 }
 

@@ -1,5 +1,10 @@
-//! The Monte Carlo engine seen from async code: work goes to a dedicated rayon pool and the
-//! caller awaits a oneshot, so no tokio worker ever computes or blocks.
+//! The Monte Carlo engine seen from async code: work goes to a rayon pool and the caller awaits
+//! a oneshot, so no tokio worker ever computes or blocks.
+//!
+//! Two pools of the same size: one for synchronous requests, one for jobs. In one shared pool a
+//! long job's queued chunks would sit ahead of a dispatcher's one-second request for the job's
+//! whole duration; with two, the OS shares the cores between them and requests keep their
+//! latency while a job runs.
 
 use crate::assess::dto::{AssessmentRequest, AssessmentResponse};
 use crate::assess::{AssessContext, AssessError, assess_cancellable};
@@ -9,11 +14,21 @@ use std::sync::atomic::{AtomicBool, Ordering};
 /// Progress callback: `(done_runs, total_runs)`, called from rayon threads.
 pub type Progress = Arc<dyn Fn(usize, usize) + Send + Sync>;
 
-/// Shared model, sites and the rayon pool.
+/// Shared model, sites and the rayon pools.
 #[derive(Clone)]
 pub struct Engine {
     pub ctx: Arc<AssessContext>,
-    pool: Arc<rayon::ThreadPool>,
+    interactive: Arc<rayon::ThreadPool>,
+    batch: Arc<rayon::ThreadPool>,
+}
+
+/// Which pool a computation runs on.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Lane {
+    /// Synchronous requests.
+    Interactive,
+    /// Background jobs.
+    Batch,
 }
 
 /// Sets the flag when dropped: a request future dropped on timeout or disconnect stops its
@@ -27,37 +42,48 @@ impl Drop for CancelOnDrop {
 }
 
 impl Engine {
-    /// An engine on a pool of `threads` (all cores when `None`).
+    /// An engine with pools of `threads` each (all cores when `None`).
     pub fn new(
         ctx: AssessContext,
         threads: Option<usize>,
     ) -> Result<Self, rayon::ThreadPoolBuildError> {
-        let mut builder = rayon::ThreadPoolBuilder::new().thread_name(|i| format!("mc-{i}"));
-        if let Some(n) = threads {
-            builder = builder.num_threads(n);
-        }
+        let pool = |name: &'static str| {
+            let mut builder =
+                rayon::ThreadPoolBuilder::new().thread_name(move |i| format!("{name}-{i}"));
+            if let Some(n) = threads {
+                builder = builder.num_threads(n);
+            }
+            builder.build().map(Arc::new)
+        };
         Ok(Self {
             ctx: Arc::new(ctx),
-            pool: Arc::new(builder.build()?),
+            interactive: pool("mc")?,
+            batch: pool("job")?,
         })
     }
 
-    /// Threads in the pool.
+    /// Threads per pool.
     pub fn threads(&self) -> usize {
-        self.pool.current_num_threads()
+        self.interactive.current_num_threads()
     }
 
-    /// Runs `req` on the pool; a panic in the engine comes back as [`AssessError::Engine`].
+    /// Runs `req` on the lane's pool; a panic in the engine comes back as
+    /// [`AssessError::Engine`].
     pub async fn assess(
         &self,
+        lane: Lane,
         req: Arc<AssessmentRequest>,
         progress: Progress,
         cancel: Arc<AtomicBool>,
     ) -> Result<AssessmentResponse, AssessError> {
+        let pool = match lane {
+            Lane::Interactive => &self.interactive,
+            Lane::Batch => &self.batch,
+        };
         let (tx, rx) = tokio::sync::oneshot::channel();
         let ctx = self.ctx.clone();
         let span = tracing::Span::current();
-        self.pool.spawn(move || {
+        pool.spawn(move || {
             let _entered = span.enter();
             let out = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
                 assess_cancellable(&req, &ctx, &*progress, &cancel)

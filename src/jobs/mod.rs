@@ -8,7 +8,7 @@
 
 mod engine;
 
-pub use engine::{CancelOnDrop, Engine, Progress};
+pub use engine::{CancelOnDrop, Engine, Lane, Progress};
 
 use crate::assess::AssessError;
 use crate::assess::dto::AssessmentRequest;
@@ -200,7 +200,9 @@ impl JobRunner {
                 Ordering::Relaxed,
             );
         });
-        let run = self.engine.assess(Arc::new(req), report, cancel);
+        let run = self
+            .engine
+            .assess(Lane::Batch, Arc::new(req), report, cancel);
         tokio::pin!(run);
         let mut tick = tokio::time::interval(PROGRESS_PERIOD);
         let result = loop {
