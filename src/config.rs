@@ -197,55 +197,31 @@ impl ServerConfig {
         if let Some(path) = args.api_keys_file.as_ref().or(file.api_keys_file.as_ref()) {
             api_keys.extend(read_keys_file(path)?);
         }
+        // Flag or environment, else the file, else the default.
+        macro_rules! pick {
+            ($f:ident) => {
+                args.$f.or(file.$f).unwrap_or(d.$f)
+            };
+        }
         let c = Self {
-            bind: args.bind.or(file.bind).unwrap_or(d.bind),
+            bind: pick!(bind),
             db_path: args.db.clone().or(file.db).unwrap_or(d.db_path),
             api_keys,
             cors_origins: match &args.cors_origins {
                 Some(s) => split_list(s),
                 None => file.cors_origins.unwrap_or_default(),
             },
-            max_body_bytes: args
-                .max_body_bytes
-                .or(file.max_body_bytes)
-                .unwrap_or(d.max_body_bytes),
-            max_routes: args.max_routes.or(file.max_routes).unwrap_or(d.max_routes),
-            max_waypoints: args
-                .max_waypoints
-                .or(file.max_waypoints)
-                .unwrap_or(d.max_waypoints),
-            max_runs_per_route: args
-                .max_runs_per_route
-                .or(file.max_runs_per_route)
-                .unwrap_or(d.max_runs_per_route),
-            sync_max_runs: args
-                .sync_max_runs
-                .or(file.sync_max_runs)
-                .unwrap_or(d.sync_max_runs),
-            sync_max_flight_hours: args
-                .sync_max_flight_hours
-                .or(file.sync_max_flight_hours)
-                .unwrap_or(d.sync_max_flight_hours),
-            max_concurrent_sync: args
-                .max_concurrent_sync
-                .or(file.max_concurrent_sync)
-                .unwrap_or(d.max_concurrent_sync),
-            max_queued_jobs: args
-                .max_queued_jobs
-                .or(file.max_queued_jobs)
-                .unwrap_or(d.max_queued_jobs),
-            job_workers: args
-                .job_workers
-                .or(file.job_workers)
-                .unwrap_or(d.job_workers),
-            request_timeout_s: args
-                .request_timeout_s
-                .or(file.request_timeout_s)
-                .unwrap_or(d.request_timeout_s),
-            job_retention_s: args
-                .job_retention_s
-                .or(file.job_retention_s)
-                .unwrap_or(d.job_retention_s),
+            max_body_bytes: pick!(max_body_bytes),
+            max_routes: pick!(max_routes),
+            max_waypoints: pick!(max_waypoints),
+            max_runs_per_route: pick!(max_runs_per_route),
+            sync_max_runs: pick!(sync_max_runs),
+            sync_max_flight_hours: pick!(sync_max_flight_hours),
+            max_concurrent_sync: pick!(max_concurrent_sync),
+            max_queued_jobs: pick!(max_queued_jobs),
+            job_workers: pick!(job_workers),
+            request_timeout_s: pick!(request_timeout_s),
+            job_retention_s: pick!(job_retention_s),
             threads: args.threads.or(file.threads),
         };
         c.validate()?;

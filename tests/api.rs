@@ -73,6 +73,16 @@ impl App {
             .unwrap()
     }
 
+    async fn post_job_with_key(&self, body: &Value, key: &str) -> reqwest::Response {
+        self.client
+            .post(format!("{}/v1/assessment-jobs", self.base))
+            .header("idempotency-key", key)
+            .json(body)
+            .send()
+            .await
+            .unwrap()
+    }
+
     async fn get(&self, path: &str) -> reqwest::Response {
         self.client
             .get(format!("{}{path}", self.base))
@@ -447,38 +457,17 @@ async fn saturation_answers_429_with_retry_after() {
 async fn job_lifecycle_idempotency_cancel_and_paging() {
     let app = spawn_app(ServerConfig::default(), None).await;
     let body = request(96, 5);
-    let resp = app
-        .client
-        .post(format!("{}/v1/assessment-jobs", app.base))
-        .header("idempotency-key", "order-1")
-        .json(&body)
-        .send()
-        .await
-        .unwrap();
+    let resp = app.post_job_with_key(&body, "order-1").await;
     assert_eq!(resp.status(), StatusCode::ACCEPTED);
     let location = resp.headers()["location"].to_str().unwrap().to_string();
     let job: Value = resp.json().await.unwrap();
     let id = job["id"].as_str().unwrap().to_string();
     assert_eq!(location, format!("/v1/jobs/{id}"));
     // A retry with the same key and body is the same job; another body is refused.
-    let retry = app
-        .client
-        .post(format!("{}/v1/assessment-jobs", app.base))
-        .header("idempotency-key", "order-1")
-        .json(&body)
-        .send()
-        .await
-        .unwrap();
+    let retry = app.post_job_with_key(&body, "order-1").await;
     assert_eq!(retry.status(), StatusCode::OK);
     assert_eq!(retry.json::<Value>().await.unwrap()["id"], id.as_str());
-    let other = app
-        .client
-        .post(format!("{}/v1/assessment-jobs", app.base))
-        .header("idempotency-key", "order-1")
-        .json(&request(97, 5))
-        .send()
-        .await
-        .unwrap();
+    let other = app.post_job_with_key(&request(97, 5), "order-1").await;
     problem(other, StatusCode::UNPROCESSABLE_ENTITY).await;
     let done = app.wait_for(&id, |s| s == "successful", 60).await;
     assert_eq!(done["status"], "successful", "{done}");
