@@ -8,6 +8,14 @@ use utoipa::ToSchema;
 
 /// A site with CFD wind fields.
 #[derive(Debug, Clone, Serialize, Deserialize, ToSchema)]
+#[schema(example = json!({
+    "name": "campus", "description": "synthetic campus, OpenFOAM simpleFoam k-epsilon",
+    "frame": "ENU", "geo_origin": {"lat_deg": 40.4433, "lon_deg": -79.9436, "alt_m": 280.0},
+    "bounds_min_m": [-150.0, -125.0, 0.0], "bounds_max_m": [150.0, 125.0, 60.0],
+    "inlet_directions_from_deg": [0.0, 30.0, 60.0, 90.0], "reference_speed_mps": 10.0,
+    "buildings": [{"footprint_m": [[-20.0, -10.0], [20.0, -10.0], [20.0, 10.0], [-20.0, 10.0]],
+                   "height_m": 25.0}]
+}))]
 pub struct SiteDto {
     pub name: String,
     pub description: String,
@@ -42,6 +50,11 @@ pub struct BuildingDto {
 
 /// An energy model the service runs.
 #[derive(Debug, Clone, Serialize, Deserialize, ToSchema)]
+#[schema(example = json!({
+    "name": "s-tcn", "version": "1", "runtime": "native-avx512", "sample_period_s": 0.1,
+    "manifest": {"name": "s-tcn", "onnx_file": "s-tcn.onnx", "parameters": 5225,
+                 "metrics": {"test": {"mape": 7.56, "re": 2.6}}}
+}))]
 pub struct ModelDto {
     pub name: String,
     pub version: String,

@@ -73,6 +73,17 @@ pub struct JobLinks {
 
 /// A page of jobs, newest first.
 #[derive(Debug, Clone, Serialize, Deserialize, ToSchema)]
+#[schema(example = json!({
+    "jobs": [{
+        "id": "6f1c0d1e8a0b4c6e9d2f3a4b5c6d7e8f", "kind": "assessment", "status": "successful",
+        "progress": 1.0, "created_at": "2026-12-13T16:00:00.000Z",
+        "started_at": "2026-12-13T16:00:00.120Z", "finished_at": "2026-12-13T16:00:00.480Z",
+        "attempts": 1,
+        "links": {"self": "/v1/jobs/6f1c0d1e8a0b4c6e9d2f3a4b5c6d7e8f",
+                  "result": "/v1/jobs/6f1c0d1e8a0b4c6e9d2f3a4b5c6d7e8f/result"}
+    }],
+    "total": 21, "limit": 1, "offset": 0, "next": "/v1/jobs?limit=1&offset=1"
+}))]
 pub struct JobList {
     pub jobs: Vec<JobStatusDto>,
     pub total: usize,
@@ -165,7 +176,7 @@ pub async fn get_job(
     tag = "jobs",
     params(("id" = String, Path, description = "Job id")),
     responses(
-        (status = 200, body = AssessmentResponse),
+        (status = 200, body = AssessmentResponse, example = json!(super::openapi::example_response())),
         (status = 401, body = Problem, content_type = "application/problem+json"),
         (status = 404, body = Problem, content_type = "application/problem+json"),
         (status = 409, description = "Not successful (yet)", body = Problem, content_type = "application/problem+json"),
