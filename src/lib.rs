@@ -12,6 +12,7 @@
 //! * [`train`]: the Matrice 100 flight data, the fixed split, model fitting.
 //! * [`assess`]: the request/response schema shared by the CLI and the HTTP API, and the
 //!   assessment use case that ties the above together.
+//! * [`cfd`]: OpenFOAM cases that build a site's wind fields (tooling, like `train`).
 //! * [`store`]: the SQLite job store (the only SQL).
 //! * [`jobs`]: the rayon offload for async callers, durable job workers.
 //! * [`api`]: the axum HTTP service, problem+json errors, auth, metrics, OpenAPI.
@@ -22,6 +23,7 @@
 
 pub mod api;
 pub mod assess;
+pub mod cfd;
 pub mod config;
 pub mod energy;
 pub mod jobs;

@@ -59,9 +59,34 @@ enum Command {
     Serve(Box<flightrisk::config::ServeArgs>),
     /// Print the OpenAPI document (the committed openapi/flightrisk.json).
     Openapi,
+    /// Wind-field tooling.
+    #[command(subcommand)]
+    Windfield(WindfieldCommand),
     /// Energy-model tooling.
     #[command(subcommand)]
     Model(ModelCommand),
+}
+
+#[derive(Subcommand)]
+enum WindfieldCommand {
+    /// Compute a shipped site's wind fields with OpenFOAM (apt-get install openfoam) and write
+    /// its site folder.
+    Build {
+        /// campus or city.
+        site: String,
+        /// A seconds-long smoke case (2 buildings, 2 directions, coarse mesh, 10 iterations).
+        #[arg(long)]
+        tiny: bool,
+        /// Site folder to write (default windfields/<site>).
+        #[arg(long)]
+        out: Option<PathBuf>,
+        /// Where the OpenFOAM cases are written.
+        #[arg(long, default_value = "target/cfd")]
+        work: PathBuf,
+        /// Cases run at once (default: cores).
+        #[arg(long)]
+        jobs: Option<usize>,
+    },
 }
 
 #[derive(Subcommand)]
@@ -134,6 +159,30 @@ fn main() -> Result<()> {
     }
     match cli.command {
         Command::Serve(args) => serve(&cli.data_dir, &cli.model, &args),
+        Command::Windfield(WindfieldCommand::Build {
+            site,
+            tiny,
+            out,
+            work,
+            jobs,
+        }) => {
+            let spec = flightrisk::cfd::shipped_site(&site, tiny)
+                .with_context(|| format!("unknown site '{site}'; known: campus, city"))?;
+            let out = out.unwrap_or_else(|| PathBuf::from("windfields").join(&spec.name));
+            let jobs =
+                jobs.unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
+            let command = format!(
+                "flightrisk windfield build {site}{}",
+                if tiny { " --tiny" } else { "" }
+            );
+            let m = flightrisk::cfd::build_site(&spec, &work, &out, jobs, &command)?;
+            eprintln!(
+                "wrote {} ({} directions)",
+                out.join("site.json").display(),
+                m.fields.len()
+            );
+            Ok(())
+        }
         Command::Openapi => {
             print!("{}", flightrisk::api::openapi::openapi_json());
             Ok(())

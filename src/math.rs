@@ -87,7 +87,37 @@ fn geodetic_to_ecef(lat_deg: f64, lon_deg: f64, h_m: f64) -> Vec3 {
     )
 }
 
+fn ecef_to_geodetic(p: &Vec3) -> (f64, f64, f64) {
+    let e2 = WGS84_F * (2.0 - WGS84_F);
+    let lon = p.y.atan2(p.x);
+    let r = horizontal_norm(p.x, p.y);
+    // Fixed-point iteration on latitude; converges to sub-millimetre in a few steps near the
+    // surface.
+    let mut lat = p.z.atan2(r * (1.0 - e2));
+    let mut h = 0.0;
+    for _ in 0..6 {
+        let s = lat.sin();
+        let n = WGS84_A_M / (1.0 - e2 * s * s).sqrt();
+        h = r / lat.cos() - n;
+        lat = p.z.atan2(r * (1.0 - e2 * n / (n + h)));
+    }
+    (lat.to_degrees(), lon.to_degrees(), h)
+}
+
 impl GeoOrigin {
+    /// Geodetic position (lat deg, lon deg, ellipsoidal height m) of a local ENU point: the
+    /// inverse of [`Self::to_enu`].
+    pub fn to_geodetic(&self, enu: &Vec3) -> (f64, f64, f64) {
+        let (slat, clat) = self.lat_deg.to_radians().sin_cos();
+        let (slon, clon) = self.lon_deg.to_radians().sin_cos();
+        let d = Vec3::new(
+            -slon * enu.x - slat * clon * enu.y + clat * clon * enu.z,
+            clon * enu.x - slat * slon * enu.y + clat * slon * enu.z,
+            clat * enu.y + slat * enu.z,
+        );
+        ecef_to_geodetic(&(geodetic_to_ecef(self.lat_deg, self.lon_deg, self.height_m) + d))
+    }
+
     /// Local ENU position of a geodetic point (exact ECEF rotation, no flat-earth approximation).
     pub fn to_enu(&self, lat_deg: f64, lon_deg: f64, height_m: f64) -> Vec3 {
         let d = geodetic_to_ecef(lat_deg, lon_deg, height_m)
@@ -133,6 +163,18 @@ mod tests {
         let east = o.to_enu(40.44, -79.94 + 0.001, 310.0);
         assert!(east.x > 84.0 && east.x < 86.0, "east {}", east.x);
         assert_abs_diff_eq!(east.z, 10.0, epsilon = 0.01);
+    }
+
+    #[test]
+    fn geodetic_round_trip() {
+        let o = GeoOrigin {
+            lat_deg: 40.44,
+            lon_deg: -79.94,
+            height_m: 300.0,
+        };
+        let p = Vec3::new(812.5, -1430.0, 57.0);
+        let (lat, lon, h) = o.to_geodetic(&p);
+        assert_abs_diff_eq!(o.to_enu(lat, lon, h), p, epsilon = 1e-6);
     }
 
     #[test]

@@ -48,6 +48,31 @@ impl SiteCatalog {
         Ok(cat)
     }
 
+    /// The sites of a data directory plus every site folder (with a `site.json`) under
+    /// `windfields_dir` (the repository's `windfields/`).
+    pub fn load(data_dir: &Path, windfields_dir: &Path) -> Result<Self, CatalogError> {
+        let mut cat = Self::load_data_dir(data_dir)?;
+        let Ok(entries) = std::fs::read_dir(windfields_dir) else {
+            return Ok(cat);
+        };
+        let mut dirs: Vec<PathBuf> = entries
+            .filter_map(|e| e.ok().map(|e| e.path()))
+            .filter(|p| p.join("site.json").is_file())
+            .collect();
+        dirs.sort();
+        for dir in dirs {
+            let site = super::format::load_site_dir(&dir).map_err(|e| CatalogError::Load {
+                name: dir
+                    .file_name()
+                    .map_or(String::new(), |n| n.to_string_lossy().into_owned()),
+                path: dir.clone(),
+                reason: e.to_string(),
+            })?;
+            cat.insert(site);
+        }
+        Ok(cat)
+    }
+
     /// Adds or replaces a site.
     pub fn insert(&mut self, site: Site) {
         self.sites.insert(site.name.clone(), Arc::new(site));

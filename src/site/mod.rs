@@ -4,6 +4,7 @@
 
 mod building;
 mod catalog;
+pub mod format;
 
 pub use building::Building;
 pub use catalog::{CatalogError, SiteCatalog};

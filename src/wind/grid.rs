@@ -28,6 +28,9 @@ pub struct VectorGrid {
     spacing_m: Vec3,
     dims: [usize; 3],
     data: Vec<[f32; 3]>,
+    /// Roughness length z0 of the log-law profile that continues the horizontal wind above the
+    /// top layer, m; `None` holds the top layer constant.
+    log_law_z0_m: Option<f64>,
 }
 
 impl VectorGrid {
@@ -62,7 +65,19 @@ impl VectorGrid {
             spacing_m,
             dims,
             data,
+            log_law_z0_m: None,
         })
+    }
+
+    /// Above the top layer, scales the horizontal wind by `ln(z / z0) / ln(z_top / z0)` (the
+    /// neutral atmospheric surface layer) instead of holding it; vertical wind is held. Only for
+    /// 3-D grids whose top is above `z0`.
+    pub fn with_log_law_above(mut self, z0_m: f64) -> Self {
+        let top = self.max_corner_m().z;
+        if self.dims[2] > 1 && z0_m > 0.0 && top > z0_m {
+            self.log_law_z0_m = Some(z0_m);
+        }
+        self
     }
 
     /// Lower corner of the grid, ENU m.
@@ -113,6 +128,24 @@ impl VectorGrid {
             return self.sample_slice(i + nx * j, fx, fy);
         }
         let (k, fz) = self.axis(2, p_m.z);
+        let v = self.sample_3d(i, j, k, fx, fy, fz);
+        match self.log_law_z0_m {
+            Some(z0) => {
+                let top = self.origin_m.z + (nz - 1) as f64 * self.spacing_m.z;
+                if p_m.z > top {
+                    let f = (p_m.z / z0).ln() / (top / z0).ln();
+                    Vec3::new(v.x * f, v.y * f, v.z)
+                } else {
+                    v
+                }
+            }
+            None => v,
+        }
+    }
+
+    #[inline]
+    fn sample_3d(&self, i: usize, j: usize, k: usize, fx: f64, fy: f64, fz: f64) -> Vec3 {
+        let [nx, ny, nz] = self.dims;
         let sx = usize::from(nx > 1);
         let sy = if ny > 1 { nx } else { 0 };
         let sz = if nz > 1 { nx * ny } else { 0 };

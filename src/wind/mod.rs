@@ -9,6 +9,7 @@ mod dryden;
 mod grid;
 pub mod hawkins;
 mod inlet;
+pub mod vtk;
 
 pub use directional::{BlendedField, DirectionalField, DirectionalFieldError};
 pub use dryden::{DrydenTurbulence, dryden_scales};

@@ -1,0 +1,531 @@
+//! Building a site's wind fields with OpenFOAM: a building layout, one steady RANS case per
+//! inlet direction (the buildings rotated so the wind blows along +x), sampling onto the site's
+//! regular ENU grid, and the site folder of [`crate::site::format`].
+//!
+//! The shipped sites (`windfields/campus`, `windfields/city`) are synthetic layouts generated
+//! here from a seed ([`campus_layout`], [`city_layout`]) and computed by
+//! `flightrisk windfield build <site>`; `--tiny` runs a seconds-long case that CI uses to keep
+//! the pipeline working.
+
+pub mod openfoam;
+
+use crate::math::{GeoOrigin, Vec3, bearing_to_enu_unit};
+use crate::site::Building;
+use crate::site::format::{FieldFile, GridSpec, SiteManifest, buildings_geojson, write_npy};
+use openfoam::{CaseSpec, Prism};
+use rand::{Rng, RngExt, SeedableRng};
+use std::path::Path;
+use std::sync::Mutex;
+use std::sync::atomic::{AtomicUsize, Ordering};
+
+/// Mesh and solver settings of a build.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct MeshSettings {
+    /// Background cell, m.
+    pub cell_m: f64,
+    /// Halvings of the cell at building surfaces and around the site.
+    pub surface_level: u32,
+    pub box_level: u32,
+    /// Free space around the site's bounding circle, m, and domain height, m.
+    pub margin_m: f64,
+    pub domain_height_m: f64,
+    pub iterations: usize,
+}
+
+/// Everything needed to build a site.
+#[derive(Debug, Clone)]
+pub struct SiteSpec {
+    pub name: String,
+    pub description: String,
+    pub geo_origin: GeoOrigin,
+    pub buildings: Vec<Building>,
+    pub grid: GridSpec,
+    pub directions_from_deg: Vec<f64>,
+    pub reference_speed_mps: f64,
+    pub reference_height_m: f64,
+    pub roughness_length_m: f64,
+    pub mesh: MeshSettings,
+}
+
+/// Non-overlapping axis-aligned rectangles `w x d` with a clearance, placed by rejection.
+fn place_rectangles<R: Rng>(
+    rng: &mut R,
+    area: [f64; 4],
+    count: usize,
+    size_m: (f64, f64),
+    height_m: (f64, f64),
+    clearance_m: f64,
+) -> Vec<Building> {
+    let [x0, y0, x1, y1] = area;
+    let mut placed: Vec<[f64; 4]> = Vec::new();
+    let mut out = Vec::new();
+    for _ in 0..count * 200 {
+        if out.len() == count {
+            break;
+        }
+        let w = rng.random_range(size_m.0..size_m.1);
+        let d = rng.random_range(size_m.0..size_m.1);
+        let cx = rng.random_range(x0 + w / 2.0..x1 - w / 2.0);
+        let cy = rng.random_range(y0 + d / 2.0..y1 - d / 2.0);
+        let r = [cx - w / 2.0, cy - d / 2.0, cx + w / 2.0, cy + d / 2.0];
+        let clear = placed.iter().all(|q| {
+            r[0] > q[2] + clearance_m
+                || q[0] > r[2] + clearance_m
+                || r[1] > q[3] + clearance_m
+                || q[1] > r[3] + clearance_m
+        });
+        if clear {
+            placed.push(r);
+            out.push(Building {
+                footprint_m: vec![[r[0], r[1]], [r[2], r[1]], [r[2], r[3]], [r[0], r[3]]],
+                height_m: (rng.random_range(height_m.0..height_m.1) * 2.0).round() / 2.0,
+            });
+        }
+    }
+    out
+}
+
+/// The `campus` layout: ten buildings of 5 to 35 m on 300 x 250 m (like the paper's first case
+/// study), seed 7.
+pub fn campus_layout() -> Vec<Building> {
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(7);
+    place_rectangles(
+        &mut rng,
+        [-130.0, -105.0, 130.0, 105.0],
+        10,
+        (20.0, 55.0),
+        (5.0, 35.0),
+        15.0,
+    )
+}
+
+/// The `city` layout: a 1.6 x 1.6 km district of 8 x 8 blocks (160 m, streets 40 m), one to
+/// three buildings of 10 to 60 m per block, seed 11.
+pub fn city_layout() -> Vec<Building> {
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(11);
+    let mut out = Vec::new();
+    for bi in 0..8 {
+        for bj in 0..8 {
+            let x0 = -800.0 + 200.0 * bi as f64 + 20.0;
+            let y0 = -800.0 + 200.0 * bj as f64 + 20.0;
+            let n = rng.random_range(1..=3);
+            out.extend(place_rectangles(
+                &mut rng,
+                [x0, y0, x0 + 160.0, y0 + 160.0],
+                n,
+                (40.0, 90.0),
+                (10.0, 60.0),
+                12.0,
+            ));
+        }
+    }
+    out
+}
+
+/// The shipped sites' specifications; `tiny` shrinks one to a seconds-long smoke case.
+pub fn shipped_site(name: &str, tiny: bool) -> Option<SiteSpec> {
+    let mut spec = match name {
+        "campus" => SiteSpec {
+            name: "campus".into(),
+            description: "synthetic campus (10 buildings, 5-35 m) on 300 x 250 m; OpenFOAM \
+                          v1912 simpleFoam k-epsilon, 12 inlet directions"
+                .into(),
+            geo_origin: GeoOrigin {
+                lat_deg: 40.4433,
+                lon_deg: -79.9436,
+                height_m: 280.0,
+            },
+            buildings: campus_layout(),
+            grid: GridSpec {
+                origin_m: [-150.0, -125.0, 2.5],
+                spacing_m: [5.0, 5.0, 5.0],
+                size: [61, 51, 12],
+            },
+            directions_from_deg: (0..12).map(|i| 30.0 * i as f64).collect(),
+            reference_speed_mps: 10.0,
+            reference_height_m: 10.0,
+            roughness_length_m: 0.1,
+            mesh: MeshSettings {
+                cell_m: 10.0,
+                surface_level: 1,
+                box_level: 1,
+                margin_m: 120.0,
+                domain_height_m: 150.0,
+                iterations: 400,
+            },
+        },
+        "city" => SiteSpec {
+            name: "city".into(),
+            description: "synthetic 1.6 x 1.6 km district (8 x 8 blocks, buildings 10-60 m); \
+                          OpenFOAM v1912 simpleFoam k-epsilon, 8 inlet directions"
+                .into(),
+            geo_origin: GeoOrigin {
+                lat_deg: 40.4406,
+                lon_deg: -79.9959,
+                height_m: 230.0,
+            },
+            buildings: city_layout(),
+            grid: GridSpec {
+                origin_m: [-800.0, -800.0, 10.0],
+                spacing_m: [20.0, 20.0, 20.0],
+                size: [81, 81, 6],
+            },
+            directions_from_deg: (0..8).map(|i| 45.0 * i as f64).collect(),
+            reference_speed_mps: 10.0,
+            reference_height_m: 10.0,
+            roughness_length_m: 0.5,
+            mesh: MeshSettings {
+                cell_m: 25.0,
+                surface_level: 1,
+                box_level: 0,
+                margin_m: 300.0,
+                domain_height_m: 300.0,
+                iterations: 300,
+            },
+        },
+        _ => return None,
+    };
+    if tiny {
+        spec.name = format!("{name}-tiny");
+        spec.buildings.truncate(2);
+        spec.directions_from_deg = vec![0.0, 180.0];
+        spec.grid.size = [5, 4, 2];
+        spec.grid.spacing_m = [
+            spec.grid.spacing_m[0] * 12.0,
+            spec.grid.spacing_m[1] * 12.0,
+            spec.grid.spacing_m[2],
+        ];
+        spec.mesh.cell_m *= 3.0;
+        spec.mesh.surface_level = 0;
+        spec.mesh.box_level = 0;
+        spec.mesh.iterations = 10;
+    }
+    Some(spec)
+}
+
+/// Half the diagonal of the grid's horizontal extent, m, and its centre.
+fn site_circle(g: &GridSpec) -> (f64, [f64; 2]) {
+    let w = (g.size[0] - 1) as f64 * g.spacing_m[0];
+    let d = (g.size[1] - 1) as f64 * g.spacing_m[1];
+    (
+        0.5 * (w * w + d * d).sqrt(),
+        [g.origin_m[0] + w / 2.0, g.origin_m[1] + d / 2.0],
+    )
+}
+
+/// Rotation that maps the downwind direction of `from_deg` onto +x: (cos, sin) of its angle.
+fn downwind(from_deg: f64) -> (f64, f64) {
+    let d = bearing_to_enu_unit(from_deg + 180.0);
+    (d.x, d.y)
+}
+
+/// ENU (relative to `centre`) into the case frame.
+fn to_case([x, y]: [f64; 2], centre: [f64; 2], (c, s): (f64, f64)) -> [f64; 2] {
+    let (dx, dy) = (x - centre[0], y - centre[1]);
+    [c * dx + s * dy, -s * dx + c * dy]
+}
+
+/// The case of one inlet direction.
+fn case_for(spec: &SiteSpec, from_deg: f64) -> CaseSpec {
+    let (r, centre) = site_circle(&spec.grid);
+    let rot = downwind(from_deg);
+    let m = &spec.mesh;
+    let top = spec
+        .buildings
+        .iter()
+        .map(|b| b.height_m)
+        .fold(0.0, f64::max)
+        .max(spec.grid.node_m(0, 0, spec.grid.size[2] - 1)[2]);
+    let half = r + m.margin_m;
+    let mut sample_points = Vec::with_capacity(spec.grid.len());
+    let [nx, ny, nz] = spec.grid.size;
+    for k in 0..nz {
+        for j in 0..ny {
+            for i in 0..nx {
+                let p = spec.grid.node_m(i, j, k);
+                let q = to_case([p[0], p[1]], centre, rot);
+                sample_points.push([q[0], q[1], p[2]]);
+            }
+        }
+    }
+    CaseSpec {
+        domain_min: [-half, -half, 0.0],
+        domain_max: [half + m.margin_m, half, m.domain_height_m],
+        cell_m: m.cell_m,
+        surface_level: m.surface_level,
+        box_level: m.box_level,
+        refine_box_min: [-r - 10.0, -r - 10.0, 0.0],
+        refine_box_max: [r + 10.0, r + 10.0, 1.3 * top],
+        buildings: spec
+            .buildings
+            .iter()
+            .map(|b| {
+                let mut footprint: Vec<[f64; 2]> = b
+                    .footprint_m
+                    .iter()
+                    .map(|&p| to_case(p, centre, rot))
+                    .collect();
+                if signed_area(&footprint) < 0.0 {
+                    footprint.reverse();
+                }
+                Prism {
+                    footprint,
+                    height_m: b.height_m,
+                }
+            })
+            .collect(),
+        inlet_speed_mps: spec.reference_speed_mps,
+        reference_height_m: spec.reference_height_m,
+        roughness_length_m: spec.roughness_length_m,
+        iterations: m.iterations,
+        sample_points,
+    }
+}
+
+fn signed_area(p: &[[f64; 2]]) -> f64 {
+    (0..p.len())
+        .map(|i| {
+            let (a, b) = (p[i], p[(i + 1) % p.len()]);
+            a[0] * b[1] - b[0] * a[1]
+        })
+        .sum::<f64>()
+        / 2.0
+}
+
+/// Per direction, what the run and the sampled field look like.
+#[derive(Debug, Clone, serde::Serialize, serde::Deserialize)]
+pub struct DirectionReport {
+    pub direction_from_deg: f64,
+    pub case: openfoam::CaseReport,
+    /// Grid nodes the mesh did not contain although outside every building (closer to a wall
+    /// than the snapped mesh reaches); set to zero like the walls.
+    pub unresolved_nodes: usize,
+    /// Mean |div U| dx / mean |U| over fluid nodes away from obstacles (0 for a perfectly
+    /// solenoidal field; of order 1 would be noise).
+    pub relative_divergence: f64,
+}
+
+/// Runs every direction (`jobs` at a time) in `work_dir` and writes the site folder `out_dir`.
+pub fn build_site(
+    spec: &SiteSpec,
+    work_dir: &Path,
+    out_dir: &Path,
+    jobs: usize,
+    command: &str,
+) -> anyhow::Result<SiteManifest> {
+    std::fs::create_dir_all(out_dir)?;
+    let g = spec.grid;
+    let [nx, ny, nz] = g.size;
+    // Geometric obstacle mask: nodes inside a building.
+    let mask: Vec<u8> = (0..g.len())
+        .map(|n| {
+            let (i, j, k) = (n % nx, (n / nx) % ny, n / (nx * ny));
+            let p = g.node_m(i, j, k);
+            u8::from(spec.buildings.iter().any(|b| b.contains(&Vec3::from(p))))
+        })
+        .collect();
+    let started = std::time::Instant::now();
+    let next = AtomicUsize::new(0);
+    let results = Mutex::new(Vec::new());
+    let failure = Mutex::new(None);
+    std::thread::scope(|scope| {
+        for _ in 0..jobs.max(1) {
+            scope.spawn(|| {
+                loop {
+                    let idx = next.fetch_add(1, Ordering::Relaxed);
+                    let Some(&from) = spec.directions_from_deg.get(idx) else {
+                        return;
+                    };
+                    match run_direction(spec, from, &mask, work_dir, out_dir) {
+                        Ok(r) => {
+                            eprintln!(
+                                "{}: {from:5.1} deg done: {} cells, {} iterations{}, {:.0} s",
+                                spec.name,
+                                r.case.cells,
+                                r.case.iterations,
+                                if r.case.converged { " (converged)" } else { "" },
+                                r.case.mesh_s + r.case.solve_s
+                            );
+                            results.lock().expect("results").push((idx, r));
+                        }
+                        Err(e) => {
+                            *failure.lock().expect("failure") = Some(format!("{from} deg: {e}"));
+                            return;
+                        }
+                    }
+                }
+            });
+        }
+    });
+    if let Some(e) = failure.into_inner().expect("failure") {
+        anyhow::bail!("{e}");
+    }
+    let mut reports = results.into_inner().expect("results");
+    reports.sort_by_key(|(i, _)| *i);
+    write_npy(&out_dir.join("obstacle_mask.npy"), &[nz, ny, nx], &mask)?;
+    std::fs::write(
+        out_dir.join("buildings.geojson"),
+        serde_json::to_string_pretty(&buildings_geojson(&spec.buildings, &spec.geo_origin))? + "\n",
+    )?;
+    let manifest = SiteManifest {
+        name: spec.name.clone(),
+        description: spec.description.clone(),
+        frame: "ENU".into(),
+        geo_origin: spec.geo_origin,
+        grid: g,
+        reference_speed_mps: spec.reference_speed_mps,
+        reference_height_m: spec.reference_height_m,
+        roughness_length_m: spec.roughness_length_m,
+        fields: spec
+            .directions_from_deg
+            .iter()
+            .map(|&d| FieldFile {
+                direction_from_deg: d,
+                file: field_file(d),
+            })
+            .collect(),
+        buildings_file: "buildings.geojson".into(),
+        obstacle_mask_file: "obstacle_mask.npy".into(),
+        provenance: serde_json::json!({
+            "produced_by": "OpenFOAM v1912 (Debian openfoam): blockMesh, snappyHexMesh, simpleFoam (steady RANS, standard k-epsilon), atmBoundaryLayerInlet* conditions, sets/cloud sampling (cellPoint)",
+            "command": command,
+            "layout": "synthetic, generated by flightrisk::cfd (seeded), committed as buildings.geojson",
+            "mesh": spec.mesh,
+            "wall_time_s": started.elapsed().as_secs_f64().round(),
+            "parallel_cases": jobs,
+            "directions": reports.iter().map(|(_, r)| r).collect::<Vec<_>>(),
+        }),
+    };
+    std::fs::write(
+        out_dir.join("site.json"),
+        serde_json::to_string_pretty(&manifest)? + "\n",
+    )?;
+    Ok(manifest)
+}
+
+fn field_file(from_deg: f64) -> String {
+    format!("wind_from_{:03}.npy", from_deg.round() as i64)
+}
+
+fn run_direction(
+    spec: &SiteSpec,
+    from_deg: f64,
+    mask: &[u8],
+    work_dir: &Path,
+    out_dir: &Path,
+) -> anyhow::Result<DirectionReport> {
+    let case = case_for(spec, from_deg);
+    let dir = work_dir.join(format!("{}-{:03}", spec.name, from_deg.round() as i64));
+    if dir.exists() {
+        std::fs::remove_dir_all(&dir)?;
+    }
+    case.write(&dir)?;
+    let (report, samples) = openfoam::run_case(&case, &dir)?;
+    let (c, s) = downwind(from_deg);
+    let mut unresolved = 0;
+    let data: Vec<[f32; 3]> = samples
+        .iter()
+        .zip(mask)
+        .map(|(u, &inside)| match (u, inside) {
+            (_, 1) => [0.0; 3],
+            (Some(u), _) => {
+                // Case frame back to ENU: rotate by +angle.
+                [
+                    (c * u[0] - s * u[1]) as f32,
+                    (s * u[0] + c * u[1]) as f32,
+                    u[2] as f32,
+                ]
+            }
+            (None, _) => {
+                unresolved += 1;
+                [0.0; 3]
+            }
+        })
+        .collect();
+    let [nx, ny, nz] = spec.grid.size;
+    let flat: Vec<f32> = data.iter().flatten().copied().collect();
+    write_npy(&out_dir.join(field_file(from_deg)), &[nz, ny, nx, 3], &flat)?;
+    Ok(DirectionReport {
+        direction_from_deg: from_deg,
+        case: report,
+        unresolved_nodes: unresolved,
+        relative_divergence: relative_divergence(&data, mask, &spec.grid),
+    })
+}
+
+/// Mean |div U| dx / mean |U| over interior fluid nodes whose neighbours are all fluid.
+pub fn relative_divergence(data: &[[f32; 3]], mask: &[u8], g: &GridSpec) -> f64 {
+    let [nx, ny, nz] = g.size;
+    if nx < 3 || ny < 3 || nz < 3 {
+        return f64::NAN;
+    }
+    let at = |i: usize, j: usize, k: usize| i + nx * (j + ny * k);
+    let (mut div_sum, mut speed_sum, mut n) = (0.0, 0.0, 0usize);
+    for k in 1..nz - 1 {
+        for j in 1..ny - 1 {
+            for i in 1..nx - 1 {
+                let nb = [
+                    at(i - 1, j, k),
+                    at(i + 1, j, k),
+                    at(i, j - 1, k),
+                    at(i, j + 1, k),
+                    at(i, j, k - 1),
+                    at(i, j, k + 1),
+                    at(i, j, k),
+                ];
+                if nb.iter().any(|&q| mask[q] != 0) {
+                    continue;
+                }
+                let d = (data[nb[1]][0] - data[nb[0]][0]) as f64 / (2.0 * g.spacing_m[0])
+                    + (data[nb[3]][1] - data[nb[2]][1]) as f64 / (2.0 * g.spacing_m[1])
+                    + (data[nb[5]][2] - data[nb[4]][2]) as f64 / (2.0 * g.spacing_m[2]);
+                let u = data[nb[6]];
+                div_sum += d.abs();
+                speed_sum += ((u[0] * u[0] + u[1] * u[1] + u[2] * u[2]) as f64).sqrt();
+                n += 1;
+            }
+        }
+    }
+    if n == 0 || speed_sum == 0.0 {
+        return f64::NAN;
+    }
+    let dx = g.spacing_m.iter().copied().fold(f64::INFINITY, f64::min);
+    (div_sum / n as f64) * dx / (speed_sum / n as f64)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn layouts_have_the_promised_shape() {
+        let campus = campus_layout();
+        assert_eq!(campus.len(), 10);
+        assert!(campus.iter().all(|b| (5.0..=35.0).contains(&b.height_m)));
+        let city = city_layout();
+        assert!(city.len() >= 64, "{}", city.len());
+        assert_eq!(campus, campus_layout(), "seeded");
+    }
+
+    #[test]
+    fn case_frame_puts_the_wind_along_plus_x() {
+        // Wind from the North blows South: South (0, -1) maps to +x.
+        let rot = downwind(0.0);
+        let q = to_case([0.0, -10.0], [0.0, 0.0], rot);
+        assert!((q[0] - 10.0).abs() < 1e-9 && q[1].abs() < 1e-9, "{q:?}");
+        // From the West: East maps to +x.
+        let q = to_case([10.0, 0.0], [0.0, 0.0], downwind(270.0));
+        assert!((q[0] - 10.0).abs() < 1e-9 && q[1].abs() < 1e-9, "{q:?}");
+    }
+
+    #[test]
+    fn a_uniform_field_has_no_divergence() {
+        let g = GridSpec {
+            origin_m: [0.0; 3],
+            spacing_m: [5.0; 3],
+            size: [4, 4, 4],
+        };
+        let data = vec![[3.0f32, 1.0, 0.0]; g.len()];
+        assert_eq!(relative_divergence(&data, &vec![0; g.len()], &g), 0.0);
+    }
+}
