@@ -24,6 +24,14 @@ struct Cli {
         default_value = "../shared/data"
     )]
     data_dir: PathBuf,
+    /// Folder of site folders (each with a site.json) to load besides the data directory's.
+    #[arg(
+        long,
+        global = true,
+        env = "FLIGHTRISK_WINDFIELDS_DIR",
+        default_value = "windfields"
+    )]
+    windfields_dir: PathBuf,
     /// Energy model manifest to load.
     #[arg(
         long,
@@ -86,6 +94,43 @@ enum WindfieldCommand {
         /// Cases run at once (default: cores).
         #[arg(long)]
         jobs: Option<usize>,
+    },
+    /// Convert wind fields others produced into a site folder.
+    #[command(subcommand)]
+    Import(ImportCommand),
+}
+
+#[derive(Subcommand)]
+enum ImportCommand {
+    /// The external hawkins CFD map of the data directory (x North / y West, one slice).
+    Hawkins {
+        #[arg(long)]
+        out: PathBuf,
+    },
+    /// One VTK structured grid per inlet direction (legacy .vtk or XML .vti/.vtr; coordinates
+    /// in the site's ENU metres).
+    Vtk {
+        /// Site name.
+        #[arg(long)]
+        name: String,
+        /// DEG=FILE: the field for wind from DEG degrees (repeat, at least twice).
+        #[arg(long = "direction", required = true)]
+        directions: Vec<String>,
+        /// Point array holding the velocity (default: the first 3-component one).
+        #[arg(long)]
+        array: Option<String>,
+        /// Inlet speed the fields were computed for, m/s.
+        #[arg(long)]
+        reference_speed_mps: f64,
+        #[arg(long, default_value_t = 10.0)]
+        reference_height_m: f64,
+        #[arg(long, default_value_t = 0.1)]
+        roughness_length_m: f64,
+        /// WGS84 origin of the ENU frame: LAT,LON,HEIGHT.
+        #[arg(long)]
+        geo_origin: Option<String>,
+        #[arg(long)]
+        out: PathBuf,
     },
 }
 
@@ -158,7 +203,7 @@ fn main() -> Result<()> {
             .init();
     }
     match cli.command {
-        Command::Serve(args) => serve(&cli.data_dir, &cli.model, &args),
+        Command::Serve(args) => serve(&cli.data_dir, &cli.windfields_dir, &cli.model, &args),
         Command::Windfield(WindfieldCommand::Build {
             site,
             tiny,
@@ -183,6 +228,7 @@ fn main() -> Result<()> {
             );
             Ok(())
         }
+        Command::Windfield(WindfieldCommand::Import(cmd)) => import_windfield(&cli.data_dir, cmd),
         Command::Openapi => {
             print!("{}", flightrisk::api::openapi::openapi_json());
             Ok(())
@@ -195,6 +241,7 @@ fn main() -> Result<()> {
             compact,
         } => run_assess(
             &cli.data_dir,
+            &cli.windfields_dir,
             &cli.model,
             &request,
             runs,
@@ -256,8 +303,10 @@ fn main() -> Result<()> {
     }
 }
 
+#[allow(clippy::too_many_arguments)]
 fn run_assess(
     data_dir: &Path,
+    windfields_dir: &Path,
     model: &Path,
     request: &Path,
     runs: Option<u64>,
@@ -277,7 +326,7 @@ fn run_assess(
         r.seed = seed.unwrap_or(r.seed);
     }
     let ctx = AssessContext {
-        sites: Arc::new(SiteCatalog::load_data_dir(data_dir)?),
+        sites: Arc::new(SiteCatalog::load(data_dir, windfields_dir)?),
         model: flightrisk::energy::load_model(model)?,
         limits: Limits {
             max_runs_per_route: flightrisk::sim::RunCount::MAX,
@@ -315,14 +364,114 @@ fn run_assess(
     Ok(())
 }
 
-fn serve(data_dir: &Path, model: &Path, args: &flightrisk::config::ServeArgs) -> Result<()> {
+fn import_windfield(data_dir: &Path, cmd: ImportCommand) -> Result<()> {
+    use flightrisk::site::format::write_site_dir;
+    let (out, manifest) = match cmd {
+        ImportCommand::Hawkins { out } => {
+            let dir = data_dir.join("windfields/hawkins");
+            let map = flightrisk::wind::hawkins::read_hawkins(&dir)?;
+            let m = write_site_dir(
+                &out,
+                "hawkins",
+                "external CFD map of the CVaR energy-risk paper's case study (CMU AirLab, \
+                 BSD-4-Clause): one horizontal slice, 36 inlet directions, 10 m grid",
+                None,
+                &map.field,
+                &[],
+                10.0,
+                0.1,
+                serde_json::json!({
+                    "produced_by": "external (CMU AirLab), converted by flightrisk",
+                    "command": "flightrisk windfield import hawkins",
+                    "source": dir.display().to_string(),
+                }),
+            )?;
+            (out, m)
+        }
+        ImportCommand::Vtk {
+            name,
+            directions,
+            array,
+            reference_speed_mps,
+            reference_height_m,
+            roughness_length_m,
+            geo_origin,
+            out,
+        } => {
+            let mut pairs: Vec<(f64, PathBuf)> = directions
+                .iter()
+                .map(|d| {
+                    let (deg, file) = d
+                        .split_once('=')
+                        .with_context(|| format!("--direction {d}: expected DEG=FILE"))?;
+                    Ok((deg.trim().parse::<f64>()?, PathBuf::from(file)))
+                })
+                .collect::<Result<_>>()?;
+            pairs.sort_by(|a, b| a.0.total_cmp(&b.0));
+            let grids = pairs
+                .iter()
+                .map(|(_, f)| flightrisk::wind::vtk::read_vtk(f, array.as_deref()))
+                .collect::<Result<Vec<_>, _>>()?;
+            let field = flightrisk::wind::DirectionalField::new(
+                pairs.iter().map(|p| p.0).collect(),
+                grids,
+                reference_speed_mps,
+            )?;
+            let origin = geo_origin
+                .map(|g| -> Result<flightrisk::math::GeoOrigin> {
+                    let v: Vec<f64> = g
+                        .split(',')
+                        .map(|x| x.trim().parse::<f64>())
+                        .collect::<Result<_, _>>()?;
+                    let [lat_deg, lon_deg, height_m] = v[..] else {
+                        bail!("--geo-origin: expected LAT,LON,HEIGHT");
+                    };
+                    Ok(flightrisk::math::GeoOrigin {
+                        lat_deg,
+                        lon_deg,
+                        height_m,
+                    })
+                })
+                .transpose()?;
+            let m = write_site_dir(
+                &out,
+                &name,
+                "imported from VTK",
+                origin,
+                &field,
+                &[],
+                reference_height_m,
+                roughness_length_m,
+                serde_json::json!({
+                    "produced_by": "VTK files, converted by flightrisk",
+                    "command": format!("flightrisk windfield import vtk --name {name} ..."),
+                    "files": pairs.iter().map(|(d, f)| format!("{d}={}", f.display())).collect::<Vec<_>>(),
+                }),
+            )?;
+            (out, m)
+        }
+    };
+    eprintln!(
+        "wrote {} ({} directions)",
+        out.join("site.json").display(),
+        manifest.fields.len()
+    );
+    Ok(())
+}
+
+fn serve(
+    data_dir: &Path,
+    windfields_dir: &Path,
+    model: &Path,
+    args: &flightrisk::config::ServeArgs,
+) -> Result<()> {
     let config = flightrisk::config::ServerConfig::resolve(args)?;
     let manifest: serde_json::Value = serde_json::from_str(
         &std::fs::read_to_string(model).with_context(|| format!("reading {}", model.display()))?,
     )
     .with_context(|| format!("parsing {}", model.display()))?;
     let ctx = AssessContext {
-        sites: Arc::new(SiteCatalog::load_data_dir(data_dir)?),
+        sites: Arc::new(SiteCatalog::load(data_dir, windfields_dir)?),
         model: flightrisk::energy::load_model(model)?,
         limits: config.limits(),
     };

@@ -62,7 +62,7 @@ pub fn rot_z(yaw_rad: f64) -> Mat3 {
 }
 
 /// WGS84 geodetic reference point of a local ENU frame.
-#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Default, serde::Serialize, serde::Deserialize)]
 pub struct GeoOrigin {
     /// Latitude, degrees.
     pub lat_deg: f64,

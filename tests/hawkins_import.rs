@@ -89,3 +89,37 @@ fn mean_flow_follows_inlet_direction() {
         "mean flow {sum:?} should point North"
     );
 }
+
+/// `flightrisk windfield import hawkins` writes a site folder that loads back to the same field.
+#[test]
+fn imported_site_folder_reproduces_the_field() {
+    let Some(data) = common::data_dir() else {
+        return;
+    };
+    let map = read_hawkins(&data.join("windfields/hawkins")).unwrap();
+    let out = std::env::temp_dir().join(format!("flightrisk-hawkins-site-{}", std::process::id()));
+    flightrisk::site::format::write_site_dir(
+        &out,
+        "hawkins",
+        "test",
+        None,
+        &map.field,
+        &[],
+        10.0,
+        0.1,
+        serde_json::json!({}),
+    )
+    .unwrap();
+    let site = flightrisk::site::format::load_site_dir(&out).unwrap();
+    assert_eq!(
+        site.field.directions_from_deg(),
+        map.field.directions_from_deg()
+    );
+    for (a, b) in site.field.grids().iter().zip(map.field.grids()) {
+        assert_eq!(a.dims(), b.dims());
+        for p in [Vec3::new(-100.0, -200.0, 20.0), Vec3::new(0.0, -50.0, 5.0)] {
+            assert!((a.sample(&p) - b.sample(&p)).norm() < 1e-5);
+        }
+    }
+    std::fs::remove_dir_all(&out).unwrap();
+}

@@ -371,7 +371,7 @@ pub fn build_site(
         name: spec.name.clone(),
         description: spec.description.clone(),
         frame: "ENU".into(),
-        geo_origin: spec.geo_origin,
+        geo_origin: Some(spec.geo_origin),
         grid: g,
         reference_speed_mps: spec.reference_speed_mps,
         reference_height_m: spec.reference_height_m,

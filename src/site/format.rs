@@ -63,7 +63,9 @@ pub struct SiteManifest {
     /// Always `ENU`: x East, y North, z Up, metres, origin at the ground datum below
     /// `geo_origin`.
     pub frame: String,
-    pub geo_origin: GeoOrigin,
+    /// WGS84 position of the ENU origin; sites without one take local waypoints only and
+    /// cannot have buildings (their GeoJSON is WGS84).
+    pub geo_origin: Option<GeoOrigin>,
     pub grid: GridSpec,
     /// Inlet speed the fields are computed for, m/s (fields scale linearly with it).
     pub reference_speed_mps: f64,
@@ -199,6 +201,91 @@ pub fn buildings_from_geojson(
         .collect()
 }
 
+/// Writes a site folder for fields that exist already (importers): one `.npy` per direction,
+/// an all-clear obstacle mask unless `mask` is given, the buildings, and `site.json`.
+#[allow(clippy::too_many_arguments)]
+pub fn write_site_dir(
+    dir: &Path,
+    name: &str,
+    description: &str,
+    geo_origin: Option<GeoOrigin>,
+    field: &DirectionalField,
+    buildings: &[Building],
+    reference_height_m: f64,
+    roughness_length_m: f64,
+    provenance: serde_json::Value,
+) -> Result<SiteManifest, FormatError> {
+    std::fs::create_dir_all(dir).map_err(|e| ferr(dir, e))?;
+    let g0 = &field.grids()[0];
+    let (lo, dims) = (g0.min_corner_m(), g0.dims());
+    let hi = g0.max_corner_m();
+    let step = |a: usize| {
+        if dims[a] > 1 {
+            (hi[a] - lo[a]) / (dims[a] - 1) as f64
+        } else {
+            1.0
+        }
+    };
+    let grid = GridSpec {
+        origin_m: [lo.x, lo.y, lo.z],
+        spacing_m: [step(0), step(1), step(2)],
+        size: dims,
+    };
+    let [nx, ny, nz] = dims;
+    let mut fields = Vec::new();
+    for (g, &d) in field.grids().iter().zip(field.directions_from_deg()) {
+        let file = format!("wind_from_{:05.1}.npy", d);
+        let mut flat = Vec::with_capacity(3 * grid.len());
+        for k in 0..nz {
+            for j in 0..ny {
+                for i in 0..nx {
+                    let v = g.node(i, j, k);
+                    flat.extend([v.x as f32, v.y as f32, v.z as f32]);
+                }
+            }
+        }
+        let path = dir.join(&file);
+        write_npy(&path, &[nz, ny, nx, 3], &flat).map_err(|e| ferr(&path, e))?;
+        fields.push(FieldFile {
+            direction_from_deg: d,
+            file,
+        });
+    }
+    let mask: Vec<u8> = (0..grid.len())
+        .map(|n| {
+            let p = grid.node_m(n % nx, (n / nx) % ny, n / (nx * ny));
+            u8::from(buildings.iter().any(|b| b.contains(&Vec3::from(p))))
+        })
+        .collect();
+    let mask_path = dir.join("obstacle_mask.npy");
+    write_npy(&mask_path, &[nz, ny, nx], &mask).map_err(|e| ferr(&mask_path, e))?;
+    let geojson = match &geo_origin {
+        Some(o) => buildings_geojson(buildings, o),
+        None if buildings.is_empty() => buildings_geojson(&[], &GeoOrigin::default()),
+        None => return Err(ferr(dir, "buildings need a geo origin")),
+    };
+    let b_path = dir.join("buildings.geojson");
+    std::fs::write(&b_path, geojson.to_string() + "\n").map_err(|e| ferr(&b_path, e))?;
+    let m = SiteManifest {
+        name: name.into(),
+        description: description.into(),
+        frame: "ENU".into(),
+        geo_origin,
+        grid,
+        reference_speed_mps: field.reference_speed_mps(),
+        reference_height_m,
+        roughness_length_m,
+        fields,
+        buildings_file: "buildings.geojson".into(),
+        obstacle_mask_file: "obstacle_mask.npy".into(),
+        provenance,
+    };
+    let m_path = dir.join("site.json");
+    let text = serde_json::to_string_pretty(&m).map_err(|e| ferr(&m_path, e))? + "\n";
+    std::fs::write(&m_path, text).map_err(|e| ferr(&m_path, e))?;
+    Ok(m)
+}
+
 /// Loads `dir/site.json` and everything it names.
 pub fn load_site_dir(dir: &Path) -> Result<Site, FormatError> {
     let manifest_path = dir.join("site.json");
@@ -235,12 +322,16 @@ pub fn load_site_dir(dir: &Path) -> Result<Site, FormatError> {
     let b_path = dir.join(&m.buildings_file);
     let b_text = std::fs::read_to_string(&b_path).map_err(|e| ferr(&b_path, e))?;
     let b_json: serde_json::Value = serde_json::from_str(&b_text).map_err(|e| ferr(&b_path, e))?;
-    let buildings = buildings_from_geojson(&b_json, &m.geo_origin).map_err(|e| ferr(&b_path, e))?;
+    let buildings = match &m.geo_origin {
+        Some(origin) => buildings_from_geojson(&b_json, origin).map_err(|e| ferr(&b_path, e))?,
+        None if b_json["features"].as_array().is_some_and(|f| f.is_empty()) => Vec::new(),
+        None => return Err(ferr(&b_path, "buildings need the manifest's geo_origin")),
+    };
     Ok(Site {
         name: m.name,
         description: m.description,
         field: Arc::new(field),
-        geo_origin: Some(m.geo_origin),
+        geo_origin: m.geo_origin,
         buildings,
     })
 }
@@ -307,7 +398,7 @@ mod tests {
             name: "t".into(),
             description: "test".into(),
             frame: "ENU".into(),
-            geo_origin: origin,
+            geo_origin: Some(origin),
             grid,
             reference_speed_mps: 10.0,
             reference_height_m: 10.0,
