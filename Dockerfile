@@ -3,8 +3,8 @@
 #   docker run -p 8080:8080 -e FLIGHTRISK_API_KEYS=change-me \
 #     -v /path/to/shared/data:/data:ro -v flightrisk-jobs:/var/lib/flightrisk flightrisk
 # Without API keys the server listens on loopback only, so a container needs FLIGHTRISK_API_KEYS
-# (or FLIGHTRISK_API_KEYS_FILE) to be reachable. The external CFD map (hawkins) comes from the
-# data volume; models/ ships inside the image.
+# (or FLIGHTRISK_API_KEYS_FILE) to be reachable. models/ and windfields/ (campus, city) ship
+# inside the image; the external CFD map (hawkins) comes from the data volume.
 
 FROM rust:1.95-slim-bookworm AS build
 WORKDIR /src
@@ -24,11 +24,13 @@ RUN apt-get update \
 WORKDIR /opt/flightrisk
 COPY --from=build /src/target/release/flightrisk /usr/local/bin/flightrisk
 COPY models ./models
+COPY windfields ./windfields
 USER 10001
 ENV FLIGHTRISK_BIND=0.0.0.0:8080 \
     FLIGHTRISK_DB=/var/lib/flightrisk/jobs.sqlite \
     FLIGHTRISK_DATA_DIR=/data \
-    FLIGHTRISK_MODEL=/opt/flightrisk/models/s-tcn.json
+    FLIGHTRISK_MODEL=/opt/flightrisk/models/s-tcn.json \
+    FLIGHTRISK_WINDFIELDS_DIR=/opt/flightrisk/windfields
 EXPOSE 8080
 HEALTHCHECK --interval=30s --timeout=3s --start-period=10s \
     CMD ["curl", "-fsS", "http://127.0.0.1:8080/healthz"]

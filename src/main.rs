@@ -98,6 +98,22 @@ enum WindfieldCommand {
     /// Convert wind fields others produced into a site folder.
     #[command(subcommand)]
     Import(ImportCommand),
+    /// PNG map of a site folder's horizontal wind at one height for one inlet direction.
+    #[cfg(feature = "plots")]
+    Plot {
+        /// Site folder (with site.json).
+        site: PathBuf,
+        /// Inlet direction the wind comes from, degrees.
+        #[arg(long)]
+        direction: f64,
+        /// Height above ground, m.
+        #[arg(long, default_value_t = 20.0)]
+        height: f64,
+        #[arg(long)]
+        out: PathBuf,
+        #[arg(long, default_value = flightrisk::train::plots::DEFAULT_FONT)]
+        font: PathBuf,
+    },
 }
 
 #[derive(Subcommand)]
@@ -229,6 +245,20 @@ fn main() -> Result<()> {
             Ok(())
         }
         Command::Windfield(WindfieldCommand::Import(cmd)) => import_windfield(&cli.data_dir, cmd),
+        #[cfg(feature = "plots")]
+        Command::Windfield(WindfieldCommand::Plot {
+            site,
+            direction,
+            height,
+            out,
+            font,
+        }) => {
+            flightrisk::train::plots::use_font(&font)?;
+            let site = flightrisk::site::format::load_site_dir(&site)?;
+            flightrisk::cfd::plot::plot_wind(&out, &site, direction, height)?;
+            eprintln!("wrote {}", out.display());
+            Ok(())
+        }
         Command::Openapi => {
             print!("{}", flightrisk::api::openapi::openapi_json());
             Ok(())

@@ -8,6 +8,8 @@
 //! the pipeline working.
 
 pub mod openfoam;
+#[cfg(feature = "plots")]
+pub mod plot;
 
 use crate::math::{GeoOrigin, Vec3, bearing_to_enu_unit};
 use crate::site::Building;
@@ -180,7 +182,7 @@ pub fn shipped_site(name: &str, tiny: bool) -> Option<SiteSpec> {
                 box_level: 0,
                 margin_m: 300.0,
                 domain_height_m: 300.0,
-                iterations: 300,
+                iterations: 250,
             },
         },
         _ => return None,

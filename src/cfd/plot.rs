@@ -1,0 +1,119 @@
+//! PNG map of a site's horizontal wind at one height for one inlet direction: speed as colour,
+//! arrows every few nodes, buildings outlined (plotters; text needs a registered font, see
+//! [`crate::train::plots::use_font`]).
+
+use crate::math::Vec3;
+use crate::site::Site;
+use crate::wind::{InletCondition, WindField};
+use plotters::prelude::*;
+use std::path::Path;
+
+/// Draws the wind of `site` for an inlet from `from_deg` at its reference speed, at `height_m`.
+pub fn plot_wind(path: &Path, site: &Site, from_deg: f64, height_m: f64) -> anyhow::Result<()> {
+    let (lo, hi) = site.bounds_m();
+    let (w, h) = (hi.x - lo.x, hi.y - lo.y);
+    let px = 900u32;
+    let py = ((px as f64) * h / w).round() as u32 + 60;
+    let root = BitMapBackend::new(path, (px + 140, py)).into_drawing_area();
+    root.fill(&WHITE)?;
+    let (map, legend) = root.split_horizontally(px);
+    let field = site.field.at_inlet(InletCondition {
+        direction_from_deg: from_deg,
+        speed_mps: site.field.reference_speed_mps(),
+    });
+    let n = 120usize;
+    let cell = w / n as f64;
+    let rows = (h / cell).ceil() as usize;
+    let mut speeds = Vec::new();
+    for j in 0..rows {
+        for i in 0..n {
+            let p = Vec3::new(
+                lo.x + (i as f64 + 0.5) * cell,
+                lo.y + (j as f64 + 0.5) * cell,
+                height_m,
+            );
+            let v = field.velocity_at(&p);
+            speeds.push((p, v));
+        }
+    }
+    let vmax = speeds
+        .iter()
+        .map(|(_, v)| v.xy().norm())
+        .fold(0.0, f64::max)
+        .max(1e-6);
+    let mut chart = ChartBuilder::on(&map)
+        .caption(
+            format!(
+                "{}: wind from {from_deg:.0} deg at {} m/s inlet, {height_m} m above ground",
+                site.name,
+                site.field.reference_speed_mps()
+            ),
+            ("sans-serif", 18),
+        )
+        .margin(8)
+        .x_label_area_size(30)
+        .y_label_area_size(45)
+        .build_cartesian_2d(lo.x..hi.x, lo.y..hi.y)?;
+    chart
+        .configure_mesh()
+        .disable_mesh()
+        .x_desc("east (m)")
+        .y_desc("north (m)")
+        .label_style(("sans-serif", 13))
+        .draw()?;
+    let colour = |s: f64| {
+        let t = (s / vmax).clamp(0.0, 1.0);
+        HSLColor(0.66 * (1.0 - t), 0.85, 0.5)
+    };
+    chart.draw_series(speeds.iter().map(|(p, v)| {
+        Rectangle::new(
+            [
+                (p.x - cell / 2.0, p.y - cell / 2.0),
+                (p.x + cell / 2.0, p.y + cell / 2.0),
+            ],
+            colour(v.xy().norm()).filled(),
+        )
+    }))?;
+    let step = 6;
+    for (k, (p, v)) in speeds.iter().enumerate() {
+        let (i, j) = (k % n, k / n);
+        if i % step != step / 2 || j % step != step / 2 || v.xy().norm() < 1e-6 {
+            continue;
+        }
+        let tip = (
+            p.x + v.x / vmax * cell * step as f64 * 0.8,
+            p.y + v.y / vmax * cell * step as f64 * 0.8,
+        );
+        chart.draw_series(std::iter::once(PathElement::new(
+            vec![(p.x, p.y), tip],
+            BLACK,
+        )))?;
+        chart.draw_series(std::iter::once(Circle::new(tip, 2, BLACK.filled())))?;
+    }
+    for b in &site.buildings {
+        let mut ring: Vec<(f64, f64)> = b.footprint_m.iter().map(|p| (p[0], p[1])).collect();
+        ring.push(ring[0]);
+        chart.draw_series(std::iter::once(PathElement::new(
+            ring,
+            BLACK.stroke_width(2),
+        )))?;
+    }
+    // Colour bar.
+    let bar = ChartBuilder::on(&legend)
+        .margin(20)
+        .y_label_area_size(45)
+        .caption("m/s", ("sans-serif", 14))
+        .build_cartesian_2d(0.0..1.0, 0.0..vmax)?;
+    let mut bar = bar;
+    bar.configure_mesh()
+        .disable_mesh()
+        .disable_x_axis()
+        .label_style(("sans-serif", 12))
+        .draw()?;
+    bar.draw_series((0..100).map(|k| {
+        let s = vmax * k as f64 / 100.0;
+        Rectangle::new([(0.0, s), (1.0, s + vmax / 100.0)], colour(s).filled())
+    }))?;
+    root.present()?;
+    Ok(())
+}
