@@ -8,6 +8,7 @@
 //! * [`site`]: a site's wind, extent, geo reference and buildings, and the catalogue of sites.
 //! * [`energy`]: the energy-model trait, features from a simulated flight, the Liu 2017 model.
 //! * [`sim`]: routes, scenarios, one simulated flight, the seeded parallel Monte Carlo.
+//! * [`plan`]: BIT* path planning around buildings (depends on math only).
 //! * [`risk`]: risk profile, VaR/CVaR, histograms, summaries (pure functions).
 //! * [`train`]: the Matrice 100 flight data, the fixed split, model fitting.
 //! * [`assess`]: the request/response schema shared by the CLI and the HTTP API, and the
@@ -28,6 +29,7 @@ pub mod config;
 pub mod energy;
 pub mod jobs;
 pub mod math;
+pub mod plan;
 pub mod risk;
 pub mod sim;
 pub mod site;
