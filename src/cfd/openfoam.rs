@@ -288,8 +288,7 @@ impl CaseSpec {
                     format!(
                         " inlet {{ type atmBoundaryLayerInletVelocity; {abl} value uniform {u0}; }}\n\
                           outlet {{ type inletOutlet; inletValue uniform (0 0 0); value uniform {u0}; }}\n\
-                          ground {{ type noSlip; }}\n buildings {{ type noSlip; }}\n {slip_u}",
-                        slip_u = slip
+                          ground {{ type noSlip; }}\n buildings {{ type noSlip; }}\n {slip}"
                     ),
                 ),
             ),
