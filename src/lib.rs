@@ -11,6 +11,7 @@
 //! * [`plan`]: BIT* path planning around buildings (depends on math only).
 //! * [`risk`]: risk profile, VaR/CVaR, histograms, summaries (pure functions).
 //! * [`train`]: the Matrice 100 flight data, the fixed split, model fitting.
+//! * [`sweep`]: coverage sweeps: out-and-back missions to many goals (in progress).
 //! * [`assess`]: the request/response schema shared by the CLI and the HTTP API, and the
 //!   assessment use case that ties the above together.
 //! * [`cfd`]: OpenFOAM cases that build a site's wind fields (tooling, like `train`).
@@ -34,6 +35,7 @@ pub mod risk;
 pub mod sim;
 pub mod site;
 pub mod store;
+pub mod sweep;
 pub mod train;
 pub mod vehicle;
 pub mod wind;

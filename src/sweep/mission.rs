@@ -1,0 +1,228 @@
+//! The out-and-back delivery mission to one goal: take off vertically, cruise around the
+//! site's buildings (BIT* in a cruise band, then shortcut), hover at the goal, fly the same path
+//! back, land where it took off. Operators return to base, so the risk is of the round trip.
+
+use crate::math::Vec3;
+use crate::plan::{BitStarParams, Bounds, PlanError, Prism, PrismWorld, Validity, plan, shortcut};
+use crate::site::Site;
+
+/// How missions are planned.
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(default)]
+pub struct MissionSpec {
+    /// Cruise altitude above the ground datum, m. Default 40.
+    pub cruise_alt_m: f64,
+    /// Half-height of the band around the cruise altitude the planner may use, m. Default 5
+    /// (0 plans at exactly the cruise altitude).
+    pub band_m: f64,
+    /// Clearance kept from every building, m. Default 5.
+    pub margin_m: f64,
+    /// Hover at the goal, s. Default 10 (a delivery drop).
+    pub hover_at_goal_s: f64,
+    pub planner: BitStarParams,
+}
+
+impl Default for MissionSpec {
+    fn default() -> Self {
+        Self {
+            cruise_alt_m: 40.0,
+            band_m: 5.0,
+            margin_m: 5.0,
+            hover_at_goal_s: 10.0,
+            planner: BitStarParams::default(),
+        }
+    }
+}
+
+/// A planned round trip, ENU m.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Mission {
+    /// Waypoints and the hover at each, s: take-off on the ground, climb, cruise, goal (hover),
+    /// cruise back, land.
+    pub waypoints: Vec<(Vec3, f64)>,
+    /// Horizontal-and-vertical length of the outbound half, m.
+    pub outbound_m: f64,
+}
+
+/// Why a goal has no mission.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum MissionError {
+    #[error("take-off point is not clear for a vertical climb to the cruise altitude")]
+    TakeoffBlocked,
+    #[error("the goal is inside or too close to a building, or outside the site")]
+    GoalBlocked,
+    #[error("no path to the goal around the buildings ({0})")]
+    Unreachable(PlanError),
+    #[error("invalid mission settings: {0}")]
+    Invalid(String),
+}
+
+/// The site's buildings as planner prisms.
+pub fn prisms_of(site: &Site) -> Vec<Prism> {
+    site.buildings
+        .iter()
+        .map(|b| Prism {
+            footprint_m: b.footprint_m.clone(),
+            height_m: b.height_m,
+        })
+        .collect()
+}
+
+/// Plans the round trip from `takeoff` to `goal` (ENU, ground level) on `site`.
+pub fn plan_out_and_back(
+    site: &Site,
+    prisms: &[Prism],
+    takeoff: [f64; 2],
+    goal: [f64; 2],
+    spec: &MissionSpec,
+) -> Result<Mission, MissionError> {
+    let altitude_ok = spec.cruise_alt_m.is_finite() && spec.cruise_alt_m > 0.0;
+    let band_ok = spec.band_m.is_finite() && spec.band_m >= 0.0 && spec.band_m < spec.cruise_alt_m;
+    if !(altitude_ok && band_ok) {
+        return Err(MissionError::Invalid(format!(
+            "cruise_alt_m {} and band_m {} need 0 <= band < altitude",
+            spec.cruise_alt_m, spec.band_m
+        )));
+    }
+    let (lo, hi) = site.bounds_m();
+    let bounds = Bounds::new(
+        Vec3::new(lo.x, lo.y, spec.cruise_alt_m - spec.band_m),
+        Vec3::new(hi.x, hi.y, spec.cruise_alt_m + spec.band_m),
+    )
+    .map_err(|e| MissionError::Invalid(e.to_string()))?;
+    let world = PrismWorld::new(prisms.to_vec(), spec.margin_m, bounds)
+        .map_err(|e| MissionError::Invalid(e.to_string()))?;
+    let at_alt = |p: [f64; 2]| Vec3::new(p[0], p[1], spec.cruise_alt_m);
+    let ground = |p: [f64; 2]| Vec3::new(p[0], p[1], 0.0);
+    // The climb and the landing are vertical: clear of buildings from the ground up.
+    let clear_column = |p: [f64; 2]| {
+        site.first_building_hit(&ground(p), &at_alt(p)).is_none() && world.point_valid(&at_alt(p))
+    };
+    if !clear_column(takeoff) {
+        return Err(MissionError::TakeoffBlocked);
+    }
+    if !clear_column(goal) {
+        return Err(MissionError::GoalBlocked);
+    }
+    let path =
+        plan(&at_alt(takeoff), &at_alt(goal), &world, &spec.planner).map_err(|e| match e {
+            PlanError::GoalInvalid => MissionError::GoalBlocked,
+            PlanError::StartInvalid => MissionError::TakeoffBlocked,
+            other => MissionError::Unreachable(other),
+        })?;
+    let path = shortcut(&path, &world);
+    let mut waypoints = vec![(ground(takeoff), 0.0)];
+    let n = path.waypoints.len();
+    for (i, p) in path.waypoints.iter().enumerate() {
+        let hover = if i + 1 == n {
+            spec.hover_at_goal_s
+        } else {
+            0.0
+        };
+        waypoints.push((*p, hover));
+    }
+    waypoints.extend(path.waypoints.iter().rev().skip(1).map(|p| (*p, 0.0)));
+    waypoints.push((ground(takeoff), 0.0));
+    Ok(Mission {
+        waypoints,
+        outbound_m: spec.cruise_alt_m + path.length_m,
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::site::Building;
+    use crate::wind::{DirectionalField, VectorGrid};
+    use std::sync::Arc;
+
+    fn site_with_wall() -> Site {
+        let grid = |v: f32| {
+            VectorGrid::new(
+                Vec3::new(-100.0, -100.0, 0.0),
+                Vec3::repeat(50.0),
+                [5, 5, 2],
+                vec![[v, 0.0, 0.0]; 50],
+            )
+            .unwrap()
+        };
+        Site {
+            name: "t".into(),
+            description: "test".into(),
+            field: Arc::new(
+                DirectionalField::new(vec![0.0, 180.0], vec![grid(1.0), grid(2.0)], 10.0).unwrap(),
+            ),
+            geo_origin: None,
+            buildings: vec![
+                // A 60 m tall wall across the middle with the goal behind it.
+                Building {
+                    footprint_m: vec![[-10.0, -80.0], [10.0, -80.0], [10.0, 80.0], [-10.0, 80.0]],
+                    height_m: 60.0,
+                },
+                Building {
+                    footprint_m: vec![[60.0, 60.0], [80.0, 60.0], [80.0, 80.0], [60.0, 80.0]],
+                    height_m: 20.0,
+                },
+            ],
+        }
+    }
+
+    #[test]
+    fn round_trip_goes_around_the_wall_and_back() {
+        let site = site_with_wall();
+        let prisms = prisms_of(&site);
+        let m = plan_out_and_back(
+            &site,
+            &prisms,
+            [-60.0, 0.0],
+            [60.0, 0.0],
+            &MissionSpec::default(),
+        )
+        .unwrap();
+        let pts: Vec<Vec3> = m.waypoints.iter().map(|w| w.0).collect();
+        assert_eq!(pts.first(), pts.last(), "lands where it took off");
+        assert_eq!(pts[0].z, 0.0);
+        // Independent check: no segment enters a building.
+        for w in pts.windows(2) {
+            assert!(
+                site.first_building_hit(&w[0], &w[1]).is_none(),
+                "{:?} -> {:?}",
+                w[0],
+                w[1]
+            );
+        }
+        // The goal hover sits at the goal, and the detour is longer than the straight 120 m.
+        let goal = m.waypoints.iter().find(|w| w.1 > 0.0).unwrap();
+        assert!((goal.0.x - 60.0).abs() < 1e-9 && goal.0.y.abs() < 1e-9);
+        assert!(m.outbound_m > 40.0 + 120.0 + 20.0, "{}", m.outbound_m);
+        assert!(
+            m.outbound_m < 40.0 + 2.0 * ((70.0f64).hypot(90.0)) + 1.0,
+            "{}",
+            m.outbound_m
+        );
+    }
+
+    #[test]
+    fn blocked_goals_and_take_offs_are_reported() {
+        let site = site_with_wall();
+        let prisms = prisms_of(&site);
+        let spec = MissionSpec::default();
+        assert_eq!(
+            plan_out_and_back(&site, &prisms, [-60.0, 0.0], [0.0, 0.0], &spec),
+            Err(MissionError::GoalBlocked)
+        );
+        // A low building is fine to fly over but not to take off from.
+        assert_eq!(
+            plan_out_and_back(&site, &prisms, [70.0, 70.0], [-60.0, 0.0], &spec),
+            Err(MissionError::TakeoffBlocked)
+        );
+        let bad = MissionSpec {
+            cruise_alt_m: f64::NAN,
+            ..spec
+        };
+        assert!(matches!(
+            plan_out_and_back(&site, &prisms, [-60.0, 0.0], [60.0, 0.0], &bad),
+            Err(MissionError::Invalid(_))
+        ));
+    }
+}

@@ -1,0 +1,7 @@
+//! Coverage sweeps: from a take-off point, which goals can a drone reach and return from under a
+//! risk limit? Per goal an out-and-back [`mission`] planned around the site's buildings, then
+//! assessed like any route.
+
+pub mod mission;
+
+pub use mission::{Mission, MissionError, MissionSpec, plan_out_and_back, prisms_of};
