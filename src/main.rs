@@ -63,6 +63,17 @@ enum Command {
         #[arg(long)]
         compact: bool,
     },
+    /// Coverage sweep: out-and-back missions to goals around a take-off point, their CVaR, and
+    /// the coverable area; writes DIR/sweep.json.
+    Sweep {
+        /// Sweep request file.
+        request: PathBuf,
+        #[arg(long)]
+        out: PathBuf,
+        /// Worker threads (default: all cores).
+        #[arg(long)]
+        threads: Option<usize>,
+    },
     /// Run the HTTP service on the loaded model and wind fields (JSON logs on stderr).
     Serve(Box<flightrisk::config::ServeArgs>),
     /// Print the OpenAPI document (the committed openapi/flightrisk.json).
@@ -259,6 +270,18 @@ fn main() -> Result<()> {
             eprintln!("wrote {}", out.display());
             Ok(())
         }
+        Command::Sweep {
+            request,
+            out,
+            threads,
+        } => run_sweep_cli(
+            &cli.data_dir,
+            &cli.windfields_dir,
+            &cli.model,
+            &request,
+            &out,
+            threads,
+        ),
         Command::Openapi => {
             print!("{}", flightrisk::api::openapi::openapi_json());
             Ok(())
@@ -485,6 +508,55 @@ fn import_windfield(data_dir: &Path, cmd: ImportCommand) -> Result<()> {
         "wrote {} ({} directions)",
         out.join("site.json").display(),
         manifest.fields.len()
+    );
+    Ok(())
+}
+
+fn run_sweep_cli(
+    data_dir: &Path,
+    windfields_dir: &Path,
+    model: &Path,
+    request: &Path,
+    out: &Path,
+    threads: Option<usize>,
+) -> Result<()> {
+    let text = std::fs::read_to_string(request)
+        .with_context(|| format!("reading {}", request.display()))?;
+    let req: flightrisk::sweep::SweepRequest =
+        serde_json::from_str(&text).context("parsing the sweep request")?;
+    let ctx = AssessContext {
+        sites: Arc::new(SiteCatalog::load(data_dir, windfields_dir)?),
+        model: flightrisk::energy::load_model(model)?,
+        limits: Limits::default(),
+    };
+    let mut pool = rayon::ThreadPoolBuilder::new();
+    if let Some(t) = threads {
+        pool = pool.num_threads(t);
+    }
+    let pool = pool.build()?;
+    let bar = std::io::stderr()
+        .is_terminal()
+        .then(|| indicatif::ProgressBar::new(req.goals as u64));
+    let progress = |done: usize, _: usize| {
+        if let Some(b) = &bar {
+            b.set_position(done as u64);
+        }
+    };
+    let result = pool.install(|| flightrisk::sweep::run_sweep(&req, &ctx, &progress))?;
+    if let Some(b) = bar {
+        b.finish_and_clear();
+    }
+    std::fs::create_dir_all(out)?;
+    write_json(&out.join("sweep.json"), &result)?;
+    eprintln!(
+        "{} goals: {:.0} % within CVaR {}, coverage {:.4} km^2; {:.1} s ({:.1} s planning) -> {}",
+        result.goals.len(),
+        100.0 * result.covered_goal_fraction,
+        result.risk_limit,
+        result.coverage_km2,
+        result.timing.wall_s,
+        result.timing.planning_s,
+        out.join("sweep.json").display()
     );
     Ok(())
 }
