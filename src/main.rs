@@ -64,7 +64,7 @@ enum Command {
         compact: bool,
     },
     /// Coverage sweep: out-and-back missions to goals around a take-off point, their CVaR, and
-    /// the coverable area; writes DIR/sweep.json.
+    /// the coverable area; writes DIR/sweep.json and, on geo-referenced sites, DIR/sweep.geojson.
     Sweep {
         /// Sweep request file.
         request: PathBuf,
@@ -548,6 +548,12 @@ fn run_sweep_cli(
     }
     std::fs::create_dir_all(out)?;
     write_json(&out.join("sweep.json"), &result)?;
+    if let Some(origin) = ctx.sites.get(&req.site).and_then(|s| s.geo_origin) {
+        write_json(
+            &out.join("sweep.geojson"),
+            &flightrisk::sweep::sweep_geojson(&result, &origin),
+        )?;
+    }
     eprintln!(
         "{} goals: {:.0} % within CVaR {}, coverage {:.4} km^2; {:.1} s ({:.1} s planning) -> {}",
         result.goals.len(),

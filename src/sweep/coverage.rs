@@ -349,6 +349,54 @@ fn cvar_map(
     }
 }
 
+/// The sweep as an RFC 7946 FeatureCollection in WGS84: one Point per goal (status, CVaR, mean
+/// energy, covered) and one MultiPolygon of the map cells within the risk limit. Needs the
+/// site's geo origin.
+pub fn sweep_geojson(result: &SweepResult, origin: &crate::math::GeoOrigin) -> serde_json::Value {
+    let lonlat = |e: f64, n: f64| {
+        let (lat, lon, _) = origin.to_geodetic(&crate::math::Vec3::new(e, n, 0.0));
+        [lon, lat]
+    };
+    let mut features: Vec<serde_json::Value> = result
+        .goals
+        .iter()
+        .map(|g| {
+            serde_json::json!({
+                "type": "Feature",
+                "geometry": {"type": "Point", "coordinates": lonlat(g.east_m, g.north_m)},
+                "properties": {
+                    "status": g.status, "cvar": g.cvar, "mean_energy_kj": g.mean_energy_kj,
+                    "covered": g.cvar.is_some_and(|c| c <= result.risk_limit),
+                },
+            })
+        })
+        .collect();
+    let m = &result.map;
+    let cells: Vec<serde_json::Value> = (0..m.nx * m.ny)
+        .filter(|&k| m.cvar[k].is_some_and(|c| c <= result.risk_limit))
+        .map(|k| {
+            let (x0, y0) = (
+                m.origin_m[0] + (k % m.nx) as f64 * m.cell_m,
+                m.origin_m[1] + (k / m.nx) as f64 * m.cell_m,
+            );
+            let (x1, y1) = (x0 + m.cell_m, y0 + m.cell_m);
+            serde_json::json!([[
+                lonlat(x0, y0),
+                lonlat(x1, y0),
+                lonlat(x1, y1),
+                lonlat(x0, y1),
+                lonlat(x0, y0)
+            ]])
+        })
+        .collect();
+    features.push(serde_json::json!({
+        "type": "Feature",
+        "geometry": {"type": "MultiPolygon", "coordinates": cells},
+        "properties": {"kind": "covered_area", "risk_limit": result.risk_limit, "area_km2": result.coverage_km2},
+    }));
+    serde_json::json!({"type": "FeatureCollection", "features": features})
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -5,5 +5,5 @@
 pub mod coverage;
 pub mod mission;
 
-pub use coverage::{SweepError, SweepRequest, SweepResult, run_sweep, sample_goals};
+pub use coverage::{SweepError, SweepRequest, SweepResult, run_sweep, sample_goals, sweep_geojson};
 pub use mission::{Mission, MissionError, MissionSpec, plan_out_and_back, prisms_of};
