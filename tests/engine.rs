@@ -209,3 +209,34 @@ fn wgs84_route_is_converted_to_local_metres() {
     req.routes[0].waypoints[1].east_m = Some(0.0);
     assert!(assess(&req, &context(&data), &|_, _| {}).is_err());
 }
+
+/// Regression: a pass-through waypoint at the top of the final descent, reached downwind at
+/// 15 m/s ground speed, used to be flown through at full speed; the overshoot (> 30 m) failed
+/// most runs as lost track.
+#[test]
+fn sharp_corner_into_the_descent_is_a_stop_not_an_overshoot() {
+    let req: AssessmentRequest = serde_json::from_value(serde_json::json!({"routes": [{
+        "waypoints": [
+            {"east_m": 0.0, "north_m": 0.0, "alt_m": 0.0},
+            {"east_m": 0.0, "north_m": 0.0, "alt_m": 50.0},
+            {"east_m": -300.0, "north_m": 0.0, "alt_m": 50.0, "hover_s": 5.0},
+            {"east_m": 0.0, "north_m": 0.0, "alt_m": 50.0},
+            {"east_m": 0.0, "north_m": 0.0, "alt_m": 0.0}
+        ],
+        "wind": {"direction_from_deg": {"mean": 270.0, "std": 5.0}, "speed_mps": {"mean": 5.5, "std": 0.3},
+                 "turbulence": {"enabled": false}},
+        "runs": 40, "seed": 3
+    }]}))
+    .unwrap();
+    let ctx = AssessContext {
+        sites: Arc::new(SiteCatalog::default()),
+        model: flightrisk::energy::load_model(Path::new(concat!(
+            env!("CARGO_MANIFEST_DIR"),
+            "/models/liu.json"
+        )))
+        .unwrap(),
+        limits: Limits::default(),
+    };
+    let out = assess(&req, &ctx, &|_, _| {}).unwrap();
+    assert_eq!(out.routes[0].failed_runs, 0, "{:?}", out.routes[0].failures);
+}

@@ -70,6 +70,10 @@ pub enum GuidanceState {
 /// (climb/descent rate limited, heading held).
 const MIN_HORIZONTAL_SHARE: f64 = 0.05;
 
+/// Largest change of direction flown through at a pass-through waypoint, degrees; sharper
+/// corners (and any corner into a vertical leg) stop at the waypoint.
+const MAX_PASS_TURN_DEG: f64 = 45.0;
+
 /// Speed cap while holding a hover point, m/s.
 const MAX_HOLD_SPEED_MPS: f64 = 2.0;
 
@@ -147,6 +151,19 @@ impl Guidance {
     ) -> Self {
         debug_assert!(points_m.len() >= 2 && points_m.len() == hover_s.len());
         let last = points_m.len() - 1;
+        let unit = |a: Vec3, b: Vec3| (b - a).try_normalize(1e-9).unwrap_or_else(Vec3::zeros);
+        // A pass-through waypoint whose turn is sharper than MAX_PASS_TURN_DEG is a stop: no
+        // multirotor (and no DJI waypoint mission) carries cruise speed into a right angle or
+        // into a vertical descent; it would overshoot far off the next leg.
+        let sharp_turn = |i: usize| {
+            i + 2 <= last && {
+                let (a, b) = (
+                    unit(points_m[i], points_m[i + 1]),
+                    unit(points_m[i + 1], points_m[i + 2]),
+                );
+                a.dot(&b) < MAX_PASS_TURN_DEG.to_radians().cos()
+            }
+        };
         let legs: Vec<Leg> = points_m
             .windows(2)
             .enumerate()
@@ -165,7 +182,7 @@ impl Guidance {
                     len_m,
                     heading_rad: (horizontal_norm(dir.x, dir.y) > MIN_HORIZONTAL_SHARE)
                         .then(|| dir.y.atan2(dir.x)),
-                    stops: i + 1 == last || hover_s[i + 1] > 0.0,
+                    stops: i + 1 == last || hover_s[i + 1] > 0.0 || sharp_turn(i),
                 }
             })
             .collect();
