@@ -9,6 +9,10 @@ use crate::wind::{DrydenTurbulence, InletCondition, SteadyWind, UniformWind, Win
 use rand::Rng;
 use rand_distr::{Distribution, StandardNormal};
 
+/// Grids up to this many nodes are blended once per run: a run makes some 2000 to 5000 wind
+/// lookups, each of which would otherwise sample two grids.
+const PREMIX_MAX_NODES: usize = 4096;
+
 /// Why a run could not follow its route.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord, serde::Serialize)]
 #[serde(rename_all = "snake_case")]
@@ -47,7 +51,14 @@ pub struct FlightOutcome {
 pub fn simulate_flight<R: Rng + ?Sized>(scn: &Scenario, rng: &mut R) -> FlightOutcome {
     let inlet = scn.wind.inlet.sample(rng);
     let steady = match &scn.wind.site {
-        Some(site) => SteadyWind::Gridded(site.field.at_inlet(inlet)),
+        Some(site) => {
+            let blend = site.field.at_inlet(inlet);
+            if blend.nodes() <= PREMIX_MAX_NODES {
+                SteadyWind::Premixed(blend.premixed())
+            } else {
+                SteadyWind::Gridded(blend)
+            }
+        }
         None => SteadyWind::Uniform(UniformWind::from_bearing(
             inlet.direction_from_deg,
             inlet.speed_mps,

@@ -143,6 +143,22 @@ impl BlendedField<'_> {
     pub fn weight_b(&self) -> f64 {
         self.weight_b
     }
+
+    /// Nodes of one grid: what [`Self::premixed`] costs to build.
+    pub fn nodes(&self) -> usize {
+        self.a.len()
+    }
+
+    /// The blend and scale applied once to every node: one grid lookup per call instead of
+    /// two. Blending and interpolating are both linear, so lookups agree up to f32 rounding.
+    pub fn premixed(&self) -> VectorGrid {
+        VectorGrid::weighted_sum(
+            self.a,
+            (1.0 - self.weight_b) * self.scale,
+            self.b,
+            self.weight_b * self.scale,
+        )
+    }
 }
 
 impl WindField for BlendedField<'_> {
@@ -161,6 +177,37 @@ impl WindField for BlendedField<'_> {
 mod tests {
     use super::*;
     use approx::assert_abs_diff_eq;
+
+    #[test]
+    fn premixed_grid_matches_the_blend() {
+        let a = VectorGrid::new(
+            Vec3::zeros(),
+            Vec3::repeat(10.0),
+            [3, 2, 2],
+            (0..12).map(|i| [i as f32, 1.0, -0.5]).collect(),
+        )
+        .unwrap();
+        let b = VectorGrid::new(
+            Vec3::zeros(),
+            Vec3::repeat(10.0),
+            [3, 2, 2],
+            (0..12).map(|i| [2.0, -(i as f32), 0.25]).collect(),
+        )
+        .unwrap();
+        let f = DirectionalField::new(vec![0.0, 90.0], vec![a, b], 10.0).unwrap();
+        let blend = f.at_inlet(InletCondition {
+            direction_from_deg: 30.0,
+            speed_mps: 7.0,
+        });
+        let pre = blend.premixed();
+        for p in [
+            Vec3::new(3.0, 4.0, 5.0),
+            Vec3::new(17.0, 1.0, 9.0),
+            Vec3::new(25.0, -3.0, 40.0),
+        ] {
+            assert_abs_diff_eq!(pre.sample(&p), blend.velocity_at(&p), epsilon = 1e-5);
+        }
+    }
 
     fn constant(v: [f32; 3]) -> VectorGrid {
         VectorGrid::new(Vec3::zeros(), Vec3::repeat(10.0), [2, 2, 1], vec![v; 4]).unwrap()

@@ -80,6 +80,41 @@ impl VectorGrid {
         self
     }
 
+    /// `wa a + wb b` node by node; `b` must have `a`'s geometry (as within a
+    /// [`super::DirectionalField`]).
+    pub fn weighted_sum(a: &VectorGrid, wa: f64, b: &VectorGrid, wb: f64) -> VectorGrid {
+        debug_assert_eq!(a.dims, b.dims);
+        let data = a
+            .data
+            .iter()
+            .zip(&b.data)
+            .map(|(x, y)| std::array::from_fn(|c| (wa * x[c] as f64 + wb * y[c] as f64) as f32))
+            .collect();
+        VectorGrid {
+            data,
+            ..a.clone_geometry()
+        }
+    }
+
+    fn clone_geometry(&self) -> VectorGrid {
+        VectorGrid {
+            origin_m: self.origin_m,
+            spacing_m: self.spacing_m,
+            dims: self.dims,
+            data: Vec::new(),
+            log_law_z0_m: self.log_law_z0_m,
+        }
+    }
+
+    /// Number of nodes.
+    pub fn len(&self) -> usize {
+        self.data.len()
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.data.is_empty()
+    }
+
     /// Lower corner of the grid, ENU m.
     pub fn min_corner_m(&self) -> Vec3 {
         self.origin_m

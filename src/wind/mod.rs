@@ -51,6 +51,9 @@ impl WindField for UniformWind {
 pub enum SteadyWind<'a> {
     Uniform(UniformWind),
     Gridded(BlendedField<'a>),
+    /// A blend computed once for the run (small grids, where that is cheaper than blending at
+    /// every lookup).
+    Premixed(VectorGrid),
 }
 
 impl WindField for SteadyWind<'_> {
@@ -59,6 +62,7 @@ impl WindField for SteadyWind<'_> {
         match self {
             SteadyWind::Uniform(u) => u.velocity_at(p),
             SteadyWind::Gridded(g) => g.velocity_at(p),
+            SteadyWind::Premixed(g) => g.sample(p),
         }
     }
 }
