@@ -81,6 +81,7 @@ pub async fn create_assessment(
     let run = state.engine.assess(
         Lane::Interactive,
         Arc::new(req),
+        valid,
         Arc::new(|_, _| {}),
         cancel,
     );

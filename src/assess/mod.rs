@@ -116,6 +116,18 @@ pub fn assess_cancellable(
     cancel: &AtomicBool,
 ) -> Result<AssessmentResponse, AssessError> {
     let routes = validate_request(req, ctx)?;
+    assess_validated(req, &routes, ctx, progress, cancel)
+}
+
+/// Runs routes [`validate_request`] already turned into scenarios (`routes[i]` from
+/// `req.routes[i]`), for callers that validate first to check budgets.
+pub fn assess_validated(
+    req: &AssessmentRequest,
+    routes: &[ValidRoute],
+    ctx: &AssessContext,
+    progress: &(dyn Fn(usize, usize) + Sync),
+    cancel: &AtomicBool,
+) -> Result<AssessmentResponse, AssessError> {
     let total: usize = routes.iter().map(|r| r.runs.get()).sum();
     let mut done_before = 0;
     let mut out = Vec::with_capacity(routes.len());

@@ -7,7 +7,7 @@
 //! latency while a job runs.
 
 use crate::assess::dto::{AssessmentRequest, AssessmentResponse};
-use crate::assess::{AssessContext, AssessError, assess_cancellable};
+use crate::assess::{AssessContext, AssessError, ValidRoute, assess_validated};
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 
@@ -67,12 +67,13 @@ impl Engine {
         self.interactive.current_num_threads()
     }
 
-    /// Runs `req` on the lane's pool; a panic in the engine comes back as
-    /// [`AssessError::Engine`].
+    /// Runs `req`, validated by the caller into `routes`, on the lane's pool; a panic in the
+    /// engine comes back as [`AssessError::Engine`].
     pub async fn assess(
         &self,
         lane: Lane,
         req: Arc<AssessmentRequest>,
+        routes: Vec<ValidRoute>,
         progress: Progress,
         cancel: Arc<AtomicBool>,
     ) -> Result<AssessmentResponse, AssessError> {
@@ -86,7 +87,7 @@ impl Engine {
         pool.spawn(move || {
             let _entered = span.enter();
             let out = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
-                assess_cancellable(&req, &ctx, &*progress, &cancel)
+                assess_validated(&req, &routes, &ctx, &*progress, &cancel)
             }))
             .unwrap_or_else(|_| Err(AssessError::Engine("the engine panicked".into())));
             let _ = tx.send(out);

@@ -200,9 +200,11 @@ impl JobRunner {
                 Ordering::Relaxed,
             );
         });
+        // Validated again: limits or sites may have changed since the job was accepted.
+        let routes = crate::assess::validate_request(&req, &self.engine.ctx)?;
         let run = self
             .engine
-            .assess(Lane::Batch, Arc::new(req), report, cancel);
+            .assess(Lane::Batch, Arc::new(req), routes, report, cancel);
         tokio::pin!(run);
         let mut tick = tokio::time::interval(PROGRESS_PERIOD);
         let result = loop {
