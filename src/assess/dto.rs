@@ -66,10 +66,10 @@ pub struct RouteRequest {
     pub seed: u64,
 }
 
-fn default_airspeed() -> f64 {
+pub(crate) fn default_airspeed() -> f64 {
     10.0
 }
-fn default_density() -> f64 {
+pub(crate) fn default_density() -> f64 {
     crate::math::RHO_SEA_LEVEL_KGPM3
 }
 fn default_runs() -> u64 {
@@ -192,6 +192,17 @@ pub struct RiskDto {
     #[serde(default, skip_serializing_if = "Option::is_none")]
     #[schema(exclusive_minimum = 0.0, exclusive_maximum = 1.0)]
     pub nu: Option<f64>,
+}
+
+impl RiskDto {
+    /// The risk profile for a battery of `battery_kj`, defaults applied.
+    pub fn profile(
+        &self,
+        battery_kj: f64,
+    ) -> Result<crate::risk::RiskProfile, crate::risk::RiskError> {
+        let lambda = self.lambda_kj.unwrap_or(0.25 * battery_kj);
+        crate::risk::RiskProfile::new(battery_kj, lambda, self.gamma_kj)
+    }
 }
 
 /// Result for all routes, in request order.

@@ -124,13 +124,16 @@ pub fn validate_route(
         }
         (true, w20_mps) => TurbulenceSpec::Dryden { w20_mps },
     };
-    let b = r.battery.usable_energy_kj;
-    let lambda = r.risk.lambda_kj.unwrap_or(0.25 * b);
-    let profile = RiskProfile::new(b, lambda, r.risk.gamma_kj).map_err(|e| match e {
-        crate::risk::RiskError::InvalidBattery { .. } => err(&at, "battery.usable_energy_kj", &e),
-        crate::risk::RiskError::InvalidReserve { .. } => err(&at, "risk.lambda_kj", &e),
-        _ => err(&at, "risk.gamma_kj", &e),
-    })?;
+    let profile = r
+        .risk
+        .profile(r.battery.usable_energy_kj)
+        .map_err(|e| match e {
+            crate::risk::RiskError::InvalidBattery { .. } => {
+                err(&at, "battery.usable_energy_kj", &e)
+            }
+            crate::risk::RiskError::InvalidReserve { .. } => err(&at, "risk.lambda_kj", &e),
+            _ => err(&at, "risk.gamma_kj", &e),
+        })?;
     let level = RiskLevel::new(r.risk.nu.unwrap_or(0.95)).map_err(|e| err(&at, "risk.nu", &e))?;
     let runs = RunCount::new(r.runs)
         .ok()

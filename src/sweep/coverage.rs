@@ -26,13 +26,13 @@ pub struct SweepRequest {
     #[serde(default)]
     pub mission: MissionSpec,
     /// Cruise airspeed, m/s. Default 10.
-    #[serde(default = "default_airspeed")]
+    #[serde(default = "crate::assess::dto::default_airspeed")]
     pub cruise_airspeed_mps: f64,
     #[serde(default)]
     pub vehicle: VehicleDto,
     #[serde(default)]
     pub payload_kg: f64,
-    #[serde(default = "default_density")]
+    #[serde(default = "crate::assess::dto::default_density")]
     pub air_density_kgpm3: f64,
     #[serde(default)]
     pub battery: BatteryDto,
@@ -56,12 +56,6 @@ pub struct SweepRequest {
 
 fn default_goals() -> usize {
     50
-}
-fn default_airspeed() -> f64 {
-    10.0
-}
-fn default_density() -> f64 {
-    crate::math::RHO_SEA_LEVEL_KGPM3
 }
 fn default_runs() -> u64 {
     200
@@ -171,6 +165,15 @@ pub fn run_sweep(
     if !req.takeoff_m.iter().all(|v| v.is_finite()) {
         return Err(invalid("takeoff_m", "must be finite"));
     }
+    // Every check before the first goal is flown.
+    let max_risk = risk_ceiling(req)?;
+    let cell = req.map_cell_m.unwrap_or(req.radius_m / 25.0);
+    if !(cell.is_finite() && cell > 0.0 && req.radius_m / cell <= 1000.0) {
+        return Err(invalid(
+            "map_cell_m",
+            "must be positive, at most 1000 cells per radius",
+        ));
+    }
     let prisms = prisms_of(&site);
     let goals = sample_goals(req.takeoff_m, req.radius_m, req.goals, req.seed);
     let (mut planning_s, mut sim_s, mut inf_s) = (0.0, 0.0, 0.0);
@@ -231,14 +234,6 @@ pub fn run_sweep(
         results.push(out);
         progress(i + 1, goals.len());
     }
-    let max_risk = risk_ceiling(req, ctx)?;
-    let cell = req.map_cell_m.unwrap_or(req.radius_m / 25.0);
-    if !(cell.is_finite() && cell > 0.0 && req.radius_m / cell <= 1000.0) {
-        return Err(invalid(
-            "map_cell_m",
-            "must be positive, at most 1000 cells per radius",
-        ));
-    }
     let map = cvar_map(req.takeoff_m, req.radius_m, cell, &results, max_risk);
     let covered_cells = map
         .cvar
@@ -269,16 +264,11 @@ pub fn run_sweep(
 }
 
 /// The risk an unreachable goal counts as: the profile's maximum, `exp(gamma / lambda) - 1`.
-fn risk_ceiling(req: &SweepRequest, _ctx: &AssessContext) -> Result<f64, SweepError> {
-    let b = req.battery.usable_energy_kj;
-    let lambda = req.risk.lambda_kj.unwrap_or(0.25 * b);
-    let gamma = req.risk.gamma_kj.unwrap_or(lambda * std::f64::consts::LN_2);
-    let r = (gamma / lambda).exp() - 1.0;
-    if r.is_finite() {
-        Ok(r)
-    } else {
-        Err(invalid("risk", "gamma / lambda overflows"))
-    }
+fn risk_ceiling(req: &SweepRequest) -> Result<f64, SweepError> {
+    req.risk
+        .profile(req.battery.usable_energy_kj)
+        .map(|p| p.max_risk())
+        .map_err(|e| invalid("risk", e))
 }
 
 fn route_request(req: &SweepRequest, path: &[[f64; 4]], goal: usize) -> AssessmentRequest {
