@@ -201,8 +201,28 @@ pub fn buildings_from_geojson(
         .collect()
 }
 
-/// Writes a site folder for fields that exist already (importers): one `.npy` per direction,
-/// an all-clear obstacle mask unless `mask` is given, the buildings, and `site.json`.
+/// 1 at grid nodes inside a building, x fastest (the `obstacle_mask.npy` layout).
+pub fn obstacle_mask(grid: &GridSpec, buildings: &[Building]) -> Vec<u8> {
+    let [nx, ny, _] = grid.size;
+    (0..grid.len())
+        .map(|n| {
+            let p = Vec3::from(grid.node_m(n % nx, (n / nx) % ny, n / (nx * ny)));
+            u8::from(buildings.iter().any(|b| b.contains(&p)))
+        })
+        .collect()
+}
+
+/// File of one direction's field: `wind_from_030.npy` (`wind_from_030.5.npy` off the degree).
+pub fn field_file_name(from_deg: f64) -> String {
+    if from_deg.fract() == 0.0 {
+        format!("wind_from_{:03}.npy", from_deg as i64)
+    } else {
+        format!("wind_from_{from_deg:05.1}.npy")
+    }
+}
+
+/// Writes a site folder: one `.npy` per direction, the obstacle mask of `buildings`, the
+/// buildings, and `site.json` (importers and the CFD pipeline).
 #[allow(clippy::too_many_arguments)]
 pub fn write_site_dir(
     dir: &Path,
@@ -217,24 +237,16 @@ pub fn write_site_dir(
 ) -> Result<SiteManifest, FormatError> {
     std::fs::create_dir_all(dir).map_err(|e| ferr(dir, e))?;
     let g0 = &field.grids()[0];
-    let (lo, dims) = (g0.min_corner_m(), g0.dims());
-    let hi = g0.max_corner_m();
-    let step = |a: usize| {
-        if dims[a] > 1 {
-            (hi[a] - lo[a]) / (dims[a] - 1) as f64
-        } else {
-            1.0
-        }
-    };
+    let (lo, step) = (g0.min_corner_m(), g0.spacing_m());
     let grid = GridSpec {
         origin_m: [lo.x, lo.y, lo.z],
-        spacing_m: [step(0), step(1), step(2)],
-        size: dims,
+        spacing_m: [step.x, step.y, step.z],
+        size: g0.dims(),
     };
-    let [nx, ny, nz] = dims;
+    let [nx, ny, nz] = grid.size;
     let mut fields = Vec::new();
     for (g, &d) in field.grids().iter().zip(field.directions_from_deg()) {
-        let file = format!("wind_from_{:05.1}.npy", d);
+        let file = field_file_name(d);
         let mut flat = Vec::with_capacity(3 * grid.len());
         for k in 0..nz {
             for j in 0..ny {
@@ -251,12 +263,7 @@ pub fn write_site_dir(
             file,
         });
     }
-    let mask: Vec<u8> = (0..grid.len())
-        .map(|n| {
-            let p = grid.node_m(n % nx, (n / nx) % ny, n / (nx * ny));
-            u8::from(buildings.iter().any(|b| b.contains(&Vec3::from(p))))
-        })
-        .collect();
+    let mask = obstacle_mask(&grid, buildings);
     let mask_path = dir.join("obstacle_mask.npy");
     write_npy(&mask_path, &[nz, ny, nx], &mask).map_err(|e| ferr(&mask_path, e))?;
     let geojson = match &geo_origin {
@@ -265,7 +272,8 @@ pub fn write_site_dir(
         None => return Err(ferr(dir, "buildings need a geo origin")),
     };
     let b_path = dir.join("buildings.geojson");
-    std::fs::write(&b_path, geojson.to_string() + "\n").map_err(|e| ferr(&b_path, e))?;
+    let text = serde_json::to_string_pretty(&geojson).map_err(|e| ferr(&b_path, e))? + "\n";
+    std::fs::write(&b_path, text).map_err(|e| ferr(&b_path, e))?;
     let m = SiteManifest {
         name: name.into(),
         description: description.into(),

@@ -130,6 +130,11 @@ impl VectorGrid {
         self.origin_m + self.spacing_m.component_mul(&d)
     }
 
+    /// Node spacing along x, y, z, m.
+    pub fn spacing_m(&self) -> Vec3 {
+        self.spacing_m
+    }
+
     /// Node counts along x, y, z.
     pub fn dims(&self) -> [usize; 3] {
         self.dims
