@@ -24,8 +24,7 @@ pub struct JobStatusDto {
     pub id: String,
     /// Job kind, e.g. `assessment`.
     pub kind: String,
-    #[schema(value_type = String, example = "running")]
-    pub status: JobStatusName,
+    pub status: JobStatus,
     /// Fraction of Monte Carlo runs done, 0..1.
     pub progress: f64,
     /// RFC 3339, UTC.
@@ -38,29 +37,6 @@ pub struct JobStatusDto {
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub error: Option<JobError>,
     pub links: JobLinks,
-}
-
-/// `accepted`, `running`, `successful`, `failed` or `dismissed`.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, ToSchema)]
-#[serde(rename_all = "snake_case")]
-pub enum JobStatusName {
-    Accepted,
-    Running,
-    Successful,
-    Failed,
-    Dismissed,
-}
-
-impl From<JobStatus> for JobStatusName {
-    fn from(s: JobStatus) -> Self {
-        match s {
-            JobStatus::Accepted => Self::Accepted,
-            JobStatus::Running => Self::Running,
-            JobStatus::Successful => Self::Successful,
-            JobStatus::Failed => Self::Failed,
-            JobStatus::Dismissed => Self::Dismissed,
-        }
-    }
 }
 
 /// Related resources.
@@ -120,7 +96,7 @@ pub fn job_status(state: &AppState, job: &JobRecord) -> JobStatusDto {
     JobStatusDto {
         id: job.id.clone(),
         kind: job.kind.clone(),
-        status: job.status.into(),
+        status: job.status,
         progress,
         created_at: rfc3339(job.created_at_ms),
         started_at: job.started_at_ms.map(rfc3339),

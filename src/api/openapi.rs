@@ -33,7 +33,7 @@ use utoipa::{Modify, OpenApi};
         problem::Problem,
         problem::ProblemField,
         jobs::JobStatusDto,
-        jobs::JobStatusName,
+        crate::store::JobStatus,
         jobs::JobList,
         catalog::SiteDto,
         catalog::ModelDto,
