@@ -31,6 +31,7 @@ pub mod energy;
 pub mod jobs;
 pub mod math;
 pub mod plan;
+pub mod plotting;
 pub mod risk;
 pub mod sim;
 pub mod site;

@@ -64,7 +64,8 @@ enum Command {
         compact: bool,
     },
     /// Coverage sweep: out-and-back missions to goals around a take-off point, their CVaR, and
-    /// the coverable area; writes DIR/sweep.json and, on geo-referenced sites, DIR/sweep.geojson.
+    /// the coverable area; writes DIR/sweep.json, DIR/sweep.png and, on geo-referenced sites,
+    /// DIR/sweep.geojson.
     Sweep {
         /// Sweep request file.
         request: PathBuf,
@@ -110,7 +111,6 @@ enum WindfieldCommand {
     #[command(subcommand)]
     Import(ImportCommand),
     /// PNG map of a site folder's horizontal wind at one height for one inlet direction.
-    #[cfg(feature = "plots")]
     Plot {
         /// Site folder (with site.json).
         site: PathBuf,
@@ -122,8 +122,9 @@ enum WindfieldCommand {
         height: f64,
         #[arg(long)]
         out: PathBuf,
-        #[arg(long, default_value = flightrisk::train::plots::DEFAULT_FONT)]
-        font: PathBuf,
+        /// TrueType font for the plots' text (default: the embedded DejaVu Sans).
+        #[arg(long)]
+        font: Option<PathBuf>,
     },
 }
 
@@ -178,8 +179,9 @@ enum ModelCommand {
         split: PathBuf,
         #[arg(long, default_value = "models")]
         models_dir: PathBuf,
-        #[arg(long, default_value = flightrisk::train::plots::DEFAULT_FONT)]
-        font: PathBuf,
+        /// TrueType font for the plots' text (default: the embedded DejaVu Sans).
+        #[arg(long)]
+        font: Option<PathBuf>,
     },
     /// Train the s-TCN and b-TCN on the split and export them to ONNX, train the LSTM baselines,
     /// evaluate everything beside the Liu model, and write models/REPORT.md, per-flight.csv and
@@ -198,9 +200,9 @@ enum ModelCommand {
         max_epochs: usize,
         #[arg(long, default_value_t = 42)]
         seed: u64,
-        /// TrueType font for the plots' text.
-        #[arg(long, default_value = flightrisk::train::plots::DEFAULT_FONT)]
-        font: PathBuf,
+        /// TrueType font for the plots' text (default: the embedded DejaVu Sans).
+        #[arg(long)]
+        font: Option<PathBuf>,
     },
     /// Fit the Liu 2017 model on the training flights and write its manifest with metrics.
     FitLiu {
@@ -256,7 +258,6 @@ fn main() -> Result<()> {
             Ok(())
         }
         Command::Windfield(WindfieldCommand::Import(cmd)) => import_windfield(&cli.data_dir, cmd),
-        #[cfg(feature = "plots")]
         Command::Windfield(WindfieldCommand::Plot {
             site,
             direction,
@@ -264,7 +265,7 @@ fn main() -> Result<()> {
             out,
             font,
         }) => {
-            flightrisk::train::plots::use_font(&font)?;
+            flightrisk::plotting::use_font(font.as_deref())?;
             let site = flightrisk::site::format::load_site_dir(&site)?;
             flightrisk::cfd::plot::plot_wind(&out, &site, direction, height)?;
             eprintln!("wrote {}", out.display());
@@ -332,7 +333,7 @@ fn main() -> Result<()> {
             &arch,
             max_epochs,
             seed,
-            &font,
+            font.as_deref(),
         ),
         #[cfg(feature = "train")]
         Command::Model(ModelCommand::Report {
@@ -347,7 +348,7 @@ fn main() -> Result<()> {
             flightrisk::train::pipeline::report(
                 &models_dir,
                 &sets,
-                &font,
+                font.as_deref(),
                 "flightrisk model report",
             )?;
             eprintln!("wrote {}", models_dir.join("REPORT.md").display());
@@ -537,8 +538,9 @@ fn run_sweep_cli(
     let bar = std::io::stderr()
         .is_terminal()
         .then(|| indicatif::ProgressBar::new(req.goals as u64));
-    let progress = |done: usize, _: usize| {
+    let progress = |done: usize, total: usize| {
         if let Some(b) = &bar {
+            b.set_length(total as u64);
             b.set_position(done as u64);
         }
     };
@@ -548,20 +550,25 @@ fn run_sweep_cli(
     }
     std::fs::create_dir_all(out)?;
     write_json(&out.join("sweep.json"), &result)?;
-    if let Some(origin) = ctx.sites.get(&req.site).and_then(|s| s.geo_origin) {
+    let site = ctx.sites.get(&req.site).context("the sweep's site")?;
+    std::fs::write(
+        out.join("sweep.png"),
+        flightrisk::sweep::sweep_png(&result, &site)?,
+    )?;
+    if let Some(origin) = site.geo_origin {
         write_json(
             &out.join("sweep.geojson"),
             &flightrisk::sweep::sweep_geojson(&result, &origin),
         )?;
     }
     eprintln!(
-        "{} goals: {:.0} % within CVaR {}, coverage {:.4} km^2; {:.1} s ({:.1} s planning) -> {}",
+        "{} goals: {:.0} % within CVaR {}, coverage {:.4} km^2; {:.1} s ({:.1} CPU s planning) -> {}",
         result.goals.len(),
         100.0 * result.covered_goal_fraction,
         result.risk_limit,
         result.coverage_km2,
         result.timing.wall_s,
-        result.timing.planning_s,
+        result.timing.planning_cpu_s,
         out.join("sweep.json").display()
     );
     Ok(())
@@ -643,7 +650,7 @@ fn train_models(
     arch: &str,
     max_epochs: usize,
     seed: u64,
-    font: &Path,
+    font: Option<&Path>,
 ) -> Result<()> {
     use flightrisk::train::pipeline;
     use flightrisk::train::tcn::TcnConfig;

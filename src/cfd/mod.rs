@@ -8,7 +8,6 @@
 //! the pipeline working.
 
 pub mod openfoam;
-#[cfg(feature = "plots")]
 pub mod plot;
 
 use crate::math::{GeoOrigin, bearing_to_enu_unit};

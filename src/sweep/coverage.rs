@@ -1,113 +1,146 @@
-//! A coverage sweep: goals in a disc around the take-off point, an out-and-back mission to each,
-//! its Monte Carlo risk, and a gridded CVaR map with the area coverable under a risk limit.
+//! A coverage sweep: an out-and-back mission to each goal, its Monte Carlo risk, and a gridded
+//! CVaR map with the area coverable under a risk limit.
+//!
+//! Goals are independent and individually seeded, so any subset can run anywhere, in any
+//! order, and [`run_goals`] on ranges followed by [`assemble`] gives exactly what
+//! [`run_sweep`] gives in one piece. The job runner relies on that to split sweeps into chunks.
 
-use super::mission::{MissionError, MissionSpec, plan_out_and_back, prisms_of};
-use crate::assess::dto::{
-    AssessmentRequest, BatteryDto, RiskDto, RouteRequest, VehicleDto, WaypointDto, WindDto,
-};
-use crate::assess::{AssessContext, AssessError, assess};
-use rand::{RngExt, SeedableRng};
+use super::mission::{MissionError, plan_out_and_back};
+use super::request::{SweepError, SweepPlan, SweepRequest, invalid};
+use crate::assess::{AssessContext, AssessError, assess_cancellable};
+use crate::math::Vec3;
+use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
+use std::collections::BTreeMap;
+use std::ops::Range;
+use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
 use std::time::Instant;
+use utoipa::ToSchema;
 
-/// What a sweep asks. Everything but `site`, `takeoff` and `radius_m` has a default.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct SweepRequest {
-    /// Site with buildings and CFD wind fields.
-    pub site: String,
-    /// Take-off point, ENU m on the site: `[east_m, north_m]`.
-    pub takeoff_m: [f64; 2],
-    /// Goals lie within this distance of the take-off point, m.
-    pub radius_m: f64,
-    /// Goals drawn uniformly in the disc (seeded by `seed`). Default 50.
-    #[serde(default = "default_goals")]
-    pub goals: usize,
-    #[serde(default)]
-    pub mission: MissionSpec,
-    /// Cruise airspeed, m/s. Default 10.
-    #[serde(default = "crate::assess::dto::default_airspeed")]
-    pub cruise_airspeed_mps: f64,
-    #[serde(default)]
-    pub vehicle: VehicleDto,
-    #[serde(default)]
-    pub payload_kg: f64,
-    #[serde(default = "crate::assess::dto::default_density")]
-    pub air_density_kgpm3: f64,
-    #[serde(default)]
-    pub battery: BatteryDto,
-    #[serde(default)]
-    pub wind: WindDto,
-    #[serde(default)]
-    pub risk: RiskDto,
-    /// Monte Carlo runs per goal. Default 200.
-    #[serde(default = "default_runs")]
-    pub runs_per_goal: u64,
-    /// Seed of the goal draw and of every goal's runs. Default 0.
-    #[serde(default)]
-    pub seed: u64,
-    /// A goal is covered when its CVaR is at most this. Default 0.5.
-    #[serde(default = "default_limit")]
-    pub risk_limit: f64,
-    /// Cell of the gridded CVaR map, m. Default radius / 25.
-    #[serde(default)]
-    pub map_cell_m: Option<f64>,
+/// What became of a goal.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, ToSchema)]
+#[serde(rename_all = "snake_case")]
+pub enum GoalStatus {
+    /// Planned and assessed.
+    Assessed,
+    /// Outside the site's wind-field footprint.
+    OutsideSite,
+    /// Inside or too close to a building for a vertical landing.
+    GoalBlocked,
+    /// The planner found no path around the buildings within its budget.
+    Unreachable,
+    /// The planned round trip failed route validation (reported in the log).
+    InvalidRoute,
 }
 
-fn default_goals() -> usize {
-    50
+/// Energy of a goal's completed runs, kJ.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
+pub struct GoalEnergy {
+    pub mean: f64,
+    pub std: f64,
+    pub p50: f64,
+    pub p95: f64,
 }
-fn default_runs() -> u64 {
-    200
-}
-fn default_limit() -> f64 {
-    0.5
+
+/// Where one goal's time went, CPU s.
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize, ToSchema)]
+pub struct GoalTiming {
+    pub planning_s: f64,
+    pub simulation_s: f64,
+    pub inference_s: f64,
 }
 
 /// One goal's outcome.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
 pub struct GoalResult {
+    /// Index in the sweep's goal order.
+    pub index: usize,
     pub east_m: f64,
     pub north_m: f64,
-    /// `assessed`, or why not: `outside_site`, `goal_blocked`, `unreachable`, `invalid_route`.
-    pub status: String,
-    /// Round-trip waypoints `[east_m, north_m, alt_m, hover_s]`.
+    pub status: GoalStatus,
+    /// Round-trip waypoints `[east_m, north_m, alt_m, hover_s]`; empty unless planned.
     pub path: Vec<[f64; 4]>,
+    /// Round-trip length, m.
     pub route_length_m: Option<f64>,
-    pub mean_energy_kj: Option<f64>,
+    pub energy_kj: Option<GoalEnergy>,
+    /// Risk statistics over all runs (failed runs at the profile's maximum).
+    pub mean_risk: Option<f64>,
+    pub var: Option<f64>,
     pub cvar: Option<f64>,
+    pub runs: u64,
     pub failed_runs: u64,
+    /// Failed runs by reason (e.g. `timeout` in headwinds above the cruise airspeed).
+    pub failures: BTreeMap<String, u64>,
+    pub timing: GoalTiming,
 }
 
-/// CVaR on a grid over the disc: each cell takes the CVaR of its nearest assessed goal
-/// (unreachable goals count as risk `max_risk`); cells outside the disc are null.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+impl GoalResult {
+    fn unassessed(index: usize, goal: [f64; 2], status: GoalStatus) -> Self {
+        Self {
+            index,
+            east_m: goal[0],
+            north_m: goal[1],
+            status,
+            path: Vec::new(),
+            route_length_m: None,
+            energy_kj: None,
+            mean_risk: None,
+            var: None,
+            cvar: None,
+            runs: 0,
+            failed_runs: 0,
+            failures: BTreeMap::new(),
+            timing: GoalTiming::default(),
+        }
+    }
+}
+
+/// CVaR on a grid over the disc: each cell takes the CVaR of its nearest goal (goals not
+/// assessed count as the risk profile's maximum); cells outside the disc are null.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
 pub struct CvarMap {
     /// South-west corner of cell (0, 0), ENU m.
     pub origin_m: [f64; 2],
     pub cell_m: f64,
     pub nx: usize,
     pub ny: usize,
-    /// Row-major, x fastest.
+    /// Row-major from the south, x (east) fastest.
     pub cvar: Vec<Option<f64>>,
 }
 
+impl CvarMap {
+    /// Centre of cell `(i, j)`, ENU m.
+    pub fn cell_centre(&self, i: usize, j: usize) -> [f64; 2] {
+        [
+            self.origin_m[0] + (i as f64 + 0.5) * self.cell_m,
+            self.origin_m[1] + (j as f64 + 0.5) * self.cell_m,
+        ]
+    }
+}
+
 /// Where the time went, s.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
 pub struct SweepTiming {
+    /// Wall time of the last attempt (a job resumed after a restart counts from then).
     pub wall_s: f64,
-    pub planning_s: f64,
+    /// CPU time summed over goals and threads.
+    pub planning_cpu_s: f64,
     pub simulation_cpu_s: f64,
     pub inference_cpu_s: f64,
 }
 
 /// The sweep's answer.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
 pub struct SweepResult {
     pub site: String,
+    /// Take-off, ENU m.
     pub takeoff_m: [f64; 2],
+    /// Take-off `[lat_deg, lon_deg]` on a geo-referenced site.
+    pub takeoff_wgs84: Option<[f64; 2]>,
     pub radius_m: f64,
     pub risk_limit: f64,
+    /// Risk of goals that were not assessed, and of failed runs.
+    pub max_risk: f64,
     pub goals: Vec<GoalResult>,
     pub map: CvarMap,
     /// Area of the disc whose map CVaR is within the limit, km^2.
@@ -117,188 +150,166 @@ pub struct SweepResult {
     pub timing: SweepTiming,
 }
 
-/// A sweep that cannot run.
-#[derive(Debug, thiserror::Error)]
-pub enum SweepError {
-    #[error("{field}: {detail}")]
-    Invalid { field: String, detail: String },
-    #[error("engine failure: {0}")]
-    Engine(String),
-}
-
-fn invalid(field: &str, detail: impl ToString) -> SweepError {
-    SweepError::Invalid {
-        field: field.into(),
-        detail: detail.to_string(),
-    }
-}
-
-/// Goals uniform in the disc (area-uniform: radius ~ R sqrt(u)).
-pub fn sample_goals(centre: [f64; 2], radius_m: f64, count: usize, seed: u64) -> Vec<[f64; 2]> {
-    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed ^ 0x5eed_90a1);
-    (0..count)
-        .map(|_| {
-            let r = radius_m * rng.random::<f64>().sqrt();
-            let a = rng.random::<f64>() * std::f64::consts::TAU;
-            [centre[0] + r * a.cos(), centre[1] + r * a.sin()]
+/// Runs the goals `range` of the plan on the current rayon pool (goals in parallel);
+/// `progress(goals_done_in_range)`. Stops with [`SweepError::Cancelled`] soon after `cancel`.
+pub fn run_goals(
+    req: &SweepRequest,
+    plan: &SweepPlan,
+    ctx: &AssessContext,
+    range: Range<usize>,
+    progress: &(dyn Fn(usize) + Sync),
+    cancel: &AtomicBool,
+) -> Result<Vec<GoalResult>, SweepError> {
+    let done = AtomicUsize::new(0);
+    let range = range.start.min(plan.goals.len())..range.end.min(plan.goals.len());
+    range
+        .into_par_iter()
+        .map(|i| {
+            if cancel.load(Ordering::Relaxed) {
+                return Err(SweepError::Cancelled);
+            }
+            let out = run_goal(req, plan, ctx, i, cancel)?;
+            progress(done.fetch_add(1, Ordering::Relaxed) + 1);
+            Ok(out)
         })
         .collect()
 }
 
-/// Runs the sweep on the current rayon pool; `progress(done_goals, total_goals)`.
-pub fn run_sweep(
+fn run_goal(
     req: &SweepRequest,
+    plan: &SweepPlan,
     ctx: &AssessContext,
-    progress: &(dyn Fn(usize, usize) + Sync),
-) -> Result<SweepResult, SweepError> {
-    let started = Instant::now();
-    let site = ctx
-        .sites
-        .get(&req.site)
-        .ok_or_else(|| invalid("site", format!("unknown site '{}'", req.site)))?;
-    if !(req.radius_m.is_finite() && req.radius_m > 0.0) {
-        return Err(invalid("radius_m", "must be a positive number"));
+    index: usize,
+    cancel: &AtomicBool,
+) -> Result<GoalResult, SweepError> {
+    let goal = plan.goals[index];
+    if !plan
+        .site
+        .contains_horizontally(&Vec3::new(goal[0], goal[1], 0.0))
+    {
+        return Ok(GoalResult::unassessed(index, goal, GoalStatus::OutsideSite));
     }
-    if !(1..=10_000).contains(&req.goals) {
-        return Err(invalid("goals", "must be in [1, 10000]"));
-    }
-    if !req.takeoff_m.iter().all(|v| v.is_finite()) {
-        return Err(invalid("takeoff_m", "must be finite"));
-    }
-    // Every check before the first goal is flown.
-    let max_risk = risk_ceiling(req)?;
-    let cell = req.map_cell_m.unwrap_or(req.radius_m / 25.0);
-    if !(cell.is_finite() && cell > 0.0 && req.radius_m / cell <= 1000.0) {
-        return Err(invalid(
-            "map_cell_m",
-            "must be positive, at most 1000 cells per radius",
-        ));
-    }
-    let prisms = prisms_of(&site);
-    let goals = sample_goals(req.takeoff_m, req.radius_m, req.goals, req.seed);
-    let (mut planning_s, mut sim_s, mut inf_s) = (0.0, 0.0, 0.0);
-    let mut results = Vec::with_capacity(goals.len());
-    for (i, goal) in goals.iter().enumerate() {
-        let t = Instant::now();
-        let mission = plan_out_and_back(&site, &prisms, req.takeoff_m, *goal, &req.mission);
-        planning_s += t.elapsed().as_secs_f64();
-        let mut out = GoalResult {
-            east_m: goal[0],
-            north_m: goal[1],
-            status: String::new(),
-            path: Vec::new(),
-            route_length_m: None,
-            mean_energy_kj: None,
-            cvar: None,
-            failed_runs: 0,
-        };
-        if !site.contains_horizontally(&crate::math::Vec3::new(goal[0], goal[1], 0.0)) {
-            out.status = "outside_site".into();
-            results.push(out);
-            progress(i + 1, goals.len());
-            continue;
+    let t = Instant::now();
+    let mission = plan_out_and_back(&plan.site, &plan.prisms, plan.takeoff_m, goal, &req.mission);
+    let planning_s = t.elapsed().as_secs_f64();
+    let status = match mission {
+        Err(MissionError::TakeoffBlocked) => {
+            return Err(invalid("takeoff", MissionError::TakeoffBlocked));
         }
-        match mission {
-            Err(MissionError::TakeoffBlocked) => {
-                return Err(invalid("takeoff_m", MissionError::TakeoffBlocked));
-            }
-            Err(MissionError::Invalid(e)) => return Err(invalid("mission", e)),
-            Err(MissionError::GoalBlocked) => out.status = "goal_blocked".into(),
-            Err(MissionError::Unreachable(_)) => out.status = "unreachable".into(),
-            Ok(m) => {
-                out.path = m
-                    .waypoints
-                    .iter()
-                    .map(|(p, h)| [p.x, p.y, p.z, *h])
-                    .collect();
-                let route = route_request(req, &out.path, i);
-                match assess(&route, ctx, &|_, _| {}) {
-                    Ok(r) => {
-                        let r = &r.routes[0];
-                        out.status = "assessed".into();
-                        out.route_length_m = Some(r.route_length_m);
-                        out.mean_energy_kj = r.energy_kj.as_ref().map(|e| e.mean);
-                        out.cvar = Some(r.risk.cvar);
-                        out.failed_runs = r.failed_runs;
-                        sim_s += r.timing.simulation_cpu_ms / 1e3;
-                        inf_s += r.timing.inference_cpu_ms / 1e3;
-                    }
-                    Err(AssessError::Invalid(e)) => {
-                        out.status = "invalid_route".into();
-                        tracing::warn!(goal = i, errors = ?e, "sweep goal's route is invalid");
-                    }
-                    Err(e) => return Err(SweepError::Engine(e.to_string())),
-                }
-            }
+        Err(MissionError::Invalid(e)) => return Err(invalid("mission", e)),
+        Err(MissionError::GoalBlocked) => Some(GoalStatus::GoalBlocked),
+        Err(MissionError::Unreachable(_)) => Some(GoalStatus::Unreachable),
+        Ok(_) => None,
+    };
+    let mut out = GoalResult::unassessed(index, goal, status.unwrap_or(GoalStatus::Assessed));
+    out.timing.planning_s = planning_s;
+    let Ok(mission) = mission else {
+        return Ok(out);
+    };
+    out.path = mission
+        .waypoints
+        .iter()
+        .map(|(p, h)| [p.x, p.y, p.z, *h])
+        .collect();
+    let route = req.route_request(&out.path, index);
+    match assess_cancellable(&route, ctx, &|_, _| {}, cancel) {
+        Ok(r) => {
+            let r = &r.routes[0];
+            out.route_length_m = Some(r.route_length_m);
+            out.energy_kj = r.energy_kj.as_ref().map(|e| GoalEnergy {
+                mean: e.mean,
+                std: e.std,
+                p50: e.quantiles.p50,
+                p95: e.quantiles.p95,
+            });
+            out.mean_risk = Some(r.risk.mean);
+            out.var = Some(r.risk.var);
+            out.cvar = Some(r.risk.cvar);
+            out.runs = r.runs;
+            out.failed_runs = r.failed_runs;
+            out.failures = r.failures.clone();
+            out.timing.simulation_s = r.timing.simulation_cpu_ms / 1e3;
+            out.timing.inference_s = r.timing.inference_cpu_ms / 1e3;
         }
-        results.push(out);
-        progress(i + 1, goals.len());
+        Err(AssessError::Invalid(e)) => {
+            out.status = GoalStatus::InvalidRoute;
+            tracing::warn!(goal = index, errors = ?e, "sweep goal's route is invalid");
+        }
+        Err(AssessError::Cancelled) => return Err(SweepError::Cancelled),
+        Err(e) => return Err(SweepError::Engine(e.to_string())),
     }
-    let map = cvar_map(req.takeoff_m, req.radius_m, cell, &results, max_risk);
+    Ok(out)
+}
+
+/// The sweep's answer from all its goals' results (any order); `wall_s` is reported as is.
+pub fn assemble(
+    req: &SweepRequest,
+    plan: &SweepPlan,
+    mut goals: Vec<GoalResult>,
+    wall_s: f64,
+) -> SweepResult {
+    goals.sort_by_key(|g| g.index);
+    let map = cvar_map(
+        plan.takeoff_m,
+        req.radius_m,
+        plan.cell_m,
+        &goals,
+        plan.max_risk,
+    );
     let covered_cells = map
         .cvar
         .iter()
         .flatten()
         .filter(|&&c| c <= req.risk_limit)
         .count();
-    let covered_goals = results
+    let covered_goals = goals
         .iter()
         .filter(|g| g.cvar.is_some_and(|c| c <= req.risk_limit))
         .count();
-    Ok(SweepResult {
+    let sum = |f: fn(&GoalTiming) -> f64| goals.iter().map(|g| f(&g.timing)).sum::<f64>();
+    let timing = SweepTiming {
+        wall_s,
+        planning_cpu_s: sum(|t| t.planning_s),
+        simulation_cpu_s: sum(|t| t.simulation_s),
+        inference_cpu_s: sum(|t| t.inference_s),
+    };
+    let takeoff_wgs84 = plan.site.geo_origin.as_ref().map(|o| {
+        let (lat, lon, _) = o.to_geodetic(&Vec3::new(plan.takeoff_m[0], plan.takeoff_m[1], 0.0));
+        [lat, lon]
+    });
+    SweepResult {
         site: req.site.clone(),
-        takeoff_m: req.takeoff_m,
+        takeoff_m: plan.takeoff_m,
+        takeoff_wgs84,
         radius_m: req.radius_m,
         risk_limit: req.risk_limit,
-        coverage_km2: covered_cells as f64 * cell * cell / 1e6,
-        covered_goal_fraction: covered_goals as f64 / results.len() as f64,
-        goals: results,
+        max_risk: plan.max_risk,
+        coverage_km2: covered_cells as f64 * plan.cell_m * plan.cell_m / 1e6,
+        covered_goal_fraction: covered_goals as f64 / goals.len().max(1) as f64,
+        goals,
         map,
-        timing: SweepTiming {
-            wall_s: started.elapsed().as_secs_f64(),
-            planning_s,
-            simulation_cpu_s: sim_s,
-            inference_cpu_s: inf_s,
-        },
-    })
-}
-
-/// The risk an unreachable goal counts as: the profile's maximum, `exp(gamma / lambda) - 1`.
-fn risk_ceiling(req: &SweepRequest) -> Result<f64, SweepError> {
-    req.risk
-        .profile(req.battery.usable_energy_kj)
-        .map(|p| p.max_risk())
-        .map_err(|e| invalid("risk", e))
-}
-
-fn route_request(req: &SweepRequest, path: &[[f64; 4]], goal: usize) -> AssessmentRequest {
-    AssessmentRequest {
-        routes: vec![RouteRequest {
-            id: Some(format!("goal-{goal}")),
-            site: Some(req.site.clone()),
-            waypoints: path
-                .iter()
-                .map(|p| WaypointDto {
-                    east_m: Some(p[0]),
-                    north_m: Some(p[1]),
-                    lat_deg: None,
-                    lon_deg: None,
-                    alt_m: p[2],
-                    hover_s: p[3],
-                })
-                .collect(),
-            cruise_airspeed_mps: req.cruise_airspeed_mps,
-            vehicle: req.vehicle,
-            payload_kg: req.payload_kg,
-            air_density_kgpm3: req.air_density_kgpm3,
-            battery: req.battery.clone(),
-            wind: req.wind.clone(),
-            risk: req.risk.clone(),
-            runs: req.runs_per_goal,
-            seed: req.seed.wrapping_add(goal as u64),
-        }],
-        histogram_bins: 20,
+        timing,
     }
+}
+
+/// The whole sweep on the current rayon pool; `progress(done_goals, total_goals)`.
+pub fn run_sweep(
+    req: &SweepRequest,
+    ctx: &AssessContext,
+    progress: &(dyn Fn(usize, usize) + Sync),
+) -> Result<SweepResult, SweepError> {
+    let started = Instant::now();
+    let plan = req.plan(ctx)?;
+    let total = plan.goals.len();
+    let goals = run_goals(
+        req,
+        &plan,
+        ctx,
+        0..total,
+        &|done| progress(done, total),
+        &AtomicBool::new(false),
+    )?;
+    Ok(assemble(req, &plan, goals, started.elapsed().as_secs_f64()))
 }
 
 /// Nearest-goal CVaR on cells of the disc.
@@ -310,16 +321,18 @@ fn cvar_map(
     max_risk: f64,
 ) -> CvarMap {
     let n = (2.0 * radius_m / cell_m).ceil() as usize;
-    let origin = [centre[0] - radius_m, centre[1] - radius_m];
-    let mut cvar = Vec::with_capacity(n * n);
+    let mut map = CvarMap {
+        origin_m: [centre[0] - radius_m, centre[1] - radius_m],
+        cell_m,
+        nx: n,
+        ny: n,
+        cvar: Vec::with_capacity(n * n),
+    };
     for j in 0..n {
         for i in 0..n {
-            let c = [
-                origin[0] + (i as f64 + 0.5) * cell_m,
-                origin[1] + (j as f64 + 0.5) * cell_m,
-            ];
+            let c = map.cell_centre(i, j);
             if (c[0] - centre[0]).hypot(c[1] - centre[1]) > radius_m {
-                cvar.push(None);
+                map.cvar.push(None);
                 continue;
             }
             let nearest = goals.iter().min_by(|a, b| {
@@ -327,64 +340,10 @@ fn cvar_map(
                 let db = (b.east_m - c[0]).hypot(b.north_m - c[1]);
                 da.total_cmp(&db)
             });
-            cvar.push(nearest.map(|g| g.cvar.unwrap_or(max_risk)));
+            map.cvar.push(nearest.map(|g| g.cvar.unwrap_or(max_risk)));
         }
     }
-    CvarMap {
-        origin_m: origin,
-        cell_m,
-        nx: n,
-        ny: n,
-        cvar,
-    }
-}
-
-/// The sweep as an RFC 7946 FeatureCollection in WGS84: one Point per goal (status, CVaR, mean
-/// energy, covered) and one MultiPolygon of the map cells within the risk limit. Needs the
-/// site's geo origin.
-pub fn sweep_geojson(result: &SweepResult, origin: &crate::math::GeoOrigin) -> serde_json::Value {
-    let lonlat = |e: f64, n: f64| {
-        let (lat, lon, _) = origin.to_geodetic(&crate::math::Vec3::new(e, n, 0.0));
-        [lon, lat]
-    };
-    let mut features: Vec<serde_json::Value> = result
-        .goals
-        .iter()
-        .map(|g| {
-            serde_json::json!({
-                "type": "Feature",
-                "geometry": {"type": "Point", "coordinates": lonlat(g.east_m, g.north_m)},
-                "properties": {
-                    "status": g.status, "cvar": g.cvar, "mean_energy_kj": g.mean_energy_kj,
-                    "covered": g.cvar.is_some_and(|c| c <= result.risk_limit),
-                },
-            })
-        })
-        .collect();
-    let m = &result.map;
-    let cells: Vec<serde_json::Value> = (0..m.nx * m.ny)
-        .filter(|&k| m.cvar[k].is_some_and(|c| c <= result.risk_limit))
-        .map(|k| {
-            let (x0, y0) = (
-                m.origin_m[0] + (k % m.nx) as f64 * m.cell_m,
-                m.origin_m[1] + (k / m.nx) as f64 * m.cell_m,
-            );
-            let (x1, y1) = (x0 + m.cell_m, y0 + m.cell_m);
-            serde_json::json!([[
-                lonlat(x0, y0),
-                lonlat(x1, y0),
-                lonlat(x1, y1),
-                lonlat(x0, y1),
-                lonlat(x0, y0)
-            ]])
-        })
-        .collect();
-    features.push(serde_json::json!({
-        "type": "Feature",
-        "geometry": {"type": "MultiPolygon", "coordinates": cells},
-        "properties": {"kind": "covered_area", "risk_limit": result.risk_limit, "area_km2": result.coverage_km2},
-    }));
-    serde_json::json!({"type": "FeatureCollection", "features": features})
+    map
 }
 
 #[cfg(test)]
@@ -392,29 +351,10 @@ mod tests {
     use super::*;
 
     #[test]
-    fn goals_are_uniform_in_the_disc_and_seeded() {
-        let g = sample_goals([10.0, -5.0], 100.0, 4000, 3);
-        assert!(g.iter().all(|p| (p[0] - 10.0).hypot(p[1] + 5.0) <= 100.0));
-        // Area-uniform: a quarter of the goals within half the radius.
-        let inner = g
-            .iter()
-            .filter(|p| (p[0] - 10.0).hypot(p[1] + 5.0) <= 50.0)
-            .count();
-        assert!((inner as f64 / 4000.0 - 0.25).abs() < 0.03, "{inner}");
-        assert_eq!(g, sample_goals([10.0, -5.0], 100.0, 4000, 3));
-    }
-
-    #[test]
-    fn map_takes_the_nearest_goal_and_unreachable_counts_as_max_risk() {
+    fn map_takes_the_nearest_goal_and_unassessed_counts_as_max_risk() {
         let goal = |e: f64, cvar: Option<f64>| GoalResult {
-            east_m: e,
-            north_m: 0.0,
-            status: String::new(),
-            path: vec![],
-            route_length_m: None,
-            mean_energy_kj: None,
             cvar,
-            failed_runs: 0,
+            ..GoalResult::unassessed(0, [e, 0.0], GoalStatus::Assessed)
         };
         let m = cvar_map(
             [0.0, 0.0],

@@ -34,6 +34,43 @@ impl Default for MissionSpec {
     }
 }
 
+impl MissionSpec {
+    /// The field (relative to the mission) at fault and why, for settings that are out of range
+    /// or would make planning unbounded.
+    pub fn validate(&self) -> Result<(), (&'static str, String)> {
+        let range = |v: f64, lo: f64, hi: f64| v.is_finite() && v >= lo && v <= hi;
+        if !(self.cruise_alt_m.is_finite()
+            && self.cruise_alt_m > 0.0
+            && self.cruise_alt_m <= 1000.0)
+        {
+            return Err(("cruise_alt_m", "must be in (0, 1000]".into()));
+        }
+        if !(self.band_m.is_finite() && self.band_m >= 0.0 && self.band_m < self.cruise_alt_m) {
+            return Err(("band_m", "must be >= 0 and below cruise_alt_m".into()));
+        }
+        if !range(self.margin_m, 0.0, 100.0) {
+            return Err(("margin_m", "must be in [0, 100]".into()));
+        }
+        if !range(self.hover_at_goal_s, 0.0, 3600.0) {
+            return Err(("hover_at_goal_s", "must be in [0, 3600]".into()));
+        }
+        let p = &self.planner;
+        if !(1..=10_000).contains(&p.batch_size) {
+            return Err(("planner.batch_size", "must be in [1, 10000]".into()));
+        }
+        if !(1..=1000).contains(&p.max_batches) {
+            return Err(("planner.max_batches", "must be in [1, 1000]".into()));
+        }
+        if p.time_budget_s.is_some_and(|t| !range(t, 0.0, 60.0)) {
+            return Err(("planner.time_budget_s", "must be in [0, 60]".into()));
+        }
+        if !range(p.rewire_factor, 1e-3, 100.0) {
+            return Err(("planner.rewire_factor", "must be in [0.001, 100]".into()));
+        }
+        Ok(())
+    }
+}
+
 /// A planned round trip, ENU m.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Mission {
@@ -76,14 +113,8 @@ pub fn plan_out_and_back(
     goal: [f64; 2],
     spec: &MissionSpec,
 ) -> Result<Mission, MissionError> {
-    let altitude_ok = spec.cruise_alt_m.is_finite() && spec.cruise_alt_m > 0.0;
-    let band_ok = spec.band_m.is_finite() && spec.band_m >= 0.0 && spec.band_m < spec.cruise_alt_m;
-    if !(altitude_ok && band_ok) {
-        return Err(MissionError::Invalid(format!(
-            "cruise_alt_m {} and band_m {} need 0 <= band < altitude",
-            spec.cruise_alt_m, spec.band_m
-        )));
-    }
+    spec.validate()
+        .map_err(|(field, detail)| MissionError::Invalid(format!("{field}: {detail}")))?;
     let (lo, hi) = site.bounds_m();
     let bounds = Bounds::new(
         Vec3::new(lo.x, lo.y, spec.cruise_alt_m - spec.band_m),

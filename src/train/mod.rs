@@ -7,7 +7,6 @@ pub mod lstm;
 pub mod metrics;
 #[cfg(feature = "train")]
 pub mod pipeline;
-#[cfg(feature = "plots")]
 pub mod plots;
 pub mod raw;
 pub mod resample;

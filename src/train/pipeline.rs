@@ -303,8 +303,13 @@ pub fn evaluate_model(
 
 /// Evaluates every model shipped in `models_dir` (liu, s-tcn, b-tcn, those present), plots the
 /// best and worst test flights of each TCN, and writes `REPORT.md` and `per-flight.csv`.
-pub fn report(models_dir: &Path, sets: &Sets, font: &Path, command: &str) -> anyhow::Result<()> {
-    super::plots::use_font(font)?;
+pub fn report(
+    models_dir: &Path,
+    sets: &Sets,
+    font: Option<&Path>,
+    command: &str,
+) -> anyhow::Result<()> {
+    crate::plotting::use_font(font)?;
     let mut evals = Vec::new();
     let mut plots = Vec::new();
     for name in ["liu", "s-tcn", "b-tcn"] {

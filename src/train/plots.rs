@@ -1,29 +1,9 @@
 //! PNG plots of predicted against measured power over a flight (plotters, bitmap backend; text
-//! drawn with a TrueType font read from disk, by default Debian's DejaVu Sans).
+//! text in the font [`crate::plotting::use_font`] registered).
 
 use super::data::Flight;
 use plotters::prelude::*;
-use plotters::style::{FontStyle, register_font};
 use std::path::Path;
-
-/// Default font file (Debian package `fonts-dejavu-core`).
-pub const DEFAULT_FONT: &str = "/usr/share/fonts/truetype/dejavu/DejaVuSans.ttf";
-
-/// Registers the font plotters draws text with; call once before plotting.
-pub fn use_font(path: &Path) -> anyhow::Result<()> {
-    let bytes = std::fs::read(path).map_err(|e| {
-        anyhow::anyhow!(
-            "font {}: {e} (apt-get install fonts-dejavu-core)",
-            path.display()
-        )
-    })?;
-    register_font(
-        "sans-serif",
-        FontStyle::Normal,
-        Box::leak(bytes.into_boxed_slice()),
-    )
-    .map_err(|_| anyhow::anyhow!("font {} is not a usable TrueType font", path.display()))
-}
 
 /// Measured and predicted power of one flight against time since its first row.
 pub fn plot_power(path: &Path, f: &Flight, predicted_w: &[f64], title: &str) -> anyhow::Result<()> {

@@ -1,0 +1,183 @@
+//! The sweep's CVaR map as a PNG: cells coloured by CVaR (green safe, red at the profile's
+//! maximum), the contour at the risk limit, buildings, goals and the take-off point.
+
+use super::coverage::{GoalStatus, SweepResult};
+use super::geojson::contour_polygons;
+use crate::site::Site;
+use plotters::prelude::*;
+
+/// Map area, px (square); the legend adds to the right.
+const MAP_PX: u32 = 760;
+const LEGEND_PX: u32 = 150;
+
+/// Green (0) through yellow to red (1).
+fn risk_colour(t: f64) -> RGBColor {
+    let t = t.clamp(0.0, 1.0);
+    let lerp = |a: f64, b: f64, u: f64| (a + (b - a) * u).round() as u8;
+    if t < 0.5 {
+        let u = t / 0.5;
+        RGBColor(
+            lerp(26.0, 250.0, u),
+            lerp(150.0, 220.0, u),
+            lerp(65.0, 60.0, u),
+        )
+    } else {
+        let u = (t - 0.5) / 0.5;
+        RGBColor(
+            lerp(250.0, 200.0, u),
+            lerp(220.0, 30.0, u),
+            lerp(60.0, 40.0, u),
+        )
+    }
+}
+
+/// PNG bytes of the sweep's map over `site`.
+pub fn sweep_png(result: &SweepResult, site: &Site) -> anyhow::Result<Vec<u8>> {
+    crate::plotting::use_font(None)?;
+    let (w, h) = (MAP_PX + LEGEND_PX, MAP_PX + 40);
+    let mut rgb = vec![255u8; (w * h * 3) as usize];
+    draw(&mut rgb, (w, h), result, site)?;
+    let mut out = Vec::new();
+    let mut encoder = png::Encoder::new(&mut out, w, h);
+    encoder.set_color(png::ColorType::Rgb);
+    encoder.set_depth(png::BitDepth::Eight);
+    encoder.write_header()?.write_image_data(&rgb)?;
+    Ok(out)
+}
+
+fn draw(rgb: &mut [u8], size: (u32, u32), r: &SweepResult, site: &Site) -> anyhow::Result<()> {
+    let root = BitMapBackend::with_buffer(rgb, size).into_drawing_area();
+    root.fill(&WHITE)?;
+    let (map_area, legend) = root.split_horizontally(MAP_PX);
+    let m = &r.map;
+    let (x0, y0) = (m.origin_m[0], m.origin_m[1]);
+    let (x1, y1) = (x0 + m.nx as f64 * m.cell_m, y0 + m.ny as f64 * m.cell_m);
+    let mut chart = ChartBuilder::on(&map_area)
+        .caption(
+            format!(
+                "{}: CVaR map, {} goals, {:.3} km2 within CVaR {}",
+                r.site,
+                r.goals.len(),
+                r.coverage_km2,
+                r.risk_limit
+            ),
+            ("sans-serif", 17),
+        )
+        .margin(8)
+        .x_label_area_size(30)
+        .y_label_area_size(50)
+        .build_cartesian_2d(x0..x1, y0..y1)?;
+    chart
+        .configure_mesh()
+        .disable_mesh()
+        .x_desc("east (m)")
+        .y_desc("north (m)")
+        .label_style(("sans-serif", 13))
+        .draw()?;
+    let scale = r.max_risk.max(f64::MIN_POSITIVE);
+    chart.draw_series((0..m.nx * m.ny).filter_map(|k| {
+        let c = m.cvar[k]?;
+        let (i, j) = (k % m.nx, k / m.nx);
+        let (cx, cy) = (x0 + i as f64 * m.cell_m, y0 + j as f64 * m.cell_m);
+        Some(Rectangle::new(
+            [(cx, cy), (cx + m.cell_m, cy + m.cell_m)],
+            risk_colour(c / scale).filled(),
+        ))
+    }))?;
+    let inside = |p: &[f64; 2]| p[0] >= x0 && p[0] <= x1 && p[1] >= y0 && p[1] <= y1;
+    let footprints = site
+        .buildings
+        .iter()
+        .filter(|b| b.footprint_m.iter().any(inside));
+    for b in footprints {
+        let pts: Vec<(f64, f64)> = b.footprint_m.iter().map(|p| (p[0], p[1])).collect();
+        chart.draw_series(std::iter::once(Polygon::new(
+            pts.clone(),
+            RGBColor(110, 110, 120).filled(),
+        )))?;
+        let mut ring = pts;
+        ring.push(ring[0]);
+        chart.draw_series(std::iter::once(PathElement::new(
+            ring,
+            BLACK.stroke_width(1),
+        )))?;
+    }
+    for polygon in contour_polygons(m, r.risk_limit) {
+        for ring in polygon {
+            let pts: Vec<(f64, f64)> = ring.iter().map(|p| (p[0], p[1])).collect();
+            chart.draw_series(std::iter::once(PathElement::new(pts, BLUE.stroke_width(2))))?;
+        }
+    }
+    chart.draw_series(r.goals.iter().map(|g| {
+        let style = match g.status {
+            GoalStatus::Assessed => BLACK.filled(),
+            _ => RGBColor(90, 0, 90).stroke_width(1),
+        };
+        Circle::new((g.east_m, g.north_m), 2, style)
+    }))?;
+    let t = (r.takeoff_m[0], r.takeoff_m[1]);
+    chart.draw_series(std::iter::once(TriangleMarker::new(t, 9, BLUE.filled())))?;
+    chart.draw_series(std::iter::once(Text::new(
+        "take-off",
+        (t.0 + m.cell_m, t.1),
+        ("sans-serif", 14).into_font().color(&BLUE),
+    )))?;
+    draw_legend(&legend, r)?;
+    root.present()?;
+    Ok(())
+}
+
+/// Colour bar from 0 to the maximum risk, with the risk limit marked.
+fn draw_legend<DB: DrawingBackend>(
+    area: &DrawingArea<DB, plotters::coord::Shift>,
+    r: &SweepResult,
+) -> anyhow::Result<()>
+where
+    DB::ErrorType: 'static,
+{
+    let (top, bottom, left, width) = (60i32, MAP_PX as i32 - 60, 20i32, 26i32);
+    area.draw(&Text::new("CVaR", (left, top - 30), ("sans-serif", 15)))?;
+    let span = (bottom - top) as f64;
+    for y in top..bottom {
+        let t = (bottom - y) as f64 / span;
+        area.draw(&Rectangle::new(
+            [(left, y), (left + width, y + 1)],
+            risk_colour(t).filled(),
+        ))?;
+    }
+    let label_at =
+        |v: f64| bottom - ((v / r.max_risk.max(f64::MIN_POSITIVE)) * span).round() as i32;
+    for k in 0..=4 {
+        let v = r.max_risk * k as f64 / 4.0;
+        let y = label_at(v);
+        area.draw(&Text::new(
+            format!("{v:.2}"),
+            (left + width + 6, y - 7),
+            ("sans-serif", 13),
+        ))?;
+    }
+    let y = label_at(r.risk_limit.min(r.max_risk));
+    area.draw(&PathElement::new(
+        vec![(left - 4, y), (left + width + 4, y)],
+        BLUE.stroke_width(2),
+    ))?;
+    area.draw(&Text::new(
+        "limit",
+        (left + width + 50, y - 7),
+        ("sans-serif", 13).into_font().color(&BLUE),
+    ))?;
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn colours_run_from_green_to_red() {
+        let (g, r) = (risk_colour(0.0), risk_colour(1.0));
+        assert!(g.1 > g.0 && r.0 > r.1, "{g:?} {r:?}");
+        assert_eq!(risk_colour(-1.0), g);
+        assert_eq!(risk_colour(2.0), r);
+    }
+}

@@ -1,0 +1,397 @@
+//! What a sweep asks, and its validation into a [`SweepPlan`]: every check runs before the
+//! first goal is flown, so a job never fails half-way on a bad field.
+
+use super::mission::{MissionSpec, prisms_of};
+use crate::assess::dto::{
+    AssessmentRequest, BatteryDto, RiskDto, RouteRequest, VehicleDto, WaypointDto, WindDto,
+};
+use crate::assess::{AssessContext, AssessError, FieldError, validate_request};
+use crate::math::{GeoOrigin, Vec3};
+use crate::plan::Prism;
+use crate::site::Site;
+use rand::{RngExt, SeedableRng};
+use serde::{Deserialize, Serialize};
+use std::sync::Arc;
+use utoipa::ToSchema;
+
+/// Most goals in one sweep.
+pub const MAX_GOALS: usize = 10_000;
+/// Most map cells across the disc's radius.
+const MAX_CELLS_PER_RADIUS: f64 = 200.0;
+
+/// A coverage sweep. Everything but `site`, `takeoff` and `radius_m` has a default.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
+#[serde(deny_unknown_fields)]
+#[schema(example = json!({
+    "site": "campus", "takeoff": {"east_m": -60.0, "north_m": -80.0}, "radius_m": 100.0,
+    "goals": 20, "mission": {"cruise_alt_m": 25.0, "band_m": 3.0},
+    "wind": {"direction_from_deg": {"mean": 270.0, "std": 20.0}, "speed_mps": {"mean": 4.0, "std": 1.5}},
+    "battery": {"usable_energy_kj": 120.0}, "runs_per_goal": 100, "risk_limit": 0.5, "seed": 1
+}))]
+pub struct SweepRequest {
+    /// Site with buildings and CFD wind fields.
+    pub site: String,
+    /// Take-off point on the ground.
+    pub takeoff: PointDto,
+    /// Goals lie within this distance of the take-off point, m.
+    #[schema(exclusive_minimum = 0.0)]
+    pub radius_m: f64,
+    /// Number of goals, 1..=10000. Default 50.
+    #[serde(default = "default_goals")]
+    #[schema(minimum = 1, maximum = 10000)]
+    pub goals: usize,
+    /// How goals are placed in the disc. Default `uniform`.
+    #[serde(default)]
+    pub goal_layout: GoalLayout,
+    #[serde(default)]
+    #[schema(value_type = Object)]
+    pub mission: MissionSpec,
+    /// Cruise airspeed, m/s. Default 10.
+    #[serde(default = "crate::assess::dto::default_airspeed")]
+    pub cruise_airspeed_mps: f64,
+    #[serde(default)]
+    pub vehicle: VehicleDto,
+    /// Payload, kg. Default 0.
+    #[serde(default)]
+    pub payload_kg: f64,
+    /// Air density, kg/m^3. Default 1.225.
+    #[serde(default = "crate::assess::dto::default_density")]
+    pub air_density_kgpm3: f64,
+    #[serde(default)]
+    pub battery: BatteryDto,
+    /// Inlet direction and speed distributions (e.g. a year of wind as a mixture).
+    #[serde(default)]
+    pub wind: WindDto,
+    #[serde(default)]
+    pub risk: RiskDto,
+    /// Monte Carlo runs per goal. Default 200.
+    #[serde(default = "default_runs")]
+    #[schema(minimum = 1)]
+    pub runs_per_goal: u64,
+    /// Seed of the goal draw and of every goal's runs. Default 0.
+    #[serde(default)]
+    pub seed: u64,
+    /// A goal is covered when its CVaR is at most this. Default 0.5.
+    #[serde(default = "default_limit")]
+    pub risk_limit: f64,
+    /// Cell of the gridded CVaR map, m. Default radius / 25.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub map_cell_m: Option<f64>,
+}
+
+/// A point on the site: local ENU metres, or WGS84 on a geo-referenced site.
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize, ToSchema)]
+#[serde(deny_unknown_fields)]
+pub struct PointDto {
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub east_m: Option<f64>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub north_m: Option<f64>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub lat_deg: Option<f64>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub lon_deg: Option<f64>,
+}
+
+/// Goal placement.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize, ToSchema)]
+#[serde(rename_all = "snake_case")]
+pub enum GoalLayout {
+    /// Drawn uniformly over the disc's area (seeded).
+    #[default]
+    Uniform,
+    /// A square lattice centred on the take-off point, spaced so that about `goals` points fall
+    /// in the disc.
+    Grid,
+}
+
+fn default_goals() -> usize {
+    50
+}
+fn default_runs() -> u64 {
+    200
+}
+fn default_limit() -> f64 {
+    0.5
+}
+
+/// A sweep that cannot run: the field at fault (JSON path) and why, or an engine failure.
+#[derive(Debug, thiserror::Error)]
+pub enum SweepError {
+    #[error("{}", .0.iter().map(ToString::to_string).collect::<Vec<_>>().join("; "))]
+    Invalid(Vec<FieldError>),
+    #[error("engine failure: {0}")]
+    Engine(String),
+    #[error("cancelled")]
+    Cancelled,
+}
+
+pub(super) fn invalid(field: &str, detail: impl ToString) -> SweepError {
+    SweepError::Invalid(vec![FieldError {
+        field: field.into(),
+        detail: detail.to_string(),
+    }])
+}
+
+/// A validated sweep: its site, goals and map geometry.
+#[derive(Debug, Clone)]
+pub struct SweepPlan {
+    pub site: Arc<Site>,
+    pub prisms: Vec<Prism>,
+    /// Take-off, ENU m.
+    pub takeoff_m: [f64; 2],
+    /// Goals, ENU m, in a fixed order: goal `i` is always the same point.
+    pub goals: Vec<[f64; 2]>,
+    pub cell_m: f64,
+    /// The risk an unassessed goal counts as: the profile's maximum.
+    pub max_risk: f64,
+}
+
+impl SweepRequest {
+    /// Checks every field and places the goals.
+    pub fn plan(&self, ctx: &AssessContext) -> Result<SweepPlan, SweepError> {
+        let site = ctx
+            .sites
+            .get(&self.site)
+            .ok_or_else(|| invalid("site", format!("unknown site '{}'", self.site)))?;
+        let takeoff_m = resolve_point(&self.takeoff, site.geo_origin.as_ref(), "takeoff")?;
+        if !(self.radius_m.is_finite() && self.radius_m > 0.0) {
+            return Err(invalid("radius_m", "must be a positive number"));
+        }
+        if !(1..=MAX_GOALS).contains(&self.goals) {
+            return Err(invalid("goals", format!("must be in [1, {MAX_GOALS}]")));
+        }
+        if !(self.risk_limit.is_finite() && self.risk_limit >= 0.0) {
+            return Err(invalid("risk_limit", "must be a number >= 0"));
+        }
+        let cell_m = self.map_cell_m.unwrap_or(self.radius_m / 25.0);
+        if !(cell_m.is_finite() && cell_m > 0.0 && self.radius_m / cell_m <= MAX_CELLS_PER_RADIUS) {
+            return Err(invalid(
+                "map_cell_m",
+                format!("must be positive, at most {MAX_CELLS_PER_RADIUS} cells per radius"),
+            ));
+        }
+        self.mission
+            .validate()
+            .map_err(|(f, d)| invalid(&format!("mission.{f}"), d))?;
+        // Vehicle, battery, wind, risk, runs and the take-off column: checked by the assessment
+        // validator on the vertical flight above the take-off point.
+        let probe = [
+            [takeoff_m[0], takeoff_m[1], 0.0, 0.0],
+            [takeoff_m[0], takeoff_m[1], self.mission.cruise_alt_m, 0.0],
+            [takeoff_m[0], takeoff_m[1], 0.0, 0.0],
+        ];
+        validate_request(&self.route_request(&probe, 0), ctx).map_err(|e| match e {
+            AssessError::Invalid(errors) => SweepError::Invalid(
+                errors
+                    .into_iter()
+                    .map(|e| route_field_to_sweep(e, "takeoff"))
+                    .collect(),
+            ),
+            other => SweepError::Engine(other.to_string()),
+        })?;
+        let max_risk = self
+            .risk
+            .profile(self.battery.usable_energy_kj)
+            .map(|p| p.max_risk())
+            .map_err(|e| invalid("risk", e))?;
+        let goals = match self.goal_layout {
+            GoalLayout::Uniform => sample_goals(takeoff_m, self.radius_m, self.goals, self.seed),
+            GoalLayout::Grid => grid_goals(takeoff_m, self.radius_m, self.goals),
+        };
+        Ok(SweepPlan {
+            prisms: prisms_of(&site),
+            site,
+            takeoff_m,
+            goals,
+            cell_m,
+            max_risk,
+        })
+    }
+
+    /// The assessment of one goal's round trip (`[east_m, north_m, alt_m, hover_s]`).
+    pub(super) fn route_request(&self, path: &[[f64; 4]], goal: usize) -> AssessmentRequest {
+        AssessmentRequest {
+            routes: vec![RouteRequest {
+                id: Some(format!("goal-{goal}")),
+                site: Some(self.site.clone()),
+                waypoints: path
+                    .iter()
+                    .map(|p| WaypointDto {
+                        east_m: Some(p[0]),
+                        north_m: Some(p[1]),
+                        lat_deg: None,
+                        lon_deg: None,
+                        alt_m: p[2],
+                        hover_s: p[3],
+                    })
+                    .collect(),
+                cruise_airspeed_mps: self.cruise_airspeed_mps,
+                vehicle: self.vehicle,
+                payload_kg: self.payload_kg,
+                air_density_kgpm3: self.air_density_kgpm3,
+                battery: self.battery.clone(),
+                wind: self.wind.clone(),
+                risk: self.risk.clone(),
+                runs: self.runs_per_goal,
+                seed: self.seed.wrapping_add(goal as u64),
+            }],
+            histogram_bins: 20,
+        }
+    }
+}
+
+/// `routes[0].battery.usable_energy_kj` -> `battery.usable_energy_kj`; waypoint errors of the
+/// probe flight are the take-off point's.
+fn route_field_to_sweep(e: FieldError, takeoff: &str) -> FieldError {
+    let field = e.field.strip_prefix("routes[0]").unwrap_or(&e.field);
+    let field = field.strip_prefix('.').unwrap_or(field);
+    let field = match field {
+        f if f.starts_with("waypoints") => takeoff.to_string(),
+        "runs" => "runs_per_goal".to_string(),
+        "" => takeoff.to_string(),
+        f => f.to_string(),
+    };
+    FieldError {
+        field,
+        detail: e.detail,
+    }
+}
+
+/// ENU metres of a point given locally or in WGS84.
+pub fn resolve_point(
+    p: &PointDto,
+    origin: Option<&GeoOrigin>,
+    field: &str,
+) -> Result<[f64; 2], SweepError> {
+    match (p.east_m, p.north_m, p.lat_deg, p.lon_deg) {
+        (Some(e), Some(n), None, None) if e.is_finite() && n.is_finite() => Ok([e, n]),
+        (Some(_), Some(_), None, None) => Err(invalid(field, "east_m and north_m must be finite")),
+        (None, None, Some(lat), Some(lon)) => {
+            if !(lat.is_finite() && (-90.0..=90.0).contains(&lat)) {
+                return Err(invalid(&format!("{field}.lat_deg"), "must be in [-90, 90]"));
+            }
+            if !(lon.is_finite() && (-180.0..=180.0).contains(&lon)) {
+                return Err(invalid(
+                    &format!("{field}.lon_deg"),
+                    "must be in [-180, 180]",
+                ));
+            }
+            let o = origin.ok_or_else(|| {
+                invalid(
+                    field,
+                    "this site has no geo reference; give east_m and north_m",
+                )
+            })?;
+            let enu: Vec3 = o.to_enu(lat, lon, o.height_m);
+            Ok([enu.x, enu.y])
+        }
+        _ => Err(invalid(
+            field,
+            "give either east_m and north_m, or lat_deg and lon_deg",
+        )),
+    }
+}
+
+/// Goals uniform in the disc (area-uniform: radius ~ R sqrt(u)).
+pub fn sample_goals(centre: [f64; 2], radius_m: f64, count: usize, seed: u64) -> Vec<[f64; 2]> {
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed ^ 0x5eed_90a1);
+    (0..count)
+        .map(|_| {
+            let r = radius_m * rng.random::<f64>().sqrt();
+            let a = rng.random::<f64>() * std::f64::consts::TAU;
+            [centre[0] + r * a.cos(), centre[1] + r * a.sin()]
+        })
+        .collect()
+}
+
+/// A square lattice through the centre, spacing `sqrt(pi R^2 / count)`, clipped to the disc
+/// (the centre itself left out: a goal at the take-off point is no flight). Row by row from
+/// the south-west.
+pub fn grid_goals(centre: [f64; 2], radius_m: f64, count: usize) -> Vec<[f64; 2]> {
+    let spacing = (std::f64::consts::PI * radius_m * radius_m / count as f64).sqrt();
+    let k = (radius_m / spacing).floor() as i64;
+    let mut goals = Vec::new();
+    for j in -k..=k {
+        for i in -k..=k {
+            let (dx, dy) = (i as f64 * spacing, j as f64 * spacing);
+            if (i, j) != (0, 0) && dx.hypot(dy) <= radius_m {
+                goals.push([centre[0] + dx, centre[1] + dy]);
+            }
+        }
+    }
+    goals
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn goals_are_uniform_in_the_disc_and_seeded() {
+        let g = sample_goals([10.0, -5.0], 100.0, 4000, 3);
+        assert!(g.iter().all(|p| (p[0] - 10.0).hypot(p[1] + 5.0) <= 100.0));
+        // Area-uniform: a quarter of the goals within half the radius.
+        let inner = g
+            .iter()
+            .filter(|p| (p[0] - 10.0).hypot(p[1] + 5.0) <= 50.0)
+            .count();
+        assert!((inner as f64 / 4000.0 - 0.25).abs() < 0.03, "{inner}");
+        assert_eq!(g, sample_goals([10.0, -5.0], 100.0, 4000, 3));
+    }
+
+    #[test]
+    fn grid_goals_fill_the_disc_with_about_the_asked_count() {
+        for n in [20, 100, 1000] {
+            let g = grid_goals([5.0, 5.0], 200.0, n);
+            assert!(g.iter().all(|p| (p[0] - 5.0).hypot(p[1] - 5.0) <= 200.0));
+            assert!(!g.contains(&[5.0, 5.0]), "no goal at the take-off point");
+            let ratio = g.len() as f64 / n as f64;
+            assert!((0.8..1.2).contains(&ratio), "{n}: {} goals", g.len());
+        }
+    }
+
+    #[test]
+    fn points_are_local_or_wgs84_never_both() {
+        let o = GeoOrigin {
+            lat_deg: 40.0,
+            lon_deg: -80.0,
+            height_m: 0.0,
+        };
+        let local = PointDto {
+            east_m: Some(3.0),
+            north_m: Some(4.0),
+            ..Default::default()
+        };
+        assert_eq!(resolve_point(&local, None, "takeoff").unwrap(), [3.0, 4.0]);
+        let (lat, lon, _) = o.to_geodetic(&Vec3::new(120.0, -50.0, 0.0));
+        let geo = PointDto {
+            lat_deg: Some(lat),
+            lon_deg: Some(lon),
+            ..Default::default()
+        };
+        let p = resolve_point(&geo, Some(&o), "takeoff").unwrap();
+        assert!(
+            (p[0] - 120.0).abs() < 1e-3 && (p[1] + 50.0).abs() < 1e-3,
+            "{p:?}"
+        );
+        let field = |r: Result<[f64; 2], SweepError>| match r {
+            Err(SweepError::Invalid(e)) => e[0].field.clone(),
+            other => panic!("{other:?}"),
+        };
+        assert_eq!(field(resolve_point(&geo, None, "takeoff")), "takeoff");
+        let both = PointDto {
+            east_m: Some(1.0),
+            ..geo
+        };
+        assert_eq!(field(resolve_point(&both, Some(&o), "takeoff")), "takeoff");
+        let bad = PointDto {
+            lat_deg: Some(f64::NAN),
+            ..geo
+        };
+        assert_eq!(
+            field(resolve_point(&bad, Some(&o), "takeoff")),
+            "takeoff.lat_deg"
+        );
+    }
+}
