@@ -50,6 +50,10 @@ pub struct ServeArgs {
     /// Synchronous assessments computed at once; more get 429. Default 4.
     #[arg(long, env = "FLIGHTRISK_MAX_CONCURRENT_SYNC")]
     pub max_concurrent_sync: Option<usize>,
+    /// Monte Carlo runs (goals x runs per goal) one sweep may ask for. Default 2000000
+    /// (10000 goals at 200 runs; 1000 city goals at 200 runs take about 2 min on 2 cores).
+    #[arg(long, env = "FLIGHTRISK_SWEEP_MAX_RUNS")]
+    pub sweep_max_runs: Option<usize>,
     /// Jobs waiting to run; more get 429. Default 100.
     #[arg(long, env = "FLIGHTRISK_MAX_QUEUED_JOBS")]
     pub max_queued_jobs: Option<usize>,
@@ -83,6 +87,7 @@ struct FileConfig {
     sync_max_runs: Option<usize>,
     sync_max_flight_hours: Option<f64>,
     max_concurrent_sync: Option<usize>,
+    sweep_max_runs: Option<usize>,
     max_queued_jobs: Option<usize>,
     job_workers: Option<usize>,
     request_timeout_s: Option<f64>,
@@ -105,6 +110,7 @@ pub struct ServerConfig {
     pub sync_max_runs: usize,
     pub sync_max_flight_hours: f64,
     pub max_concurrent_sync: usize,
+    pub sweep_max_runs: usize,
     pub max_queued_jobs: usize,
     pub job_workers: usize,
     pub request_timeout_s: f64,
@@ -126,6 +132,7 @@ impl Default for ServerConfig {
             sync_max_runs: 20_000,
             sync_max_flight_hours: 500.0,
             max_concurrent_sync: 4,
+            sweep_max_runs: 2_000_000,
             max_queued_jobs: 100,
             job_workers: 1,
             request_timeout_s: 30.0,
@@ -218,6 +225,7 @@ impl ServerConfig {
             sync_max_runs: pick!(sync_max_runs),
             sync_max_flight_hours: pick!(sync_max_flight_hours),
             max_concurrent_sync: pick!(max_concurrent_sync),
+            sweep_max_runs: pick!(sweep_max_runs),
             max_queued_jobs: pick!(max_queued_jobs),
             job_workers: pick!(job_workers),
             request_timeout_s: pick!(request_timeout_s),
@@ -236,6 +244,7 @@ impl ServerConfig {
             ("max_runs_per_route", self.max_runs_per_route),
             ("sync_max_runs", self.sync_max_runs),
             ("max_concurrent_sync", self.max_concurrent_sync),
+            ("sweep_max_runs", self.sweep_max_runs),
             ("max_queued_jobs", self.max_queued_jobs),
             ("job_workers", self.job_workers),
         ];

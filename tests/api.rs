@@ -36,7 +36,7 @@ fn context(config: &ServerConfig) -> (AssessContext, Value) {
         .unwrap_or_else(|| root.join("../shared/data"));
     let manifest = root.join("models/s-tcn.json");
     let ctx = AssessContext {
-        sites: Arc::new(SiteCatalog::load_data_dir(&data).unwrap()),
+        sites: Arc::new(SiteCatalog::load(&data, &root.join("windfields")).unwrap()),
         model: flightrisk::energy::load_model(&manifest).unwrap(),
         limits: config.limits(),
     };
@@ -601,15 +601,229 @@ async fn hawkins_case_study_through_http() {
         .unwrap();
     assert_eq!(out["routes"][0]["wind_field"], "hawkins");
     let sites: Value = app.get("/v1/sites").await.json().await.unwrap();
-    assert_eq!(sites[0]["name"], "hawkins");
+    let hawkins = sites
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|s| s["name"] == "hawkins")
+        .unwrap();
     assert_eq!(
-        sites[0]["inlet_directions_from_deg"]
+        hawkins["inlet_directions_from_deg"]
             .as_array()
             .unwrap()
             .len(),
         36
     );
     app.stop().await;
+}
+
+/// A campus sweep: goals around the take-off point, `goals` x `runs` Monte Carlo.
+fn sweep_request(goals: u64, runs: u64) -> Value {
+    json!({
+        "site": "campus", "takeoff": {"east_m": -60.0, "north_m": -80.0}, "radius_m": 100.0,
+        "goals": goals, "mission": {"cruise_alt_m": 25.0, "band_m": 3.0},
+        "wind": {"direction_from_deg": {"mean": 270.0, "std": 20.0}, "speed_mps": {"mean": 4.0, "std": 1.5}},
+        "battery": {"usable_energy_kj": 120.0}, "runs_per_goal": runs, "risk_limit": 0.5, "seed": 1
+    })
+}
+
+/// Path and values of the first place two JSON documents differ (large bodies stay readable).
+fn first_difference(a: &Value, b: &Value, at: &str) -> Option<String> {
+    match (a, b) {
+        (Value::Object(x), Value::Object(y)) => {
+            let keys: std::collections::BTreeSet<_> = x.keys().chain(y.keys()).collect();
+            keys.into_iter().find_map(|k| {
+                first_difference(
+                    x.get(k).unwrap_or(&Value::Null),
+                    y.get(k).unwrap_or(&Value::Null),
+                    &format!("{at}.{k}"),
+                )
+            })
+        }
+        (Value::Array(x), Value::Array(y)) if x.len() == y.len() => x
+            .iter()
+            .zip(y)
+            .enumerate()
+            .find_map(|(i, (p, q))| first_difference(p, q, &format!("{at}[{i}]"))),
+        _ if a == b => None,
+        _ => Some(format!("{at}: {a} != {b}")),
+    }
+}
+
+/// A sweep result with every wall-clock measurement taken out.
+fn sweep_without_timing(mut v: Value) -> Value {
+    v.as_object_mut().unwrap().remove("timing");
+    for g in v["goals"].as_array_mut().unwrap() {
+        g.as_object_mut().unwrap().remove("timing");
+    }
+    v
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn sweep_jobs_answer_json_geojson_and_png() {
+    let config = ServerConfig {
+        sweep_max_runs: 100_000,
+        ..Default::default()
+    };
+    let app = spawn_app(config.clone(), None).await;
+    let body = sweep_request(20, 20);
+    let resp = app.post("/v1/sweeps", &body).await;
+    assert_eq!(resp.status(), StatusCode::ACCEPTED);
+    let job: Value = resp.json().await.unwrap();
+    assert_eq!(job["kind"], "sweep");
+    let id = job["id"].as_str().unwrap().to_string();
+    let done = app.wait_for(&id, |s| s == "successful", 120).await;
+    assert_eq!(done["status"], "successful", "{done}");
+    let result = format!("/v1/jobs/{id}/result");
+    let json: Value = app.get(&result).await.json().await.unwrap();
+    assert_eq!(json["goals"].as_array().unwrap().len(), 20);
+    // The job's answer is the one-piece sweep's (chunks, workers and order do not matter).
+    let (ctx, _) = context(&config);
+    let req: flightrisk::sweep::SweepRequest = serde_json::from_value(body.clone()).unwrap();
+    let direct = flightrisk::sweep::run_sweep(&req, &ctx, &|_, _| {}).unwrap();
+    let diff = first_difference(
+        &sweep_without_timing(json.clone()),
+        &sweep_without_timing(serde_json::to_value(&direct).unwrap()),
+        "",
+    );
+    assert_eq!(diff, None);
+    let geo = app.get(&format!("{result}?format=geojson")).await;
+    assert_eq!(geo.headers()["content-type"], "application/geo+json");
+    let geo: Value = geo.json().await.unwrap();
+    assert_eq!(geo["type"], "FeatureCollection");
+    assert!(
+        geo["features"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .any(|f| f["properties"]["kind"] == "coverage_contour")
+    );
+    let png = app
+        .client
+        .get(format!("{}{result}", app.base))
+        .header("accept", "image/png")
+        .send()
+        .await
+        .unwrap();
+    assert_eq!(png.headers()["content-type"], "image/png");
+    assert_eq!(&png.bytes().await.unwrap()[1..4], b"PNG");
+    problem(
+        app.get(&format!("{result}?format=svg")).await,
+        StatusCode::BAD_REQUEST,
+    )
+    .await;
+    // Assessment results are JSON only.
+    let a: Value = app
+        .post("/v1/assessment-jobs", &request(16, 1))
+        .await
+        .json()
+        .await
+        .unwrap();
+    let a_id = a["id"].as_str().unwrap();
+    app.wait_for(a_id, |s| s == "successful", 60).await;
+    problem(
+        app.get(&format!("/v1/jobs/{a_id}/result?format=png")).await,
+        StatusCode::NOT_ACCEPTABLE,
+    )
+    .await;
+    // Bad sweeps are refused before they become jobs, naming the field.
+    let mut bad = sweep_request(20, 20);
+    bad["radius_m"] = json!(f64::MAX);
+    bad["takeoff"] = json!({"east_m": -60.0});
+    let p = problem(
+        app.post("/v1/sweeps", &bad).await,
+        StatusCode::UNPROCESSABLE_ENTITY,
+    )
+    .await;
+    assert_eq!(p["errors"][0]["field"], "takeoff", "{p}");
+    let p = problem(
+        app.post("/v1/sweeps", &sweep_request(2000, 100)).await,
+        StatusCode::UNPROCESSABLE_ENTITY,
+    )
+    .await;
+    assert_eq!(p["errors"][0]["field"], "runs_per_goal", "{p}");
+    // A running sweep can be cancelled; its remaining chunks are never handed out.
+    let big: Value = app
+        .post("/v1/sweeps", &sweep_request(400, 200))
+        .await
+        .json()
+        .await
+        .unwrap();
+    let big_id = big["id"].as_str().unwrap().to_string();
+    app.wait_for(&big_id, |s| s == "running", 30).await;
+    let cancelled = app.delete(&format!("/v1/jobs/{big_id}")).await;
+    assert_eq!(
+        cancelled.json::<Value>().await.unwrap()["status"],
+        "dismissed"
+    );
+    tokio::time::sleep(Duration::from_millis(1500)).await;
+    let after = app.wait_for(&big_id, |_| true, 1).await;
+    assert_eq!(after["status"], "dismissed");
+    let db = app.stop().await;
+    let store = flightrisk::store::Store::open(&db).unwrap();
+    let p = store.chunk_progress(&big_id).unwrap();
+    assert!(p.done_chunks < p.chunks, "{p:?}");
+    drop(store);
+    let _ = std::fs::remove_file(db);
+}
+
+/// Shutdown mid-sweep keeps the finished chunks; the next process runs only the rest. Goal
+/// timings are wall-clock measurements, so a goal that was redone would differ from its stored
+/// chunk.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_sweep_resumes_after_restart_without_redoing_finished_goals() {
+    let app = spawn_app(ServerConfig::default(), None).await;
+    let job: Value = app
+        .post("/v1/sweeps", &sweep_request(160, 100))
+        .await
+        .json()
+        .await
+        .unwrap();
+    let id = job["id"].as_str().unwrap().to_string();
+    let deadline = Instant::now() + Duration::from_secs(120);
+    loop {
+        let s = app.wait_for(&id, |_| true, 0).await;
+        if s["progress"].as_f64().unwrap() >= 0.2 || Instant::now() > deadline {
+            break;
+        }
+        tokio::time::sleep(Duration::from_millis(20)).await;
+    }
+    let db = app.stop().await;
+    let (progress, stored) = {
+        let store = flightrisk::store::Store::open(&db).unwrap();
+        let p = store.chunk_progress(&id).unwrap();
+        let chunks: Vec<Value> = store
+            .chunk_results(&id)
+            .unwrap()
+            .iter()
+            .map(|c| serde_json::from_str(c).unwrap())
+            .collect();
+        (p, chunks)
+    };
+    assert!(
+        progress.done_chunks >= 1 && progress.done_chunks < progress.chunks,
+        "stopped between chunks: {progress:?}"
+    );
+    let app = spawn_app(ServerConfig::default(), Some(db)).await;
+    let done = app.wait_for(&id, |s| s == "successful", 300).await;
+    assert_eq!(done["status"], "successful", "{done}");
+    assert_eq!(done["attempts"], 2);
+    let result: Value = app
+        .get(&format!("/v1/jobs/{id}/result"))
+        .await
+        .json()
+        .await
+        .unwrap();
+    let goals = result["goals"].as_array().unwrap();
+    assert_eq!(goals.len(), 160);
+    for chunk in &stored {
+        for g in chunk.as_array().unwrap() {
+            let i = g["index"].as_u64().unwrap() as usize;
+            assert_eq!(&goals[i], g, "goal {i} was recomputed");
+        }
+    }
+    let db = app.stop().await;
+    let _ = std::fs::remove_file(db);
 }
 
 /// The committed contract is the one the code generates (`flightrisk openapi`).
@@ -627,6 +841,7 @@ fn committed_openapi_matches_the_code() {
     for p in [
         "/v1/assessments",
         "/v1/assessment-jobs",
+        "/v1/sweeps",
         "/v1/jobs/{id}",
         "/v1/sites",
         "/metrics",

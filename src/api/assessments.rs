@@ -2,15 +2,14 @@
 
 use super::AppState;
 use super::extract::ApiJson;
-use super::jobs::{JobStatusDto, job_status};
+use super::jobs::{JobStatusDto, enqueue};
 use super::problem::{ApiError, Problem};
 use crate::assess::dto::{AssessmentRequest, AssessmentResponse};
 use crate::assess::validate_request;
 use crate::jobs::{ASSESSMENT, CancelOnDrop, Lane};
-use crate::store::Insert;
 use axum::extract::State;
-use axum::http::{HeaderMap, HeaderValue, StatusCode, header};
-use axum::response::{IntoResponse, Response};
+use axum::http::HeaderMap;
+use axum::response::Response;
 use std::sync::Arc;
 use std::sync::atomic::AtomicBool;
 
@@ -126,46 +125,5 @@ pub async fn create_assessment_job(
     ApiJson(req): ApiJson<AssessmentRequest>,
 ) -> Result<Response, ApiError> {
     validate_request(&req, &state.engine.ctx)?;
-    let key = match headers.get("idempotency-key") {
-        Some(v) => Some(
-            v.to_str()
-                .ok()
-                .filter(|k| !k.is_empty() && k.len() <= 255)
-                .ok_or(ApiError::MalformedBody {
-                    field: "Idempotency-Key".into(),
-                    detail: "must be 1 to 255 visible ASCII characters".into(),
-                })?
-                .to_string(),
-        ),
-        None => None,
-    };
-    let body = serde_json::to_string(&req).map_err(|e| ApiError::Internal(e.to_string()))?;
-    let id = uuid::Uuid::new_v4().simple().to_string();
-    let max_queued = state.config.max_queued_jobs;
-    let outcome = state
-        .store
-        .call(move |s| s.insert(&id, ASSESSMENT, &body, key.as_deref(), max_queued))
-        .await?;
-    let (job, status) = match outcome {
-        Insert::QueueFull { waiting } => {
-            return Err(ApiError::TooManyRequests {
-                retry_after_s: 5,
-                detail: format!("{waiting} jobs are waiting; retry later"),
-            });
-        }
-        Insert::KeyConflict => return Err(ApiError::IdempotencyMismatch),
-        Insert::Existing(job) => (job, StatusCode::OK),
-        Insert::Created(job) => {
-            state.runner.notify();
-            tracing::info!(job_id = %job.id, "assessment job accepted");
-            (job, StatusCode::ACCEPTED)
-        }
-    };
-    let location = format!("/v1/jobs/{}", job.id);
-    let dto = job_status(&state, &job);
-    let mut resp = (status, axum::Json(dto)).into_response();
-    if let Ok(v) = HeaderValue::from_str(&location) {
-        resp.headers_mut().insert(header::LOCATION, v);
-    }
-    Ok(resp)
+    enqueue(&state, &headers, ASSESSMENT, &req, Vec::new()).await
 }

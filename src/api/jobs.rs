@@ -4,9 +4,9 @@ use super::AppState;
 use super::problem::{ApiError, Problem};
 use crate::assess::dto::AssessmentResponse;
 use crate::jobs::JobError;
-use crate::store::{JobRecord, JobStatus};
+use crate::store::{Insert, JobRecord, JobStatus};
 use axum::extract::{Path, Query, State};
-use axum::http::{HeaderValue, header};
+use axum::http::{HeaderMap, HeaderValue, StatusCode, header};
 use axum::response::{IntoResponse, Response};
 use serde::{Deserialize, Serialize};
 use utoipa::{IntoParams, ToSchema};
@@ -115,6 +115,58 @@ pub fn job_status(state: &AppState, job: &JobRecord) -> JobStatusDto {
     }
 }
 
+/// Stores a validated request as a job of `kind` (with its chunks) and answers 202 with
+/// `Location`, or, for a retry with the same `Idempotency-Key` and body, 200 with the first job.
+pub(super) async fn enqueue<T: Serialize>(
+    state: &AppState,
+    headers: &HeaderMap,
+    kind: &'static str,
+    req: &T,
+    chunks: Vec<std::ops::Range<usize>>,
+) -> Result<Response, ApiError> {
+    let key = match headers.get("idempotency-key") {
+        Some(v) => Some(
+            v.to_str()
+                .ok()
+                .filter(|k| !k.is_empty() && k.len() <= 255)
+                .ok_or(ApiError::MalformedBody {
+                    field: "Idempotency-Key".into(),
+                    detail: "must be 1 to 255 visible ASCII characters".into(),
+                })?
+                .to_string(),
+        ),
+        None => None,
+    };
+    let body = serde_json::to_string(req).map_err(|e| ApiError::Internal(e.to_string()))?;
+    let id = uuid::Uuid::new_v4().simple().to_string();
+    let max_queued = state.config.max_queued_jobs;
+    let outcome = state
+        .store
+        .call(move |s| s.insert_chunked(&id, kind, &body, key.as_deref(), max_queued, &chunks))
+        .await?;
+    let (job, status) = match outcome {
+        Insert::QueueFull { waiting } => {
+            return Err(ApiError::TooManyRequests {
+                retry_after_s: 5,
+                detail: format!("{waiting} jobs are waiting; retry later"),
+            });
+        }
+        Insert::KeyConflict => return Err(ApiError::IdempotencyMismatch),
+        Insert::Existing(job) => (job, StatusCode::OK),
+        Insert::Created(job) => {
+            state.runner.notify();
+            tracing::info!(job_id = %job.id, kind, "job accepted");
+            (job, StatusCode::ACCEPTED)
+        }
+    };
+    let location = format!("/v1/jobs/{}", job.id);
+    let mut resp = (status, axum::Json(job_status(state, &job))).into_response();
+    if let Ok(v) = HeaderValue::from_str(&location) {
+        resp.headers_mut().insert(header::LOCATION, v);
+    }
+    Ok(resp)
+}
+
 async fn load(state: &AppState, id: String) -> Result<JobRecord, ApiError> {
     let key = id.clone();
     state
@@ -145,16 +197,101 @@ pub async fn get_job(
     Ok(axum::Json(job_status(&state, &job)))
 }
 
-/// A finished job's result: for an assessment job, the body `POST /v1/assessments` returns.
+/// The body of a successful job: what `POST /v1/assessments` returns for an assessment job,
+/// the sweep's result for a sweep.
+#[derive(Debug, Clone, Serialize, Deserialize, ToSchema)]
+#[serde(untagged)]
+pub enum JobResult {
+    Assessment(AssessmentResponse),
+    Sweep(crate::sweep::SweepResult),
+}
+
+/// A PNG image (schema only: the body is the bytes).
+#[derive(ToSchema)]
+#[schema(value_type = String, format = Binary)]
+#[expect(dead_code, reason = "an OpenAPI schema, never built")]
+pub struct PngImage(Vec<u8>);
+
+/// An RFC 7946 FeatureCollection in WGS84 (schema only).
+#[derive(ToSchema)]
+#[schema(value_type = Object)]
+#[expect(dead_code, reason = "an OpenAPI schema, never built")]
+pub struct GeoJson(serde_json::Value);
+
+/// Representations of a job's result.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize, ToSchema)]
+#[serde(rename_all = "lowercase")]
+pub enum ResultFormat {
+    Json,
+    Geojson,
+    Png,
+}
+
+impl ResultFormat {
+    fn media_type(self) -> &'static str {
+        match self {
+            ResultFormat::Json => "application/json",
+            ResultFormat::Geojson => "application/geo+json",
+            ResultFormat::Png => "image/png",
+        }
+    }
+
+    /// The best of the three for an `Accept` header (q-values honoured; JSON when nothing
+    /// matches or the header is absent).
+    fn from_accept(accept: Option<&str>) -> Self {
+        let Some(accept) = accept else {
+            return ResultFormat::Json;
+        };
+        let mut best = (ResultFormat::Json, -1.0f64);
+        for range in accept.split(',') {
+            let mut parts = range.split(';').map(str::trim);
+            let media = parts.next().unwrap_or("").to_ascii_lowercase();
+            let q = parts
+                .find_map(|p| p.strip_prefix("q="))
+                .and_then(|q| q.parse::<f64>().ok())
+                .unwrap_or(1.0);
+            let format = match media.as_str() {
+                "application/json" | "application/*" | "*/*" => ResultFormat::Json,
+                "application/geo+json" => ResultFormat::Geojson,
+                "image/png" | "image/*" => ResultFormat::Png,
+                _ => continue,
+            };
+            if q > best.1 {
+                best = (format, q);
+            }
+        }
+        best.0
+    }
+}
+
+/// Format of `GET /v1/jobs/{id}/result`.
+#[derive(Debug, Deserialize, IntoParams)]
+#[into_params(parameter_in = Query)]
+pub struct ResultQuery {
+    /// `json`, `geojson` or `png` (sweeps only for the last two). Overrides `Accept`.
+    pub format: Option<ResultFormat>,
+}
+
+/// A finished job's result.
+///
+/// JSON for every job; a sweep's also as GeoJSON (goal points and the contour of the area
+/// within the risk limit, WGS84; geo-referenced sites) or as a PNG heatmap, chosen by
+/// `?format=` or the `Accept` header.
 #[utoipa::path(
     get,
     path = "/v1/jobs/{id}/result",
     tag = "jobs",
-    params(("id" = String, Path, description = "Job id")),
+    params(("id" = String, Path, description = "Job id"), ResultQuery),
     responses(
-        (status = 200, body = AssessmentResponse, example = json!(super::openapi::example_response())),
+        (status = 200, description = "The result", content(
+            (JobResult = "application/json", example = json!(super::openapi::example_response())),
+            (GeoJson = "application/geo+json"),
+            (PngImage = "image/png"),
+        )),
+        (status = 400, description = "Unreadable query", body = Problem, content_type = "application/problem+json"),
         (status = 401, body = Problem, content_type = "application/problem+json"),
         (status = 404, body = Problem, content_type = "application/problem+json"),
+        (status = 406, description = "This job's result has no such representation", body = Problem, content_type = "application/problem+json"),
         (status = 409, description = "Not successful (yet)", body = Problem, content_type = "application/problem+json"),
     ),
     security(("bearer" = []), ())
@@ -162,25 +299,98 @@ pub async fn get_job(
 pub async fn get_job_result(
     State(state): State<AppState>,
     Path(id): Path<String>,
+    query: Result<Query<ResultQuery>, axum::extract::rejection::QueryRejection>,
+    headers: HeaderMap,
 ) -> Result<Response, ApiError> {
+    let Query(query) = query.map_err(|e| ApiError::MalformedBody {
+        field: "format".into(),
+        detail: e.body_text(),
+    })?;
+    let format = query.format.unwrap_or_else(|| {
+        ResultFormat::from_accept(headers.get(header::ACCEPT).and_then(|v| v.to_str().ok()))
+    });
     let job = load(&state, id).await?;
-    match (job.status, job.result) {
-        (JobStatus::Successful, Some(result)) => Ok((
-            [(
-                header::CONTENT_TYPE,
-                HeaderValue::from_static("application/json"),
-            )],
-            result,
-        )
-            .into_response()),
-        (status, _) => Err(ApiError::Conflict(format!(
-            "job {} is {}; a result exists only for successful jobs{}",
-            job.id,
-            status.as_str(),
-            job.error
-                .map(|e| format!(" (error: {e})"))
-                .unwrap_or_default()
-        ))),
+    let result = match (job.status, job.result) {
+        (JobStatus::Successful, Some(result)) => result,
+        (status, _) => {
+            return Err(ApiError::Conflict(format!(
+                "job {} is {}; a result exists only for successful jobs{}",
+                job.id,
+                status.as_str(),
+                job.error
+                    .map(|e| format!(" (error: {e})"))
+                    .unwrap_or_default()
+            )));
+        }
+    };
+    let body = match (format, job.kind.as_str()) {
+        (ResultFormat::Json, _) => result.into_bytes(),
+        (_, crate::jobs::SWEEP) => render_sweep(&state, result, format).await?,
+        (_, kind) => {
+            return Err(ApiError::NotAcceptable(format!(
+                "{kind} results are JSON only; GeoJSON and PNG exist for sweeps"
+            )));
+        }
+    };
+    Ok((
+        [(
+            header::CONTENT_TYPE,
+            HeaderValue::from_static(format.media_type()),
+        )],
+        body,
+    )
+        .into_response())
+}
+
+/// A stored sweep result as GeoJSON or PNG, rendered off the async runtime.
+async fn render_sweep(
+    state: &AppState,
+    result: String,
+    format: ResultFormat,
+) -> Result<Vec<u8>, ApiError> {
+    let sites = state.engine.ctx.sites.clone();
+    tokio::task::spawn_blocking(move || {
+        let r: crate::sweep::SweepResult = serde_json::from_str(&result)
+            .map_err(|e| ApiError::Internal(format!("stored sweep result unreadable: {e}")))?;
+        let site = sites.get(&r.site).ok_or_else(|| {
+            ApiError::NotAcceptable(format!("site '{}' is no longer loaded", r.site))
+        })?;
+        match format {
+            ResultFormat::Geojson => {
+                let origin = site.geo_origin.ok_or_else(|| {
+                    ApiError::NotAcceptable(format!(
+                        "site '{}' has no geo reference, so no GeoJSON; use json or png",
+                        r.site
+                    ))
+                })?;
+                serde_json::to_vec(&crate::sweep::sweep_geojson(&r, &origin))
+                    .map_err(|e| ApiError::Internal(e.to_string()))
+            }
+            _ => crate::sweep::sweep_png(&r, &site).map_err(|e| ApiError::Internal(e.to_string())),
+        }
+    })
+    .await
+    .map_err(|e| ApiError::Internal(format!("render task: {e}")))?
+}
+
+#[cfg(test)]
+mod tests {
+    use super::ResultFormat;
+
+    #[test]
+    fn accept_picks_the_preferred_supported_format() {
+        let f = ResultFormat::from_accept;
+        assert_eq!(f(None), ResultFormat::Json);
+        assert_eq!(f(Some("image/png")), ResultFormat::Png);
+        assert_eq!(
+            f(Some("application/geo+json, */*;q=0.1")),
+            ResultFormat::Geojson
+        );
+        assert_eq!(
+            f(Some("image/png;q=0.5, application/json")),
+            ResultFormat::Json
+        );
+        assert_eq!(f(Some("text/html")), ResultFormat::Json);
     }
 }
 

@@ -9,6 +9,7 @@ mod jobs;
 pub mod openapi;
 mod ops;
 pub mod problem;
+mod sweeps;
 
 pub use auth::ApiKeys;
 pub use ops::prometheus;
@@ -92,6 +93,7 @@ pub fn router(state: AppState, keys: ApiKeys) -> Router {
             "/v1/assessment-jobs",
             post(assessments::create_assessment_job),
         )
+        .route("/v1/sweeps", post(sweeps::create_sweep))
         .route("/v1/jobs", get(jobs::list_jobs))
         .route("/v1/jobs/{id}", get(jobs::get_job).delete(jobs::delete_job))
         .route("/v1/jobs/{id}/result", get(jobs::get_job_result))

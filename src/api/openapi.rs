@@ -2,7 +2,7 @@
 //! `openapi/flightrisk.json` (`flightrisk openapi > openapi/flightrisk.json`); a test fails when
 //! the two differ.
 
-use super::{assessments, catalog, jobs, ops, problem};
+use super::{assessments, catalog, jobs, ops, problem, sweeps};
 use crate::assess::dto;
 use utoipa::openapi::security::{Http, HttpAuthScheme, SecurityScheme};
 use utoipa::{Modify, OpenApi};
@@ -17,6 +17,7 @@ use utoipa::{Modify, OpenApi};
     paths(
         assessments::create_assessment,
         assessments::create_assessment_job,
+        sweeps::create_sweep,
         jobs::list_jobs,
         jobs::get_job,
         jobs::get_job_result,
@@ -30,6 +31,10 @@ use utoipa::{Modify, OpenApi};
     components(schemas(
         dto::AssessmentRequest,
         dto::AssessmentResponse,
+        crate::sweep::SweepRequest,
+        crate::sweep::SweepResult,
+        jobs::JobResult,
+        jobs::ResultFormat,
         problem::Problem,
         problem::ProblemField,
         jobs::JobStatusDto,
@@ -42,6 +47,7 @@ use utoipa::{Modify, OpenApi};
     modifiers(&BearerAuth),
     tags(
         (name = "assessments", description = "Synchronous risk assessment of routes"),
+        (name = "sweeps", description = "Coverage sweeps: CVaR maps of what a take-off point can reach and return from"),
         (name = "jobs", description = "Durable background jobs for large requests"),
         (name = "catalog", description = "Sites and energy models"),
         (name = "operations", description = "Health, readiness and metrics"),

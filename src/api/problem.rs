@@ -57,6 +57,8 @@ pub enum ApiError {
     MethodNotAllowed,
     /// The resource is not in a state that allows this.
     Conflict(String),
+    /// The resource exists but not in the asked representation.
+    NotAcceptable(String),
     /// An idempotency key reused with a different body.
     IdempotencyMismatch,
     Unauthorized,
@@ -90,6 +92,7 @@ impl ApiError {
             ApiError::NotFound(_) => StatusCode::NOT_FOUND,
             ApiError::MethodNotAllowed => StatusCode::METHOD_NOT_ALLOWED,
             ApiError::Conflict(_) => StatusCode::CONFLICT,
+            ApiError::NotAcceptable(_) => StatusCode::NOT_ACCEPTABLE,
             ApiError::Unauthorized => StatusCode::UNAUTHORIZED,
             ApiError::TooManyRequests { .. } => StatusCode::TOO_MANY_REQUESTS,
             ApiError::Timeout { .. } | ApiError::Unavailable(_) => StatusCode::SERVICE_UNAVAILABLE,
@@ -152,6 +155,9 @@ impl ApiError {
                 vec![],
             ),
             ApiError::Conflict(what) => ("conflict", "conflict", what.clone(), vec![]),
+            ApiError::NotAcceptable(what) => {
+                ("not-acceptable", "not acceptable", what.clone(), vec![])
+            }
             ApiError::IdempotencyMismatch => (
                 "idempotency-key-reused",
                 "idempotency key reused with a different body",
@@ -214,6 +220,17 @@ impl From<crate::assess::AssessError> for ApiError {
             AssessError::Invalid(errs) => ApiError::Invalid(errs),
             AssessError::Engine(e) => ApiError::Internal(e),
             AssessError::Cancelled => ApiError::Unavailable("the assessment was cancelled".into()),
+        }
+    }
+}
+
+impl From<crate::sweep::SweepError> for ApiError {
+    fn from(e: crate::sweep::SweepError) -> Self {
+        use crate::sweep::SweepError;
+        match e {
+            SweepError::Invalid(errs) => ApiError::Invalid(errs),
+            SweepError::Engine(e) => ApiError::Internal(e),
+            SweepError::Cancelled => ApiError::Unavailable("the sweep was cancelled".into()),
         }
     }
 }

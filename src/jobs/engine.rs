@@ -67,16 +67,13 @@ impl Engine {
         self.interactive.current_num_threads()
     }
 
-    /// Runs `req`, validated by the caller into `routes`, on the lane's pool; a panic in the
-    /// engine comes back as [`AssessError::Engine`].
-    pub async fn assess(
-        &self,
-        lane: Lane,
-        req: Arc<AssessmentRequest>,
-        routes: Vec<ValidRoute>,
-        progress: Progress,
-        cancel: Arc<AtomicBool>,
-    ) -> Result<AssessmentResponse, AssessError> {
+    /// Runs `work` on the lane's pool and awaits it; a panic comes back as an error message
+    /// instead of unwinding into the caller.
+    pub async fn run<T, F>(&self, lane: Lane, work: F) -> Result<T, String>
+    where
+        T: Send + 'static,
+        F: FnOnce(&AssessContext) -> T + Send + 'static,
+    {
         let pool = match lane {
             Lane::Interactive => &self.interactive,
             Lane::Batch => &self.batch,
@@ -86,13 +83,27 @@ impl Engine {
         let span = tracing::Span::current();
         pool.spawn(move || {
             let _entered = span.enter();
-            let out = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
-                assess_validated(&req, &routes, &ctx, &*progress, &cancel)
-            }))
-            .unwrap_or_else(|_| Err(AssessError::Engine("the engine panicked".into())));
+            let out = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| work(&ctx)))
+                .map_err(|_| "the engine panicked".to_string());
             let _ = tx.send(out);
         });
         rx.await
-            .unwrap_or_else(|_| Err(AssessError::Engine("engine task vanished".into())))
+            .unwrap_or_else(|_| Err("engine task vanished".to_string()))
+    }
+
+    /// Runs `req`, validated by the caller into `routes`, on the lane's pool.
+    pub async fn assess(
+        &self,
+        lane: Lane,
+        req: Arc<AssessmentRequest>,
+        routes: Vec<ValidRoute>,
+        progress: Progress,
+        cancel: Arc<AtomicBool>,
+    ) -> Result<AssessmentResponse, AssessError> {
+        self.run(lane, move |ctx| {
+            assess_validated(&req, &routes, ctx, &*progress, &cancel)
+        })
+        .await
+        .unwrap_or_else(|e| Err(AssessError::Engine(e)))
     }
 }

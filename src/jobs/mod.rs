@@ -7,12 +7,15 @@
 //! result.
 
 mod engine;
+mod sweep;
 
 pub use engine::{CancelOnDrop, Engine, Lane, Progress};
+pub use sweep::chunk_ranges;
 
-use crate::assess::AssessError;
 use crate::assess::dto::AssessmentRequest;
+use crate::assess::{AssessError, FieldError};
 use crate::store::{JobRecord, JobStore, StoreError, now_ms};
+use crate::sweep::SweepError;
 use std::collections::HashMap;
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::sync::{Arc, Mutex};
@@ -21,6 +24,8 @@ use tokio::sync::{Notify, watch};
 
 /// Stable kind name of an assessment job.
 pub const ASSESSMENT: &str = "assessment";
+/// Stable kind name of a coverage sweep job.
+pub const SWEEP: &str = "sweep";
 
 /// How often a running job's progress is written to the store.
 const PROGRESS_PERIOD: Duration = Duration::from_millis(500);
@@ -32,6 +37,27 @@ const POLL_PERIOD: Duration = Duration::from_secs(1);
 pub struct JobError {
     pub title: String,
     pub detail: String,
+}
+
+/// The cancel flag and live progress of a job this process runs.
+struct LiveHandles {
+    cancel: Arc<AtomicBool>,
+    /// f64 bits of the progress in [0, 1].
+    progress: Arc<AtomicU64>,
+}
+
+impl LiveHandles {
+    fn progress(&self) -> f64 {
+        f64::from_bits(self.progress.load(Ordering::Relaxed))
+    }
+
+    fn set_progress(&self, value: f64) {
+        self.progress.store(value.to_bits(), Ordering::Relaxed);
+    }
+
+    fn cancelled(&self) -> bool {
+        self.cancel.load(Ordering::Relaxed)
+    }
 }
 
 /// A job running in this process.
@@ -122,6 +148,11 @@ impl JobRunner {
             match self.store.call(|s| s.claim_next()).await {
                 Ok(Some(job)) => self.run(job).await,
                 Ok(None) => {
+                    match self.help_with_a_chunk().await {
+                        Ok(true) => continue,
+                        Ok(false) => {}
+                        Err(e) => tracing::warn!(worker = index, error = %e, "cannot take a chunk"),
+                    }
                     tokio::select! {
                         _ = self.notify.notified() => {}
                         _ = tokio::time::sleep(POLL_PERIOD) => {}
@@ -139,17 +170,13 @@ impl JobRunner {
     #[tracing::instrument(skip_all, fields(job_id = %job.id, kind = %job.kind, attempt = job.attempts))]
     async fn run(&self, job: JobRecord) {
         let started = std::time::Instant::now();
-        let cancel = Arc::new(AtomicBool::new(false));
-        let progress = Arc::new(AtomicU64::new(0f64.to_bits()));
-        self.live.lock().expect("live jobs").insert(
-            job.id.clone(),
-            Live {
-                cancel: cancel.clone(),
-                progress: progress.clone(),
-            },
-        );
-        let outcome = self.execute(&job, cancel.clone(), progress).await;
-        self.live.lock().expect("live jobs").remove(&job.id);
+        let live = self.track(&job.id);
+        let outcome = match job.kind.as_str() {
+            ASSESSMENT => self.execute_assessment(&job, &live).await,
+            SWEEP => self.execute_sweep(&job, &live).await,
+            other => Err(JobFailure::Engine(format!("unknown job kind '{other}'"))),
+        };
+        self.untrack(&job.id);
         let id = job.id.clone();
         let write = match outcome {
             Ok(result) => {
@@ -159,17 +186,17 @@ impl JobRunner {
                 );
                 self.store.call(move |s| s.finish(&id, Ok(&result))).await
             }
-            Err(AssessError::Cancelled) if self.stopping() => {
+            Err(JobFailure::Cancelled) if self.stopping() => {
                 tracing::info!("job interrupted by shutdown; queued again");
                 self.store.call(move |s| s.requeue(&id)).await
             }
-            Err(AssessError::Cancelled) => {
+            Err(JobFailure::Cancelled) => {
                 tracing::info!("job dismissed");
                 Ok(())
             }
             Err(e) => {
                 tracing::warn!(error = %e, "job failed");
-                let error = job_error(&e);
+                let error = e.stored();
                 self.store.call(move |s| s.finish(&id, Err(&error))).await
             }
         };
@@ -178,22 +205,67 @@ impl JobRunner {
         }
     }
 
-    /// Runs the job, persisting progress meanwhile; the result as JSON.
-    async fn execute(
+    /// Registers a job running in this process, for cancellation and live progress.
+    fn track(&self, id: &str) -> LiveHandles {
+        let handles = LiveHandles {
+            cancel: Arc::new(AtomicBool::new(false)),
+            progress: Arc::new(AtomicU64::new(0f64.to_bits())),
+        };
+        self.live.lock().expect("live jobs").insert(
+            id.to_string(),
+            Live {
+                cancel: handles.cancel.clone(),
+                progress: handles.progress.clone(),
+            },
+        );
+        handles
+    }
+
+    fn untrack(&self, id: &str) {
+        self.live.lock().expect("live jobs").remove(id);
+    }
+
+    /// Awaits `work`, writing the live progress to the store meanwhile and renewing the lease
+    /// of `chunk`, if any; a lease that cannot be renewed (the job was dismissed, or the chunk
+    /// taken over) cancels the work.
+    async fn with_ticks<T>(
+        &self,
+        job_id: &str,
+        live: &LiveHandles,
+        work: impl std::future::Future<Output = T>,
+        chunk: Option<i64>,
+    ) -> T {
+        tokio::pin!(work);
+        let mut tick = tokio::time::interval(PROGRESS_PERIOD);
+        loop {
+            tokio::select! {
+                r = &mut work => return r,
+                _ = tick.tick() => {
+                    let (id, value) = (job_id.to_string(), live.progress());
+                    if let Err(e) = self.store.call(move |s| s.set_progress(&id, value)).await {
+                        tracing::warn!(error = %e, "cannot store progress");
+                    }
+                    if let Some(k) = chunk {
+                        let id = job_id.to_string();
+                        let renewed = self.store.call(move |s| s.renew_chunk(&id, k, sweep::LEASE_MS)).await;
+                        if !renewed.unwrap_or(true) {
+                            live.cancel.store(true, Ordering::Relaxed);
+                        }
+                    }
+                }
+            }
+        }
+    }
+
+    /// Runs an assessment job; the result as JSON.
+    async fn execute_assessment(
         &self,
         job: &JobRecord,
-        cancel: Arc<AtomicBool>,
-        progress: Arc<AtomicU64>,
-    ) -> Result<String, AssessError> {
-        if job.kind != ASSESSMENT {
-            return Err(AssessError::Engine(format!(
-                "unknown job kind '{}'",
-                job.kind
-            )));
-        }
+        live: &LiveHandles,
+    ) -> Result<String, JobFailure> {
         let req: AssessmentRequest = serde_json::from_str(&job.request)
-            .map_err(|e| AssessError::Engine(format!("stored request unreadable: {e}")))?;
-        let p = progress.clone();
+            .map_err(|e| JobFailure::Engine(format!("stored request unreadable: {e}")))?;
+        let p = live.progress.clone();
         let report: Progress = Arc::new(move |done, total| {
             p.store(
                 (done as f64 / total.max(1) as f64).to_bits(),
@@ -202,25 +274,17 @@ impl JobRunner {
         });
         // Validated again: limits or sites may have changed since the job was accepted.
         let routes = crate::assess::validate_request(&req, &self.engine.ctx)?;
-        let run = self
-            .engine
-            .assess(Lane::Batch, Arc::new(req), routes, report, cancel);
-        tokio::pin!(run);
-        let mut tick = tokio::time::interval(PROGRESS_PERIOD);
-        let result = loop {
-            tokio::select! {
-                r = &mut run => break r,
-                _ = tick.tick() => {
-                    let (id, value) = (job.id.clone(), f64::from_bits(progress.load(Ordering::Relaxed)));
-                    if let Err(e) = self.store.call(move |s| s.set_progress(&id, value)).await {
-                        tracing::warn!(error = %e, "cannot store progress");
-                    }
-                }
-            }
-        }?;
+        let run = self.engine.assess(
+            Lane::Batch,
+            Arc::new(req),
+            routes,
+            report,
+            live.cancel.clone(),
+        );
+        let result = self.with_ticks(&job.id, live, run, None).await?;
         metrics::counter!("flightrisk_mc_runs_total")
             .increment(result.routes.iter().map(|r| r.runs).sum());
-        serde_json::to_string(&result).map_err(|e| AssessError::Engine(e.to_string()))
+        serde_json::to_string(&result).map_err(|e| JobFailure::Engine(e.to_string()))
     }
 
     /// Deletes finished jobs older than the retention, every minute, until shutdown.
@@ -249,20 +313,61 @@ impl JobRunner {
     }
 }
 
-fn job_error(e: &AssessError) -> String {
-    let err = match e {
-        AssessError::Invalid(errors) => JobError {
-            title: "invalid request".into(),
-            detail: errors
-                .iter()
-                .map(ToString::to_string)
-                .collect::<Vec<_>>()
-                .join("; "),
-        },
-        other => JobError {
-            title: "engine failure".into(),
-            detail: other.to_string(),
-        },
-    };
-    serde_json::to_string(&err).unwrap_or_default()
+/// Why a job did not succeed.
+#[derive(Debug, thiserror::Error)]
+pub(crate) enum JobFailure {
+    #[error("invalid request: {}", .0.iter().map(ToString::to_string).collect::<Vec<_>>().join("; "))]
+    Invalid(Vec<FieldError>),
+    #[error("engine failure: {0}")]
+    Engine(String),
+    /// Dismissed, or interrupted by shutdown.
+    #[error("cancelled")]
+    Cancelled,
+}
+
+impl From<AssessError> for JobFailure {
+    fn from(e: AssessError) -> Self {
+        match e {
+            AssessError::Invalid(errors) => JobFailure::Invalid(errors),
+            AssessError::Engine(e) => JobFailure::Engine(e),
+            AssessError::Cancelled => JobFailure::Cancelled,
+        }
+    }
+}
+
+impl From<SweepError> for JobFailure {
+    fn from(e: SweepError) -> Self {
+        match e {
+            SweepError::Invalid(errors) => JobFailure::Invalid(errors),
+            SweepError::Engine(e) => JobFailure::Engine(e),
+            SweepError::Cancelled => JobFailure::Cancelled,
+        }
+    }
+}
+
+impl From<StoreError> for JobFailure {
+    fn from(e: StoreError) -> Self {
+        JobFailure::Engine(e.to_string())
+    }
+}
+
+impl JobFailure {
+    /// The stored form: a [`JobError`] as JSON.
+    fn stored(&self) -> String {
+        let err = match self {
+            JobFailure::Invalid(errors) => JobError {
+                title: "invalid request".into(),
+                detail: errors
+                    .iter()
+                    .map(ToString::to_string)
+                    .collect::<Vec<_>>()
+                    .join("; "),
+            },
+            other => JobError {
+                title: "engine failure".into(),
+                detail: other.to_string(),
+            },
+        };
+        serde_json::to_string(&err).unwrap_or_default()
+    }
 }

@@ -25,8 +25,8 @@ use super::{Cost, EuclideanCost, PlanError, PlannedPath, Validity};
 use crate::math::Vec3;
 
 /// Tuning of [`plan`] / [`plan_with_cost`].
-#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
-#[serde(default)]
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize, utoipa::ToSchema)]
+#[serde(default, deny_unknown_fields)]
 pub struct BitStarParams {
     /// Samples per batch (count, >= 1). Larger batches find a first solution in fewer batches;
     /// smaller ones refine (shrink the informed set) more often.

@@ -4,6 +4,11 @@
 //!
 //! Claiming a job is one UPDATE ... RETURNING on the oldest accepted row, so several workers (or,
 //! with a shared database server later, several replicas) never run the same job twice.
+//!
+//! A job may be split into chunks (`job_chunks`, e.g. the goals of a sweep): a worker claims one
+//! chunk at a time under a lease it renews while working, so workers of any replica can share a
+//! job, a chunk whose worker vanished is taken over when its lease runs out, and finished chunks
+//! are kept: a restarted job redoes only what was not done.
 
 use rusqlite::{Connection, OptionalExtension, params};
 use std::path::Path;
@@ -98,6 +103,30 @@ pub enum Insert {
     },
 }
 
+/// A chunk a worker holds.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ChunkClaim {
+    pub job_id: String,
+    pub chunk: i64,
+    /// The items (e.g. goal indices) it covers.
+    pub items: std::ops::Range<usize>,
+}
+
+/// Chunks and items of a job, all and done.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct ChunkProgress {
+    pub chunks: usize,
+    pub done_chunks: usize,
+    pub items: usize,
+    pub done_items: usize,
+}
+
+impl ChunkProgress {
+    pub fn all_done(&self) -> bool {
+        self.done_chunks == self.chunks
+    }
+}
+
 /// A store failure (I/O, corruption); never the caller's fault.
 #[derive(Debug, thiserror::Error)]
 #[error("job store: {0}")]
@@ -109,7 +138,7 @@ impl From<rusqlite::Error> for StoreError {
     }
 }
 
-const SCHEMA_VERSION: i64 = 1;
+const SCHEMA_VERSION: i64 = 2;
 
 const COLUMNS: &str = "id, kind, status, request, request_sha256, idempotency_key, progress, \
                        created_at_ms, started_at_ms, finished_at_ms, result, error, attempts";
@@ -187,6 +216,22 @@ impl Store {
                  PRAGMA user_version = 1;",
             )?;
         }
+        if version < 2 {
+            conn.execute_batch(
+                "CREATE TABLE IF NOT EXISTS job_chunks (
+                    job_id TEXT NOT NULL,
+                    chunk INTEGER NOT NULL,
+                    -- The chunk's items [item_start, item_end), e.g. goal indices.
+                    item_start INTEGER NOT NULL,
+                    item_end INTEGER NOT NULL,
+                    status TEXT NOT NULL,
+                    lease_until_ms INTEGER,
+                    result TEXT,
+                    PRIMARY KEY (job_id, chunk)
+                 );
+                 PRAGMA user_version = 2;",
+            )?;
+        }
         Ok(Self { conn })
     }
 
@@ -199,6 +244,20 @@ impl Store {
         request: &str,
         idempotency_key: Option<&str>,
         max_waiting: usize,
+    ) -> Result<Insert, StoreError> {
+        self.insert_chunked(id, kind, request, idempotency_key, max_waiting, &[])
+    }
+
+    /// [`Store::insert`] with the job's chunks, each a range of items, stored with it in one
+    /// transaction.
+    pub fn insert_chunked(
+        &mut self,
+        id: &str,
+        kind: &str,
+        request: &str,
+        idempotency_key: Option<&str>,
+        max_waiting: usize,
+        chunks: &[std::ops::Range<usize>],
     ) -> Result<Insert, StoreError> {
         let sha = sha256_hex(request.as_bytes());
         let tx = self.conn.transaction()?;
@@ -233,6 +292,15 @@ impl Store {
              VALUES (?1, ?2, 'accepted', ?3, ?4, ?5, ?6)",
             params![id, kind, request, sha, idempotency_key, now_ms()],
         )?;
+        {
+            let mut add = tx.prepare(
+                "INSERT INTO job_chunks (job_id, chunk, item_start, item_end, status)
+                 VALUES (?1, ?2, ?3, ?4, 'pending')",
+            )?;
+            for (k, r) in chunks.iter().enumerate() {
+                add.execute(params![id, k as i64, r.start as i64, r.end as i64])?;
+            }
+        }
         let job = tx.query_row(
             &format!("SELECT {COLUMNS} FROM jobs WHERE id = ?1"),
             params![id],
@@ -299,12 +367,18 @@ impl Store {
             Ok(r) => ("successful", Some(r), None, 1.0),
             Err(e) => ("failed", None, Some(e), 0.0),
         };
-        self.conn.execute(
+        let tx = self.conn.unchecked_transaction()?;
+        let finished = tx.execute(
             "UPDATE jobs SET status = ?2, result = ?3, error = ?4, finished_at_ms = ?5,
                     progress = MAX(progress, ?6)
              WHERE id = ?1 AND status = 'running'",
             params![id, status, result, error, now_ms(), progress],
         )?;
+        if finished == 1 && outcome.is_ok() {
+            // The result holds everything the chunks held.
+            tx.execute("DELETE FROM job_chunks WHERE job_id = ?1", params![id])?;
+        }
+        tx.commit()?;
         Ok(())
     }
 
@@ -327,21 +401,131 @@ impl Store {
         Ok(())
     }
 
-    /// Puts every running job back in the queue: at start-up, those were interrupted.
+    /// Puts every running job back in the queue, and their claimed chunks back to pending: at
+    /// start-up of a single-process store, those were interrupted. (Replicas sharing a store
+    /// skip this and rely on chunk leases running out.)
     pub fn requeue_all_running(&self) -> Result<usize, StoreError> {
+        self.conn.execute(
+            "UPDATE job_chunks SET status = 'pending', lease_until_ms = NULL
+             WHERE status = 'running'",
+            [],
+        )?;
         Ok(self.conn.execute(
             "UPDATE jobs SET status = 'accepted', progress = 0 WHERE status = 'running'",
             [],
         )?)
     }
 
-    /// Deletes final jobs that finished more than `retention_ms` ago.
+    /// Deletes final jobs that finished before `cutoff_ms`, with their chunks.
     pub fn purge_finished_before(&self, cutoff_ms: i64) -> Result<usize, StoreError> {
-        Ok(self.conn.execute(
+        let tx = self.conn.unchecked_transaction()?;
+        tx.execute(
+            "DELETE FROM job_chunks WHERE job_id IN (SELECT id FROM jobs
+             WHERE status IN ('successful', 'failed', 'dismissed') AND finished_at_ms < ?1)",
+            params![cutoff_ms],
+        )?;
+        let n = tx.execute(
             "DELETE FROM jobs WHERE status IN ('successful', 'failed', 'dismissed')
              AND finished_at_ms < ?1",
             params![cutoff_ms],
+        )?;
+        tx.commit()?;
+        Ok(n)
+    }
+
+    /// Claims a chunk of a running job `job_id` (or, with `None`, of any running job) that is
+    /// pending or whose lease ran out, leasing it for `lease_ms`.
+    pub fn claim_chunk(
+        &mut self,
+        job_id: Option<&str>,
+        lease_ms: i64,
+    ) -> Result<Option<ChunkClaim>, StoreError> {
+        let now = now_ms();
+        Ok(self
+            .conn
+            .query_row(
+                "UPDATE job_chunks SET status = 'running', lease_until_ms = ?1
+                 WHERE rowid = (
+                    SELECT c.rowid FROM job_chunks c JOIN jobs j ON j.id = c.job_id
+                    WHERE j.status = 'running' AND (?2 IS NULL OR c.job_id = ?2)
+                      AND (c.status = 'pending' OR (c.status = 'running' AND c.lease_until_ms < ?3))
+                    ORDER BY j.created_at_ms, c.job_id, c.chunk LIMIT 1)
+                 RETURNING job_id, chunk, item_start, item_end",
+                params![now + lease_ms, job_id, now],
+                |r| {
+                    Ok(ChunkClaim {
+                        job_id: r.get(0)?,
+                        chunk: r.get(1)?,
+                        items: r.get::<_, i64>(2)? as usize..r.get::<_, i64>(3)? as usize,
+                    })
+                },
+            )
+            .optional()?)
+    }
+
+    /// Extends the lease of a chunk this worker holds; false when the chunk or its job moved on
+    /// (the job was dismissed, or another worker took the chunk over).
+    pub fn renew_chunk(&self, job_id: &str, chunk: i64, lease_ms: i64) -> Result<bool, StoreError> {
+        Ok(self.conn.execute(
+            "UPDATE job_chunks SET lease_until_ms = ?3
+             WHERE job_id = ?1 AND chunk = ?2 AND status = 'running'
+               AND (SELECT status FROM jobs WHERE id = ?1) = 'running'",
+            params![job_id, chunk, now_ms() + lease_ms],
+        )? == 1)
+    }
+
+    /// Stores a chunk's result; false when it was done already (by a worker that took over).
+    pub fn complete_chunk(
+        &self,
+        job_id: &str,
+        chunk: i64,
+        result: &str,
+    ) -> Result<bool, StoreError> {
+        Ok(self.conn.execute(
+            "UPDATE job_chunks SET status = 'done', result = ?3, lease_until_ms = NULL
+             WHERE job_id = ?1 AND chunk = ?2 AND status != 'done'",
+            params![job_id, chunk, result],
+        )? == 1)
+    }
+
+    /// Gives a claimed chunk back (shutdown, cancellation) for any worker to take.
+    pub fn release_chunk(&self, job_id: &str, chunk: i64) -> Result<(), StoreError> {
+        self.conn.execute(
+            "UPDATE job_chunks SET status = 'pending', lease_until_ms = NULL
+             WHERE job_id = ?1 AND chunk = ?2 AND status = 'running'",
+            params![job_id, chunk],
+        )?;
+        Ok(())
+    }
+
+    /// How the job's chunks stand.
+    pub fn chunk_progress(&self, job_id: &str) -> Result<ChunkProgress, StoreError> {
+        Ok(self.conn.query_row(
+            "SELECT COUNT(*), COALESCE(SUM(status = 'done'), 0),
+                    COALESCE(SUM(item_end - item_start), 0),
+                    COALESCE(SUM(CASE WHEN status = 'done' THEN item_end - item_start END), 0)
+             FROM job_chunks WHERE job_id = ?1",
+            params![job_id],
+            |r| {
+                Ok(ChunkProgress {
+                    chunks: r.get::<_, i64>(0)? as usize,
+                    done_chunks: r.get::<_, i64>(1)? as usize,
+                    items: r.get::<_, i64>(2)? as usize,
+                    done_items: r.get::<_, i64>(3)? as usize,
+                })
+            },
         )?)
+    }
+
+    /// Results of the job's done chunks, in chunk order.
+    pub fn chunk_results(&self, job_id: &str) -> Result<Vec<String>, StoreError> {
+        let mut stmt = self.conn.prepare(
+            "SELECT result FROM job_chunks WHERE job_id = ?1 AND status = 'done' ORDER BY chunk",
+        )?;
+        let rows = stmt
+            .query_map(params![job_id], |r| r.get::<_, String>(0))?
+            .collect::<Result<Vec<_>, _>>()?;
+        Ok(rows)
     }
 
     /// Number of jobs in each status.
@@ -401,8 +585,10 @@ mod tests {
     use super::*;
 
     fn temp_store() -> (Store, std::path::PathBuf) {
+        static NEXT: std::sync::atomic::AtomicUsize = std::sync::atomic::AtomicUsize::new(0);
+        let n = NEXT.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
         let path = std::env::temp_dir().join(format!(
-            "flightrisk-store-{}-{}.sqlite",
+            "flightrisk-store-{}-{}-{n}.sqlite",
             std::process::id(),
             now_ms()
         ));
@@ -447,6 +633,53 @@ mod tests {
         assert_eq!(s.get("a").unwrap().unwrap().status, JobStatus::Successful);
         assert_eq!(s.purge_finished_before(now_ms() + 1).unwrap(), 1);
         assert!(s.get("a").unwrap().is_none());
+        drop(s);
+        let _ = std::fs::remove_file(&path);
+    }
+
+    #[test]
+    fn chunks_are_leased_once_taken_over_after_expiry_and_survive_a_restart() {
+        let (mut s, path) = temp_store();
+        s.insert_chunked("a", "sweep", "{}", None, 10, &[0..10, 10..20, 20..25])
+            .unwrap();
+        assert!(
+            s.claim_chunk(None, 60_000).unwrap().is_none(),
+            "job not running yet"
+        );
+        s.claim_next().unwrap().unwrap();
+        let c0 = s.claim_chunk(Some("a"), 60_000).unwrap().unwrap();
+        assert_eq!((c0.chunk, c0.items.clone()), (0, 0..10));
+        let c1 = s.claim_chunk(None, -1).unwrap().unwrap();
+        assert_eq!(c1.chunk, 1, "another worker gets the next chunk");
+        // Chunk 1's lease has run out: a third worker takes it over.
+        let c1b = s.claim_chunk(Some("a"), 60_000).unwrap().unwrap();
+        assert_eq!(c1b.chunk, 1);
+        assert!(s.complete_chunk("a", 0, "[0]").unwrap());
+        assert!(s.complete_chunk("a", 1, "[1]").unwrap());
+        assert!(!s.complete_chunk("a", 1, "[1 again]").unwrap(), "done once");
+        let p = s.chunk_progress("a").unwrap();
+        assert_eq!(
+            (p.chunks, p.done_chunks, p.items, p.done_items),
+            (3, 2, 25, 20)
+        );
+        // Restart: the job is queued again, done chunks stay done, chunk 2 is left.
+        s.claim_chunk(Some("a"), 60_000).unwrap().unwrap();
+        s.requeue_all_running().unwrap();
+        s.claim_next().unwrap().unwrap();
+        let c2 = s.claim_chunk(Some("a"), 60_000).unwrap().unwrap();
+        assert_eq!(c2.chunk, 2);
+        assert!(s.claim_chunk(Some("a"), 60_000).unwrap().is_none());
+        assert!(s.renew_chunk("a", 2, 60_000).unwrap());
+        s.release_chunk("a", 2).unwrap();
+        assert!(!s.renew_chunk("a", 2, 60_000).unwrap(), "released");
+        assert_eq!(s.chunk_results("a").unwrap(), ["[0]", "[1]"]);
+        // A dismissed job's chunks are not handed out or renewed.
+        let c2 = s.claim_chunk(Some("a"), 60_000).unwrap().unwrap();
+        s.dismiss("a").unwrap();
+        assert!(!s.renew_chunk("a", c2.chunk, 60_000).unwrap());
+        assert!(s.claim_chunk(None, 60_000).unwrap().is_none());
+        assert_eq!(s.purge_finished_before(now_ms() + 1).unwrap(), 1);
+        assert_eq!(s.chunk_progress("a").unwrap().chunks, 0, "chunks purged");
         drop(s);
         let _ = std::fs::remove_file(&path);
     }

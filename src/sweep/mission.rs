@@ -7,8 +7,8 @@ use crate::plan::{BitStarParams, Bounds, PlanError, Prism, PrismWorld, Validity,
 use crate::site::Site;
 
 /// How missions are planned.
-#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
-#[serde(default)]
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize, utoipa::ToSchema)]
+#[serde(default, deny_unknown_fields)]
 pub struct MissionSpec {
     /// Cruise altitude above the ground datum, m. Default 40.
     pub cruise_alt_m: f64,

@@ -44,7 +44,6 @@ pub struct SweepRequest {
     #[serde(default)]
     pub goal_layout: GoalLayout,
     #[serde(default)]
-    #[schema(value_type = Object)]
     pub mission: MissionSpec,
     /// Cruise airspeed, m/s. Default 10.
     #[serde(default = "crate::assess::dto::default_airspeed")]
@@ -199,6 +198,12 @@ impl SweepRequest {
             GoalLayout::Uniform => sample_goals(takeoff_m, self.radius_m, self.goals, self.seed),
             GoalLayout::Grid => grid_goals(takeoff_m, self.radius_m, self.goals),
         };
+        if goals.is_empty() {
+            return Err(invalid(
+                "goals",
+                "a grid this coarse has no goal in the disc but the take-off point; ask for more",
+            ));
+        }
         Ok(SweepPlan {
             prisms: prisms_of(&site),
             site,

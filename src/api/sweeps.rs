@@ -1,0 +1,58 @@
+//! `POST /v1/sweeps`: coverage sweeps as durable, chunked jobs.
+
+use super::AppState;
+use super::extract::ApiJson;
+use super::jobs::{JobStatusDto, enqueue};
+use super::problem::{ApiError, Problem};
+use crate::assess::FieldError;
+use crate::jobs::{SWEEP, chunk_ranges};
+use crate::sweep::SweepRequest;
+use axum::extract::State;
+use axum::http::HeaderMap;
+use axum::response::Response;
+
+/// Queue a coverage sweep.
+///
+/// Every field is checked first, and the goals placed (an invalid sweep never becomes a job).
+/// 202 with `Location: /v1/jobs/{id}`; the status reports the share of goals done. The sweep
+/// runs in chunks of goals that any worker may take, and a restart redoes only unfinished
+/// chunks. The result, at `/v1/jobs/{id}/result`, comes as JSON, GeoJSON or a PNG heatmap.
+/// With an `Idempotency-Key` header a retried POST returns the first job (200).
+#[utoipa::path(
+    post,
+    path = "/v1/sweeps",
+    tag = "sweeps",
+    request_body(content = SweepRequest),
+    params(("Idempotency-Key" = Option<String>, Header, description = "Makes retries of this POST return the first job")),
+    responses(
+        (status = 202, description = "Sweep accepted", body = JobStatusDto,
+         headers(("Location" = String, description = "The job's status URL"))),
+        (status = 200, description = "Same Idempotency-Key and body as an earlier POST: that job", body = JobStatusDto),
+        (status = 400, description = "Malformed body", body = Problem, content_type = "application/problem+json"),
+        (status = 401, description = "Missing or wrong API key", body = Problem, content_type = "application/problem+json"),
+        (status = 413, description = "Body too large", body = Problem, content_type = "application/problem+json"),
+        (status = 415, description = "Not JSON", body = Problem, content_type = "application/problem+json"),
+        (status = 422, description = "Invalid sweep, more runs than `sweep_max_runs`, or Idempotency-Key reused with another body", body = Problem, content_type = "application/problem+json"),
+        (status = 429, description = "Queue full; retry later", body = Problem, content_type = "application/problem+json"),
+    ),
+    security(("bearer" = []), ())
+)]
+pub async fn create_sweep(
+    State(state): State<AppState>,
+    headers: HeaderMap,
+    ApiJson(req): ApiJson<SweepRequest>,
+) -> Result<Response, ApiError> {
+    let plan = req.plan(&state.engine.ctx)?;
+    let goals = plan.goals.len();
+    let runs = (goals as u128) * u128::from(req.runs_per_goal);
+    if runs > state.config.sweep_max_runs as u128 {
+        return Err(ApiError::Invalid(vec![FieldError {
+            field: "runs_per_goal".into(),
+            detail: format!(
+                "{goals} goals x {} runs = {runs} runs; a sweep may ask for at most {}",
+                req.runs_per_goal, state.config.sweep_max_runs
+            ),
+        }]));
+    }
+    enqueue(&state, &headers, SWEEP, &req, chunk_ranges(goals)).await
+}

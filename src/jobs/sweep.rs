@@ -1,0 +1,210 @@
+//! Sweep jobs, run chunk by chunk: the worker that claimed the job works through its chunks,
+//! idle workers (of this or another replica) take chunks of running sweeps, and whoever
+//! finds every chunk done assembles the result. Finished chunks stay in the store, so a
+//! restarted sweep redoes only the goals that were not done.
+
+use super::{JobFailure, JobRunner, Lane, LiveHandles, POLL_PERIOD};
+use crate::store::{ChunkClaim, JobRecord};
+use crate::sweep::{GoalResult, SweepPlan, SweepRequest, assemble, run_goals};
+use std::ops::Range;
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
+
+/// Goals per chunk: a few seconds of work at 200 runs per goal on two cores, so a restart
+/// loses little and progress moves often.
+pub const GOALS_PER_CHUNK: usize = 16;
+/// A chunk not renewed for this long is taken over by another worker.
+pub(super) const LEASE_MS: i64 = 60_000;
+
+/// The chunks of a sweep with `goals` goals.
+pub fn chunk_ranges(goals: usize) -> Vec<Range<usize>> {
+    (0..goals)
+        .step_by(GOALS_PER_CHUNK)
+        .map(|s| s..(s + GOALS_PER_CHUNK).min(goals))
+        .collect()
+}
+
+/// A sweep request with its plan, read back from the store.
+struct LoadedSweep {
+    req: Arc<SweepRequest>,
+    plan: Arc<SweepPlan>,
+}
+
+impl JobRunner {
+    fn load_sweep(&self, job: &JobRecord) -> Result<LoadedSweep, JobFailure> {
+        let req: SweepRequest = serde_json::from_str(&job.request)
+            .map_err(|e| JobFailure::Engine(format!("stored request unreadable: {e}")))?;
+        // Planned again: limits or sites may have changed since the job was accepted.
+        let plan = req.plan(&self.engine.ctx)?;
+        Ok(LoadedSweep {
+            req: Arc::new(req),
+            plan: Arc::new(plan),
+        })
+    }
+
+    /// Runs a sweep job this worker claimed; the result as JSON.
+    pub(super) async fn execute_sweep(
+        &self,
+        job: &JobRecord,
+        live: &LiveHandles,
+    ) -> Result<String, JobFailure> {
+        let started = std::time::Instant::now();
+        let sweep = self.load_sweep(job)?;
+        loop {
+            if live.cancelled() {
+                return Err(JobFailure::Cancelled);
+            }
+            let id = job.id.clone();
+            match self
+                .store
+                .call(move |s| s.claim_chunk(Some(&id), LEASE_MS))
+                .await?
+            {
+                Some(claim) => self.run_chunk(&sweep, claim, live).await?,
+                None => {
+                    if let Some(result) = self.try_assemble(job, &sweep, started).await? {
+                        return Ok(result);
+                    }
+                    // Other workers hold the remaining chunks: wait for them, or for their
+                    // leases to run out.
+                    tokio::time::sleep(POLL_PERIOD).await;
+                }
+            }
+        }
+    }
+
+    /// Takes a chunk of any running sweep (an idle worker helping); true if it found one.
+    pub(super) async fn help_with_a_chunk(&self) -> Result<bool, JobFailure> {
+        let Some(claim) = self.store.call(|s| s.claim_chunk(None, LEASE_MS)).await? else {
+            return Ok(false);
+        };
+        let id = claim.job_id.clone();
+        let Some(job) = self.store.call(move |s| s.get(&id)).await? else {
+            return Ok(true);
+        };
+        let started = std::time::Instant::now();
+        let (job_id, chunk) = (claim.job_id.clone(), claim.chunk);
+        let outcome = async {
+            let sweep = self.load_sweep(&job)?;
+            let live = LiveHandles {
+                cancel: Arc::new(AtomicBool::new(false)),
+                progress: Arc::new(std::sync::atomic::AtomicU64::new(job.progress.to_bits())),
+            };
+            self.run_chunk(&sweep, claim, &live).await?;
+            // The last chunk done: finish the job here, in case its owner is gone.
+            if let Some(result) = self.try_assemble(&job, &sweep, started).await? {
+                let id = job.id.clone();
+                self.store.call(move |s| s.finish(&id, Ok(&result))).await?;
+            }
+            Ok::<_, JobFailure>(())
+        }
+        .await;
+        match outcome {
+            Ok(()) | Err(JobFailure::Cancelled) => {}
+            Err(e) => {
+                tracing::warn!(job_id = %job_id, chunk, error = %e, "helping with a chunk failed");
+                let _ = self
+                    .store
+                    .call(move |s| s.release_chunk(&job_id, chunk))
+                    .await;
+            }
+        }
+        Ok(true)
+    }
+
+    /// Runs one claimed chunk on the batch pool, renewing its lease, and stores its goals.
+    /// Cancelled (dismissal, shutdown, lost lease): the chunk goes back to pending.
+    async fn run_chunk(
+        &self,
+        sweep: &LoadedSweep,
+        claim: ChunkClaim,
+        live: &LiveHandles,
+    ) -> Result<(), JobFailure> {
+        let id = claim.job_id.clone();
+        let before = self.store.call(move |s| s.chunk_progress(&id)).await?;
+        let total = before.items.max(1) as f64;
+        live.set_progress(before.done_items as f64 / total);
+        let (req, plan, range) = (sweep.req.clone(), sweep.plan.clone(), claim.items.clone());
+        let (cancel, progress) = (live.cancel.clone(), live.progress.clone());
+        let done_before = before.done_items;
+        let work = self.engine.run(Lane::Batch, move |ctx| {
+            let report = |done: usize| {
+                let value = (done_before + done) as f64 / total;
+                progress.store(value.to_bits(), Ordering::Relaxed);
+            };
+            run_goals(&req, &plan, ctx, range, &report, &cancel)
+        });
+        let outcome = self
+            .with_ticks(&claim.job_id, live, work, Some(claim.chunk))
+            .await;
+        let goals = match outcome.map_err(JobFailure::Engine).and_then(|r| Ok(r?)) {
+            Ok(goals) => goals,
+            Err(e) => {
+                let (id, k) = (claim.job_id.clone(), claim.chunk);
+                self.store.call(move |s| s.release_chunk(&id, k)).await?;
+                return Err(e);
+            }
+        };
+        let runs: u64 = goals.iter().map(|g| g.runs).sum();
+        let json = serde_json::to_string(&goals).map_err(|e| JobFailure::Engine(e.to_string()))?;
+        let (id, k) = (claim.job_id.clone(), claim.chunk);
+        self.store
+            .call(move |s| s.complete_chunk(&id, k, &json))
+            .await?;
+        metrics::counter!("flightrisk_mc_runs_total").increment(runs);
+        metrics::counter!("flightrisk_sweep_goals_total").increment(claim.items.len() as u64);
+        Ok(())
+    }
+
+    /// The result JSON once every chunk is done; `None` while some are not.
+    async fn try_assemble(
+        &self,
+        job: &JobRecord,
+        sweep: &LoadedSweep,
+        started: std::time::Instant,
+    ) -> Result<Option<String>, JobFailure> {
+        let id = job.id.clone();
+        let progress = self.store.call(move |s| s.chunk_progress(&id)).await?;
+        if !progress.all_done() {
+            return Ok(None);
+        }
+        let id = job.id.clone();
+        let chunks = self.store.call(move |s| s.chunk_results(&id)).await?;
+        let mut goals: Vec<GoalResult> = Vec::with_capacity(progress.items);
+        for c in chunks {
+            let part: Vec<GoalResult> = serde_json::from_str(&c)
+                .map_err(|e| JobFailure::Engine(format!("stored chunk unreadable: {e}")))?;
+            goals.extend(part);
+        }
+        if goals.len() != sweep.plan.goals.len() {
+            return Err(JobFailure::Engine(format!(
+                "{} goal results for {} goals",
+                goals.len(),
+                sweep.plan.goals.len()
+            )));
+        }
+        let result = assemble(
+            &sweep.req,
+            &sweep.plan,
+            goals,
+            started.elapsed().as_secs_f64(),
+        );
+        serde_json::to_string(&result)
+            .map(Some)
+            .map_err(|e| JobFailure::Engine(e.to_string()))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn chunks_cover_every_goal_once() {
+        assert!(chunk_ranges(0).is_empty());
+        let c = chunk_ranges(2 * GOALS_PER_CHUNK + 3);
+        assert_eq!(c.len(), 3);
+        assert_eq!(c[0], 0..GOALS_PER_CHUNK);
+        assert_eq!(c[2], 2 * GOALS_PER_CHUNK..2 * GOALS_PER_CHUNK + 3);
+    }
+}
