@@ -80,7 +80,8 @@ fn main() {
         .ok()
         .and_then(|g| g.parse().ok())
         .unwrap_or(1000);
-    let sites = Arc::new(SiteCatalog::load(&root.join("no-data"), &root.join("windfields")).unwrap());
+    let sites =
+        Arc::new(SiteCatalog::load(&root.join("no-data"), &root.join("windfields")).unwrap());
     let threads = std::thread::available_parallelism().map_or(1, |n| n.get());
     println!("machine: {threads} cores; sweep: city, {goals} goals x 200 runs, radius 700 m");
     let req = request(goals);

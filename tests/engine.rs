@@ -2,7 +2,8 @@
 
 mod common;
 
-use flightrisk::assess::{AssessContext, Limits, assess, dto::AssessmentRequest};
+use flightrisk::assess::dto::{AssessmentRequest, NormalDto, WindComponentDto, WindDto};
+use flightrisk::assess::{AssessContext, Limits, assess};
 use flightrisk::energy::{EnergyModel, LiuModel};
 use flightrisk::site::SiteCatalog;
 use std::path::Path;
@@ -103,9 +104,14 @@ fn wind_beyond_the_vehicle_fails_runs_at_worst_case_risk() {
     let mut req = example("uniform-wind.json", 8);
     let r0 = &mut req.routes[0];
     r0.cruise_airspeed_mps = 5.0;
-    r0.wind.speed_mps.mean = 15.0;
-    r0.wind.speed_mps.std = 0.0;
-    r0.wind.direction_from_deg.std = 0.0;
+    r0.wind.speed_mps = Some(NormalDto {
+        mean: 15.0,
+        std: 0.0,
+    });
+    r0.wind.direction_from_deg = Some(NormalDto {
+        mean: 270.0,
+        std: 0.0,
+    });
     let out = assess(&req, &context(&data), &|_, _| {}).unwrap();
     let r = &out.routes[0];
     assert_eq!(r.failed_runs, 8);
@@ -124,13 +130,95 @@ fn stronger_wind_costs_more_energy() {
     let ctx = context(&data);
     let energy = |speed: f64| {
         let mut req = example("uniform-wind.json", 32);
-        req.routes[0].wind.speed_mps.mean = speed;
-        req.routes[0].wind.speed_mps.std = 0.0;
+        req.routes[0].wind.speed_mps = Some(NormalDto {
+            mean: speed,
+            std: 0.0,
+        });
         let out = assess(&req, &ctx, &|_, _| {}).unwrap();
         out.routes[0].energy_kj.as_ref().unwrap().mean
     };
     let (calm, windy) = (energy(0.0), energy(6.0));
     assert!(windy > calm * 1.1, "calm {calm} kJ, windy {windy} kJ");
+}
+
+/// A wind mixture is a mixture of flights: the mean energy is the weighted mean of the
+/// components' (expectation is linear), within Monte Carlo noise; bad components are named.
+#[test]
+fn a_wind_mixture_weights_its_regimes() {
+    let Some(data) = common::data_dir() else {
+        return;
+    };
+    let ctx = context(&data);
+    let component = |speed: f64, weight: f64| WindComponentDto {
+        weight,
+        direction_from_deg: NormalDto {
+            mean: 270.0,
+            std: 0.0,
+        },
+        speed_mps: NormalDto {
+            mean: speed,
+            std: 0.0,
+        },
+    };
+    let run = |wind: WindDto, runs: u64| {
+        let mut req = example("uniform-wind.json", runs);
+        req.routes[0].wind = WindDto {
+            turbulence: req.routes[0].wind.turbulence.clone(),
+            ..wind
+        };
+        assess(&req, &ctx, &|_, _| {})
+    };
+    let mean = |wind: WindDto| {
+        run(wind, 400).unwrap().routes[0]
+            .energy_kj
+            .as_ref()
+            .unwrap()
+            .mean
+    };
+    let pure = |speed| WindDto {
+        mixture: Some(vec![component(speed, 1.0)]),
+        ..Default::default()
+    };
+    let (calm, windy) = (mean(pure(0.0)), mean(pure(7.0)));
+    let mixed = mean(WindDto {
+        mixture: Some(vec![component(0.0, 3.0), component(7.0, 1.0)]),
+        ..Default::default()
+    });
+    let expected = 0.75 * calm + 0.25 * windy;
+    assert!(windy > calm * 1.1, "calm {calm} kJ, windy {windy} kJ");
+    assert!(
+        (mixed - expected).abs() < 0.25 * (windy - calm),
+        "mixture {mixed} kJ, weighted {expected} kJ (calm {calm}, windy {windy})"
+    );
+    let field = |wind: WindDto| match run(wind, 10) {
+        Err(flightrisk::assess::AssessError::Invalid(e)) => e[0].field.clone(),
+        other => panic!("{:?}", other.map(|_| ())),
+    };
+    assert_eq!(
+        field(WindDto {
+            mixture: Some(vec![component(3.0, 1.0), component(3.0, -1.0)]),
+            ..Default::default()
+        }),
+        "routes[0].wind.mixture[1].weight"
+    );
+    assert_eq!(
+        field(WindDto {
+            mixture: Some(vec![component(45.0, 1.0)]),
+            ..Default::default()
+        }),
+        "routes[0].wind.mixture[0].speed_mps.mean"
+    );
+    assert_eq!(
+        field(WindDto {
+            mixture: Some(vec![component(3.0, 1.0)]),
+            speed_mps: Some(NormalDto {
+                mean: 1.0,
+                std: 0.0
+            }),
+            ..Default::default()
+        }),
+        "routes[0].wind.mixture"
+    );
 }
 
 /// Invalid input yields field errors naming the JSON path, for every bad route at once.

@@ -120,37 +120,39 @@ pub struct NormalDto {
     pub std: f64,
 }
 
-/// Wind: per-run inlet direction and speed distributions, and turbulence.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
+/// Wind: per-run inlet direction and speed distributions, and turbulence. The inlet is one
+/// normal (`direction_from_deg` and `speed_mps`) or a weighted `mixture` of them: a year of wind
+/// as its regimes, or a wind rose with one component per bin (the bin's centre as the mean, its
+/// width / sqrt(12) as the std). Calm when neither is given.
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize, ToSchema)]
 #[serde(deny_unknown_fields)]
 pub struct WindDto {
     /// Compass bearing the wind blows FROM, degrees (0 = from North, 90 = from East). Default
     /// N(0, 0).
-    #[serde(default = "zero_normal")]
-    pub direction_from_deg: NormalDto,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub direction_from_deg: Option<NormalDto>,
     /// Inlet speed at the site's reference height (or the uniform wind speed), m/s, truncated
     /// at zero. Default N(0, 0): calm.
-    #[serde(default = "zero_normal")]
-    pub speed_mps: NormalDto,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub speed_mps: Option<NormalDto>,
+    /// Weighted inlet components, instead of `direction_from_deg` and `speed_mps` (1 to 1000).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub mixture: Option<Vec<WindComponentDto>>,
     #[serde(default)]
     pub turbulence: TurbulenceDto,
 }
 
-fn zero_normal() -> NormalDto {
-    NormalDto {
-        mean: 0.0,
-        std: 0.0,
-    }
-}
-
-impl Default for WindDto {
-    fn default() -> Self {
-        Self {
-            direction_from_deg: zero_normal(),
-            speed_mps: zero_normal(),
-            turbulence: TurbulenceDto::default(),
-        }
-    }
+/// One weighted inlet component of a wind mixture.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, ToSchema)]
+#[serde(deny_unknown_fields)]
+pub struct WindComponentDto {
+    /// Relative weight (> 0; weights are normalised), e.g. the share of the year.
+    #[schema(exclusive_minimum = 0.0)]
+    pub weight: f64,
+    /// Compass bearing the wind blows FROM, degrees.
+    pub direction_from_deg: NormalDto,
+    /// Inlet speed, m/s, truncated at zero.
+    pub speed_mps: NormalDto,
 }
 
 /// Dryden turbulence (MIL-F-8785C low altitude).

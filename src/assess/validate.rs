@@ -2,13 +2,13 @@
 //! field errors naming the JSON path of what was wrong.
 
 use super::Limits;
-use super::dto::{RouteRequest, WaypointDto};
+use super::dto::{NormalDto, RouteRequest, WaypointDto, WindDto};
 use crate::math::{GeoOrigin, Vec3};
 use crate::risk::{RiskLevel, RiskProfile};
 use crate::sim::{Route, RouteError, RunCount, Scenario, SimParams, TurbulenceSpec, WindSpec};
 use crate::site::SiteCatalog;
 use crate::vehicle::ControllerParams;
-use crate::wind::{InletDistribution, InletError};
+use crate::wind::{InletDistribution, InletError, InletNormal, MAX_MIXTURE_COMPONENTS};
 
 /// One invalid field: its JSON path (`routes[0].waypoints[2].alt_m`) and why.
 #[derive(Debug, Clone, PartialEq, Eq, serde::Serialize)]
@@ -96,23 +96,7 @@ pub fn validate_route(
             format!("{} kg/m^3 must be in [0.5, 1.5]", r.air_density_kgpm3),
         ));
     }
-    let inlet = InletDistribution::new(
-        r.wind.direction_from_deg.mean,
-        r.wind.direction_from_deg.std,
-        r.wind.speed_mps.mean,
-        r.wind.speed_mps.std,
-    )
-    .map_err(|e| match e {
-        InletError::BadDirection { .. } => err(&at, "wind.direction_from_deg", &e),
-        InletError::BadSpeed { .. } => err(&at, "wind.speed_mps", &e),
-    })?;
-    if r.wind.speed_mps.mean > 40.0 {
-        return Err(err(
-            &at,
-            "wind.speed_mps.mean",
-            "above 40 m/s no multirotor flies; at most 40 is accepted",
-        ));
-    }
+    let inlet = inlet_distribution(&r.wind).map_err(|(field, e)| err(&at, &field, e))?;
     let turbulence = match (r.wind.turbulence.enabled, r.wind.turbulence.w20_mps) {
         (false, _) => TurbulenceSpec::Off,
         (true, Some(w)) if !(w.is_finite() && (0.0..=40.0).contains(&w)) => {
@@ -185,6 +169,56 @@ fn route_error(at: &str, e: RouteError) -> FieldError {
         RouteError::ThroughBuilding { index, .. } => format!("waypoints[{}]", index + 1),
     };
     err(at, &field, &e)
+}
+
+/// The inlet distribution of a wind DTO; on error the field (relative to the route) and why.
+fn inlet_distribution(w: &WindDto) -> Result<InletDistribution, (String, String)> {
+    let normal = |d: NormalDto, s: NormalDto, at: &str| {
+        if s.mean > 40.0 {
+            return Err((
+                format!("{at}speed_mps.mean"),
+                "above 40 m/s no multirotor flies; at most 40 is accepted".to_string(),
+            ));
+        }
+        InletNormal::new(d.mean, d.std, s.mean, s.std).map_err(|e| match e {
+            InletError::BadDirection { .. } => (format!("{at}direction_from_deg"), e.to_string()),
+            _ => (format!("{at}speed_mps"), e.to_string()),
+        })
+    };
+    let calm = NormalDto {
+        mean: 0.0,
+        std: 0.0,
+    };
+    match (&w.mixture, w.direction_from_deg, w.speed_mps) {
+        (None, d, s) => {
+            let c = normal(d.unwrap_or(calm), s.unwrap_or(calm), "wind.")?;
+            InletDistribution::mixture(&[(1.0, c)]).map_err(|e| ("wind".into(), e.to_string()))
+        }
+        (Some(parts), None, None) => {
+            if parts.is_empty() || parts.len() > MAX_MIXTURE_COMPONENTS {
+                return Err((
+                    "wind.mixture".into(),
+                    format!("1 to {MAX_MIXTURE_COMPONENTS} components are needed"),
+                ));
+            }
+            let comps = parts
+                .iter()
+                .enumerate()
+                .map(|(i, p)| {
+                    let at = format!("wind.mixture[{i}].");
+                    if !(p.weight.is_finite() && p.weight > 0.0) {
+                        return Err((format!("{at}weight"), "must be finite and > 0".into()));
+                    }
+                    Ok((p.weight, normal(p.direction_from_deg, p.speed_mps, &at)?))
+                })
+                .collect::<Result<Vec<_>, _>>()?;
+            InletDistribution::mixture(&comps).map_err(|e| ("wind.mixture".into(), e.to_string()))
+        }
+        (Some(_), _, _) => Err((
+            "wind.mixture".into(),
+            "give either a mixture or direction_from_deg and speed_mps, not both".into(),
+        )),
+    }
 }
 
 /// Local ENU positions of the waypoints. WGS84 waypoints need the site's geo reference, or,

@@ -14,7 +14,9 @@ pub mod vtk;
 pub use directional::{BlendedField, DirectionalField, DirectionalFieldError};
 pub use dryden::{DrydenTurbulence, dryden_scales};
 pub use grid::{GridError, VectorGrid};
-pub use inlet::{InletCondition, InletDistribution, InletError};
+pub use inlet::{
+    InletCondition, InletDistribution, InletError, InletNormal, MAX_MIXTURE_COMPONENTS,
+};
 
 use crate::math::{Vec3, bearing_to_enu_unit};
 
