@@ -94,8 +94,8 @@ fn hawkins_case1_is_physically_plausible() {
     assert_eq!(r.wind_field, "hawkins");
 }
 
-/// A head wind faster than the airspeed cannot be flown into: every run fails, counts at the
-/// maximum risk, and nothing is dropped.
+/// A head wind faster than the vehicle can fly (tilt-limited to about 16 m/s of airspeed)
+/// cannot be flown into: every run fails, counts at the maximum risk, and nothing is dropped.
 #[test]
 fn wind_beyond_the_vehicle_fails_runs_at_worst_case_risk() {
     let Some(data) = common::data_dir() else {
@@ -105,7 +105,7 @@ fn wind_beyond_the_vehicle_fails_runs_at_worst_case_risk() {
     let r0 = &mut req.routes[0];
     r0.cruise_airspeed_mps = 5.0;
     r0.wind.speed_mps = Some(NormalDto {
-        mean: 15.0,
+        mean: 20.0,
         std: 0.0,
     });
     r0.wind.direction_from_deg = Some(NormalDto {
@@ -135,10 +135,15 @@ fn stronger_wind_costs_more_energy() {
             std: 0.0,
         });
         let out = assess(&req, &ctx, &|_, _| {}).unwrap();
+        assert_eq!(out.routes[0].failed_runs, 0, "{speed} m/s");
         out.routes[0].energy_kj.as_ref().unwrap().mean
     };
     let (calm, windy) = (energy(0.0), energy(6.0));
     assert!(windy > calm * 1.1, "calm {calm} kJ, windy {windy} kJ");
+    // 9 m/s against a 10 m/s cruise: the minimum ground speed keeps every run going, and the
+    // headwind leg shows in the energy.
+    let stormy = energy(9.0);
+    assert!(stormy > windy * 1.1, "windy {windy} kJ, 9 m/s {stormy} kJ");
 }
 
 /// A wind mixture is a mixture of flights: the mean energy is the weighted mean of the

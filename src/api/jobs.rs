@@ -22,10 +22,10 @@ use utoipa::{IntoParams, ToSchema};
 }))]
 pub struct JobStatusDto {
     pub id: String,
-    /// Job kind, e.g. `assessment`.
+    /// Job kind: `assessment` or `sweep`.
     pub kind: String,
     pub status: JobStatus,
-    /// Fraction of Monte Carlo runs done, 0..1.
+    /// Fraction done, 0..1: of the Monte Carlo runs for an assessment, of the goals for a sweep.
     pub progress: f64,
     /// RFC 3339, UTC.
     pub created_at: String,

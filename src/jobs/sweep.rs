@@ -8,7 +8,7 @@ use crate::store::{ChunkClaim, JobRecord};
 use crate::sweep::{GoalResult, SweepPlan, SweepRequest, assemble, run_goals};
 use std::ops::Range;
 use std::sync::Arc;
-use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::atomic::Ordering;
 
 /// Goals per chunk: a few seconds of work at 200 runs per goal on two cores, so a restart
 /// loses little and progress moves often.
@@ -84,12 +84,12 @@ impl JobRunner {
         };
         let started = std::time::Instant::now();
         let (job_id, chunk) = (claim.job_id.clone(), claim.chunk);
+        // Tracked under its own key: shutdown interrupts it; a dismissal reaches it through
+        // the lease renewal.
+        let key = format!("{job_id}/chunk-{chunk}");
+        let live = self.track(&key);
         let outcome = async {
             let sweep = self.load_sweep(&job)?;
-            let live = LiveHandles {
-                cancel: Arc::new(AtomicBool::new(false)),
-                progress: Arc::new(std::sync::atomic::AtomicU64::new(job.progress.to_bits())),
-            };
             self.run_chunk(&sweep, claim, &live).await?;
             // The last chunk done: finish the job here, in case its owner is gone.
             if let Some(result) = self.try_assemble(&job, &sweep, started).await? {
@@ -99,6 +99,7 @@ impl JobRunner {
             Ok::<_, JobFailure>(())
         }
         .await;
+        self.untrack(&key);
         match outcome {
             Ok(()) | Err(JobFailure::Cancelled) => {}
             Err(e) => {

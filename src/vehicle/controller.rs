@@ -28,6 +28,11 @@ pub struct ControllerParams {
     pub max_descent_mps: f64,
     /// Ground-speed limit, m/s. Default 17 (Matrice 100 maximum speed).
     pub max_ground_speed_mps: f64,
+    /// Least ground speed commanded along a horizontal leg, m/s. Default 3. In a headwind close
+    /// to the cruise airspeed the vehicle flies faster through the air (as a position-mode
+    /// autopilot does, up to its tilt limit) instead of hovering in place until the run times
+    /// out; the energy then shows the cost of the headwind.
+    pub min_ground_speed_mps: f64,
     /// Deceleration planned when approaching a stop, m/s^2. Default 2.0.
     pub stop_decel_mps2: f64,
     /// A hover point is reached within this distance, m. Default 1.0.
@@ -48,6 +53,7 @@ impl Default for ControllerParams {
             max_climb_mps: 3.0,
             max_descent_mps: 2.5,
             max_ground_speed_mps: 17.0,
+            min_ground_speed_mps: 3.0,
             stop_decel_mps2: 2.0,
             arrival_radius_m: 1.0,
             arrival_speed_mps: 0.5,
@@ -87,7 +93,7 @@ pub fn leg_speed_mps(
     params: &ControllerParams,
 ) -> f64 {
     let mut speed = if horizontal_norm(dir.x, dir.y) > MIN_HORIZONTAL_SHARE {
-        ground_speed_for_airspeed(dir, wind, cruise_airspeed_mps)
+        ground_speed_for_airspeed(dir, wind, cruise_airspeed_mps).max(params.min_ground_speed_mps)
     } else {
         f64::INFINITY
     };
@@ -414,6 +420,21 @@ mod tests {
             8.0,
             epsilon = 1e-12
         );
+    }
+
+    #[test]
+    fn a_headwind_near_the_airspeed_still_makes_ground() {
+        let p = ControllerParams::default();
+        let east = Vec3::x();
+        // 9 m/s on the nose at 10 m/s airspeed would leave 1 m/s; the floor commands 3.
+        let v = leg_speed_mps(&east, &Vec3::new(-9.0, 0.0, 0.0), 10.0, &p);
+        assert_relative_eq!(v, p.min_ground_speed_mps);
+        // A moderate headwind keeps the airspeed: 10 - 4 = 6 m/s over the ground.
+        let v = leg_speed_mps(&east, &Vec3::new(-4.0, 0.0, 0.0), 10.0, &p);
+        assert_relative_eq!(v, 6.0, epsilon = 1e-12);
+        // Vertical legs are rate-limited, not floored.
+        let v = leg_speed_mps(&Vec3::z(), &Vec3::new(-9.0, 0.0, 0.0), 10.0, &p);
+        assert_relative_eq!(v, p.max_climb_mps);
     }
 
     #[test]
