@@ -8,7 +8,7 @@
 use flightrisk::assess::{AssessContext, Limits};
 use flightrisk::energy::load_model;
 use flightrisk::site::SiteCatalog;
-use flightrisk::sweep::{GoalStatus, SweepRequest, SweepResult, run_sweep};
+use flightrisk::sweep::{SweepRequest, SweepResult, run_sweep};
 use std::path::Path;
 use std::sync::Arc;
 
@@ -47,16 +47,15 @@ fn run(ctx: &AssessContext, req: &SweepRequest, threads: usize) -> SweepResult {
 fn report(label: &str, r: &SweepResult, threads: usize) {
     let t = &r.timing;
     let n = r.goals.len() as f64;
-    let assessed = r
-        .goals
-        .iter()
-        .filter(|g| g.status == GoalStatus::Assessed)
-        .count();
+    let mut by_status = std::collections::BTreeMap::new();
+    for g in &r.goals {
+        *by_status.entry(format!("{:?}", g.status)).or_insert(0) += 1;
+    }
     let runs: u64 = r.goals.iter().map(|g| g.runs).sum();
     let failed: u64 = r.goals.iter().map(|g| g.failed_runs).sum();
     let cpu = t.planning_cpu_s + t.simulation_cpu_s + t.inference_cpu_s;
     println!(
-        "{label}: {} goals ({assessed} assessed, {runs} runs, {failed} failed) in {:.1} s = {:.2} goals/s; \
+        "{label}: {} goals ({by_status:?}; {runs} runs, {failed} failed) in {:.1} s = {:.2} goals/s; \
          CPU split: planning {:.1} % ({:.1} s), simulation {:.1} % ({:.1} s), inference {:.1} % ({:.1} s); \
          CPU use {:.0} % of {threads} cores; coverage {:.3} km^2 within CVaR {}",
         r.goals.len(),

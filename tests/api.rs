@@ -661,12 +661,14 @@ fn sweep_without_timing(mut v: Value) -> Value {
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn sweep_jobs_answer_json_geojson_and_png() {
+    // Two workers: one owns the sweep, the other takes its chunks; either may finish it.
     let config = ServerConfig {
         sweep_max_runs: 100_000,
+        job_workers: 2,
         ..Default::default()
     };
     let app = spawn_app(config.clone(), None).await;
-    let body = sweep_request(20, 20);
+    let body = sweep_request(70, 20);
     let resp = app.post("/v1/sweeps", &body).await;
     assert_eq!(resp.status(), StatusCode::ACCEPTED);
     let job: Value = resp.json().await.unwrap();
@@ -676,7 +678,7 @@ async fn sweep_jobs_answer_json_geojson_and_png() {
     assert_eq!(done["status"], "successful", "{done}");
     let result = format!("/v1/jobs/{id}/result");
     let json: Value = app.get(&result).await.json().await.unwrap();
-    assert_eq!(json["goals"].as_array().unwrap().len(), 20);
+    assert_eq!(json["goals"].as_array().unwrap().len(), 70);
     // The job's answer is the one-piece sweep's (chunks, workers and order do not matter).
     let (ctx, _) = context(&config);
     let req: flightrisk::sweep::SweepRequest = serde_json::from_value(body.clone()).unwrap();

@@ -39,14 +39,15 @@ pub struct JobError {
     pub detail: String,
 }
 
-/// The cancel flag and live progress of a job this process runs.
-struct LiveHandles {
+/// The cancel flag and live progress of a job (or a helper's chunk) this process runs.
+#[derive(Clone)]
+struct Live {
     cancel: Arc<AtomicBool>,
     /// f64 bits of the progress in [0, 1].
     progress: Arc<AtomicU64>,
 }
 
-impl LiveHandles {
+impl Live {
     fn progress(&self) -> f64 {
         f64::from_bits(self.progress.load(Ordering::Relaxed))
     }
@@ -58,13 +59,6 @@ impl LiveHandles {
     fn cancelled(&self) -> bool {
         self.cancel.load(Ordering::Relaxed)
     }
-}
-
-/// A job running in this process.
-struct Live {
-    cancel: Arc<AtomicBool>,
-    /// f64 bits of the progress in [0, 1].
-    progress: Arc<AtomicU64>,
 }
 
 /// The workers and what they are running.
@@ -123,7 +117,7 @@ impl JobRunner {
             .lock()
             .expect("live jobs")
             .get(id)
-            .map(|l| f64::from_bits(l.progress.load(Ordering::Relaxed)))
+            .map(Live::progress)
     }
 
     /// Stops claiming, interrupts running jobs (they go back to the queue) and waits for the
@@ -194,6 +188,10 @@ impl JobRunner {
                 tracing::info!("job dismissed");
                 Ok(())
             }
+            Err(JobFailure::FinishedElsewhere) => {
+                tracing::info!("job finished by another worker");
+                Ok(())
+            }
             Err(e) => {
                 tracing::warn!(error = %e, "job failed");
                 let error = e.stored();
@@ -206,19 +204,16 @@ impl JobRunner {
     }
 
     /// Registers a job running in this process, for cancellation and live progress.
-    fn track(&self, id: &str) -> LiveHandles {
-        let handles = LiveHandles {
+    fn track(&self, id: &str) -> Live {
+        let live = Live {
             cancel: Arc::new(AtomicBool::new(false)),
             progress: Arc::new(AtomicU64::new(0f64.to_bits())),
         };
-        self.live.lock().expect("live jobs").insert(
-            id.to_string(),
-            Live {
-                cancel: handles.cancel.clone(),
-                progress: handles.progress.clone(),
-            },
-        );
-        handles
+        self.live
+            .lock()
+            .expect("live jobs")
+            .insert(id.to_string(), live.clone());
+        live
     }
 
     fn untrack(&self, id: &str) {
@@ -231,7 +226,7 @@ impl JobRunner {
     async fn with_ticks<T>(
         &self,
         job_id: &str,
-        live: &LiveHandles,
+        live: &Live,
         work: impl std::future::Future<Output = T>,
         chunk: Option<i64>,
     ) -> T {
@@ -258,11 +253,7 @@ impl JobRunner {
     }
 
     /// Runs an assessment job; the result as JSON.
-    async fn execute_assessment(
-        &self,
-        job: &JobRecord,
-        live: &LiveHandles,
-    ) -> Result<String, JobFailure> {
+    async fn execute_assessment(&self, job: &JobRecord, live: &Live) -> Result<String, JobFailure> {
         let req: AssessmentRequest = serde_json::from_str(&job.request)
             .map_err(|e| JobFailure::Engine(format!("stored request unreadable: {e}")))?;
         let p = live.progress.clone();
@@ -323,6 +314,9 @@ pub(crate) enum JobFailure {
     /// Dismissed, or interrupted by shutdown.
     #[error("cancelled")]
     Cancelled,
+    /// Another worker completed the job (its last chunk) first.
+    #[error("finished by another worker")]
+    FinishedElsewhere,
 }
 
 impl From<AssessError> for JobFailure {

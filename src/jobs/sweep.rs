@@ -3,7 +3,7 @@
 //! finds every chunk done assembles the result. Finished chunks stay in the store, so a
 //! restarted sweep redoes only the goals that were not done.
 
-use super::{JobFailure, JobRunner, Lane, LiveHandles, POLL_PERIOD};
+use super::{JobFailure, JobRunner, Lane, Live, POLL_PERIOD};
 use crate::store::{ChunkClaim, JobRecord};
 use crate::sweep::{GoalResult, SweepPlan, SweepRequest, assemble, run_goals};
 use std::ops::Range;
@@ -46,7 +46,7 @@ impl JobRunner {
     pub(super) async fn execute_sweep(
         &self,
         job: &JobRecord,
-        live: &LiveHandles,
+        live: &Live,
     ) -> Result<String, JobFailure> {
         let started = std::time::Instant::now();
         let sweep = self.load_sweep(job)?;
@@ -61,14 +61,13 @@ impl JobRunner {
                 .await?
             {
                 Some(claim) => self.run_chunk(&sweep, claim, live).await?,
-                None => {
-                    if let Some(result) = self.try_assemble(job, &sweep, started).await? {
-                        return Ok(result);
-                    }
+                None => match self.try_assemble(job, &sweep, started).await? {
+                    Assembly::Done(result) => return Ok(result),
+                    Assembly::FinishedElsewhere => return Err(JobFailure::FinishedElsewhere),
                     // Other workers hold the remaining chunks: wait for them, or for their
                     // leases to run out.
-                    tokio::time::sleep(POLL_PERIOD).await;
-                }
+                    Assembly::Pending => tokio::time::sleep(POLL_PERIOD).await,
+                },
             }
         }
     }
@@ -92,7 +91,7 @@ impl JobRunner {
             let sweep = self.load_sweep(&job)?;
             self.run_chunk(&sweep, claim, &live).await?;
             // The last chunk done: finish the job here, in case its owner is gone.
-            if let Some(result) = self.try_assemble(&job, &sweep, started).await? {
+            if let Assembly::Done(result) = self.try_assemble(&job, &sweep, started).await? {
                 let id = job.id.clone();
                 self.store.call(move |s| s.finish(&id, Ok(&result))).await?;
             }
@@ -101,7 +100,7 @@ impl JobRunner {
         .await;
         self.untrack(&key);
         match outcome {
-            Ok(()) | Err(JobFailure::Cancelled) => {}
+            Ok(()) | Err(JobFailure::Cancelled | JobFailure::FinishedElsewhere) => {}
             Err(e) => {
                 tracing::warn!(job_id = %job_id, chunk, error = %e, "helping with a chunk failed");
                 let _ = self
@@ -119,7 +118,7 @@ impl JobRunner {
         &self,
         sweep: &LoadedSweep,
         claim: ChunkClaim,
-        live: &LiveHandles,
+        live: &Live,
     ) -> Result<(), JobFailure> {
         let id = claim.job_id.clone();
         let before = self.store.call(move |s| s.chunk_progress(&id)).await?;
@@ -157,17 +156,21 @@ impl JobRunner {
         Ok(())
     }
 
-    /// The result JSON once every chunk is done; `None` while some are not.
+    /// The result JSON once every chunk is done.
     async fn try_assemble(
         &self,
         job: &JobRecord,
         sweep: &LoadedSweep,
         started: std::time::Instant,
-    ) -> Result<Option<String>, JobFailure> {
+    ) -> Result<Assembly, JobFailure> {
         let id = job.id.clone();
         let progress = self.store.call(move |s| s.chunk_progress(&id)).await?;
+        if progress.chunks == 0 {
+            // Finishing a job deletes its chunks: another worker got there first.
+            return Ok(Assembly::FinishedElsewhere);
+        }
         if !progress.all_done() {
-            return Ok(None);
+            return Ok(Assembly::Pending);
         }
         let id = job.id.clone();
         let chunks = self.store.call(move |s| s.chunk_results(&id)).await?;
@@ -191,9 +194,19 @@ impl JobRunner {
             started.elapsed().as_secs_f64(),
         );
         serde_json::to_string(&result)
-            .map(Some)
+            .map(Assembly::Done)
             .map_err(|e| JobFailure::Engine(e.to_string()))
     }
+}
+
+/// Where a sweep's chunks stand when nobody can claim one.
+enum Assembly {
+    /// Some chunks are still with other workers.
+    Pending,
+    /// All done: the result JSON.
+    Done(String),
+    /// Another worker assembled and finished the job.
+    FinishedElsewhere,
 }
 
 #[cfg(test)]
