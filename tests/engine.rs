@@ -246,6 +246,11 @@ fn invalid_requests_name_their_fields() {
     fourth.waypoints[3].east_m = Some(35.0);
     fourth.runs = 0;
     req.routes.push(fourth);
+    // One route wrong in three independent places: all three are named.
+    let mut fifth = req.routes[3].clone();
+    fifth.battery.usable_energy_kj = -1.0;
+    fifth.air_density_kgpm3 = f64::NAN;
+    req.routes.push(fifth);
     let Err(flightrisk::assess::AssessError::Invalid(errors)) = assess(&req, &ctx, &|_, _| {})
     else {
         panic!("expected invalid")
@@ -257,7 +262,10 @@ fn invalid_requests_name_their_fields() {
             "routes[0].waypoints[2].alt_m",
             "routes[1].risk.nu",
             "routes[2].waypoints[3]",
-            "routes[3].runs"
+            "routes[3].runs",
+            "routes[4].air_density_kgpm3",
+            "routes[4].battery.usable_energy_kj",
+            "routes[4].runs"
         ]
     );
     let mut unknown = example("hawkins-case1.json", 10);

@@ -89,7 +89,7 @@ pub fn validate_request(
     for (i, r) in req.routes.iter().enumerate() {
         match validate_route(r, i, &ctx.sites, &ctx.limits, period) {
             Ok(v) => valid.push(v),
-            Err(e) => errors.push(e),
+            Err(e) => errors.extend(e),
         }
     }
     if errors.is_empty() {

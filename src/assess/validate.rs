@@ -40,73 +40,36 @@ fn err(prefix: &str, field: &str, detail: impl ToString) -> FieldError {
     }
 }
 
-/// Validates route `index` of a request.
+/// Validates route `index` of a request, reporting every independent field error (a route's
+/// geometry is one check: later waypoint checks need the earlier ones).
 pub fn validate_route(
     r: &RouteRequest,
     index: usize,
     sites: &SiteCatalog,
     limits: &Limits,
     sample_period_s: f64,
-) -> Result<ValidRoute, FieldError> {
+) -> Result<ValidRoute, Vec<FieldError>> {
     let at = format!("routes[{index}]");
-    let site = match &r.site {
-        Some(name) => Some(sites.get(name).ok_or_else(|| {
-            err(
-                &at,
-                "site",
-                format!("unknown site '{name}'; known: {:?}", sites.names()),
-            )
-        })?),
-        None => None,
-    };
-    if r.waypoints.len() > limits.max_waypoints {
-        return Err(err(
-            &at,
-            "waypoints",
-            format!(
-                "{} waypoints; at most {} are accepted",
-                r.waypoints.len(),
-                limits.max_waypoints
-            ),
-        ));
-    }
-    let origin = site.as_ref().and_then(|s| s.geo_origin);
-    let points = waypoints_to_enu(&r.waypoints, origin, site.is_some(), &at)?;
-    let hover: Vec<f64> = r.waypoints.iter().map(|w| w.hover_s).collect();
-    let route =
-        Route::new(points, hover, r.cruise_airspeed_mps).map_err(|e| route_error(&at, e))?;
-    if let Some(s) = &site {
-        route.check_site(s).map_err(|e| route_error(&at, e))?;
-    }
-    if !(r.payload_kg.is_finite() && (0.0..=50.0).contains(&r.payload_kg)) {
-        return Err(err(
-            &at,
-            "payload_kg",
-            format!("{} kg must be in [0, 50]", r.payload_kg),
-        ));
-    }
-    let vehicle = crate::vehicle::VehicleParams::from(r.vehicle);
-    vehicle
-        .validate(r.payload_kg)
-        .map_err(|e| err(&at, &format!("vehicle.{}", e.field), &e))?;
-    if !(r.air_density_kgpm3.is_finite() && (0.5..=1.5).contains(&r.air_density_kgpm3)) {
-        return Err(err(
+    let geometry = route_geometry(r, &at, sites, limits);
+    let vehicle = vehicle_params(r, &at);
+    let density = if r.air_density_kgpm3.is_finite() && (0.5..=1.5).contains(&r.air_density_kgpm3) {
+        Ok(r.air_density_kgpm3)
+    } else {
+        Err(err(
             &at,
             "air_density_kgpm3",
             format!("{} kg/m^3 must be in [0.5, 1.5]", r.air_density_kgpm3),
-        ));
-    }
-    let inlet = inlet_distribution(&r.wind).map_err(|(field, e)| err(&at, &field, e))?;
+        ))
+    };
+    let inlet = inlet_distribution(&r.wind).map_err(|(field, e)| err(&at, &field, e));
     let turbulence = match (r.wind.turbulence.enabled, r.wind.turbulence.w20_mps) {
-        (false, _) => TurbulenceSpec::Off,
-        (true, Some(w)) if !(w.is_finite() && (0.0..=40.0).contains(&w)) => {
-            return Err(err(
-                &at,
-                "wind.turbulence.w20_mps",
-                format!("{w} m/s must be in [0, 40]"),
-            ));
-        }
-        (true, w20_mps) => TurbulenceSpec::Dryden { w20_mps },
+        (false, _) => Ok(TurbulenceSpec::Off),
+        (true, Some(w)) if !(w.is_finite() && (0.0..=40.0).contains(&w)) => Err(err(
+            &at,
+            "wind.turbulence.w20_mps",
+            format!("{w} m/s must be in [0, 40]"),
+        )),
+        (true, w20_mps) => Ok(TurbulenceSpec::Dryden { w20_mps }),
     };
     let profile = r
         .risk
@@ -117,8 +80,8 @@ pub fn validate_route(
             }
             crate::risk::RiskError::InvalidReserve { .. } => err(&at, "risk.lambda_kj", &e),
             _ => err(&at, "risk.gamma_kj", &e),
-        })?;
-    let level = RiskLevel::new(r.risk.nu.unwrap_or(0.95)).map_err(|e| err(&at, "risk.nu", &e))?;
+        });
+    let level = RiskLevel::new(r.risk.nu.unwrap_or(0.95)).map_err(|e| err(&at, "risk.nu", &e));
     let runs = RunCount::new(r.runs)
         .ok()
         .filter(|n| n.get() <= limits.max_runs_per_route)
@@ -131,30 +94,109 @@ pub fn validate_route(
                     r.runs, limits.max_runs_per_route
                 ),
             )
-        })?;
-    let scenario = Scenario {
-        route,
-        vehicle,
-        controller: ControllerParams::default(),
-        payload_kg: r.payload_kg,
-        density_kgpm3: r.air_density_kgpm3,
-        wind: WindSpec {
-            site,
-            inlet,
-            turbulence,
-        },
-        sim: SimParams {
-            sample_period_s,
-            ..SimParams::default()
-        },
+        });
+    match (
+        geometry, vehicle, density, inlet, turbulence, profile, level, runs,
+    ) {
+        (
+            Ok((route, site)),
+            Ok(vehicle),
+            Ok(density_kgpm3),
+            Ok(inlet),
+            Ok(turbulence),
+            Ok(profile),
+            Ok(level),
+            Ok(runs),
+        ) => Ok(ValidRoute {
+            scenario: Scenario {
+                route,
+                vehicle,
+                controller: ControllerParams::default(),
+                payload_kg: r.payload_kg,
+                density_kgpm3,
+                wind: WindSpec {
+                    site,
+                    inlet,
+                    turbulence,
+                },
+                sim: SimParams {
+                    sample_period_s,
+                    ..SimParams::default()
+                },
+            },
+            runs,
+            seed: r.seed,
+            profile,
+            level,
+        }),
+        (geometry, vehicle, density, inlet, turbulence, profile, level, runs) => Err([
+            geometry.err(),
+            vehicle.err(),
+            density.err(),
+            inlet.err(),
+            turbulence.err(),
+            profile.err(),
+            level.err(),
+            runs.err(),
+        ]
+        .into_iter()
+        .flatten()
+        .collect()),
+    }
+}
+
+/// The route in the site's frame, checked against the site's bounds and buildings.
+fn route_geometry(
+    r: &RouteRequest,
+    at: &str,
+    sites: &SiteCatalog,
+    limits: &Limits,
+) -> Result<(Route, Option<std::sync::Arc<crate::site::Site>>), FieldError> {
+    let site = match &r.site {
+        Some(name) => Some(sites.get(name).ok_or_else(|| {
+            err(
+                at,
+                "site",
+                format!("unknown site '{name}'; known: {:?}", sites.names()),
+            )
+        })?),
+        None => None,
     };
-    Ok(ValidRoute {
-        scenario,
-        runs,
-        seed: r.seed,
-        profile,
-        level,
-    })
+    if r.waypoints.len() > limits.max_waypoints {
+        return Err(err(
+            at,
+            "waypoints",
+            format!(
+                "{} waypoints; at most {} are accepted",
+                r.waypoints.len(),
+                limits.max_waypoints
+            ),
+        ));
+    }
+    let origin = site.as_ref().and_then(|s| s.geo_origin);
+    let points = waypoints_to_enu(&r.waypoints, origin, site.is_some(), at)?;
+    let hover: Vec<f64> = r.waypoints.iter().map(|w| w.hover_s).collect();
+    let route = Route::new(points, hover, r.cruise_airspeed_mps).map_err(|e| route_error(at, e))?;
+    if let Some(s) = &site {
+        route.check_site(s).map_err(|e| route_error(at, e))?;
+    }
+    Ok((route, site))
+}
+
+/// Vehicle parameters, with the payload they must lift.
+fn vehicle_params(r: &RouteRequest, at: &str) -> Result<crate::vehicle::VehicleParams, FieldError> {
+    if !(r.payload_kg.is_finite() && (0.0..=50.0).contains(&r.payload_kg)) {
+        return Err(err(
+            at,
+            "payload_kg",
+            format!("{} kg must be in [0, 50]", r.payload_kg),
+        ));
+    }
+    let vehicle = crate::vehicle::VehicleParams::from(r.vehicle);
+    vehicle
+        .validate(r.payload_kg)
+        .map_err(|e| err(at, &format!("vehicle.{}", e.field), &e))?;
+    Ok(vehicle)
 }
 
 fn route_error(at: &str, e: RouteError) -> FieldError {
