@@ -95,8 +95,9 @@ impl GoalResult {
     }
 }
 
-/// CVaR on a grid over the disc: each cell takes the CVaR of its nearest goal (goals not
-/// assessed count as the risk profile's maximum); cells outside the disc are null.
+/// CVaR on a grid over the disc: each cell takes the CVaR of its nearest goal, leaving out goals
+/// inside buildings (unreachable goals and goals outside the site count as the risk profile's
+/// maximum); cells outside the disc are null.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
 pub struct CvarMap {
     /// South-west corner of cell (0, 0), ENU m.
@@ -328,6 +329,12 @@ fn cvar_map(
         ny: n,
         cvar: Vec::with_capacity(n * n),
     };
+    // A goal inside a building says nothing of the ground around it; unreachable goals and
+    // goals outside the site do: nothing there can be flown.
+    let informative: Vec<&GoalResult> = goals
+        .iter()
+        .filter(|g| g.status != GoalStatus::GoalBlocked)
+        .collect();
     for j in 0..n {
         for i in 0..n {
             let c = map.cell_centre(i, j);
@@ -335,12 +342,13 @@ fn cvar_map(
                 map.cvar.push(None);
                 continue;
             }
-            let nearest = goals.iter().min_by(|a, b| {
+            let nearest = informative.iter().min_by(|a, b| {
                 let da = (a.east_m - c[0]).hypot(a.north_m - c[1]);
                 let db = (b.east_m - c[0]).hypot(b.north_m - c[1]);
                 da.total_cmp(&db)
             });
-            map.cvar.push(nearest.map(|g| g.cvar.unwrap_or(max_risk)));
+            map.cvar
+                .push(Some(nearest.and_then(|g| g.cvar).unwrap_or(max_risk)));
         }
     }
     map
@@ -351,16 +359,17 @@ mod tests {
     use super::*;
 
     #[test]
-    fn map_takes_the_nearest_goal_and_unassessed_counts_as_max_risk() {
+    fn map_takes_the_nearest_goal_skipping_blocked_ones_and_unassessed_count_as_max_risk() {
         let goal = |e: f64, cvar: Option<f64>| GoalResult {
             cvar,
             ..GoalResult::unassessed(0, [e, 0.0], GoalStatus::Assessed)
         };
+        let blocked = GoalResult::unassessed(2, [0.0, 9.0], GoalStatus::GoalBlocked);
         let m = cvar_map(
             [0.0, 0.0],
             10.0,
             1.0,
-            &[goal(-5.0, Some(0.2)), goal(5.0, None)],
+            &[goal(-5.0, Some(0.2)), goal(5.0, None), blocked],
             1.0,
         );
         assert_eq!((m.nx, m.ny), (20, 20));
@@ -368,5 +377,8 @@ mod tests {
         assert_eq!(at(2, 10), Some(0.2));
         assert_eq!(at(17, 10), Some(1.0));
         assert_eq!(at(0, 0), None, "corner outside the disc");
+        // Next to the goal inside a building the cell takes the nearest other goal.
+        assert_eq!(at(9, 18), Some(0.2));
+        assert_eq!(at(11, 18), Some(1.0));
     }
 }

@@ -55,7 +55,7 @@ fn draw(rgb: &mut [u8], size: (u32, u32), r: &SweepResult, site: &Site) -> anyho
     let mut chart = ChartBuilder::on(&map_area)
         .caption(
             format!(
-                "{}: CVaR map, {} goals, {:.3} km2 within CVaR {}",
+                "{}: CVaR map, {} goals, {:.3} km² within CVaR {}",
                 r.site,
                 r.goals.len(),
                 r.coverage_km2,
@@ -84,13 +84,11 @@ fn draw(rgb: &mut [u8], size: (u32, u32), r: &SweepResult, site: &Site) -> anyho
             risk_colour(c / scale).filled(),
         ))
     }))?;
-    let inside = |p: &[f64; 2]| p[0] >= x0 && p[0] <= x1 && p[1] >= y0 && p[1] <= y1;
-    let footprints = site
-        .buildings
-        .iter()
-        .filter(|b| b.footprint_m.iter().any(inside));
-    for b in footprints {
-        let pts: Vec<(f64, f64)> = b.footprint_m.iter().map(|p| (p[0], p[1])).collect();
+    for b in &site.buildings {
+        let pts = clip_to_box(&b.footprint_m, [x0, y0], [x1, y1]);
+        if pts.len() < 3 {
+            continue;
+        }
         chart.draw_series(std::iter::once(Polygon::new(
             pts.clone(),
             RGBColor(110, 110, 120).filled(),
@@ -125,6 +123,38 @@ fn draw(rgb: &mut [u8], size: (u32, u32), r: &SweepResult, site: &Site) -> anyho
     draw_legend(&legend, r)?;
     root.present()?;
     Ok(())
+}
+
+/// The part of a polygon inside an axis-aligned box (Sutherland-Hodgman; the box is convex, so
+/// one pass per edge is exact). Plotters draws shapes past the plotting area, over the axes.
+fn clip_to_box(polygon: &[[f64; 2]], lo: [f64; 2], hi: [f64; 2]) -> Vec<(f64, f64)> {
+    let mut pts: Vec<(f64, f64)> = polygon.iter().map(|p| (p[0], p[1])).collect();
+    // (axis, bound, keep the side above the bound)
+    for (axis, bound, above) in [
+        (0, lo[0], true),
+        (0, hi[0], false),
+        (1, lo[1], true),
+        (1, hi[1], false),
+    ] {
+        let coord = |p: (f64, f64)| if axis == 0 { p.0 } else { p.1 };
+        let keep = |p: (f64, f64)| (coord(p) >= bound) == above || coord(p) == bound;
+        let mut out = Vec::with_capacity(pts.len() + 2);
+        for (i, &p) in pts.iter().enumerate() {
+            let q = pts[(i + 1) % pts.len()];
+            if keep(p) {
+                out.push(p);
+            }
+            if keep(p) != keep(q) {
+                let t = (bound - coord(p)) / (coord(q) - coord(p));
+                out.push((p.0 + t * (q.0 - p.0), p.1 + t * (q.1 - p.1)));
+            }
+        }
+        pts = out;
+        if pts.is_empty() {
+            break;
+        }
+    }
+    pts
 }
 
 /// Colour bar from 0 to the maximum risk, with the risk limit marked.
@@ -172,6 +202,24 @@ where
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn footprints_are_clipped_to_the_map() {
+        let square = [[-5.0, -5.0], [5.0, -5.0], [5.0, 5.0], [-5.0, 5.0]];
+        let inside = clip_to_box(&square, [-10.0, -10.0], [10.0, 10.0]);
+        assert_eq!(inside.len(), 4);
+        let half = clip_to_box(&square, [0.0, -10.0], [10.0, 10.0]);
+        assert!(half.iter().all(|p| p.0 >= 0.0), "{half:?}");
+        let area: f64 = (0..half.len())
+            .map(|i| {
+                let (p, q) = (half[i], half[(i + 1) % half.len()]);
+                p.0 * q.1 - q.0 * p.1
+            })
+            .sum::<f64>()
+            / 2.0;
+        assert!((area.abs() - 50.0).abs() < 1e-9, "{area}");
+        assert!(clip_to_box(&square, [20.0, 20.0], [30.0, 30.0]).is_empty());
+    }
 
     #[test]
     fn colours_run_from_green_to_red() {
