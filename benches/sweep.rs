@@ -3,7 +3,8 @@
 //! inference, and, as the baseline measured in the same run, the same sweep with the Liu
 //! analytical model (no network inference), so the network's share of the cost is a ratio.
 //!
-//! `cargo bench --bench sweep` (FLIGHTRISK_BENCH_GOALS scales the goal count; default 1000).
+//! `cargo bench --bench sweep` (the request is `examples/city-sweep.json`; FLIGHTRISK_BENCH_GOALS
+//! scales the goal count, default 1000).
 
 use flightrisk::assess::{AssessContext, Limits};
 use flightrisk::energy::load_model;
@@ -15,25 +16,13 @@ use std::sync::Arc;
 /// The 10-minute budget of the issue for 1000 goals on two cores, s.
 const TARGET_S: f64 = 600.0;
 
-fn request(goals: usize) -> SweepRequest {
-    serde_json::from_value(serde_json::json!({
-        "site": "city",
-        "takeoff": {"east_m": 0.0, "north_m": 0.0},
-        "radius_m": 700.0,
-        "goals": goals,
-        "mission": {"cruise_alt_m": 40.0, "band_m": 5.0, "margin_m": 5.0, "hover_at_goal_s": 10.0},
-        // A year of wind as a mixture: prevailing westerlies, weaker easterlies, calm spells.
-        "wind": {"mixture": [
-            {"weight": 0.55, "direction_from_deg": {"mean": 260.0, "std": 25.0}, "speed_mps": {"mean": 5.0, "std": 2.0}},
-            {"weight": 0.30, "direction_from_deg": {"mean": 80.0, "std": 30.0}, "speed_mps": {"mean": 3.5, "std": 1.5}},
-            {"weight": 0.15, "direction_from_deg": {"mean": 0.0, "std": 90.0}, "speed_mps": {"mean": 1.0, "std": 0.5}}
-        ]},
-        "battery": {"usable_energy_kj": 200.0},
-        "runs_per_goal": 200,
-        "risk_limit": 0.5,
-        "seed": 7
-    }))
-    .unwrap()
+/// `examples/city-sweep.json` (a year of wind as a mixture: prevailing westerlies, weaker
+/// easterlies, calm spells) with `goals` goals.
+fn request(root: &Path, goals: usize) -> SweepRequest {
+    let text = std::fs::read_to_string(root.join("examples/city-sweep.json")).unwrap();
+    let mut req: SweepRequest = serde_json::from_str(&text).unwrap();
+    req.goals = goals;
+    req
 }
 
 fn run(ctx: &AssessContext, req: &SweepRequest, threads: usize) -> SweepResult {
@@ -83,7 +72,7 @@ fn main() {
         Arc::new(SiteCatalog::load(&root.join("no-data"), &root.join("windfields")).unwrap());
     let threads = std::thread::available_parallelism().map_or(1, |n| n.get());
     println!("machine: {threads} cores; sweep: city, {goals} goals x 200 runs, radius 700 m");
-    let req = request(goals);
+    let req = request(root, goals);
     let mut walls = Vec::new();
     for manifest in ["liu.json", "s-tcn.json"] {
         let ctx = AssessContext {

@@ -201,3 +201,18 @@ fn geojson_and_png_carry_the_map() {
         out.coverage_km2
     );
 }
+
+/// The shipped examples stay valid sweeps (the city one is the benchmark's request).
+#[test]
+fn example_sweeps_plan() {
+    let ctx = ctx();
+    for (name, goals) in [("campus-sweep.json", 20), ("city-sweep.json", 1000)] {
+        let path = Path::new(env!("CARGO_MANIFEST_DIR"))
+            .join("examples")
+            .join(name);
+        let req: SweepRequest =
+            serde_json::from_str(&std::fs::read_to_string(path).unwrap()).unwrap();
+        let plan = req.plan(&ctx).unwrap();
+        assert_eq!(plan.goals.len(), goals, "{name}");
+    }
+}
