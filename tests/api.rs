@@ -536,6 +536,33 @@ async fn job_lifecycle_idempotency_cancel_and_paging() {
     assert_eq!(page["jobs"].as_array().unwrap().len(), 2);
     assert_eq!(page["jobs"][0]["id"], next["id"]);
     assert_eq!(page["next"], "/v1/jobs?limit=2&offset=2");
+    // Filters: the dismissed job alone; the successful ones, with the filter kept in `next`.
+    let dismissed: Value = app
+        .get("/v1/jobs?status=dismissed")
+        .await
+        .json()
+        .await
+        .unwrap();
+    assert_eq!(dismissed["total"], 1);
+    assert_eq!(dismissed["jobs"][0]["id"], long_id.as_str());
+    let done: Value = app
+        .get("/v1/jobs?kind=assessment&status=successful&limit=1")
+        .await
+        .json()
+        .await
+        .unwrap();
+    assert_eq!(done["total"], 2);
+    assert_eq!(
+        done["next"],
+        "/v1/jobs?limit=1&offset=1&kind=assessment&status=successful"
+    );
+    let sweeps: Value = app.get("/v1/jobs?kind=sweep").await.json().await.unwrap();
+    assert_eq!(sweeps["total"], 0);
+    problem(
+        app.get("/v1/jobs?kind=teleport").await,
+        StatusCode::BAD_REQUEST,
+    )
+    .await;
     app.stop().await;
 }
 

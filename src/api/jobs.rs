@@ -69,10 +69,31 @@ pub struct JobList {
     pub next: Option<String>,
 }
 
-/// Paging of `GET /v1/jobs`.
+/// Job kinds.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, ToSchema)]
+#[serde(rename_all = "snake_case")]
+pub enum JobKind {
+    Assessment,
+    Sweep,
+}
+
+impl JobKind {
+    fn as_str(self) -> &'static str {
+        match self {
+            JobKind::Assessment => crate::jobs::ASSESSMENT,
+            JobKind::Sweep => crate::jobs::SWEEP,
+        }
+    }
+}
+
+/// Filters and paging of `GET /v1/jobs`.
 #[derive(Debug, Deserialize, IntoParams)]
 #[into_params(parameter_in = Query)]
 pub struct Paging {
+    /// Only jobs of this kind.
+    pub kind: Option<JobKind>,
+    /// Only jobs in this state.
+    pub status: Option<JobStatus>,
     /// Jobs per page, 1..=100. Default 20.
     #[param(minimum = 1, maximum = 100)]
     pub limit: Option<usize>,
@@ -435,7 +456,7 @@ pub async fn delete_job(
     Ok(axum::Json(job_status(&state, &after)))
 }
 
-/// Jobs, newest first.
+/// Jobs, newest first, optionally of one kind or in one state.
 #[utoipa::path(
     get,
     path = "/v1/jobs",
@@ -471,9 +492,24 @@ pub async fn list_jobs(
             detail: format!("{offset} must be at most 1000000000"),
         }]));
     }
-    let (jobs, total) = state.store.call(move |s| s.list(limit, offset)).await?;
-    let next = (offset + jobs.len() < total)
-        .then(|| format!("/v1/jobs?limit={limit}&offset={}", offset + jobs.len()));
+    let (kind, status) = (paging.kind, paging.status);
+    let (jobs, total) = state
+        .store
+        .call(move |s| s.list(kind.map(JobKind::as_str), status, limit, offset))
+        .await?;
+    let filters: String = [
+        kind.map(|k| format!("&kind={}", k.as_str())),
+        status.map(|s| format!("&status={}", s.as_str())),
+    ]
+    .into_iter()
+    .flatten()
+    .collect();
+    let next = (offset + jobs.len() < total).then(|| {
+        format!(
+            "/v1/jobs?limit={limit}&offset={}{filters}",
+            offset + jobs.len()
+        )
+    });
     Ok(axum::Json(JobList {
         jobs: jobs.iter().map(|j| job_status(&state, j)).collect(),
         total,

@@ -35,6 +35,7 @@ use utoipa::{Modify, OpenApi};
         crate::sweep::SweepResult,
         jobs::JobResult,
         jobs::ResultFormat,
+        jobs::JobKind,
         problem::Problem,
         problem::ProblemField,
         jobs::JobStatusDto,

@@ -321,17 +321,32 @@ impl Store {
             .optional()?)
     }
 
-    /// Jobs newest first, `limit` from `offset`, with the total count.
-    pub fn list(&self, limit: usize, offset: usize) -> Result<(Vec<JobRecord>, usize), StoreError> {
+    /// Jobs newest first, `limit` from `offset`, with the total count; only those of `kind`
+    /// and in `status` where given.
+    pub fn list(
+        &self,
+        kind: Option<&str>,
+        status: Option<JobStatus>,
+        limit: usize,
+        offset: usize,
+    ) -> Result<(Vec<JobRecord>, usize), StoreError> {
+        const FILTER: &str = "(?1 IS NULL OR kind = ?1) AND (?2 IS NULL OR status = ?2)";
+        let status = status.map(JobStatus::as_str);
         let mut stmt = self.conn.prepare(&format!(
-            "SELECT {COLUMNS} FROM jobs ORDER BY created_at_ms DESC, id DESC LIMIT ?1 OFFSET ?2"
+            "SELECT {COLUMNS} FROM jobs WHERE {FILTER}
+             ORDER BY created_at_ms DESC, id DESC LIMIT ?3 OFFSET ?4"
         ))?;
         let jobs = stmt
-            .query_map(params![limit as i64, offset as i64], row_to_job)?
+            .query_map(
+                params![kind, status, limit as i64, offset as i64],
+                row_to_job,
+            )?
             .collect::<Result<Vec<_>, _>>()?;
-        let total: i64 = self
-            .conn
-            .query_row("SELECT COUNT(*) FROM jobs", [], |r| r.get(0))?;
+        let total: i64 = self.conn.query_row(
+            &format!("SELECT COUNT(*) FROM jobs WHERE {FILTER}"),
+            params![kind, status],
+            |r| r.get(0),
+        )?;
         Ok((jobs, total as usize))
     }
 
@@ -701,6 +716,16 @@ mod tests {
         assert_eq!(s.get("a").unwrap().unwrap().status, JobStatus::Dismissed);
         let counts = s.count_by_status().unwrap();
         assert!(counts.contains(&(JobStatus::Dismissed, 1)));
+        s.insert("c", "sweep", "{}", None, 10).unwrap();
+        let ids = |kind, status| {
+            let (jobs, total) = s.list(kind, status, 10, 0).unwrap();
+            assert_eq!(jobs.len(), total);
+            jobs.into_iter().map(|j| j.id).collect::<Vec<_>>()
+        };
+        assert_eq!(ids(None, None), ["c", "a"]);
+        assert_eq!(ids(Some("sweep"), None), ["c"]);
+        assert_eq!(ids(None, Some(JobStatus::Dismissed)), ["a"]);
+        assert!(ids(Some("sweep"), Some(JobStatus::Dismissed)).is_empty());
         drop(s);
         let _ = std::fs::remove_file(&path);
     }
