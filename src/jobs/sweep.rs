@@ -102,11 +102,17 @@ impl JobRunner {
         match outcome {
             Ok(()) | Err(JobFailure::Cancelled | JobFailure::FinishedElsewhere) => {}
             Err(e) => {
-                tracing::warn!(job_id = %job_id, chunk, error = %e, "helping with a chunk failed");
-                let _ = self
+                // Goals are seeded and the plan is the job's: what failed here fails for every
+                // worker, so the job fails instead of its chunk going round again.
+                tracing::warn!(job_id = %job_id, chunk, error = %e, "sweep chunk failed; failing the job");
+                let error = e.stored();
+                if let Err(e) = self
                     .store
-                    .call(move |s| s.release_chunk(&job_id, chunk))
-                    .await;
+                    .call(move |s| s.finish(&job_id, Err(&error)))
+                    .await
+                {
+                    tracing::error!(error = %e, "cannot record the job's failure");
+                }
             }
         }
         Ok(true)
@@ -137,14 +143,22 @@ impl JobRunner {
         let outcome = self
             .with_ticks(&claim.job_id, live, work, Some(claim.chunk))
             .await;
-        let goals = match outcome.map_err(JobFailure::Engine).and_then(|r| Ok(r?)) {
-            Ok(goals) => goals,
-            Err(e) => {
-                let (id, k) = (claim.job_id.clone(), claim.chunk);
-                self.store.call(move |s| s.release_chunk(&id, k)).await?;
-                return Err(e);
-            }
+        let failure = match outcome {
+            Ok(Ok(goals)) => return self.store_chunk(&claim, goals).await,
+            Ok(Err(sweep_error)) => JobFailure::from(sweep_error),
+            Err(panic) => JobFailure::Engine(panic),
         };
+        let (id, k) = (claim.job_id.clone(), claim.chunk);
+        self.store.call(move |s| s.release_chunk(&id, k)).await?;
+        Err(failure)
+    }
+
+    /// Stores a finished chunk's goals.
+    async fn store_chunk(
+        &self,
+        claim: &ChunkClaim,
+        goals: Vec<GoalResult>,
+    ) -> Result<(), JobFailure> {
         let runs: u64 = goals.iter().map(|g| g.runs).sum();
         let json = serde_json::to_string(&goals).map_err(|e| JobFailure::Engine(e.to_string()))?;
         let (id, k) = (claim.job_id.clone(), claim.chunk);
