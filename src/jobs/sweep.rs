@@ -188,28 +188,32 @@ impl JobRunner {
         }
         let id = job.id.clone();
         let chunks = self.store.call(move |s| s.chunk_results(&id)).await?;
-        let mut goals: Vec<GoalResult> = Vec::with_capacity(progress.items);
-        for c in chunks {
-            let part: Vec<GoalResult> = serde_json::from_str(&c)
-                .map_err(|e| JobFailure::Engine(format!("stored chunk unreadable: {e}")))?;
-            goals.extend(part);
-        }
-        if goals.len() != sweep.plan.goals.len() {
-            return Err(JobFailure::Engine(format!(
-                "{} goal results for {} goals",
-                goals.len(),
-                sweep.plan.goals.len()
-            )));
-        }
-        let result = assemble(
-            &sweep.req,
-            &sweep.plan,
-            goals,
-            started.elapsed().as_secs_f64(),
-        );
-        serde_json::to_string(&result)
-            .map(Assembly::Done)
-            .map_err(|e| JobFailure::Engine(e.to_string()))
+        let (req, plan) = (sweep.req.clone(), sweep.plan.clone());
+        let wall_s = started.elapsed().as_secs_f64();
+        // Parsing, the map (cells x goals) and serialising take a while for big sweeps: off the
+        // async runtime.
+        self.engine
+            .run(Lane::Batch, move |_| {
+                let mut goals: Vec<GoalResult> = Vec::with_capacity(progress.items);
+                for c in chunks {
+                    let part: Vec<GoalResult> = serde_json::from_str(&c)
+                        .map_err(|e| JobFailure::Engine(format!("stored chunk unreadable: {e}")))?;
+                    goals.extend(part);
+                }
+                if goals.len() != plan.goals.len() {
+                    return Err(JobFailure::Engine(format!(
+                        "{} goal results for {} goals",
+                        goals.len(),
+                        plan.goals.len()
+                    )));
+                }
+                let result = assemble(&req, &plan, goals, wall_s);
+                serde_json::to_string(&result)
+                    .map(Assembly::Done)
+                    .map_err(|e| JobFailure::Engine(e.to_string()))
+            })
+            .await
+            .map_err(JobFailure::Engine)?
     }
 }
 

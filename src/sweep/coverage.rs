@@ -10,6 +10,8 @@ use super::request::{SweepError, SweepPlan, SweepRequest, invalid};
 use crate::assess::{AssessContext, AssessError, assess_cancellable};
 use crate::math::Vec3;
 use rayon::prelude::*;
+use rstar::RTree;
+use rstar::primitives::GeomWithData;
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
 use std::ops::Range;
@@ -331,10 +333,14 @@ fn cvar_map(
     };
     // A goal inside a building says nothing of the ground around it; unreachable goals and
     // goals outside the site do: nothing there can be flown.
-    let informative: Vec<&GoalResult> = goals
+    let informative: Vec<GeomWithData<[f64; 2], Option<f64>>> = goals
         .iter()
         .filter(|g| g.status != GoalStatus::GoalBlocked)
+        .map(|g| GeomWithData::new([g.east_m, g.north_m], g.cvar))
         .collect();
+    // An R*-tree: the nearest goal of each cell in log time, for maps of 10^5 cells and 10^4
+    // goals.
+    let tree = RTree::bulk_load(informative);
     for j in 0..n {
         for i in 0..n {
             let c = map.cell_centre(i, j);
@@ -342,13 +348,8 @@ fn cvar_map(
                 map.cvar.push(None);
                 continue;
             }
-            let nearest = informative.iter().min_by(|a, b| {
-                let da = (a.east_m - c[0]).hypot(a.north_m - c[1]);
-                let db = (b.east_m - c[0]).hypot(b.north_m - c[1]);
-                da.total_cmp(&db)
-            });
-            map.cvar
-                .push(Some(nearest.and_then(|g| g.cvar).unwrap_or(max_risk)));
+            let nearest = tree.nearest_neighbor(&c).and_then(|g| g.data);
+            map.cvar.push(Some(nearest.unwrap_or(max_risk)));
         }
     }
     map
