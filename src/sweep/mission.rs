@@ -64,6 +64,9 @@ impl MissionSpec {
         if p.time_budget_s.is_some_and(|t| !range(t, 0.0, 60.0)) {
             return Err(("planner.time_budget_s", "must be in [0, 60]".into()));
         }
+        if p.stall_batches.is_some_and(|k| !(1..=1000).contains(&k)) {
+            return Err(("planner.stall_batches", "must be in [1, 1000]".into()));
+        }
         if !range(p.rewire_factor, 1e-3, 100.0) {
             return Err(("planner.rewire_factor", "must be in [0.001, 100]".into()));
         }
