@@ -2,9 +2,42 @@
 //! every PNG (model reports, wind maps, sweep heatmaps) renders the same on any machine, with
 //! or without system fonts; a TrueType file may replace it.
 
+use plotters::coord::Shift;
+use plotters::coord::types::RangedCoordf64;
+use plotters::prelude::*;
 use plotters::style::{FontStyle, register_font};
+use std::ops::Range;
 use std::path::Path;
 use std::sync::Once;
+
+/// A chart over a site's horizontal ENU plane, metres.
+pub type EnuChart<'a, DB> = ChartContext<'a, DB, Cartesian2d<RangedCoordf64, RangedCoordf64>>;
+
+/// The map charts share their frame: a caption, east and north axes in metres, no grid.
+pub fn enu_chart<'a, DB: DrawingBackend>(
+    area: &'a DrawingArea<DB, Shift>,
+    caption: &str,
+    east_m: Range<f64>,
+    north_m: Range<f64>,
+) -> anyhow::Result<EnuChart<'a, DB>>
+where
+    DB::ErrorType: 'static,
+{
+    let mut chart = ChartBuilder::on(area)
+        .caption(caption, ("sans-serif", 17))
+        .margin(8)
+        .x_label_area_size(30)
+        .y_label_area_size(50)
+        .build_cartesian_2d(east_m, north_m)?;
+    chart
+        .configure_mesh()
+        .disable_mesh()
+        .x_desc("east (m)")
+        .y_desc("north (m)")
+        .label_style(("sans-serif", 13))
+        .draw()?;
+    Ok(chart)
+}
 
 /// Registers the font plotters draws "sans-serif" text with: the file at `path`, or the
 /// embedded DejaVu Sans. Call before plotting; calling again with `None` is free.

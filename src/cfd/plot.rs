@@ -41,26 +41,12 @@ pub fn plot_wind(path: &Path, site: &Site, from_deg: f64, height_m: f64) -> anyh
         .map(|(_, v)| v.xy().norm())
         .fold(0.0, f64::max)
         .max(1e-6);
-    let mut chart = ChartBuilder::on(&map)
-        .caption(
-            format!(
-                "{}: wind from {from_deg:.0} deg at {} m/s inlet, {height_m} m above ground",
-                site.name,
-                site.field.reference_speed_mps()
-            ),
-            ("sans-serif", 18),
-        )
-        .margin(8)
-        .x_label_area_size(30)
-        .y_label_area_size(45)
-        .build_cartesian_2d(lo.x..hi.x, lo.y..hi.y)?;
-    chart
-        .configure_mesh()
-        .disable_mesh()
-        .x_desc("east (m)")
-        .y_desc("north (m)")
-        .label_style(("sans-serif", 13))
-        .draw()?;
+    let caption = format!(
+        "{}: wind from {from_deg:.0} deg at {} m/s inlet, {height_m} m above ground",
+        site.name,
+        site.field.reference_speed_mps()
+    );
+    let mut chart = crate::plotting::enu_chart(&map, &caption, lo.x..hi.x, lo.y..hi.y)?;
     let colour = |s: f64| {
         let t = (s / vmax).clamp(0.0, 1.0);
         HSLColor(0.66 * (1.0 - t), 0.85, 0.5)

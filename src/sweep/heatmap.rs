@@ -52,28 +52,14 @@ fn draw(rgb: &mut [u8], size: (u32, u32), r: &SweepResult, site: &Site) -> anyho
     let m = &r.map;
     let (x0, y0) = (m.origin_m[0], m.origin_m[1]);
     let (x1, y1) = (x0 + m.nx as f64 * m.cell_m, y0 + m.ny as f64 * m.cell_m);
-    let mut chart = ChartBuilder::on(&map_area)
-        .caption(
-            format!(
-                "{}: CVaR map, {} goals, {:.3} km² within CVaR {}",
-                r.site,
-                r.goals.len(),
-                r.coverage_km2,
-                r.risk_limit
-            ),
-            ("sans-serif", 17),
-        )
-        .margin(8)
-        .x_label_area_size(30)
-        .y_label_area_size(50)
-        .build_cartesian_2d(x0..x1, y0..y1)?;
-    chart
-        .configure_mesh()
-        .disable_mesh()
-        .x_desc("east (m)")
-        .y_desc("north (m)")
-        .label_style(("sans-serif", 13))
-        .draw()?;
+    let caption = format!(
+        "{}: CVaR map, {} goals, {:.3} km² within CVaR {}",
+        r.site,
+        r.goals.len(),
+        r.coverage_km2,
+        r.risk_limit
+    );
+    let mut chart = crate::plotting::enu_chart(&map_area, &caption, x0..x1, y0..y1)?;
     let scale = r.max_risk.max(f64::MIN_POSITIVE);
     chart.draw_series((0..m.nx * m.ny).filter_map(|k| {
         let c = m.cvar[k]?;
