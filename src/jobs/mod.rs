@@ -235,20 +235,26 @@ impl JobRunner {
         loop {
             tokio::select! {
                 r = &mut work => return r,
-                _ = tick.tick() => {
-                    let (id, value) = (job_id.to_string(), live.progress());
-                    if let Err(e) = self.store.call(move |s| s.set_progress(&id, value)).await {
-                        tracing::warn!(error = %e, "cannot store progress");
-                    }
-                    if let Some(k) = chunk {
-                        let id = job_id.to_string();
-                        let renewed = self.store.call(move |s| s.renew_chunk(&id, k, sweep::LEASE_MS)).await;
-                        if !renewed.unwrap_or(true) {
-                            live.cancel.store(true, Ordering::Relaxed);
-                        }
-                    }
-                }
+                _ = tick.tick() => self.tick(job_id, live, chunk).await,
             }
+        }
+    }
+
+    /// One trip to the store: the live progress, and the lease of `chunk` if the work holds
+    /// one; a lease that cannot be renewed cancels the work.
+    async fn tick(&self, job_id: &str, live: &Live, chunk: Option<i64>) {
+        let (id, value) = (job_id.to_string(), live.progress());
+        let renewed = self
+            .store
+            .call(move |s| {
+                s.set_progress(&id, value)?;
+                chunk.map_or(Ok(true), |k| s.renew_chunk(&id, k, sweep::LEASE_MS))
+            })
+            .await;
+        match renewed {
+            Ok(true) => {}
+            Ok(false) => live.cancel.store(true, Ordering::Relaxed),
+            Err(e) => tracing::warn!(error = %e, "cannot store progress or renew the lease"),
         }
     }
 
