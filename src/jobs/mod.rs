@@ -241,17 +241,20 @@ impl JobRunner {
     }
 
     /// One trip to the store: the live progress, and the lease of `chunk` if the work holds
-    /// one; a lease that cannot be renewed cancels the work.
+    /// one. A job no longer running or a lease that cannot be renewed cancels the work: the
+    /// store, not this process's cancel flag alone, says whether a job is wanted (a dismissal
+    /// can land before the worker registered the job, or on another replica).
     async fn tick(&self, job_id: &str, live: &Live, chunk: Option<i64>) {
         let (id, value) = (job_id.to_string(), live.progress());
-        let renewed = self
+        let wanted = self
             .store
             .call(move |s| {
-                s.set_progress(&id, value)?;
-                chunk.map_or(Ok(true), |k| s.renew_chunk(&id, k, sweep::LEASE_MS))
+                let running = s.set_progress(&id, value)?;
+                let leased = chunk.map_or(Ok(true), |k| s.renew_chunk(&id, k, sweep::LEASE_MS))?;
+                Ok(running && leased)
             })
             .await;
-        match renewed {
+        match wanted {
             Ok(true) => {}
             Ok(false) => live.cancel.store(true, Ordering::Relaxed),
             Err(e) => tracing::warn!(error = %e, "cannot store progress or renew the lease"),

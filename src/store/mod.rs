@@ -368,12 +368,13 @@ impl Store {
             .optional()?)
     }
 
-    pub fn set_progress(&self, id: &str, progress: f64) -> Result<(), StoreError> {
-        self.conn.execute(
+    /// Stores a running job's progress; false when the job is no longer running (dismissed,
+    /// finished elsewhere, or re-queued), so whoever works on it can stop.
+    pub fn set_progress(&self, id: &str, progress: f64) -> Result<bool, StoreError> {
+        Ok(self.conn.execute(
             "UPDATE jobs SET progress = ?2 WHERE id = ?1 AND status = 'running'",
             params![id, progress],
-        )?;
-        Ok(())
+        )? == 1)
     }
 
     /// Records the outcome of a running job; a job dismissed meanwhile stays dismissed.
@@ -708,9 +709,14 @@ mod tests {
             Insert::QueueFull { waiting: 1 }
         );
         s.claim_next().unwrap();
+        assert!(s.set_progress("a", 0.5).unwrap());
         assert_eq!(
             s.dismiss("a").unwrap().unwrap().status,
             JobStatus::Dismissed
+        );
+        assert!(
+            !s.set_progress("a", 0.6).unwrap(),
+            "the worker learns of it"
         );
         s.finish("a", Ok("{}")).unwrap();
         assert_eq!(s.get("a").unwrap().unwrap().status, JobStatus::Dismissed);
