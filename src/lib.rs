@@ -32,6 +32,7 @@ pub mod jobs;
 pub mod math;
 pub mod plan;
 pub mod plotting;
+pub mod replay;
 pub mod risk;
 pub mod sim;
 pub mod site;

@@ -5,7 +5,7 @@
 //! histograms) are mirrored here so that the OpenAPI derive stays out of the domain core.
 
 use crate::risk::{EnergySummary, Histogram, Quantiles};
-use crate::vehicle::VehicleParams;
+use crate::vehicle::{FlightProfile, VehicleParams};
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
 use utoipa::ToSchema;
@@ -39,9 +39,15 @@ pub struct RouteRequest {
     /// Waypoints, either all local (`east_m`, `north_m`) or all WGS84 (`lat_deg`, `lon_deg`).
     #[schema(min_items = 2)]
     pub waypoints: Vec<WaypointDto>,
-    /// Cruise airspeed, m/s. Default 10.
+    /// Cruise speed, m/s: over the ground with the `dji-waypoint` profile (as a DJI waypoint
+    /// mission's speed setting), through the air with `airspeed-hold`. Default 10.
     #[serde(default = "default_airspeed")]
     pub cruise_airspeed_mps: f64,
+    /// How the vehicle flies the route: `dji-waypoint` (default: the Matrice 100 in a DJI
+    /// waypoint mission, calibrated on real flights) or `airspeed-hold` (the CVaR paper's
+    /// simulator: airspeed held, no turn in place, one descent rate, an ideal anemometer).
+    #[serde(default)]
+    pub profile: FlightProfileDto,
     /// Vehicle parameters; omitted fields take Matrice 100 defaults.
     #[serde(default)]
     pub vehicle: VehicleDto,
@@ -64,6 +70,29 @@ pub struct RouteRequest {
     /// Seed of all randomness; the same seed gives the same answer. Default 0.
     #[serde(default)]
     pub seed: u64,
+}
+
+/// How the vehicle flies the route (the wire form of [`FlightProfile`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize, ToSchema)]
+#[serde(rename_all = "kebab-case")]
+pub enum FlightProfileDto {
+    /// The Matrice 100 in a DJI waypoint mission, calibrated on real flights: ground speed
+    /// held, stop and yaw in place at corners, acceleration and braking limits, a descent that
+    /// slows near the ground, the anemometer as the energy models saw it.
+    #[default]
+    DjiWaypoint,
+    /// The CVaR paper's simulator: airspeed held, no turn in place, one descent rate, an ideal
+    /// anemometer.
+    AirspeedHold,
+}
+
+impl From<FlightProfileDto> for FlightProfile {
+    fn from(p: FlightProfileDto) -> Self {
+        match p {
+            FlightProfileDto::DjiWaypoint => FlightProfile::DjiWaypoint,
+            FlightProfileDto::AirspeedHold => FlightProfile::AirspeedHold,
+        }
+    }
 }
 
 pub(crate) fn default_airspeed() -> f64 {
@@ -283,7 +312,10 @@ pub struct VehicleDto {
     pub mass_kg: f64,
     /// Maximum tilt of the thrust vector from vertical, degrees. Default 35.
     pub max_tilt_deg: f64,
-    /// Drag coefficient on the air-relative velocity. Default 0.65.
+    /// Linear (rotor) drag on the air-relative velocity, N per m/s. Default: the Matrice 100
+    /// fit of `models/flight-profile.json`.
+    pub drag_linear_kgps: f64,
+    /// Quadratic (airframe) drag coefficient on the air-relative velocity. Default: the same fit.
     pub drag_coefficient: f64,
     /// Reference area for drag, m^2. Default 0.25.
     pub drag_area_m2: f64,
@@ -308,6 +340,7 @@ impl From<VehicleParams> for VehicleDto {
         Self {
             mass_kg: p.mass_kg,
             max_tilt_deg: p.max_tilt_deg,
+            drag_linear_kgps: p.drag_linear_kgps,
             drag_coefficient: p.drag_coefficient,
             drag_area_m2: p.drag_area_m2,
             attitude_time_constant_s: p.attitude_time_constant_s,
@@ -323,6 +356,7 @@ impl From<VehicleDto> for VehicleParams {
         Self {
             mass_kg: d.mass_kg,
             max_tilt_deg: d.max_tilt_deg,
+            drag_linear_kgps: d.drag_linear_kgps,
             drag_coefficient: d.drag_coefficient,
             drag_area_m2: d.drag_area_m2,
             attitude_time_constant_s: d.attitude_time_constant_s,

@@ -7,7 +7,6 @@ use crate::math::{GeoOrigin, Vec3};
 use crate::risk::{RiskLevel, RiskProfile};
 use crate::sim::{Route, RouteError, RunCount, Scenario, SimParams, TurbulenceSpec, WindSpec};
 use crate::site::SiteCatalog;
-use crate::vehicle::ControllerParams;
 use crate::wind::{InletDistribution, InletError, InletNormal, MAX_MIXTURE_COMPONENTS};
 
 /// One invalid field: its JSON path (`routes[0].waypoints[2].alt_m`) and why.
@@ -111,7 +110,9 @@ pub fn validate_route(
             scenario: Scenario {
                 route,
                 vehicle,
-                controller: ControllerParams::default(),
+                profile: r.profile.into(),
+                controller: crate::vehicle::FlightProfile::from(r.profile).controller(),
+                anemometer: crate::vehicle::FlightProfile::from(r.profile).anemometer(),
                 payload_kg: r.payload_kg,
                 density_kgpm3,
                 wind: WindSpec {

@@ -20,12 +20,12 @@
 //!   The paper calls it angle of attack.
 //! * `density` (kg/m^3) and `payload` (kg) are static per flight.
 //!
-//! Not modelled (physically correct values are produced instead): the data's anemometer reads
-//! 2-3 m/s in hover from rotor wash, about 1.1-1.3 x the true relative speed in cruise, and its
-//! angle carries a bias of about +14 degrees.
+//! The anemometer's errors (rotor wash read in hover, a gain and an angle bias in cruise) are
+//! those of the sensor the models were trained on; [`AnemometerModel`] reproduces them, fitted on
+//! the training flights, so that simulated features look like recorded ones.
 
 use crate::math::Vec3;
-use crate::vehicle::Attitude;
+use crate::vehicle::{AnemometerModel, Attitude};
 
 /// One recorded instant of a simulated flight.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -79,8 +79,8 @@ impl FeatureRow {
         ]
     }
 
-    /// Features of one simulated instant.
-    pub fn from_sample(s: &FlightSample) -> Self {
+    /// Features of one simulated instant, the air-relative velocity read through `anemometer`.
+    pub fn from_sample(s: &FlightSample, anemometer: &AnemometerModel) -> Self {
         let r = s.attitude.rotation();
         let nose = r.column(0);
         let left = r.column(1);
@@ -92,24 +92,30 @@ impl FeatureRow {
         let (left_e, left_n) = (left.x / lh, left.y / lh);
         // Horizontal nose direction: the horizontal left direction turned 90 degrees clockwise.
         let (fwd_e, fwd_n) = (left_n, -left_e);
+        let (airspeed, x, y) =
+            anemometer.read(ve * fwd_e + vn * fwd_n, ve * left_e + vn * left_n);
         Self {
-            airspeed_mps: crate::math::horizontal_norm(ve, vn) as f32,
-            airspeed_x_mps: (ve * fwd_e + vn * fwd_n) as f32,
-            airspeed_y_mps: (ve * left_e + vn * left_n) as f32,
+            airspeed_mps: airspeed as f32,
+            airspeed_x_mps: x as f32,
+            airspeed_y_mps: y as f32,
             vertspd_mps: vertspd as f32,
             aoa_rad: aoa as f32,
         }
     }
 }
 
-/// The feature sequence of a recorded flight.
+/// The feature sequence of a simulated flight.
 pub fn features_from_samples(
     samples: &[FlightSample],
     density_kgpm3: f64,
     payload_kg: f64,
+    anemometer: &AnemometerModel,
 ) -> FeatureSequence {
     FeatureSequence {
-        rows: samples.iter().map(FeatureRow::from_sample).collect(),
+        rows: samples
+            .iter()
+            .map(|s| FeatureRow::from_sample(s, anemometer))
+            .collect(),
         density_kgpm3: density_kgpm3 as f32,
         payload_kg: payload_kg as f32,
     }
@@ -139,7 +145,10 @@ mod tests {
             pitch_rad: 0.2,
             yaw_rad: std::f64::consts::FRAC_PI_2,
         };
-        let f = FeatureRow::from_sample(&sample(Vec3::new(0.0, 10.0, 0.0), Vec3::zeros(), att));
+        let f = FeatureRow::from_sample(
+            &sample(Vec3::new(0.0, 10.0, 0.0), Vec3::zeros(), att),
+            &AnemometerModel::IDEAL,
+        );
         assert_abs_diff_eq!(f.airspeed_mps, 10.0, epsilon = 1e-5);
         assert_abs_diff_eq!(f.airspeed_x_mps, 10.0, epsilon = 1e-5);
         assert_abs_diff_eq!(f.airspeed_y_mps, 0.0, epsilon = 1e-5);
@@ -152,11 +161,17 @@ mod tests {
     #[test]
     fn cross_wind_from_the_left_gives_positive_airspeed_y() {
         let att = Attitude::default();
-        let f = FeatureRow::from_sample(&sample(Vec3::zeros(), Vec3::new(0.0, -4.0, 0.0), att));
+        let f = FeatureRow::from_sample(
+            &sample(Vec3::zeros(), Vec3::new(0.0, -4.0, 0.0), att),
+            &AnemometerModel::IDEAL,
+        );
         assert_abs_diff_eq!(f.airspeed_y_mps, 4.0, epsilon = 1e-5);
         assert_abs_diff_eq!(f.airspeed_x_mps, 0.0, epsilon = 1e-5);
         // Vertical relative motion does not enter the 2-D anemometer.
-        let f = FeatureRow::from_sample(&sample(Vec3::new(0.0, 0.0, 3.0), Vec3::zeros(), att));
+        let f = FeatureRow::from_sample(
+            &sample(Vec3::new(0.0, 0.0, 3.0), Vec3::zeros(), att),
+            &AnemometerModel::IDEAL,
+        );
         assert_abs_diff_eq!(f.airspeed_mps, 0.0, epsilon = 1e-6);
         assert_abs_diff_eq!(f.vertspd_mps, 3.0, epsilon = 1e-6);
     }

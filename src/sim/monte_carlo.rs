@@ -145,7 +145,14 @@ fn run_chunk(
     let completed: Vec<FeatureSequence> = flights
         .iter()
         .filter(|f| f.failure.is_none())
-        .map(|f| features_from_samples(&f.samples, scn.density_kgpm3, scn.payload_kg))
+        .map(|f| {
+            features_from_samples(
+                &f.samples,
+                scn.density_kgpm3,
+                scn.payload_kg,
+                &scn.anemometer,
+            )
+        })
         .collect();
     let t1 = Instant::now();
     let powers = if completed.is_empty() {

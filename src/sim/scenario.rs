@@ -1,7 +1,7 @@
 use super::Route;
 use crate::math::Vec3;
 use crate::site::Site;
-use crate::vehicle::{ControllerParams, VehicleParams, leg_speed_mps};
+use crate::vehicle::{AnemometerModel, ControllerParams, FlightProfile, VehicleParams, leg_speed_mps};
 use crate::wind::InletDistribution;
 use std::sync::Arc;
 
@@ -59,7 +59,11 @@ impl Default for SimParams {
 pub struct Scenario {
     pub route: Route,
     pub vehicle: VehicleParams,
+    /// The flight profile the controller and anemometer come from (reported back).
+    pub profile: FlightProfile,
     pub controller: ControllerParams,
+    /// The sensor the energy model's airspeed features are read through.
+    pub anemometer: AnemometerModel,
     /// Payload mass, kg.
     pub payload_kg: f64,
     /// Air density, kg/m^3 (drag, and the energy model's static feature).
@@ -87,7 +91,12 @@ impl Scenario {
                 if len < 1e-9 {
                     return 0.0;
                 }
-                len / leg_speed_mps(&((w[1] - w[0]) / len), &Vec3::zeros(), v, &self.controller)
+                let dir = (w[1] - w[0]) / len;
+                if crate::math::horizontal_norm(dir.x, dir.y) < 0.05 {
+                    return self.controller.vertical_time_s(w[0].z, w[1].z);
+                }
+                let mid_z = 0.5 * (w[0].z + w[1].z);
+                len / leg_speed_mps(&dir, &Vec3::zeros(), v, mid_z, &self.controller)
             })
             .sum();
         legs + self.route.total_hover_s()

@@ -3,7 +3,7 @@
 
 use super::mission::{MissionSpec, prisms_of};
 use crate::assess::dto::{
-    AssessmentRequest, BatteryDto, RiskDto, RouteRequest, VehicleDto, WaypointDto, WindDto,
+    AssessmentRequest, BatteryDto, FlightProfileDto, RiskDto, RouteRequest, VehicleDto, WaypointDto, WindDto,
 };
 use crate::assess::{AssessContext, AssessError, FieldError, validate_request};
 use crate::math::{GeoOrigin, Vec3};
@@ -45,9 +45,13 @@ pub struct SweepRequest {
     pub goal_layout: GoalLayout,
     #[serde(default)]
     pub mission: MissionSpec,
-    /// Cruise airspeed, m/s. Default 10.
+    /// Cruise speed, m/s (over the ground with `dji-waypoint`, through the air with
+    /// `airspeed-hold`). Default 10.
     #[serde(default = "crate::assess::dto::default_airspeed")]
     pub cruise_airspeed_mps: f64,
+    /// How the vehicle flies each goal's route. Default `dji-waypoint`.
+    #[serde(default)]
+    pub profile: FlightProfileDto,
     #[serde(default)]
     pub vehicle: VehicleDto,
     /// Payload, kg. Default 0.
@@ -232,6 +236,7 @@ impl SweepRequest {
                     })
                     .collect(),
                 cruise_airspeed_mps: self.cruise_airspeed_mps,
+                profile: self.profile,
                 vehicle: self.vehicle,
                 payload_kg: self.payload_kg,
                 air_density_kgpm3: self.air_density_kgpm3,

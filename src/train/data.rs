@@ -33,8 +33,10 @@ struct CsvRow {
     time: f64,
     airspeed: f64,
     vertspd: f64,
+    psi: f64,
     aoa: f64,
     theta: f64,
+    diffalt: f64,
     density: f64,
     payload: f64,
     power: f64,
@@ -42,8 +44,24 @@ struct CsvRow {
     airspeed_y: f64,
 }
 
+/// Every column of one processed flight, for replaying it (the energy models need only
+/// [`Flight`]). Units as in the data set's README; angles in radians.
+#[derive(Debug, Clone, PartialEq)]
+pub struct FlightLog {
+    pub flight: Flight,
+    /// Altitude above the flight's first altitude, m (`diffalt`).
+    pub height_m: Vec<f64>,
+    /// Minus the anemometer's airflow angle, rad (`psi`).
+    pub psi_rad: Vec<f64>,
+}
+
 /// Reads `flights/<id>.csv` under the data folder.
 pub fn load_flight(dir: &Path, id: u32) -> Result<Flight, DataError> {
+    load_log(dir, id).map(|l| l.flight)
+}
+
+/// Reads `flights/<id>.csv` with every column.
+pub fn load_log(dir: &Path, id: u32) -> Result<FlightLog, DataError> {
     let path = dir.join("flights").join(format!("{id}.csv"));
     let read = |e: &dyn std::fmt::Display| DataError::Read {
         path: path.clone(),
@@ -59,6 +77,7 @@ pub fn load_flight(dir: &Path, id: u32) -> Result<Flight, DataError> {
         density_kgpm3: 0.0,
         payload_kg: 0.0,
     };
+    let (mut height_m, mut psi_rad) = (vec![], vec![]);
     for rec in rdr.deserialize::<CsvRow>() {
         let r = rec.map_err(|e| read(&e))?;
         f.time_s.push(r.time);
@@ -73,6 +92,8 @@ pub fn load_flight(dir: &Path, id: u32) -> Result<Flight, DataError> {
         f.theta_rad.push(r.theta);
         f.density_kgpm3 = r.density;
         f.payload_kg = r.payload;
+        height_m.push(r.diffalt);
+        psi_rad.push(r.psi);
     }
     if f.rows.is_empty() {
         return Err(DataError::Invalid {
@@ -89,7 +110,54 @@ pub fn load_flight(dir: &Path, id: u32) -> Result<Flight, DataError> {
             reason: "time is not strictly increasing".into(),
         });
     }
-    Ok(f)
+    Ok(FlightLog {
+        flight: f,
+        height_m,
+        psi_rad,
+    })
+}
+
+/// One row of `flight-sheet.csv`: what was commanded.
+#[derive(Debug, Clone, PartialEq)]
+pub struct SheetEntry {
+    pub flight: u32,
+    /// Route number as the sheet gives it (`"5"` for the triangle; text for tests).
+    pub route: String,
+    /// Commanded altitude, m.
+    pub altitude_m: f64,
+    /// Commanded (ground) speed, m/s.
+    pub speed_mps: f64,
+    /// Payload, kg.
+    pub payload_kg: f64,
+}
+
+/// Reads `flight-sheet.csv` (by column position: its header carries units and odd characters);
+/// rows without a flight number, speed or altitude are skipped.
+pub fn load_sheet(dir: &Path) -> Result<Vec<SheetEntry>, DataError> {
+    let path = dir.join("flight-sheet.csv");
+    let read = |e: &dyn std::fmt::Display| DataError::Read {
+        path: path.clone(),
+        reason: e.to_string(),
+    };
+    let mut rdr = csv::ReaderBuilder::new()
+        .flexible(true)
+        .from_path(&path)
+        .map_err(|e| read(&e))?;
+    let mut out = Vec::new();
+    for rec in rdr.records() {
+        let r = rec.map_err(|e| read(&e))?;
+        let num = |i: usize| r.get(i).and_then(|s| s.trim().parse::<f64>().ok());
+        if let (Some(flight), Some(altitude_m), Some(speed_mps)) = (num(0), num(5), num(6)) {
+            out.push(SheetEntry {
+                flight: flight as u32,
+                route: r.get(1).unwrap_or("").trim().to_string(),
+                altitude_m,
+                speed_mps,
+                payload_kg: num(7).unwrap_or(0.0) / 1000.0,
+            });
+        }
+    }
+    Ok(out)
 }
 
 /// Ids of all flights present under the data folder, ascending.

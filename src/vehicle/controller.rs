@@ -1,6 +1,7 @@
 //! Trajectory-following controller: carrot guidance along the route's straight legs, a speed
-//! profile that holds the cruise airspeed and stops at hover points, a velocity loop, and
-//! dynamic inversion to a tilt-limited thrust vector.
+//! profile that holds the cruise speed (over the ground or through the air, by profile) and
+//! stops at hover points and sharp corners, a velocity loop, and dynamic inversion to a
+//! tilt-limited thrust vector. [`FlightProfile`] names the calibrated settings.
 
 use super::VehicleParams;
 use super::dynamics::{ActuatorCommand, Attitude, VehicleState, drag_force_n};
@@ -24,8 +25,28 @@ pub struct ControllerParams {
     pub max_vertical_accel_mps2: f64,
     /// Climb rate limit, m/s. Default 3.0 (the data set's take-offs climb at about 3 m/s).
     pub max_climb_mps: f64,
-    /// Descent rate limit, m/s. Default 2.5.
+    /// Descent rate at or above `descent_fast_above_m`, m/s. Default 2.5.
     pub max_descent_mps: f64,
+    /// Descent rate at or below `descent_slow_below_m`, m/s (linear in height in between).
+    /// Default 2.5 (no slow-down).
+    pub descent_slow_mps: f64,
+    /// Height above the ground datum below which the descent is slow, m. Default 0.
+    pub descent_slow_below_m: f64,
+    /// Height above which the descent is fast, m. Default 0.
+    pub descent_fast_above_m: f64,
+    /// Whether the cruise speed is held over the ground (DJI waypoint missions, PX4 and
+    /// ArduPilot AUTO) instead of through the air. Default false.
+    pub ground_speed_hold: bool,
+    /// Along-track acceleration limit of the speed set-point, m/s^2; `None` steps it (the
+    /// velocity loop and `max_horizontal_accel_mps2` then shape the acceleration). Default None.
+    pub speed_ramp_mps2: Option<f64>,
+    /// A pass-through waypoint whose turn is sharper than this is a stop, degrees. Default 45.
+    pub corner_stop_deg: f64,
+    /// Yaw rate of a turn in place before a leg that starts from a stop, deg/s; `None` turns
+    /// while accelerating. Default None.
+    pub corner_yaw_rate_dps: Option<f64>,
+    /// Deceleration planned when a vertical leg approaches its stop, m/s^2. Default 2.0.
+    pub vertical_stop_decel_mps2: f64,
     /// Ground-speed limit, m/s. Default 17 (Matrice 100 maximum speed).
     pub max_ground_speed_mps: f64,
     /// Least ground speed commanded along a horizontal leg, m/s. Default 3. In a headwind close
@@ -52,6 +73,14 @@ impl Default for ControllerParams {
             max_vertical_accel_mps2: 2.0,
             max_climb_mps: 3.0,
             max_descent_mps: 2.5,
+            descent_slow_mps: 2.5,
+            descent_slow_below_m: 0.0,
+            descent_fast_above_m: 0.0,
+            ground_speed_hold: false,
+            speed_ramp_mps2: None,
+            corner_stop_deg: MAX_PASS_TURN_DEG,
+            corner_yaw_rate_dps: None,
+            vertical_stop_decel_mps2: 2.0,
             max_ground_speed_mps: 17.0,
             min_ground_speed_mps: 3.0,
             stop_decel_mps2: 2.0,
@@ -60,6 +89,95 @@ impl Default for ControllerParams {
         }
     }
 }
+
+impl ControllerParams {
+    /// Descent rate at `height_m` above the ground datum, m/s.
+    pub fn descent_rate_mps(&self, height_m: f64) -> f64 {
+        let (lo, hi) = (self.descent_slow_below_m, self.descent_fast_above_m);
+        if height_m >= hi {
+            self.max_descent_mps
+        } else if height_m <= lo {
+            self.descent_slow_mps
+        } else {
+            let w = (height_m - lo) / (hi - lo);
+            self.descent_slow_mps + w * (self.max_descent_mps - self.descent_slow_mps)
+        }
+    }
+
+    /// Still-air time of a vertical leg from `z0_m` to `z1_m` at the rate limits, s.
+    pub fn vertical_time_s(&self, z0_m: f64, z1_m: f64) -> f64 {
+        if z1_m >= z0_m {
+            return (z1_m - z0_m) / self.max_climb_mps;
+        }
+        let steps = ((z0_m - z1_m) / 0.5).ceil().max(1.0);
+        let dz = (z0_m - z1_m) / steps;
+        (0..steps as usize)
+            .map(|k| dz / self.descent_rate_mps(z1_m + (k as f64 + 0.5) * dz).max(0.05))
+            .sum()
+    }
+}
+
+/// Named flight profiles: how the autopilot flies a route.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum FlightProfile {
+    /// A DJI Matrice 100 in a DJI waypoint mission, calibrated on the real flights
+    /// (`models/flight-profile.json`): ground speed held, acceleration and braking limits, a
+    /// stop and a yaw in place at corners, a slow-down at the top of the climb, a descent that
+    /// slows near the ground; the anemometer modelled as the energy models saw it.
+    #[default]
+    DjiWaypoint,
+    /// Airspeed held, no turn in place, one descent rate, an ideal anemometer: the simulator
+    /// of the CVaR paper, kept to compare with its case study.
+    AirspeedHold,
+}
+
+impl FlightProfile {
+    pub const ALL: [FlightProfile; 2] = [FlightProfile::DjiWaypoint, FlightProfile::AirspeedHold];
+
+    /// The profile's name on the wire.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            FlightProfile::DjiWaypoint => "dji-waypoint",
+            FlightProfile::AirspeedHold => "airspeed-hold",
+        }
+    }
+
+    /// The controller settings of the profile.
+    pub fn controller(self) -> ControllerParams {
+        match self {
+            FlightProfile::AirspeedHold => ControllerParams::default(),
+            FlightProfile::DjiWaypoint => {
+                let w = super::calibration::m100().waypoint;
+                ControllerParams {
+                    max_horizontal_accel_mps2: w.brake_mps2.max(w.accel_mps2) + 1.0,
+                    max_climb_mps: w.climb_mps,
+                    max_descent_mps: w.descent_fast_mps,
+                    descent_slow_mps: w.descent_slow_mps,
+                    descent_slow_below_m: w.descent_slow_below_m,
+                    descent_fast_above_m: w.descent_fast_above_m,
+                    ground_speed_hold: true,
+                    speed_ramp_mps2: Some(w.accel_mps2),
+                    corner_yaw_rate_dps: Some(w.corner_yaw_rate_dps),
+                    stop_decel_mps2: w.brake_mps2,
+                    vertical_stop_decel_mps2: w.climb_stop_decel_mps2,
+                    ..ControllerParams::default()
+                }
+            }
+        }
+    }
+
+    /// The anemometer the energy model's features are read through.
+    pub fn anemometer(self) -> super::AnemometerModel {
+        match self {
+            FlightProfile::AirspeedHold => super::AnemometerModel::IDEAL,
+            FlightProfile::DjiWaypoint => super::calibration::m100().anemometer,
+        }
+    }
+}
+
+/// Heading error below which a turn in place is finished, rad (3 degrees).
+const YAW_ALIGNED_RAD: f64 = 0.05;
 
 /// Where the controller is along the route.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -83,25 +201,29 @@ const MAX_PASS_TURN_DEG: f64 = 45.0;
 /// Speed cap while holding a hover point, m/s.
 const MAX_HOLD_SPEED_MPS: f64 = 2.0;
 
-/// Commanded ground speed along a leg of unit direction `dir` in the wind `wind`: the speed that
-/// gives the cruise airspeed along the leg (legs with a horizontal part), capped by the climb or
-/// descent rate and the ground-speed limit. With zero wind this is the still-air plan speed.
+/// Commanded ground speed along a leg of unit direction `dir` in the wind `wind` at `height_m`:
+/// on legs with a horizontal part the cruise speed over the ground (`ground_speed_hold`) or the
+/// speed that gives the cruise airspeed along the leg; capped by the climb or descent rate and
+/// the ground-speed limit. With zero wind this is the still-air plan speed.
 pub fn leg_speed_mps(
     dir: &Vec3,
     wind: &Vec3,
-    cruise_airspeed_mps: f64,
+    cruise_speed_mps: f64,
+    height_m: f64,
     params: &ControllerParams,
 ) -> f64 {
-    let mut speed = if horizontal_norm(dir.x, dir.y) > MIN_HORIZONTAL_SHARE {
-        ground_speed_for_airspeed(dir, wind, cruise_airspeed_mps).max(params.min_ground_speed_mps)
-    } else {
+    let mut speed = if horizontal_norm(dir.x, dir.y) <= MIN_HORIZONTAL_SHARE {
         f64::INFINITY
+    } else if params.ground_speed_hold {
+        cruise_speed_mps
+    } else {
+        ground_speed_for_airspeed(dir, wind, cruise_speed_mps).max(params.min_ground_speed_mps)
     };
     if dir.z.abs() > 1e-9 {
         let limit = if dir.z > 0.0 {
             params.max_climb_mps
         } else {
-            params.max_descent_mps
+            params.descent_rate_mps(height_m)
         };
         speed = speed.min(limit / dir.z.abs());
     }
@@ -120,6 +242,8 @@ struct Leg {
     heading_rad: Option<f64>,
     /// Whether the vehicle stops at the end (hover point or final waypoint).
     stops: bool,
+    /// Whether the leg starts from a stop (first leg, or after a stop).
+    from_stop: bool,
 }
 
 impl Leg {
@@ -143,6 +267,12 @@ pub struct Guidance {
     yaw_hold_rad: f64,
     /// `(sin, cos)` of `yaw_hold_rad`, kept with it (the attitude command needs it every step).
     yaw_hold_sc: (f64, f64),
+    /// Along-track speed set-point, m/s (ramped when `speed_ramp_mps2` is set).
+    speed_sp_mps: f64,
+    /// Time of the previous command, s.
+    last_t_s: f64,
+    /// Leg whose turn in place is done.
+    aligned_leg: Option<usize>,
 }
 
 impl Guidance {
@@ -167,10 +297,10 @@ impl Guidance {
                     unit(points_m[i], points_m[i + 1]),
                     unit(points_m[i + 1], points_m[i + 2]),
                 );
-                a.dot(&b) < MAX_PASS_TURN_DEG.to_radians().cos()
+                a.dot(&b) < params.corner_stop_deg.to_radians().cos()
             }
         };
-        let legs: Vec<Leg> = points_m
+        let mut legs: Vec<Leg> = points_m
             .windows(2)
             .enumerate()
             .map(|(i, w)| {
@@ -189,9 +319,13 @@ impl Guidance {
                     heading_rad: (horizontal_norm(dir.x, dir.y) > MIN_HORIZONTAL_SHARE)
                         .then(|| dir.y.atan2(dir.x)),
                     stops: i + 1 == last || hover_s[i + 1] > 0.0 || sharp_turn(i),
+                    from_stop: true,
                 }
             })
             .collect();
+        for i in 1..legs.len() {
+            legs[i].from_stop = legs[i - 1].stops;
+        }
         let state = if hover_s[0] > 0.0 {
             GuidanceState::Hover {
                 waypoint: 0,
@@ -210,6 +344,9 @@ impl Guidance {
             state,
             yaw_hold_rad,
             yaw_hold_sc: yaw_hold_rad.sin_cos(),
+            speed_sp_mps: 0.0,
+            last_t_s: 0.0,
+            aligned_leg: None,
         }
     }
 
@@ -257,8 +394,10 @@ impl Guidance {
         rho_kgpm3: f64,
     ) -> ActuatorCommand {
         self.advance(t_s, s);
+        let dt_s = (t_s - self.last_t_s).max(0.0);
+        self.last_t_s = t_s;
         let v_des = match self.state {
-            GuidanceState::Leg(i) => self.leg_velocity(i, s, wind_est_mps),
+            GuidanceState::Leg(i) => self.leg_velocity(i, s, wind_est_mps, dt_s),
             GuidanceState::Hover { waypoint, .. } => self.hold_velocity(self.point(waypoint), s),
             GuidanceState::Done => self.hold_velocity(self.point(self.legs.len()), s),
         };
@@ -287,6 +426,7 @@ impl Guidance {
                         if !arrived {
                             return;
                         }
+                        self.speed_sp_mps = 0.0;
                         GuidanceState::Hover {
                             waypoint: i + 1,
                             until_s: t_s + self.hover_s[i + 1],
@@ -320,24 +460,52 @@ impl Guidance {
             .max(self.params.arrival_radius_m)
     }
 
-    /// Desired velocity on leg `i`: towards the carrot at [`leg_speed_mps`], slowing to stop at
-    /// the leg's end when it is a stop. Updates the held heading.
-    fn leg_velocity(&mut self, i: usize, s: &VehicleState, wind: &Vec3) -> Vec3 {
+    /// Desired velocity on leg `i`: towards the carrot at [`leg_speed_mps`] (ramped up at
+    /// `speed_ramp_mps2`), slowing to stop at the leg's end when it is a stop; a leg from a stop
+    /// first turns in place when the profile says so. Updates the held heading.
+    fn leg_velocity(&mut self, i: usize, s: &VehicleState, wind: &Vec3, dt_s: f64) -> Vec3 {
         let leg = self.legs[i];
         if leg.len_m < 1e-9 {
             return self.hold_velocity(leg.end_m, s);
         }
-        if let Some(h) = leg.heading_rad
-            && h != self.yaw_hold_rad
-        {
-            self.yaw_hold_rad = h;
-            self.yaw_hold_sc = h.sin_cos();
+        if let Some(h) = leg.heading_rad {
+            if let (Some(rate_dps), true) = (
+                self.params.corner_yaw_rate_dps,
+                leg.from_stop && self.aligned_leg != Some(i),
+            ) {
+                let err = crate::math::wrap_pi(h - s.attitude.yaw_rad);
+                if err.abs() > YAW_ALIGNED_RAD {
+                    let step = rate_dps.to_radians() * dt_s;
+                    self.set_yaw_hold(s.attitude.yaw_rad + err.clamp(-step, step));
+                    return self.hold_velocity(leg.start_m, s);
+                }
+                self.aligned_leg = Some(i);
+            }
+            if h != self.yaw_hold_rad {
+                self.set_yaw_hold(h);
+            }
         }
-        let mut speed = leg_speed_mps(&leg.dir, wind, self.cruise_airspeed_mps, &self.params);
+        let vertical = leg.heading_rad.is_none();
+        let mut speed = leg_speed_mps(
+            &leg.dir,
+            wind,
+            self.cruise_airspeed_mps,
+            s.p_m.z,
+            &self.params,
+        );
         if leg.stops {
-            speed =
-                speed.min((2.0 * self.params.stop_decel_mps2 * (s.p_m - leg.end_m).norm()).sqrt());
+            let decel = if vertical {
+                self.params.vertical_stop_decel_mps2
+            } else {
+                self.params.stop_decel_mps2
+            };
+            speed = speed.min((2.0 * decel * (s.p_m - leg.end_m).norm()).sqrt());
         }
+        speed = match self.params.speed_ramp_mps2 {
+            Some(a) if !vertical => speed.min(self.speed_sp_mps + a * dt_s),
+            _ => speed,
+        };
+        self.speed_sp_mps = speed;
         let look = (self.params.look_ahead_s * speed).max(self.params.min_look_ahead_m);
         let carrot = leg.start_m + leg.dir * (leg.along_m(&s.p_m) + look).min(leg.len_m);
         let to_carrot = carrot - s.p_m;
@@ -347,6 +515,11 @@ impl Guidance {
         }
         // Never ask for more speed than closes the gap within one velocity-loop time constant.
         to_carrot / dist * speed.min(dist * self.params.velocity_gain_per_s.max(1.0))
+    }
+
+    fn set_yaw_hold(&mut self, yaw_rad: f64) {
+        self.yaw_hold_rad = crate::math::wrap_pi(yaw_rad);
+        self.yaw_hold_sc = self.yaw_hold_rad.sin_cos();
     }
 
     fn hold_velocity(&self, target: Vec3, s: &VehicleState) -> Vec3 {
@@ -427,13 +600,13 @@ mod tests {
         let p = ControllerParams::default();
         let east = Vec3::x();
         // 9 m/s on the nose at 10 m/s airspeed would leave 1 m/s; the floor commands 3.
-        let v = leg_speed_mps(&east, &Vec3::new(-9.0, 0.0, 0.0), 10.0, &p);
+        let v = leg_speed_mps(&east, &Vec3::new(-9.0, 0.0, 0.0), 10.0, 50.0, &p);
         assert_relative_eq!(v, p.min_ground_speed_mps);
         // A moderate headwind keeps the airspeed: 10 - 4 = 6 m/s over the ground.
-        let v = leg_speed_mps(&east, &Vec3::new(-4.0, 0.0, 0.0), 10.0, &p);
+        let v = leg_speed_mps(&east, &Vec3::new(-4.0, 0.0, 0.0), 10.0, 50.0, &p);
         assert_relative_eq!(v, 6.0, epsilon = 1e-12);
         // Vertical legs are rate-limited, not floored.
-        let v = leg_speed_mps(&Vec3::z(), &Vec3::new(-9.0, 0.0, 0.0), 10.0, &p);
+        let v = leg_speed_mps(&Vec3::z(), &Vec3::new(-9.0, 0.0, 0.0), 10.0, 50.0, &p);
         assert_relative_eq!(v, p.max_climb_mps);
     }
 

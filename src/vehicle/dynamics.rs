@@ -3,7 +3,7 @@
 //! State (ENU world frame, see [`crate::math`]): position `p` (m), ground velocity `v` (m/s),
 //! attitude (roll, pitch, yaw; `R = Rz(yaw) Ry(pitch) Rx(roll)`, body FLU). Equations:
 //!
-//! `m dv/dt = T R e3 - m g e3 + F_drag(v - w) + m d`,  `F_drag(u) = -1/2 rho Cd A |u| u`,
+//! `m dv/dt = T R e3 - m g e3 + F_drag(v - w) + m d`,  `F_drag(u) = -(c_lin + 1/2 rho Cd A |u|) u`,
 //! `d(roll, pitch)/dt = ((roll, pitch)_cmd - (roll, pitch)) / tau`, yaw rate-limited.
 //!
 //! `w` is the total wind (steady + turbulence) and `d ~ N(0, s^2 I)` the dynamics noise. Thrust
@@ -87,7 +87,9 @@ impl VehicleState {
 /// Aerodynamic drag on the air-relative velocity `v_air_mps` (ENU), N.
 #[inline]
 pub fn drag_force_n(params: &VehicleParams, rho_kgpm3: f64, v_air_mps: &Vec3) -> Vec3 {
-    -0.5 * rho_kgpm3 * params.drag_coefficient * params.drag_area_m2 * v_air_mps.norm() * v_air_mps
+    -(params.drag_linear_kgps
+        + 0.5 * rho_kgpm3 * params.drag_coefficient * params.drag_area_m2 * v_air_mps.norm())
+        * v_air_mps
 }
 
 /// Command to the attitude and thrust loops.
@@ -210,7 +212,11 @@ mod tests {
     /// `du/dt = -k u^2` for the relative speed u, so `u(t) = 1 / (1/u0 + k t)`.
     #[test]
     fn drag_matches_analytic_quadratic_decay() {
-        let p = VehicleParams::default();
+        let p = VehicleParams {
+            drag_linear_kgps: 0.0,
+            drag_coefficient: 0.65,
+            ..VehicleParams::default()
+        };
         let w = p.mass_kg * GRAVITY_MPS2;
         let mut s = VehicleState::at_rest(Vec3::new(0.0, 0.0, 20.0), 0.0, w);
         let cmd = ActuatorCommand {
@@ -226,5 +232,28 @@ mod tests {
         let u = 1.0 / (1.0 / 5.0 + k * dt * steps as f64);
         assert_abs_diff_eq!(s.v_mps.x, 5.0 - u, epsilon = 2e-3);
         assert_abs_diff_eq!(s.p_m.z, 20.0, epsilon = 1e-9);
+    }
+
+    /// Linear drag alone: `du/dt = -(c/m) u`, so `u(t) = u0 exp(-c t / m)`.
+    #[test]
+    fn drag_matches_analytic_linear_decay() {
+        let p = VehicleParams {
+            drag_linear_kgps: 0.8,
+            drag_coefficient: 0.0,
+            ..VehicleParams::default()
+        };
+        let w = p.mass_kg * GRAVITY_MPS2;
+        let mut s = VehicleState::at_rest(Vec3::new(0.0, 0.0, 20.0), 0.0, w);
+        let cmd = ActuatorCommand {
+            attitude: s.attitude,
+            thrust_n: w,
+        };
+        let (dt, steps) = (0.001, 10_000);
+        let wind = Vec3::new(5.0, 0.0, 0.0);
+        for _ in 0..steps {
+            s = step_dynamics(&s, &cmd, &p, p.mass_kg, 1.2, &wind, &Vec3::zeros(), dt);
+        }
+        let u = 5.0 * (-0.8 * dt * steps as f64 / p.mass_kg).exp();
+        assert_abs_diff_eq!(s.v_mps.x, 5.0 - u, epsilon = 2e-3);
     }
 }

@@ -10,10 +10,12 @@ pub struct VehicleParams {
     /// Maximum tilt of the thrust vector from vertical, degrees. Default 35 (DJI attitude mode
     /// limit). Bounds the horizontal acceleration and the wind the vehicle can hold against.
     pub max_tilt_deg: f64,
-    /// Drag coefficient on the air-relative velocity. Default 0.65, with `drag_area_m2` the
-    /// values of the paper's published simulator.
+    /// Linear drag on the air-relative velocity (rotor drag), N per m/s. Default: the fit in
+    /// `models/flight-profile.json` (cruise pitch of the training flights, 4-12 m/s).
+    pub drag_linear_kgps: f64,
+    /// Quadratic (airframe) drag coefficient on the air-relative velocity. Default: the same fit.
     pub drag_coefficient: f64,
-    /// Reference area for drag, m^2. Default 0.25.
+    /// Reference area for `drag_coefficient`, m^2. Default 0.25.
     pub drag_area_m2: f64,
     /// First-order time constant of roll and pitch following their commands, s. Default 0.2.
     pub attitude_time_constant_s: f64,
@@ -32,8 +34,9 @@ impl Default for VehicleParams {
         Self {
             mass_kg: 3.71,
             max_tilt_deg: 35.0,
-            drag_coefficient: 0.65,
-            drag_area_m2: 0.25,
+            drag_linear_kgps: super::calibration::m100().drag.linear_kgps,
+            drag_coefficient: super::calibration::m100().drag.drag_coefficient,
+            drag_area_m2: super::calibration::m100().drag.drag_area_m2,
             attitude_time_constant_s: 0.2,
             max_yaw_rate_dps: 90.0,
             max_thrust_n: 2.0 * 3.71 * GRAVITY_MPS2,
@@ -54,7 +57,13 @@ pub struct ParamsError {
 impl VehicleParams {
     /// Checks every field's range, and that the vehicle can lift itself with `payload_kg`.
     pub fn validate(&self, payload_kg: f64) -> Result<(), ParamsError> {
-        let checks: [(&'static str, f64, bool, &'static str); 8] = [
+        let checks: [(&'static str, f64, bool, &'static str); 9] = [
+            (
+                "drag_linear_kgps",
+                self.drag_linear_kgps,
+                (0.0..=10.0).contains(&self.drag_linear_kgps),
+                "0 <= c <= 10",
+            ),
             (
                 "mass_kg",
                 self.mass_kg,
