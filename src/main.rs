@@ -85,6 +85,23 @@ enum Command {
     /// Energy-model tooling.
     #[command(subcommand)]
     Model(ModelCommand),
+    /// Replay the real Matrice 100 flights through the engine and compare predicted with
+    /// measured energy and flight time.
+    Validate {
+        #[arg(long, default_value = "models/split.json")]
+        split: PathBuf,
+        /// Energy model manifests.
+        #[arg(long, default_values = ["models/s-tcn.json", "models/b-tcn.json", "models/liu.json"])]
+        models: Vec<PathBuf>,
+        /// Runs per flight (calm and estimated wind).
+        #[arg(long, default_value_t = 8)]
+        runs: usize,
+        /// Runs per flight with the wind distribution and turbulence.
+        #[arg(long, default_value_t = 100)]
+        distribution_runs: usize,
+        #[arg(long, default_value_t = 7)]
+        seed: u64,
+    },
 }
 
 #[derive(Subcommand)]
@@ -283,6 +300,20 @@ fn main() -> Result<()> {
             &out,
             threads,
         ),
+        Command::Validate {
+            split,
+            models,
+            runs,
+            distribution_runs,
+            seed,
+        } => flightrisk::replay::report::print_summary(&flightrisk::replay::report::ValidateOptions {
+            data_dir: cli.data_dir.join("m100-energy"),
+            split: read_split(&split)?,
+            models,
+            runs,
+            distribution_runs,
+            seed,
+        }),
         Command::Openapi => {
             print!("{}", flightrisk::api::openapi::openapi_json());
             Ok(())

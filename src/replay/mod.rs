@@ -7,3 +7,7 @@
 pub mod reconstruct;
 
 pub use reconstruct::{LegEstimate, ReconstructedRoute, reconstruct};
+pub mod report;
+pub mod run;
+pub mod validate;
+pub mod wind;

@@ -14,10 +14,10 @@ use crate::train::data::FlightLog;
 const SMOOTH_ROWS: usize = 9;
 /// A leg lasts at least this long between its half-level crossings, s.
 const MIN_LEG_S: f64 = 2.0;
-/// Gaps in a leg shorter than this (mid-leg speed dips) do not split it, s.
-const MAX_GAP_S: f64 = 2.0;
 /// Heading change that separates two legs, rad (20 degrees).
 const MIN_CORNER_RAD: f64 = 0.35;
+/// Rows climbing or descending faster than this are not on a leg, m/s.
+const MAX_LEG_CLIMB_MPS: f64 = 1.0;
 /// Heading spread on a leg above which the leg is unreliable, rad (8 degrees).
 const MAX_LEG_HEADING_STD_RAD: f64 = 0.14;
 
@@ -88,11 +88,21 @@ pub fn reconstruct(log: &FlightLog, speed_mps: f64) -> ReconstructedRoute {
     let reading: Vec<f64> = f.rows.iter().map(|r| r.airspeed_mps as f64).collect();
     let smooth = moving_median(&reading, SMOOTH_ROWS);
     let hover = percentile(&smooth, 0.15);
-    let runs = fast_runs(t, &smooth, 0.5 * (hover + speed_mps), &f.theta_rad);
+    let climb = climb_rate(t, &log.height_m);
+    let level: Vec<bool> = climb.iter().map(|c| c.abs() < MAX_LEG_CLIMB_MPS).collect();
+    let threshold = 0.5 * (hover + speed_mps);
+    let runs: Vec<(usize, usize, usize, usize)> = heading_segments(t, &level, &f.theta_rad)
+        .into_iter()
+        .filter_map(|(a, b)| {
+            let first = (a..b).find(|&i| smooth[i] > threshold)?;
+            let last = (a..b).rev().find(|&i| smooth[i] > threshold)?;
+            (t[last] - t[first] >= MIN_LEG_S).then_some((a, first, last + 1, b))
+        })
+        .collect();
     let mut problems = Vec::new();
     let mut legs = Vec::new();
-    for (a, b) in runs {
-        if let Some(leg) = leg_from_run(log, &smooth, hover, speed_mps, a, b) {
+    for (seg_a, a, b, seg_b) in runs {
+        if let Some(leg) = leg_from_run(log, &smooth, hover, speed_mps, (seg_a, seg_b), a, b) {
             if leg.heading_std_rad > MAX_LEG_HEADING_STD_RAD {
                 problems.push(format!(
                     "leg {} heading spreads {:.0} deg",
@@ -105,6 +115,17 @@ pub fn reconstruct(log: &FlightLog, speed_mps: f64) -> ReconstructedRoute {
     }
     if legs.is_empty() {
         problems.push("no leg found".into());
+    }
+    // A level stretch that is neither at the first leg's heading nor split by a corner is a
+    // leg interrupted by a climb or wobble; a split in two counts as a problem below.
+    for w in legs.windows(2) {
+        if angle_diff(w[0].heading_rad, w[1].heading_rad).abs() < MIN_CORNER_RAD {
+            problems.push(format!(
+                "two legs at one heading ({:.0} deg) at {:.0} s",
+                w[1].heading_rad.to_degrees(),
+                w[1].t_start_s
+            ));
+        }
     }
     let h = &log.height_m;
     let mut waypoints = vec![[0.0, 0.0, h[0]]];
@@ -129,49 +150,50 @@ pub fn reconstruct(log: &FlightLog, speed_mps: f64) -> ReconstructedRoute {
     }
 }
 
-/// Row ranges `[a, b)` where `smooth` is above `level`, gaps shorter than [`MAX_GAP_S`] at an
-/// unchanged heading bridged, runs shorter than [`MIN_LEG_S`] dropped, and runs split where
-/// the heading turns by more than [`MIN_CORNER_RAD`].
-fn fast_runs(t: &[f64], smooth: &[f64], level: f64, theta: &[f64]) -> Vec<(usize, usize)> {
-    let mut runs: Vec<(usize, usize)> = Vec::new();
+/// Vertical speed from the height, central differences over about a second, m/s.
+fn climb_rate(t: &[f64], h: &[f64]) -> Vec<f64> {
+    let k = SMOOTH_ROWS / 2;
+    (0..t.len())
+        .map(|i| {
+            let (a, b) = (i.saturating_sub(k), (i + k).min(t.len() - 1));
+            if t[b] > t[a] {
+                (h[b] - h[a]) / (t[b] - t[a])
+            } else {
+                0.0
+            }
+        })
+        .collect()
+}
+
+/// Row ranges `[a, b)` of level flight at one heading (within [`MIN_CORNER_RAD`] of where the
+/// range started) that last at least [`MIN_LEG_S`]. Corners (a yaw), climbs and descents
+/// separate them; a mid-leg speed dip does not.
+fn heading_segments(t: &[f64], level: &[bool], theta: &[f64]) -> Vec<(usize, usize)> {
+    let mut out: Vec<(usize, usize)> = Vec::new();
     let mut i = 0;
-    while i < smooth.len() {
-        if smooth[i] <= level {
+    while i < t.len() {
+        if !level[i] {
             i += 1;
             continue;
         }
         let a = i;
-        while i < smooth.len() && smooth[i] > level {
+        while i < t.len() && level[i] && angle_diff(theta[i], theta[a]).abs() < MIN_CORNER_RAD {
             i += 1;
         }
-        match runs.last_mut() {
+        if t[i - 1] - t[a] < MIN_LEG_S {
+            continue;
+        }
+        // A leg interrupted by a climb or a short heading wobble, not by a turn, is one leg.
+        match out.last_mut() {
             Some(last)
-                if t[a] - t[last.1 - 1] < MAX_GAP_S
-                    && angle_diff(theta[a], theta[last.1 - 1]).abs() < MIN_CORNER_RAD =>
+                if (last.1..a).all(|j| angle_diff(theta[j], theta[last.0]).abs() < MIN_CORNER_RAD)
+                    && angle_diff(theta[a], theta[last.0]).abs() < MIN_CORNER_RAD =>
             {
                 last.1 = i
             }
-            _ => runs.push((a, i)),
+            _ => out.push((a, i)),
         }
     }
-    runs.into_iter()
-        .flat_map(|(a, b)| split_at_turns(theta, a, b))
-        .filter(|&(a, b)| t[b - 1] - t[a] >= MIN_LEG_S)
-        .collect()
-}
-
-/// Splits `[a, b)` where the heading has turned by more than [`MIN_CORNER_RAD`] from the run's
-/// reference heading (a corner flown without a stop).
-fn split_at_turns(theta: &[f64], a: usize, b: usize) -> Vec<(usize, usize)> {
-    let mut out = Vec::new();
-    let mut start = a;
-    for i in a..b {
-        if angle_diff(theta[i], theta[start]).abs() > MIN_CORNER_RAD {
-            out.push((start, i));
-            start = i;
-        }
-    }
-    out.push((start, b));
     out
 }
 
@@ -180,6 +202,7 @@ fn leg_from_run(
     smooth: &[f64],
     hover: f64,
     speed_mps: f64,
+    (seg_a, seg_b): (usize, usize),
     a: usize,
     b: usize,
 ) -> Option<LegEstimate> {
@@ -191,8 +214,8 @@ fn leg_from_run(
     }
     let plateau = percentile(&smooth[ma..mb], 0.5);
     let half = 0.5 * (hover + plateau);
-    let t_start = crossing_before(t, smooth, a, half);
-    let t_end = crossing_after(t, smooth, b - 1, half);
+    let t_start = crossing_before(&t[seg_a..seg_b], &smooth[seg_a..seg_b], a - seg_a, half);
+    let t_end = crossing_after(&t[seg_a..seg_b], &smooth[seg_a..seg_b], b - 1 - seg_a, half);
     let (heading, heading_std) = circular_mean_std(&f.theta_rad[ma..mb]);
     let m = (mb - ma) as f64;
     let air_x = f.rows[ma..mb]

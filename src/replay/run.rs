@@ -1,0 +1,282 @@
+//! One recorded flight flown again by the engine, and the comparison with what was measured.
+
+use super::reconstruct::{ReconstructedRoute, reconstruct};
+use super::wind::{SensorMatrix, WindEstimate, estimate_wind};
+use crate::energy::{EnergyModel, FeatureSequence};
+use crate::math::Vec3;
+use crate::sim::{
+    MonteCarloError, Route, RouteError, RunCount, Scenario, SimParams, TurbulenceSpec, WindSpec,
+    run_monte_carlo,
+};
+use crate::train::data::{DataError, FlightLog, SheetEntry, load_log};
+use crate::train::resample::resample;
+use crate::vehicle::{FlightProfile, VehicleParams};
+use crate::wind::InletDistribution;
+use std::path::Path;
+use std::sync::atomic::AtomicBool;
+
+/// Which set of `models/split.json` a flight is in.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash, serde::Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum FlightSet {
+    Train,
+    Validation,
+    Test,
+    Random,
+}
+
+impl FlightSet {
+    pub fn of(split: &crate::train::split::Split, id: u32) -> Option<Self> {
+        [
+            (&split.train, FlightSet::Train),
+            (&split.validation, FlightSet::Validation),
+            (&split.test, FlightSet::Test),
+            (&split.random, FlightSet::Random),
+        ]
+        .into_iter()
+        .find_map(|(ids, set)| ids.contains(&id).then_some(set))
+    }
+
+    /// Whether constants may be fitted on the set.
+    pub fn for_fitting(self) -> bool {
+        matches!(self, FlightSet::Train | FlightSet::Validation)
+    }
+
+    pub fn as_str(self) -> &'static str {
+        match self {
+            FlightSet::Train => "train",
+            FlightSet::Validation => "validation",
+            FlightSet::Test => "test",
+            FlightSet::Random => "random",
+        }
+    }
+}
+
+/// A recorded flight ready to replay.
+#[derive(Debug, Clone)]
+pub struct ReplayCase {
+    pub set: FlightSet,
+    pub sheet: SheetEntry,
+    pub log: FlightLog,
+    pub route: ReconstructedRoute,
+    /// Energy over the processed rows (trapezoid on their own time steps), kJ.
+    pub measured_energy_kj: f64,
+    /// Time from the first to the last processed row, s.
+    pub measured_time_s: f64,
+}
+
+/// Loads flight `id` and recovers its route.
+pub fn load_case(dir: &Path, sheet: SheetEntry, set: FlightSet) -> Result<ReplayCase, DataError> {
+    let log = load_log(dir, sheet.flight)?;
+    let route = reconstruct(&log, sheet.speed_mps);
+    let f = &log.flight;
+    let measured_energy_kj = f
+        .time_s
+        .windows(2)
+        .zip(f.power_w.windows(2))
+        .map(|(t, p)| 0.5 * (p[0] + p[1]) * (t[1] - t[0]))
+        .sum::<f64>()
+        / 1000.0;
+    let measured_time_s = f.time_s[f.time_s.len() - 1] - f.time_s[0];
+    Ok(ReplayCase {
+        set,
+        sheet,
+        log,
+        route,
+        measured_energy_kj,
+        measured_time_s,
+    })
+}
+
+/// How the wind of a replay is set.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash, serde::Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum WindMode {
+    /// No wind, no turbulence.
+    Calm,
+    /// The flight's estimate as a fixed uniform wind, no turbulence.
+    Estimated,
+    /// The estimate with its uncertainty as the run-to-run distribution, Dryden turbulence on.
+    Distribution,
+}
+
+impl WindMode {
+    pub fn as_str(self) -> &'static str {
+        match self {
+            WindMode::Calm => "calm",
+            WindMode::Estimated => "estimated",
+            WindMode::Distribution => "distribution",
+        }
+    }
+}
+
+/// The scenario of a replay: the recovered route at the commanded speed, the flight's payload
+/// and density, the wind by `mode` (calm when the flight has no estimate).
+pub fn scenario(
+    case: &ReplayCase,
+    profile: FlightProfile,
+    mode: WindMode,
+    wind: Option<&WindEstimate>,
+    sample_period_s: f64,
+) -> Result<Scenario, RouteError> {
+    let points: Vec<Vec3> = case
+        .route
+        .waypoints_m
+        .iter()
+        .map(|p| Vec3::new(p[0], p[1], p[2].max(0.0)))
+        .collect();
+    let hover = vec![0.0; points.len()];
+    let route = Route::new(points, hover, case.sheet.speed_mps)?;
+    let fixed = |w: &WindEstimate| InletDistribution::fixed(w.direction_from_deg, w.speed_mps);
+    let (inlet, turbulence) = match (mode, wind) {
+        (WindMode::Calm, _) | (_, None) => (InletDistribution::fixed(0.0, 0.0), TurbulenceSpec::Off),
+        (WindMode::Estimated, Some(w)) => (fixed(w), TurbulenceSpec::Off),
+        (WindMode::Distribution, Some(w)) => {
+            let dir_std_deg = (w.std_error_mps / w.speed_mps.max(0.1))
+                .atan()
+                .to_degrees()
+                .min(180.0);
+            (
+                InletDistribution::new(
+                    w.direction_from_deg,
+                    dir_std_deg,
+                    w.speed_mps,
+                    w.std_error_mps,
+                ),
+                TurbulenceSpec::Dryden { w20_mps: None },
+            )
+        }
+    };
+    Ok(Scenario {
+        route,
+        vehicle: VehicleParams::default(),
+        profile,
+        controller: profile.controller(),
+        anemometer: profile.anemometer(),
+        payload_kg: case.log.flight.payload_kg,
+        density_kgpm3: case.log.flight.density_kgpm3,
+        wind: WindSpec {
+            site: None,
+            inlet: inlet.expect("a wind estimate is finite and non-negative"),
+            turbulence,
+        },
+        sim: SimParams {
+            sample_period_s,
+            ..SimParams::default()
+        },
+    })
+}
+
+/// Predicted against measured, one flight, one setting.
+#[derive(Debug, Clone, serde::Serialize)]
+pub struct ReplayResult {
+    pub flight: u32,
+    pub set: FlightSet,
+    pub profile: FlightProfile,
+    pub wind: WindMode,
+    pub model: String,
+    pub measured_energy_kj: f64,
+    pub measured_time_s: f64,
+    /// Mean over completed runs, kJ.
+    pub energy_kj: f64,
+    pub energy_p05_kj: f64,
+    pub energy_p95_kj: f64,
+    /// Mean flight time of completed runs, s.
+    pub time_s: f64,
+    pub completed_runs: usize,
+    pub runs: usize,
+}
+
+impl ReplayResult {
+    pub fn energy_error(&self) -> f64 {
+        self.energy_kj / self.measured_energy_kj - 1.0
+    }
+
+    pub fn time_error(&self) -> f64 {
+        self.time_s / self.measured_time_s - 1.0
+    }
+
+    pub fn inside_p05_p95(&self) -> bool {
+        (self.energy_p05_kj..=self.energy_p95_kj).contains(&self.measured_energy_kj)
+    }
+}
+
+/// Why a replay produced no result.
+#[derive(Debug, thiserror::Error)]
+pub enum ReplayError {
+    #[error("flight {flight}: route not replayable: {source}")]
+    Route { flight: u32, source: RouteError },
+    #[error("flight {flight}: {source}")]
+    Engine {
+        flight: u32,
+        source: MonteCarloError,
+    },
+    #[error("flight {flight}: no run completed")]
+    NoCompletedRun { flight: u32 },
+}
+
+/// Flies `case` `runs` times (seeded) and compares with the measurement.
+pub fn replay(
+    case: &ReplayCase,
+    profile: FlightProfile,
+    mode: WindMode,
+    wind: Option<&WindEstimate>,
+    model: &dyn EnergyModel,
+    runs: RunCount,
+    seed: u64,
+) -> Result<ReplayResult, ReplayError> {
+    let flight = case.sheet.flight;
+    let scn = scenario(case, profile, mode, wind, model.info().sample_period_s)
+        .map_err(|source| ReplayError::Route { flight, source })?;
+    let mc = run_monte_carlo(&scn, runs, seed, model, &|_| {}, &AtomicBool::new(false))
+        .map_err(|source| ReplayError::Engine { flight, source })?;
+    let mut energies: Vec<f64> = mc.runs.iter().filter_map(|r| r.energy_kj).collect();
+    if energies.is_empty() {
+        return Err(ReplayError::NoCompletedRun { flight });
+    }
+    let times: Vec<f64> = mc
+        .runs
+        .iter()
+        .filter(|r| r.failure.is_none())
+        .map(|r| r.flight_time_s)
+        .collect();
+    energies.sort_by(f64::total_cmp);
+    let q = |p: f64| crate::risk::quantile_sorted(&energies, p);
+    Ok(ReplayResult {
+        flight,
+        set: case.set,
+        profile,
+        wind: mode,
+        model: model.info().name.clone(),
+        measured_energy_kj: case.measured_energy_kj,
+        measured_time_s: case.measured_time_s,
+        energy_kj: energies.iter().sum::<f64>() / energies.len() as f64,
+        energy_p05_kj: q(0.05),
+        energy_p95_kj: q(0.95),
+        time_s: times.iter().sum::<f64>() / times.len() as f64,
+        completed_runs: energies.len(),
+        runs: mc.runs.len(),
+    })
+}
+
+/// The energy model fed the flight's *recorded* features (resampled to its period), kJ: the
+/// model's own error, without the simulator's.
+pub fn recorded_features_energy_kj(
+    case: &ReplayCase,
+    model: &dyn EnergyModel,
+) -> Result<f64, crate::energy::EnergyError> {
+    let dt = model.info().sample_period_s;
+    let f = resample(&case.log.flight, dt);
+    let seq = FeatureSequence {
+        rows: f.rows.clone(),
+        density_kgpm3: f.density_kgpm3 as f32,
+        payload_kg: f.payload_kg as f32,
+    };
+    let p = model.predict_power_w(std::slice::from_ref(&seq))?;
+    Ok(crate::energy::energy_kj(&p[0], dt))
+}
+
+/// The flight's wind estimate, when its legs allow one.
+pub fn wind_of(case: &ReplayCase, sensor: &SensorMatrix) -> Option<WindEstimate> {
+    estimate_wind(&case.route, sensor)
+}
