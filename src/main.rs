@@ -85,8 +85,8 @@ enum Command {
     /// Energy-model tooling.
     #[command(subcommand)]
     Model(ModelCommand),
-    /// Replay the real Matrice 100 flights through the engine and compare predicted with
-    /// measured energy and flight time.
+    /// Replay the real Matrice 100 flights through the engine, compare predicted with measured
+    /// energy and flight time, and write models/VALIDATION.md and models/replay-routes.json.
     Validate {
         #[arg(long, default_value = "models/split.json")]
         split: PathBuf,
@@ -101,6 +101,13 @@ enum Command {
         distribution_runs: usize,
         #[arg(long, default_value_t = 7)]
         seed: u64,
+        /// Fit the flight profile on the training and validation flights and write
+        /// models/flight-profile.json instead (rebuild, then validate, to use it).
+        #[arg(long)]
+        calibrate: bool,
+        /// Print a summary per model, profile, wind and set instead of writing the report.
+        #[arg(long)]
+        summary: bool,
     },
 }
 
@@ -306,14 +313,32 @@ fn main() -> Result<()> {
             runs,
             distribution_runs,
             seed,
-        } => flightrisk::replay::report::print_summary(&flightrisk::replay::report::ValidateOptions {
-            data_dir: cli.data_dir.join("m100-energy"),
-            split: read_split(&split)?,
-            models,
-            runs,
-            distribution_runs,
-            seed,
-        }),
+            calibrate,
+            summary,
+        } => {
+            let opts = flightrisk::replay::report::ValidateOptions {
+                data_dir: cli.data_dir.join("m100-energy"),
+                split: read_split(&split)?,
+                models,
+                runs,
+                distribution_runs,
+                seed,
+            };
+            if calibrate {
+                let out = Path::new(flightrisk::vehicle::calibration::CALIBRATION_FILE);
+                flightrisk::replay::report::write_calibration(&opts, out)
+            } else if summary {
+                flightrisk::replay::report::print_summary(&opts)
+            } else {
+                flightrisk::replay::report::write_report(
+                    &opts,
+                    Path::new("models"),
+                    "flightrisk validate",
+                )?;
+                eprintln!("wrote models/VALIDATION.md and models/replay-routes.json");
+                Ok(())
+            }
+        }
         Command::Openapi => {
             print!("{}", flightrisk::api::openapi::openapi_json());
             Ok(())

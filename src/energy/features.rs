@@ -92,8 +92,7 @@ impl FeatureRow {
         let (left_e, left_n) = (left.x / lh, left.y / lh);
         // Horizontal nose direction: the horizontal left direction turned 90 degrees clockwise.
         let (fwd_e, fwd_n) = (left_n, -left_e);
-        let (airspeed, x, y) =
-            anemometer.read(ve * fwd_e + vn * fwd_n, ve * left_e + vn * left_n);
+        let (airspeed, x, y) = anemometer.read(ve * fwd_e + vn * fwd_n, ve * left_e + vn * left_n);
         Self {
             airspeed_mps: airspeed as f32,
             airspeed_x_mps: x as f32,

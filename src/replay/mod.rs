@@ -7,6 +7,7 @@
 pub mod reconstruct;
 
 pub use reconstruct::{LegEstimate, ReconstructedRoute, reconstruct};
+pub mod calibrate;
 pub mod report;
 pub mod run;
 pub mod validate;

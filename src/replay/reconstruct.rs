@@ -186,7 +186,8 @@ fn heading_segments(t: &[f64], level: &[bool], theta: &[f64]) -> Vec<(usize, usi
         // A leg interrupted by a climb or a short heading wobble, not by a turn, is one leg.
         match out.last_mut() {
             Some(last)
-                if (last.1..a).all(|j| angle_diff(theta[j], theta[last.0]).abs() < MIN_CORNER_RAD)
+                if (last.1..a)
+                    .all(|j| angle_diff(theta[j], theta[last.0]).abs() < MIN_CORNER_RAD)
                     && angle_diff(theta[a], theta[last.0]).abs() < MIN_CORNER_RAD =>
             {
                 last.1 = i

@@ -21,21 +21,342 @@ pub struct ValidateOptions {
     pub seed: u64,
 }
 
+/// Fits the flight profile on the reliable training and validation flights of the triangle and
+/// writes it to `out` (`models/flight-profile.json`; rebuild to use it).
+pub fn write_calibration(opts: &ValidateOptions, out: &Path) -> anyhow::Result<()> {
+    let cases = load_cases(&opts.data_dir, &opts.split)?;
+    let fit: Vec<_> = cases
+        .iter()
+        .filter(|c| {
+            c.set.for_fitting()
+                && c.sheet.route == super::validate::TRIANGLE_ROUTE
+                && super::validate::reliable(c)
+        })
+        .collect();
+    let cal = super::calibrate::calibrate(&fit, "flightrisk validate --calibrate")?;
+    std::fs::write(out, serde_json::to_string_pretty(&cal)? + "\n")?;
+    eprintln!(
+        "fitted on {} flights -> {} (rebuild to use it)",
+        fit.len(),
+        out.display()
+    );
+    Ok(())
+}
+
+/// A table row of the report.
+struct Row {
+    model: String,
+    setting: Setting,
+    set: FlightSet,
+    summary: super::validate::GroupSummary,
+}
+
+/// Replays every reliable flight with every model and setting and writes `VALIDATION.md` and
+/// `replay-routes.json` into `out_dir`.
+pub fn write_report(opts: &ValidateOptions, out_dir: &Path, command: &str) -> anyhow::Result<()> {
+    use std::fmt::Write;
+    let cases = load_cases(&opts.data_dir, &opts.split)?;
+    let winds = winds(&cases);
+    let reliable: Vec<bool> = cases.iter().map(super::validate::reliable).collect();
+    write_routes(
+        &out_dir.join("replay-routes.json"),
+        &cases,
+        &winds,
+        &reliable,
+    )?;
+    let kept: Vec<_> = cases
+        .iter()
+        .zip(&reliable)
+        .filter(|(_, ok)| **ok)
+        .map(|(c, _)| c.clone())
+        .collect();
+    let kept_winds: Vec<_> = winds
+        .iter()
+        .zip(&reliable)
+        .filter(|(_, ok)| **ok)
+        .map(|(w, _)| *w)
+        .collect();
+    let runs = RunCount::new(opts.runs as u64)?;
+    let dist_runs = RunCount::new(opts.distribution_runs as u64)?;
+    let mut settings: Vec<Setting> = FlightProfile::ALL
+        .iter()
+        .flat_map(|&profile| {
+            [WindMode::Calm, WindMode::Estimated].map(|wind| Setting {
+                profile,
+                wind,
+                runs,
+            })
+        })
+        .collect();
+    settings.push(Setting {
+        profile: FlightProfile::DjiWaypoint,
+        wind: WindMode::Distribution,
+        runs: dist_runs,
+    });
+    let sets = [
+        FlightSet::Train,
+        FlightSet::Validation,
+        FlightSet::Test,
+        FlightSet::Random,
+    ];
+    let mut rows = Vec::new();
+    let mut recorded = Vec::new();
+    let mut breakdown = String::new();
+    for m in &opts.models {
+        let model = crate::energy::load_model(m)?;
+        let name = model.info().name.clone();
+        let (res, errs) = replay_all(&kept, &kept_winds, &settings, model.as_ref(), opts.seed);
+        for e in &errs {
+            tracing::warn!("{e}");
+        }
+        for s in &settings {
+            for set in sets {
+                let group: Vec<_> = res
+                    .iter()
+                    .filter(|r| r.profile == s.profile && r.wind == s.wind && r.set == set)
+                    .collect();
+                rows.push(Row {
+                    model: name.clone(),
+                    setting: *s,
+                    set,
+                    summary: summarise(group.iter().copied()),
+                });
+            }
+        }
+        let rec = super::validate::recorded_errors(&kept, model.as_ref());
+        for set in sets {
+            let e = super::validate::ErrorStats::of(
+                kept.iter()
+                    .zip(&rec)
+                    .filter(|(c, _)| c.set == set)
+                    .filter_map(|(_, e)| *e),
+            );
+            recorded.push((name.clone(), set, e));
+        }
+        if m == &opts.models[0] {
+            breakdown = breakdown_tables(&kept, &res);
+        }
+    }
+    let mut md = String::new();
+    writeln!(
+        md,
+        "# Replay of the real flights: predicted against measured energy and time\n"
+    )?;
+    writeln!(
+        md,
+        "Written by `{command}`. Every flight of the Matrice 100 data set (Rodrigues et al. 2021, \
+doi:10.1184/R1/12683453, CC BY 4.0) is flown again by the engine: its route recovered from its own \
+rows (`src/replay/reconstruct.rs`: legs from the nose heading and the anemometer, lengths = \
+commanded ground speed x time between the half-level crossings), its commanded speed, payload \
+and air density, and its wind either calm or estimated from its anemometer against the \
+commanded ground velocity (`src/replay/wind.rs`). The flight profile's constants \
+(`models/flight-profile.json`) were fitted by `flightrisk validate --calibrate` on the training \
+and validation flights only; **test** and **random** rows are held out. Train and validation \
+rows are fits, not validations.\n"
+    )?;
+    let n_tri = cases
+        .iter()
+        .filter(|c| c.sheet.route == super::validate::TRIANGLE_ROUTE)
+        .count();
+    writeln!(
+        md,
+        "Flights: {} with a CSV and a set; {} replayed (route recovered reliably), {} of the {} \
+triangle (route 5) flights. Runs per flight: {} (calm, estimated: dynamics noise only), {} \
+(distribution: the wind estimate and its standard error as the run-to-run distribution, \
+Dryden turbulence on). Routes and wind estimates: `models/replay-routes.json`.\n",
+        cases.len(),
+        kept.len(),
+        kept.iter()
+            .filter(|c| c.sheet.route == super::validate::TRIANGLE_ROUTE)
+            .count(),
+        n_tri,
+        opts.runs,
+        opts.distribution_runs
+    )?;
+    writeln!(md, "## Energy and flight time, by set\n")?;
+    writeln!(
+        md,
+        "Bias = mean relative error (predicted / measured - 1); MAPE = mean absolute relative error; coverage = share of flights whose measured energy is inside the predicted p05-p95.\n"
+    )?;
+    writeln!(
+        md,
+        "| model | profile | wind | set | flights | energy bias | energy MAPE | time bias | time MAPE | p05-p95 coverage |"
+    )?;
+    writeln!(md, "|---|---|---|---|---|---|---|---|---|---|")?;
+    for r in &rows {
+        let cov = if r.setting.wind == WindMode::Distribution {
+            format!("{:.0} %", r.summary.coverage_percent)
+        } else {
+            "-".into()
+        };
+        writeln!(
+            md,
+            "| {} | {} | {} | {} | {} | {:+.2} % | {:.2} % | {:+.2} % | {:.2} % | {} |",
+            r.model,
+            r.setting.profile.as_str(),
+            r.setting.wind.as_str(),
+            r.set.as_str(),
+            r.summary.energy.flights,
+            r.summary.energy.bias_percent,
+            r.summary.energy.mape_percent,
+            r.summary.time.bias_percent,
+            r.summary.time.mape_percent,
+            cov
+        )?;
+    }
+    writeln!(
+        md,
+        "\n## The energy model alone (recorded features, no simulation)\n"
+    )?;
+    writeln!(
+        md,
+        "| model | set | flights | energy bias | energy MAPE |\n|---|---|---|---|---|"
+    )?;
+    for (name, set, e) in &recorded {
+        writeln!(
+            md,
+            "| {name} | {} | {} | {:+.2} % | {:.2} % |",
+            set.as_str(),
+            e.flights,
+            e.bias_percent,
+            e.mape_percent
+        )?;
+    }
+    writeln!(md, "\n{breakdown}")?;
+    writeln!(md, "## Flights not replayed\n")?;
+    for (c, ok) in cases.iter().zip(&reliable) {
+        if !ok {
+            let why = if c.route.problems.is_empty() {
+                format!(
+                    "{} legs, closure {:.0} m",
+                    c.route.legs.len(),
+                    c.route.closure_m()
+                )
+            } else {
+                c.route.problems.join("; ")
+            };
+            writeln!(
+                md,
+                "- {} ({}, route {}): {why}",
+                c.sheet.flight,
+                c.set.as_str(),
+                c.sheet.route
+            )?;
+        }
+    }
+    std::fs::write(out_dir.join("VALIDATION.md"), md)?;
+    Ok(())
+}
+
+/// Errors of the first model's dji-waypoint replays in estimated wind on the test flights, by
+/// commanded speed, altitude and payload.
+fn breakdown_tables(cases: &[super::run::ReplayCase], res: &[super::run::ReplayResult]) -> String {
+    use std::fmt::Write;
+    let mut md = String::new();
+    let test: Vec<_> = res
+        .iter()
+        .filter(|r| {
+            r.set == FlightSet::Test
+                && r.profile == FlightProfile::DjiWaypoint
+                && r.wind == WindMode::Estimated
+        })
+        .collect();
+    let sheet = |id: u32| {
+        &cases
+            .iter()
+            .find(|c| c.sheet.flight == id)
+            .expect("replayed")
+            .sheet
+    };
+    let keys: [(&str, fn(&crate::train::data::SheetEntry) -> f64); 3] = [
+        ("speed (m/s)", |s| s.speed_mps),
+        ("altitude (m)", |s| s.altitude_m),
+        ("payload (kg)", |s| s.payload_kg),
+    ];
+    let _ = writeln!(
+        md,
+        "## Test flights by condition ({}, dji-waypoint, estimated wind)\n",
+        test.first().map_or("", |r| r.model.as_str())
+    );
+    for (label, key) in keys {
+        let mut values: Vec<f64> = test.iter().map(|r| key(sheet(r.flight))).collect();
+        values.sort_by(f64::total_cmp);
+        values.dedup();
+        let _ = writeln!(
+            md,
+            "| {label} | flights | energy bias | energy MAPE | time bias | time MAPE |\n|---|---|---|---|---|---|"
+        );
+        for v in values {
+            let g = summarise(test.iter().copied().filter(|r| key(sheet(r.flight)) == v));
+            let _ = writeln!(
+                md,
+                "| {v} | {} | {:+.2} % | {:.2} % | {:+.2} % | {:.2} % |",
+                g.energy.flights,
+                g.energy.bias_percent,
+                g.energy.mape_percent,
+                g.time.bias_percent,
+                g.time.mape_percent
+            );
+        }
+        let _ = writeln!(md);
+    }
+    md
+}
+
+/// The recovered routes and wind estimates, one object per flight.
+fn write_routes(
+    path: &Path,
+    cases: &[super::run::ReplayCase],
+    winds: &[Option<super::wind::WindEstimate>],
+    reliable: &[bool],
+) -> anyhow::Result<()> {
+    let v: Vec<_> = cases
+        .iter()
+        .zip(winds)
+        .zip(reliable)
+        .map(|((c, w), ok)| {
+            serde_json::json!({
+                "flight": c.sheet.flight,
+                "set": c.set,
+                "sheet_route": c.sheet.route,
+                "speed_mps": c.sheet.speed_mps,
+                "altitude_m": c.sheet.altitude_m,
+                "payload_kg": c.sheet.payload_kg,
+                "reliable": ok,
+                "measured_energy_kj": c.measured_energy_kj,
+                "measured_time_s": c.measured_time_s,
+                "route": c.route,
+                "wind": w,
+            })
+        })
+        .collect();
+    let doc = serde_json::json!({
+        "method": "src/replay/reconstruct.rs (legs) and src/replay/wind.rs (wind); written by flightrisk validate",
+        "flights": v,
+    });
+    std::fs::write(path, serde_json::to_string_pretty(&doc)? + "\n")?;
+    Ok(())
+}
+
 /// Replays everything and prints a summary per model, profile, wind and set.
 pub fn print_summary(opts: &ValidateOptions) -> anyhow::Result<()> {
     let cases = load_cases(&opts.data_dir, &opts.split)?;
     let winds = winds(&cases);
-    if let Ok(path) = std::env::var("FLIGHTRISK_DUMP_ROUTES") {
-        let v: Vec<_> = cases.iter().zip(&winds).map(|(c, w)| serde_json::json!({"route": c.route, "wind": w, "sheet_route": c.sheet.route, "t": c.measured_time_s, "e": c.measured_energy_kj})).collect();
-        std::fs::write(path, serde_json::to_string(&v)?)?;
-    }
     let runs = RunCount::new(opts.runs as u64)?;
-    let ok: Vec<u32> = cases.iter().filter(|c| super::validate::reliable(c)).map(|c| c.sheet.flight).collect();
+    let ok: Vec<u32> = cases
+        .iter()
+        .filter(|c| super::validate::reliable(c))
+        .map(|c| c.sheet.flight)
+        .collect();
     eprintln!("{} of {} flights reliable", ok.len(), cases.len());
     let settings: Vec<Setting> = FlightProfile::ALL
         .iter()
         .flat_map(|&profile| {
-            [WindMode::Calm, WindMode::Estimated].map(|wind| Setting { profile, wind, runs })
+            [WindMode::Calm, WindMode::Estimated].map(|wind| Setting {
+                profile,
+                wind,
+                runs,
+            })
         })
         .collect();
     for m in &opts.models {
@@ -45,9 +366,17 @@ pub fn print_summary(opts: &ValidateOptions) -> anyhow::Result<()> {
             eprintln!("{e}");
         }
         for s in &settings {
-            for set in [FlightSet::Train, FlightSet::Validation, FlightSet::Test, FlightSet::Random] {
+            for set in [
+                FlightSet::Train,
+                FlightSet::Validation,
+                FlightSet::Test,
+                FlightSet::Random,
+            ] {
                 let g = summarise(res.iter().filter(|r| {
-                    r.profile == s.profile && r.wind == s.wind && r.set == set && ok.contains(&r.flight)
+                    r.profile == s.profile
+                        && r.wind == s.wind
+                        && r.set == set
+                        && ok.contains(&r.flight)
                 }));
                 println!(
                     "{:8} {:14} {:10} {:10} n={:3} energy bias {:+6.2} % MAPE {:5.2} % | time bias {:+6.2} % MAPE {:5.2} %",
@@ -64,6 +393,5 @@ pub fn print_summary(opts: &ValidateOptions) -> anyhow::Result<()> {
             }
         }
     }
-    let _ = Path::new("");
     Ok(())
 }

@@ -129,7 +129,9 @@ pub fn scenario(
     let route = Route::new(points, hover, case.sheet.speed_mps)?;
     let fixed = |w: &WindEstimate| InletDistribution::fixed(w.direction_from_deg, w.speed_mps);
     let (inlet, turbulence) = match (mode, wind) {
-        (WindMode::Calm, _) | (_, None) => (InletDistribution::fixed(0.0, 0.0), TurbulenceSpec::Off),
+        (WindMode::Calm, _) | (_, None) => {
+            (InletDistribution::fixed(0.0, 0.0), TurbulenceSpec::Off)
+        }
         (WindMode::Estimated, Some(w)) => (fixed(w), TurbulenceSpec::Off),
         (WindMode::Distribution, Some(w)) => {
             let dir_std_deg = (w.std_error_mps / w.speed_mps.max(0.1))

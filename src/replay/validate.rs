@@ -4,8 +4,8 @@
 //! flights only).
 
 use super::run::{
-    FlightSet, ReplayCase, ReplayError, ReplayResult, WindMode, load_case, recorded_features_energy_kj,
-    replay, wind_of,
+    FlightSet, ReplayCase, ReplayError, ReplayResult, WindMode, load_case,
+    recorded_features_energy_kj, replay, wind_of,
 };
 use super::wind::{SensorMatrix, WindEstimate};
 use crate::energy::EnergyModel;

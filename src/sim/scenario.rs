@@ -1,7 +1,9 @@
 use super::Route;
 use crate::math::Vec3;
 use crate::site::Site;
-use crate::vehicle::{AnemometerModel, ControllerParams, FlightProfile, VehicleParams, leg_speed_mps};
+use crate::vehicle::{
+    AnemometerModel, ControllerParams, FlightProfile, VehicleParams, leg_speed_mps,
+};
 use crate::wind::InletDistribution;
 use std::sync::Arc;
 

@@ -3,7 +3,8 @@
 
 use super::mission::{MissionSpec, prisms_of};
 use crate::assess::dto::{
-    AssessmentRequest, BatteryDto, FlightProfileDto, RiskDto, RouteRequest, VehicleDto, WaypointDto, WindDto,
+    AssessmentRequest, BatteryDto, FlightProfileDto, RiskDto, RouteRequest, VehicleDto,
+    WaypointDto, WindDto,
 };
 use crate::assess::{AssessContext, AssessError, FieldError, validate_request};
 use crate::math::{GeoOrigin, Vec3};

@@ -112,7 +112,11 @@ impl ControllerParams {
         let steps = ((z0_m - z1_m) / 0.5).ceil().max(1.0);
         let dz = (z0_m - z1_m) / steps;
         (0..steps as usize)
-            .map(|k| dz / self.descent_rate_mps(z1_m + (k as f64 + 0.5) * dz).max(0.05))
+            .map(|k| {
+                dz / self
+                    .descent_rate_mps(z1_m + (k as f64 + 0.5) * dz)
+                    .max(0.05)
+            })
             .sum()
     }
 }
