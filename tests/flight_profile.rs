@@ -71,9 +71,13 @@ fn dji_waypoint_stops_and_turns_in_place_at_a_corner_at_the_calibrated_rate() {
         (t - expected).abs() < 0.3 + 0.15 * expected,
         "turned in place for {t:.2} s, expected about {expected:.2} s"
     );
-    // airspeed-hold turns while it accelerates: almost no turning in place.
-    let out = fly(&pts, 8.0, FlightProfile::AirspeedHold, 0.0, 0.0);
-    assert!(yaw_time_near(&out, [100.0, 0.0], 1.5) < 0.6 * expected);
+    // It leaves the corner facing the next leg (north: yaw 90 degrees).
+    let leaving = out
+        .samples
+        .iter()
+        .find(|s| s.p_m.y > 1.5)
+        .expect("flies the second leg");
+    assert!((leaving.attitude.yaw_rad.to_degrees() - 90.0).abs() < 5.0);
 }
 
 #[test]

@@ -214,9 +214,15 @@ fn leg_from_run(
         return None;
     }
     let plateau = percentile(&smooth[ma..mb], 0.5);
-    let half = 0.5 * (hover + plateau);
-    let t_start = crossing_before(&t[seg_a..seg_b], &smooth[seg_a..seg_b], a - seg_a, half);
-    let t_end = crossing_after(&t[seg_a..seg_b], &smooth[seg_a..seg_b], b - 1 - seg_a, half);
+    // Half speed, not half reading: the reading adds the rotor wash in quadrature, so the
+    // speed it implies is sqrt(r^2 - hover^2).
+    let speed: Vec<f64> = smooth[seg_a..seg_b]
+        .iter()
+        .map(|r| (r * r - hover * hover).max(0.0).sqrt())
+        .collect();
+    let half = 0.5 * (plateau * plateau - hover * hover).max(0.0).sqrt();
+    let t_start = crossing_before(&t[seg_a..seg_b], &speed, a - seg_a, half);
+    let t_end = crossing_after(&t[seg_a..seg_b], &speed, b - 1 - seg_a, half);
     let (heading, heading_std) = circular_mean_std(&f.theta_rad[ma..mb]);
     let m = (mb - ma) as f64;
     let air_x = f.rows[ma..mb]
