@@ -407,7 +407,7 @@ async fn saturation_answers_429_with_retry_after() {
             let app = app.clone();
             tokio::spawn(async move {
                 let mut r = long_request();
-                r["routes"][0]["runs"] = json!(3000);
+                r["routes"][0]["runs"] = json!(1500);
                 app.post("/v1/assessments", &r).await
             })
         })

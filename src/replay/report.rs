@@ -268,7 +268,8 @@ fn breakdown_tables(cases: &[super::run::ReplayCase], res: &[super::run::ReplayR
             .expect("replayed")
             .sheet
     };
-    let keys: [(&str, fn(&crate::train::data::SheetEntry) -> f64); 3] = [
+    type Key = fn(&crate::train::data::SheetEntry) -> f64;
+    let keys: [(&str, Key); 3] = [
         ("speed (m/s)", |s| s.speed_mps),
         ("altitude (m)", |s| s.altitude_m),
         ("payload (kg)", |s| s.payload_kg),
