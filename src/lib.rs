@@ -11,6 +11,8 @@
 //! * [`plan`]: BIT* path planning around buildings (depends on math only).
 //! * [`risk`]: risk profile, VaR/CVaR, histograms, summaries (pure functions).
 //! * [`train`]: the Matrice 100 flight data, the fixed split, model fitting.
+//! * [`replay`]: the real flights flown again (recovered routes, wind estimates), the
+//!   calibration of the `dji-waypoint` profile, `models/VALIDATION.md`.
 //! * [`sweep`]: coverage sweeps: out-and-back missions to many goals (in progress).
 //! * [`assess`]: the request/response schema shared by the CLI and the HTTP API, and the
 //!   assessment use case that ties the above together.
