@@ -103,9 +103,14 @@ fn wind_beyond_the_vehicle_fails_runs_at_worst_case_risk() {
     };
     let mut req = example("uniform-wind.json", 8);
     let r0 = &mut req.routes[0];
+    // Airspeed held: a wind beyond the airspeed stops progress (a ground-speed hold would fly
+    // faster through the air up to its tilt limit instead).
+    r0.profile = flightrisk::assess::dto::FlightProfileDto::AirspeedHold;
     r0.cruise_airspeed_mps = 5.0;
+    // 30 m/s: drag (about 39 N with the fitted coefficients) beyond what the 35 degree tilt
+    // limit can push against (about 27 N).
     r0.wind.speed_mps = Some(NormalDto {
-        mean: 20.0,
+        mean: 30.0,
         std: 0.0,
     });
     r0.wind.direction_from_deg = Some(NormalDto {
@@ -130,6 +135,7 @@ fn stronger_wind_costs_more_energy() {
     let ctx = context(&data);
     let energy = |speed: f64| {
         let mut req = example("uniform-wind.json", 32);
+        req.routes[0].profile = flightrisk::assess::dto::FlightProfileDto::AirspeedHold;
         req.routes[0].wind.speed_mps = Some(NormalDto {
             mean: speed,
             std: 0.0,
@@ -167,6 +173,7 @@ fn a_wind_mixture_weights_its_regimes() {
     };
     let run = |wind: WindDto, runs: u64| {
         let mut req = example("uniform-wind.json", runs);
+        req.routes[0].profile = flightrisk::assess::dto::FlightProfileDto::AirspeedHold;
         req.routes[0].wind = WindDto {
             turbulence: req.routes[0].wind.turbulence.clone(),
             ..wind
