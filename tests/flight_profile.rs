@@ -2,12 +2,11 @@
 //! turn in place at a corner, the descent rate by height, ground speed held in head and tail
 //! winds (dji-waypoint) against airspeed held (airspeed-hold).
 
-use flightrisk::math::Vec3;
-use flightrisk::sim::{
-    FlightOutcome, Route, Scenario, SimParams, TurbulenceSpec, WindSpec, simulate_flight,
-};
+#[path = "common/still_air.rs"]
+mod still_air;
+
+use flightrisk::sim::{FlightOutcome, SimParams, simulate_flight};
 use flightrisk::vehicle::{FlightProfile, VehicleParams, calibration};
-use flightrisk::wind::InletDistribution;
 use rand::SeedableRng;
 
 fn fly(
@@ -17,30 +16,18 @@ fn fly(
     wind_from_deg: f64,
     wind_mps: f64,
 ) -> FlightOutcome {
-    let route = Route::new(
-        points.iter().map(|p| Vec3::new(p[0], p[1], p[2])).collect(),
-        vec![0.0; points.len()],
-        speed,
-    )
-    .unwrap();
-    let scn = Scenario {
-        route,
-        vehicle: VehicleParams {
-            accel_noise_std_mps2: 0.0,
-            ..VehicleParams::default()
-        },
-        profile,
-        controller: profile.controller(),
-        anemometer: profile.anemometer(),
-        payload_kg: 0.0,
-        density_kgpm3: 1.2,
-        wind: WindSpec {
-            site: None,
-            inlet: InletDistribution::fixed(wind_from_deg, wind_mps).unwrap(),
-            turbulence: TurbulenceSpec::Off,
-        },
-        sim: SimParams::default(),
+    let vehicle = VehicleParams {
+        accel_noise_std_mps2: 0.0,
+        ..VehicleParams::default()
     };
+    let scn = still_air::scenario(
+        points,
+        speed,
+        profile,
+        vehicle,
+        (wind_from_deg, wind_mps),
+        SimParams::default(),
+    );
     let out = simulate_flight(&scn, &mut rand_chacha::ChaCha8Rng::seed_from_u64(1));
     assert_eq!(out.failure, None);
     out

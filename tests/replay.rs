@@ -5,46 +5,29 @@
 mod common;
 
 use flightrisk::energy::FeatureRow;
-use flightrisk::math::Vec3;
 use flightrisk::replay::run::{FlightSet, WindMode, load_case, replay};
 use flightrisk::replay::validate::{calibrated_sensor, reliable};
 use flightrisk::replay::wind::estimate_wind;
 use flightrisk::replay::{ReconstructedRoute, reconstruct};
-use flightrisk::sim::{
-    Route, RunCount, Scenario, SimParams, TurbulenceSpec, WindSpec, simulate_flight,
-};
+use flightrisk::sim::{RunCount, SimParams, simulate_flight};
 use flightrisk::train::data::{Flight, FlightLog, load_sheet};
 use flightrisk::vehicle::{FlightProfile, VehicleParams};
-use flightrisk::wind::InletDistribution;
 use rand::SeedableRng;
 
 /// A flight simulated with the dji-waypoint profile and its anemometer, written as the data
 /// set's columns (heading = yaw - 90 degrees: counter-clockwise from North), rows from 7 m up.
 fn synthetic_log(points: &[[f64; 3]], speed: f64) -> FlightLog {
-    let profile = FlightProfile::DjiWaypoint;
-    let scn = Scenario {
-        route: Route::new(
-            points.iter().map(|p| Vec3::new(p[0], p[1], p[2])).collect(),
-            vec![0.0; points.len()],
-            speed,
-        )
-        .unwrap(),
-        vehicle: VehicleParams::default(),
-        profile,
-        controller: profile.controller(),
-        anemometer: profile.anemometer(),
-        payload_kg: 0.0,
-        density_kgpm3: 1.2,
-        wind: WindSpec {
-            site: None,
-            inlet: InletDistribution::fixed(0.0, 0.0).unwrap(),
-            turbulence: TurbulenceSpec::Off,
-        },
-        sim: SimParams {
+    let scn = common::still_air::scenario(
+        points,
+        speed,
+        FlightProfile::DjiWaypoint,
+        VehicleParams::default(),
+        (0.0, 0.0),
+        SimParams {
             sample_period_s: 0.1,
             ..SimParams::default()
         },
-    };
+    );
     let out = simulate_flight(&scn, &mut rand_chacha::ChaCha8Rng::seed_from_u64(3));
     assert_eq!(out.failure, None);
     let samples: Vec<_> = out.samples.iter().filter(|s| s.p_m.z > 7.0).collect();

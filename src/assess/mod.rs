@@ -165,13 +165,8 @@ pub fn summarise_route(
     bins: usize,
 ) -> Result<RouteAssessment, AssessError> {
     let engine = |e: crate::risk::RiskError| AssessError::Engine(e.to_string());
-    let energies: Vec<f64> = mc.runs.iter().filter_map(|r| r.energy_kj).collect();
-    let times: Vec<f64> = mc
-        .runs
-        .iter()
-        .filter(|r| r.failure.is_none())
-        .map(|r| r.flight_time_s)
-        .collect();
+    let energies = mc.completed_energies_kj();
+    let times = mc.completed_flight_times_s();
     let mut failures = BTreeMap::new();
     for f in mc.runs.iter().filter_map(|r| r.failure) {
         *failures.entry(f.as_str().to_string()).or_insert(0u64) += 1;

@@ -94,6 +94,7 @@ pub fn validate_route(
                 ),
             )
         });
+    let flight_profile = crate::vehicle::FlightProfile::from(r.profile);
     match (
         geometry, vehicle, density, inlet, turbulence, profile, level, runs,
     ) {
@@ -110,9 +111,8 @@ pub fn validate_route(
             scenario: Scenario {
                 route,
                 vehicle,
-                profile: r.profile.into(),
-                controller: crate::vehicle::FlightProfile::from(r.profile).controller(),
-                anemometer: crate::vehicle::FlightProfile::from(r.profile).anemometer(),
+                controller: flight_profile.controller(),
+                anemometer: flight_profile.anemometer(),
                 payload_kg: r.payload_kg,
                 density_kgpm3,
                 wind: WindSpec {

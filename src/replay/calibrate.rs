@@ -78,6 +78,12 @@ pub fn calibrate(
     })
 }
 
+/// Rows with `from < t < to` of a strictly increasing time axis.
+fn rows_between(t: &[f64], from: f64, to: f64) -> std::ops::Range<usize> {
+    let a = t.partition_point(|&x| x <= from);
+    a..t.partition_point(|&x| x < to).max(a)
+}
+
 /// Smoothed anemometer readings of the climb and the descent (more than 3 s from any leg).
 fn vertical_readings(c: &ReplayCase) -> Vec<f64> {
     let (Some(first), Some(last)) = (c.route.legs.first(), c.route.legs.last()) else {
@@ -104,17 +110,16 @@ fn fit_drag(cases: &[&ReplayCase], gain: f64) -> Result<DragFit, CalibrationErro
         let f = &c.log.flight;
         let rho = f.density_kgpm3;
         for leg in &c.route.legs {
-            let idx: Vec<usize> = (0..f.time_s.len())
-                .filter(|&i| {
-                    let w = 0.2 * (leg.t_end_s - leg.t_start_s);
-                    f.time_s[i] > leg.t_start_s + w && f.time_s[i] < leg.t_end_s - w
-                })
-                .collect();
+            let w = 0.2 * (leg.t_end_s - leg.t_start_s);
+            let idx = rows_between(&f.time_s, leg.t_start_s + w, leg.t_end_s - w);
             if idx.len() < 5 {
                 continue;
             }
-            let pitch =
-                idx.iter().map(|&i| f.rows[i].aoa_rad as f64).sum::<f64>() / idx.len() as f64;
+            let pitch = f.rows[idx.clone()]
+                .iter()
+                .map(|r| r.aoa_rad as f64)
+                .sum::<f64>()
+                / idx.len() as f64;
             let [x, y] = leg.plateau_air_body_mps;
             let u = x.hypot(y) / gain;
             let force = (mass + f.payload_kg) * GRAVITY_MPS2 * (-pitch).tan();
@@ -256,13 +261,11 @@ fn yaw_rates(cases: &[&ReplayCase]) -> Vec<f64> {
             if delta.abs() < 0.5 {
                 continue;
             }
-            let rows: Vec<usize> = (0..f.time_s.len())
-                .filter(|&i| f.time_s[i] > w[0].t_end_s && f.time_s[i] < w[1].t_start_s)
-                .collect();
+            let rows = rows_between(&f.time_s, w[0].t_end_s, w[1].t_start_s);
             let progress = |i: usize| angle_diff(f.theta_rad[i], w[0].heading_rad) / delta;
-            let t10 = rows.iter().find(|&&i| progress(i) > 0.1);
-            let t90 = rows.iter().find(|&&i| progress(i) > 0.9);
-            if let (Some(&a), Some(&b)) = (t10, t90) {
+            let t10 = rows.clone().find(|&i| progress(i) > 0.1);
+            let t90 = rows.clone().find(|&i| progress(i) > 0.9);
+            if let (Some(a), Some(b)) = (t10, t90) {
                 let dt = f.time_s[b] - f.time_s[a];
                 if dt > 0.2 {
                     out.push(0.8 * delta.abs().to_degrees() / dt);
@@ -288,8 +291,7 @@ fn ramp_rates(cases: &[&ReplayCase], drag: &DragFit, start: bool) -> Vec<f64> {
             * u;
         for leg in &c.route.legs {
             let at = if start { leg.t_start_s } else { leg.t_end_s };
-            let pitch: Vec<f64> = (0..f.time_s.len())
-                .filter(|&i| (f.time_s[i] - at).abs() < 1.0)
+            let pitch: Vec<f64> = rows_between(&f.time_s, at - 1.0, at + 1.0)
                 .map(|i| f.rows[i].aoa_rad as f64)
                 .collect();
             if pitch.len() < 4 {

@@ -1,7 +1,8 @@
 //! `flightrisk validate`: the replay protocol end to end, written to `models/VALIDATION.md`.
 
-use super::run::{FlightSet, WindMode};
+use super::run::{FlightSet, ReplayCase, WindMode};
 use super::validate::{Setting, load_cases, replay_all, summarise, winds};
+use super::wind::WindEstimate;
 use crate::sim::RunCount;
 use crate::vehicle::FlightProfile;
 use std::path::{Path, PathBuf};
@@ -51,33 +52,17 @@ struct Row {
     summary: super::validate::GroupSummary,
 }
 
-/// Replays every reliable flight with every model and setting and writes `VALIDATION.md` and
-/// `replay-routes.json` into `out_dir`.
-pub fn write_report(opts: &ValidateOptions, out_dir: &Path, command: &str) -> anyhow::Result<()> {
-    use std::fmt::Write;
-    let cases = load_cases(&opts.data_dir, &opts.split)?;
-    let winds = winds(&cases);
-    let reliable: Vec<bool> = cases.iter().map(super::validate::reliable).collect();
-    write_routes(
-        &out_dir.join("replay-routes.json"),
-        &cases,
-        &winds,
-        &reliable,
-    )?;
-    let kept: Vec<_> = cases
-        .iter()
-        .zip(&reliable)
-        .filter(|(_, ok)| **ok)
-        .map(|(c, _)| c.clone())
-        .collect();
-    let kept_winds: Vec<_> = winds
-        .iter()
-        .zip(&reliable)
-        .filter(|(_, ok)| **ok)
-        .map(|(w, _)| *w)
-        .collect();
+const SETS: [FlightSet; 4] = [
+    FlightSet::Train,
+    FlightSet::Validation,
+    FlightSet::Test,
+    FlightSet::Random,
+];
+
+/// Both profiles in calm and estimated wind at `opts.runs`, and with `distribution` the
+/// dji-waypoint profile in the wind distribution at `opts.distribution_runs`.
+fn settings(opts: &ValidateOptions, distribution: bool) -> anyhow::Result<Vec<Setting>> {
     let runs = RunCount::new(opts.runs as u64)?;
-    let dist_runs = RunCount::new(opts.distribution_runs as u64)?;
     let mut settings: Vec<Setting> = FlightProfile::ALL
         .iter()
         .flat_map(|&profile| {
@@ -88,43 +73,63 @@ pub fn write_report(opts: &ValidateOptions, out_dir: &Path, command: &str) -> an
             })
         })
         .collect();
-    settings.push(Setting {
-        profile: FlightProfile::DjiWaypoint,
-        wind: WindMode::Distribution,
-        runs: dist_runs,
-    });
-    let sets = [
-        FlightSet::Train,
-        FlightSet::Validation,
-        FlightSet::Test,
-        FlightSet::Random,
-    ];
-    let mut rows = Vec::new();
-    let mut recorded = Vec::new();
-    let mut breakdown = String::new();
-    for m in &opts.models {
+    if distribution {
+        settings.push(Setting {
+            profile: FlightProfile::DjiWaypoint,
+            wind: WindMode::Distribution,
+            runs: RunCount::new(opts.distribution_runs as u64)?,
+        });
+    }
+    Ok(settings)
+}
+
+/// Every flight, which of them were replayed, and the results.
+struct Evaluation {
+    cases: Vec<ReplayCase>,
+    winds: Vec<Option<WindEstimate>>,
+    reliable: Vec<bool>,
+    rows: Vec<Row>,
+    /// Energy errors of each model on the recorded features, by set.
+    recorded: Vec<(String, FlightSet, super::validate::ErrorStats)>,
+    /// The first model's test errors by condition (markdown).
+    breakdown: String,
+}
+
+/// Replays every reliable flight with every model in every setting.
+fn evaluate(opts: &ValidateOptions, settings: &[Setting]) -> anyhow::Result<Evaluation> {
+    let cases = load_cases(&opts.data_dir, &opts.split)?;
+    let winds = winds(&cases);
+    let reliable: Vec<bool> = cases.iter().map(super::validate::reliable).collect();
+    let (kept, kept_winds): (Vec<&ReplayCase>, Vec<Option<WindEstimate>>) = cases
+        .iter()
+        .zip(&winds)
+        .zip(&reliable)
+        .filter(|(_, ok)| **ok)
+        .map(|((c, w), _)| (c, *w))
+        .unzip();
+    let (mut rows, mut recorded, mut breakdown) = (Vec::new(), Vec::new(), String::new());
+    for (k, m) in opts.models.iter().enumerate() {
         let model = crate::energy::load_model(m)?;
         let name = model.info().name.clone();
-        let (res, errs) = replay_all(&kept, &kept_winds, &settings, model.as_ref(), opts.seed);
+        let (res, errs) = replay_all(&kept, &kept_winds, settings, model.as_ref(), opts.seed);
         for e in &errs {
             tracing::warn!("{e}");
         }
-        for s in &settings {
-            for set in sets {
-                let group: Vec<_> = res
-                    .iter()
-                    .filter(|r| r.profile == s.profile && r.wind == s.wind && r.set == set)
-                    .collect();
+        for s in settings {
+            for set in SETS {
                 rows.push(Row {
                     model: name.clone(),
                     setting: *s,
                     set,
-                    summary: summarise(group.iter().copied()),
+                    summary: summarise(
+                        res.iter()
+                            .filter(|r| r.profile == s.profile && r.wind == s.wind && r.set == set),
+                    ),
                 });
             }
         }
         let rec = super::validate::recorded_errors(&kept, model.as_ref());
-        for set in sets {
+        for set in SETS {
             let e = super::validate::ErrorStats::of(
                 kept.iter()
                     .zip(&rec)
@@ -133,10 +138,63 @@ pub fn write_report(opts: &ValidateOptions, out_dir: &Path, command: &str) -> an
             );
             recorded.push((name.clone(), set, e));
         }
-        if m == &opts.models[0] {
+        if k == 0 {
             breakdown = breakdown_tables(&kept, &res);
         }
     }
+    Ok(Evaluation {
+        cases,
+        winds,
+        reliable,
+        rows,
+        recorded,
+        breakdown,
+    })
+}
+
+/// The results table (markdown).
+fn rows_table(rows: &[Row]) -> String {
+    use std::fmt::Write;
+    let mut md = String::from(
+        "| model | profile | wind | set | flights | energy bias | energy MAPE | time bias | time MAPE | p05-p95 coverage |\n|---|---|---|---|---|---|---|---|---|---|\n",
+    );
+    for r in rows {
+        let cov = if r.setting.wind == WindMode::Distribution {
+            format!("{:.0} %", r.summary.coverage_percent)
+        } else {
+            "-".into()
+        };
+        let _ = writeln!(
+            md,
+            "| {} | {} | {} | {} | {} | {:+.2} % | {:.2} % | {:+.2} % | {:.2} % | {} |",
+            r.model,
+            r.setting.profile.as_str(),
+            r.setting.wind.as_str(),
+            r.set.as_str(),
+            r.summary.energy.flights,
+            r.summary.energy.bias_percent,
+            r.summary.energy.mape_percent,
+            r.summary.time.bias_percent,
+            r.summary.time.mape_percent,
+            cov
+        );
+    }
+    md
+}
+
+/// Replays every reliable flight with every model and setting and writes `VALIDATION.md` and
+/// `replay-routes.json` into `out_dir`.
+pub fn write_report(opts: &ValidateOptions, out_dir: &Path, command: &str) -> anyhow::Result<()> {
+    use std::fmt::Write;
+    let ev = evaluate(opts, &settings(opts, true)?)?;
+    write_routes(
+        &out_dir.join("replay-routes.json"),
+        &ev.cases,
+        &ev.winds,
+        &ev.reliable,
+    )?;
+    let triangle = |c: &&ReplayCase| c.sheet.route == super::validate::TRIANGLE_ROUTE;
+    let replayed = || ev.cases.iter().zip(&ev.reliable).filter(|(_, ok)| **ok);
     let mut md = String::new();
     writeln!(
         md,
@@ -154,22 +212,16 @@ commanded ground velocity (`src/replay/wind.rs`). The flight profile's constants
 and validation flights only; **test** and **random** rows are held out. Train and validation \
 rows are fits, not validations.\n"
     )?;
-    let n_tri = cases
-        .iter()
-        .filter(|c| c.sheet.route == super::validate::TRIANGLE_ROUTE)
-        .count();
     writeln!(
         md,
         "Flights: {} with a CSV and a set; {} replayed (route recovered reliably), {} of the {} \
 triangle (route 5) flights. Runs per flight: {} (calm, estimated: dynamics noise only), {} \
 (distribution: the wind estimate and its standard error as the run-to-run distribution, \
 Dryden turbulence on). Routes and wind estimates: `models/replay-routes.json`.\n",
-        cases.len(),
-        kept.len(),
-        kept.iter()
-            .filter(|c| c.sheet.route == super::validate::TRIANGLE_ROUTE)
-            .count(),
-        n_tri,
+        ev.cases.len(),
+        replayed().count(),
+        replayed().filter(|(c, _)| triangle(c)).count(),
+        ev.cases.iter().filter(triangle).count(),
         opts.runs,
         opts.distribution_runs
     )?;
@@ -178,32 +230,7 @@ Dryden turbulence on). Routes and wind estimates: `models/replay-routes.json`.\n
         md,
         "Bias = mean relative error (predicted / measured - 1); MAPE = mean absolute relative error; coverage = share of flights whose measured energy is inside the predicted p05-p95.\n"
     )?;
-    writeln!(
-        md,
-        "| model | profile | wind | set | flights | energy bias | energy MAPE | time bias | time MAPE | p05-p95 coverage |"
-    )?;
-    writeln!(md, "|---|---|---|---|---|---|---|---|---|---|")?;
-    for r in &rows {
-        let cov = if r.setting.wind == WindMode::Distribution {
-            format!("{:.0} %", r.summary.coverage_percent)
-        } else {
-            "-".into()
-        };
-        writeln!(
-            md,
-            "| {} | {} | {} | {} | {} | {:+.2} % | {:.2} % | {:+.2} % | {:.2} % | {} |",
-            r.model,
-            r.setting.profile.as_str(),
-            r.setting.wind.as_str(),
-            r.set.as_str(),
-            r.summary.energy.flights,
-            r.summary.energy.bias_percent,
-            r.summary.energy.mape_percent,
-            r.summary.time.bias_percent,
-            r.summary.time.mape_percent,
-            cov
-        )?;
-    }
+    md.push_str(&rows_table(&ev.rows));
     writeln!(
         md,
         "\n## The energy model alone (recorded features, no simulation)\n"
@@ -212,7 +239,7 @@ Dryden turbulence on). Routes and wind estimates: `models/replay-routes.json`.\n
         md,
         "| model | set | flights | energy bias | energy MAPE |\n|---|---|---|---|---|"
     )?;
-    for (name, set, e) in &recorded {
+    for (name, set, e) in &ev.recorded {
         writeln!(
             md,
             "| {name} | {} | {} | {:+.2} % | {:.2} % |",
@@ -222,9 +249,9 @@ Dryden turbulence on). Routes and wind estimates: `models/replay-routes.json`.\n
             e.mape_percent
         )?;
     }
-    writeln!(md, "\n{breakdown}")?;
+    writeln!(md, "\n{}", ev.breakdown)?;
     writeln!(md, "## Flights not replayed\n")?;
-    for (c, ok) in cases.iter().zip(&reliable) {
+    for (c, ok) in ev.cases.iter().zip(&ev.reliable) {
         if !ok {
             let why = if c.route.problems.is_empty() {
                 format!(
@@ -250,7 +277,7 @@ Dryden turbulence on). Routes and wind estimates: `models/replay-routes.json`.\n
 
 /// Errors of the first model's dji-waypoint replays in estimated wind on the test flights, by
 /// commanded speed, altitude and payload.
-fn breakdown_tables(cases: &[super::run::ReplayCase], res: &[super::run::ReplayResult]) -> String {
+fn breakdown_tables(cases: &[&ReplayCase], res: &[super::run::ReplayResult]) -> String {
     use std::fmt::Write;
     let mut md = String::new();
     let test: Vec<_> = res
@@ -307,8 +334,8 @@ fn breakdown_tables(cases: &[super::run::ReplayCase], res: &[super::run::ReplayR
 /// The recovered routes and wind estimates, one object per flight.
 fn write_routes(
     path: &Path,
-    cases: &[super::run::ReplayCase],
-    winds: &[Option<super::wind::WindEstimate>],
+    cases: &[ReplayCase],
+    winds: &[Option<WindEstimate>],
     reliable: &[bool],
 ) -> anyhow::Result<()> {
     let v: Vec<_> = cases
@@ -339,60 +366,14 @@ fn write_routes(
     Ok(())
 }
 
-/// Replays everything and prints a summary per model, profile, wind and set.
+/// Replays the reliable flights in calm and estimated wind and prints the results table.
 pub fn print_summary(opts: &ValidateOptions) -> anyhow::Result<()> {
-    let cases = load_cases(&opts.data_dir, &opts.split)?;
-    let winds = winds(&cases);
-    let runs = RunCount::new(opts.runs as u64)?;
-    let ok: Vec<u32> = cases
-        .iter()
-        .filter(|c| super::validate::reliable(c))
-        .map(|c| c.sheet.flight)
-        .collect();
-    eprintln!("{} of {} flights reliable", ok.len(), cases.len());
-    let settings: Vec<Setting> = FlightProfile::ALL
-        .iter()
-        .flat_map(|&profile| {
-            [WindMode::Calm, WindMode::Estimated].map(|wind| Setting {
-                profile,
-                wind,
-                runs,
-            })
-        })
-        .collect();
-    for m in &opts.models {
-        let model = crate::energy::load_model(m)?;
-        let (res, errs) = replay_all(&cases, &winds, &settings, model.as_ref(), opts.seed);
-        for e in &errs {
-            eprintln!("{e}");
-        }
-        for s in &settings {
-            for set in [
-                FlightSet::Train,
-                FlightSet::Validation,
-                FlightSet::Test,
-                FlightSet::Random,
-            ] {
-                let g = summarise(res.iter().filter(|r| {
-                    r.profile == s.profile
-                        && r.wind == s.wind
-                        && r.set == set
-                        && ok.contains(&r.flight)
-                }));
-                println!(
-                    "{:8} {:14} {:10} {:10} n={:3} energy bias {:+6.2} % MAPE {:5.2} % | time bias {:+6.2} % MAPE {:5.2} %",
-                    model.info().name,
-                    s.profile.as_str(),
-                    s.wind.as_str(),
-                    set.as_str(),
-                    g.energy.flights,
-                    g.energy.bias_percent,
-                    g.energy.mape_percent,
-                    g.time.bias_percent,
-                    g.time.mape_percent
-                );
-            }
-        }
-    }
+    let ev = evaluate(opts, &settings(opts, false)?)?;
+    eprintln!(
+        "{} of {} flights replayed",
+        ev.reliable.iter().filter(|ok| **ok).count(),
+        ev.cases.len()
+    );
+    print!("{}", rows_table(&ev.rows));
     Ok(())
 }

@@ -1,9 +1,10 @@
 //! One recorded flight flown again by the engine, and the comparison with what was measured.
 
 use super::reconstruct::{ReconstructedRoute, reconstruct};
-use super::wind::{SensorMatrix, WindEstimate, estimate_wind};
+use super::wind::WindEstimate;
 use crate::energy::{EnergyModel, FeatureSequence};
 use crate::math::Vec3;
+use crate::risk::EnergySummary;
 use crate::sim::{
     MonteCarloError, Route, RouteError, RunCount, Scenario, SimParams, TurbulenceSpec, WindSpec,
     run_monte_carlo,
@@ -152,7 +153,6 @@ pub fn scenario(
     Ok(Scenario {
         route,
         vehicle: VehicleParams::default(),
-        profile,
         controller: profile.controller(),
         anemometer: profile.anemometer(),
         payload_kg: case.log.flight.payload_kg,
@@ -232,18 +232,10 @@ pub fn replay(
         .map_err(|source| ReplayError::Route { flight, source })?;
     let mc = run_monte_carlo(&scn, runs, seed, model, &|_| {}, &AtomicBool::new(false))
         .map_err(|source| ReplayError::Engine { flight, source })?;
-    let mut energies: Vec<f64> = mc.runs.iter().filter_map(|r| r.energy_kj).collect();
-    if energies.is_empty() {
-        return Err(ReplayError::NoCompletedRun { flight });
-    }
-    let times: Vec<f64> = mc
-        .runs
-        .iter()
-        .filter(|r| r.failure.is_none())
-        .map(|r| r.flight_time_s)
-        .collect();
-    energies.sort_by(f64::total_cmp);
-    let q = |p: f64| crate::risk::quantile_sorted(&energies, p);
+    let energies = mc.completed_energies_kj();
+    let summary =
+        EnergySummary::new(&energies, 1).map_err(|_| ReplayError::NoCompletedRun { flight })?;
+    let times = mc.completed_flight_times_s();
     Ok(ReplayResult {
         flight,
         set: case.set,
@@ -252,9 +244,9 @@ pub fn replay(
         model: model.info().name.clone(),
         measured_energy_kj: case.measured_energy_kj,
         measured_time_s: case.measured_time_s,
-        energy_kj: energies.iter().sum::<f64>() / energies.len() as f64,
-        energy_p05_kj: q(0.05),
-        energy_p95_kj: q(0.95),
+        energy_kj: summary.mean,
+        energy_p05_kj: summary.quantiles.p05,
+        energy_p95_kj: summary.quantiles.p95,
         time_s: times.iter().sum::<f64>() / times.len() as f64,
         completed_runs: energies.len(),
         runs: mc.runs.len(),
@@ -270,15 +262,10 @@ pub fn recorded_features_energy_kj(
     let dt = model.info().sample_period_s;
     let f = resample(&case.log.flight, dt);
     let seq = FeatureSequence {
-        rows: f.rows.clone(),
+        rows: f.rows,
         density_kgpm3: f.density_kgpm3 as f32,
         payload_kg: f.payload_kg as f32,
     };
     let p = model.predict_power_w(std::slice::from_ref(&seq))?;
     Ok(crate::energy::energy_kj(&p[0], dt))
-}
-
-/// The flight's wind estimate, when its legs allow one.
-pub fn wind_of(case: &ReplayCase, sensor: &SensorMatrix) -> Option<WindEstimate> {
-    estimate_wind(&case.route, sensor)
 }

@@ -5,9 +5,9 @@
 
 use super::run::{
     FlightSet, ReplayCase, ReplayError, ReplayResult, WindMode, load_case,
-    recorded_features_energy_kj, replay, wind_of,
+    recorded_features_energy_kj, replay,
 };
-use super::wind::{SensorMatrix, WindEstimate};
+use super::wind::{SensorMatrix, WindEstimate, estimate_wind};
 use crate::energy::EnergyModel;
 use crate::sim::RunCount;
 use crate::train::data::{DataError, load_sheet};
@@ -65,7 +65,7 @@ pub struct Setting {
 /// Replays every case in every setting with `model`; flights whose route is not replayable
 /// are returned as errors beside the results.
 pub fn replay_all(
-    cases: &[ReplayCase],
+    cases: &[&ReplayCase],
     winds: &[Option<WindEstimate>],
     settings: &[Setting],
     model: &dyn EnergyModel,
@@ -78,7 +78,7 @@ pub fn replay_all(
         .par_iter()
         .map(|&(i, s)| {
             replay(
-                &cases[i],
+                cases[i],
                 s.profile,
                 s.wind,
                 winds[i].as_ref(),
@@ -137,7 +137,7 @@ pub fn summarise<'a>(results: impl Iterator<Item = &'a ReplayResult> + Clone) ->
 }
 
 /// The model's energy error on recorded features, per case (`None` where inference failed).
-pub fn recorded_errors(cases: &[ReplayCase], model: &dyn EnergyModel) -> Vec<Option<f64>> {
+pub fn recorded_errors(cases: &[&ReplayCase], model: &dyn EnergyModel) -> Vec<Option<f64>> {
     cases
         .par_iter()
         .map(|c| {
@@ -151,5 +151,8 @@ pub fn recorded_errors(cases: &[ReplayCase], model: &dyn EnergyModel) -> Vec<Opt
 /// Wind estimates of every case with the calibrated sensor.
 pub fn winds(cases: &[ReplayCase]) -> Vec<Option<WindEstimate>> {
     let sensor = calibrated_sensor();
-    cases.iter().map(|c| wind_of(c, &sensor)).collect()
+    cases
+        .iter()
+        .map(|c| estimate_wind(&c.route, &sensor))
+        .collect()
 }

@@ -68,6 +68,22 @@ pub struct MonteCarloResult {
     pub wall: Duration,
 }
 
+impl MonteCarloResult {
+    /// Energies of the completed runs in run order, kJ.
+    pub fn completed_energies_kj(&self) -> Vec<f64> {
+        self.runs.iter().filter_map(|r| r.energy_kj).collect()
+    }
+
+    /// Flight times of the completed runs in run order, s.
+    pub fn completed_flight_times_s(&self) -> Vec<f64> {
+        self.runs
+            .iter()
+            .filter(|r| r.failure.is_none())
+            .map(|r| r.flight_time_s)
+            .collect()
+    }
+}
+
 /// The RNG of run `run` of a request seeded with `seed`.
 pub fn run_rng(seed: u64, run: u64) -> ChaCha8Rng {
     let mut rng = ChaCha8Rng::seed_from_u64(seed);

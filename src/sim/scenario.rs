@@ -1,9 +1,6 @@
 use super::Route;
-use crate::math::Vec3;
 use crate::site::Site;
-use crate::vehicle::{
-    AnemometerModel, ControllerParams, FlightProfile, VehicleParams, leg_speed_mps,
-};
+use crate::vehicle::{AnemometerModel, ControllerParams, VehicleParams};
 use crate::wind::InletDistribution;
 use std::sync::Arc;
 
@@ -61,8 +58,6 @@ impl Default for SimParams {
 pub struct Scenario {
     pub route: Route,
     pub vehicle: VehicleParams,
-    /// The flight profile the controller and anemometer come from (reported back).
-    pub profile: FlightProfile,
     pub controller: ControllerParams,
     /// The sensor the energy model's airspeed features are read through.
     pub anemometer: AnemometerModel,
@@ -88,18 +83,7 @@ impl Scenario {
             .route
             .points_m()
             .windows(2)
-            .map(|w| {
-                let len = (w[1] - w[0]).norm();
-                if len < 1e-9 {
-                    return 0.0;
-                }
-                let dir = (w[1] - w[0]) / len;
-                if crate::math::horizontal_norm(dir.x, dir.y) < 0.05 {
-                    return self.controller.vertical_time_s(w[0].z, w[1].z);
-                }
-                let mid_z = 0.5 * (w[0].z + w[1].z);
-                len / leg_speed_mps(&dir, &Vec3::zeros(), v, mid_z, &self.controller)
-            })
+            .map(|w| self.controller.still_air_leg_time_s(&w[0], &w[1], v))
             .sum();
         legs + self.route.total_hover_s()
     }

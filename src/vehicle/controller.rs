@@ -104,79 +104,33 @@ impl ControllerParams {
         }
     }
 
-    /// Still-air time of a vertical leg from `z0_m` to `z1_m` at the rate limits, s.
-    pub fn vertical_time_s(&self, z0_m: f64, z1_m: f64) -> f64 {
-        if z1_m >= z0_m {
-            return (z1_m - z0_m) / self.max_climb_mps;
+    /// Still-air time of the leg from `a_m` to `b_m` at the profile's speeds (the cruise speed
+    /// on legs with a horizontal part, the climb or height-dependent descent rate on vertical
+    /// legs), s.
+    pub fn still_air_leg_time_s(&self, a_m: &Vec3, b_m: &Vec3, cruise_speed_mps: f64) -> f64 {
+        let d = b_m - a_m;
+        let len = d.norm();
+        if len < 1e-9 {
+            return 0.0;
         }
-        let steps = ((z0_m - z1_m) / 0.5).ceil().max(1.0);
-        let dz = (z0_m - z1_m) / steps;
+        let dir = d / len;
+        if horizontal_norm(dir.x, dir.y) > MIN_HORIZONTAL_SHARE {
+            let mid_z = 0.5 * (a_m.z + b_m.z);
+            return len / leg_speed_mps(&dir, &Vec3::zeros(), cruise_speed_mps, mid_z, self);
+        }
+        if b_m.z >= a_m.z {
+            return (b_m.z - a_m.z) / self.max_climb_mps;
+        }
+        // Integrate dz / rate(z) in half-metre slices.
+        let steps = ((a_m.z - b_m.z) / 0.5).ceil().max(1.0);
+        let dz = (a_m.z - b_m.z) / steps;
         (0..steps as usize)
             .map(|k| {
                 dz / self
-                    .descent_rate_mps(z1_m + (k as f64 + 0.5) * dz)
+                    .descent_rate_mps(b_m.z + (k as f64 + 0.5) * dz)
                     .max(0.05)
             })
             .sum()
-    }
-}
-
-/// Named flight profiles: how the autopilot flies a route.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
-#[serde(rename_all = "kebab-case")]
-pub enum FlightProfile {
-    /// A DJI Matrice 100 in a DJI waypoint mission, calibrated on the real flights
-    /// (`models/flight-profile.json`): ground speed held, acceleration and braking limits, a
-    /// stop and a yaw in place at corners, a slow-down at the top of the climb, a descent that
-    /// slows near the ground; the anemometer modelled as the energy models saw it.
-    #[default]
-    DjiWaypoint,
-    /// Airspeed held, no turn in place, one descent rate, an ideal anemometer: the simulator
-    /// of the CVaR paper, kept to compare with its case study.
-    AirspeedHold,
-}
-
-impl FlightProfile {
-    pub const ALL: [FlightProfile; 2] = [FlightProfile::DjiWaypoint, FlightProfile::AirspeedHold];
-
-    /// The profile's name on the wire.
-    pub fn as_str(self) -> &'static str {
-        match self {
-            FlightProfile::DjiWaypoint => "dji-waypoint",
-            FlightProfile::AirspeedHold => "airspeed-hold",
-        }
-    }
-
-    /// The controller settings of the profile.
-    pub fn controller(self) -> ControllerParams {
-        match self {
-            FlightProfile::AirspeedHold => ControllerParams::default(),
-            FlightProfile::DjiWaypoint => {
-                let w = super::calibration::m100().waypoint;
-                ControllerParams {
-                    max_horizontal_accel_mps2: w.brake_mps2.max(w.accel_mps2) + 1.0,
-                    max_climb_mps: w.climb_mps,
-                    max_descent_mps: w.descent_fast_mps,
-                    descent_slow_mps: w.descent_slow_mps,
-                    descent_slow_below_m: w.descent_slow_below_m,
-                    descent_fast_above_m: w.descent_fast_above_m,
-                    ground_speed_hold: true,
-                    speed_ramp_mps2: Some(w.accel_mps2),
-                    corner_yaw_rate_dps: Some(w.corner_yaw_rate_dps),
-                    stop_decel_mps2: w.brake_mps2,
-                    vertical_stop_decel_mps2: w.climb_stop_decel_mps2,
-                    ..ControllerParams::default()
-                }
-            }
-        }
-    }
-
-    /// The anemometer the energy model's features are read through.
-    pub fn anemometer(self) -> super::AnemometerModel {
-        match self {
-            FlightProfile::AirspeedHold => super::AnemometerModel::IDEAL,
-            FlightProfile::DjiWaypoint => super::calibration::m100().anemometer,
-        }
     }
 }
 

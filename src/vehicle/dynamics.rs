@@ -208,6 +208,22 @@ mod tests {
         assert_abs_diff_eq!(s.p_m, Vec3::new(0.0, 0.0, 20.0), epsilon = 1e-9);
     }
 
+    /// A level vehicle holding its weight for `steps` of `dt_s` in a 5 m/s wind from the west,
+    /// starting at rest at 20 m (rho 1.2).
+    fn drift_in_wind(p: &VehicleParams, dt_s: f64, steps: usize) -> VehicleState {
+        let w = p.mass_kg * GRAVITY_MPS2;
+        let mut s = VehicleState::at_rest(Vec3::new(0.0, 0.0, 20.0), 0.0, w);
+        let cmd = ActuatorCommand {
+            attitude: s.attitude,
+            thrust_n: w,
+        };
+        let wind = Vec3::new(5.0, 0.0, 0.0);
+        for _ in 0..steps {
+            s = step_dynamics(&s, &cmd, p, p.mass_kg, 1.2, &wind, &Vec3::zeros(), dt_s);
+        }
+        s
+    }
+
     /// A level vehicle in a steady wind is pulled downwind by quadratic drag:
     /// `du/dt = -k u^2` for the relative speed u, so `u(t) = 1 / (1/u0 + k t)`.
     #[test]
@@ -217,18 +233,9 @@ mod tests {
             drag_coefficient: 0.65,
             ..VehicleParams::default()
         };
-        let w = p.mass_kg * GRAVITY_MPS2;
-        let mut s = VehicleState::at_rest(Vec3::new(0.0, 0.0, 20.0), 0.0, w);
-        let cmd = ActuatorCommand {
-            attitude: s.attitude,
-            thrust_n: w,
-        };
-        let (rho, dt, steps) = (1.2, 0.01, 5000);
-        let wind = Vec3::new(5.0, 0.0, 0.0);
-        for _ in 0..steps {
-            s = step_dynamics(&s, &cmd, &p, p.mass_kg, rho, &wind, &Vec3::zeros(), dt);
-        }
-        let k = 0.5 * rho * p.drag_coefficient * p.drag_area_m2 / p.mass_kg;
+        let (dt, steps) = (0.01, 5000);
+        let s = drift_in_wind(&p, dt, steps);
+        let k = 0.5 * 1.2 * p.drag_coefficient * p.drag_area_m2 / p.mass_kg;
         let u = 1.0 / (1.0 / 5.0 + k * dt * steps as f64);
         assert_abs_diff_eq!(s.v_mps.x, 5.0 - u, epsilon = 2e-3);
         assert_abs_diff_eq!(s.p_m.z, 20.0, epsilon = 1e-9);
@@ -242,17 +249,8 @@ mod tests {
             drag_coefficient: 0.0,
             ..VehicleParams::default()
         };
-        let w = p.mass_kg * GRAVITY_MPS2;
-        let mut s = VehicleState::at_rest(Vec3::new(0.0, 0.0, 20.0), 0.0, w);
-        let cmd = ActuatorCommand {
-            attitude: s.attitude,
-            thrust_n: w,
-        };
         let (dt, steps) = (0.001, 10_000);
-        let wind = Vec3::new(5.0, 0.0, 0.0);
-        for _ in 0..steps {
-            s = step_dynamics(&s, &cmd, &p, p.mass_kg, 1.2, &wind, &Vec3::zeros(), dt);
-        }
+        let s = drift_in_wind(&p, dt, steps);
         let u = 5.0 * (-0.8 * dt * steps as f64 / p.mass_kg).exp();
         assert_abs_diff_eq!(s.v_mps.x, 5.0 - u, epsilon = 2e-3);
     }

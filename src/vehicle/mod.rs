@@ -1,12 +1,14 @@
-//! The multirotor: parameters, translational dynamics with first-order attitude response, and
-//! the trajectory-following controller.
+//! The multirotor: parameters, translational dynamics with first-order attitude response, the
+//! trajectory-following controller, the named flight profiles and their fitted calibration.
 
 pub mod calibration;
 mod controller;
 mod dynamics;
 mod params;
+mod profile;
 
 pub use calibration::{AnemometerModel, M100Calibration};
-pub use controller::{ControllerParams, FlightProfile, Guidance, GuidanceState, leg_speed_mps};
+pub use controller::{ControllerParams, Guidance, GuidanceState, leg_speed_mps};
 pub use dynamics::{Attitude, VehicleState, drag_force_n, step_dynamics};
 pub use params::{ParamsError, VehicleParams};
+pub use profile::FlightProfile;

@@ -31,12 +31,13 @@ pub struct VehicleParams {
 
 impl Default for VehicleParams {
     fn default() -> Self {
+        let drag = super::calibration::m100().drag;
         Self {
             mass_kg: 3.71,
             max_tilt_deg: 35.0,
-            drag_linear_kgps: super::calibration::m100().drag.linear_kgps,
-            drag_coefficient: super::calibration::m100().drag.drag_coefficient,
-            drag_area_m2: super::calibration::m100().drag.drag_area_m2,
+            drag_linear_kgps: drag.linear_kgps,
+            drag_coefficient: drag.drag_coefficient,
+            drag_area_m2: drag.drag_area_m2,
             attitude_time_constant_s: 0.2,
             max_yaw_rate_dps: 90.0,
             max_thrust_n: 2.0 * 3.71 * GRAVITY_MPS2,

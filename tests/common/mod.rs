@@ -1,5 +1,7 @@
 //! Shared test helpers: where the shared data lives, and skipping when it is absent.
 
+pub mod still_air;
+
 use std::path::PathBuf;
 
 /// The shared data folder: `FLIGHTRISK_DATA_DIR`, else `../shared/data` beside the checkout.

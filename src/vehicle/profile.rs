@@ -1,0 +1,64 @@
+//! Named flight profiles: which controller settings and which anemometer a route is flown with.
+
+use super::ControllerParams;
+use super::calibration::{self, AnemometerModel};
+
+/// Named flight profiles: how the autopilot flies a route.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum FlightProfile {
+    /// A DJI Matrice 100 in a DJI waypoint mission, calibrated on the real flights
+    /// (`models/flight-profile.json`): ground speed held, acceleration and braking limits, a
+    /// stop and a yaw in place at corners, a slow-down at the top of the climb, a descent that
+    /// slows near the ground; the anemometer modelled as the energy models saw it.
+    #[default]
+    DjiWaypoint,
+    /// Airspeed held, no turn in place, one descent rate, an ideal anemometer: the simulator
+    /// of the CVaR paper, kept to compare with its case study.
+    AirspeedHold,
+}
+
+impl FlightProfile {
+    pub const ALL: [FlightProfile; 2] = [FlightProfile::DjiWaypoint, FlightProfile::AirspeedHold];
+
+    /// The profile's name on the wire.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            FlightProfile::DjiWaypoint => "dji-waypoint",
+            FlightProfile::AirspeedHold => "airspeed-hold",
+        }
+    }
+
+    /// The controller settings of the profile.
+    pub fn controller(self) -> ControllerParams {
+        match self {
+            FlightProfile::AirspeedHold => ControllerParams::default(),
+            FlightProfile::DjiWaypoint => {
+                let w = calibration::m100().waypoint;
+                ControllerParams {
+                    // The velocity loop needs headroom above the planned braking to follow it.
+                    max_horizontal_accel_mps2: w.brake_mps2.max(w.accel_mps2) + 1.0,
+                    max_climb_mps: w.climb_mps,
+                    max_descent_mps: w.descent_fast_mps,
+                    descent_slow_mps: w.descent_slow_mps,
+                    descent_slow_below_m: w.descent_slow_below_m,
+                    descent_fast_above_m: w.descent_fast_above_m,
+                    ground_speed_hold: true,
+                    speed_ramp_mps2: Some(w.accel_mps2),
+                    corner_yaw_rate_dps: Some(w.corner_yaw_rate_dps),
+                    stop_decel_mps2: w.brake_mps2,
+                    vertical_stop_decel_mps2: w.climb_stop_decel_mps2,
+                    ..ControllerParams::default()
+                }
+            }
+        }
+    }
+
+    /// The anemometer the energy model's features are read through.
+    pub fn anemometer(self) -> AnemometerModel {
+        match self {
+            FlightProfile::AirspeedHold => AnemometerModel::IDEAL,
+            FlightProfile::DjiWaypoint => calibration::m100().anemometer,
+        }
+    }
+}
