@@ -31,9 +31,10 @@ fn synthetic_log(points: &[[f64; 3]], speed: f64) -> FlightLog {
     let out = simulate_flight(&scn, &mut rand_chacha::ChaCha8Rng::seed_from_u64(3));
     assert_eq!(out.failure, None);
     let samples: Vec<_> = out.samples.iter().filter(|s| s.p_m.z > 7.0).collect();
+    let reader = scn.anemometer.reader();
     let rows: Vec<FeatureRow> = samples
         .iter()
-        .map(|s| FeatureRow::from_sample(s, &scn.anemometer))
+        .map(|s| FeatureRow::from_sample(s, &reader))
         .collect();
     FlightLog {
         flight: Flight {

@@ -25,6 +25,7 @@
 //! the training flights, so that simulated features look like recorded ones.
 
 use crate::math::Vec3;
+use crate::vehicle::calibration::AnemometerReader;
 use crate::vehicle::{AnemometerModel, Attitude};
 
 /// One recorded instant of a simulated flight.
@@ -80,7 +81,7 @@ impl FeatureRow {
     }
 
     /// Features of one simulated instant, the air-relative velocity read through `anemometer`.
-    pub fn from_sample(s: &FlightSample, anemometer: &AnemometerModel) -> Self {
+    pub fn from_sample(s: &FlightSample, anemometer: &AnemometerReader) -> Self {
         let r = s.attitude.rotation();
         let nose = r.column(0);
         let left = r.column(1);
@@ -110,10 +111,11 @@ pub fn features_from_samples(
     payload_kg: f64,
     anemometer: &AnemometerModel,
 ) -> FeatureSequence {
+    let reader = anemometer.reader();
     FeatureSequence {
         rows: samples
             .iter()
-            .map(|s| FeatureRow::from_sample(s, anemometer))
+            .map(|s| FeatureRow::from_sample(s, &reader))
             .collect(),
         density_kgpm3: density_kgpm3 as f32,
         payload_kg: payload_kg as f32,
@@ -146,7 +148,7 @@ mod tests {
         };
         let f = FeatureRow::from_sample(
             &sample(Vec3::new(0.0, 10.0, 0.0), Vec3::zeros(), att),
-            &AnemometerModel::IDEAL,
+            &AnemometerModel::IDEAL.reader(),
         );
         assert_abs_diff_eq!(f.airspeed_mps, 10.0, epsilon = 1e-5);
         assert_abs_diff_eq!(f.airspeed_x_mps, 10.0, epsilon = 1e-5);
@@ -162,14 +164,14 @@ mod tests {
         let att = Attitude::default();
         let f = FeatureRow::from_sample(
             &sample(Vec3::zeros(), Vec3::new(0.0, -4.0, 0.0), att),
-            &AnemometerModel::IDEAL,
+            &AnemometerModel::IDEAL.reader(),
         );
         assert_abs_diff_eq!(f.airspeed_y_mps, 4.0, epsilon = 1e-5);
         assert_abs_diff_eq!(f.airspeed_x_mps, 0.0, epsilon = 1e-5);
         // Vertical relative motion does not enter the 2-D anemometer.
         let f = FeatureRow::from_sample(
             &sample(Vec3::new(0.0, 0.0, 3.0), Vec3::zeros(), att),
-            &AnemometerModel::IDEAL,
+            &AnemometerModel::IDEAL.reader(),
         );
         assert_abs_diff_eq!(f.airspeed_mps, 0.0, epsilon = 1e-6);
         assert_abs_diff_eq!(f.vertspd_mps, 3.0, epsilon = 1e-6);

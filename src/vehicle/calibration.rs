@@ -83,17 +83,44 @@ impl AnemometerModel {
         wash_floor_mps: 0.0,
     };
 
+    /// The sensor ready to read: its rotation and gain as one matrix, computed once per flight
+    /// instead of at every sample.
+    pub fn reader(&self) -> AnemometerReader {
+        let (s, c) = self.angle_bias_deg.to_radians().sin_cos();
+        AnemometerReader {
+            a: self.gain * c,
+            c: self.gain * s,
+            floor_sq: self.wash_floor_mps * self.wash_floor_mps,
+        }
+    }
+
     /// The reading `(magnitude, nose component, left component)` of the true horizontal
     /// air-relative velocity `(x, y)` in body nose/left axes, m/s.
     pub fn read(&self, x: f64, y: f64) -> (f64, f64, f64) {
-        let (s, c) = self.angle_bias_deg.to_radians().sin_cos();
-        let (mx, my) = (self.gain * (c * x - s * y), self.gain * (s * x + c * y));
-        let m = mx.hypot(my);
-        let mag = m.hypot(self.wash_floor_mps);
-        if m < 1e-9 {
+        self.reader().read(x, y)
+    }
+}
+
+/// [`AnemometerModel`] as `A = [[a, -c], [c, a]]` and the squared wash floor.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct AnemometerReader {
+    a: f64,
+    c: f64,
+    floor_sq: f64,
+}
+
+impl AnemometerReader {
+    /// See [`AnemometerModel::read`].
+    #[inline]
+    pub fn read(&self, x: f64, y: f64) -> (f64, f64, f64) {
+        let (mx, my) = (self.a * x - self.c * y, self.c * x + self.a * y);
+        let m2 = mx * mx + my * my;
+        let mag = (m2 + self.floor_sq).sqrt();
+        if m2 < 1e-18 {
             return (mag, 0.0, 0.0);
         }
-        (mag, mx * mag / m, my * mag / m)
+        let k = mag / m2.sqrt();
+        (mag, mx * k, my * k)
     }
 }
 
