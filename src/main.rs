@@ -105,6 +105,11 @@ enum Command {
         /// models/flight-profile.json instead (rebuild, then validate, to use it).
         #[arg(long)]
         calibrate: bool,
+        /// Fit each model's prediction error (the spread of real flights beyond the simulated
+        /// wind) on the same flights and write models/prediction-error.json instead (after a
+        /// rebuild with the committed profile; rebuild again to use it).
+        #[arg(long, conflicts_with = "calibrate")]
+        calibrate_spread: bool,
         /// Print a summary per model, profile, wind and set instead of writing the report.
         #[arg(long)]
         summary: bool,
@@ -314,6 +319,7 @@ fn main() -> Result<()> {
             distribution_runs,
             seed,
             calibrate,
+            calibrate_spread,
             summary,
         } => {
             let opts = flightrisk::replay::report::ValidateOptions {
@@ -327,6 +333,9 @@ fn main() -> Result<()> {
             if calibrate {
                 let out = Path::new(flightrisk::vehicle::calibration::CALIBRATION_FILE);
                 flightrisk::replay::report::write_calibration(&opts, out)
+            } else if calibrate_spread {
+                let out = Path::new(flightrisk::sim::PREDICTION_ERROR_FILE);
+                flightrisk::replay::report::write_spread_calibration(&opts, out)
             } else if summary {
                 flightrisk::replay::report::print_summary(&opts)
             } else {

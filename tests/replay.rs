@@ -5,7 +5,7 @@
 mod common;
 
 use flightrisk::energy::FeatureRow;
-use flightrisk::replay::run::{FlightSet, WindMode, load_case, replay};
+use flightrisk::replay::run::{FlightSet, Setting, WindMode, load_case, replay};
 use flightrisk::replay::validate::{calibrated_sensor, reliable};
 use flightrisk::replay::wind::estimate_wind;
 use flightrisk::replay::{ReconstructedRoute, reconstruct};
@@ -102,16 +102,13 @@ fn held_out_test_flights_replay_within_3_percent_energy_bias() {
             continue;
         }
         let wind = estimate_wind(&case.route, &sensor);
-        let r = replay(
-            &case,
-            FlightProfile::DjiWaypoint,
-            WindMode::Estimated,
-            wind.as_ref(),
-            model.as_ref(),
-            RunCount::new(4).unwrap(),
-            7,
-        )
-        .unwrap();
+        let setting = Setting {
+            profile: FlightProfile::DjiWaypoint,
+            wind: WindMode::Estimated,
+            runs: RunCount::new(4).unwrap(),
+            prediction_error: false,
+        };
+        let r = replay(&case, setting, wind.as_ref(), model.as_ref(), 7).unwrap();
         errors.push(r.energy_error());
         if errors.len() == 8 {
             break;

@@ -275,6 +275,12 @@ pub struct ModelRef {
     /// What executed it (`native-avx512`, `tract`, ...); absent for analytical models.
     #[serde(skip_serializing_if = "String::is_empty")]
     pub runtime: String,
+    /// Log standard deviation of the lognormal factor (mean 1) that scales each run's energy:
+    /// how far the real flights scatter from this model and flight profile beyond what the
+    /// simulated wind draws, fitted on the training and validation flights
+    /// (`models/prediction-error.json`). 0 where none was fitted (the airspeed-hold profile).
+    #[serde(default)]
+    pub prediction_error_log_sigma: f64,
 }
 
 /// Risk statistics over all runs (failed runs at `max_risk`).

@@ -84,10 +84,10 @@ pub fn validate_request(
             detail: format!("{} must be in [1, 1000]", req.histogram_bins),
         });
     }
-    let period = ctx.model.info().sample_period_s;
+    let model = ctx.model.info();
     let mut valid = Vec::new();
     for (i, r) in req.routes.iter().enumerate() {
-        match validate_route(r, i, &ctx.sites, &ctx.limits, period) {
+        match validate_route(r, i, &ctx.sites, &ctx.limits, model) {
             Ok(v) => valid.push(v),
             Err(e) => errors.extend(e),
         }
@@ -201,6 +201,7 @@ pub fn summarise_route(
             name: info.name.clone(),
             version: info.version.clone(),
             runtime: info.runtime.clone(),
+            prediction_error_log_sigma: v.scenario.prediction_error.log_sigma,
         },
         seed: v.seed,
         runs: mc.runs.len() as u64,

@@ -5,7 +5,9 @@ use super::Limits;
 use super::dto::{NormalDto, RouteRequest, WaypointDto, WindDto};
 use crate::math::{GeoOrigin, Vec3};
 use crate::risk::{RiskLevel, RiskProfile};
-use crate::sim::{Route, RouteError, RunCount, Scenario, SimParams, TurbulenceSpec, WindSpec};
+use crate::sim::{
+    PredictionError, Route, RouteError, RunCount, Scenario, SimParams, TurbulenceSpec, WindSpec,
+};
 use crate::site::SiteCatalog;
 use crate::wind::{InletDistribution, InletError, InletNormal, MAX_MIXTURE_COMPONENTS};
 
@@ -46,7 +48,7 @@ pub fn validate_route(
     index: usize,
     sites: &SiteCatalog,
     limits: &Limits,
-    sample_period_s: f64,
+    model: &crate::energy::ModelInfo,
 ) -> Result<ValidRoute, Vec<FieldError>> {
     let at = format!("routes[{index}]");
     let geometry = route_geometry(r, &at, sites, limits);
@@ -120,8 +122,9 @@ pub fn validate_route(
                     inlet,
                     turbulence,
                 },
+                prediction_error: PredictionError::fitted(flight_profile, &model.name),
                 sim: SimParams {
-                    sample_period_s,
+                    sample_period_s: model.sample_period_s,
                     ..SimParams::default()
                 },
             },

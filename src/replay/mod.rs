@@ -8,6 +8,7 @@ pub mod reconstruct;
 
 pub use reconstruct::{LegEstimate, ReconstructedRoute, reconstruct};
 pub mod calibrate;
+pub mod plots;
 pub mod report;
 pub mod run;
 pub mod validate;

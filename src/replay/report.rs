@@ -1,7 +1,8 @@
 //! `flightrisk validate`: the replay protocol end to end, written to `models/VALIDATION.md`.
 
+use super::run::Setting;
 use super::run::{FlightSet, ReplayCase, WindMode};
-use super::validate::{Setting, load_cases, replay_all, summarise, winds};
+use super::validate::{load_cases, replay_all, summarise, winds};
 use super::wind::WindEstimate;
 use crate::sim::RunCount;
 use crate::vehicle::FlightProfile;
@@ -26,14 +27,7 @@ pub struct ValidateOptions {
 /// writes it to `out` (`models/flight-profile.json`; rebuild to use it).
 pub fn write_calibration(opts: &ValidateOptions, out: &Path) -> anyhow::Result<()> {
     let cases = load_cases(&opts.data_dir, &opts.split)?;
-    let fit: Vec<_> = cases
-        .iter()
-        .filter(|c| {
-            c.set.for_fitting()
-                && c.sheet.route == super::validate::TRIANGLE_ROUTE
-                && super::validate::reliable(c)
-        })
-        .collect();
+    let fit: Vec<_> = cases.iter().filter(|c| fitting_case(c)).collect();
     let cal = super::calibrate::calibrate(&fit, "flightrisk validate --calibrate")?;
     std::fs::write(out, serde_json::to_string_pretty(&cal)? + "\n")?;
     eprintln!(
@@ -42,6 +36,84 @@ pub fn write_calibration(opts: &ValidateOptions, out: &Path) -> anyhow::Result<(
         out.display()
     );
     Ok(())
+}
+
+/// Fits the prediction error of each model on the same flights as the profile and writes it to
+/// `out` (`models/prediction-error.json`; rebuild to use it). Each flight is replayed with the
+/// dji-waypoint profile in its estimated wind (the residual) and in its wind distribution
+/// without the prediction error (what the simulation already spreads).
+pub fn write_spread_calibration(opts: &ValidateOptions, out: &Path) -> anyhow::Result<()> {
+    let on_disk: crate::vehicle::calibration::M100Calibration = serde_json::from_str(
+        &std::fs::read_to_string(crate::vehicle::calibration::CALIBRATION_FILE)?,
+    )?;
+    anyhow::ensure!(
+        &on_disk == crate::vehicle::calibration::m100(),
+        "{} differs from the compiled-in profile: rebuild before fitting the spread",
+        crate::vehicle::calibration::CALIBRATION_FILE
+    );
+    let cases = load_cases(&opts.data_dir, &opts.split)?;
+    let fit: Vec<&ReplayCase> = cases.iter().filter(|c| fitting_case(c)).collect();
+    let fit_winds: Vec<Option<WindEstimate>> = {
+        let all = winds(&cases);
+        cases
+            .iter()
+            .zip(all)
+            .filter(|(c, _)| fitting_case(c))
+            .map(|(_, w)| w)
+            .collect()
+    };
+    let profile = FlightProfile::DjiWaypoint;
+    let settings = [
+        Setting {
+            profile,
+            wind: WindMode::Estimated,
+            runs: RunCount::new(opts.runs as u64)?,
+            prediction_error: false,
+        },
+        Setting {
+            profile,
+            wind: WindMode::Distribution,
+            runs: RunCount::new(opts.distribution_runs as u64)?,
+            prediction_error: false,
+        },
+    ];
+    let mut models = std::collections::BTreeMap::new();
+    for m in &opts.models {
+        let model = crate::energy::load_model(m)?;
+        let (res, errs) = replay_all(&fit, &fit_winds, &settings, model.as_ref(), opts.seed);
+        anyhow::ensure!(errs.is_empty(), "replays failed: {errs:?}");
+        let of = |w: WindMode| res.iter().filter(move |r| r.wind == w);
+        let residuals: Vec<f64> = of(WindMode::Estimated)
+            .map(|r| (r.measured_energy_kj / r.energy_kj).ln())
+            .collect();
+        // p05..p95 spans 2 x 1.645 standard deviations of a normal.
+        let simulated: Vec<f64> = of(WindMode::Distribution)
+            .map(|r| (r.energy_p95_kj / r.energy_p05_kj).ln() / (2.0 * 1.6449))
+            .collect();
+        let spread = crate::sim::ModelSpread::from_residuals(&residuals, &simulated);
+        eprintln!("{}: {spread:?}", model.info().name);
+        models.insert(model.info().name.clone(), spread);
+    }
+    let doc = crate::sim::PredictionErrorFit {
+        generated_by: "flightrisk validate --calibrate-spread".into(),
+        profile,
+        fitted_on_flights: fit.iter().map(|c| c.sheet.flight).collect(),
+        models,
+    };
+    std::fs::write(out, serde_json::to_string_pretty(&doc)? + "\n")?;
+    eprintln!(
+        "fitted on {} flights -> {} (rebuild to use it)",
+        fit.len(),
+        out.display()
+    );
+    Ok(())
+}
+
+/// The flights constants are fitted on: reliable triangles of the training and validation sets.
+fn fitting_case(c: &ReplayCase) -> bool {
+    c.set.for_fitting()
+        && c.sheet.route == super::validate::TRIANGLE_ROUTE
+        && super::validate::reliable(c)
 }
 
 /// A table row of the report.
@@ -70,15 +142,20 @@ fn settings(opts: &ValidateOptions, distribution: bool) -> anyhow::Result<Vec<Se
                 profile,
                 wind,
                 runs,
+                prediction_error: false,
             })
         })
         .collect();
     if distribution {
-        settings.push(Setting {
-            profile: FlightProfile::DjiWaypoint,
-            wind: WindMode::Distribution,
-            runs: RunCount::new(opts.distribution_runs as u64)?,
-        });
+        // The simulation's own spread, then the full predictive distribution.
+        for prediction_error in [false, true] {
+            settings.push(Setting {
+                profile: FlightProfile::DjiWaypoint,
+                wind: WindMode::Distribution,
+                runs: RunCount::new(opts.distribution_runs as u64)?,
+                prediction_error,
+            });
+        }
     }
     Ok(settings)
 }
@@ -93,6 +170,9 @@ struct Evaluation {
     recorded: Vec<(String, FlightSet, super::validate::ErrorStats)>,
     /// The first model's test errors by condition (markdown).
     breakdown: String,
+    /// The test flight of median absolute energy error (first model, dji-waypoint, estimated
+    /// wind), and that error.
+    typical: Option<(u32, f64)>,
 }
 
 /// Replays every reliable flight with every model in every setting.
@@ -108,6 +188,7 @@ fn evaluate(opts: &ValidateOptions, settings: &[Setting]) -> anyhow::Result<Eval
         .map(|((c, w), _)| (c, *w))
         .unzip();
     let (mut rows, mut recorded, mut breakdown) = (Vec::new(), Vec::new(), String::new());
+    let mut typical = None;
     for (k, m) in opts.models.iter().enumerate() {
         let model = crate::energy::load_model(m)?;
         let name = model.info().name.clone();
@@ -121,10 +202,12 @@ fn evaluate(opts: &ValidateOptions, settings: &[Setting]) -> anyhow::Result<Eval
                     model: name.clone(),
                     setting: *s,
                     set,
-                    summary: summarise(
-                        res.iter()
-                            .filter(|r| r.profile == s.profile && r.wind == s.wind && r.set == set),
-                    ),
+                    summary: summarise(res.iter().filter(|r| {
+                        r.profile == s.profile
+                            && r.wind == s.wind
+                            && r.prediction_error == s.prediction_error
+                            && r.set == set
+                    })),
                 });
             }
         }
@@ -140,6 +223,7 @@ fn evaluate(opts: &ValidateOptions, settings: &[Setting]) -> anyhow::Result<Eval
         }
         if k == 0 {
             breakdown = breakdown_tables(&kept, &res);
+            typical = typical_test_flight(&res);
         }
     }
     Ok(Evaluation {
@@ -149,8 +233,122 @@ fn evaluate(opts: &ValidateOptions, settings: &[Setting]) -> anyhow::Result<Eval
         rows,
         recorded,
         breakdown,
+        typical,
     })
 }
+
+/// The test flight whose absolute energy error (dji-waypoint, estimated wind) is the median.
+fn typical_test_flight(res: &[super::run::ReplayResult]) -> Option<(u32, f64)> {
+    let mut test: Vec<(u32, f64)> = res
+        .iter()
+        .filter(|r| {
+            r.set == FlightSet::Test
+                && r.profile == FlightProfile::DjiWaypoint
+                && r.wind == WindMode::Estimated
+        })
+        .map(|r| (r.flight, r.energy_error()))
+        .collect();
+    test.sort_by(|a, b| a.1.abs().total_cmp(&b.1.abs()));
+    test.get(test.len() / 2).copied()
+}
+
+/// Writes the two figures into `out_dir` and returns their markdown section.
+fn write_figures(
+    opts: &ValidateOptions,
+    ev: &Evaluation,
+    out_dir: &Path,
+) -> anyhow::Result<String> {
+    use std::fmt::Write;
+    crate::plotting::use_font(None)?;
+    let mut md = String::from("## Figures\n\n");
+    if let (Some((id, err)), Some(model)) = (ev.typical, opts.models.first()) {
+        let i = ev
+            .cases
+            .iter()
+            .position(|c| c.sheet.flight == id)
+            .expect("a replayed flight");
+        let (case, wind) = (&ev.cases[i], ev.winds[i].as_ref());
+        let model = crate::energy::load_model(model)?;
+        let setting = Setting {
+            profile: FlightProfile::DjiWaypoint,
+            wind: WindMode::Estimated,
+            runs: RunCount::new(1)?,
+            prediction_error: false,
+        };
+        let seed = opts.seed.wrapping_add(id as u64);
+        let (t, p) = super::run::simulated_power(case, setting, wind, model.as_ref(), seed)?;
+        let f = &case.log.flight;
+        let title = format!(
+            "flight {id} (test): {} m/s, {} m, {} kg; {} on one simulated run",
+            case.sheet.speed_mps,
+            case.sheet.altitude_m,
+            case.sheet.payload_kg,
+            model.info().name
+        );
+        super::plots::plot_flight(
+            &out_dir.join(TYPICAL_FLIGHT_PNG),
+            &title,
+            (&f.time_s, &f.power_w),
+            (&t, &p),
+        )?;
+        writeln!(
+            md,
+            "A typical test flight, {id} (median absolute energy error of the test flights, \
+{:+.1} % over its runs; dji-waypoint, estimated wind), measured against one simulated run:\n\n\
+![flight {id}]({TYPICAL_FLIGHT_PNG})\n",
+            100.0 * err
+        )?;
+    }
+    let routes: Vec<&super::reconstruct::ReconstructedRoute> = ev
+        .cases
+        .iter()
+        .zip(&ev.reliable)
+        .filter(|(c, ok)| **ok && c.sheet.route == super::validate::TRIANGLE_ROUTE)
+        .map(|(c, _)| &c.route)
+        .collect();
+    super::plots::plot_routes(
+        &out_dir.join(ROUTE_MAP_PNG),
+        &format!(
+            "route 5 as recovered from {} flights (ENU, take-off at 0)",
+            routes.len()
+        ),
+        &routes,
+    )?;
+    writeln!(
+        md,
+        "Route 5 as recovered from each replayed flight, each from its own headings and leg times (legs 0 and 2 move with the take-off spot; the leg directions scatter between flights by several degrees):\n\n![route 5]({ROUTE_MAP_PNG})\n"
+    )?;
+    Ok(md)
+}
+
+/// How the p05-p95 interval is made and what the committed spread holds (markdown).
+fn coverage_section() -> String {
+    use std::fmt::Write;
+    let fit = crate::sim::committed_prediction_error();
+    let mut md = String::from(
+        "\n## Interval coverage\n\nThe wind estimate's uncertainty and Dryden turbulence alone \
+(rows *distribution, wind only*) spread the simulated energy by about its *simulated spread RMS* \
+below (log standard deviation), far less than the real flights scatter. What they scatter beyond \
+it (the energy model, the battery, the day) is a per-run lognormal factor of mean 1 on the energy, \
+fitted per model by `flightrisk validate --calibrate-spread` on the same training and validation \
+flights as the profile: `log_sigma = sqrt(residual_rms^2 - wind_spread_rms^2)`, the residual \
+being ln(measured / predicted) in the estimated wind (`models/prediction-error.json`). Rows \
+*distribution* carry it, as the service does for every dji-waypoint assessment (reported as \
+`model.prediction_error_log_sigma`).\n\n\
+| model | log_sigma | residual RMS | simulated spread RMS | flights |\n|---|---|---|---|---|\n",
+    );
+    for (name, m) in &fit.models {
+        let _ = writeln!(
+            md,
+            "| {name} | {:.4} | {:.4} | {:.4} | {} |",
+            m.log_sigma, m.residual_rms, m.wind_spread_rms, m.flights
+        );
+    }
+    md
+}
+
+const TYPICAL_FLIGHT_PNG: &str = "validation-typical-test-flight.png";
+const ROUTE_MAP_PNG: &str = "validation-route-5.png";
 
 /// The results table (markdown).
 fn rows_table(rows: &[Row]) -> String {
@@ -169,7 +367,11 @@ fn rows_table(rows: &[Row]) -> String {
             "| {} | {} | {} | {} | {} | {:+.2} % | {:.2} % | {:+.2} % | {:.2} % | {} |",
             r.model,
             r.setting.profile.as_str(),
-            r.setting.wind.as_str(),
+            if r.setting.wind == WindMode::Distribution && !r.setting.prediction_error {
+                "distribution, wind only"
+            } else {
+                r.setting.wind.as_str()
+            },
             r.set.as_str(),
             r.summary.energy.flights,
             r.summary.energy.bias_percent,
@@ -217,7 +419,9 @@ rows are fits, not validations.\n"
         "Flights: {} with a CSV and a set; {} replayed (route recovered reliably), {} of the {} \
 triangle (route 5) flights. Runs per flight: {} (calm, estimated: dynamics noise only), {} \
 (distribution: the wind estimate and its standard error as the run-to-run distribution, \
-Dryden turbulence on). Routes and wind estimates: `models/replay-routes.json`.\n",
+Dryden turbulence on, and each run's energy scaled by the model's fitted prediction error, as \
+the service answers; see *Interval coverage*). Routes and wind estimates: \
+`models/replay-routes.json`.\n",
         ev.cases.len(),
         replayed().count(),
         replayed().filter(|(c, _)| triangle(c)).count(),
@@ -231,6 +435,7 @@ Dryden turbulence on). Routes and wind estimates: `models/replay-routes.json`.\n
         "Bias = mean relative error (predicted / measured - 1); MAPE = mean absolute relative error; coverage = share of flights whose measured energy is inside the predicted p05-p95.\n"
     )?;
     md.push_str(&rows_table(&ev.rows));
+    md.push_str(&coverage_section());
     writeln!(
         md,
         "\n## The energy model alone (recorded features, no simulation)\n"
@@ -250,6 +455,7 @@ Dryden turbulence on). Routes and wind estimates: `models/replay-routes.json`.\n
         )?;
     }
     writeln!(md, "\n{}", ev.breakdown)?;
+    md.push_str(&write_figures(opts, &ev, out_dir)?);
     writeln!(md, "## Flights not replayed\n")?;
     for (c, ok) in ev.cases.iter().zip(&ev.reliable) {
         if !ok {

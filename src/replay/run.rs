@@ -6,8 +6,8 @@ use crate::energy::{EnergyModel, FeatureSequence};
 use crate::math::Vec3;
 use crate::risk::EnergySummary;
 use crate::sim::{
-    MonteCarloError, Route, RouteError, RunCount, Scenario, SimParams, TurbulenceSpec, WindSpec,
-    run_monte_carlo,
+    MonteCarloError, PredictionError, Route, RouteError, RunCount, Scenario, SimParams,
+    TurbulenceSpec, WindSpec, run_monte_carlo,
 };
 use crate::train::data::{DataError, FlightLog, SheetEntry, load_log};
 use crate::train::resample::resample;
@@ -118,6 +118,7 @@ pub fn scenario(
     profile: FlightProfile,
     mode: WindMode,
     wind: Option<&WindEstimate>,
+    prediction_error: PredictionError,
     sample_period_s: f64,
 ) -> Result<Scenario, RouteError> {
     let points: Vec<Vec3> = case
@@ -162,6 +163,7 @@ pub fn scenario(
             inlet: inlet.expect("a wind estimate is finite and non-negative"),
             turbulence,
         },
+        prediction_error,
         sim: SimParams {
             sample_period_s,
             ..SimParams::default()
@@ -176,6 +178,8 @@ pub struct ReplayResult {
     pub set: FlightSet,
     pub profile: FlightProfile,
     pub wind: WindMode,
+    /// Whether the runs carried the fitted prediction error.
+    pub prediction_error: bool,
     pub model: String,
     pub measured_energy_kj: f64,
     pub measured_time_s: f64,
@@ -217,20 +221,35 @@ pub enum ReplayError {
     NoCompletedRun { flight: u32 },
 }
 
-/// Flies `case` `runs` times (seeded) and compares with the measurement.
+/// One replay setting.
+#[derive(Debug, Clone, Copy)]
+pub struct Setting {
+    pub profile: FlightProfile,
+    pub wind: WindMode,
+    pub runs: RunCount,
+    /// Whether each run's energy carries the fitted [`PredictionError`] (the full predictive
+    /// distribution, as the service answers) or not (the simulation alone).
+    pub prediction_error: bool,
+}
+
+/// Flies `case` `s.runs` times (seeded) and compares with the measurement.
 pub fn replay(
     case: &ReplayCase,
-    profile: FlightProfile,
-    mode: WindMode,
+    s: Setting,
     wind: Option<&WindEstimate>,
     model: &dyn EnergyModel,
-    runs: RunCount,
     seed: u64,
 ) -> Result<ReplayResult, ReplayError> {
     let flight = case.sheet.flight;
-    let scn = scenario(case, profile, mode, wind, model.info().sample_period_s)
+    let info = model.info();
+    let error = if s.prediction_error {
+        PredictionError::fitted(s.profile, &info.name)
+    } else {
+        PredictionError::NONE
+    };
+    let scn = scenario(case, s.profile, s.wind, wind, error, info.sample_period_s)
         .map_err(|source| ReplayError::Route { flight, source })?;
-    let mc = run_monte_carlo(&scn, runs, seed, model, &|_| {}, &AtomicBool::new(false))
+    let mc = run_monte_carlo(&scn, s.runs, seed, model, &|_| {}, &AtomicBool::new(false))
         .map_err(|source| ReplayError::Engine { flight, source })?;
     let energies = mc.completed_energies_kj();
     let summary =
@@ -239,9 +258,10 @@ pub fn replay(
     Ok(ReplayResult {
         flight,
         set: case.set,
-        profile,
-        wind: mode,
-        model: model.info().name.clone(),
+        profile: s.profile,
+        wind: s.wind,
+        prediction_error: s.prediction_error,
+        model: info.name.clone(),
         measured_energy_kj: case.measured_energy_kj,
         measured_time_s: case.measured_time_s,
         energy_kj: summary.mean,
@@ -268,4 +288,38 @@ pub fn recorded_features_energy_kj(
     };
     let p = model.predict_power_w(std::slice::from_ref(&seq))?;
     Ok(crate::energy::energy_kj(&p[0], dt))
+}
+
+/// Power of one simulated run of `case` (run 0 of `seed`), as `(time since take-off s, W)`,
+/// for plotting against the measurement.
+pub fn simulated_power(
+    case: &ReplayCase,
+    s: Setting,
+    wind: Option<&WindEstimate>,
+    model: &dyn EnergyModel,
+    seed: u64,
+) -> Result<(Vec<f64>, Vec<f64>), ReplayError> {
+    let flight = case.sheet.flight;
+    let dt = model.info().sample_period_s;
+    let scn = scenario(case, s.profile, s.wind, wind, PredictionError::NONE, dt)
+        .map_err(|source| ReplayError::Route { flight, source })?;
+    let run = crate::sim::simulate_flight(&scn, &mut crate::sim::run_rng(seed, 0));
+    if run.failure.is_some() {
+        return Err(ReplayError::NoCompletedRun { flight });
+    }
+    let seq = crate::energy::features_from_samples(
+        &run.samples,
+        scn.density_kgpm3,
+        scn.payload_kg,
+        &scn.anemometer,
+    );
+    let power = model
+        .predict_power_w(std::slice::from_ref(&seq))
+        .map_err(|e| ReplayError::Engine {
+            flight,
+            source: MonteCarloError::Energy(e),
+        })?
+        .swap_remove(0);
+    let time = (0..power.len()).map(|k| k as f64 * dt).collect();
+    Ok((time, power.into_iter().map(f64::from).collect()))
 }

@@ -4,15 +4,14 @@
 //! flights only).
 
 use super::run::{
-    FlightSet, ReplayCase, ReplayError, ReplayResult, WindMode, load_case,
+    FlightSet, ReplayCase, ReplayError, ReplayResult, Setting, load_case,
     recorded_features_energy_kj, replay,
 };
 use super::wind::{SensorMatrix, WindEstimate, estimate_wind};
 use crate::energy::EnergyModel;
-use crate::sim::RunCount;
 use crate::train::data::{DataError, load_sheet};
 use crate::train::split::Split;
-use crate::vehicle::{FlightProfile, calibration};
+use crate::vehicle::calibration;
 use rayon::prelude::*;
 use std::path::Path;
 
@@ -54,14 +53,6 @@ pub fn calibrated_sensor() -> SensorMatrix {
     SensorMatrix::from_gain_bias(a.gain, a.angle_bias_deg)
 }
 
-/// One replay setting.
-#[derive(Debug, Clone, Copy)]
-pub struct Setting {
-    pub profile: FlightProfile,
-    pub wind: WindMode,
-    pub runs: RunCount,
-}
-
 /// Replays every case in every setting with `model`; flights whose route is not replayable
 /// are returned as errors beside the results.
 pub fn replay_all(
@@ -79,11 +70,9 @@ pub fn replay_all(
         .map(|&(i, s)| {
             replay(
                 cases[i],
-                s.profile,
-                s.wind,
+                s,
                 winds[i].as_ref(),
                 model,
-                s.runs,
                 seed.wrapping_add(cases[i].sheet.flight as u64),
             )
         })

@@ -3,6 +3,7 @@
 
 mod flight;
 mod monte_carlo;
+mod prediction_error;
 mod route;
 mod scenario;
 
@@ -10,6 +11,10 @@ pub use flight::{FailureKind, FlightOutcome, simulate_flight};
 pub use monte_carlo::{
     MonteCarloError, MonteCarloResult, RunCount, RunCountError, RunOutcome, run_monte_carlo,
     run_rng,
+};
+pub use prediction_error::{
+    ModelSpread, PREDICTION_ERROR_FILE, PredictionError, PredictionErrorFit,
+    committed as committed_prediction_error,
 };
 pub use route::{Route, RouteError};
 pub use scenario::{Scenario, SimParams, TurbulenceSpec, WindSpec};

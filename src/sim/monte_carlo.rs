@@ -155,9 +155,15 @@ fn run_chunk(
     model: &dyn EnergyModel,
 ) -> Result<ChunkResult, EnergyError> {
     let t0 = Instant::now();
-    let flights: Vec<_> = range
-        .map(|i| simulate_flight(scn, &mut run_rng(seed, i as u64)))
-        .collect();
+    // The prediction error is drawn after the flight, from the run's own stream.
+    let (flights, factors): (Vec<_>, Vec<f64>) = range
+        .map(|i| {
+            let mut rng = run_rng(seed, i as u64);
+            let flight = simulate_flight(scn, &mut rng);
+            let factor = scn.prediction_error.factor(&mut rng);
+            (flight, factor)
+        })
+        .unzip();
     let completed: Vec<FeatureSequence> = flights
         .iter()
         .filter(|f| f.failure.is_none())
@@ -192,11 +198,12 @@ fn run_chunk(
     let mut energies = powers.iter().map(|p| energy_kj(p, dt));
     let runs = flights
         .iter()
-        .map(|f| RunOutcome {
+        .zip(factors)
+        .map(|(f, k)| RunOutcome {
             inlet: f.inlet,
             flight_time_s: f.flight_time_s,
             energy_kj: if f.failure.is_none() {
-                energies.next()
+                energies.next().map(|e| e * k)
             } else {
                 None
             },

@@ -1,4 +1,4 @@
-use super::Route;
+use super::{PredictionError, Route};
 use crate::site::Site;
 use crate::vehicle::{AnemometerModel, ControllerParams, VehicleParams};
 use crate::wind::InletDistribution;
@@ -66,6 +66,8 @@ pub struct Scenario {
     /// Air density, kg/m^3 (drag, and the energy model's static feature).
     pub density_kgpm3: f64,
     pub wind: WindSpec,
+    /// Scales each completed run's energy; what the real flights scatter beyond the simulation.
+    pub prediction_error: PredictionError,
     pub sim: SimParams,
 }
 

@@ -5,16 +5,56 @@ use super::data::Flight;
 use plotters::prelude::*;
 use std::path::Path;
 
+/// One line of a power chart: time since its own start, s, and power, W.
+pub struct PowerTrace<'a> {
+    pub label: &'a str,
+    pub colour: RGBColor,
+    pub time_s: &'a [f64],
+    pub power_w: &'a [f64],
+}
+
 /// Measured and predicted power of one flight against time since its first row.
 pub fn plot_power(path: &Path, f: &Flight, predicted_w: &[f64], title: &str) -> anyhow::Result<()> {
+    let t: Vec<f64> = f.time_s.iter().map(|t| t - f.time_s[0]).collect();
+    plot_power_traces(
+        path,
+        title,
+        "time since first row (s)",
+        &[
+            PowerTrace {
+                label: "measured",
+                colour: BLACK,
+                time_s: &t,
+                power_w: &f.power_w,
+            },
+            PowerTrace {
+                label: "predicted",
+                colour: RED,
+                time_s: &t,
+                power_w: predicted_w,
+            },
+        ],
+    )
+}
+
+/// Power traces on one time axis, each from its own start (a simulated flight need not last
+/// as long as the measured one).
+pub fn plot_power_traces(
+    path: &Path,
+    title: &str,
+    x_desc: &str,
+    traces: &[PowerTrace],
+) -> anyhow::Result<()> {
     let root = BitMapBackend::new(path, (1200, 500)).into_drawing_area();
     root.fill(&WHITE)?;
-    let t0 = f.time_s[0];
-    let t_end = f.time_s[f.time_s.len() - 1] - t0;
-    let hi = f
-        .power_w
+    let t_end = traces
         .iter()
-        .chain(predicted_w)
+        .filter_map(|t| t.time_s.last())
+        .copied()
+        .fold(1.0, f64::max);
+    let hi = traces
+        .iter()
+        .flat_map(|t| t.power_w)
         .copied()
         .fold(0.0, f64::max)
         * 1.05;
@@ -23,28 +63,23 @@ pub fn plot_power(path: &Path, f: &Flight, predicted_w: &[f64], title: &str) -> 
         .margin(12)
         .x_label_area_size(40)
         .y_label_area_size(60)
-        .build_cartesian_2d(0.0..t_end, 0.0..hi)?;
+        .build_cartesian_2d(0.0..t_end, 0.0..hi.max(1.0))?;
     chart
         .configure_mesh()
-        .x_desc("time since first row (s)")
+        .x_desc(x_desc)
         .y_desc("electrical power (W)")
         .label_style(("sans-serif", 15))
         .draw()?;
-    let series = |p: &[f64]| {
-        f.time_s
-            .iter()
-            .zip(p)
-            .map(|(t, p)| (t - t0, *p))
-            .collect::<Vec<_>>()
-    };
-    chart
-        .draw_series(LineSeries::new(series(&f.power_w), &BLACK))?
-        .label("measured")
-        .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], BLACK));
-    chart
-        .draw_series(LineSeries::new(series(predicted_w), &RED))?
-        .label("predicted")
-        .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], RED));
+    for t in traces {
+        let colour = t.colour;
+        chart
+            .draw_series(LineSeries::new(
+                t.time_s.iter().copied().zip(t.power_w.iter().copied()),
+                &colour,
+            ))?
+            .label(t.label)
+            .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], colour));
+    }
     chart
         .configure_series_labels()
         .background_style(WHITE.mix(0.8))

@@ -3,7 +3,7 @@
 #![allow(dead_code)]
 
 use flightrisk::math::Vec3;
-use flightrisk::sim::{Route, Scenario, SimParams, TurbulenceSpec, WindSpec};
+use flightrisk::sim::{PredictionError, Route, Scenario, SimParams, TurbulenceSpec, WindSpec};
 use flightrisk::vehicle::{FlightProfile, VehicleParams};
 use flightrisk::wind::InletDistribution;
 
@@ -32,6 +32,7 @@ pub fn scenario(
             inlet: InletDistribution::fixed(wind_from_deg, wind_mps).unwrap(),
             turbulence: TurbulenceSpec::Off,
         },
+        prediction_error: PredictionError::NONE,
         sim,
     }
 }

@@ -1,0 +1,151 @@
+//! The error of a prediction against real flights that the simulation does not draw: the energy
+//! model's own, the battery's and the day's (temperature, take-off spot). Replayed on the real
+//! flights, the simulated spread of wind and turbulence alone holds only about a third of the
+//! measured energies inside its p05-p95; each run's energy is therefore scaled by a lognormal
+//! factor of mean 1 whose log standard deviation `flightrisk validate --calibrate-spread` fits
+//! per energy model on the training and validation flights (`models/prediction-error.json`,
+//! compiled in: rebuild after refitting).
+
+use crate::vehicle::FlightProfile;
+use rand::Rng;
+use rand_distr::{Distribution, StandardNormal};
+use serde::{Deserialize, Serialize};
+use std::collections::BTreeMap;
+use std::sync::OnceLock;
+
+/// The committed fit (see the module doc).
+pub const PREDICTION_ERROR_FILE: &str = "models/prediction-error.json";
+
+const PREDICTION_ERROR_JSON: &str = include_str!("../../models/prediction-error.json");
+
+/// Per-run energy factor `exp(log_sigma z - log_sigma^2 / 2)`, z standard normal (mean 1).
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
+pub struct PredictionError {
+    /// Standard deviation of the log of the factor; 0 draws nothing and scales by 1.
+    pub log_sigma: f64,
+}
+
+impl PredictionError {
+    pub const NONE: Self = Self { log_sigma: 0.0 };
+
+    /// The committed fit for `model` (its manifest name) flown with `profile`; [`Self::NONE`]
+    /// where none was fitted (the airspeed-hold profile, models added later).
+    pub fn fitted(profile: FlightProfile, model: &str) -> Self {
+        let f = committed();
+        if f.profile != profile {
+            return Self::NONE;
+        }
+        f.models.get(model).map_or(Self::NONE, |m| Self {
+            log_sigma: m.log_sigma,
+        })
+    }
+
+    /// The factor of one run. Draws from `rng` only when there is a spread, so a scenario
+    /// without one keeps its random stream.
+    pub fn factor<R: Rng + ?Sized>(&self, rng: &mut R) -> f64 {
+        if self.log_sigma == 0.0 {
+            return 1.0;
+        }
+        let z: f64 = StandardNormal.sample(rng);
+        (self.log_sigma * z - 0.5 * self.log_sigma * self.log_sigma).exp()
+    }
+}
+
+/// `models/prediction-error.json`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PredictionErrorFit {
+    /// The command that wrote the file.
+    pub generated_by: String,
+    /// The flight profile the residuals were measured with.
+    pub profile: FlightProfile,
+    /// Flights the spread was fitted on (training and validation sets only).
+    pub fitted_on_flights: Vec<u32>,
+    /// By energy model name.
+    pub models: BTreeMap<String, ModelSpread>,
+}
+
+/// How one model's replays scatter around the real flights.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ModelSpread {
+    /// What the factor adds: `sqrt(max(0, residual_rms^2 - wind_spread_rms^2))`.
+    pub log_sigma: f64,
+    /// RMS of `ln(measured / predicted)` with the flight's estimated wind (bias included).
+    pub residual_rms: f64,
+    /// RMS over flights of the log standard deviation the simulation already draws from the
+    /// flight's wind uncertainty and turbulence (from its p05-p95).
+    pub wind_spread_rms: f64,
+    pub flights: usize,
+}
+
+impl ModelSpread {
+    /// The spread that, added to what the simulation draws, gives the residuals' RMS.
+    pub fn from_residuals(log_residuals: &[f64], simulated_log_sigmas: &[f64]) -> Self {
+        let rms = |v: &[f64]| (v.iter().map(|x| x * x).sum::<f64>() / v.len().max(1) as f64).sqrt();
+        let residual_rms = rms(log_residuals);
+        let wind_spread_rms = rms(simulated_log_sigmas);
+        Self {
+            log_sigma: (residual_rms.powi(2) - wind_spread_rms.powi(2))
+                .max(0.0)
+                .sqrt(),
+            residual_rms,
+            wind_spread_rms,
+            flights: log_residuals.len(),
+        }
+    }
+}
+
+/// The committed fit (parsed once).
+pub fn committed() -> &'static PredictionErrorFit {
+    static FIT: OnceLock<PredictionErrorFit> = OnceLock::new();
+    FIT.get_or_init(|| {
+        serde_json::from_str(PREDICTION_ERROR_JSON).expect("models/prediction-error.json is valid")
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::sim::run_rng;
+    use approx::assert_abs_diff_eq;
+    use rand::RngExt;
+
+    #[test]
+    fn the_factor_has_mean_one_and_the_fitted_log_spread() {
+        let e = PredictionError { log_sigma: 0.05 };
+        let mut rng = run_rng(7, 0);
+        let logs: Vec<f64> = (0..100_000).map(|_| e.factor(&mut rng).ln()).collect();
+        let mean = logs.iter().map(|l| l.exp()).sum::<f64>() / logs.len() as f64;
+        let mu = logs.iter().sum::<f64>() / logs.len() as f64;
+        let sd = (logs.iter().map(|l| (l - mu).powi(2)).sum::<f64>() / logs.len() as f64).sqrt();
+        assert_abs_diff_eq!(mean, 1.0, epsilon = 1e-3);
+        assert_abs_diff_eq!(sd, 0.05, epsilon = 1e-3);
+    }
+
+    #[test]
+    fn no_spread_draws_nothing() {
+        let mut a = run_rng(3, 1);
+        let mut b = run_rng(3, 1);
+        assert_eq!(PredictionError::NONE.factor(&mut a), 1.0);
+        assert_eq!(a.random::<u64>(), b.random::<u64>());
+    }
+
+    #[test]
+    fn the_spread_is_what_the_residuals_hold_beyond_the_simulation() {
+        let s = ModelSpread::from_residuals(&[0.05, -0.05], &[0.03, 0.03]);
+        assert_abs_diff_eq!(s.log_sigma, 0.04, epsilon = 1e-12);
+        assert_eq!(ModelSpread::from_residuals(&[0.01], &[0.02]).log_sigma, 0.0);
+    }
+
+    #[test]
+    fn the_committed_fit_parses_and_is_modest() {
+        let f = committed();
+        assert_eq!(f.profile, FlightProfile::DjiWaypoint);
+        assert!(f.models.values().all(|m| (0.0..0.2).contains(&m.log_sigma)));
+        assert_eq!(
+            PredictionError::fitted(FlightProfile::AirspeedHold, "s-tcn"),
+            PredictionError::NONE
+        );
+    }
+}
