@@ -348,3 +348,43 @@ fn sharp_corner_into_the_descent_is_a_stop_not_an_overshoot() {
     let out = assess(&req, &ctx, &|_, _| {}).unwrap();
     assert_eq!(out.routes[0].failed_runs, 0, "{:?}", out.routes[0].failures);
 }
+
+/// In still air a dji-waypoint assessment still spreads its energy by the fitted prediction
+/// error (a lognormal factor per run: p95 / p05 = exp(2 x 1.645 sigma)); airspeed-hold, with
+/// none fitted, spreads by the dynamics noise alone.
+#[test]
+fn the_fitted_prediction_error_spreads_a_still_air_assessment() {
+    let Some(data) = common::data_dir() else {
+        return;
+    };
+    let ctx = context(&data);
+    let fitted = flightrisk::sim::PredictionError::fitted(
+        flightrisk::vehicle::FlightProfile::DjiWaypoint,
+        &ctx.model.info().name,
+    )
+    .log_sigma;
+    assert!(fitted > 0.01, "no prediction error fitted for the test model");
+    let spread = |profile| {
+        let mut req = example("uniform-wind.json", 400);
+        req.routes[0].profile = profile;
+        req.routes[0].wind.speed_mps = Some(NormalDto {
+            mean: 0.0,
+            std: 0.0,
+        });
+        let r = &assess(&req, &ctx, &|_, _| {}).unwrap().routes[0];
+        let q = &r.energy_kj.as_ref().unwrap().quantiles;
+        (
+            (q.p95 / q.p05).ln() / (2.0 * 1.645),
+            r.model.prediction_error_log_sigma,
+        )
+    };
+    use flightrisk::assess::dto::FlightProfileDto;
+    let (dji, dji_sigma) = spread(FlightProfileDto::DjiWaypoint);
+    let (hold, hold_sigma) = spread(FlightProfileDto::AirspeedHold);
+    assert_eq!((dji_sigma, hold_sigma), (fitted, 0.0));
+    assert!(
+        (dji - fitted).abs() < 0.25 * fitted,
+        "log spread {dji:.4} against the fitted {fitted:.4}"
+    );
+    assert!(hold < 0.25 * fitted, "airspeed-hold log spread {hold:.4}");
+}
