@@ -286,6 +286,23 @@ async fn every_kind_of_bad_input_gets_a_problem_naming_the_field() {
             StatusCode::UNPROCESSABLE_ENTITY,
             "routes[0].cruise_airspeed_mps",
         ),
+        // Found by fuzzing: accepted, then every risk was infinite and the answer a 500.
+        (
+            with("routes.0.risk", json!({"gamma_kj": 1e6})),
+            StatusCode::UNPROCESSABLE_ENTITY,
+            "routes[0].risk.gamma_kj",
+        ),
+        // Accepted and meaningless: a reserve above the battery, a battery of 1e308 kJ.
+        (
+            with("routes.0.risk", json!({"lambda_kj": 1000.0})),
+            StatusCode::UNPROCESSABLE_ENTITY,
+            "routes[0].risk.lambda_kj",
+        ),
+        (
+            with("routes.0.battery", json!({"usable_energy_kj": 1e308})),
+            StatusCode::UNPROCESSABLE_ENTITY,
+            "routes[0].battery.usable_energy_kj",
+        ),
     ];
     for (body, status, field) in cases {
         let p = problem(app.post("/v1/assessments", &body).await, status).await;
@@ -765,6 +782,16 @@ async fn sweep_jobs_answer_json_geojson_and_png() {
     )
     .await;
     assert_eq!(p["errors"][0]["field"], "takeoff", "{p}");
+    // The poison sweep (a finite radius of 9e307 m once grew its map without bound and
+    // crash-looped the server) is refused, naming the radius.
+    let mut poison = sweep_request(20, 20);
+    poison["radius_m"] = json!(9.5e307);
+    let p = problem(
+        app.post("/v1/sweeps", &poison).await,
+        StatusCode::UNPROCESSABLE_ENTITY,
+    )
+    .await;
+    assert_eq!(p["errors"][0]["field"], "radius_m", "{p}");
     let p = problem(
         app.post("/v1/sweeps", &sweep_request(2000, 100)).await,
         StatusCode::UNPROCESSABLE_ENTITY,

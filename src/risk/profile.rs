@@ -40,18 +40,33 @@ pub struct RiskProfile {
 }
 
 impl RiskProfile {
+    /// Largest usable battery energy accepted, kJ (28 kWh: far beyond any multirotor pack).
+    pub const MAX_BATTERY_KJ: f64 = 100_000.0;
+
+    /// Largest `gamma / lambda`: the worst-case risk `exp(gamma / lambda) - 1` stays below
+    /// 1e260, so a CVaR over a million runs at that risk is still a finite number.
+    pub const MAX_EXPONENT: f64 = 600.0;
+
     /// Validates the parameters; `gamma = None` picks `lambda ln 2`, which makes the risk exactly 1
-    /// at the reserve.
+    /// at the reserve. The reserve must lie below the battery (a reserve above it makes every
+    /// flight the worst case) and `gamma / lambda` at most [`Self::MAX_EXPONENT`].
     pub fn new(battery_kj: f64, lambda_kj: f64, gamma_kj: Option<f64>) -> Result<Self, RiskError> {
-        if !(battery_kj.is_finite() && battery_kj > 0.0) {
+        if !(battery_kj.is_finite() && battery_kj > 0.0 && battery_kj <= Self::MAX_BATTERY_KJ) {
             return Err(RiskError::InvalidBattery { battery_kj });
         }
-        if !(lambda_kj.is_finite() && lambda_kj > 0.0) {
-            return Err(RiskError::InvalidReserve { lambda_kj });
+        if !(lambda_kj.is_finite() && lambda_kj > 0.0 && lambda_kj < battery_kj) {
+            return Err(RiskError::InvalidReserve {
+                lambda_kj,
+                battery_kj,
+            });
         }
         let gamma_kj = gamma_kj.unwrap_or(lambda_kj * std::f64::consts::LN_2);
-        if !(gamma_kj.is_finite() && gamma_kj >= 0.0) {
-            return Err(RiskError::InvalidGamma { gamma_kj });
+        if !(gamma_kj.is_finite() && gamma_kj >= 0.0 && gamma_kj / lambda_kj <= Self::MAX_EXPONENT)
+        {
+            return Err(RiskError::InvalidGamma {
+                gamma_kj,
+                max_kj: Self::MAX_EXPONENT * lambda_kj,
+            });
         }
         Ok(Self {
             battery_kj,
@@ -129,11 +144,33 @@ mod tests {
             Err(RiskError::InvalidReserve { .. })
         ));
         assert!(matches!(
-            RiskProfile::new(1.0, 1.0, Some(f64::NAN)),
+            RiskProfile::new(2.0, 1.0, Some(f64::NAN)),
             Err(RiskError::InvalidGamma { .. })
         ));
         assert!(RiskLevel::new(1.0).is_err());
         assert!(RiskLevel::new(0.0).is_err());
         assert!(RiskLevel::new(f64::NAN).is_err());
+    }
+
+    /// Found by fuzzing: values that were accepted and then ended as infinite risks (a 500) or
+    /// meant nothing.
+    #[test]
+    fn rejects_parameters_whose_risk_is_not_a_number() {
+        // gamma 1e6 against the default reserve: exp(1e6 / 92) overflows.
+        assert!(matches!(
+            RiskProfile::new(369.36, 92.34, Some(1e6)),
+            Err(RiskError::InvalidGamma { .. })
+        ));
+        let p = RiskProfile::new(369.36, 92.34, Some(600.0 * 92.34)).unwrap();
+        assert!(p.max_risk().is_finite() && (p.max_risk() * 1e6).is_finite());
+        // A reserve at or above the battery: every flight would be the worst case.
+        assert!(matches!(
+            RiskProfile::new(369.36, 400.0, None),
+            Err(RiskError::InvalidReserve { .. })
+        ));
+        assert!(matches!(
+            RiskProfile::new(1e308, 92.34, None),
+            Err(RiskError::InvalidBattery { .. })
+        ));
     }
 }

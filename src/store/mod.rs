@@ -15,6 +15,14 @@ use std::path::Path;
 use std::sync::{Arc, Mutex};
 use std::time::{SystemTime, UNIX_EPOCH};
 
+/// Times the process may die under one job (the job found running at start-up) before the job
+/// fails instead of being run again. A clean shutdown's re-queue does not count.
+pub const MAX_LOST_ATTEMPTS: i64 = 3;
+
+/// The public reason of a job that used up its lost attempts.
+pub const LOST_ERROR: &str =
+    "the service stopped unexpectedly while running this job 3 times; it is not run again";
+
 /// Lifecycle of a job (the OGC API - Processes vocabulary).
 #[derive(
     Debug, Clone, Copy, PartialEq, Eq, Hash, serde::Serialize, serde::Deserialize, utoipa::ToSchema,
@@ -138,7 +146,7 @@ impl From<rusqlite::Error> for StoreError {
     }
 }
 
-const SCHEMA_VERSION: i64 = 2;
+const SCHEMA_VERSION: i64 = 3;
 
 const COLUMNS: &str = "id, kind, status, request, request_sha256, idempotency_key, progress, \
                        created_at_ms, started_at_ms, finished_at_ms, result, error, attempts";
@@ -230,6 +238,13 @@ impl Store {
                     PRIMARY KEY (job_id, chunk)
                  );
                  PRAGMA user_version = 2;",
+            )?;
+        }
+        if version < 3 {
+            // Starts that ended with the process gone (found running at start-up).
+            conn.execute_batch(
+                "ALTER TABLE jobs ADD COLUMN lost_attempts INTEGER NOT NULL DEFAULT 0;
+                 PRAGMA user_version = 3;",
             )?;
         }
         Ok(Self { conn })
@@ -350,8 +365,21 @@ impl Store {
         Ok((jobs, total as usize))
     }
 
-    /// Marks the oldest accepted job running and returns it.
+    /// Marks the oldest accepted job running and returns it. A job whose process died under
+    /// it [`MAX_LOST_ATTEMPTS`] times fails with that reason instead of being run again: a job
+    /// that crashes the service must not crash-loop it.
     pub fn claim_next(&mut self) -> Result<Option<JobRecord>, StoreError> {
+        let gave_up = self.conn.execute(
+            "UPDATE jobs SET status = 'failed', finished_at_ms = ?1, error = ?3
+             WHERE status = 'accepted' AND lost_attempts >= ?2",
+            params![now_ms(), MAX_LOST_ATTEMPTS, LOST_ERROR],
+        )?;
+        if gave_up > 0 {
+            tracing::error!(
+                jobs = gave_up,
+                "jobs failed: the process died under each of them {MAX_LOST_ATTEMPTS} times"
+            );
+        }
         Ok(self
             .conn
             .query_row(
@@ -427,7 +455,8 @@ impl Store {
             [],
         )?;
         Ok(self.conn.execute(
-            "UPDATE jobs SET status = 'accepted', progress = 0 WHERE status = 'running'",
+            "UPDATE jobs SET status = 'accepted', progress = 0, lost_attempts = lost_attempts + 1
+             WHERE status = 'running'",
             [],
         )?)
     }
@@ -649,6 +678,28 @@ mod tests {
         assert_eq!(s.get("a").unwrap().unwrap().status, JobStatus::Successful);
         assert_eq!(s.purge_finished_before(now_ms() + 1).unwrap(), 1);
         assert!(s.get("a").unwrap().is_none());
+        drop(s);
+        let _ = std::fs::remove_file(&path);
+    }
+
+    /// A job that kills the process under it is run MAX_LOST_ATTEMPTS times, then fails with a
+    /// reason; a clean shutdown's re-queue does not use up an attempt.
+    #[test]
+    fn a_job_that_keeps_killing_the_process_fails() {
+        let (mut s, path) = temp_store();
+        s.insert("p", "sweep", "{}", None, 10).unwrap();
+        s.claim_next().unwrap().unwrap();
+        s.requeue("p").unwrap(); // graceful shutdown
+        for _ in 0..MAX_LOST_ATTEMPTS {
+            assert_eq!(s.claim_next().unwrap().unwrap().id, "p");
+            assert_eq!(s.requeue_all_running().unwrap(), 1); // the start after a crash
+        }
+        assert!(s.claim_next().unwrap().is_none());
+        let failed = s.get("p").unwrap().unwrap();
+        assert_eq!(failed.status, JobStatus::Failed);
+        assert_eq!(failed.error.as_deref(), Some(LOST_ERROR));
+        assert_eq!(failed.attempts, MAX_LOST_ATTEMPTS + 1);
+        assert!(LOST_ERROR.contains(&MAX_LOST_ATTEMPTS.to_string()));
         drop(s);
         let _ = std::fs::remove_file(&path);
     }

@@ -315,6 +315,16 @@ pub fn run_sweep(
     Ok(assemble(req, &plan, goals, started.elapsed().as_secs_f64()))
 }
 
+/// Most cells along one side of a sweep's map.
+pub const MAX_MAP_SIDE_CELLS: usize = 1000;
+
+/// Cells along one side of the square map around a disc of `radius_m`, `None` when that is not
+/// a number of cells or more than [`MAX_MAP_SIDE_CELLS`] (checked before any allocation).
+pub fn map_side_cells(radius_m: f64, cell_m: f64) -> Option<usize> {
+    let n = (2.0 * radius_m / cell_m).ceil();
+    (n.is_finite() && n >= 1.0 && n <= MAX_MAP_SIDE_CELLS as f64).then_some(n as usize)
+}
+
 /// Nearest-goal CVaR on cells of the disc.
 fn cvar_map(
     centre: [f64; 2],
@@ -323,7 +333,7 @@ fn cvar_map(
     goals: &[GoalResult],
     max_risk: f64,
 ) -> CvarMap {
-    let n = (2.0 * radius_m / cell_m).ceil() as usize;
+    let n = map_side_cells(radius_m, cell_m).unwrap_or(0);
     let mut map = CvarMap {
         origin_m: [centre[0] - radius_m, centre[1] - radius_m],
         cell_m,
@@ -358,6 +368,15 @@ fn cvar_map(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The poison sweep: 2 R overflowed to infinity and `as usize` saturated.
+    #[test]
+    fn map_sizes_are_checked_before_allocating() {
+        assert_eq!(map_side_cells(100.0, 8.0), Some(25));
+        assert_eq!(map_side_cells(9.5e307, 9.5e307 / 25.0), None);
+        assert_eq!(map_side_cells(1e4, 1.0), None);
+        assert_eq!(map_side_cells(100.0, f64::NAN), None);
+    }
 
     #[test]
     fn map_takes_the_nearest_goal_skipping_blocked_ones_and_unassessed_count_as_max_risk() {

@@ -20,6 +20,16 @@ pub const MAX_GOALS: usize = 10_000;
 /// Most map cells across the disc's radius.
 const MAX_CELLS_PER_RADIUS: f64 = 200.0;
 
+/// Distance from `takeoff_m` to the farthest corner of the site's horizontal bounds, m: a
+/// larger disc adds only goals outside the site.
+fn site_reach_m(site: &Site, takeoff_m: [f64; 2]) -> f64 {
+    let (lo, hi) = site.bounds_m();
+    [lo.x, hi.x]
+        .into_iter()
+        .flat_map(|x| [lo.y, hi.y].map(|y| (x - takeoff_m[0]).hypot(y - takeoff_m[1])))
+        .fold(0.0, f64::max)
+}
+
 /// A coverage sweep. Everything but `site`, `takeoff` and `radius_m` has a default.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
 #[serde(deny_unknown_fields)]
@@ -159,8 +169,16 @@ impl SweepRequest {
             .get(&self.site)
             .ok_or_else(|| invalid("site", format!("unknown site '{}'", self.site)))?;
         let takeoff_m = resolve_point(&self.takeoff, site.geo_origin.as_ref(), "takeoff")?;
-        if !(self.radius_m.is_finite() && self.radius_m > 0.0) {
-            return Err(invalid("radius_m", "must be a positive number"));
+        let max_radius_m = site_reach_m(&site, takeoff_m);
+        if !(self.radius_m.is_finite() && self.radius_m > 0.0 && self.radius_m <= max_radius_m) {
+            return Err(invalid(
+                "radius_m",
+                format!(
+                    "must be positive and at most {max_radius_m:.0} m: the farthest corner of \
+site '{}' from the take-off point (every goal beyond it is outside the site)",
+                    self.site
+                ),
+            ));
         }
         if !(1..=MAX_GOALS).contains(&self.goals) {
             return Err(invalid("goals", format!("must be in [1, {MAX_GOALS}]")));
@@ -169,7 +187,11 @@ impl SweepRequest {
             return Err(invalid("risk_limit", "must be a number >= 0"));
         }
         let cell_m = self.map_cell_m.unwrap_or(self.radius_m / 25.0);
-        if !(cell_m.is_finite() && cell_m > 0.0 && self.radius_m / cell_m <= MAX_CELLS_PER_RADIUS) {
+        if !(cell_m.is_finite()
+            && cell_m > 0.0
+            && self.radius_m / cell_m <= MAX_CELLS_PER_RADIUS
+            && super::coverage::map_side_cells(self.radius_m, cell_m).is_some())
+        {
             return Err(invalid(
                 "map_cell_m",
                 format!("must be positive, at most {MAX_CELLS_PER_RADIUS} cells per radius"),
