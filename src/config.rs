@@ -180,6 +180,9 @@ fn read_keys_file(path: &Path) -> Result<Vec<String>, ConfigError> {
         .collect())
 }
 
+/// Longest accepted `request_timeout_s`, s.
+pub const MAX_REQUEST_TIMEOUT_S: f64 = 86_400.0;
+
 impl ServerConfig {
     /// Flags and environment over the TOML file over the defaults, validated.
     pub fn resolve(args: &ServeArgs) -> Result<Self, ConfigError> {
@@ -268,10 +271,17 @@ impl ServerConfig {
                 detail: format!("{} must be a positive number", self.sync_max_flight_hours),
             });
         }
-        if !(self.request_timeout_s.is_finite() && self.request_timeout_s > 0.0) {
+        // A day at most: beyond it a synchronous request is a job, and 1e20 s is no Duration.
+        if !(self.request_timeout_s.is_finite()
+            && self.request_timeout_s > 0.0
+            && self.request_timeout_s <= MAX_REQUEST_TIMEOUT_S)
+        {
             return Err(ConfigError::Invalid {
                 field: "request_timeout_s",
-                detail: format!("{} must be a positive number", self.request_timeout_s),
+                detail: format!(
+                    "{} must be a positive number of seconds, at most {MAX_REQUEST_TIMEOUT_S}",
+                    self.request_timeout_s
+                ),
             });
         }
         if self.threads == Some(0) {
@@ -355,5 +365,23 @@ mod tests {
                 ..
             })
         ));
+        // Found by fuzzing: 1e20 s was accepted and every synchronous request then panicked
+        // in Duration::from_secs_f64.
+        for t in [1e20, f64::INFINITY, -1.0, 0.0] {
+            let args = ServeArgs {
+                request_timeout_s: Some(t),
+                ..Default::default()
+            };
+            assert!(
+                matches!(
+                    ServerConfig::resolve(&args),
+                    Err(ConfigError::Invalid {
+                        field: "request_timeout_s",
+                        ..
+                    })
+                ),
+                "{t}"
+            );
+        }
     }
 }

@@ -75,7 +75,9 @@ pub async fn create_assessment(
     })?;
     let cancel = Arc::new(AtomicBool::new(false));
     let _guard = CancelOnDrop(cancel.clone());
-    let timeout = std::time::Duration::from_secs_f64(state.config.request_timeout_s);
+    // The setting is validated; a config built in code still must not panic here.
+    let timeout = std::time::Duration::try_from_secs_f64(state.config.request_timeout_s)
+        .unwrap_or(std::time::Duration::MAX);
     let started = std::time::Instant::now();
     let run = state.engine.assess(
         Lane::Interactive,
