@@ -47,6 +47,9 @@ pub fn wrap_deg_360(deg: f64) -> f64 {
 
 /// Wraps an angle in radians to `(-pi, pi]`.
 pub fn wrap_pi(rad: f64) -> f64 {
+    if rad > -std::f64::consts::PI && rad <= std::f64::consts::PI {
+        return rad; // most calls: already wrapped, and exact
+    }
     let two_pi = std::f64::consts::TAU;
     let mut w = rad.rem_euclid(two_pi);
     if w > std::f64::consts::PI {

@@ -94,6 +94,46 @@ fn hawkins_case1_is_physically_plausible() {
     assert_eq!(r.wind_field, "hawkins");
 }
 
+/// The default integration step is converged: Case 1 (CFD wind, turbulence, corners) flown
+/// with the default step and with a quarter of it, run for run on the same random streams,
+/// agrees within 0.5 % in mean energy and flight time.
+#[test]
+fn the_default_step_is_converged_on_case1() {
+    let Some(data) = common::data_dir() else {
+        return;
+    };
+    let ctx = context(&data);
+    let req = example("hawkins-case1.json", 64);
+    let mut valid = flightrisk::assess::validate_request(&req, &ctx).unwrap();
+    let v = valid.remove(0);
+    let fly = |dt_s: f64| {
+        let mut scn = v.scenario.clone();
+        scn.sim.dt_s = dt_s;
+        let mc = flightrisk::sim::run_monte_carlo(
+            &scn,
+            v.runs,
+            v.seed,
+            ctx.model.as_ref(),
+            &|_| {},
+            &std::sync::atomic::AtomicBool::new(false),
+        )
+        .unwrap();
+        let mean = |x: Vec<f64>| x.iter().sum::<f64>() / x.len() as f64;
+        (
+            mean(mc.completed_energies_kj()),
+            mean(mc.completed_flight_times_s()),
+        )
+    };
+    let default_dt = v.scenario.sim.dt_s;
+    let (e, t) = fly(default_dt);
+    let (e_fine, t_fine) = fly(default_dt / 4.0);
+    assert!(
+        (e / e_fine - 1.0).abs() < 0.005,
+        "{e} kJ against {e_fine} kJ"
+    );
+    assert!((t / t_fine - 1.0).abs() < 0.005, "{t} s against {t_fine} s");
+}
+
 /// A head wind faster than the vehicle can fly (tilt-limited to about 16 m/s of airspeed)
 /// cannot be flown into: every run fails, counts at the maximum risk, and nothing is dropped.
 #[test]
@@ -363,7 +403,10 @@ fn the_fitted_prediction_error_spreads_a_still_air_assessment() {
         &ctx.model.info().name,
     )
     .log_sigma;
-    assert!(fitted > 0.01, "no prediction error fitted for the test model");
+    assert!(
+        fitted > 0.01,
+        "no prediction error fitted for the test model"
+    );
     let spread = |profile| {
         let mut req = example("uniform-wind.json", 400);
         req.routes[0].profile = profile;

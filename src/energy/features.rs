@@ -82,15 +82,30 @@ impl FeatureRow {
 
     /// Features of one simulated instant, the air-relative velocity read through `anemometer`.
     pub fn from_sample(s: &FlightSample, anemometer: &AnemometerReader) -> Self {
-        let r = s.attitude.rotation();
-        let nose = r.column(0);
-        let left = r.column(1);
-        let up = r.column(2);
-        let aoa = nose.z.atan2(up.z);
-        let vertspd = s.v_mps.dot(&up.into_owned());
+        Self::from_sample_sc(s, anemometer, s.attitude.yaw_rad.sin_cos())
+    }
+
+    /// [`Self::from_sample`] with `(sin, cos)` of the sample's yaw already known (consecutive
+    /// samples mostly share a heading).
+    fn from_sample_sc(
+        s: &FlightSample,
+        anemometer: &AnemometerReader,
+        (sy, cy): (f64, f64),
+    ) -> Self {
+        // Columns of R = Rz(yaw) Ry(pitch) Rx(roll) (body FLU to ENU): the nose's vertical
+        // part, the left axis and the up axis.
+        let (sr, cr) = s.attitude.roll_rad.sin_cos();
+        let (sp, cp) = s.attitude.pitch_rad.sin_cos();
+        let nose_z = -sp;
+        let (lx, ly) = (sp * sr, cr);
+        let left = (cy * lx - sy * ly, sy * lx + cy * ly);
+        let (ux, uy) = (sp * cr, -sr);
+        let up = Vec3::new(cy * ux - sy * uy, sy * ux + cy * uy, cp * cr);
+        let aoa = nose_z.atan2(up.z);
+        let vertspd = s.v_mps.dot(&up);
         let (ve, vn) = (s.v_air_mps.x, s.v_air_mps.y);
-        let lh = crate::math::horizontal_norm(left.x, left.y).max(1e-12);
-        let (left_e, left_n) = (left.x / lh, left.y / lh);
+        let lh = crate::math::horizontal_norm(left.0, left.1).max(1e-12);
+        let (left_e, left_n) = (left.0 / lh, left.1 / lh);
         // Horizontal nose direction: the horizontal left direction turned 90 degrees clockwise.
         let (fwd_e, fwd_n) = (left_n, -left_e);
         let (airspeed, x, y) = anemometer.read(ve * fwd_e + vn * fwd_n, ve * left_e + vn * left_n);
@@ -112,10 +127,17 @@ pub fn features_from_samples(
     anemometer: &AnemometerModel,
 ) -> FeatureSequence {
     let reader = anemometer.reader();
+    let mut yaw = (f64::NAN, 0.0, 1.0);
     FeatureSequence {
         rows: samples
             .iter()
-            .map(|s| FeatureRow::from_sample(s, &reader))
+            .map(|s| {
+                if s.attitude.yaw_rad != yaw.0 {
+                    let (sy, cy) = s.attitude.yaw_rad.sin_cos();
+                    yaw = (s.attitude.yaw_rad, sy, cy);
+                }
+                FeatureRow::from_sample_sc(s, &reader, (yaw.1, yaw.2))
+            })
             .collect(),
         density_kgpm3: density_kgpm3 as f32,
         payload_kg: payload_kg as f32,

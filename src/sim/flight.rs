@@ -4,7 +4,7 @@ use super::Scenario;
 use super::TurbulenceSpec;
 use crate::energy::FlightSample;
 use crate::math::Vec3;
-use crate::vehicle::{Guidance, GuidanceState, VehicleState, step_dynamics};
+use crate::vehicle::{Dynamics, Guidance, GuidanceState, VehicleState};
 use crate::wind::{DrydenTurbulence, InletCondition, SteadyWind, UniformWind, WindField};
 use rand::Rng;
 use rand_distr::{Distribution, StandardNormal};
@@ -97,6 +97,7 @@ fn fly<R: Rng + ?Sized>(
         guidance.initial_yaw_rad(),
         mass * crate::math::GRAVITY_MPS2,
     );
+    let mut dynamics = Dynamics::new(&scn.vehicle, mass, rho, dt);
     let nominal_s = scn.nominal_duration_s();
     let timeout_s = sim.timeout_factor * nominal_s + sim.timeout_margin_s;
     let mut samples = Vec::with_capacity((nominal_s / sim.sample_period_s) as usize + 64);
@@ -125,16 +126,7 @@ fn fly<R: Rng + ?Sized>(
                 steady.velocity_at(&state.p_m)
             };
             let cmd = guidance.command(t, &state, &w_est, &scn.vehicle, mass, rho);
-            state = step_dynamics(
-                &state,
-                &cmd,
-                &scn.vehicle,
-                mass,
-                rho,
-                &(w_est + gust),
-                &noise,
-                dt,
-            );
+            state = dynamics.step(&state, &cmd, &(w_est + gust), &noise);
             t += dt;
         }
         if !(state

@@ -28,7 +28,9 @@ pub struct WindSpec {
 /// Integration and termination settings.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct SimParams {
-    /// Integration step, s. Default 0.05 (a quarter of the attitude time constant).
+    /// Integration step, s. Default 0.1, half the attitude time constant: the attitude lag is
+    /// integrated exactly, and Case 1's energy differs from a 0.025 s step by about 0.1 %
+    /// (`tests/engine.rs`, step convergence), far inside the energy model's own error.
     pub dt_s: f64,
     /// Period of recorded samples, s; must be a whole multiple of `dt_s`. Set to the energy
     /// model's sample period.
@@ -44,7 +46,7 @@ pub struct SimParams {
 impl Default for SimParams {
     fn default() -> Self {
         Self {
-            dt_s: 0.05,
+            dt_s: 0.1,
             sample_period_s: 0.1,
             timeout_factor: 3.0,
             timeout_margin_s: 60.0,

@@ -25,9 +25,15 @@ pub struct Attitude {
 impl Attitude {
     /// Thrust direction (body z) in the world frame.
     pub fn thrust_axis(&self) -> Vec3 {
+        self.thrust_axis_sc(self.yaw_rad.sin_cos())
+    }
+
+    /// [`Self::thrust_axis`] with `(sin, cos)` of the yaw already known.
+    pub fn thrust_axis_sc(&self, (sy, cy): (f64, f64)) -> Vec3 {
         let (sr, cr) = self.roll_rad.sin_cos();
         let (sp, cp) = self.pitch_rad.sin_cos();
-        rot_z(self.yaw_rad) * Vec3::new(sp * cr, -sr, cp * cr)
+        let (x, y) = (sp * cr, -sr);
+        Vec3::new(cy * x - sy * y, sy * x + cy * y, cp * cr)
     }
 
     /// Roll and pitch that point the thrust axis along `dir` (world) at heading `yaw_rad`.
@@ -99,46 +105,77 @@ pub struct ActuatorCommand {
     pub thrust_n: f64,
 }
 
-/// One step of `dt_s`. `wind_mps` is the total wind at the vehicle, `noise_mps2` one draw of d.
-#[allow(clippy::too_many_arguments)]
-pub fn step_dynamics(
-    s: &VehicleState,
-    cmd: &ActuatorCommand,
-    params: &VehicleParams,
+/// The dynamics of one flight at a fixed step: everything that does not change between steps
+/// (the attitude lag factor, the yaw-rate step, mass and density) computed once, and the yaw's
+/// sine and cosine kept while the heading holds (most steps), since each step needs the thrust
+/// axis.
+#[derive(Debug, Clone)]
+pub struct Dynamics<'a> {
+    params: &'a VehicleParams,
     total_mass_kg: f64,
     rho_kgpm3: f64,
-    wind_mps: &Vec3,
-    noise_mps2: &Vec3,
     dt_s: f64,
-) -> VehicleState {
-    let k = 1.0 - (-dt_s / params.attitude_time_constant_s).exp();
-    let max_dyaw = params.max_yaw_rate_dps.to_radians() * dt_s;
-    let dyaw = wrap_pi(cmd.attitude.yaw_rad - s.attitude.yaw_rad).clamp(-max_dyaw, max_dyaw);
-    let attitude = Attitude {
-        roll_rad: s.attitude.roll_rad + k * (cmd.attitude.roll_rad - s.attitude.roll_rad),
-        pitch_rad: s.attitude.pitch_rad + k * (cmd.attitude.pitch_rad - s.attitude.pitch_rad),
-        yaw_rad: wrap_pi(s.attitude.yaw_rad + dyaw),
-    };
-    let thrust_n = cmd.thrust_n.clamp(0.0, params.max_thrust_n);
-    let force =
-        attitude.thrust_axis() * thrust_n + drag_force_n(params, rho_kgpm3, &(s.v_mps - wind_mps));
-    let accel = force / total_mass_kg - Vec3::new(0.0, 0.0, GRAVITY_MPS2) + noise_mps2;
-    let mut v = s.v_mps + accel * dt_s;
-    let mut p = s.p_m + v * dt_s;
-    // Ground contact: the ground (z = 0) carries the vehicle; no sinking, no bounce.
-    if p.z < 0.0 {
-        p.z = 0.0;
-        v.z = v.z.max(0.0);
-        if thrust_n < total_mass_kg * GRAVITY_MPS2 {
-            v.x *= 0.5;
-            v.y *= 0.5;
+    /// `1 - e^(-dt / tau)`.
+    lag: f64,
+    max_dyaw_rad: f64,
+    /// `(yaw, sin, cos)` of the last step.
+    yaw_sc: (f64, f64, f64),
+}
+
+impl<'a> Dynamics<'a> {
+    pub fn new(params: &'a VehicleParams, total_mass_kg: f64, rho_kgpm3: f64, dt_s: f64) -> Self {
+        Self {
+            params,
+            total_mass_kg,
+            rho_kgpm3,
+            dt_s,
+            lag: 1.0 - (-dt_s / params.attitude_time_constant_s).exp(),
+            max_dyaw_rad: params.max_yaw_rate_dps.to_radians() * dt_s,
+            yaw_sc: (0.0, 0.0, 1.0),
         }
     }
-    VehicleState {
-        p_m: p,
-        v_mps: v,
-        attitude,
-        thrust_n,
+
+    /// One step. `wind_mps` is the total wind at the vehicle, `noise_mps2` one draw of d.
+    pub fn step(
+        &mut self,
+        s: &VehicleState,
+        cmd: &ActuatorCommand,
+        wind_mps: &Vec3,
+        noise_mps2: &Vec3,
+    ) -> VehicleState {
+        let (k, dt_s, m) = (self.lag, self.dt_s, self.total_mass_kg);
+        let dyaw = wrap_pi(cmd.attitude.yaw_rad - s.attitude.yaw_rad)
+            .clamp(-self.max_dyaw_rad, self.max_dyaw_rad);
+        let attitude = Attitude {
+            roll_rad: s.attitude.roll_rad + k * (cmd.attitude.roll_rad - s.attitude.roll_rad),
+            pitch_rad: s.attitude.pitch_rad + k * (cmd.attitude.pitch_rad - s.attitude.pitch_rad),
+            yaw_rad: wrap_pi(s.attitude.yaw_rad + dyaw),
+        };
+        if attitude.yaw_rad != self.yaw_sc.0 {
+            let (sy, cy) = attitude.yaw_rad.sin_cos();
+            self.yaw_sc = (attitude.yaw_rad, sy, cy);
+        }
+        let thrust_n = cmd.thrust_n.clamp(0.0, self.params.max_thrust_n);
+        let force = attitude.thrust_axis_sc((self.yaw_sc.1, self.yaw_sc.2)) * thrust_n
+            + drag_force_n(self.params, self.rho_kgpm3, &(s.v_mps - wind_mps));
+        let accel = force / m - Vec3::new(0.0, 0.0, GRAVITY_MPS2) + noise_mps2;
+        let mut v = s.v_mps + accel * dt_s;
+        let mut p = s.p_m + v * dt_s;
+        // Ground contact: the ground (z = 0) carries the vehicle; no sinking, no bounce.
+        if p.z < 0.0 {
+            p.z = 0.0;
+            v.z = v.z.max(0.0);
+            if thrust_n < m * GRAVITY_MPS2 {
+                v.x *= 0.5;
+                v.y *= 0.5;
+            }
+        }
+        VehicleState {
+            p_m: p,
+            v_mps: v,
+            attitude,
+            thrust_n,
+        }
     }
 }
 
@@ -193,17 +230,9 @@ mod tests {
             attitude: s.attitude,
             thrust_n: w,
         };
+        let mut dynamics = Dynamics::new(&p, p.mass_kg, 1.2, 0.05);
         for _ in 0..1000 {
-            s = step_dynamics(
-                &s,
-                &cmd,
-                &p,
-                p.mass_kg,
-                1.2,
-                &Vec3::zeros(),
-                &Vec3::zeros(),
-                0.05,
-            );
+            s = dynamics.step(&s, &cmd, &Vec3::zeros(), &Vec3::zeros());
         }
         assert_abs_diff_eq!(s.p_m, Vec3::new(0.0, 0.0, 20.0), epsilon = 1e-9);
     }
@@ -218,8 +247,9 @@ mod tests {
             thrust_n: w,
         };
         let wind = Vec3::new(5.0, 0.0, 0.0);
+        let mut dynamics = Dynamics::new(p, p.mass_kg, 1.2, dt_s);
         for _ in 0..steps {
-            s = step_dynamics(&s, &cmd, p, p.mass_kg, 1.2, &wind, &Vec3::zeros(), dt_s);
+            s = dynamics.step(&s, &cmd, &wind, &Vec3::zeros());
         }
         s
     }

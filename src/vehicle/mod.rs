@@ -9,6 +9,6 @@ mod profile;
 
 pub use calibration::{AnemometerModel, M100Calibration};
 pub use controller::{ControllerParams, Guidance, GuidanceState, leg_speed_mps};
-pub use dynamics::{Attitude, VehicleState, drag_force_n, step_dynamics};
+pub use dynamics::{ActuatorCommand, Attitude, Dynamics, VehicleState, drag_force_n};
 pub use params::{ParamsError, VehicleParams};
 pub use profile::FlightProfile;
