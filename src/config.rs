@@ -47,6 +47,14 @@ pub struct ServeArgs {
     /// Default 500 (Case 1 with 1000 runs is 22 h).
     #[arg(long, env = "FLIGHTRISK_SYNC_MAX_FLIGHT_HOURS")]
     pub sync_max_flight_hours: Option<f64>,
+    /// Simulated flight time (runs x route duration) one assessment job may ask for, hours.
+    /// Default 50000 (about 10 minutes of the s-TCN on 2 cores).
+    #[arg(long, env = "FLIGHTRISK_JOB_MAX_FLIGHT_HOURS")]
+    pub job_max_flight_hours: Option<f64>,
+    /// Longest flight of one run (its route at its commanded speeds, hovers included), hours;
+    /// a run keeps its samples until inference, so this bounds its memory. Default 4.
+    #[arg(long, env = "FLIGHTRISK_MAX_RUN_HOURS")]
+    pub max_run_hours: Option<f64>,
     /// Synchronous assessments computed at once; more get 429. Default 4.
     #[arg(long, env = "FLIGHTRISK_MAX_CONCURRENT_SYNC")]
     pub max_concurrent_sync: Option<usize>,
@@ -86,6 +94,8 @@ struct FileConfig {
     max_runs_per_route: Option<usize>,
     sync_max_runs: Option<usize>,
     sync_max_flight_hours: Option<f64>,
+    job_max_flight_hours: Option<f64>,
+    max_run_hours: Option<f64>,
     max_concurrent_sync: Option<usize>,
     sweep_max_runs: Option<usize>,
     max_queued_jobs: Option<usize>,
@@ -109,6 +119,8 @@ pub struct ServerConfig {
     pub max_runs_per_route: usize,
     pub sync_max_runs: usize,
     pub sync_max_flight_hours: f64,
+    pub job_max_flight_hours: f64,
+    pub max_run_hours: f64,
     pub max_concurrent_sync: usize,
     pub sweep_max_runs: usize,
     pub max_queued_jobs: usize,
@@ -131,6 +143,8 @@ impl Default for ServerConfig {
             max_runs_per_route: 100_000,
             sync_max_runs: 20_000,
             sync_max_flight_hours: 500.0,
+            job_max_flight_hours: 50_000.0,
+            max_run_hours: 4.0,
             max_concurrent_sync: 4,
             sweep_max_runs: 2_000_000,
             max_queued_jobs: 100,
@@ -227,6 +241,8 @@ impl ServerConfig {
             max_runs_per_route: pick!(max_runs_per_route),
             sync_max_runs: pick!(sync_max_runs),
             sync_max_flight_hours: pick!(sync_max_flight_hours),
+            job_max_flight_hours: pick!(job_max_flight_hours),
+            max_run_hours: pick!(max_run_hours),
             max_concurrent_sync: pick!(max_concurrent_sync),
             sweep_max_runs: pick!(sweep_max_runs),
             max_queued_jobs: pick!(max_queued_jobs),
@@ -265,11 +281,18 @@ impl ServerConfig {
                 detail: format!("at most {}", crate::sim::RunCount::MAX),
             });
         }
-        if !(self.sync_max_flight_hours.is_finite() && self.sync_max_flight_hours > 0.0) {
-            return Err(ConfigError::Invalid {
-                field: "sync_max_flight_hours",
-                detail: format!("{} must be a positive number", self.sync_max_flight_hours),
-            });
+        let hours = [
+            ("sync_max_flight_hours", self.sync_max_flight_hours),
+            ("job_max_flight_hours", self.job_max_flight_hours),
+            ("max_run_hours", self.max_run_hours),
+        ];
+        for (field, v) in hours {
+            if !(v.is_finite() && v > 0.0) {
+                return Err(ConfigError::Invalid {
+                    field,
+                    detail: format!("{v} must be a positive number of hours"),
+                });
+            }
         }
         // A day at most: beyond it a synchronous request is a job, and 1e20 s is no Duration.
         if !(self.request_timeout_s.is_finite()
@@ -299,6 +322,7 @@ impl ServerConfig {
             max_routes: self.max_routes,
             max_waypoints: self.max_waypoints,
             max_runs_per_route: self.max_runs_per_route,
+            max_run_duration_s: self.max_run_hours * 3600.0,
         }
     }
 

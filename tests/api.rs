@@ -204,6 +204,7 @@ async fn every_kind_of_bad_input_gets_a_problem_naming_the_field() {
     let config = ServerConfig {
         sync_max_runs: 1000,
         sync_max_flight_hours: 5.0,
+        job_max_flight_hours: 1000.0,
         max_runs_per_route: 5000,
         max_body_bytes: 64 * 1024,
         ..Default::default()
@@ -317,6 +318,30 @@ async fn every_kind_of_bad_input_gets_a_problem_naming_the_field() {
             "{body}: expected a field starting with {field}, got {p}"
         );
     }
+    // One run longer than max_run_hours (4 h of hovers; a run's samples are kept until
+    // inference, 17 MB per flight-hour): refused, naming the waypoints, on both endpoints.
+    let mut long_run = request(10, 1);
+    for w in long_run["routes"][0]["waypoints"].as_array_mut().unwrap() {
+        w["hover_s"] = json!(3600.0);
+    }
+    for path in ["/v1/assessments", "/v1/assessment-jobs"] {
+        let p = problem(
+            app.post(path, &long_run).await,
+            StatusCode::UNPROCESSABLE_ENTITY,
+        )
+        .await;
+        assert_eq!(p["errors"][0]["field"], "routes[0].waypoints", "{p}");
+    }
+    // A job has a budget too (runs x route duration): 5000 runs of a 0.4 h route is 2000 h
+    // against the 1000 h configured here.
+    let mut big_job = request(5000, 1);
+    big_job["routes"][0]["waypoints"][2]["hover_s"] = json!(1400.0);
+    let p = problem(
+        app.post("/v1/assessment-jobs", &big_job).await,
+        StatusCode::UNPROCESSABLE_ENTITY,
+    )
+    .await;
+    assert_eq!(p["errors"][0]["field"], "routes", "{p}");
     // Larger than the synchronous budget: pointed to the job endpoint.
     let p = problem(
         app.post("/v1/assessments", &request(2000, 1)).await,

@@ -5,7 +5,7 @@ use super::extract::ApiJson;
 use super::jobs::{JobStatusDto, enqueue};
 use super::problem::{ApiError, Problem};
 use crate::assess::dto::{AssessmentRequest, AssessmentResponse};
-use crate::assess::validate_request;
+use crate::assess::{AssessError, FieldError, simulated_flight_hours, validate_request};
 use crate::jobs::{ASSESSMENT, CancelOnDrop, Lane};
 use axum::extract::State;
 use axum::http::HeaderMap;
@@ -51,11 +51,7 @@ pub async fn create_assessment(
         });
     }
     // Runs times route duration bounds the work, whatever the mix of runs and route lengths.
-    let flight_hours: f64 = valid
-        .iter()
-        .map(|v| v.runs.get() as f64 * v.scenario.nominal_duration_s())
-        .sum::<f64>()
-        / 3600.0;
+    let flight_hours = simulated_flight_hours(&valid);
     if flight_hours > state.config.sync_max_flight_hours {
         return Err(ApiError::TooLargeForSync {
             detail: format!(
@@ -126,6 +122,17 @@ pub async fn create_assessment_job(
     headers: HeaderMap,
     ApiJson(req): ApiJson<AssessmentRequest>,
 ) -> Result<Response, ApiError> {
-    validate_request(&req, &state.engine.ctx)?;
+    let valid = validate_request(&req, &state.engine.ctx)?;
+    let flight_hours = simulated_flight_hours(&valid);
+    if flight_hours > state.config.job_max_flight_hours {
+        return Err(AssessError::Invalid(vec![FieldError {
+            field: "routes".into(),
+            detail: format!(
+                "{flight_hours:.0} h of simulated flight in total (runs x route duration); a job takes at most {} h",
+                state.config.job_max_flight_hours
+            ),
+        }])
+        .into());
+    }
     enqueue(&state, &headers, ASSESSMENT, &req, Vec::new()).await
 }

@@ -21,6 +21,9 @@ pub struct Limits {
     pub max_routes: usize,
     pub max_waypoints: usize,
     pub max_runs_per_route: usize,
+    /// Longest nominal duration of one run, s: a run keeps its samples until inference, so
+    /// this bounds the memory of one run.
+    pub max_run_duration_s: f64,
 }
 
 impl Default for Limits {
@@ -29,8 +32,19 @@ impl Default for Limits {
             max_routes: 100,
             max_waypoints: 1000,
             max_runs_per_route: 100_000,
+            max_run_duration_s: 4.0 * 3600.0,
         }
     }
+}
+
+/// Simulated flight time the routes ask for, runs x nominal duration, hours: the work of a
+/// request, whatever its mix of runs and route lengths.
+pub fn simulated_flight_hours(routes: &[ValidRoute]) -> f64 {
+    routes
+        .iter()
+        .map(|v| v.runs.get() as f64 * v.scenario.nominal_duration_s())
+        .sum::<f64>()
+        / 3600.0
 }
 
 /// What an assessment needs besides the request: loaded once, shared.

@@ -109,30 +109,34 @@ pub fn validate_route(
             Ok(profile),
             Ok(level),
             Ok(runs),
-        ) => Ok(ValidRoute {
-            scenario: Scenario {
-                route,
-                vehicle,
-                controller: flight_profile.controller(),
-                anemometer: flight_profile.anemometer(),
-                payload_kg: r.payload_kg,
-                density_kgpm3,
-                wind: WindSpec {
-                    site,
-                    inlet,
-                    turbulence,
+        ) => within_duration(
+            ValidRoute {
+                scenario: Scenario {
+                    route,
+                    vehicle,
+                    controller: flight_profile.controller(),
+                    anemometer: flight_profile.anemometer(),
+                    payload_kg: r.payload_kg,
+                    density_kgpm3,
+                    wind: WindSpec {
+                        site,
+                        inlet,
+                        turbulence,
+                    },
+                    prediction_error: PredictionError::fitted(flight_profile, &model.name),
+                    sim: SimParams {
+                        sample_period_s: model.sample_period_s,
+                        ..SimParams::default()
+                    },
                 },
-                prediction_error: PredictionError::fitted(flight_profile, &model.name),
-                sim: SimParams {
-                    sample_period_s: model.sample_period_s,
-                    ..SimParams::default()
-                },
+                runs,
+                seed: r.seed,
+                profile,
+                level,
             },
-            runs,
-            seed: r.seed,
-            profile,
-            level,
-        }),
+            &at,
+            limits,
+        ),
         (geometry, vehicle, density, inlet, turbulence, profile, level, runs) => Err([
             geometry.err(),
             vehicle.err(),
@@ -146,6 +150,29 @@ pub fn validate_route(
         .into_iter()
         .flatten()
         .collect()),
+    }
+}
+
+/// Refuses a route whose one run would last longer than the limit (its samples are kept until
+/// inference, so this bounds a run's memory).
+fn within_duration(
+    v: ValidRoute,
+    at: &str,
+    limits: &Limits,
+) -> Result<ValidRoute, Vec<FieldError>> {
+    let s = v.scenario.nominal_duration_s();
+    if s <= limits.max_run_duration_s {
+        Ok(v)
+    } else {
+        Err(vec![err(
+            at,
+            "waypoints",
+            format!(
+                "one flight of this route lasts {:.1} h at its commanded speeds and hovers; at most {:.1} h are accepted",
+                s / 3600.0,
+                limits.max_run_duration_s / 3600.0
+            ),
+        )])
     }
 }
 

@@ -9,8 +9,8 @@ mod scenario;
 
 pub use flight::{FailureKind, FlightOutcome, simulate_flight};
 pub use monte_carlo::{
-    MonteCarloError, MonteCarloResult, RunCount, RunCountError, RunOutcome, run_monte_carlo,
-    run_rng,
+    CHUNK_FLIGHT_S, CHUNK_RUNS, MonteCarloError, MonteCarloResult, RunCount, RunCountError,
+    RunOutcome, chunk_runs, run_monte_carlo, run_rng,
 };
 pub use prediction_error::{
     ModelSpread, PREDICTION_ERROR_FILE, PredictionError, PredictionErrorFit,

@@ -1,8 +1,13 @@
 //! The seeded, parallel Monte Carlo over runs.
 //!
 //! Determinism: run `i` draws all its randomness from ChaCha8 stream `i` of the request's seed,
-//! and runs are grouped into fixed chunks of [`CHUNK_RUNS`] by index (not by thread), so the
-//! energy model sees identical batches: the result is bit-identical for any thread count.
+//! and runs are grouped into fixed chunks by index (not by thread; [`chunk_runs`] depends only
+//! on the scenario), so the energy model sees identical batches: the result is bit-identical
+//! for any thread count.
+//!
+//! Memory: a chunk's flights are kept, every sample, until its inference (about 17 MB per
+//! simulated flight-hour with the features and the model's activations), so a chunk holds at
+//! most [`CHUNK_FLIGHT_S`] of nominal flight: 32 short runs, or one long one.
 
 use super::{FailureKind, Scenario, simulate_flight};
 use crate::energy::{EnergyError, EnergyModel, FeatureSequence, energy_kj, features_from_samples};
@@ -13,8 +18,19 @@ use rayon::prelude::*;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
 
-/// Runs simulated and inferred together, one rayon task each.
+/// Most runs simulated and inferred together, one rayon task each.
 pub const CHUNK_RUNS: usize = 32;
+
+/// Nominal flight time one chunk may hold, s (4 h: about 70 MB per worker thread; routes up to
+/// 7.5 minutes keep full chunks).
+pub const CHUNK_FLIGHT_S: f64 = 14_400.0;
+
+/// Runs per chunk of a route lasting `nominal_duration_s`: [`CHUNK_RUNS`], fewer for long
+/// routes, at least one.
+pub fn chunk_runs(nominal_duration_s: f64) -> usize {
+    let per_run = nominal_duration_s.max(1.0);
+    ((CHUNK_FLIGHT_S / per_run).floor() as usize).clamp(1, CHUNK_RUNS)
+}
 
 /// Number of Monte Carlo runs, 1 ..= [`RunCount::MAX`].
 #[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord)]
@@ -113,14 +129,15 @@ pub fn run_monte_carlo(
 ) -> Result<MonteCarloResult, MonteCarloError> {
     let start = Instant::now();
     let n = runs.get();
+    let size = chunk_runs(scn.nominal_duration_s());
     let done = std::sync::atomic::AtomicUsize::new(0);
-    let chunks: Vec<ChunkResult> = (0..n.div_ceil(CHUNK_RUNS))
+    let chunks: Vec<ChunkResult> = (0..n.div_ceil(size))
         .into_par_iter()
         .map(|c| {
             if cancel.load(Ordering::Relaxed) {
                 return Err(MonteCarloError::Cancelled);
             }
-            let range = c * CHUNK_RUNS..((c + 1) * CHUNK_RUNS).min(n);
+            let range = c * size..((c + 1) * size).min(n);
             let len = range.len();
             let r = run_chunk(scn, range, seed, model)?;
             progress(done.fetch_add(len, Ordering::Relaxed) + len);
@@ -215,4 +232,20 @@ fn run_chunk(
         simulation: t1 - t0,
         inference: t2 - t1,
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A chunk holds at most 4 h of nominal flight: Case 1 (95 s) keeps 32 runs, a 1 h route
+    /// gets 4, a 4 h route 1, and nothing gets 0.
+    #[test]
+    fn chunks_hold_a_bounded_flight_time() {
+        assert_eq!(chunk_runs(95.0), CHUNK_RUNS);
+        assert_eq!(chunk_runs(3600.0), 4);
+        assert_eq!(chunk_runs(4.0 * 3600.0), 1);
+        assert_eq!(chunk_runs(100.0 * 3600.0), 1);
+        assert_eq!(chunk_runs(0.0), CHUNK_RUNS);
+    }
 }
