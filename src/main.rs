@@ -113,6 +113,10 @@ enum Command {
         /// Print a summary per model, profile, wind and set instead of writing the report.
         #[arg(long)]
         summary: bool,
+        /// Feed the energy models the true air-relative velocity instead of the profile's
+        /// simulated anemometer (for models trained with `model train --true-airspeed`).
+        #[arg(long)]
+        ideal_anemometer: bool,
     },
 }
 
@@ -232,6 +236,11 @@ enum ModelCommand {
         /// TrueType font for the plots' text (default: the embedded DejaVu Sans).
         #[arg(long)]
         font: Option<PathBuf>,
+        /// Train the TCNs on the anemometer readings turned back into the true air-relative
+        /// velocity (the calibrated sensor model inverted), named `<arch>-true-air`: the
+        /// alternative to simulating the sensor. Replay them with `validate --anemometer ideal`.
+        #[arg(long)]
+        true_airspeed: bool,
     },
     /// Fit the Liu 2017 model on the training flights and write its manifest with metrics.
     FitLiu {
@@ -321,6 +330,7 @@ fn main() -> Result<()> {
             calibrate,
             calibrate_spread,
             summary,
+            ideal_anemometer,
         } => {
             let opts = flightrisk::replay::report::ValidateOptions {
                 data_dir: cli.data_dir.join("m100-energy"),
@@ -329,6 +339,7 @@ fn main() -> Result<()> {
                 runs,
                 distribution_runs,
                 seed,
+                ideal_anemometer,
             };
             if calibrate {
                 let out = Path::new(flightrisk::vehicle::calibration::CALIBRATION_FILE);
@@ -391,6 +402,7 @@ fn main() -> Result<()> {
             max_epochs,
             seed,
             font,
+            true_airspeed,
         }) => train_models(
             &cli.data_dir,
             &split,
@@ -399,6 +411,7 @@ fn main() -> Result<()> {
             max_epochs,
             seed,
             font.as_deref(),
+            true_airspeed,
         ),
         #[cfg(feature = "train")]
         Command::Model(ModelCommand::Report {
@@ -708,6 +721,7 @@ fn read_split(path: &Path) -> Result<split::Split> {
 }
 
 #[cfg(feature = "train")]
+#[allow(clippy::too_many_arguments)]
 fn train_models(
     data_dir: &Path,
     split_path: &Path,
@@ -716,14 +730,23 @@ fn train_models(
     max_epochs: usize,
     seed: u64,
     font: Option<&Path>,
+    true_airspeed: bool,
 ) -> Result<()> {
     use flightrisk::train::pipeline;
     use flightrisk::train::tcn::TcnConfig;
-    let sets = pipeline::load_sets(&data_dir.join("m100-energy"), &read_split(split_path)?)?;
-    for (name, filters) in [("s-tcn", 16), ("b-tcn", 64)] {
-        if arch != "all" && arch != name {
+    let mut sets = pipeline::load_sets(&data_dir.join("m100-energy"), &read_split(split_path)?)?;
+    if true_airspeed {
+        sets = sets.with_true_airspeed(&flightrisk::vehicle::calibration::m100().anemometer);
+    }
+    for (arch_name, filters) in [("s-tcn", 16), ("b-tcn", 64)] {
+        if arch != "all" && arch != arch_name {
             continue;
         }
+        let name = &if true_airspeed {
+            format!("{arch_name}-true-air")
+        } else {
+            arch_name.to_string()
+        };
         let cfg = TcnConfig {
             filters,
             seed,
@@ -744,6 +767,10 @@ fn train_models(
                 )
             },
         )?;
+    }
+    if true_airspeed {
+        // The experiment's models are replayed by `validate`, not reported beside the shipped.
+        return Ok(());
     }
     for (name, units) in [("s-lstm", 16), ("b-lstm", 64)] {
         if arch != "all" && arch != name {

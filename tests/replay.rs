@@ -107,6 +107,7 @@ fn held_out_test_flights_replay_within_3_percent_energy_bias() {
             wind: WindMode::Estimated,
             runs: RunCount::new(4).unwrap(),
             prediction_error: false,
+            ideal_anemometer: false,
         };
         let r = replay(&case, setting, wind.as_ref(), model.as_ref(), 7).unwrap();
         errors.push(r.energy_error());

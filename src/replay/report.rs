@@ -21,6 +21,8 @@ pub struct ValidateOptions {
     /// Runs per flight for the wind distribution with turbulence.
     pub distribution_runs: usize,
     pub seed: u64,
+    /// Feed the models the true air-relative velocity instead of the profile's anemometer.
+    pub ideal_anemometer: bool,
 }
 
 /// Fits the flight profile on the reliable training and validation flights of the triangle and
@@ -69,12 +71,14 @@ pub fn write_spread_calibration(opts: &ValidateOptions, out: &Path) -> anyhow::R
             wind: WindMode::Estimated,
             runs: RunCount::new(opts.runs as u64)?,
             prediction_error: false,
+            ideal_anemometer: opts.ideal_anemometer,
         },
         Setting {
             profile,
             wind: WindMode::Distribution,
             runs: RunCount::new(opts.distribution_runs as u64)?,
             prediction_error: false,
+            ideal_anemometer: opts.ideal_anemometer,
         },
     ];
     let mut models = std::collections::BTreeMap::new();
@@ -143,6 +147,7 @@ fn settings(opts: &ValidateOptions, distribution: bool) -> anyhow::Result<Vec<Se
                 wind,
                 runs,
                 prediction_error: false,
+                ideal_anemometer: opts.ideal_anemometer,
             })
         })
         .collect();
@@ -154,6 +159,7 @@ fn settings(opts: &ValidateOptions, distribution: bool) -> anyhow::Result<Vec<Se
                 wind: WindMode::Distribution,
                 runs: RunCount::new(opts.distribution_runs as u64)?,
                 prediction_error,
+                ideal_anemometer: opts.ideal_anemometer,
             });
         }
     }
@@ -274,6 +280,7 @@ fn write_figures(
             wind: WindMode::Estimated,
             runs: RunCount::new(1)?,
             prediction_error: false,
+            ideal_anemometer: opts.ideal_anemometer,
         };
         let seed = opts.seed.wrapping_add(id as u64);
         let (t, p) = super::run::simulated_power(case, setting, wind, model.as_ref(), seed)?;

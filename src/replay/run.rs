@@ -230,6 +230,9 @@ pub struct Setting {
     /// Whether each run's energy carries the fitted [`PredictionError`] (the full predictive
     /// distribution, as the service answers) or not (the simulation alone).
     pub prediction_error: bool,
+    /// Whether the energy model reads the true air-relative velocity instead of the profile's
+    /// simulated anemometer (models trained with `model train --true-airspeed`).
+    pub ideal_anemometer: bool,
 }
 
 /// Flies `case` `s.runs` times (seeded) and compares with the measurement.
@@ -247,8 +250,11 @@ pub fn replay(
     } else {
         PredictionError::NONE
     };
-    let scn = scenario(case, s.profile, s.wind, wind, error, info.sample_period_s)
+    let mut scn = scenario(case, s.profile, s.wind, wind, error, info.sample_period_s)
         .map_err(|source| ReplayError::Route { flight, source })?;
+    if s.ideal_anemometer {
+        scn.anemometer = crate::vehicle::AnemometerModel::IDEAL;
+    }
     let mc = run_monte_carlo(&scn, s.runs, seed, model, &|_| {}, &AtomicBool::new(false))
         .map_err(|source| ReplayError::Engine { flight, source })?;
     let energies = mc.completed_energies_kj();
@@ -301,8 +307,11 @@ pub fn simulated_power(
 ) -> Result<(Vec<f64>, Vec<f64>), ReplayError> {
     let flight = case.sheet.flight;
     let dt = model.info().sample_period_s;
-    let scn = scenario(case, s.profile, s.wind, wind, PredictionError::NONE, dt)
+    let mut scn = scenario(case, s.profile, s.wind, wind, PredictionError::NONE, dt)
         .map_err(|source| ReplayError::Route { flight, source })?;
+    if s.ideal_anemometer {
+        scn.anemometer = crate::vehicle::AnemometerModel::IDEAL;
+    }
     let run = crate::sim::simulate_flight(&scn, &mut crate::sim::run_rng(seed, 0));
     if run.failure.is_some() {
         return Err(ReplayError::NoCompletedRun { flight });

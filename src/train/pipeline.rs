@@ -26,6 +26,27 @@ pub struct Sets {
 }
 
 impl Sets {
+    /// Every flight's anemometer readings turned back into the true air-relative velocity
+    /// through `sensor` ([`crate::vehicle::AnemometerModel::true_flow`]): inputs a simulator can
+    /// produce without a sensor model (the alternative measured in `models/VALIDATION.md`).
+    pub fn with_true_airspeed(mut self, sensor: &crate::vehicle::AnemometerModel) -> Self {
+        for (_, flights) in &mut self.sets {
+            for f in flights {
+                for r in &mut f.rows {
+                    let (speed, x, y) = sensor.true_flow(
+                        r.airspeed_mps as f64,
+                        r.airspeed_x_mps as f64,
+                        r.airspeed_y_mps as f64,
+                    );
+                    r.airspeed_mps = speed as f32;
+                    r.airspeed_x_mps = x as f32;
+                    r.airspeed_y_mps = y as f32;
+                }
+            }
+        }
+        self
+    }
+
     pub fn get(&self, name: &str) -> Vec<&Flight> {
         self.sets
             .iter()

@@ -99,6 +99,22 @@ impl AnemometerModel {
     pub fn read(&self, x: f64, y: f64) -> (f64, f64, f64) {
         self.reader().read(x, y)
     }
+
+    /// The inverse of [`Self::read`]: the true horizontal air-relative velocity
+    /// `(speed, nose, left)` behind a reading, m/s; readings at or below the wash floor are
+    /// still air.
+    pub fn true_flow(&self, magnitude: f64, x: f64, y: f64) -> (f64, f64, f64) {
+        let rotated_sq =
+            (magnitude * magnitude - self.wash_floor_mps * self.wash_floor_mps).max(0.0);
+        let h = x.hypot(y);
+        if rotated_sq < 1e-18 || h < 1e-12 {
+            return (0.0, 0.0, 0.0);
+        }
+        let speed = rotated_sq.sqrt() / self.gain;
+        let (s, c) = (-self.angle_bias_deg).to_radians().sin_cos();
+        let (ux, uy) = (x / h, y / h);
+        (speed, speed * (c * ux - s * uy), speed * (s * ux + c * uy))
+    }
 }
 
 /// [`AnemometerModel`] as `A = [[a, -c], [c, a]]` and the squared wash floor.
@@ -159,5 +175,19 @@ mod tests {
         assert_abs_diff_eq!(x, 0.0, epsilon = 1e-12);
         assert_abs_diff_eq!(y, 5.0, epsilon = 1e-12);
         assert_eq!(AnemometerModel::IDEAL.read(3.0, -4.0), (5.0, 3.0, -4.0));
+    }
+
+    #[test]
+    fn true_flow_inverts_a_reading() {
+        let a = m100().anemometer;
+        for (x, y) in [(8.0, 0.5), (-2.0, 3.0), (0.3, -6.0)] {
+            let (m, rx, ry) = a.read(x, y);
+            let (speed, tx, ty) = a.true_flow(m, rx, ry);
+            assert_abs_diff_eq!(tx, x, epsilon = 1e-9);
+            assert_abs_diff_eq!(ty, y, epsilon = 1e-9);
+            assert_abs_diff_eq!(speed, f64::hypot(x, y), epsilon = 1e-9);
+        }
+        let (m, rx, ry) = a.read(0.0, 0.0);
+        assert_eq!(a.true_flow(m, rx, ry), (0.0, 0.0, 0.0));
     }
 }
