@@ -930,3 +930,51 @@ fn committed_openapi_matches_the_code() {
         assert!(doc["paths"].get(p).is_some(), "{p} missing");
     }
 }
+
+/// A sweep failed by a helper (here: the test, holding one chunk under a long lease as a
+/// helper would, then failing the job) stops its owner: the owner no longer waits for the
+/// chunk for `job_retention_s`, so the single job worker is free for the next job.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_sweep_failed_by_a_helper_frees_its_owner() {
+    let app = spawn_app(ServerConfig::default(), None).await;
+    let job: Value = app
+        .post("/v1/sweeps", &sweep_request(48, 300))
+        .await
+        .json()
+        .await
+        .unwrap();
+    let id = job["id"].as_str().unwrap().to_string();
+    assert_eq!(
+        app.wait_for(&id, |s| s == "running", 30).await["status"],
+        "running"
+    );
+    let mut helper = flightrisk::store::Store::open(&app.db).unwrap();
+    let claim = helper.claim_chunk(Some(&id), 3_600_000).unwrap();
+    assert!(
+        claim.is_some(),
+        "the owner took every chunk before the helper could"
+    );
+    // The owner finishes the other chunks and waits for the helper's.
+    let deadline = Instant::now() + Duration::from_secs(120);
+    loop {
+        let p = helper.chunk_progress(&id).unwrap();
+        if p.done_chunks + 1 == p.chunks || Instant::now() > deadline {
+            break;
+        }
+        tokio::time::sleep(Duration::from_millis(50)).await;
+    }
+    tokio::time::sleep(Duration::from_millis(300)).await;
+    helper.finish(&id, Err("a helper failed")).unwrap();
+    drop(helper);
+    let next: Value = app
+        .post("/v1/assessment-jobs", &request(32, 2))
+        .await
+        .json()
+        .await
+        .unwrap();
+    let next_id = next["id"].as_str().unwrap();
+    let done = app.wait_for(next_id, |s| s == "successful", 60).await;
+    assert_eq!(done["status"], "successful", "{done}");
+    assert_eq!(app.wait_for(&id, |_| true, 0).await["status"], "failed");
+    app.stop().await;
+}

@@ -5,7 +5,9 @@ use super::extract::ApiJson;
 use super::jobs::{JobStatusDto, enqueue};
 use super::problem::{ApiError, Problem};
 use crate::assess::dto::{AssessmentRequest, AssessmentResponse};
-use crate::assess::{AssessError, FieldError, simulated_flight_hours, validate_request};
+use crate::assess::{
+    AssessError, FieldError, ValidRoute, simulated_flight_hours, validate_request,
+};
 use crate::jobs::{ASSESSMENT, CancelOnDrop, Lane};
 use axum::extract::State;
 use axum::http::HeaderMap;
@@ -40,7 +42,8 @@ pub async fn create_assessment(
     State(state): State<AppState>,
     ApiJson(req): ApiJson<AssessmentRequest>,
 ) -> Result<axum::Json<AssessmentResponse>, ApiError> {
-    let valid = validate_request(&req, &state.engine.ctx)?;
+    let (req, valid) = validated(&state, req).await?;
+    let valid = valid?;
     let runs: usize = valid.iter().map(|v| v.runs.get()).sum();
     if runs > state.config.sync_max_runs {
         return Err(ApiError::TooLargeForSync {
@@ -122,8 +125,8 @@ pub async fn create_assessment_job(
     headers: HeaderMap,
     ApiJson(req): ApiJson<AssessmentRequest>,
 ) -> Result<Response, ApiError> {
-    let valid = validate_request(&req, &state.engine.ctx)?;
-    let flight_hours = simulated_flight_hours(&valid);
+    let (req, valid) = validated(&state, req).await?;
+    let flight_hours = simulated_flight_hours(&valid?);
     if flight_hours > state.config.job_max_flight_hours {
         return Err(AssessError::Invalid(vec![FieldError {
             field: "routes".into(),
@@ -135,4 +138,17 @@ pub async fn create_assessment_job(
         .into());
     }
     enqueue(&state, &headers, ASSESSMENT, &req, Vec::new()).await
+}
+
+/// [`validate_request`] off the async runtime; the request comes back with the outcome.
+async fn validated(
+    state: &AppState,
+    req: AssessmentRequest,
+) -> Result<(AssessmentRequest, Result<Vec<ValidRoute>, AssessError>), ApiError> {
+    let ctx = state.engine.ctx.clone();
+    super::off_runtime(move || {
+        let valid = validate_request(&req, &ctx);
+        (req, valid)
+    })
+    .await
 }

@@ -66,6 +66,17 @@ impl MakeRequestId for NextRequestId {
     }
 }
 
+/// Runs CPU-bound request work (validation: geometry against every building, sweep planning
+/// checks) on tokio's blocking pool, so the async workers keep answering `/healthz` and other
+/// requests meanwhile.
+pub(crate) async fn off_runtime<T: Send + 'static>(
+    f: impl FnOnce() -> T + Send + 'static,
+) -> Result<T, problem::ApiError> {
+    tokio::task::spawn_blocking(f)
+        .await
+        .map_err(|e| problem::ApiError::Internal(format!("validation task failed: {e}")))
+}
+
 fn cors(origins: &[String]) -> CorsLayer {
     let allow = if origins.iter().any(|o| o == "*") {
         AllowOrigin::any()

@@ -42,8 +42,15 @@ pub async fn create_sweep(
     headers: HeaderMap,
     ApiJson(req): ApiJson<SweepRequest>,
 ) -> Result<Response, ApiError> {
-    let plan = req.plan(&state.engine.ctx)?;
-    let goals = plan.goals.len();
+    let (req, plan) = {
+        let ctx = state.engine.ctx.clone();
+        super::off_runtime(move || {
+            let plan = req.plan(&ctx);
+            (req, plan)
+        })
+        .await?
+    };
+    let goals = plan?.goals.len();
     let runs = (goals as u128) * u128::from(req.runs_per_goal);
     if runs > state.config.sweep_max_runs as u128 {
         return Err(ApiError::Invalid(vec![FieldError {

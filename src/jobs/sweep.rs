@@ -4,7 +4,7 @@
 //! restarted sweep redoes only the goals that were not done.
 
 use super::{JobFailure, JobRunner, Lane, Live, POLL_PERIOD};
-use crate::store::{ChunkClaim, JobRecord};
+use crate::store::{ChunkClaim, JobRecord, JobStatus};
 use crate::sweep::{GoalResult, SweepPlan, SweepRequest, assemble, run_goals};
 use std::ops::Range;
 use std::sync::Arc;
@@ -184,7 +184,19 @@ impl JobRunner {
             return Ok(Assembly::FinishedElsewhere);
         }
         if !progress.all_done() {
-            return Ok(Assembly::Pending);
+            // A helper that failed the job (or a dismissal) leaves chunks undone for good:
+            // waiting is only worth it while the job still runs.
+            let id = job.id.clone();
+            let status = self
+                .store
+                .call(move |s| s.get(&id))
+                .await?
+                .map(|j| j.status);
+            return Ok(if status == Some(JobStatus::Running) {
+                Assembly::Pending
+            } else {
+                Assembly::FinishedElsewhere
+            });
         }
         let id = job.id.clone();
         let chunks = self.store.call(move |s| s.chunk_results(&id)).await?;
@@ -223,7 +235,8 @@ enum Assembly {
     Pending,
     /// All done: the result JSON.
     Done(String),
-    /// Another worker assembled and finished the job.
+    /// The job is no longer running: another worker assembled and finished it, failed it, or
+    /// it was dismissed.
     FinishedElsewhere,
 }
 

@@ -1,7 +1,6 @@
 //! `flightrisk validate`: the replay protocol end to end, written to `models/VALIDATION.md`.
 
-use super::run::Setting;
-use super::run::{FlightSet, ReplayCase, WindMode};
+use super::run::{FlightSet, ReplayCase, Setting, WindMode};
 use super::validate::{load_cases, replay_all, summarise, winds};
 use super::wind::WindEstimate;
 use crate::sim::RunCount;
