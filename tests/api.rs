@@ -317,6 +317,13 @@ async fn every_kind_of_bad_input_gets_a_problem_naming_the_field() {
             fields.iter().any(|f| f.starts_with(field)),
             "{body}: expected a field starting with {field}, got {p}"
         );
+        let text = p.to_string();
+        assert!(
+            !["u64", "f64", "usize", "Dto", "struct "]
+                .iter()
+                .any(|rust| text.contains(rust)),
+            "{body}: the answer names Rust types: {p}"
+        );
     }
     // One run longer than max_run_hours (4 h of hovers; a run's samples are kept until
     // inference, 17 MB per flight-hour): refused, naming the waypoints, on both endpoints.

@@ -123,12 +123,7 @@ pub fn job_status(state: &AppState, job: &JobRecord) -> JobStatusDto {
         started_at: job.started_at_ms.map(rfc3339),
         finished_at: job.finished_at_ms.map(rfc3339),
         attempts: job.attempts,
-        error: job.error.as_deref().map(|e| {
-            serde_json::from_str(e).unwrap_or(JobError {
-                title: "failed".into(),
-                detail: e.into(),
-            })
-        }),
+        error: job.error.as_deref().map(public_error),
         links: JobLinks {
             self_: format!("/v1/jobs/{}", job.id),
             result: format!("/v1/jobs/{}/result", job.id),
@@ -339,7 +334,8 @@ pub async fn get_job_result(
                 job.id,
                 status.as_str(),
                 job.error
-                    .map(|e| format!(" (error: {e})"))
+                    .as_deref()
+                    .map(|e| format!(" ({})", public_error(e).detail))
                     .unwrap_or_default()
             )));
         }
@@ -517,4 +513,13 @@ pub async fn list_jobs(
         offset,
         next,
     }))
+}
+
+/// A stored failure as clients see it: the stored [`JobError`], or a plain reason the store
+/// wrote itself (such as the lost-attempts limit).
+fn public_error(stored: &str) -> JobError {
+    serde_json::from_str(stored).unwrap_or_else(|_| JobError {
+        title: "failed".into(),
+        detail: stored.into(),
+    })
 }

@@ -355,7 +355,7 @@ impl From<StoreError> for JobFailure {
 }
 
 impl JobFailure {
-    /// The stored form: a [`JobError`] as JSON.
+    /// The stored form: a [`JobError`] as JSON, with a public message only (what clients see).
     fn stored(&self) -> String {
         let err = match self {
             JobFailure::Invalid(errors) => JobError {
@@ -366,10 +366,16 @@ impl JobFailure {
                     .collect::<Vec<_>>()
                     .join("; "),
             },
-            other => JobError {
-                title: "engine failure".into(),
-                detail: other.to_string(),
-            },
+            // Store, tract or panic text stays in the log (with the job's id from the span).
+            other => {
+                tracing::error!(cause = %other, "job failed in the engine");
+                JobError {
+                    title: "engine failure".into(),
+                    detail: "the engine failed while running this job; the cause is in the \
+                             service's log under the job's id"
+                        .into(),
+                }
+            }
         };
         serde_json::to_string(&err).unwrap_or_default()
     }
