@@ -371,6 +371,24 @@ async fn every_kind_of_bad_input_gets_a_problem_naming_the_field() {
         .await
         .unwrap();
     problem(resp, StatusCode::BAD_REQUEST).await;
+    // Strict JSON: trailing data and positional (array) bodies are refused.
+    let valid = serde_json::to_string(&request(10, 1)).unwrap();
+    let routes = serde_json::to_string(&request(10, 1)["routes"]).unwrap();
+    for body in [
+        format!("{valid}garbage"),
+        format!("{valid} {{}}"),
+        format!("[{routes}]"),
+    ] {
+        let resp = app
+            .client
+            .post(format!("{}/v1/assessments", app.base))
+            .header("content-type", "application/json")
+            .body(body.clone())
+            .send()
+            .await
+            .unwrap();
+        problem(resp, StatusCode::BAD_REQUEST).await;
+    }
     let resp = app
         .client
         .post(format!("{}/v1/assessments", app.base))
@@ -428,6 +446,15 @@ async fn api_keys_guard_everything_but_probes_and_docs() {
         .await
         .unwrap();
     assert_eq!(right.status(), StatusCode::OK);
+    // The scheme is case-insensitive (RFC 9110).
+    let lower = app
+        .client
+        .get(format!("{}/v1/sites", app.base))
+        .header("authorization", "bearer s3cret")
+        .send()
+        .await
+        .unwrap();
+    assert_eq!(lower.status(), StatusCode::OK);
     problem(
         app.post("/v1/assessments", &request(10, 1)).await,
         StatusCode::UNAUTHORIZED,

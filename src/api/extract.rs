@@ -35,16 +35,27 @@ where
         let bytes = axum::body::Bytes::from_request(req, state)
             .await
             .map_err(|_| ApiError::PayloadTooLarge { max_bytes: limit })?;
+        // Objects only: a positional (array) body would slip past deny_unknown_fields.
+        if bytes.iter().find(|b| !b.is_ascii_whitespace()) != Some(&b'{') {
+            return Err(ApiError::MalformedBody {
+                field: String::new(),
+                detail: "the body must be a JSON object".into(),
+            });
+        }
         let de = &mut serde_json::Deserializer::from_slice(&bytes);
-        serde_path_to_error::deserialize(de)
-            .map(ApiJson)
-            .map_err(|e| {
-                let path = e.path().to_string();
-                ApiError::MalformedBody {
-                    field: if path == "." { String::new() } else { path },
-                    detail: for_people(&e.into_inner().to_string()),
-                }
-            })
+        let value = serde_path_to_error::deserialize(&mut *de).map_err(|e| {
+            let path = e.path().to_string();
+            ApiError::MalformedBody {
+                field: if path == "." { String::new() } else { path },
+                detail: for_people(&e.into_inner().to_string()),
+            }
+        })?;
+        // Strict JSON: nothing but whitespace after the object (`{...}garbage` used to run).
+        de.end().map_err(|e| ApiError::MalformedBody {
+            field: String::new(),
+            detail: format!("data after the JSON object: {e}"),
+        })?;
+        Ok(ApiJson(value))
     }
 }
 
