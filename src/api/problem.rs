@@ -73,6 +73,8 @@ pub enum ApiError {
     },
     /// Not ready (loading or shutting down).
     Unavailable(String),
+    /// The job store stayed locked by another process past its busy timeout.
+    StoreBusy,
     /// A bug or a broken dependency; the detail is logged, not sent.
     Internal(String),
 }
@@ -95,7 +97,9 @@ impl ApiError {
             ApiError::NotAcceptable(_) => StatusCode::NOT_ACCEPTABLE,
             ApiError::Unauthorized => StatusCode::UNAUTHORIZED,
             ApiError::TooManyRequests { .. } => StatusCode::TOO_MANY_REQUESTS,
-            ApiError::Timeout { .. } | ApiError::Unavailable(_) => StatusCode::SERVICE_UNAVAILABLE,
+            ApiError::Timeout { .. } | ApiError::Unavailable(_) | ApiError::StoreBusy => {
+                StatusCode::SERVICE_UNAVAILABLE
+            }
             ApiError::Internal(_) => StatusCode::INTERNAL_SERVER_ERROR,
         }
     }
@@ -190,6 +194,12 @@ impl ApiError {
             ApiError::Unavailable(why) => {
                 ("unavailable", "service unavailable", why.clone(), vec![])
             }
+            ApiError::StoreBusy => (
+                "store-busy",
+                "job store busy",
+                "the job store is busy with other writers; retry shortly".into(),
+                vec![],
+            ),
             ApiError::Internal(_) => (
                 "internal",
                 "internal error",
@@ -209,7 +219,13 @@ impl ApiError {
 
 impl From<crate::store::StoreError> for ApiError {
     fn from(e: crate::store::StoreError) -> Self {
-        ApiError::Internal(e.to_string())
+        match e {
+            crate::store::StoreError::Busy(why) => {
+                tracing::warn!(error = %why, "job store busy past its timeout");
+                ApiError::StoreBusy
+            }
+            crate::store::StoreError::Failed(_) => ApiError::Internal(e.to_string()),
+        }
     }
 }
 
@@ -255,14 +271,40 @@ impl IntoResponse for ApiError {
             tracing::error!(error = %e, "internal error");
         }
         let mut resp = problem_response(self.status(), &self.problem());
-        if let ApiError::TooManyRequests { retry_after_s, .. } = &self {
+        let retry_after_s = match &self {
+            ApiError::TooManyRequests { retry_after_s, .. } => Some(*retry_after_s),
+            ApiError::StoreBusy => Some(1),
+            _ => None,
+        };
+        if let Some(s) = retry_after_s {
             resp.headers_mut()
-                .insert(header::RETRY_AFTER, HeaderValue::from(*retry_after_s));
+                .insert(header::RETRY_AFTER, HeaderValue::from(s));
         }
         if matches!(self, ApiError::Unauthorized) {
             resp.headers_mut()
                 .insert(header::WWW_AUTHENTICATE, HeaderValue::from_static("Bearer"));
         }
         resp
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A store locked by another process past its busy timeout is a 503 to retry, not a 500.
+    #[test]
+    fn a_busy_store_is_a_503_with_retry_after() {
+        let busy = rusqlite::Error::SqliteFailure(
+            rusqlite::ffi::Error::new(rusqlite::ffi::SQLITE_BUSY),
+            Some("database is locked".into()),
+        );
+        let e = ApiError::from(crate::store::StoreError::from(busy));
+        let resp = e.into_response();
+        assert_eq!(resp.status(), StatusCode::SERVICE_UNAVAILABLE);
+        assert_eq!(resp.headers()[header::RETRY_AFTER], "1");
+        let other = rusqlite::Error::InvalidQuery;
+        let e = ApiError::from(crate::store::StoreError::from(other));
+        assert_eq!(e.status(), StatusCode::INTERNAL_SERVER_ERROR);
     }
 }

@@ -135,14 +135,24 @@ impl ChunkProgress {
     }
 }
 
-/// A store failure (I/O, corruption); never the caller's fault.
+/// A store failure; never the caller's fault.
 #[derive(Debug, thiserror::Error)]
-#[error("job store: {0}")]
-pub struct StoreError(String);
+pub enum StoreError {
+    /// Another process held the database past the busy timeout: worth retrying.
+    #[error("job store busy: {0}")]
+    Busy(String),
+    /// I/O, corruption, a schema from a newer build.
+    #[error("job store: {0}")]
+    Failed(String),
+}
 
 impl From<rusqlite::Error> for StoreError {
     fn from(e: rusqlite::Error) -> Self {
-        StoreError(e.to_string())
+        use rusqlite::ErrorCode::{DatabaseBusy, DatabaseLocked};
+        match e.sqlite_error_code() {
+            Some(DatabaseBusy | DatabaseLocked) => StoreError::Busy(e.to_string()),
+            _ => StoreError::Failed(e.to_string()),
+        }
     }
 }
 
@@ -198,7 +208,7 @@ impl Store {
         conn.busy_timeout(std::time::Duration::from_secs(5))?;
         let version: i64 = conn.pragma_query_value(None, "user_version", |r| r.get(0))?;
         if version > SCHEMA_VERSION {
-            return Err(StoreError(format!(
+            return Err(StoreError::Failed(format!(
                 "{} has schema version {version}; this build knows {SCHEMA_VERSION}",
                 path.display()
             )));
@@ -275,7 +285,12 @@ impl Store {
         chunks: &[std::ops::Range<usize>],
     ) -> Result<Insert, StoreError> {
         let sha = sha256_hex(request.as_bytes());
-        let tx = self.conn.transaction()?;
+        // IMMEDIATE: the write lock is taken (waiting up to the busy timeout) before the reads
+        // it depends on. A deferred transaction upgrading its read lock gets SQLITE_BUSY at
+        // once when another process writes, without waiting.
+        let tx = self
+            .conn
+            .transaction_with_behavior(rusqlite::TransactionBehavior::Immediate)?;
         if let Some(key) = idempotency_key {
             let existing = tx
                 .query_row(
@@ -617,11 +632,11 @@ impl JobStore {
         tokio::task::spawn_blocking(move || {
             let mut store = inner
                 .lock()
-                .map_err(|_| StoreError("store lock poisoned".into()))?;
+                .map_err(|_| StoreError::Failed("store lock poisoned".into()))?;
             f(&mut store)
         })
         .await
-        .map_err(|e| StoreError(format!("store task: {e}")))?
+        .map_err(|e| StoreError::Failed(format!("store task: {e}")))?
     }
 }
 
@@ -701,6 +716,38 @@ mod tests {
         assert_eq!(failed.attempts, MAX_LOST_ATTEMPTS + 1);
         assert!(LOST_ERROR.contains(&MAX_LOST_ATTEMPTS.to_string()));
         drop(s);
+        let _ = std::fs::remove_file(&path);
+    }
+
+    /// Two connections (as two processes would) submitting at once into one file: every
+    /// submission is stored, none answers "database is locked".
+    #[test]
+    fn two_writers_on_one_file_lose_no_submission() {
+        let (s, path) = temp_store();
+        drop(s);
+        let writers: Vec<_> = (0..2)
+            .map(|w| {
+                let path = path.clone();
+                std::thread::spawn(move || {
+                    let mut s = Store::open(&path).unwrap();
+                    (0..150)
+                        .filter(|i| {
+                            let id = format!("w{w}-{i}");
+                            let key = format!("key-{w}-{i}");
+                            let chunks = [0..16, 16..20];
+                            let r =
+                                s.insert_chunked(&id, "sweep", "{}", Some(&key), 100_000, &chunks);
+                            if let Err(e) = &r {
+                                eprintln!("{id}: {e}");
+                            }
+                            matches!(r, Ok(Insert::Created(_)))
+                        })
+                        .count()
+                })
+            })
+            .collect();
+        let stored: usize = writers.into_iter().map(|w| w.join().unwrap()).sum();
+        assert_eq!(stored, 300);
         let _ = std::fs::remove_file(&path);
     }
 
