@@ -71,6 +71,13 @@ pub struct ServeArgs {
     /// Seconds a synchronous request may take before it is abandoned with 503. Default 30.
     #[arg(long, env = "FLIGHTRISK_REQUEST_TIMEOUT_S")]
     pub request_timeout_s: Option<f64>,
+    /// Seconds a request body may take to arrive in full; a slower client gets 408. Default 30.
+    #[arg(long, env = "FLIGHTRISK_BODY_TIMEOUT_S")]
+    pub body_timeout_s: Option<f64>,
+    /// Seconds a shutdown waits for open connections and in-flight requests before abandoning
+    /// them (running jobs are re-queued either way). Default 30.
+    #[arg(long, env = "FLIGHTRISK_SHUTDOWN_DEADLINE_S")]
+    pub shutdown_deadline_s: Option<f64>,
     /// Seconds a finished job and its result are kept. Default 604800 (7 days).
     #[arg(long, env = "FLIGHTRISK_JOB_RETENTION_S")]
     pub job_retention_s: Option<u64>,
@@ -101,6 +108,8 @@ struct FileConfig {
     max_queued_jobs: Option<usize>,
     job_workers: Option<usize>,
     request_timeout_s: Option<f64>,
+    body_timeout_s: Option<f64>,
+    shutdown_deadline_s: Option<f64>,
     job_retention_s: Option<u64>,
     threads: Option<usize>,
 }
@@ -126,6 +135,8 @@ pub struct ServerConfig {
     pub max_queued_jobs: usize,
     pub job_workers: usize,
     pub request_timeout_s: f64,
+    pub body_timeout_s: f64,
+    pub shutdown_deadline_s: f64,
     pub job_retention_s: u64,
     pub threads: Option<usize>,
 }
@@ -150,6 +161,8 @@ impl Default for ServerConfig {
             max_queued_jobs: 100,
             job_workers: 1,
             request_timeout_s: 30.0,
+            body_timeout_s: 30.0,
+            shutdown_deadline_s: 30.0,
             job_retention_s: 7 * 24 * 3600,
             threads: None,
         }
@@ -194,7 +207,7 @@ fn read_keys_file(path: &Path) -> Result<Vec<String>, ConfigError> {
         .collect())
 }
 
-/// Longest accepted `request_timeout_s`, s.
+/// Longest accepted `request_timeout_s`, `body_timeout_s` and `shutdown_deadline_s`, s.
 pub const MAX_REQUEST_TIMEOUT_S: f64 = 86_400.0;
 
 impl ServerConfig {
@@ -248,6 +261,8 @@ impl ServerConfig {
             max_queued_jobs: pick!(max_queued_jobs),
             job_workers: pick!(job_workers),
             request_timeout_s: pick!(request_timeout_s),
+            body_timeout_s: pick!(body_timeout_s),
+            shutdown_deadline_s: pick!(shutdown_deadline_s),
             job_retention_s: pick!(job_retention_s),
             threads: args.threads.or(file.threads),
         };
@@ -295,17 +310,20 @@ impl ServerConfig {
             }
         }
         // A day at most: beyond it a synchronous request is a job, and 1e20 s is no Duration.
-        if !(self.request_timeout_s.is_finite()
-            && self.request_timeout_s > 0.0
-            && self.request_timeout_s <= MAX_REQUEST_TIMEOUT_S)
-        {
-            return Err(ConfigError::Invalid {
-                field: "request_timeout_s",
-                detail: format!(
-                    "{} must be a positive number of seconds, at most {MAX_REQUEST_TIMEOUT_S}",
-                    self.request_timeout_s
-                ),
-            });
+        let seconds = [
+            ("request_timeout_s", self.request_timeout_s),
+            ("body_timeout_s", self.body_timeout_s),
+            ("shutdown_deadline_s", self.shutdown_deadline_s),
+        ];
+        for (field, v) in seconds {
+            if !(v.is_finite() && v > 0.0 && v <= MAX_REQUEST_TIMEOUT_S) {
+                return Err(ConfigError::Invalid {
+                    field,
+                    detail: format!(
+                        "{v} must be a positive number of seconds, at most {MAX_REQUEST_TIMEOUT_S}"
+                    ),
+                });
+            }
         }
         if self.threads == Some(0) {
             return Err(ConfigError::Invalid {
@@ -407,5 +425,13 @@ mod tests {
                 "{t}"
             );
         }
+    }
+}
+
+impl ServerConfig {
+    /// A setting in seconds as a [`std::time::Duration`] (validated settings always convert;
+    /// a config built in code saturates instead of panicking).
+    pub fn duration(seconds: f64) -> std::time::Duration {
+        std::time::Duration::try_from_secs_f64(seconds).unwrap_or(std::time::Duration::MAX)
     }
 }

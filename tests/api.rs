@@ -1012,3 +1012,58 @@ async fn a_sweep_failed_by_a_helper_frees_its_owner() {
     assert_eq!(app.wait_for(&id, |_| true, 0).await["status"], "failed");
     app.stop().await;
 }
+
+/// Headers, then one byte of a 100-byte body, then nothing (a raw socket, as a slow or hostile
+/// client would).
+fn stalled_request(app: &App) -> std::net::TcpStream {
+    use std::io::Write;
+    let addr = app.base.trim_start_matches("http://");
+    let mut s = std::net::TcpStream::connect(addr).unwrap();
+    s.write_all(
+        b"POST /v1/assessments HTTP/1.1\r\nHost: x\r\nContent-Type: application/json\r\nContent-Length: 100\r\n\r\n{",
+    )
+    .unwrap();
+    s
+}
+
+/// A body that does not arrive within body_timeout_s is answered 408 (it used to hold the
+/// connection and its handler indefinitely).
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_stalled_body_times_out_with_408() {
+    let config = ServerConfig {
+        body_timeout_s: 1.0,
+        ..Default::default()
+    };
+    let app = spawn_app(config, None).await;
+    let mut s = stalled_request(&app);
+    let head = tokio::task::spawn_blocking(move || {
+        use std::io::Read;
+        s.set_read_timeout(Some(Duration::from_secs(10))).unwrap();
+        let mut head = [0u8; 12];
+        s.read_exact(&mut head).map(|()| head)
+    })
+    .await
+    .unwrap()
+    .expect("no answer within 10 s");
+    assert_eq!(&head, b"HTTP/1.1 408");
+    app.stop().await;
+}
+
+/// A shutdown abandons connections still open after shutdown_deadline_s (a client that sent
+/// headers and one byte kept a SIGTERMed process alive for more than 90 s).
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn shutdown_does_not_wait_past_its_deadline() {
+    let config = ServerConfig {
+        body_timeout_s: 600.0,
+        shutdown_deadline_s: 1.0,
+        ..Default::default()
+    };
+    let app = spawn_app(config, None).await;
+    let _stalled = stalled_request(&app);
+    tokio::time::sleep(Duration::from_millis(200)).await;
+    let started = Instant::now();
+    tokio::time::timeout(Duration::from_secs(15), app.stop())
+        .await
+        .expect("the shutdown waited for the stalled client");
+    assert!(started.elapsed() < Duration::from_secs(10));
+}

@@ -34,7 +34,13 @@ where
             .map_or(usize::MAX, |l| l.0);
         let bytes = axum::body::Bytes::from_request(req, state)
             .await
-            .map_err(|_| ApiError::PayloadTooLarge { max_bytes: limit })?;
+            .map_err(|rejection| {
+                if rejection.status() == axum::http::StatusCode::PAYLOAD_TOO_LARGE {
+                    ApiError::PayloadTooLarge { max_bytes: limit }
+                } else {
+                    ApiError::BodyNotReceived
+                }
+            })?;
         // Objects only: a positional (array) body would slip past deny_unknown_fields.
         if bytes.iter().find(|b| !b.is_ascii_whitespace()) != Some(&b'{') {
             return Err(ApiError::MalformedBody {

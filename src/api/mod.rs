@@ -132,6 +132,11 @@ pub fn router(state: AppState, keys: ApiKeys) -> Router {
         .layer(axum::middleware::from_fn_with_state(keys, auth::require_key))
         .layer(axum::middleware::from_fn(ops::track))
         .layer(DefaultBodyLimit::max(max_body))
+        // A body must arrive in full within the deadline: a client trickling bytes cannot
+        // hold a connection and a handler.
+        .layer(tower_http::timeout::RequestBodyDeadlineLayer::new(
+            crate::config::ServerConfig::duration(state.config.body_timeout_s),
+        ))
         .layer(axum::Extension(extract::BodyLimit(max_body)))
         .layer(CatchPanicLayer::custom(|_: Box<dyn std::any::Any + Send>| {
             use axum::response::IntoResponse;
@@ -218,13 +223,28 @@ pub async fn start(
     let addr = listener.local_addr()?;
     tracing::info!(%addr, threads = config.threads, "flightrisk listening");
     let (tx, mut rx) = tokio::sync::watch::channel(false);
+    let mut stop_rx = rx.clone();
+    let deadline = crate::config::ServerConfig::duration(config.shutdown_deadline_s);
     let task = tokio::spawn(async move {
-        let served = axum::serve(listener, app)
+        let serve = axum::serve(listener, app)
             .with_graceful_shutdown(async move {
                 let _ = rx.wait_for(|stop| *stop).await;
                 shutting_down.store(true, Ordering::Relaxed);
             })
-            .await;
+            .into_future();
+        // Past the deadline, connections still open (a client that never finishes its
+        // request, a long synchronous assessment) are abandoned.
+        let abandon = async move {
+            let _ = stop_rx.wait_for(|stop| *stop).await;
+            tokio::time::sleep(deadline).await;
+        };
+        let served = tokio::select! {
+            served = serve => served,
+            () = abandon => {
+                tracing::warn!(deadline_s = deadline.as_secs_f64(), "shutdown deadline passed: abandoning open connections");
+                Ok(())
+            }
+        };
         runner.shutdown(workers).await;
         retention.abort();
         served

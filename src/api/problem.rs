@@ -75,6 +75,8 @@ pub enum ApiError {
     Unavailable(String),
     /// The job store stayed locked by another process past its busy timeout.
     StoreBusy,
+    /// The body did not arrive in full (too slow, or the connection broke).
+    BodyNotReceived,
     /// A bug or a broken dependency; the detail is logged, not sent.
     Internal(String),
 }
@@ -101,6 +103,7 @@ impl ApiError {
                 StatusCode::SERVICE_UNAVAILABLE
             }
             ApiError::Internal(_) => StatusCode::INTERNAL_SERVER_ERROR,
+            ApiError::BodyNotReceived => StatusCode::REQUEST_TIMEOUT,
         }
     }
 
@@ -194,6 +197,12 @@ impl ApiError {
             ApiError::Unavailable(why) => {
                 ("unavailable", "service unavailable", why.clone(), vec![])
             }
+            ApiError::BodyNotReceived => (
+                "body-not-received",
+                "request body not received",
+                "the body did not arrive in full within the body timeout".into(),
+                vec![],
+            ),
             ApiError::StoreBusy => (
                 "store-busy",
                 "job store busy",
