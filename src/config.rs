@@ -354,6 +354,14 @@ impl ServerConfig {
     }
 }
 
+impl ServerConfig {
+    /// A setting in seconds as a [`std::time::Duration`] (validated settings always convert;
+    /// a config built in code saturates instead of panicking).
+    pub fn duration(seconds: f64) -> std::time::Duration {
+        std::time::Duration::try_from_secs_f64(seconds).unwrap_or(std::time::Duration::MAX)
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -425,13 +433,5 @@ mod tests {
                 "{t}"
             );
         }
-    }
-}
-
-impl ServerConfig {
-    /// A setting in seconds as a [`std::time::Duration`] (validated settings always convert;
-    /// a config built in code saturates instead of panicking).
-    pub fn duration(seconds: f64) -> std::time::Duration {
-        std::time::Duration::try_from_secs_f64(seconds).unwrap_or(std::time::Duration::MAX)
     }
 }

@@ -74,9 +74,7 @@ pub async fn create_assessment(
     })?;
     let cancel = Arc::new(AtomicBool::new(false));
     let _guard = CancelOnDrop(cancel.clone());
-    // The setting is validated; a config built in code still must not panic here.
-    let timeout = std::time::Duration::try_from_secs_f64(state.config.request_timeout_s)
-        .unwrap_or(std::time::Duration::MAX);
+    let timeout = crate::config::ServerConfig::duration(state.config.request_timeout_s);
     let started = std::time::Instant::now();
     let run = state.engine.assess(
         Lane::Interactive,
