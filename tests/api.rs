@@ -304,6 +304,14 @@ async fn every_kind_of_bad_input_gets_a_problem_naming_the_field() {
             StatusCode::UNPROCESSABLE_ENTITY,
             "routes[0].battery.usable_energy_kj",
         ),
+        (
+            with(
+                "routes.0.wind.direction_from_deg",
+                json!({"mean": 1e308, "std": 10.0}),
+            ),
+            StatusCode::UNPROCESSABLE_ENTITY,
+            "routes[0].wind",
+        ),
     ];
     for (body, status, field) in cases {
         let p = problem(app.post("/v1/assessments", &body).await, status).await;

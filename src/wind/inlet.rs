@@ -13,11 +13,11 @@ pub struct InletCondition {
 /// Invalid inlet distribution parameters.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum InletError {
-    #[error("inlet direction mean {mean_deg} deg and std {std_deg} deg must be finite, std >= 0")]
-    BadDirection { mean_deg: f64, std_deg: f64 },
     #[error(
-        "inlet speed mean {mean_mps} m/s must be finite and >= 0, std {std_mps} m/s finite and >= 0"
+        "inlet direction mean {mean_deg} deg must be in [-360, 360] and std {std_deg} deg in [0, 360]"
     )]
+    BadDirection { mean_deg: f64, std_deg: f64 },
+    #[error("inlet speed mean {mean_mps} m/s and std {std_mps} m/s must be in [0, 100]")]
     BadSpeed { mean_mps: f64, std_mps: f64 },
     #[error("wind mixture: {0}")]
     BadMixture(String),
@@ -37,26 +37,28 @@ pub struct InletNormal {
 }
 
 impl InletNormal {
-    /// Validates the four parameters.
+    /// Largest inlet speed mean or std accepted, m/s (beyond any flyable wind; 1e308 used to
+    /// be accepted).
+    pub const MAX_SPEED_MPS: f64 = 100.0;
+
+    /// Validates the four parameters: a bearing in [-360, 360] deg with a std of at most 360
+    /// (beyond that the direction is uniform anyway), speeds within [`Self::MAX_SPEED_MPS`].
     pub fn new(
         direction_mean_deg: f64,
         direction_std_deg: f64,
         speed_mean_mps: f64,
         speed_std_mps: f64,
     ) -> Result<Self, InletError> {
-        if !(direction_mean_deg.is_finite()
-            && direction_std_deg.is_finite()
-            && direction_std_deg >= 0.0)
+        if !((-360.0..=360.0).contains(&direction_mean_deg)
+            && (0.0..=360.0).contains(&direction_std_deg))
         {
             return Err(InletError::BadDirection {
                 mean_deg: direction_mean_deg,
                 std_deg: direction_std_deg,
             });
         }
-        if !(speed_mean_mps.is_finite()
-            && speed_mean_mps >= 0.0
-            && speed_std_mps.is_finite()
-            && speed_std_mps >= 0.0)
+        if !((0.0..=Self::MAX_SPEED_MPS).contains(&speed_mean_mps)
+            && (0.0..=Self::MAX_SPEED_MPS).contains(&speed_std_mps))
         {
             return Err(InletError::BadSpeed {
                 mean_mps: speed_mean_mps,
