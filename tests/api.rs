@@ -357,6 +357,22 @@ async fn every_kind_of_bad_input_gets_a_problem_naming_the_field() {
     )
     .await;
     assert_eq!(p["errors"][0]["field"], "routes", "{p}");
+    // OpenAPI's integer is any number without a fraction: 10.0 runs are 10 runs.
+    let mut float_runs = request(10, 1);
+    float_runs["routes"][0]["runs"] = json!(10.0);
+    float_runs["routes"][0]["seed"] = json!(1.0);
+    let resp = app.post("/v1/assessments", &float_runs).await;
+    assert_eq!(resp.status(), StatusCode::OK);
+    let body: Value = resp.json().await.unwrap();
+    assert_eq!(body["routes"][0]["runs"], 10);
+    let mut half_run = request(10, 1);
+    half_run["routes"][0]["runs"] = json!(10.5);
+    let p = problem(
+        app.post("/v1/assessments", &half_run).await,
+        StatusCode::BAD_REQUEST,
+    )
+    .await;
+    assert_eq!(p["errors"][0]["field"], "routes[0].runs", "{p}");
     // Larger than the synchronous budget: pointed to the job endpoint.
     let p = problem(
         app.post("/v1/assessments", &request(2000, 1)).await,
@@ -414,6 +430,8 @@ async fn every_kind_of_bad_input_gets_a_problem_naming_the_field() {
     )
     .await;
     problem(app.get("/v1/nothing").await, StatusCode::NOT_FOUND).await;
+    // A job path that does not decode is a problem too (it was axum's text/plain).
+    problem(app.get("/v1/jobs/%ff").await, StatusCode::NOT_FOUND).await;
     problem(
         app.delete("/v1/sites").await,
         StatusCode::METHOD_NOT_ALLOWED,

@@ -5,6 +5,7 @@ use super::problem::{ApiError, Problem};
 use crate::assess::dto::AssessmentResponse;
 use crate::jobs::JobError;
 use crate::store::{Insert, JobRecord, JobStatus};
+use axum::extract::rejection::PathRejection;
 use axum::extract::{Path, Query, State};
 use axum::http::{HeaderMap, HeaderValue, StatusCode, header};
 use axum::response::{IntoResponse, Response};
@@ -207,8 +208,9 @@ async fn load(state: &AppState, id: String) -> Result<JobRecord, ApiError> {
 )]
 pub async fn get_job(
     State(state): State<AppState>,
-    Path(id): Path<String>,
+    id: Result<Path<String>, PathRejection>,
 ) -> Result<axum::Json<JobStatusDto>, ApiError> {
+    let id = job_id(id)?;
     let job = load(&state, id).await?;
     Ok(axum::Json(job_status(&state, &job)))
 }
@@ -314,10 +316,11 @@ pub struct ResultQuery {
 )]
 pub async fn get_job_result(
     State(state): State<AppState>,
-    Path(id): Path<String>,
+    id: Result<Path<String>, PathRejection>,
     query: Result<Query<ResultQuery>, axum::extract::rejection::QueryRejection>,
     headers: HeaderMap,
 ) -> Result<Response, ApiError> {
+    let id = job_id(id)?;
     let Query(query) = query.map_err(|e| ApiError::MalformedBody {
         field: "format".into(),
         detail: e.body_text(),
@@ -427,8 +430,9 @@ mod tests {
 )]
 pub async fn delete_job(
     State(state): State<AppState>,
-    Path(id): Path<String>,
+    id: Result<Path<String>, PathRejection>,
 ) -> Result<axum::Json<JobStatusDto>, ApiError> {
+    let id = job_id(id)?;
     let before = load(&state, id.clone()).await?;
     if before.status.is_final() {
         return Err(ApiError::Conflict(format!(
@@ -522,4 +526,11 @@ fn public_error(stored: &str) -> JobError {
         title: "failed".into(),
         detail: stored.into(),
     })
+}
+
+/// The `{id}` of a job path; a path that does not decode (`/v1/jobs/%ff`) is a problem+json
+/// 404 like any unknown job, not axum's plain-text rejection.
+fn job_id(path: Result<Path<String>, PathRejection>) -> Result<String, ApiError> {
+    path.map(|Path(id)| id)
+        .map_err(|_| ApiError::NotFound("no such job (the id does not decode)".into()))
 }

@@ -10,6 +10,33 @@ use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
 use utoipa::ToSchema;
 
+/// A whole number from JSON: `50` or `50.0` (OpenAPI's `integer` is any number without a
+/// fraction, so clients may send either), nothing negative, fractional or too large.
+pub fn whole_number<'de, D, T>(d: D) -> Result<T, D::Error>
+where
+    D: serde::Deserializer<'de>,
+    T: TryFrom<u64>,
+{
+    #[derive(Deserialize)]
+    #[serde(untagged)]
+    enum Number {
+        Whole(u64),
+        Float(f64),
+    }
+    let n = match Number::deserialize(d)
+        .map_err(|_| serde::de::Error::custom("expected a whole number >= 0"))?
+    {
+        Number::Whole(n) => n,
+        Number::Float(f) if f >= 0.0 && f.fract() == 0.0 && f <= u64::MAX as f64 => f as u64,
+        Number::Float(f) => {
+            return Err(serde::de::Error::custom(format!(
+                "{f} is not a whole number >= 0"
+            )));
+        }
+    };
+    T::try_from(n).map_err(|_| serde::de::Error::custom(format!("{n} is too large")))
+}
+
 /// One or more routes assessed together (a fleet is one query).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
 #[serde(deny_unknown_fields)]
@@ -17,7 +44,7 @@ pub struct AssessmentRequest {
     #[schema(min_items = 1)]
     pub routes: Vec<RouteRequest>,
     /// Histogram bins for energy and risk. Default 20.
-    #[serde(default = "default_bins")]
+    #[serde(default = "default_bins", deserialize_with = "whole_number")]
     #[schema(minimum = 1, maximum = 1000)]
     pub histogram_bins: usize,
 }
@@ -63,12 +90,13 @@ pub struct RouteRequest {
     pub wind: WindDto,
     #[serde(default)]
     pub risk: RiskDto,
-    /// Monte Carlo runs. Default 1000.
-    #[serde(default = "default_runs")]
-    #[schema(minimum = 1, maximum = 1000000)]
+    /// Monte Carlo runs. Default 1000; at most the server's `max_runs_per_route` (default
+    /// 100000, the maximum given here; a deployment may raise it to 1000000).
+    #[serde(default = "default_runs", deserialize_with = "whole_number")]
+    #[schema(minimum = 1, maximum = 100000)]
     pub runs: u64,
     /// Seed of all randomness; the same seed gives the same answer. Default 0.
-    #[serde(default)]
+    #[serde(default, deserialize_with = "whole_number")]
     pub seed: u64,
 }
 

@@ -48,7 +48,10 @@ pub struct SweepRequest {
     #[schema(exclusive_minimum = 0.0)]
     pub radius_m: f64,
     /// Number of goals, 1..=10000. Default 50.
-    #[serde(default = "default_goals")]
+    #[serde(
+        default = "default_goals",
+        deserialize_with = "crate::assess::dto::whole_number"
+    )]
     #[schema(minimum = 1, maximum = 10000)]
     pub goals: usize,
     /// How goals are placed in the disc. Default `uniform`.
@@ -79,11 +82,14 @@ pub struct SweepRequest {
     #[serde(default)]
     pub risk: RiskDto,
     /// Monte Carlo runs per goal. Default 200.
-    #[serde(default = "default_runs")]
+    #[serde(
+        default = "default_runs",
+        deserialize_with = "crate::assess::dto::whole_number"
+    )]
     #[schema(minimum = 1)]
     pub runs_per_goal: u64,
     /// Seed of the goal draw and of every goal's runs. Default 0.
-    #[serde(default)]
+    #[serde(default, deserialize_with = "crate::assess::dto::whole_number")]
     pub seed: u64,
     /// A goal is covered when its CVaR is at most this. Default 0.5.
     #[serde(default = "default_limit")]
