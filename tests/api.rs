@@ -665,6 +665,15 @@ async fn job_lifecycle_idempotency_cancel_and_paging() {
         StatusCode::BAD_REQUEST,
     )
     .await;
+    // Job durations and outcomes are metrics.
+    let metrics = app.get("/metrics").await.text().await.unwrap();
+    for series in [
+        "flightrisk_job_outcomes_total{kind=\"assessment\",outcome=\"successful\"}",
+        "flightrisk_job_seconds_count{kind=\"assessment\",outcome=\"successful\"}",
+        "flightrisk_job_attempt_count{kind=\"assessment\"}",
+    ] {
+        assert!(metrics.contains(series), "{series} missing from /metrics");
+    }
     app.stop().await;
 }
 

@@ -171,6 +171,7 @@ impl JobRunner {
             other => Err(JobFailure::Engine(format!("unknown job kind '{other}'"))),
         };
         self.untrack(&job.id);
+        record_outcome(&job, &outcome, started.elapsed().as_secs_f64());
         let id = job.id.clone();
         let write = match outcome {
             Ok(result) => {
@@ -352,6 +353,25 @@ impl From<StoreError> for JobFailure {
     fn from(e: StoreError) -> Self {
         JobFailure::Engine(e.to_string())
     }
+}
+
+/// Job metrics: how long each run of a job took and how it ended, by kind and outcome
+/// (`successful`, `failed_invalid`, `failed_engine`, `cancelled`, `finished_elsewhere`), and the
+/// attempt it was on.
+fn record_outcome(job: &JobRecord, outcome: &Result<String, JobFailure>, seconds: f64) {
+    let ended = match outcome {
+        Ok(_) => "successful",
+        Err(JobFailure::Invalid(_)) => "failed_invalid",
+        Err(JobFailure::Engine(_)) => "failed_engine",
+        Err(JobFailure::Cancelled) => "cancelled",
+        Err(JobFailure::FinishedElsewhere) => "finished_elsewhere",
+    };
+    let kind = job.kind.clone();
+    metrics::histogram!("flightrisk_job_seconds", "kind" => kind.clone(), "outcome" => ended)
+        .record(seconds);
+    metrics::counter!("flightrisk_job_outcomes_total", "kind" => kind.clone(), "outcome" => ended)
+        .increment(1);
+    metrics::histogram!("flightrisk_job_attempt", "kind" => kind).record(job.attempts as f64);
 }
 
 impl JobFailure {
