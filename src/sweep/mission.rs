@@ -37,6 +37,22 @@ impl Default for MissionSpec {
 impl MissionSpec {
     /// The field (relative to the mission) at fault and why, for settings that are out of range
     /// or would make planning unbounded.
+    /// The planner's samples for `goals` goals, at most [`MAX_PLANNER_SAMPLES_PER_SWEEP`]: the
+    /// planning work of a sweep, bounded before it is accepted.
+    pub fn validate_sweep_planning(&self, goals: usize) -> Result<(), (&'static str, String)> {
+        let samples = goals as u128 * (self.planner.batch_size * self.planner.max_batches) as u128;
+        if samples > MAX_PLANNER_SAMPLES_PER_SWEEP as u128 {
+            return Err((
+                "planner",
+                format!(
+                    "{goals} goals x {} samples = {samples} planner samples; a sweep may plan at most {MAX_PLANNER_SAMPLES_PER_SWEEP}",
+                    self.planner.batch_size * self.planner.max_batches
+                ),
+            ));
+        }
+        Ok(())
+    }
+
     pub fn validate(&self) -> Result<(), (&'static str, String)> {
         let range = |v: f64, lo: f64, hi: f64| v.is_finite() && v >= lo && v <= hi;
         if !(self.cruise_alt_m.is_finite()
@@ -61,6 +77,15 @@ impl MissionSpec {
         if !(1..=1000).contains(&p.max_batches) {
             return Err(("planner.max_batches", "must be in [1, 1000]".into()));
         }
+        if p.batch_size * p.max_batches > MAX_PLANNER_SAMPLES_PER_GOAL {
+            return Err((
+                "planner",
+                format!(
+                    "batch_size x max_batches = {} samples per goal; at most {MAX_PLANNER_SAMPLES_PER_GOAL}",
+                    p.batch_size * p.max_batches
+                ),
+            ));
+        }
         if p.time_budget_s.is_some_and(|t| !range(t, 0.0, 60.0)) {
             return Err(("planner.time_budget_s", "must be in [0, 60]".into()));
         }
@@ -73,6 +98,12 @@ impl MissionSpec {
         Ok(())
     }
 }
+
+/// Most BIT* samples for one goal (batch size x batches; the default is 100 x 50 = 5000).
+pub const MAX_PLANNER_SAMPLES_PER_GOAL: usize = 100_000;
+
+/// Most BIT* samples of one sweep over all its goals (10000 goals at the default 5000).
+pub const MAX_PLANNER_SAMPLES_PER_SWEEP: usize = 50_000_000;
 
 /// A planned round trip, ENU m.
 #[derive(Debug, Clone, PartialEq)]
@@ -258,5 +289,21 @@ mod tests {
             plan_out_and_back(&site, &prisms, [-60.0, 0.0], [60.0, 0.0], &bad),
             Err(MissionError::Invalid(_))
         ));
+    }
+
+    /// Planning is bounded before a sweep is accepted: per goal (10000 x 1000 samples were
+    /// accepted) and over the sweep's goals.
+    #[test]
+    fn planning_work_is_bounded() {
+        let mut spec = MissionSpec::default();
+        assert!(spec.validate().is_ok());
+        assert!(spec.validate_sweep_planning(10_000).is_ok());
+        spec.planner.batch_size = 10_000;
+        spec.planner.max_batches = 1000;
+        assert_eq!(spec.validate().unwrap_err().0, "planner");
+        spec.planner.batch_size = 1000;
+        spec.planner.max_batches = 100;
+        assert!(spec.validate().is_ok());
+        assert_eq!(spec.validate_sweep_planning(1000).unwrap_err().0, "planner");
     }
 }

@@ -205,6 +205,7 @@ site '{}' from the take-off point (every goal beyond it is outside the site)",
         }
         self.mission
             .validate()
+            .and_then(|()| self.mission.validate_sweep_planning(self.goals))
             .map_err(|(f, d)| invalid(&format!("mission.{f}"), d))?;
         // Vehicle, battery, wind, risk, runs and the take-off column: checked by the assessment
         // validator on the vertical flight above the take-off point.
