@@ -67,6 +67,8 @@ pub struct JobRunner {
     engine: Engine,
     notify: Notify,
     live: Mutex<HashMap<String, Live>>,
+    /// The last [`sweep::PLANS_KEPT`] sweeps' plans, by job id.
+    sweep_plans: Mutex<Vec<(String, Arc<sweep::LoadedSweep>)>>,
     stop: watch::Sender<bool>,
 }
 
@@ -85,6 +87,7 @@ impl JobRunner {
             engine,
             notify: Notify::new(),
             live: Mutex::new(HashMap::new()),
+            sweep_plans: Mutex::new(Vec::new()),
             stop: watch::channel(false).0,
         }))
     }

@@ -24,22 +24,49 @@ pub fn chunk_ranges(goals: usize) -> Vec<Range<usize>> {
         .collect()
 }
 
+/// Sweeps whose plan this process keeps (the owner and helpers of a sweep load it once, not
+/// once per chunk).
+pub(super) const PLANS_KEPT: usize = 8;
+
 /// A sweep request with its plan, read back from the store.
-struct LoadedSweep {
+pub(super) struct LoadedSweep {
     req: Arc<SweepRequest>,
     plan: Arc<SweepPlan>,
 }
 
 impl JobRunner {
-    fn load_sweep(&self, job: &JobRecord) -> Result<LoadedSweep, JobFailure> {
-        let req: SweepRequest = serde_json::from_str(&job.request)
-            .map_err(|e| JobFailure::Engine(format!("stored request unreadable: {e}")))?;
-        // Planned again: limits or sites may have changed since the job was accepted.
-        let plan = req.plan(&self.engine.ctx)?;
-        Ok(LoadedSweep {
-            req: Arc::new(req),
-            plan: Arc::new(plan),
+    /// The job's request and plan: kept from an earlier chunk, or parsed and planned again
+    /// (limits or sites may have changed since the job was accepted) off the async runtime.
+    async fn load_sweep(&self, job: &JobRecord) -> Result<Arc<LoadedSweep>, JobFailure> {
+        let kept = |plans: &Vec<(String, Arc<LoadedSweep>)>| {
+            plans
+                .iter()
+                .find(|(id, _)| *id == job.id)
+                .map(|(_, s)| s.clone())
+        };
+        if let Some(hit) = kept(&self.sweep_plans.lock().expect("sweep plans")) {
+            return Ok(hit);
+        }
+        let (request, ctx) = (job.request.clone(), self.engine.ctx.clone());
+        let loaded = tokio::task::spawn_blocking(move || {
+            let req: SweepRequest = serde_json::from_str(&request)
+                .map_err(|e| JobFailure::Engine(format!("stored request unreadable: {e}")))?;
+            let plan = req.plan(&ctx)?;
+            Ok::<_, JobFailure>(Arc::new(LoadedSweep {
+                req: Arc::new(req),
+                plan: Arc::new(plan),
+            }))
         })
+        .await
+        .map_err(|e| JobFailure::Engine(format!("sweep planning task: {e}")))??;
+        let mut plans = self.sweep_plans.lock().expect("sweep plans");
+        if kept(&plans).is_none() {
+            if plans.len() == PLANS_KEPT {
+                plans.remove(0);
+            }
+            plans.push((job.id.clone(), loaded.clone()));
+        }
+        Ok(loaded)
     }
 
     /// Runs a sweep job this worker claimed; the result as JSON.
@@ -49,7 +76,7 @@ impl JobRunner {
         live: &Live,
     ) -> Result<String, JobFailure> {
         let started = std::time::Instant::now();
-        let sweep = self.load_sweep(job)?;
+        let sweep = self.load_sweep(job).await?;
         loop {
             if live.cancelled() {
                 return Err(JobFailure::Cancelled);
@@ -88,7 +115,7 @@ impl JobRunner {
         let key = format!("{job_id}/chunk-{chunk}");
         let live = self.track(&key);
         let outcome = async {
-            let sweep = self.load_sweep(&job)?;
+            let sweep = self.load_sweep(&job).await?;
             self.run_chunk(&sweep, claim, &live).await?;
             // The last chunk done: finish the job here, in case its owner is gone.
             if let Assembly::Done(result) = self.try_assemble(&job, &sweep, started).await? {
