@@ -380,21 +380,8 @@ impl Store {
         Ok((jobs, total as usize))
     }
 
-    /// Marks the oldest accepted job running and returns it. A job whose process died under
-    /// it [`MAX_LOST_ATTEMPTS`] times fails with that reason instead of being run again: a job
-    /// that crashes the service must not crash-loop it.
+    /// Marks the oldest accepted job running and returns it.
     pub fn claim_next(&mut self) -> Result<Option<JobRecord>, StoreError> {
-        let gave_up = self.conn.execute(
-            "UPDATE jobs SET status = 'failed', finished_at_ms = ?1, error = ?3
-             WHERE status = 'accepted' AND lost_attempts >= ?2",
-            params![now_ms(), MAX_LOST_ATTEMPTS, LOST_ERROR],
-        )?;
-        if gave_up > 0 {
-            tracing::error!(
-                jobs = gave_up,
-                "jobs failed: the process died under each of them {MAX_LOST_ATTEMPTS} times"
-            );
-        }
         Ok(self
             .conn
             .query_row(
@@ -462,18 +449,32 @@ impl Store {
 
     /// Puts every running job back in the queue, and their claimed chunks back to pending: at
     /// start-up of a single-process store, those were interrupted. (Replicas sharing a store
-    /// skip this and rely on chunk leases running out.)
+    /// skip this and rely on chunk leases running out.) A job the process has now died under
+    /// [`MAX_LOST_ATTEMPTS`] times fails with that reason instead: a job that crashes the
+    /// service must not crash-loop it. Returns how many jobs were found running.
     pub fn requeue_all_running(&self) -> Result<usize, StoreError> {
         self.conn.execute(
             "UPDATE job_chunks SET status = 'pending', lease_until_ms = NULL
              WHERE status = 'running'",
             [],
         )?;
-        Ok(self.conn.execute(
+        let found = self.conn.execute(
             "UPDATE jobs SET status = 'accepted', progress = 0, lost_attempts = lost_attempts + 1
              WHERE status = 'running'",
             [],
-        )?)
+        )?;
+        let gave_up = self.conn.execute(
+            "UPDATE jobs SET status = 'failed', finished_at_ms = ?1, error = ?3
+             WHERE status = 'accepted' AND lost_attempts >= ?2",
+            params![now_ms(), MAX_LOST_ATTEMPTS, LOST_ERROR],
+        )?;
+        if gave_up > 0 {
+            tracing::error!(
+                jobs = gave_up,
+                "jobs failed: the process died under each of them {MAX_LOST_ATTEMPTS} times"
+            );
+        }
+        Ok(found)
     }
 
     /// Deletes final jobs that finished before `cutoff_ms`, with their chunks.
