@@ -24,6 +24,29 @@ pub struct ValidateOptions {
     pub ideal_anemometer: bool,
 }
 
+impl ValidateOptions {
+    /// A replay setting at these options' run counts (`distribution_runs` for the wind
+    /// distribution, `runs` otherwise) and anemometer.
+    fn setting(
+        &self,
+        profile: FlightProfile,
+        wind: WindMode,
+        prediction_error: bool,
+    ) -> anyhow::Result<Setting> {
+        let runs = match wind {
+            WindMode::Distribution => self.distribution_runs,
+            WindMode::Calm | WindMode::Estimated => self.runs,
+        };
+        Ok(Setting {
+            profile,
+            wind,
+            runs: RunCount::new(runs as u64)?,
+            prediction_error,
+            ideal_anemometer: self.ideal_anemometer,
+        })
+    }
+}
+
 /// Fits the flight profile on the reliable training and validation flights of the triangle and
 /// writes it to `out` (`models/flight-profile.json`; rebuild to use it).
 pub fn write_calibration(opts: &ValidateOptions, out: &Path) -> anyhow::Result<()> {
@@ -53,32 +76,15 @@ pub fn write_spread_calibration(opts: &ValidateOptions, out: &Path) -> anyhow::R
         crate::vehicle::calibration::CALIBRATION_FILE
     );
     let cases = load_cases(&opts.data_dir, &opts.split)?;
-    let fit: Vec<&ReplayCase> = cases.iter().filter(|c| fitting_case(c)).collect();
-    let fit_winds: Vec<Option<WindEstimate>> = {
-        let all = winds(&cases);
-        cases
-            .iter()
-            .zip(all)
-            .filter(|(c, _)| fitting_case(c))
-            .map(|(_, w)| w)
-            .collect()
-    };
+    let (fit, fit_winds): (Vec<&ReplayCase>, Vec<Option<WindEstimate>>) = cases
+        .iter()
+        .zip(winds(&cases))
+        .filter(|(c, _)| fitting_case(c))
+        .unzip();
     let profile = FlightProfile::DjiWaypoint;
     let settings = [
-        Setting {
-            profile,
-            wind: WindMode::Estimated,
-            runs: RunCount::new(opts.runs as u64)?,
-            prediction_error: false,
-            ideal_anemometer: opts.ideal_anemometer,
-        },
-        Setting {
-            profile,
-            wind: WindMode::Distribution,
-            runs: RunCount::new(opts.distribution_runs as u64)?,
-            prediction_error: false,
-            ideal_anemometer: opts.ideal_anemometer,
-        },
+        opts.setting(profile, WindMode::Estimated, false)?,
+        opts.setting(profile, WindMode::Distribution, false)?,
     ];
     let mut models = std::collections::BTreeMap::new();
     for m in &opts.models {
@@ -137,29 +143,20 @@ const SETS: [FlightSet; 4] = [
 /// Both profiles in calm and estimated wind at `opts.runs`, and with `distribution` the
 /// dji-waypoint profile in the wind distribution at `opts.distribution_runs`.
 fn settings(opts: &ValidateOptions, distribution: bool) -> anyhow::Result<Vec<Setting>> {
-    let runs = RunCount::new(opts.runs as u64)?;
-    let mut settings: Vec<Setting> = FlightProfile::ALL
-        .iter()
-        .flat_map(|&profile| {
-            [WindMode::Calm, WindMode::Estimated].map(|wind| Setting {
-                profile,
-                wind,
-                runs,
-                prediction_error: false,
-                ideal_anemometer: opts.ideal_anemometer,
-            })
-        })
-        .collect();
+    let mut settings = Vec::new();
+    for profile in FlightProfile::ALL {
+        for wind in [WindMode::Calm, WindMode::Estimated] {
+            settings.push(opts.setting(profile, wind, false)?);
+        }
+    }
     if distribution {
         // The simulation's own spread, then the full predictive distribution.
         for prediction_error in [false, true] {
-            settings.push(Setting {
-                profile: FlightProfile::DjiWaypoint,
-                wind: WindMode::Distribution,
-                runs: RunCount::new(opts.distribution_runs as u64)?,
+            settings.push(opts.setting(
+                FlightProfile::DjiWaypoint,
+                WindMode::Distribution,
                 prediction_error,
-                ideal_anemometer: opts.ideal_anemometer,
-            });
+            )?);
         }
     }
     Ok(settings)
@@ -178,6 +175,8 @@ struct Evaluation {
     /// The test flight of median absolute energy error (first model, dji-waypoint, estimated
     /// wind), and that error.
     typical: Option<(u32, f64)>,
+    /// The first model, which `typical` was chosen with (and is plotted with).
+    first_model: Option<std::sync::Arc<dyn crate::energy::EnergyModel>>,
 }
 
 /// Replays every reliable flight with every model in every setting.
@@ -193,7 +192,7 @@ fn evaluate(opts: &ValidateOptions, settings: &[Setting]) -> anyhow::Result<Eval
         .map(|((c, w), _)| (c, *w))
         .unzip();
     let (mut rows, mut recorded, mut breakdown) = (Vec::new(), Vec::new(), String::new());
-    let mut typical = None;
+    let (mut typical, mut first_model) = (None, None);
     for (k, m) in opts.models.iter().enumerate() {
         let model = crate::energy::load_model(m)?;
         let name = model.info().name.clone();
@@ -229,6 +228,7 @@ fn evaluate(opts: &ValidateOptions, settings: &[Setting]) -> anyhow::Result<Eval
         if k == 0 {
             breakdown = breakdown_tables(&kept, &res);
             typical = typical_test_flight(&res);
+            first_model = Some(model.clone());
         }
     }
     Ok(Evaluation {
@@ -239,6 +239,7 @@ fn evaluate(opts: &ValidateOptions, settings: &[Setting]) -> anyhow::Result<Eval
         recorded,
         breakdown,
         typical,
+        first_model,
     })
 }
 
@@ -266,21 +267,14 @@ fn write_figures(
     use std::fmt::Write;
     crate::plotting::use_font(None)?;
     let mut md = String::from("## Figures\n\n");
-    if let (Some((id, err)), Some(model)) = (ev.typical, opts.models.first()) {
+    if let (Some((id, err)), Some(model)) = (ev.typical, &ev.first_model) {
         let i = ev
             .cases
             .iter()
             .position(|c| c.sheet.flight == id)
             .expect("a replayed flight");
         let (case, wind) = (&ev.cases[i], ev.winds[i].as_ref());
-        let model = crate::energy::load_model(model)?;
-        let setting = Setting {
-            profile: FlightProfile::DjiWaypoint,
-            wind: WindMode::Estimated,
-            runs: RunCount::new(1)?,
-            prediction_error: false,
-            ideal_anemometer: opts.ideal_anemometer,
-        };
+        let setting = opts.setting(FlightProfile::DjiWaypoint, WindMode::Estimated, false)?;
         let seed = opts.seed.wrapping_add(id as u64);
         let (t, p) = super::run::simulated_power(case, setting, wind, model.as_ref(), seed)?;
         let f = &case.log.flight;

@@ -111,16 +111,20 @@ impl WindMode {
     }
 }
 
-/// The scenario of a replay: the recovered route at the commanded speed, the flight's payload
-/// and density, the wind by `mode` (calm when the flight has no estimate).
+/// The scenario of a replay in setting `s` for `model`: the recovered route at the commanded
+/// speed, the flight's payload and density, the wind by `s.wind` (calm when the flight has no
+/// estimate), the profile's anemometer (or the true flow), the model's fitted prediction error
+/// when the setting asks for it.
 pub fn scenario(
     case: &ReplayCase,
-    profile: FlightProfile,
-    mode: WindMode,
+    s: &Setting,
     wind: Option<&WindEstimate>,
-    prediction_error: PredictionError,
-    sample_period_s: f64,
-) -> Result<Scenario, RouteError> {
+    model: &crate::energy::ModelInfo,
+) -> Result<Scenario, ReplayError> {
+    let route_error = |source| ReplayError::Route {
+        flight: case.sheet.flight,
+        source,
+    };
     let points: Vec<Vec3> = case
         .route
         .waypoints_m
@@ -128,9 +132,9 @@ pub fn scenario(
         .map(|p| Vec3::new(p[0], p[1], p[2].max(0.0)))
         .collect();
     let hover = vec![0.0; points.len()];
-    let route = Route::new(points, hover, case.sheet.speed_mps)?;
+    let route = Route::new(points, hover, case.sheet.speed_mps).map_err(route_error)?;
     let fixed = |w: &WindEstimate| InletDistribution::fixed(w.direction_from_deg, w.speed_mps);
-    let (inlet, turbulence) = match (mode, wind) {
+    let (inlet, turbulence) = match (s.wind, wind) {
         (WindMode::Calm, _) | (_, None) => {
             (InletDistribution::fixed(0.0, 0.0), TurbulenceSpec::Off)
         }
@@ -154,8 +158,12 @@ pub fn scenario(
     Ok(Scenario {
         route,
         vehicle: VehicleParams::default(),
-        controller: profile.controller(),
-        anemometer: profile.anemometer(),
+        controller: s.profile.controller(),
+        anemometer: if s.ideal_anemometer {
+            crate::vehicle::AnemometerModel::IDEAL
+        } else {
+            s.profile.anemometer()
+        },
         payload_kg: case.log.flight.payload_kg,
         density_kgpm3: case.log.flight.density_kgpm3,
         wind: WindSpec {
@@ -163,9 +171,13 @@ pub fn scenario(
             inlet: inlet.expect("a wind estimate is finite and non-negative"),
             turbulence,
         },
-        prediction_error,
+        prediction_error: if s.prediction_error {
+            PredictionError::fitted(s.profile, &model.name)
+        } else {
+            PredictionError::NONE
+        },
         sim: SimParams {
-            sample_period_s,
+            sample_period_s: model.sample_period_s,
             ..SimParams::default()
         },
     })
@@ -245,16 +257,7 @@ pub fn replay(
 ) -> Result<ReplayResult, ReplayError> {
     let flight = case.sheet.flight;
     let info = model.info();
-    let error = if s.prediction_error {
-        PredictionError::fitted(s.profile, &info.name)
-    } else {
-        PredictionError::NONE
-    };
-    let mut scn = scenario(case, s.profile, s.wind, wind, error, info.sample_period_s)
-        .map_err(|source| ReplayError::Route { flight, source })?;
-    if s.ideal_anemometer {
-        scn.anemometer = crate::vehicle::AnemometerModel::IDEAL;
-    }
+    let scn = scenario(case, &s, wind, info)?;
     let mc = run_monte_carlo(&scn, s.runs, seed, model, &|_| {}, &AtomicBool::new(false))
         .map_err(|source| ReplayError::Engine { flight, source })?;
     let energies = mc.completed_energies_kj();
@@ -297,7 +300,8 @@ pub fn recorded_features_energy_kj(
 }
 
 /// Power of one simulated run of `case` (run 0 of `seed`), as `(time since take-off s, W)`,
-/// for plotting against the measurement.
+/// for plotting against the measurement (with the prediction error of `s`, if any, left out:
+/// it scales energy, not power).
 pub fn simulated_power(
     case: &ReplayCase,
     s: Setting,
@@ -307,11 +311,7 @@ pub fn simulated_power(
 ) -> Result<(Vec<f64>, Vec<f64>), ReplayError> {
     let flight = case.sheet.flight;
     let dt = model.info().sample_period_s;
-    let mut scn = scenario(case, s.profile, s.wind, wind, PredictionError::NONE, dt)
-        .map_err(|source| ReplayError::Route { flight, source })?;
-    if s.ideal_anemometer {
-        scn.anemometer = crate::vehicle::AnemometerModel::IDEAL;
-    }
+    let scn = scenario(case, &s, wind, model.info())?;
     let run = crate::sim::simulate_flight(&scn, &mut crate::sim::run_rng(seed, 0));
     if run.failure.is_some() {
         return Err(ReplayError::NoCompletedRun { flight });
