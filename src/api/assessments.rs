@@ -5,9 +5,7 @@ use super::extract::ApiJson;
 use super::jobs::{JobStatusDto, enqueue};
 use super::problem::{ApiError, Problem};
 use crate::assess::dto::{AssessmentRequest, AssessmentResponse};
-use crate::assess::{
-    AssessError, FieldError, ValidRoute, simulated_flight_hours, validate_request,
-};
+use crate::assess::{AssessError, FieldError, simulated_flight_hours, validate_request};
 use crate::jobs::{ASSESSMENT, CancelOnDrop, Lane};
 use axum::extract::State;
 use axum::http::HeaderMap;
@@ -42,7 +40,7 @@ pub async fn create_assessment(
     State(state): State<AppState>,
     ApiJson(req): ApiJson<AssessmentRequest>,
 ) -> Result<axum::Json<AssessmentResponse>, ApiError> {
-    let (req, valid) = validated(&state, req).await?;
+    let (req, valid) = super::off_runtime(&state, req, validate_request).await?;
     let valid = valid?;
     let runs: usize = valid.iter().map(|v| v.runs.get()).sum();
     if runs > state.config.sync_max_runs {
@@ -123,7 +121,7 @@ pub async fn create_assessment_job(
     headers: HeaderMap,
     ApiJson(req): ApiJson<AssessmentRequest>,
 ) -> Result<Response, ApiError> {
-    let (req, valid) = validated(&state, req).await?;
+    let (req, valid) = super::off_runtime(&state, req, validate_request).await?;
     let flight_hours = simulated_flight_hours(&valid?);
     if flight_hours > state.config.job_max_flight_hours {
         return Err(AssessError::Invalid(vec![FieldError {
@@ -136,17 +134,4 @@ pub async fn create_assessment_job(
         .into());
     }
     enqueue(&state, &headers, ASSESSMENT, &req, Vec::new()).await
-}
-
-/// [`validate_request`] off the async runtime; the request comes back with the outcome.
-async fn validated(
-    state: &AppState,
-    req: AssessmentRequest,
-) -> Result<(AssessmentRequest, Result<Vec<ValidRoute>, AssessError>), ApiError> {
-    let ctx = state.engine.ctx.clone();
-    super::off_runtime(move || {
-        let valid = validate_request(&req, &ctx);
-        (req, valid)
-    })
-    .await
 }

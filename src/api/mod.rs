@@ -66,15 +66,21 @@ impl MakeRequestId for NextRequestId {
     }
 }
 
-/// Runs CPU-bound request work (validation: geometry against every building, sweep planning
-/// checks) on tokio's blocking pool, so the async workers keep answering `/healthz` and other
-/// requests meanwhile.
-pub(crate) async fn off_runtime<T: Send + 'static>(
-    f: impl FnOnce() -> T + Send + 'static,
-) -> Result<T, problem::ApiError> {
-    tokio::task::spawn_blocking(f)
-        .await
-        .map_err(|e| problem::ApiError::Internal(format!("validation task failed: {e}")))
+/// Runs CPU-bound request work on `req` (validation: geometry against every building, sweep
+/// planning checks) on tokio's blocking pool, so the async workers keep answering `/healthz` and
+/// other requests meanwhile; the request comes back with the outcome.
+pub(crate) async fn off_runtime<R: Send + 'static, T: Send + 'static>(
+    state: &AppState,
+    req: R,
+    work: impl FnOnce(&R, &crate::assess::AssessContext) -> T + Send + 'static,
+) -> Result<(R, T), problem::ApiError> {
+    let ctx = state.engine.ctx.clone();
+    tokio::task::spawn_blocking(move || {
+        let out = work(&req, &ctx);
+        (req, out)
+    })
+    .await
+    .map_err(|e| problem::ApiError::Internal(format!("validation task failed: {e}")))
 }
 
 fn cors(origins: &[String]) -> CorsLayer {

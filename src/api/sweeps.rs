@@ -42,14 +42,7 @@ pub async fn create_sweep(
     headers: HeaderMap,
     ApiJson(req): ApiJson<SweepRequest>,
 ) -> Result<Response, ApiError> {
-    let (req, plan) = {
-        let ctx = state.engine.ctx.clone();
-        super::off_runtime(move || {
-            let plan = req.plan(&ctx);
-            (req, plan)
-        })
-        .await?
-    };
+    let (req, plan) = super::off_runtime(&state, req, |r, ctx| r.plan(ctx)).await?;
     let goals = plan?.goals.len();
     let runs = (goals as u128) * u128::from(req.runs_per_goal);
     if runs > state.config.sweep_max_runs as u128 {
