@@ -45,6 +45,33 @@ pub fn wrap_deg_360(deg: f64) -> f64 {
     if w >= 360.0 { 0.0 } else { w }
 }
 
+/// `sin_cos` of an angle that mostly repeats between calls (a held heading): recomputed only
+/// when the angle changes, so the result is exactly `angle.sin_cos()`.
+#[derive(Debug, Clone, Copy)]
+pub struct SinCosCache {
+    angle: f64,
+    sin_cos: (f64, f64),
+}
+
+impl Default for SinCosCache {
+    fn default() -> Self {
+        Self {
+            angle: f64::NAN,
+            sin_cos: (0.0, 1.0),
+        }
+    }
+}
+
+impl SinCosCache {
+    pub fn of(&mut self, angle: f64) -> (f64, f64) {
+        if angle != self.angle {
+            self.angle = angle;
+            self.sin_cos = angle.sin_cos();
+        }
+        self.sin_cos
+    }
+}
+
 /// Wraps an angle in radians to `(-pi, pi]`.
 pub fn wrap_pi(rad: f64) -> f64 {
     if rad > -std::f64::consts::PI && rad <= std::f64::consts::PI {
@@ -138,6 +165,14 @@ impl GeoOrigin {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn the_sin_cos_cache_answers_as_sin_cos() {
+        let mut c = SinCosCache::default();
+        for a in [0.0, 0.0, 1.2, 1.2, -3.0, 0.0] {
+            assert_eq!(c.of(a), f64::sin_cos(a));
+        }
+    }
     use approx::assert_abs_diff_eq;
 
     #[test]

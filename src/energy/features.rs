@@ -127,17 +127,11 @@ pub fn features_from_samples(
     anemometer: &AnemometerModel,
 ) -> FeatureSequence {
     let reader = anemometer.reader();
-    let mut yaw = (f64::NAN, 0.0, 1.0);
+    let mut yaw = crate::math::SinCosCache::default();
     FeatureSequence {
         rows: samples
             .iter()
-            .map(|s| {
-                if s.attitude.yaw_rad != yaw.0 {
-                    let (sy, cy) = s.attitude.yaw_rad.sin_cos();
-                    yaw = (s.attitude.yaw_rad, sy, cy);
-                }
-                FeatureRow::from_sample_sc(s, &reader, (yaw.1, yaw.2))
-            })
+            .map(|s| FeatureRow::from_sample_sc(s, &reader, yaw.of(s.attitude.yaw_rad)))
             .collect(),
         density_kgpm3: density_kgpm3 as f32,
         payload_kg: payload_kg as f32,

@@ -12,7 +12,7 @@
 //! Euler (velocity first), which is stable for the step sizes used here (dt <= tau / 2).
 
 use super::VehicleParams;
-use crate::math::{GRAVITY_MPS2, Vec3, rot_z, wrap_pi};
+use crate::math::{GRAVITY_MPS2, SinCosCache, Vec3, rot_z, wrap_pi};
 
 /// Roll, pitch, yaw in radians; see the module doc for the convention.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
@@ -118,8 +118,7 @@ pub struct Dynamics<'a> {
     /// `1 - e^(-dt / tau)`.
     lag: f64,
     max_dyaw_rad: f64,
-    /// `(yaw, sin, cos)` of the last step.
-    yaw_sc: (f64, f64, f64),
+    yaw_sin_cos: SinCosCache,
 }
 
 impl<'a> Dynamics<'a> {
@@ -131,7 +130,7 @@ impl<'a> Dynamics<'a> {
             dt_s,
             lag: 1.0 - (-dt_s / params.attitude_time_constant_s).exp(),
             max_dyaw_rad: params.max_yaw_rate_dps.to_radians() * dt_s,
-            yaw_sc: (0.0, 0.0, 1.0),
+            yaw_sin_cos: SinCosCache::default(),
         }
     }
 
@@ -151,12 +150,8 @@ impl<'a> Dynamics<'a> {
             pitch_rad: s.attitude.pitch_rad + k * (cmd.attitude.pitch_rad - s.attitude.pitch_rad),
             yaw_rad: wrap_pi(s.attitude.yaw_rad + dyaw),
         };
-        if attitude.yaw_rad != self.yaw_sc.0 {
-            let (sy, cy) = attitude.yaw_rad.sin_cos();
-            self.yaw_sc = (attitude.yaw_rad, sy, cy);
-        }
         let thrust_n = cmd.thrust_n.clamp(0.0, self.params.max_thrust_n);
-        let force = attitude.thrust_axis_sc((self.yaw_sc.1, self.yaw_sc.2)) * thrust_n
+        let force = attitude.thrust_axis_sc(self.yaw_sin_cos.of(attitude.yaw_rad)) * thrust_n
             + drag_force_n(self.params, self.rho_kgpm3, &(s.v_mps - wind_mps));
         let accel = force / m - Vec3::new(0.0, 0.0, GRAVITY_MPS2) + noise_mps2;
         let mut v = s.v_mps + accel * dt_s;
