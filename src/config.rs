@@ -74,6 +74,17 @@ pub struct ServeArgs {
     /// Seconds a request body may take to arrive in full; a slower client gets 408. Default 30.
     #[arg(long, env = "FLIGHTRISK_BODY_TIMEOUT_S")]
     pub body_timeout_s: Option<f64>,
+    /// Seconds a client has to send a request head, from connecting or from the previous
+    /// response (so also how long an idle keep-alive connection stays open). Default 30.
+    #[arg(long, env = "FLIGHTRISK_HEADER_READ_TIMEOUT_S")]
+    pub header_read_timeout_s: Option<f64>,
+    /// Connections served at once; past it a new connection gets 503 and is closed. Keep it
+    /// below the process's file-descriptor limit (`ulimit -n`). Default 512.
+    #[arg(long, env = "FLIGHTRISK_MAX_CONNECTIONS")]
+    pub max_connections: Option<usize>,
+    /// Longest request URI, bytes; longer gets 414. Default 8192.
+    #[arg(long, env = "FLIGHTRISK_MAX_URI_BYTES")]
+    pub max_uri_bytes: Option<usize>,
     /// Seconds a shutdown waits for open connections and in-flight requests before abandoning
     /// them (running jobs are re-queued either way). Default 30.
     #[arg(long, env = "FLIGHTRISK_SHUTDOWN_DEADLINE_S")]
@@ -109,6 +120,9 @@ struct FileConfig {
     job_workers: Option<usize>,
     request_timeout_s: Option<f64>,
     body_timeout_s: Option<f64>,
+    header_read_timeout_s: Option<f64>,
+    max_connections: Option<usize>,
+    max_uri_bytes: Option<usize>,
     shutdown_deadline_s: Option<f64>,
     job_retention_s: Option<u64>,
     threads: Option<usize>,
@@ -136,6 +150,9 @@ pub struct ServerConfig {
     pub job_workers: usize,
     pub request_timeout_s: f64,
     pub body_timeout_s: f64,
+    pub header_read_timeout_s: f64,
+    pub max_connections: usize,
+    pub max_uri_bytes: usize,
     pub shutdown_deadline_s: f64,
     pub job_retention_s: u64,
     pub threads: Option<usize>,
@@ -162,6 +179,9 @@ impl Default for ServerConfig {
             job_workers: 1,
             request_timeout_s: 30.0,
             body_timeout_s: 30.0,
+            header_read_timeout_s: 30.0,
+            max_connections: 512,
+            max_uri_bytes: 8192,
             shutdown_deadline_s: 30.0,
             job_retention_s: 7 * 24 * 3600,
             threads: None,
@@ -207,7 +227,8 @@ fn read_keys_file(path: &Path) -> Result<Vec<String>, ConfigError> {
         .collect())
 }
 
-/// Longest accepted `request_timeout_s`, `body_timeout_s` and `shutdown_deadline_s`, s.
+/// Longest accepted `request_timeout_s`, `body_timeout_s`, `header_read_timeout_s` and
+/// `shutdown_deadline_s`, s.
 pub const MAX_REQUEST_TIMEOUT_S: f64 = 86_400.0;
 
 impl ServerConfig {
@@ -262,6 +283,9 @@ impl ServerConfig {
             job_workers: pick!(job_workers),
             request_timeout_s: pick!(request_timeout_s),
             body_timeout_s: pick!(body_timeout_s),
+            header_read_timeout_s: pick!(header_read_timeout_s),
+            max_connections: pick!(max_connections),
+            max_uri_bytes: pick!(max_uri_bytes),
             shutdown_deadline_s: pick!(shutdown_deadline_s),
             job_retention_s: pick!(job_retention_s),
             threads: args.threads.or(file.threads),
@@ -281,6 +305,8 @@ impl ServerConfig {
             ("sweep_max_runs", self.sweep_max_runs),
             ("max_queued_jobs", self.max_queued_jobs),
             ("job_workers", self.job_workers),
+            ("max_connections", self.max_connections),
+            ("max_uri_bytes", self.max_uri_bytes),
         ];
         for (field, v) in positive {
             if v == 0 {
@@ -313,6 +339,7 @@ impl ServerConfig {
         let seconds = [
             ("request_timeout_s", self.request_timeout_s),
             ("body_timeout_s", self.body_timeout_s),
+            ("header_read_timeout_s", self.header_read_timeout_s),
             ("shutdown_deadline_s", self.shutdown_deadline_s),
         ];
         for (field, v) in seconds {

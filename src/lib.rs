@@ -21,6 +21,7 @@
 //! * [`jobs`]: the rayon offload for async callers, durable job workers.
 //! * [`api`]: the axum HTTP service, problem+json errors, auth, metrics, OpenAPI.
 //! * [`config`]: service settings from flags, environment and TOML.
+//! * [`json_number`]: whole numbers as JSON may carry them (`50` or `50.0`).
 //!
 //! The domain core (math, vehicle, wind, site, energy, sim, risk) knows nothing of HTTP, tokio
 //! or OpenAPI; `assess::dto` is the wire schema and carries the OpenAPI derives.
@@ -31,6 +32,7 @@ pub mod cfd;
 pub mod config;
 pub mod energy;
 pub mod jobs;
+pub mod json_number;
 pub mod math;
 pub mod plan;
 pub mod plotting;

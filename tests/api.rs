@@ -878,14 +878,19 @@ async fn sweep_jobs_answer_json_geojson_and_png() {
     assert_eq!(p["errors"][0]["field"], "takeoff", "{p}");
     // The poison sweep (a finite radius of 9e307 m once grew its map without bound and
     // crash-looped the server) is refused, naming the radius.
-    let mut poison = sweep_request(20, 20);
-    poison["radius_m"] = json!(9.5e307);
-    let p = problem(
-        app.post("/v1/sweeps", &poison).await,
-        StatusCode::UNPROCESSABLE_ENTITY,
-    )
-    .await;
-    assert_eq!(p["errors"][0]["field"], "radius_m", "{p}");
+    // So is the smallest positive radius, whose grid of goals once had no bound (schemathesis
+    // found it at the schema's minimum; the process was OOM-killed).
+    for radius in [9.5e307, 5e-324] {
+        let mut poison = sweep_request(20, 20);
+        poison["radius_m"] = json!(radius);
+        poison["goal_layout"] = json!("grid");
+        let p = problem(
+            app.post("/v1/sweeps", &poison).await,
+            StatusCode::UNPROCESSABLE_ENTITY,
+        )
+        .await;
+        assert_eq!(p["errors"][0]["field"], "radius_m", "{p}");
+    }
     let p = problem(
         app.post("/v1/sweeps", &sweep_request(2000, 100)).await,
         StatusCode::UNPROCESSABLE_ENTITY,
@@ -1101,4 +1106,280 @@ async fn shutdown_does_not_wait_past_its_deadline() {
         .await
         .expect("the shutdown waited for the stalled client");
     assert!(started.elapsed() < Duration::from_secs(10));
+}
+
+/// Reads a raw socket until the server closes it (or `within` passes) and returns the text.
+/// The duration is the time from the call to the close.
+fn read_until_closed(s: std::net::TcpStream, within: Duration) -> (String, Duration) {
+    read_until_closed_since(s, within, Instant::now())
+}
+
+fn read_until_closed_since(
+    mut s: std::net::TcpStream,
+    within: Duration,
+    started: Instant,
+) -> (String, Duration) {
+    use std::io::Read;
+    s.set_read_timeout(Some(within)).unwrap();
+    let mut got = Vec::new();
+    let _ = s.read_to_end(&mut got);
+    (
+        String::from_utf8_lossy(&got).into_owned(),
+        started.elapsed(),
+    )
+}
+
+/// A client that connects and sends nothing, or sends half a request head, is closed after
+/// header_read_timeout_s; so is a kept-alive connection left idle after its response (before:
+/// they stayed open as long as the client liked).
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn silent_trickling_and_idle_connections_are_closed() {
+    use std::io::Write;
+    let config = ServerConfig {
+        header_read_timeout_s: 1.0,
+        ..Default::default()
+    };
+    let app = spawn_app(config, None).await;
+    let addr = app.base.trim_start_matches("http://").to_string();
+    let started = Instant::now();
+    let silent = std::net::TcpStream::connect(&addr).unwrap();
+    let mut trickling = std::net::TcpStream::connect(&addr).unwrap();
+    trickling
+        .write_all(b"GET /healthz HTTP/1.1\r\nHost: x\r\n")
+        .unwrap();
+    let mut idle = std::net::TcpStream::connect(&addr).unwrap();
+    idle.write_all(b"GET /healthz HTTP/1.1\r\nHost: x\r\n\r\n")
+        .unwrap();
+    let results = tokio::task::spawn_blocking(move || {
+        [silent, trickling, idle]
+            .map(|s| read_until_closed_since(s, Duration::from_secs(20), started))
+    })
+    .await
+    .unwrap();
+    for (i, (text, took)) in results.iter().enumerate() {
+        assert!(
+            *took < Duration::from_secs(10),
+            "connection {i} open for {took:?}"
+        );
+        assert!(
+            *took >= Duration::from_millis(900),
+            "connection {i}: {took:?}"
+        );
+        if i == 2 {
+            assert!(text.starts_with("HTTP/1.1 200"), "{text}");
+        }
+    }
+    app.stop().await;
+}
+
+/// Past max_connections a new connection is answered 503 problem+json with Retry-After and
+/// closed, while the connections already open keep being served (before: 300 idle
+/// connections at a 256-descriptor limit left /healthz unanswerable).
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn connections_past_the_cap_get_503_and_open_ones_are_served() {
+    use std::io::Write;
+    let config = ServerConfig {
+        max_connections: 4,
+        ..Default::default()
+    };
+    let app = spawn_app(config, None).await;
+    let addr = app.base.trim_start_matches("http://").to_string();
+    let mut held: Vec<_> = (0..4)
+        .map(|_| std::net::TcpStream::connect(&addr).unwrap())
+        .collect();
+    tokio::time::sleep(Duration::from_millis(300)).await;
+    let mut extra = std::net::TcpStream::connect(&addr).unwrap();
+    extra
+        .write_all(b"GET /healthz HTTP/1.1\r\nHost: x\r\n\r\n")
+        .unwrap();
+    let (text, _) =
+        tokio::task::spawn_blocking(move || read_until_closed(extra, Duration::from_secs(10)))
+            .await
+            .unwrap();
+    assert!(text.starts_with("HTTP/1.1 503"), "{text}");
+    assert!(
+        text.contains("content-type: application/problem+json"),
+        "{text}"
+    );
+    assert!(text.contains("retry-after: 1"), "{text}");
+    assert!(text.contains("too-many-connections"), "{text}");
+    // A held connection is still answered.
+    let mut first = held.remove(0);
+    first
+        .write_all(b"GET /healthz HTTP/1.1\r\nHost: x\r\nConnection: close\r\n\r\n")
+        .unwrap();
+    let (text, _) =
+        tokio::task::spawn_blocking(move || read_until_closed(first, Duration::from_secs(10)))
+            .await
+            .unwrap();
+    assert!(text.starts_with("HTTP/1.1 200"), "{text}");
+    drop(held);
+    app.stop().await;
+}
+
+/// A URI past max_uri_bytes is a 414 with a problem+json body, on a connection's first request
+/// (read before hyper, whose own 414 has no body) and on a kept-alive one's later request.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_long_uri_is_a_414_problem() {
+    use std::io::Write;
+    let app = spawn_app(ServerConfig::default(), None).await;
+    let addr = app.base.trim_start_matches("http://").to_string();
+    let long = format!("/v1/jobs/{}", "a".repeat(100_000));
+    let mut first = std::net::TcpStream::connect(&addr).unwrap();
+    first
+        .write_all(format!("GET {long} HTTP/1.1\r\nHost: x\r\n\r\n").as_bytes())
+        .unwrap();
+    let (text, _) =
+        tokio::task::spawn_blocking(move || read_until_closed(first, Duration::from_secs(10)))
+            .await
+            .unwrap();
+    assert!(text.starts_with("HTTP/1.1 414"), "{text:.200}");
+    assert!(text.contains("application/problem+json"), "{text}");
+    assert!(text.contains("\"status\":414"), "{text}");
+    // The second request on a kept-alive connection, 9000 bytes: past 8192, within hyper's
+    // own limit, so the router's check answers.
+    let mut kept = std::net::TcpStream::connect(&addr).unwrap();
+    let second = format!("/v1/jobs/{}", "b".repeat(9_000));
+    kept.write_all(
+        format!("GET /healthz HTTP/1.1\r\nHost: x\r\n\r\nGET {second} HTTP/1.1\r\nHost: x\r\nConnection: close\r\n\r\n")
+            .as_bytes(),
+    )
+    .unwrap();
+    let (text, _) =
+        tokio::task::spawn_blocking(move || read_until_closed(kept, Duration::from_secs(10)))
+            .await
+            .unwrap();
+    assert!(text.starts_with("HTTP/1.1 200"), "{text:.200}");
+    let answer = &text[text
+        .find("HTTP/1.1 414")
+        .expect("no 414 for the second request")..];
+    assert!(answer.contains("application/problem+json"), "{answer}");
+    app.stop().await;
+}
+
+/// Every numeric bound the OpenAPI document gives a request field is one the validation keeps:
+/// a route with that field at its bound (just inside an exclusive one) is not refused for that
+/// field. The reverse, a value past a bound refused, is schemathesis' negative_data_rejection
+/// in CI.
+#[test]
+fn the_documented_ranges_are_what_validation_accepts() {
+    let doc = api::openapi::document();
+    let mut bounds = Vec::new();
+    let request = &doc["components"]["schemas"]["AssessmentRequest"];
+    collect_bounds(&doc, request, "", &mut bounds);
+    let fields: Vec<&str> = bounds.iter().map(|b| b.0.as_str()).collect();
+    for expected in [
+        "/routes/0/payload_kg",
+        "/routes/0/waypoints/0/hover_s",
+        "/routes/0/wind/speed_mps/mean",
+        "/routes/0/vehicle/mass_kg",
+        "/routes/0/risk/nu",
+    ] {
+        assert!(
+            fields.contains(&expected),
+            "{expected} has no bound: {fields:?}"
+        );
+    }
+    let (ctx, _) = context(&ServerConfig::default());
+    let base: Value = serde_json::from_str(include_str!("../examples/uniform-wind.json")).unwrap();
+    for (pointer, value) in &bounds {
+        let mut req = base.clone();
+        req["routes"][0]["runs"] = json!(10);
+        if pointer.ends_with("lambda_kj") {
+            // The reserve lies below the battery: give it the largest one.
+            req["routes"][0]["battery"]["usable_energy_kj"] = json!(100_000.0);
+        }
+        if pointer.ends_with("max_thrust_n") {
+            // The thrust lifts 1.2 x the weight: give it the lightest vehicle, no payload.
+            req["routes"][0]["vehicle"]["mass_kg"] = json!(1e-12);
+            req["routes"][0]["payload_kg"] = json!(0.0);
+        }
+        set_pointer(&mut req, pointer, json!(value));
+        let field = pointer
+            .replacen("/routes/0/", "routes[0].", 1)
+            .trim_start_matches('/')
+            .replace("/0/", "[0].")
+            .replace('/', ".");
+        let parsed: flightrisk::assess::dto::AssessmentRequest =
+            serde_json::from_value(req).unwrap_or_else(|e| panic!("{pointer} = {value}: {e}"));
+        if let Err(flightrisk::assess::AssessError::Invalid(errors)) =
+            flightrisk::assess::validate_request(&parsed, &ctx)
+        {
+            assert!(
+                !errors.iter().any(|e| e.field == field),
+                "{pointer} = {value} is within the documented range but refused: {errors:?}"
+            );
+        }
+    }
+}
+
+/// (JSON pointer, value at the bound) for every bounded number under `schema`; arrays are
+/// entered at item 0, one-of forms at the first (local waypoints), absent mixtures skipped.
+fn collect_bounds(doc: &Value, schema: &Value, at: &str, out: &mut Vec<(String, f64)>) {
+    if let Some(r) = schema["$ref"].as_str() {
+        let name = r.rsplit('/').next().unwrap();
+        return collect_bounds(doc, &doc["components"]["schemas"][name], at, out);
+    }
+    if let Some(first) = schema["oneOf"].as_array().and_then(|o| {
+        o.iter()
+            .find(|s| s["type"] != "null" && s != &&json!({"type": "null"}))
+    }) {
+        return collect_bounds(doc, first, at, out);
+    }
+    if let Some(props) = schema["properties"].as_object() {
+        for (name, s) in props {
+            if name == "mixture" {
+                continue;
+            }
+            collect_bounds(doc, s, &format!("{at}/{name}"), out);
+        }
+    }
+    if schema.get("items").is_some() {
+        collect_bounds(doc, &schema["items"], &format!("{at}/0"), out);
+    }
+    let inward = |v: f64, up: bool| {
+        let step = v.abs().max(1.0) * 1e-9;
+        if up { v + step } else { v - step }
+    };
+    for (key, value) in [
+        ("minimum", schema["minimum"].as_f64()),
+        ("maximum", schema["maximum"].as_f64()),
+        (
+            "exclusiveMinimum",
+            schema["exclusiveMinimum"].as_f64().map(|v| inward(v, true)),
+        ),
+        (
+            "exclusiveMaximum",
+            schema["exclusiveMaximum"]
+                .as_f64()
+                .map(|v| inward(v, false)),
+        ),
+    ] {
+        if let Some(v) = value {
+            // Counts are set as whole numbers.
+            let v = if schema["type"] == "integer" && key.starts_with("exclusive") {
+                v.round()
+            } else {
+                v
+            };
+            out.push((at.to_string(), v));
+        }
+    }
+}
+
+fn set_pointer(root: &mut Value, pointer: &str, value: Value) {
+    let mut at = root;
+    let parts: Vec<&str> = pointer.trim_start_matches('/').split('/').collect();
+    for (i, part) in parts.iter().enumerate() {
+        let last = i + 1 == parts.len();
+        at = match at {
+            Value::Array(items) => &mut items[part.parse::<usize>().unwrap()],
+            Value::Object(map) => map.entry(part.to_string()).or_insert(json!({})),
+            other => panic!("{pointer}: {other} is not a container"),
+        };
+        if last {
+            *at = value;
+            return;
+        }
+    }
 }

@@ -6,6 +6,7 @@ mod auth;
 mod catalog;
 mod extract;
 mod jobs;
+mod listener;
 pub mod openapi;
 mod ops;
 pub mod problem;
@@ -31,7 +32,6 @@ use tower_http::request_id::{
     MakeRequestId, PropagateRequestIdLayer, RequestId, SetRequestIdLayer,
 };
 use tower_http::trace::{DefaultOnResponse, TraceLayer};
-use utoipa::OpenApi;
 use utoipa_swagger_ui::SwaggerUi;
 
 /// What every handler shares; cheap to clone.
@@ -133,10 +133,14 @@ pub fn router(state: AppState, keys: ApiKeys) -> Router {
         .with_state(state.clone());
     let prefix = format!("{:x}", crate::store::now_ms());
     Router::new()
-        .merge(SwaggerUi::new("/docs").url("/docs/openapi.json", openapi::ApiDoc::openapi()))
+        .merge(SwaggerUi::new("/docs").config(utoipa_swagger_ui::Config::from("/openapi.json")))
         .merge(api)
         .layer(axum::middleware::from_fn_with_state(keys, auth::require_key))
         .layer(axum::middleware::from_fn(ops::track))
+        .layer(axum::middleware::from_fn_with_state(
+            state.config.max_uri_bytes,
+            limit_uri,
+        ))
         .layer(DefaultBodyLimit::max(max_body))
         // A body must arrive in full within the deadline: a client trickling bytes cannot
         // hold a connection and a handler.
@@ -169,6 +173,21 @@ pub fn router(state: AppState, keys: ApiKeys) -> Router {
             },
         ))
         .layer(cors(&state.config.cors_origins))
+}
+
+/// 414 for a long URI on a kept-alive connection (the first request's is checked by the
+/// listener before hyper reads it).
+async fn limit_uri(
+    axum::extract::State(max_bytes): axum::extract::State<usize>,
+    req: Request<axum::body::Body>,
+    next: axum::middleware::Next,
+) -> axum::response::Response {
+    use axum::response::IntoResponse;
+    let len = req.uri().path_and_query().map_or(0, |p| p.as_str().len());
+    if len > max_bytes {
+        return ApiError::UriTooLong { max_bytes }.into_response();
+    }
+    next.run(req).await
 }
 
 /// A running server: its address, and how to stop it.
@@ -228,32 +247,23 @@ pub async fn start(
     let listener = tokio::net::TcpListener::bind(bind).await?;
     let addr = listener.local_addr()?;
     tracing::info!(%addr, threads = config.threads, "flightrisk listening");
-    let (tx, mut rx) = tokio::sync::watch::channel(false);
-    let mut stop_rx = rx.clone();
-    let deadline = crate::config::ServerConfig::duration(config.shutdown_deadline_s);
+    let (tx, rx) = tokio::sync::watch::channel(false);
+    let limits = listener::ConnectionLimits {
+        header_read_timeout: ServerConfig::duration(config.header_read_timeout_s),
+        max_connections: config.max_connections,
+        max_uri_bytes: config.max_uri_bytes,
+    };
+    let deadline = ServerConfig::duration(config.shutdown_deadline_s);
+    let mut stopping = rx.clone();
     let task = tokio::spawn(async move {
-        let serve = axum::serve(listener, app)
-            .with_graceful_shutdown(async move {
-                let _ = rx.wait_for(|stop| *stop).await;
-                shutting_down.store(true, Ordering::Relaxed);
-            })
-            .into_future();
-        // Past the deadline, connections still open (a client that never finishes its
-        // request, a long synchronous assessment) are abandoned.
-        let abandon = async move {
-            let _ = stop_rx.wait_for(|stop| *stop).await;
-            tokio::time::sleep(deadline).await;
+        let flag = async move {
+            let _ = stopping.wait_for(|stop| *stop).await;
+            shutting_down.store(true, Ordering::Relaxed);
         };
-        let served = tokio::select! {
-            served = serve => served,
-            () = abandon => {
-                tracing::warn!(deadline_s = deadline.as_secs_f64(), "shutdown deadline passed: abandoning open connections");
-                Ok(())
-            }
-        };
+        let ((), ()) = tokio::join!(listener::serve(listener, app, limits, rx, deadline), flag);
         runner.shutdown(workers).await;
         retention.abort();
-        served
+        Ok(())
     });
     Ok(Server {
         addr,

@@ -12,8 +12,9 @@ use utoipa::{Modify, OpenApi};
     info(
         title = "flightrisk",
         description = "Flight energy risk (CVaR) of multirotor routes: Monte Carlo flight simulation in CFD wind fields, a deep energy model trained on real Matrice 100 flights, and CVaR of a battery risk profile. SI units are named in every field.",
-        license(name = "MIT")
+        license(name = "MIT", identifier = "MIT")
     ),
+    servers((url = "http://127.0.0.1:8080", description = "`flightrisk serve` on its default address")),
     paths(
         assessments::create_assessment,
         assessments::create_assessment_job,
@@ -68,11 +69,41 @@ impl Modify for BearerAuth {
     }
 }
 
+/// The document as served and committed: the derived one, with each one-item `oneOf` (utoipa's
+/// wrapper for a referenced schema that carries a default) replaced by the reference itself.
+/// Generators choke on an object default there (openapi-python-client dropped `POST
+/// /v1/sweeps`), and the referenced schema states each field's default anyway.
+pub fn document() -> serde_json::Value {
+    let mut doc = serde_json::to_value(ApiDoc::openapi()).expect("the OpenAPI document serialises");
+    unwrap_single_one_of(&mut doc);
+    doc
+}
+
+fn unwrap_single_one_of(v: &mut serde_json::Value) {
+    match v {
+        serde_json::Value::Object(map) => {
+            let single = map
+                .get("oneOf")
+                .and_then(|o| o.as_array())
+                .filter(|items| items.len() == 1 && items[0].get("$ref").is_some())
+                .map(|items| items[0].clone());
+            if let Some(reference) = single {
+                map.remove("oneOf");
+                if map.get("default").is_some_and(|d| d.is_object()) {
+                    map.remove("default");
+                }
+                map.insert("$ref".into(), reference["$ref"].clone());
+            }
+            map.values_mut().for_each(unwrap_single_one_of);
+        }
+        serde_json::Value::Array(items) => items.iter_mut().for_each(unwrap_single_one_of),
+        _ => {}
+    }
+}
+
 /// The document as pretty JSON, ending with a newline (the committed file's form).
 pub fn openapi_json() -> String {
-    let mut s = ApiDoc::openapi()
-        .to_pretty_json()
-        .expect("the OpenAPI document serialises");
+    let mut s = serde_json::to_string_pretty(&document()).expect("the OpenAPI document serialises");
     s.push('\n');
     s
 }

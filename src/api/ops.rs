@@ -39,7 +39,16 @@ pub struct Health {
 }
 
 /// The process is up.
-#[utoipa::path(get, path = "/healthz", tag = "operations", responses((status = 200, body = Health)))]
+#[utoipa::path(
+    get,
+    path = "/healthz",
+    tag = "operations",
+    responses(
+        (status = 200, body = Health),
+        (status = 414, description = "The URI is longer than `max_uri_bytes`", body = Problem, content_type = "application/problem+json"),
+    ),
+    security(())
+)]
 pub async fn healthz() -> axum::Json<Health> {
     axum::Json(Health {
         status: "ok".into(),
@@ -53,8 +62,10 @@ pub async fn healthz() -> axum::Json<Health> {
     tag = "operations",
     responses(
         (status = 200, body = Health),
+        (status = 414, description = "The URI is longer than `max_uri_bytes`", body = Problem, content_type = "application/problem+json"),
         (status = 503, body = Problem, content_type = "application/problem+json"),
-    )
+    ),
+    security(())
 )]
 pub async fn readyz(State(state): State<AppState>) -> Result<axum::Json<Health>, ApiError> {
     if state

@@ -77,6 +77,14 @@ pub enum ApiError {
     StoreBusy,
     /// The body did not arrive in full (too slow, or the connection broke).
     BodyNotReceived,
+    /// The request URI is longer than the server reads.
+    UriTooLong {
+        max_bytes: usize,
+    },
+    /// Every connection slot is taken; this connection is answered and closed.
+    TooManyConnections {
+        max_connections: usize,
+    },
     /// A bug or a broken dependency; the detail is logged, not sent.
     Internal(String),
 }
@@ -99,9 +107,11 @@ impl ApiError {
             ApiError::NotAcceptable(_) => StatusCode::NOT_ACCEPTABLE,
             ApiError::Unauthorized => StatusCode::UNAUTHORIZED,
             ApiError::TooManyRequests { .. } => StatusCode::TOO_MANY_REQUESTS,
-            ApiError::Timeout { .. } | ApiError::Unavailable(_) | ApiError::StoreBusy => {
-                StatusCode::SERVICE_UNAVAILABLE
-            }
+            ApiError::Timeout { .. }
+            | ApiError::Unavailable(_)
+            | ApiError::StoreBusy
+            | ApiError::TooManyConnections { .. } => StatusCode::SERVICE_UNAVAILABLE,
+            ApiError::UriTooLong { .. } => StatusCode::URI_TOO_LONG,
             ApiError::Internal(_) => StatusCode::INTERNAL_SERVER_ERROR,
             ApiError::BodyNotReceived => StatusCode::REQUEST_TIMEOUT,
         }
@@ -203,6 +213,18 @@ impl ApiError {
                 "the body did not arrive in full within the body timeout".into(),
                 vec![],
             ),
+            ApiError::UriTooLong { max_bytes } => (
+                "uri-too-long",
+                "request URI too long",
+                format!("the request URI exceeds {max_bytes} bytes"),
+                vec![],
+            ),
+            ApiError::TooManyConnections { max_connections } => (
+                "too-many-connections",
+                "too many connections",
+                format!("all {max_connections} connections are in use; retry shortly"),
+                vec![],
+            ),
             ApiError::StoreBusy => (
                 "store-busy",
                 "job store busy",
@@ -282,7 +304,7 @@ impl IntoResponse for ApiError {
         let mut resp = problem_response(self.status(), &self.problem());
         let retry_after_s = match &self {
             ApiError::TooManyRequests { retry_after_s, .. } => Some(*retry_after_s),
-            ApiError::StoreBusy => Some(1),
+            ApiError::StoreBusy | ApiError::TooManyConnections { .. } => Some(1),
             _ => None,
         };
         if let Some(s) = retry_after_s {

@@ -10,32 +10,7 @@ use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
 use utoipa::ToSchema;
 
-/// A whole number from JSON: `50` or `50.0` (OpenAPI's `integer` is any number without a
-/// fraction, so clients may send either), nothing negative, fractional or too large.
-pub fn whole_number<'de, D, T>(d: D) -> Result<T, D::Error>
-where
-    D: serde::Deserializer<'de>,
-    T: TryFrom<u64>,
-{
-    #[derive(Deserialize)]
-    #[serde(untagged)]
-    enum Number {
-        Whole(u64),
-        Float(f64),
-    }
-    let n = match Number::deserialize(d)
-        .map_err(|_| serde::de::Error::custom("expected a whole number >= 0"))?
-    {
-        Number::Whole(n) => n,
-        Number::Float(f) if f >= 0.0 && f.fract() == 0.0 && f <= u64::MAX as f64 => f as u64,
-        Number::Float(f) => {
-            return Err(serde::de::Error::custom(format!(
-                "{f} is not a whole number >= 0"
-            )));
-        }
-    };
-    T::try_from(n).map_err(|_| serde::de::Error::custom(format!("{n} is too large")))
-}
+pub use crate::json_number::whole_number;
 
 /// One or more routes assessed together (a fleet is one query).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
@@ -63,12 +38,12 @@ pub struct RouteRequest {
     /// Site whose CFD wind fields to fly in (`GET /v1/sites`); absent: uniform wind.
     #[serde(default)]
     pub site: Option<String>,
-    /// Waypoints, either all local (`east_m`, `north_m`) or all WGS84 (`lat_deg`, `lon_deg`).
-    #[schema(min_items = 2)]
+    #[schema(schema_with = schemas::waypoints)]
     pub waypoints: Vec<WaypointDto>,
     /// Cruise speed, m/s: over the ground with the `dji-waypoint` profile (as a DJI waypoint
     /// mission's speed setting), through the air with `airspeed-hold`. Default 10.
     #[serde(default = "default_airspeed")]
+    #[schema(exclusive_minimum = 0.0, maximum = 30.0)]
     pub cruise_airspeed_mps: f64,
     /// How the vehicle flies the route: `dji-waypoint` (default: the Matrice 100 in a DJI
     /// waypoint mission, calibrated on real flights) or `airspeed-hold` (the CVaR paper's
@@ -80,9 +55,11 @@ pub struct RouteRequest {
     pub vehicle: VehicleDto,
     /// Payload, kg. Default 0.
     #[serde(default)]
+    #[schema(minimum = 0.0, maximum = 50.0)]
     pub payload_kg: f64,
     /// Air density, kg/m^3. Default 1.225 (ISA sea level).
     #[serde(default = "default_density")]
+    #[schema(minimum = 0.5, maximum = 1.5)]
     pub air_density_kgpm3: f64,
     #[serde(default)]
     pub battery: BatteryDto,
@@ -157,6 +134,7 @@ pub struct WaypointDto {
 #[serde(deny_unknown_fields)]
 pub struct BatteryDto {
     /// Usable energy b, kJ. Default 369.36 (the paper's Matrice 100 case study).
+    #[schema(exclusive_minimum = 0.0, maximum = 100000.0)]
     pub usable_energy_kj: f64,
 }
 
@@ -187,13 +165,16 @@ pub struct WindDto {
     /// Compass bearing the wind blows FROM, degrees (0 = from North, 90 = from East). Default
     /// N(0, 0).
     #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[schema(schema_with = schemas::bearing_normal)]
     pub direction_from_deg: Option<NormalDto>,
     /// Inlet speed at the site's reference height (or the uniform wind speed), m/s, truncated
     /// at zero. Default N(0, 0): calm.
     #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[schema(schema_with = schemas::speed_normal)]
     pub speed_mps: Option<NormalDto>,
     /// Weighted inlet components, instead of `direction_from_deg` and `speed_mps` (1 to 1000).
     #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[schema(min_items = 1, max_items = 1000)]
     pub mixture: Option<Vec<WindComponentDto>>,
     #[serde(default)]
     pub turbulence: TurbulenceDto,
@@ -207,8 +188,10 @@ pub struct WindComponentDto {
     #[schema(exclusive_minimum = 0.0)]
     pub weight: f64,
     /// Compass bearing the wind blows FROM, degrees.
+    #[schema(schema_with = schemas::bearing_normal)]
     pub direction_from_deg: NormalDto,
     /// Inlet speed, m/s, truncated at zero.
+    #[schema(schema_with = schemas::speed_normal)]
     pub speed_mps: NormalDto,
 }
 
@@ -221,6 +204,7 @@ pub struct TurbulenceDto {
     pub enabled: bool,
     /// Wind speed at 20 ft setting the intensity, m/s; default: each run's inlet speed.
     #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[schema(minimum = 0.0, maximum = 40.0)]
     pub w20_mps: Option<f64>,
 }
 
@@ -241,11 +225,14 @@ impl Default for TurbulenceDto {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default, ToSchema)]
 #[serde(deny_unknown_fields)]
 pub struct RiskDto {
-    /// gamma, kJ. Default `lambda ln 2` (risk 1 at the reserve).
+    /// gamma, kJ, at most 600 lambda (the worst-case risk stays finite). Default `lambda ln 2`
+    /// (risk 1 at the reserve).
     #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[schema(minimum = 0.0)]
     pub gamma_kj: Option<f64>,
-    /// Reserve lambda, kJ. Default 25 % of the usable battery energy.
+    /// Reserve lambda, kJ, below the usable battery energy. Default 25 % of it.
     #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[schema(exclusive_minimum = 0.0, exclusive_maximum = 100000.0)]
     pub lambda_kj: Option<f64>,
     /// CVaR level nu in (0, 1). Default 0.95.
     #[serde(default, skip_serializing_if = "Option::is_none")]
@@ -343,23 +330,32 @@ pub struct Timing {
 #[serde(default, deny_unknown_fields)]
 pub struct VehicleDto {
     /// Mass with battery, without payload, kg. Default 3.71 (Matrice 100).
+    #[schema(exclusive_minimum = 0.0, maximum = 100.0)]
     pub mass_kg: f64,
     /// Maximum tilt of the thrust vector from vertical, degrees. Default 35.
+    #[schema(exclusive_minimum = 5.0, exclusive_maximum = 80.0)]
     pub max_tilt_deg: f64,
     /// Linear (rotor) drag on the air-relative velocity, N per m/s. Default: the Matrice 100
     /// fit of `models/flight-profile.json`.
+    #[schema(minimum = 0.0, maximum = 10.0)]
     pub drag_linear_kgps: f64,
     /// Quadratic (airframe) drag coefficient on the air-relative velocity. Default: the same fit.
+    #[schema(minimum = 0.0, maximum = 5.0)]
     pub drag_coefficient: f64,
     /// Reference area for drag, m^2. Default 0.25.
+    #[schema(minimum = 0.0, maximum = 10.0)]
     pub drag_area_m2: f64,
     /// Time constant of roll and pitch following their commands, s. Default 0.2.
+    #[schema(exclusive_minimum = 0.0, maximum = 5.0)]
     pub attitude_time_constant_s: f64,
     /// Maximum yaw rate, deg/s. Default 90.
+    #[schema(exclusive_minimum = 0.0, maximum = 1000.0)]
     pub max_yaw_rate_dps: f64,
-    /// Maximum total thrust, N. Default 72.8.
+    /// Maximum total thrust, N, at least 1.2 x the weight with payload. Default 72.8.
+    #[schema(exclusive_minimum = 0.0)]
     pub max_thrust_n: f64,
     /// Standard deviation of the dynamics noise on each acceleration axis, m/s^2. Default 0.1.
+    #[schema(minimum = 0.0, maximum = 10.0)]
     pub accel_noise_std_mps2: f64,
 }
 
@@ -459,5 +455,144 @@ impl From<&EnergySummary> for DistributionDto {
             },
             histogram: (&e.histogram).into(),
         }
+    }
+}
+
+/// Schemas written by hand where the derive cannot say what validation accepts: the ranges of
+/// the normals, which differ by what they describe, and the two forms of a waypoint. A test
+/// (`tests/api.rs`) checks every bound of the request schema against the validation.
+pub(crate) mod schemas {
+    use utoipa::openapi::schema::{
+        AdditionalProperties, ArrayBuilder, KnownFormat, ObjectBuilder, OneOfBuilder, Schema,
+        SchemaFormat, Type,
+    };
+
+    fn number(description: &str, min: f64, max: f64) -> ObjectBuilder {
+        ObjectBuilder::new()
+            .schema_type(Type::Number)
+            .format(Some(SchemaFormat::KnownFormat(KnownFormat::Double)))
+            .description(Some(description))
+            .minimum(Some(min))
+            .maximum(Some(max))
+    }
+
+    fn closed(object: ObjectBuilder) -> ObjectBuilder {
+        object
+            .schema_type(Type::Object)
+            .additional_properties(Some(AdditionalProperties::FreeForm(false)))
+    }
+
+    fn normal(description: &str, mean: ObjectBuilder, std: ObjectBuilder) -> Schema {
+        closed(ObjectBuilder::new())
+            .description(Some(description))
+            .property("mean", mean)
+            .required("mean")
+            .property("std", std.default(Some(0.0.into())))
+            .into()
+    }
+
+    /// A normal distribution of a compass bearing the wind blows from, degrees.
+    pub fn bearing_normal() -> Schema {
+        normal(
+            "A normal distribution of the compass bearing the wind blows FROM, degrees (0 = from North, 90 = from East).",
+            number("Mean bearing, degrees.", -360.0, 360.0),
+            number(
+                "Standard deviation, degrees (beyond 360 the direction is uniform anyway). Default 0.",
+                0.0,
+                360.0,
+            ),
+        )
+    }
+
+    /// A normal distribution of an inlet speed, m/s.
+    pub fn speed_normal() -> Schema {
+        normal(
+            "A normal distribution of the inlet speed, m/s, truncated at zero.",
+            number("Mean speed, m/s (above 40 no multirotor flies).", 0.0, 40.0),
+            number(
+                "Standard deviation, m/s. Default 0.",
+                0.0,
+                crate::wind::InletNormal::MAX_SPEED_MPS,
+            ),
+        )
+    }
+
+    fn waypoint(description: &str, horizontal: [(&str, ObjectBuilder); 2]) -> Schema {
+        let mut w = closed(ObjectBuilder::new()).description(Some(description));
+        for (name, schema) in horizontal {
+            w = w.property(name, schema).required(name);
+        }
+        w.property(
+            "alt_m",
+            ObjectBuilder::new()
+                .schema_type(Type::Number)
+                .description(Some(
+                    "Height above the site's ground datum (z = 0 of its frame), or above the take-off point without a site, m.",
+                ))
+                .minimum(Some(0.0)),
+        )
+        .required("alt_m")
+        .property(
+            "hover_s",
+            number("Hover time at this waypoint, s. Default 0.", 0.0, 3600.0)
+                .default(Some(0.0.into())),
+        )
+        .into()
+    }
+
+    /// A take-off point on the ground: local or WGS84.
+    pub fn takeoff_point() -> Schema {
+        let point = |description: &str, horizontal: [(&str, ObjectBuilder); 2]| -> Schema {
+            let mut p = closed(ObjectBuilder::new()).description(Some(description));
+            for (name, schema) in horizontal {
+                p = p.property(name, schema).required(name);
+            }
+            p.into()
+        };
+        OneOfBuilder::new()
+            .description(Some("Take-off point on the ground: local ENU metres, or WGS84 on a geo-referenced site."))
+            .item(point("A point in the site's local ENU frame, m.", local_horizontal()))
+            .item(point("A WGS84 point.", geo_horizontal()))
+            .into()
+    }
+
+    fn local_horizontal() -> [(&'static str, ObjectBuilder); 2] {
+        let metres = |d: &str| {
+            ObjectBuilder::new()
+                .schema_type(Type::Number)
+                .description(Some(d))
+        };
+        [
+            ("east_m", metres("East of the site's origin, m.")),
+            ("north_m", metres("North of the site's origin, m.")),
+        ]
+    }
+
+    fn geo_horizontal() -> [(&'static str, ObjectBuilder); 2] {
+        [
+            ("lat_deg", number("Latitude, degrees.", -90.0, 90.0)),
+            ("lon_deg", number("Longitude, degrees.", -180.0, 180.0)),
+        ]
+    }
+
+    /// The waypoints of a route: at least two, each local (`east_m`, `north_m` in the site's
+    /// ENU frame) or WGS84 (`lat_deg`, `lon_deg`); one route uses one form.
+    pub fn waypoints() -> Schema {
+        let local = waypoint(
+            "A waypoint in the site's local ENU frame (east, north, up), m.",
+            local_horizontal(),
+        );
+        let geo = waypoint(
+            "A WGS84 waypoint (on a geo-referenced site, or placed relative to the first waypoint without a site).",
+            geo_horizontal(),
+        );
+        ArrayBuilder::new()
+            .description(Some(
+                "Waypoints, either all local (`east_m`, `north_m`) or all WGS84 (`lat_deg`, `lon_deg`); at most the server's `max_waypoints` (default 1000).",
+            ))
+            .items(OneOfBuilder::new().item(local).item(geo))
+            .min_items(Some(2))
+            .max_items(Some(1000))
+            .into()
     }
 }

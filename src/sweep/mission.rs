@@ -11,13 +11,18 @@ use crate::site::Site;
 #[serde(default, deny_unknown_fields)]
 pub struct MissionSpec {
     /// Cruise altitude above the ground datum, m. Default 40.
+    #[schema(exclusive_minimum = 0.0, maximum = 1000.0)]
     pub cruise_alt_m: f64,
     /// Half-height of the band around the cruise altitude the planner may use, m. Default 5
-    /// (0 plans at exactly the cruise altitude).
+    /// (0 plans at exactly the cruise altitude); below
+    /// `cruise_alt_m`.
+    #[schema(minimum = 0.0)]
     pub band_m: f64,
     /// Clearance kept from every building, m. Default 5.
+    #[schema(minimum = 0.0, maximum = 100.0)]
     pub margin_m: f64,
     /// Hover at the goal, s. Default 10 (a delivery drop).
+    #[schema(minimum = 0.0, maximum = 3600.0)]
     pub hover_at_goal_s: f64,
     pub planner: BitStarParams,
 }

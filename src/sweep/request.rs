@@ -17,6 +17,8 @@ use utoipa::ToSchema;
 
 /// Most goals in one sweep.
 pub const MAX_GOALS: usize = 10_000;
+/// Smallest sweep radius, m: a disc smaller than the vehicle holds no distinct goals.
+pub const MIN_RADIUS_M: f64 = 1.0;
 /// Most map cells across the disc's radius.
 const MAX_CELLS_PER_RADIUS: f64 = 200.0;
 
@@ -43,14 +45,16 @@ pub struct SweepRequest {
     /// Site with buildings and CFD wind fields.
     pub site: String,
     /// Take-off point on the ground.
+    #[schema(schema_with = crate::assess::dto::schemas::takeoff_point)]
     pub takeoff: PointDto,
-    /// Goals lie within this distance of the take-off point, m.
-    #[schema(exclusive_minimum = 0.0)]
+    /// Goals lie within this distance of the take-off point, m; at most the distance to the
+    /// site's farthest corner.
+    #[schema(minimum = 1.0)]
     pub radius_m: f64,
     /// Number of goals, 1..=10000. Default 50.
     #[serde(
         default = "default_goals",
-        deserialize_with = "crate::assess::dto::whole_number"
+        deserialize_with = "crate::json_number::whole_number"
     )]
     #[schema(minimum = 1, maximum = 10000)]
     pub goals: usize,
@@ -62,6 +66,7 @@ pub struct SweepRequest {
     /// Cruise speed, m/s (over the ground with `dji-waypoint`, through the air with
     /// `airspeed-hold`). Default 10.
     #[serde(default = "crate::assess::dto::default_airspeed")]
+    #[schema(exclusive_minimum = 0.0, maximum = 30.0)]
     pub cruise_airspeed_mps: f64,
     /// How the vehicle flies each goal's route. Default `dji-waypoint`.
     #[serde(default)]
@@ -70,9 +75,11 @@ pub struct SweepRequest {
     pub vehicle: VehicleDto,
     /// Payload, kg. Default 0.
     #[serde(default)]
+    #[schema(minimum = 0.0, maximum = 50.0)]
     pub payload_kg: f64,
     /// Air density, kg/m^3. Default 1.225.
     #[serde(default = "crate::assess::dto::default_density")]
+    #[schema(minimum = 0.5, maximum = 1.5)]
     pub air_density_kgpm3: f64,
     #[serde(default)]
     pub battery: BatteryDto,
@@ -84,18 +91,20 @@ pub struct SweepRequest {
     /// Monte Carlo runs per goal. Default 200.
     #[serde(
         default = "default_runs",
-        deserialize_with = "crate::assess::dto::whole_number"
+        deserialize_with = "crate::json_number::whole_number"
     )]
     #[schema(minimum = 1)]
     pub runs_per_goal: u64,
     /// Seed of the goal draw and of every goal's runs. Default 0.
-    #[serde(default, deserialize_with = "crate::assess::dto::whole_number")]
+    #[serde(default, deserialize_with = "crate::json_number::whole_number")]
     pub seed: u64,
     /// A goal is covered when its CVaR is at most this. Default 0.5.
     #[serde(default = "default_limit")]
+    #[schema(minimum = 0.0)]
     pub risk_limit: f64,
-    /// Cell of the gridded CVaR map, m. Default radius / 25.
+    /// Cell of the gridded CVaR map, m, at least radius / 200. Default radius / 25.
     #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[schema(exclusive_minimum = 0.0)]
     pub map_cell_m: Option<f64>,
 }
 
@@ -176,11 +185,14 @@ impl SweepRequest {
             .ok_or_else(|| invalid("site", format!("unknown site '{}'", self.site)))?;
         let takeoff_m = resolve_point(&self.takeoff, site.geo_origin.as_ref(), "takeoff")?;
         let max_radius_m = site_reach_m(&site, takeoff_m);
-        if !(self.radius_m.is_finite() && self.radius_m > 0.0 && self.radius_m <= max_radius_m) {
+        if !(self.radius_m.is_finite()
+            && self.radius_m >= MIN_RADIUS_M
+            && self.radius_m <= max_radius_m)
+        {
             return Err(invalid(
                 "radius_m",
                 format!(
-                    "must be positive and at most {max_radius_m:.0} m: the farthest corner of \
+                    "must be at least {MIN_RADIUS_M} m and at most {max_radius_m:.0} m: the farthest corner of \
 site '{}' from the take-off point (every goal beyond it is outside the site)",
                     self.site
                 ),
@@ -349,8 +361,11 @@ pub fn sample_goals(centre: [f64; 2], radius_m: f64, count: usize, seed: u64) ->
 /// (the centre itself left out: a goal at the take-off point is no flight). Row by row from
 /// the south-west.
 pub fn grid_goals(centre: [f64; 2], radius_m: f64, count: usize) -> Vec<[f64; 2]> {
-    let spacing = (std::f64::consts::PI * radius_m * radius_m / count as f64).sqrt();
-    let k = (radius_m / spacing).floor() as i64;
+    // Cells of the disc's area / count; the count across the radius does not depend on the
+    // radius, so a tiny radius cannot underflow the spacing to 0 and the loop to unbounded.
+    let per_radius = (count as f64 / std::f64::consts::PI).sqrt();
+    let spacing = radius_m / per_radius;
+    let k = per_radius.floor() as i64;
     let mut goals = Vec::new();
     for j in -k..=k {
         for i in -k..=k {
@@ -378,6 +393,15 @@ mod tests {
             .count();
         assert!((inner as f64 / 4000.0 - 0.25).abs() < 0.03, "{inner}");
         assert_eq!(g, sample_goals([10.0, -5.0], 100.0, 4000, 3));
+    }
+
+    #[test]
+    fn grid_goals_of_a_tiny_disc_are_bounded() {
+        // 5e-324 m once made the spacing 0 and the grid unbounded (the process was OOM-killed).
+        for r in [5e-324, 1e-200, 1.0] {
+            let g = grid_goals([0.0, 0.0], r, 20);
+            assert!(g.len() <= 40, "{r}: {} goals", g.len());
+        }
     }
 
     #[test]

@@ -1,0 +1,90 @@
+"""Calls every operation of the OpenAPI document through a client generated from it, as a UTM
+integrator would: `openapi-python-client generate --path openapi/flightrisk.json`, then this
+script against a running server (argument: its base URL). Fails on any operation that the
+generated client cannot call or whose answer it cannot parse."""
+
+import json
+import sys
+import time
+from pathlib import Path
+
+from flightrisk_client import Client
+from flightrisk_client.api.assessments import create_assessment
+from flightrisk_client.api.catalog import list_models, list_sites
+from flightrisk_client.api.jobs import (
+    create_assessment_job,
+    delete_job,
+    get_job,
+    get_job_result,
+    list_jobs,
+)
+from flightrisk_client.api.operations import healthz, metrics_text, readyz
+from flightrisk_client.api.sweeps import create_sweep
+from flightrisk_client.models import AssessmentRequest, SweepRequest
+
+root = Path(__file__).resolve().parent.parent
+client = Client(base_url=sys.argv[1], timeout=120)
+called = set()
+
+
+def call(name, module, expected, **kwargs):
+    """One operation: the status it must answer and the parsed body."""
+    r = module.sync_detailed(client=client, **kwargs)
+    assert r.status_code == expected, (name, r.status_code, r.content[:500])
+    if r.parsed is None and expected != 204 and name != "metrics_text":
+        raise AssertionError(f"{name}: the generated client did not parse {r.content[:300]!r}")
+    called.add(name)
+    return r.parsed
+
+
+assert call("healthz", healthz, 200).status == "ok"
+assert call("readyz", readyz, 200).status == "ok"
+sites = call("list_sites", list_sites, 200)
+assert any(s.name == "campus" for s in sites), sites
+models = call("list_models", list_models, 200)
+assert models, models
+
+request = json.loads((root / "examples/uniform-wind.json").read_text())
+request["routes"][0]["runs"] = 20
+answer = call("create_assessment", create_assessment, 200, body=AssessmentRequest.from_dict(request))
+route = answer.routes[0]
+assert route.completed_runs == 20 and route.energy_kj.mean > 0, route
+
+# A long job and one queued behind it (one job worker), both cancelled at once.
+long = json.loads(json.dumps(request))
+long["routes"][0]["runs"] = 1000
+running = call("create_assessment_job", create_assessment_job, 202, body=AssessmentRequest.from_dict(long))
+queued = call("create_assessment_job", create_assessment_job, 202, body=AssessmentRequest.from_dict(long))
+for j in (queued, running):
+    assert call("delete_job", delete_job, 200, id=j.id).status.value == "dismissed"
+
+job = call("create_assessment_job", create_assessment_job, 202, body=AssessmentRequest.from_dict(request))
+sweep = {
+    "site": "campus", "takeoff": {"east_m": -60.0, "north_m": -80.0}, "radius_m": 60.0,
+    "goals": 3, "runs_per_goal": 10, "battery": {"usable_energy_kj": 120.0}, "seed": 1,
+    "mission": {"cruise_alt_m": 25.0, "band_m": 3.0, "planner": {"batch_size": 50, "max_batches": 10}},
+}
+sweep_job = call("create_sweep", create_sweep, 202, body=SweepRequest.from_dict(sweep))
+
+for j in (job, sweep_job):
+    deadline = time.time() + 300
+    while True:
+        status = call("get_job", get_job, 200, id=j.id)
+        if status.status.value in ("successful", "failed") or time.time() > deadline:
+            break
+        time.sleep(0.5)
+    assert status.status.value == "successful", status
+    result = call("get_job_result", get_job_result, 200, id=j.id)
+    assert result is not None
+
+page = call("list_jobs", list_jobs, 200, limit=10)
+assert {job.id, sweep_job.id} <= {j.id for j in page.jobs}, page
+text = metrics_text.sync_detailed(client=client)
+assert text.status_code == 200 and b"flightrisk_http_requests_total" in text.content
+called.add("metrics_text")
+
+document = json.loads((root / "openapi/flightrisk.json").read_text())
+operations = {op["operationId"] for path in document["paths"].values() for op in path.values()}
+missing = operations - called
+assert not missing, f"operations the check did not call: {sorted(missing)}"
+print(f"generated client: {len(called)} of {len(operations)} operations called and parsed")

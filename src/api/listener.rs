@@ -1,0 +1,332 @@
+//! The accept loop. `axum::serve` cannot bound a connection's life, so this one serves hyper's
+//! HTTP/1 connections itself, with:
+//! - a header-read timeout that is also the keep-alive idle limit (hyper starts it whenever it
+//!   waits for a request head, from the connection's first byte to each next request), so a
+//!   client that connects and sends nothing, or trickles its headers, is closed;
+//! - a cap on open connections: past it a new connection gets a 503 problem and is closed, so
+//!   idle clients cannot take every file descriptor and leave `/healthz` unanswerable;
+//! - a request-line limit answered with a 414 problem (hyper's own 414 has no body);
+//! - a shutdown that stops accepting, lets open connections finish their requests, and abandons
+//!   them at the deadline.
+
+use super::problem::ApiError;
+use axum::Router;
+use axum::response::IntoResponse;
+use std::pin::Pin;
+use std::sync::Arc;
+use std::task::{Context, Poll};
+use std::time::Duration;
+use tokio::io::{AsyncRead, AsyncReadExt, AsyncWrite, AsyncWriteExt, ReadBuf};
+use tokio::net::{TcpListener, TcpStream};
+use tokio::sync::watch;
+use tokio::task::JoinSet;
+use tokio::time::Instant;
+
+/// What one connection may hold.
+#[derive(Debug, Clone)]
+pub struct ConnectionLimits {
+    /// Time to receive a request head, counted from the connection's start or the previous
+    /// response: the header-read and the idle keep-alive limit at once.
+    pub header_read_timeout: Duration,
+    /// Connections served at once.
+    pub max_connections: usize,
+    /// Longest request URI, bytes.
+    pub max_uri_bytes: usize,
+}
+
+/// Connections being answered with a 503 at once, past the cap; more are dropped unanswered.
+const MAX_REJECTING: usize = 64;
+/// How long a rejected connection is drained after its answer, so the client reads the answer
+/// instead of a reset.
+const REJECT_DRAIN: Duration = Duration::from_millis(500);
+
+/// Serves `app` on `listener` until `stop` turns true, then drains open connections for at most
+/// `deadline` and drops the rest.
+pub async fn serve(
+    listener: TcpListener,
+    app: Router,
+    limits: ConnectionLimits,
+    mut stop: watch::Receiver<bool>,
+    deadline: Duration,
+) {
+    let limits = Arc::new(limits);
+    let mut open = JoinSet::new();
+    let mut rejecting = JoinSet::new();
+    loop {
+        let accepted = tokio::select! {
+            accepted = listener.accept() => accepted,
+            () = stopped(&mut stop) => break,
+        };
+        while open.try_join_next().is_some() {}
+        while rejecting.try_join_next().is_some() {}
+        let stream = match accepted {
+            Ok((stream, _)) => stream,
+            Err(e) => {
+                // Out of file descriptors or a reset before accept: back off instead of
+                // spinning; the open connections keep being served.
+                tracing::warn!(error = %e, "accept failed");
+                tokio::time::sleep(Duration::from_millis(100)).await;
+                continue;
+            }
+        };
+        let _ = stream.set_nodelay(true);
+        if open.len() >= limits.max_connections {
+            metrics::counter!("flightrisk_connections_rejected_total").increment(1);
+            if rejecting.len() < MAX_REJECTING {
+                rejecting.spawn(reject(stream, limits.max_connections));
+            }
+            continue;
+        }
+        open.spawn(connection(
+            stream,
+            app.clone(),
+            limits.clone(),
+            stop.clone(),
+        ));
+    }
+    drop(listener);
+    let drained = tokio::time::timeout(deadline, async {
+        while open.join_next().await.is_some() {}
+    })
+    .await;
+    if drained.is_err() {
+        tracing::warn!(
+            deadline_s = deadline.as_secs_f64(),
+            open = open.len(),
+            "shutdown deadline passed: abandoning open connections"
+        );
+        open.abort_all();
+    }
+    rejecting.abort_all();
+}
+
+/// Resolves once `stop` turns true (or its sender is gone).
+async fn stopped(stop: &mut watch::Receiver<bool>) {
+    let _ = stop.wait_for(|s| *s).await;
+}
+
+/// One connection: its first request line checked here, then hyper.
+async fn connection(
+    mut stream: TcpStream,
+    app: Router,
+    limits: Arc<ConnectionLimits>,
+    mut stop: watch::Receiver<bool>,
+) {
+    let head = match read_request_line(&mut stream, &limits).await {
+        Ok(head) => head,
+        Err(FirstLine::TooLong) => {
+            let answer = ApiError::UriTooLong {
+                max_bytes: limits.max_uri_bytes,
+            };
+            let _ = write_answer(&mut stream, answer).await;
+            return;
+        }
+        Err(FirstLine::Gone) => return,
+    };
+    let io = hyper_util::rt::TokioIo::new(Prefixed {
+        head,
+        at: 0,
+        inner: stream,
+    });
+    let service = hyper_util::service::TowerToHyperService::new(app);
+    let mut builder = hyper::server::conn::http1::Builder::new();
+    builder
+        .timer(hyper_util::rt::TokioTimer::new())
+        .header_read_timeout(limits.header_read_timeout);
+    let conn = builder.serve_connection(io, service);
+    tokio::pin!(conn);
+    let served = tokio::select! {
+        served = conn.as_mut() => served,
+        () = stopped(&mut stop) => {
+            // Finish the request in flight, then close instead of waiting for another.
+            conn.as_mut().graceful_shutdown();
+            conn.await
+        }
+    };
+    if let Err(e) = served {
+        tracing::debug!(error = %e, "connection ended with an error");
+    }
+}
+
+/// Why a connection's first request line was not handed to hyper.
+enum FirstLine {
+    /// Longer than the URI limit allows.
+    TooLong,
+    /// Closed, failed or silent past the header-read timeout.
+    Gone,
+}
+
+/// Reads until the first request line is complete (RFC 9112 §2.2 lets empty lines precede it)
+/// and returns everything read; the bytes go to hyper unchanged.
+async fn read_request_line(
+    stream: &mut TcpStream,
+    limits: &ConnectionLimits,
+) -> Result<Vec<u8>, FirstLine> {
+    let until = Instant::now() + limits.header_read_timeout;
+    // Method, spaces and version around the URI: generous, as methods are any token.
+    let max_line = limits.max_uri_bytes.saturating_add(64);
+    let mut head = Vec::with_capacity(1024);
+    let mut chunk = [0u8; 4096];
+    loop {
+        let n = match tokio::time::timeout_at(until, stream.read(&mut chunk)).await {
+            Ok(Ok(n)) if n > 0 => n,
+            _ => return Err(FirstLine::Gone),
+        };
+        head.extend_from_slice(&chunk[..n]);
+        let start = head
+            .iter()
+            .position(|&b| b != b'\r' && b != b'\n')
+            .unwrap_or(head.len());
+        let line = &head[start..];
+        match line.iter().position(|&b| b == b'\n') {
+            Some(end) => {
+                return if uri_len(&line[..end]) > limits.max_uri_bytes {
+                    Err(FirstLine::TooLong)
+                } else {
+                    Ok(head)
+                };
+            }
+            None if line.len() > max_line => return Err(FirstLine::TooLong),
+            None => {}
+        }
+    }
+}
+
+/// Length of the request target in `METHOD SP target SP version`.
+fn uri_len(line: &[u8]) -> usize {
+    let mut parts = line.split(|&b| b == b' ');
+    parts.next();
+    parts.next().map_or(0, <[u8]>::len)
+}
+
+/// Answers a connection past the cap and closes it.
+async fn reject(mut stream: TcpStream, max_connections: usize) {
+    let answer = ApiError::TooManyConnections { max_connections };
+    if write_answer(&mut stream, answer).await.is_ok() {
+        let mut sink = [0u8; 4096];
+        let _ = tokio::time::timeout(REJECT_DRAIN, async {
+            while matches!(stream.read(&mut sink).await, Ok(n) if n > 0) {}
+        })
+        .await;
+    }
+}
+
+/// Writes `answer` as a complete HTTP/1.1 response that closes the connection.
+async fn write_answer(stream: &mut TcpStream, answer: ApiError) -> std::io::Result<()> {
+    let response = answer.into_response();
+    let (parts, body) = response.into_parts();
+    let body = axum::body::to_bytes(body, usize::MAX)
+        .await
+        .map_err(std::io::Error::other)?;
+    let reason = parts.status.canonical_reason().unwrap_or("");
+    let mut out = format!("HTTP/1.1 {} {reason}\r\n", parts.status.as_u16()).into_bytes();
+    for (name, value) in &parts.headers {
+        out.extend_from_slice(name.as_str().as_bytes());
+        out.extend_from_slice(b": ");
+        out.extend_from_slice(value.as_bytes());
+        out.extend_from_slice(b"\r\n");
+    }
+    out.extend_from_slice(
+        format!(
+            "content-length: {}\r\nconnection: close\r\n\r\n",
+            body.len()
+        )
+        .as_bytes(),
+    );
+    out.extend_from_slice(&body);
+    tokio::time::timeout(REJECT_DRAIN, async {
+        stream.write_all(&out).await?;
+        stream.shutdown().await
+    })
+    .await
+    .map_err(std::io::Error::other)?
+}
+
+/// A stream whose first bytes were already read: they are served again before the rest.
+struct Prefixed {
+    head: Vec<u8>,
+    at: usize,
+    inner: TcpStream,
+}
+
+impl AsyncRead for Prefixed {
+    fn poll_read(
+        mut self: Pin<&mut Self>,
+        cx: &mut Context<'_>,
+        buf: &mut ReadBuf<'_>,
+    ) -> Poll<std::io::Result<()>> {
+        let this = &mut *self;
+        if this.at < this.head.len() {
+            let n = buf.remaining().min(this.head.len() - this.at);
+            buf.put_slice(&this.head[this.at..this.at + n]);
+            this.at += n;
+            if this.at == this.head.len() {
+                this.head = Vec::new();
+                this.at = 0;
+            }
+            return Poll::Ready(Ok(()));
+        }
+        Pin::new(&mut this.inner).poll_read(cx, buf)
+    }
+}
+
+impl AsyncWrite for Prefixed {
+    fn poll_write(
+        mut self: Pin<&mut Self>,
+        cx: &mut Context<'_>,
+        buf: &[u8],
+    ) -> Poll<std::io::Result<usize>> {
+        Pin::new(&mut self.inner).poll_write(cx, buf)
+    }
+
+    fn poll_flush(mut self: Pin<&mut Self>, cx: &mut Context<'_>) -> Poll<std::io::Result<()>> {
+        Pin::new(&mut self.inner).poll_flush(cx)
+    }
+
+    fn poll_shutdown(mut self: Pin<&mut Self>, cx: &mut Context<'_>) -> Poll<std::io::Result<()>> {
+        Pin::new(&mut self.inner).poll_shutdown(cx)
+    }
+
+    fn poll_write_vectored(
+        mut self: Pin<&mut Self>,
+        cx: &mut Context<'_>,
+        bufs: &[std::io::IoSlice<'_>],
+    ) -> Poll<std::io::Result<usize>> {
+        Pin::new(&mut self.inner).poll_write_vectored(cx, bufs)
+    }
+
+    fn is_write_vectored(&self) -> bool {
+        self.inner.is_write_vectored()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_uri_is_the_middle_of_the_request_line() {
+        assert_eq!(uri_len(b"GET /v1/jobs?limit=5 HTTP/1.1\r"), 16);
+        assert_eq!(uri_len(b"GET"), 0);
+    }
+
+    #[tokio::test]
+    async fn a_prefixed_stream_serves_the_head_then_the_rest() {
+        let listener = TcpListener::bind("127.0.0.1:0").await.unwrap();
+        let addr = listener.local_addr().unwrap();
+        let client = tokio::spawn(async move {
+            let mut s = TcpStream::connect(addr).await.unwrap();
+            s.write_all(b"world").await.unwrap();
+        });
+        let (inner, _) = listener.accept().await.unwrap();
+        let mut p = Prefixed {
+            head: b"hello ".to_vec(),
+            at: 0,
+            inner,
+        };
+        let mut got = String::new();
+        p.read_to_string(&mut got).await.unwrap();
+        assert_eq!(got, "hello world");
+        client.await.unwrap();
+    }
+}
