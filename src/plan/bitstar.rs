@@ -23,6 +23,7 @@ use super::near::NearIndex;
 use super::sampling::{InformedSampler, effective_dim, unit_ball_measure};
 use super::{Cost, EuclideanCost, PlanError, PlannedPath, Validity};
 use crate::math::Vec3;
+use std::sync::atomic::{self, AtomicBool};
 
 /// Tuning of [`plan`] / [`plan_with_cost`].
 #[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize, utoipa::ToSchema)]
@@ -119,6 +120,19 @@ pub fn plan_with_cost<V: Validity + ?Sized, C: Cost + ?Sized>(
     cost: &C,
     params: &BitStarParams,
 ) -> Result<PlannedPath, PlanError> {
+    plan_cancellable(start, goal, validity, cost, params, &AtomicBool::new(false))
+}
+
+/// [`plan_with_cost`] that gives up with [`PlanError::Cancelled`] soon after `cancel` turns
+/// true (it is read once per search step), so a cancelled sweep does not finish a goal's plan.
+pub fn plan_cancellable<V: Validity + ?Sized, C: Cost + ?Sized>(
+    start: &Vec3,
+    goal: &Vec3,
+    validity: &V,
+    cost: &C,
+    params: &BitStarParams,
+    cancel: &AtomicBool,
+) -> Result<PlannedPath, PlanError> {
     params.validate()?;
     if !validity.bounds().is_well_formed() {
         return Err(PlanError::InvalidBounds);
@@ -130,7 +144,10 @@ pub fn plan_with_cost<V: Validity + ?Sized, C: Cost + ?Sized>(
         return Err(PlanError::GoalInvalid);
     }
     let mut search = Search::new(*start, *goal, validity, cost, params);
-    search.run();
+    search.run(cancel);
+    if cancel.load(atomic::Ordering::Relaxed) {
+        return Err(PlanError::Cancelled);
+    }
     search.result()
 }
 
@@ -320,9 +337,10 @@ impl<'a, V: Validity + ?Sized, C: Cost + ?Sized> Search<'a, V, C> {
         self.deadline.is_some_and(|d| Instant::now() >= d)
     }
 
-    fn run(&mut self) {
+    fn run(&mut self, cancel: &AtomicBool) {
         self.try_direct_edge();
-        while !self.solved_optimally() && !self.time_up() {
+        while !self.solved_optimally() && !self.time_up() && !cancel.load(atomic::Ordering::Relaxed)
+        {
             if self.queues_empty() {
                 if self.batch >= self.params.max_batches || self.stalled() {
                     break;

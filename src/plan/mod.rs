@@ -22,7 +22,7 @@ pub mod world;
 #[cfg(test)]
 mod tests;
 
-pub use bitstar::{BitStarParams, plan, plan_with_cost};
+pub use bitstar::{BitStarParams, plan, plan_cancellable, plan_with_cost};
 pub use shortcut::shortcut;
 pub use world::{Prism, PrismWorld};
 
@@ -143,6 +143,9 @@ pub enum PlanError {
         /// Batches run before giving up.
         batches: usize,
     },
+    /// The caller cancelled the search.
+    #[error("planning was cancelled")]
+    Cancelled,
     /// The planning box is not finite or has `min > max` on some axis.
     #[error("planning bounds are not finite or have min > max")]
     InvalidBounds,

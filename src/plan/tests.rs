@@ -408,6 +408,47 @@ fn enclosed_goal_is_unreachable_within_budget() {
     assert!(t.elapsed().as_secs_f64() < 2.0, "took {:?}", t.elapsed());
 }
 
+/// A cancel flag stops the search inside a goal's plan: an enclosed goal at the largest budget
+/// a sweep allows (100000 samples) would search every batch; cancelled 50 ms in, it returns
+/// [`PlanError::Cancelled`] at once.
+#[test]
+fn a_cancelled_search_stops_within_its_batch() {
+    use std::sync::atomic::{AtomicBool, Ordering};
+    let ring = vec![
+        BoxObs::new(60.0, 20.0, 80.0, 22.0),
+        BoxObs::new(60.0, 38.0, 80.0, 40.0),
+        BoxObs::new(60.0, 20.0, 62.0, 40.0),
+        BoxObs::new(78.0, 20.0, 80.0, 40.0),
+    ];
+    let map = Map {
+        boxes: ring,
+        bounds: band(100.0, 60.0),
+        start: at_cruise(10.0, 30.0),
+        goal: at_cruise(70.0, 30.0),
+    };
+    let world = map.world();
+    let big = BitStarParams {
+        batch_size: 10_000,
+        max_batches: 10,
+        stall_batches: None,
+        ..BitStarParams::default()
+    };
+    let cancel = AtomicBool::new(false);
+    let t = Instant::now();
+    let got = std::thread::scope(|s| {
+        s.spawn(|| {
+            std::thread::sleep(std::time::Duration::from_millis(50));
+            cancel.store(true, Ordering::Relaxed);
+        });
+        plan_cancellable(&map.start, &map.goal, &world, &EuclideanCost, &big, &cancel)
+    });
+    assert_eq!(got, Err(PlanError::Cancelled));
+    assert!(t.elapsed().as_secs_f64() < 1.0, "took {:?}", t.elapsed());
+    cancel.store(true, Ordering::Relaxed);
+    let again = plan_cancellable(&map.start, &map.goal, &world, &EuclideanCost, &big, &cancel);
+    assert_eq!(again, Err(PlanError::Cancelled));
+}
+
 #[test]
 fn start_or_goal_inside_obstacle_is_rejected() {
     let map = wall_with_gap();

@@ -193,13 +193,21 @@ fn run_goal(
         return Ok(GoalResult::unassessed(index, goal, GoalStatus::OutsideSite));
     }
     let t = Instant::now();
-    let mission = plan_out_and_back(&plan.site, &plan.prisms, plan.takeoff_m, goal, &req.mission);
+    let mission = plan_out_and_back(
+        &plan.site,
+        &plan.prisms,
+        plan.takeoff_m,
+        goal,
+        &req.mission,
+        cancel,
+    );
     let planning_s = t.elapsed().as_secs_f64();
     let status = match mission {
         Err(MissionError::TakeoffBlocked) => {
             return Err(invalid("takeoff", MissionError::TakeoffBlocked));
         }
         Err(MissionError::Invalid(e)) => return Err(invalid("mission", e)),
+        Err(MissionError::Cancelled) => return Err(SweepError::Cancelled),
         Err(MissionError::GoalBlocked) => Some(GoalStatus::GoalBlocked),
         Err(MissionError::Unreachable(_)) => Some(GoalStatus::Unreachable),
         Ok(_) => None,

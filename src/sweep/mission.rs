@@ -3,8 +3,12 @@
 //! back, land where it took off. Operators return to base, so the risk is of the round trip.
 
 use crate::math::Vec3;
-use crate::plan::{BitStarParams, Bounds, PlanError, Prism, PrismWorld, Validity, plan, shortcut};
+use crate::plan::{
+    BitStarParams, Bounds, EuclideanCost, PlanError, Prism, PrismWorld, Validity, plan_cancellable,
+    shortcut,
+};
 use crate::site::Site;
+use std::sync::atomic::AtomicBool;
 
 /// How missions are planned.
 #[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize, utoipa::ToSchema)]
@@ -131,6 +135,8 @@ pub enum MissionError {
     Unreachable(PlanError),
     #[error("invalid mission settings: {0}")]
     Invalid(String),
+    #[error("planning was cancelled")]
+    Cancelled,
 }
 
 /// The site's buildings as planner prisms.
@@ -151,6 +157,7 @@ pub fn plan_out_and_back(
     takeoff: [f64; 2],
     goal: [f64; 2],
     spec: &MissionSpec,
+    cancel: &AtomicBool,
 ) -> Result<Mission, MissionError> {
     spec.validate()
         .map_err(|(field, detail)| MissionError::Invalid(format!("{field}: {detail}")))?;
@@ -174,10 +181,12 @@ pub fn plan_out_and_back(
     if !clear_column(goal) {
         return Err(MissionError::GoalBlocked);
     }
-    let path =
-        plan(&at_alt(takeoff), &at_alt(goal), &world, &spec.planner).map_err(|e| match e {
+    let (start, end) = (at_alt(takeoff), at_alt(goal));
+    let path = plan_cancellable(&start, &end, &world, &EuclideanCost, &spec.planner, cancel)
+        .map_err(|e| match e {
             PlanError::GoalInvalid => MissionError::GoalBlocked,
             PlanError::StartInvalid => MissionError::TakeoffBlocked,
+            PlanError::Cancelled => MissionError::Cancelled,
             other => MissionError::Unreachable(other),
         })?;
     let path = shortcut(&path, &world);
@@ -247,6 +256,7 @@ mod tests {
             [-60.0, 0.0],
             [60.0, 0.0],
             &MissionSpec::default(),
+            &AtomicBool::new(false),
         )
         .unwrap();
         let pts: Vec<Vec3> = m.waypoints.iter().map(|w| w.0).collect();
@@ -278,12 +288,26 @@ mod tests {
         let prisms = prisms_of(&site);
         let spec = MissionSpec::default();
         assert_eq!(
-            plan_out_and_back(&site, &prisms, [-60.0, 0.0], [0.0, 0.0], &spec),
+            plan_out_and_back(
+                &site,
+                &prisms,
+                [-60.0, 0.0],
+                [0.0, 0.0],
+                &spec,
+                &AtomicBool::new(false)
+            ),
             Err(MissionError::GoalBlocked)
         );
         // A low building is fine to fly over but not to take off from.
         assert_eq!(
-            plan_out_and_back(&site, &prisms, [70.0, 70.0], [-60.0, 0.0], &spec),
+            plan_out_and_back(
+                &site,
+                &prisms,
+                [70.0, 70.0],
+                [-60.0, 0.0],
+                &spec,
+                &AtomicBool::new(false)
+            ),
             Err(MissionError::TakeoffBlocked)
         );
         let bad = MissionSpec {
@@ -291,7 +315,14 @@ mod tests {
             ..spec
         };
         assert!(matches!(
-            plan_out_and_back(&site, &prisms, [-60.0, 0.0], [60.0, 0.0], &bad),
+            plan_out_and_back(
+                &site,
+                &prisms,
+                [-60.0, 0.0],
+                [60.0, 0.0],
+                &bad,
+                &AtomicBool::new(false)
+            ),
             Err(MissionError::Invalid(_))
         ));
     }
