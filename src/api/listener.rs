@@ -112,7 +112,12 @@ async fn connection(
     limits: Arc<ConnectionLimits>,
     mut stop: watch::Receiver<bool>,
 ) {
-    let head = match read_request_line(&mut stream, &limits).await {
+    let first_line = tokio::select! {
+        line = read_request_line(&mut stream, &limits) => line,
+        // Nothing asked yet: a shutdown closes the connection instead of waiting for it.
+        () = stopped(&mut stop) => return,
+    };
+    let head = match first_line {
         Ok(head) => head,
         Err(FirstLine::TooLong) => {
             let answer = ApiError::UriTooLong {

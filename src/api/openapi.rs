@@ -114,7 +114,7 @@ pub fn example_request() -> serde_json::Value {
         .expect("examples/uniform-wind.json is JSON")
 }
 
-/// Its response, from `flightrisk assess examples/uniform-wind.json --threads 1`.
+/// Its response: the golden of `tests/golden.rs` (`FLIGHTRISK_BLESS=1 cargo test --test golden`).
 pub fn example_response() -> serde_json::Value {
     serde_json::from_str(include_str!("../../examples/uniform-wind.response.json"))
         .expect("examples/uniform-wind.response.json is JSON")
