@@ -694,7 +694,15 @@ async fn jobs_survive_shutdown_and_crash() {
         app.wait_for(&id, |s| s == "running", 30).await["status"],
         "running"
     );
+    // The stop is prompt even when it lands between the job's claim and its registration
+    // (the job then ran to its end first, and this saw one attempt).
+    let stopping = Instant::now();
     let db = app.stop().await;
+    assert!(
+        stopping.elapsed() < Duration::from_secs(5),
+        "stop took {:?}",
+        stopping.elapsed()
+    );
     let app = spawn_app(ServerConfig::default(), Some(db)).await;
     let done = app.wait_for(&id, |s| s == "successful", 120).await;
     assert_eq!(done["status"], "successful", "{done}");

@@ -4,10 +4,13 @@
 pub mod dto;
 mod validate;
 
-pub use validate::{FieldError, ValidRoute, validate_route};
+pub use validate::{
+    FieldError, FlightSettings, FlightSettingsDto, ValidRoute, validate_route, validate_settings,
+    within_duration,
+};
 
 use crate::energy::EnergyModel;
-use crate::risk::{EnergySummary, Histogram, summarise_risk};
+use crate::risk::{EnergySummary, Histogram, RiskSummary, summarise_risk};
 use crate::sim::{MonteCarloError, MonteCarloResult, run_monte_carlo};
 use crate::site::SiteCatalog;
 use dto::{AssessmentRequest, AssessmentResponse, ModelRef, RiskReport, RouteAssessment, Timing};
@@ -133,6 +136,89 @@ pub fn assess_cancellable(
     assess_validated(req, &routes, ctx, progress, cancel)
 }
 
+/// One route's Monte Carlo in domain terms: what an assessment's response and a sweep goal's
+/// result are both built from.
+#[derive(Debug, Clone)]
+pub struct RouteOutcome {
+    pub mc: MonteCarloResult,
+    /// Risk of every run, failed runs at the profile's maximum.
+    pub risks: Vec<f64>,
+    /// Mean, VaR and CVaR of `risks` at the route's level.
+    pub risk: RiskSummary,
+}
+
+impl RouteOutcome {
+    /// Failed runs by reason.
+    pub fn failures(&self) -> BTreeMap<String, u64> {
+        let mut failures = BTreeMap::new();
+        for f in self.mc.runs.iter().filter_map(|r| r.failure) {
+            *failures.entry(f.as_str().to_string()).or_insert(0u64) += 1;
+        }
+        failures
+    }
+
+    /// Runs that could not follow the route.
+    pub fn failed_runs(&self) -> usize {
+        self.mc
+            .runs
+            .iter()
+            .filter(|r| r.energy_kj.is_none())
+            .count()
+    }
+
+    /// Energy of the completed runs, kJ, with a histogram of `bins`; `None` when every run
+    /// failed.
+    pub fn energy_kj(&self, bins: usize) -> Result<Option<EnergySummary>, AssessError> {
+        summary_of(&self.mc.completed_energies_kj(), bins)
+    }
+
+    /// Flight time of the completed runs, s.
+    pub fn flight_time_s(&self, bins: usize) -> Result<Option<EnergySummary>, AssessError> {
+        summary_of(&self.mc.completed_flight_times_s(), bins)
+    }
+}
+
+fn summary_of(samples: &[f64], bins: usize) -> Result<Option<EnergySummary>, AssessError> {
+    if samples.is_empty() {
+        return Ok(None);
+    }
+    EnergySummary::new(samples, bins)
+        .map(Some)
+        .map_err(|e| AssessError::Engine(e.to_string()))
+}
+
+/// Flies one validated route's Monte Carlo and turns its energies into risk: the seam between
+/// the engine and its use cases (assessments, sweep goals). `progress(done_runs)`.
+pub fn run_route(
+    v: &ValidRoute,
+    ctx: &AssessContext,
+    progress: &(dyn Fn(usize) + Sync),
+    cancel: &AtomicBool,
+) -> Result<RouteOutcome, AssessError> {
+    let mc = run_monte_carlo(
+        &v.scenario,
+        v.runs,
+        v.seed,
+        ctx.model.as_ref(),
+        progress,
+        cancel,
+    )
+    .map_err(|e| match e {
+        MonteCarloError::Cancelled => AssessError::Cancelled,
+        MonteCarloError::Energy(e) => AssessError::Engine(e.to_string()),
+    })?;
+    let risks: Vec<f64> = mc
+        .runs
+        .iter()
+        .map(|r| {
+            r.energy_kj
+                .map_or(v.profile.max_risk(), |e| v.profile.risk(e))
+        })
+        .collect();
+    let risk = summarise_risk(&risks, v.level).map_err(|e| AssessError::Engine(e.to_string()))?;
+    Ok(RouteOutcome { mc, risks, risk })
+}
+
 /// Runs routes [`validate_request`] already turned into scenarios (`routes[i]` from
 /// `req.routes[i]`), for callers that validate first to check budgets.
 pub fn assess_validated(
@@ -146,23 +232,12 @@ pub fn assess_validated(
     let mut done_before = 0;
     let mut out = Vec::with_capacity(routes.len());
     for (v, r) in routes.iter().zip(&req.routes) {
-        let mc = run_monte_carlo(
-            &v.scenario,
-            v.runs,
-            v.seed,
-            ctx.model.as_ref(),
-            &|d| progress(done_before + d, total),
-            cancel,
-        )
-        .map_err(|e| match e {
-            MonteCarloError::Cancelled => AssessError::Cancelled,
-            MonteCarloError::Energy(e) => AssessError::Engine(e.to_string()),
-        })?;
+        let outcome = run_route(v, ctx, &|d| progress(done_before + d, total), cancel)?;
         done_before += v.runs.get();
-        out.push(summarise_route(
+        out.push(route_assessment(
             r.id.clone(),
             v,
-            &mc,
+            &outcome,
             ctx,
             req.histogram_bins,
         )?);
@@ -170,32 +245,18 @@ pub fn assess_validated(
     Ok(AssessmentResponse { routes: out })
 }
 
-/// Turns one route's Monte Carlo into its response.
-pub fn summarise_route(
+/// One route's response.
+fn route_assessment(
     id: Option<String>,
     v: &ValidRoute,
-    mc: &MonteCarloResult,
+    outcome: &RouteOutcome,
     ctx: &AssessContext,
     bins: usize,
 ) -> Result<RouteAssessment, AssessError> {
-    let engine = |e: crate::risk::RiskError| AssessError::Engine(e.to_string());
-    let energies = mc.completed_energies_kj();
-    let times = mc.completed_flight_times_s();
-    let mut failures = BTreeMap::new();
-    for f in mc.runs.iter().filter_map(|r| r.failure) {
-        *failures.entry(f.as_str().to_string()).or_insert(0u64) += 1;
-    }
-    let risks: Vec<f64> = mc
-        .runs
-        .iter()
-        .map(|r| {
-            r.energy_kj
-                .map_or(v.profile.max_risk(), |e| v.profile.risk(e))
-        })
-        .collect();
-    let summary = summarise_risk(&risks, v.level).map_err(engine)?;
+    let mc = &outcome.mc;
+    let summary = &outcome.risk;
     let mut warnings: Vec<String> = summary.warning.iter().cloned().collect();
-    let failed = (mc.runs.len() - energies.len()) as u64;
+    let failed = outcome.failed_runs();
     if failed > 0 {
         warnings.push(format!(
             "{failed} of {} runs could not follow the route and count as the worst case",
@@ -219,19 +280,11 @@ pub fn summarise_route(
         },
         seed: v.seed,
         runs: mc.runs.len() as u64,
-        completed_runs: energies.len() as u64,
-        failed_runs: failed,
-        failures,
-        energy_kj: if energies.is_empty() {
-            None
-        } else {
-            Some((&EnergySummary::new(&energies, bins).map_err(engine)?).into())
-        },
-        flight_time_s: if times.is_empty() {
-            None
-        } else {
-            Some((&EnergySummary::new(&times, bins).map_err(engine)?).into())
-        },
+        completed_runs: (mc.runs.len() - failed) as u64,
+        failed_runs: failed as u64,
+        failures: outcome.failures(),
+        energy_kj: outcome.energy_kj(bins)?.as_ref().map(Into::into),
+        flight_time_s: outcome.flight_time_s(bins)?.as_ref().map(Into::into),
         risk: RiskReport {
             nu: summary.nu,
             mean: summary.mean,
@@ -242,7 +295,7 @@ pub fn summarise_route(
             lambda_kj: v.profile.lambda_kj(),
             battery_kj: v.profile.battery_kj(),
             tail_samples: summary.tail_samples,
-            histogram: (&Histogram::new(&risks, bins)).into(),
+            histogram: (&Histogram::new(&outcome.risks, bins)).into(),
         },
         route_length_m: v.scenario.route.length_m(),
         warnings,

@@ -2,7 +2,10 @@
 //! field errors naming the JSON path of what was wrong.
 
 use super::Limits;
-use super::dto::{NormalDto, RouteRequest, WaypointDto, WindDto};
+use super::dto::{
+    BatteryDto, FlightProfileDto, NormalDto, RiskDto, RouteRequest, VehicleDto, WaypointDto,
+    WindDto,
+};
 use crate::math::{GeoOrigin, Vec3};
 use crate::risk::{RiskLevel, RiskProfile};
 use crate::sim::{
@@ -36,109 +39,173 @@ pub struct ValidRoute {
 
 fn err(prefix: &str, field: &str, detail: impl ToString) -> FieldError {
     FieldError {
-        field: format!("{prefix}.{field}"),
+        field: if prefix.is_empty() {
+            field.to_string()
+        } else {
+            format!("{prefix}.{field}")
+        },
         detail: detail.to_string(),
     }
 }
 
-/// Validates route `index` of a request, reporting every independent field error (a route's
-/// geometry is one check: later waypoint checks need the earlier ones).
-pub fn validate_route(
-    r: &RouteRequest,
-    index: usize,
-    sites: &SiteCatalog,
+/// What a flight is flown with besides its route: the fields a route request and a sweep
+/// request share, borrowed from either.
+#[derive(Debug, Clone, Copy)]
+pub struct FlightSettingsDto<'a> {
+    pub profile: FlightProfileDto,
+    pub vehicle: &'a VehicleDto,
+    pub payload_kg: f64,
+    pub air_density_kgpm3: f64,
+    pub battery: &'a BatteryDto,
+    pub wind: &'a WindDto,
+    pub risk: &'a RiskDto,
+    pub runs: u64,
+}
+
+impl<'a> FlightSettingsDto<'a> {
+    /// The settings of a route request.
+    pub fn of_route(r: &'a RouteRequest) -> Self {
+        Self {
+            profile: r.profile,
+            vehicle: &r.vehicle,
+            payload_kg: r.payload_kg,
+            air_density_kgpm3: r.air_density_kgpm3,
+            battery: &r.battery,
+            wind: &r.wind,
+            risk: &r.risk,
+            runs: r.runs,
+        }
+    }
+}
+
+/// Validated flight settings: a [`ValidRoute`] but for its route and seed. A sweep validates
+/// them once and flies every goal's planned route with them.
+#[derive(Debug, Clone)]
+pub struct FlightSettings {
+    vehicle: crate::vehicle::VehicleParams,
+    profile: crate::vehicle::FlightProfile,
+    payload_kg: f64,
+    density_kgpm3: f64,
+    wind: WindSpec,
+    prediction_error: PredictionError,
+    sim: SimParams,
+    runs: RunCount,
+    risk: RiskProfile,
+    level: RiskLevel,
+}
+
+impl FlightSettings {
+    /// The route to fly with these settings, seeded.
+    pub fn with_route(&self, route: Route, seed: u64) -> ValidRoute {
+        ValidRoute {
+            scenario: Scenario {
+                route,
+                vehicle: self.vehicle,
+                controller: self.profile.controller(),
+                anemometer: self.profile.anemometer(),
+                payload_kg: self.payload_kg,
+                density_kgpm3: self.density_kgpm3,
+                wind: self.wind.clone(),
+                prediction_error: self.prediction_error,
+                sim: self.sim,
+            },
+            runs: self.runs,
+            seed,
+            profile: self.risk,
+            level: self.level,
+        }
+    }
+
+    /// The risk profile (for what an unassessed goal counts as).
+    pub fn risk_profile(&self) -> &RiskProfile {
+        &self.risk
+    }
+}
+
+/// Validates flight settings, reporting every independent field error; `at` prefixes the
+/// fields (`routes[0].`, or empty for a sweep), `site` is the wind's site.
+pub fn validate_settings(
+    f: FlightSettingsDto<'_>,
+    at: &str,
+    site: Option<std::sync::Arc<crate::site::Site>>,
     limits: &Limits,
     model: &crate::energy::ModelInfo,
-) -> Result<ValidRoute, Vec<FieldError>> {
-    let at = format!("routes[{index}]");
-    let geometry = route_geometry(r, &at, sites, limits);
-    let vehicle = vehicle_params(r, &at);
-    let density = if r.air_density_kgpm3.is_finite() && (0.5..=1.5).contains(&r.air_density_kgpm3) {
-        Ok(r.air_density_kgpm3)
+) -> Result<FlightSettings, Vec<FieldError>> {
+    let at = at.strip_suffix('.').unwrap_or(at);
+    let vehicle = vehicle_params(f.vehicle, f.payload_kg, at);
+    let density = if f.air_density_kgpm3.is_finite() && (0.5..=1.5).contains(&f.air_density_kgpm3) {
+        Ok(f.air_density_kgpm3)
     } else {
         Err(err(
-            &at,
+            at,
             "air_density_kgpm3",
-            format!("{} kg/m^3 must be in [0.5, 1.5]", r.air_density_kgpm3),
+            format!("{} kg/m^3 must be in [0.5, 1.5]", f.air_density_kgpm3),
         ))
     };
-    let inlet = inlet_distribution(&r.wind).map_err(|(field, e)| err(&at, &field, e));
-    let turbulence = match (r.wind.turbulence.enabled, r.wind.turbulence.w20_mps) {
+    let inlet = inlet_distribution(f.wind).map_err(|(field, e)| err(at, &field, e));
+    let turbulence = match (f.wind.turbulence.enabled, f.wind.turbulence.w20_mps) {
         (false, _) => Ok(TurbulenceSpec::Off),
         (true, Some(w)) if !(w.is_finite() && (0.0..=40.0).contains(&w)) => Err(err(
-            &at,
+            at,
             "wind.turbulence.w20_mps",
             format!("{w} m/s must be in [0, 40]"),
         )),
         (true, w20_mps) => Ok(TurbulenceSpec::Dryden { w20_mps }),
     };
-    let profile = r
+    let profile = f
         .risk
-        .profile(r.battery.usable_energy_kj)
+        .profile(f.battery.usable_energy_kj)
         .map_err(|e| match e {
             crate::risk::RiskError::InvalidBattery { .. } => {
-                err(&at, "battery.usable_energy_kj", &e)
+                err(at, "battery.usable_energy_kj", &e)
             }
-            crate::risk::RiskError::InvalidReserve { .. } => err(&at, "risk.lambda_kj", &e),
-            _ => err(&at, "risk.gamma_kj", &e),
+            crate::risk::RiskError::InvalidReserve { .. } => err(at, "risk.lambda_kj", &e),
+            _ => err(at, "risk.gamma_kj", &e),
         });
-    let level = RiskLevel::new(r.risk.nu.unwrap_or(0.95)).map_err(|e| err(&at, "risk.nu", &e));
-    let runs = RunCount::new(r.runs)
+    let level = RiskLevel::new(f.risk.nu.unwrap_or(0.95)).map_err(|e| err(at, "risk.nu", &e));
+    let runs = RunCount::new(f.runs)
         .ok()
         .filter(|n| n.get() <= limits.max_runs_per_route)
         .ok_or_else(|| {
             err(
-                &at,
+                at,
                 "runs",
                 format!(
                     "{} runs; between 1 and {} are accepted",
-                    r.runs, limits.max_runs_per_route
+                    f.runs, limits.max_runs_per_route
                 ),
             )
         });
-    let flight_profile = crate::vehicle::FlightProfile::from(r.profile);
-    match (
-        geometry, vehicle, density, inlet, turbulence, profile, level, runs,
-    ) {
+    let flight_profile = crate::vehicle::FlightProfile::from(f.profile);
+    match (vehicle, density, inlet, turbulence, profile, level, runs) {
         (
-            Ok((route, site)),
             Ok(vehicle),
             Ok(density_kgpm3),
             Ok(inlet),
             Ok(turbulence),
-            Ok(profile),
+            Ok(risk),
             Ok(level),
             Ok(runs),
-        ) => within_duration(
-            ValidRoute {
-                scenario: Scenario {
-                    route,
-                    vehicle,
-                    controller: flight_profile.controller(),
-                    anemometer: flight_profile.anemometer(),
-                    payload_kg: r.payload_kg,
-                    density_kgpm3,
-                    wind: WindSpec {
-                        site,
-                        inlet,
-                        turbulence,
-                    },
-                    prediction_error: PredictionError::fitted(flight_profile, &model.name),
-                    sim: SimParams {
-                        sample_period_s: model.sample_period_s,
-                        ..SimParams::default()
-                    },
-                },
-                runs,
-                seed: r.seed,
-                profile,
-                level,
+        ) => Ok(FlightSettings {
+            vehicle,
+            profile: flight_profile,
+            payload_kg: f.payload_kg,
+            density_kgpm3,
+            wind: WindSpec {
+                site,
+                inlet,
+                turbulence,
             },
-            &at,
-            limits,
-        ),
-        (geometry, vehicle, density, inlet, turbulence, profile, level, runs) => Err([
-            geometry.err(),
+            prediction_error: PredictionError::fitted(flight_profile, &model.name),
+            sim: SimParams {
+                sample_period_s: model.sample_period_s,
+                ..SimParams::default()
+            },
+            runs,
+            risk,
+            level,
+        }),
+        (vehicle, density, inlet, turbulence, profile, level, runs) => Err([
             vehicle.err(),
             density.err(),
             inlet.err(),
@@ -153,9 +220,34 @@ pub fn validate_route(
     }
 }
 
+/// Validates route `index` of a request, reporting every independent field error (a route's
+/// geometry is one check: later waypoint checks need the earlier ones).
+pub fn validate_route(
+    r: &RouteRequest,
+    index: usize,
+    sites: &SiteCatalog,
+    limits: &Limits,
+    model: &crate::energy::ModelInfo,
+) -> Result<ValidRoute, Vec<FieldError>> {
+    let at = format!("routes[{index}]");
+    let geometry = route_geometry(r, &at, sites, limits);
+    let site = geometry.as_ref().ok().and_then(|(_, site)| site.clone());
+    let settings = validate_settings(FlightSettingsDto::of_route(r), &at, site, limits, model);
+    match (geometry, settings) {
+        (Ok((route, _)), Ok(settings)) => {
+            within_duration(settings.with_route(route, r.seed), &at, limits)
+        }
+        (geometry, settings) => {
+            let mut errors: Vec<FieldError> = geometry.err().into_iter().collect();
+            errors.extend(settings.err().into_iter().flatten());
+            Err(errors)
+        }
+    }
+}
+
 /// Refuses a route whose one run would last longer than the limit (its samples are kept until
 /// inference, so this bounds a run's memory).
-fn within_duration(
+pub fn within_duration(
     v: ValidRoute,
     at: &str,
     limits: &Limits,
@@ -215,17 +307,21 @@ fn route_geometry(
 }
 
 /// Vehicle parameters, with the payload they must lift.
-fn vehicle_params(r: &RouteRequest, at: &str) -> Result<crate::vehicle::VehicleParams, FieldError> {
-    if !(r.payload_kg.is_finite() && (0.0..=50.0).contains(&r.payload_kg)) {
+fn vehicle_params(
+    v: &VehicleDto,
+    payload_kg: f64,
+    at: &str,
+) -> Result<crate::vehicle::VehicleParams, FieldError> {
+    if !(payload_kg.is_finite() && (0.0..=50.0).contains(&payload_kg)) {
         return Err(err(
             at,
             "payload_kg",
-            format!("{} kg must be in [0, 50]", r.payload_kg),
+            format!("{payload_kg} kg must be in [0, 50]"),
         ));
     }
-    let vehicle = crate::vehicle::VehicleParams::from(r.vehicle);
+    let vehicle = crate::vehicle::VehicleParams::from(*v);
     vehicle
-        .validate(r.payload_kg)
+        .validate(payload_kg)
         .map_err(|e| err(at, &format!("vehicle.{}", e.field), &e))?;
     Ok(vehicle)
 }

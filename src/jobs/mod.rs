@@ -207,16 +207,20 @@ impl JobRunner {
         }
     }
 
-    /// Registers a job running in this process, for cancellation and live progress.
+    /// Registers a job running in this process, for cancellation and live progress. A job
+    /// claimed while a shutdown began starts cancelled: [`Self::shutdown`] cancels what is
+    /// registered when it looks, and under the same lock this sees the stop it sent first
+    /// (before, such a job ran to its end while the shutdown waited for it).
     fn track(&self, id: &str) -> Live {
         let live = Live {
             cancel: Arc::new(AtomicBool::new(false)),
             progress: Arc::new(AtomicU64::new(0f64.to_bits())),
         };
-        self.live
-            .lock()
-            .expect("live jobs")
-            .insert(id.to_string(), live.clone());
+        let mut registered = self.live.lock().expect("live jobs");
+        registered.insert(id.to_string(), live.clone());
+        if self.stopping() {
+            live.cancel.store(true, Ordering::Relaxed);
+        }
         live
     }
 

@@ -7,8 +7,9 @@
 
 use super::mission::{MissionError, plan_out_and_back};
 use super::request::{SweepError, SweepPlan, SweepRequest, invalid};
-use crate::assess::{AssessContext, AssessError, assess_cancellable};
+use crate::assess::{AssessContext, AssessError, ValidRoute, run_route, within_duration};
 use crate::math::Vec3;
+use crate::sim::Route;
 use rayon::prelude::*;
 use rstar::RTree;
 use rstar::primitives::GeomWithData;
@@ -222,34 +223,57 @@ fn run_goal(
         .iter()
         .map(|(p, h)| [p.x, p.y, p.z, *h])
         .collect();
-    let route = req.route_request(&out.path, index);
-    match assess_cancellable(&route, ctx, &|_, _| {}, cancel) {
-        Ok(r) => {
-            let r = &r.routes[0];
-            out.route_length_m = Some(r.route_length_m);
-            out.energy_kj = r.energy_kj.as_ref().map(|e| GoalEnergy {
-                mean: e.mean,
-                std: e.std,
-                p50: e.quantiles.p50,
-                p95: e.quantiles.p95,
-            });
-            out.mean_risk = Some(r.risk.mean);
-            out.var = Some(r.risk.var);
-            out.cvar = Some(r.risk.cvar);
-            out.runs = r.runs;
-            out.failed_runs = r.failed_runs;
-            out.failures = r.failures.clone();
-            out.timing.simulation_s = r.timing.simulation_cpu_ms / 1e3;
-            out.timing.inference_s = r.timing.inference_cpu_ms / 1e3;
-        }
-        Err(AssessError::Invalid(e)) => {
-            out.status = GoalStatus::InvalidRoute;
-            tracing::warn!(goal = index, errors = ?e, "sweep goal's route is invalid");
-        }
+    let Some(goal_route) = goal_route(req, plan, ctx, &mission, index) else {
+        out.status = GoalStatus::InvalidRoute;
+        return Ok(out);
+    };
+    let outcome = match run_route(&goal_route, ctx, &|_| {}, cancel) {
+        Ok(o) => o,
         Err(AssessError::Cancelled) => return Err(SweepError::Cancelled),
         Err(e) => return Err(SweepError::Engine(e.to_string())),
-    }
+    };
+    out.route_length_m = Some(goal_route.scenario.route.length_m());
+    out.energy_kj = outcome
+        .energy_kj(ENERGY_BINS)
+        .map_err(|e| SweepError::Engine(e.to_string()))?
+        .map(|e| GoalEnergy {
+            mean: e.mean,
+            std: e.std,
+            p50: e.quantiles.p50,
+            p95: e.quantiles.p95,
+        });
+    out.mean_risk = Some(outcome.risk.mean);
+    out.var = Some(outcome.risk.var);
+    out.cvar = Some(outcome.risk.cvar);
+    out.runs = outcome.mc.runs.len() as u64;
+    out.failed_runs = outcome.failed_runs() as u64;
+    out.failures = outcome.failures();
+    out.timing.simulation_s = outcome.mc.simulation_cpu.as_secs_f64();
+    out.timing.inference_s = outcome.mc.inference_cpu.as_secs_f64();
     Ok(out)
+}
+
+/// Histogram bins of a goal's energy summary (only its moments and quantiles are kept).
+const ENERGY_BINS: usize = 20;
+
+/// The planned round trip as a route flown with the sweep's settings, or `None` (logged) when
+/// it is not one the engine flies: outside the site's wind field, or over the run-time cap.
+fn goal_route(
+    req: &SweepRequest,
+    plan: &SweepPlan,
+    ctx: &AssessContext,
+    mission: &super::mission::Mission,
+    index: usize,
+) -> Option<ValidRoute> {
+    let (points, hovers): (Vec<Vec3>, Vec<f64>) = mission.waypoints.iter().copied().unzip();
+    let route = Route::new(points, hovers, req.cruise_airspeed_mps)
+        .and_then(|r| r.check_site(&plan.site).map(|()| r))
+        .map_err(|e| tracing::warn!(goal = index, error = %e, "sweep goal's route is invalid"))
+        .ok()?;
+    let valid = plan.settings.with_route(route, req.goal_seed(index));
+    within_duration(valid, "", &ctx.limits)
+        .map_err(|e| tracing::warn!(goal = index, errors = ?e, "sweep goal's route is too long"))
+        .ok()
 }
 
 /// The sweep's answer from all its goals' results (any order); `wall_s` is reported as is.

@@ -2,13 +2,13 @@
 //! first goal is flown, so a job never fails half-way on a bad field.
 
 use super::mission::{MissionSpec, prisms_of};
-use crate::assess::dto::{
-    AssessmentRequest, BatteryDto, FlightProfileDto, RiskDto, RouteRequest, VehicleDto,
-    WaypointDto, WindDto,
+use crate::assess::dto::{BatteryDto, FlightProfileDto, RiskDto, VehicleDto, WindDto};
+use crate::assess::{
+    AssessContext, FieldError, FlightSettings, FlightSettingsDto, validate_settings,
 };
-use crate::assess::{AssessContext, AssessError, FieldError, validate_request};
 use crate::math::{GeoOrigin, Vec3};
 use crate::plan::Prism;
+use crate::sim::{Route, RouteError};
 use crate::site::Site;
 use rand::{RngExt, SeedableRng};
 use serde::{Deserialize, Serialize};
@@ -174,6 +174,9 @@ pub struct SweepPlan {
     pub cell_m: f64,
     /// The risk an unassessed goal counts as: the profile's maximum.
     pub max_risk: f64,
+    /// Vehicle, wind, battery, risk and runs, validated once; every goal's round trip is flown
+    /// with them.
+    pub settings: FlightSettings,
 }
 
 impl SweepRequest {
@@ -219,27 +222,30 @@ site '{}' from the take-off point (every goal beyond it is outside the site)",
             .validate()
             .and_then(|()| self.mission.validate_sweep_planning(self.goals))
             .map_err(|(f, d)| invalid(&format!("mission.{f}"), d))?;
-        // Vehicle, battery, wind, risk, runs and the take-off column: checked by the assessment
-        // validator on the vertical flight above the take-off point.
-        let probe = [
-            [takeoff_m[0], takeoff_m[1], 0.0, 0.0],
-            [takeoff_m[0], takeoff_m[1], self.mission.cruise_alt_m, 0.0],
-            [takeoff_m[0], takeoff_m[1], 0.0, 0.0],
-        ];
-        validate_request(&self.route_request(&probe, 0), ctx).map_err(|e| match e {
-            AssessError::Invalid(errors) => SweepError::Invalid(
-                errors
-                    .into_iter()
-                    .map(|e| route_field_to_sweep(e, "takeoff"))
-                    .collect(),
-            ),
-            other => SweepError::Engine(other.to_string()),
+        let settings = validate_settings(
+            self.flight_settings(),
+            "",
+            Some(site.clone()),
+            &ctx.limits,
+            ctx.model.info(),
+        )
+        .map_err(|errors| {
+            let field = |e: FieldError| match e.field.as_str() {
+                "runs" => FieldError {
+                    field: "runs_per_goal".into(),
+                    detail: e.detail,
+                },
+                _ => e,
+            };
+            SweepError::Invalid(errors.into_iter().map(field).collect())
         })?;
-        let max_risk = self
-            .risk
-            .profile(self.battery.usable_energy_kj)
-            .map(|p| p.max_risk())
-            .map_err(|e| invalid("risk", e))?;
+        check_takeoff_column(
+            &site,
+            takeoff_m,
+            self.mission.cruise_alt_m,
+            self.cruise_airspeed_mps,
+        )?;
+        let max_risk = settings.risk_profile().max_risk();
         let goals = match self.goal_layout {
             GoalLayout::Uniform => sample_goals(takeoff_m, self.radius_m, self.goals, self.seed),
             GoalLayout::Grid => grid_goals(takeoff_m, self.radius_m, self.goals),
@@ -257,57 +263,50 @@ site '{}' from the take-off point (every goal beyond it is outside the site)",
             goals,
             cell_m,
             max_risk,
+            settings,
         })
     }
 
-    /// The assessment of one goal's round trip (`[east_m, north_m, alt_m, hover_s]`).
-    pub(super) fn route_request(&self, path: &[[f64; 4]], goal: usize) -> AssessmentRequest {
-        AssessmentRequest {
-            routes: vec![RouteRequest {
-                id: Some(format!("goal-{goal}")),
-                site: Some(self.site.clone()),
-                waypoints: path
-                    .iter()
-                    .map(|p| WaypointDto {
-                        east_m: Some(p[0]),
-                        north_m: Some(p[1]),
-                        lat_deg: None,
-                        lon_deg: None,
-                        alt_m: p[2],
-                        hover_s: p[3],
-                    })
-                    .collect(),
-                cruise_airspeed_mps: self.cruise_airspeed_mps,
-                profile: self.profile,
-                vehicle: self.vehicle,
-                payload_kg: self.payload_kg,
-                air_density_kgpm3: self.air_density_kgpm3,
-                battery: self.battery.clone(),
-                wind: self.wind.clone(),
-                risk: self.risk.clone(),
-                runs: self.runs_per_goal,
-                seed: self.seed.wrapping_add(goal as u64),
-            }],
-            histogram_bins: 20,
+    /// The fields a sweep shares with a route request.
+    fn flight_settings(&self) -> FlightSettingsDto<'_> {
+        FlightSettingsDto {
+            profile: self.profile,
+            vehicle: &self.vehicle,
+            payload_kg: self.payload_kg,
+            air_density_kgpm3: self.air_density_kgpm3,
+            battery: &self.battery,
+            wind: &self.wind,
+            risk: &self.risk,
+            runs: self.runs_per_goal,
         }
+    }
+
+    /// Seed of goal `goal`'s runs.
+    pub fn goal_seed(&self, goal: usize) -> u64 {
+        self.seed.wrapping_add(goal as u64)
     }
 }
 
-/// `routes[0].battery.usable_energy_kj` -> `battery.usable_energy_kj`; waypoint errors of the
-/// probe flight are the take-off point's.
-fn route_field_to_sweep(e: FieldError, takeoff: &str) -> FieldError {
-    let field = e.field.strip_prefix("routes[0]").unwrap_or(&e.field);
-    let field = field.strip_prefix('.').unwrap_or(field);
-    let field = match field {
-        f if f.starts_with("waypoints") => takeoff.to_string(),
-        "runs" => "runs_per_goal".to_string(),
-        "" => takeoff.to_string(),
-        f => f.to_string(),
-    };
-    FieldError {
-        field,
-        detail: e.detail,
-    }
+/// The vertical climb above the take-off point to the cruise altitude lies in the site's wind
+/// field and clear of its buildings.
+fn check_takeoff_column(
+    site: &Site,
+    takeoff_m: [f64; 2],
+    cruise_alt_m: f64,
+    cruise_airspeed_mps: f64,
+) -> Result<(), SweepError> {
+    let [e, n] = takeoff_m;
+    let column = vec![
+        Vec3::new(e, n, 0.0),
+        Vec3::new(e, n, cruise_alt_m),
+        Vec3::new(e, n, 0.0),
+    ];
+    Route::new(column, vec![0.0; 3], cruise_airspeed_mps)
+        .and_then(|r| r.check_site(site))
+        .map_err(|e| match e {
+            RouteError::BadAirspeed { .. } => invalid("cruise_airspeed_mps", e),
+            e => invalid("takeoff", e),
+        })
 }
 
 /// ENU metres of a point given locally or in WGS84.
