@@ -43,11 +43,11 @@ where
 
 #[cfg(test)]
 mod tests {
-    use crate::plan::BitStarParams;
+    use crate::sweep::PlannerDto;
 
     #[test]
     fn planner_counts_take_integral_floats_and_null() {
-        let p: BitStarParams = serde_json::from_str(
+        let p: PlannerDto = serde_json::from_str(
             r#"{"batch_size": 50.0, "max_batches": 7, "seed": 3.0, "stall_batches": 4.0}"#,
         )
         .unwrap();
@@ -55,12 +55,12 @@ mod tests {
             (p.batch_size, p.max_batches, p.seed, p.stall_batches),
             (50, 7, 3, Some(4))
         );
-        let p: BitStarParams = serde_json::from_str(r#"{"stall_batches": null}"#).unwrap();
+        let p: PlannerDto = serde_json::from_str(r#"{"stall_batches": null}"#).unwrap();
         assert_eq!(p.stall_batches, None);
-        let p: BitStarParams = serde_json::from_str("{}").unwrap();
-        assert_eq!(p.stall_batches, BitStarParams::default().stall_batches);
+        let p: PlannerDto = serde_json::from_str("{}").unwrap();
+        assert_eq!(p.stall_batches, PlannerDto::default().stall_batches);
         for bad in [r#"{"batch_size": 2.5}"#, r#"{"stall_batches": -1}"#] {
-            let e = serde_json::from_str::<BitStarParams>(bad)
+            let e = serde_json::from_str::<PlannerDto>(bad)
                 .unwrap_err()
                 .to_string();
             assert!(e.contains("whole number"), "{bad}: {e}");

@@ -26,39 +26,26 @@ use crate::math::Vec3;
 use std::sync::atomic::{self, AtomicBool};
 
 /// Tuning of [`plan`] / [`plan_with_cost`].
-#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize, utoipa::ToSchema)]
-#[serde(default, deny_unknown_fields)]
+#[derive(Debug, Clone, PartialEq)]
 pub struct BitStarParams {
     /// Samples per batch (count, >= 1). Larger batches find a first solution in fewer batches;
     /// smaller ones refine (shrink the informed set) more often.
-    #[serde(deserialize_with = "crate::json_number::whole_number")]
-    #[schema(minimum = 1, maximum = 10000)]
     pub batch_size: usize,
     /// Maximum number of batches (count). The planner stops after this many and reports the
     /// best path, or [`PlanError::Unreachable`] when none was found.
-    #[serde(deserialize_with = "crate::json_number::whole_number")]
-    #[schema(minimum = 1, maximum = 1000)]
     pub max_batches: usize,
     /// Optional wall-clock budget, seconds (>= 0). Results are deterministic only when the
     /// budget does not cut the run short.
-    #[schema(minimum = 0.0, maximum = 60.0)]
     pub time_budget_s: Option<f64>,
     /// Seed of the ChaCha8 sample stream.
-    #[serde(deserialize_with = "crate::json_number::whole_number")]
     pub seed: u64,
     /// Rewire factor (dimensionless, > 0) scaling the connection radius of the random
     /// geometric graph; values > 1 keep BIT* asymptotically optimal.
-    #[schema(minimum = 0.001, maximum = 100.0)]
     pub rewire_factor: f64,
     /// Stop once this many batches in a row shortened the best path by less than 0.1 % in
     /// total (count, >= 1); `None` runs all `max_batches`. Default 10. Late batches of BIT*
     /// refine a path already near its optimum: on the city sweep this cuts planning 6.5-fold
     /// for paths 0.02 % longer on average.
-    #[serde(
-        skip_serializing_if = "Option::is_none",
-        deserialize_with = "crate::json_number::optional_whole_number"
-    )]
-    #[schema(minimum = 1, maximum = 1000)]
     pub stall_batches: Option<usize>,
 }
 

@@ -5,154 +5,20 @@
 //! order, and [`run_goals`] on ranges followed by [`assemble`] gives exactly what
 //! [`run_sweep`] gives in one piece. The job runner relies on that to split sweeps into chunks.
 
+use super::dto::{
+    CvarMap, GoalEnergy, GoalResult, GoalStatus, GoalTiming, SweepRequest, SweepResult, SweepTiming,
+};
 use super::mission::{MissionError, plan_out_and_back};
-use super::request::{SweepError, SweepPlan, SweepRequest, invalid};
+use super::request::{SweepError, SweepPlan, invalid};
 use crate::assess::{AssessContext, AssessError, ValidRoute, run_route, within_duration};
 use crate::math::Vec3;
 use crate::sim::Route;
 use rayon::prelude::*;
 use rstar::RTree;
 use rstar::primitives::GeomWithData;
-use serde::{Deserialize, Serialize};
-use std::collections::BTreeMap;
 use std::ops::Range;
 use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
 use std::time::Instant;
-use utoipa::ToSchema;
-
-/// What became of a goal.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, ToSchema)]
-#[serde(rename_all = "snake_case")]
-pub enum GoalStatus {
-    /// Planned and assessed.
-    Assessed,
-    /// Outside the site's wind-field footprint.
-    OutsideSite,
-    /// Inside or too close to a building for a vertical landing.
-    GoalBlocked,
-    /// The planner found no path around the buildings within its budget.
-    Unreachable,
-    /// The planned round trip failed route validation (reported in the log).
-    InvalidRoute,
-}
-
-/// Energy of a goal's completed runs, kJ.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
-pub struct GoalEnergy {
-    pub mean: f64,
-    pub std: f64,
-    pub p50: f64,
-    pub p95: f64,
-}
-
-/// Where one goal's time went, CPU s.
-#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize, ToSchema)]
-pub struct GoalTiming {
-    pub planning_s: f64,
-    pub simulation_s: f64,
-    pub inference_s: f64,
-}
-
-/// One goal's outcome.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
-pub struct GoalResult {
-    /// Index in the sweep's goal order.
-    pub index: usize,
-    pub east_m: f64,
-    pub north_m: f64,
-    pub status: GoalStatus,
-    /// Round-trip waypoints `[east_m, north_m, alt_m, hover_s]`; empty unless planned.
-    pub path: Vec<[f64; 4]>,
-    /// Round-trip length, m.
-    pub route_length_m: Option<f64>,
-    pub energy_kj: Option<GoalEnergy>,
-    /// Risk statistics over all runs (failed runs at the profile's maximum).
-    pub mean_risk: Option<f64>,
-    pub var: Option<f64>,
-    pub cvar: Option<f64>,
-    pub runs: u64,
-    pub failed_runs: u64,
-    /// Failed runs by reason (e.g. `timeout` in headwinds above the cruise airspeed).
-    pub failures: BTreeMap<String, u64>,
-    pub timing: GoalTiming,
-}
-
-impl GoalResult {
-    fn unassessed(index: usize, goal: [f64; 2], status: GoalStatus) -> Self {
-        Self {
-            index,
-            east_m: goal[0],
-            north_m: goal[1],
-            status,
-            path: Vec::new(),
-            route_length_m: None,
-            energy_kj: None,
-            mean_risk: None,
-            var: None,
-            cvar: None,
-            runs: 0,
-            failed_runs: 0,
-            failures: BTreeMap::new(),
-            timing: GoalTiming::default(),
-        }
-    }
-}
-
-/// CVaR on a grid over the disc: each cell takes the CVaR of its nearest goal, leaving out goals
-/// inside buildings (unreachable goals and goals outside the site count as the risk profile's
-/// maximum); cells outside the disc are null.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
-pub struct CvarMap {
-    /// South-west corner of cell (0, 0), ENU m.
-    pub origin_m: [f64; 2],
-    pub cell_m: f64,
-    pub nx: usize,
-    pub ny: usize,
-    /// Row-major from the south, x (east) fastest.
-    pub cvar: Vec<Option<f64>>,
-}
-
-impl CvarMap {
-    /// Centre of cell `(i, j)`, ENU m.
-    pub fn cell_centre(&self, i: usize, j: usize) -> [f64; 2] {
-        [
-            self.origin_m[0] + (i as f64 + 0.5) * self.cell_m,
-            self.origin_m[1] + (j as f64 + 0.5) * self.cell_m,
-        ]
-    }
-}
-
-/// Where the time went, s.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
-pub struct SweepTiming {
-    /// Wall time of the last attempt (a job resumed after a restart counts from then).
-    pub wall_s: f64,
-    /// CPU time summed over goals and threads.
-    pub planning_cpu_s: f64,
-    pub simulation_cpu_s: f64,
-    pub inference_cpu_s: f64,
-}
-
-/// The sweep's answer.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
-pub struct SweepResult {
-    pub site: String,
-    /// Take-off, ENU m.
-    pub takeoff_m: [f64; 2],
-    /// Take-off `[lat_deg, lon_deg]` on a geo-referenced site.
-    pub takeoff_wgs84: Option<[f64; 2]>,
-    pub radius_m: f64,
-    pub risk_limit: f64,
-    /// Risk of goals that were not assessed, and of failed runs.
-    pub max_risk: f64,
-    pub goals: Vec<GoalResult>,
-    pub map: CvarMap,
-    /// Area of the disc whose map CVaR is within the limit, km^2.
-    pub coverage_km2: f64,
-    /// Share of goals within the limit.
-    pub covered_goal_fraction: f64,
-    pub timing: SweepTiming,
-}
 
 /// Runs the goals `range` of the plan on the current rayon pool (goals in parallel);
 /// `progress(goals_done_in_range)`. Stops with [`SweepError::Cancelled`] soon after `cancel`.

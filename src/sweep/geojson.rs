@@ -1,7 +1,7 @@
 //! The sweep as RFC 7946 GeoJSON in WGS84: goal points, and the contour polygons of the CVaR
 //! map at the risk limit (marching squares, the `contour` crate).
 
-use super::coverage::{CvarMap, SweepResult};
+use super::dto::{CvarMap, SweepResult};
 use crate::math::{GeoOrigin, Vec3};
 use serde_json::{Value, json};
 

@@ -1,7 +1,7 @@
 //! The sweep's CVaR map as a PNG: cells coloured by CVaR (green safe, red at the profile's
 //! maximum), the contour at the risk limit, buildings, goals and the take-off point.
 
-use super::coverage::{GoalStatus, SweepResult};
+use super::dto::{GoalStatus, SweepResult};
 use super::geojson::contour_polygons;
 use crate::site::Site;
 use plotters::prelude::*;

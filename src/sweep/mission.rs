@@ -2,46 +2,13 @@
 //! site's buildings (BIT* in a cruise band, then shortcut), hover at the goal, fly the same path
 //! back, land where it took off. Operators return to base, so the risk is of the round trip.
 
+use super::dto::MissionSpec;
 use crate::math::Vec3;
 use crate::plan::{
-    BitStarParams, Bounds, EuclideanCost, PlanError, Prism, PrismWorld, Validity, plan_cancellable,
-    shortcut,
+    Bounds, EuclideanCost, PlanError, Prism, PrismWorld, Validity, plan_cancellable, shortcut,
 };
 use crate::site::Site;
 use std::sync::atomic::AtomicBool;
-
-/// How missions are planned.
-#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize, utoipa::ToSchema)]
-#[serde(default, deny_unknown_fields)]
-pub struct MissionSpec {
-    /// Cruise altitude above the ground datum, m. Default 40.
-    #[schema(exclusive_minimum = 0.0, maximum = 1000.0)]
-    pub cruise_alt_m: f64,
-    /// Half-height of the band around the cruise altitude the planner may use, m. Default 5
-    /// (0 plans at exactly the cruise altitude); below
-    /// `cruise_alt_m`.
-    #[schema(minimum = 0.0)]
-    pub band_m: f64,
-    /// Clearance kept from every building, m. Default 5.
-    #[schema(minimum = 0.0, maximum = 100.0)]
-    pub margin_m: f64,
-    /// Hover at the goal, s. Default 10 (a delivery drop).
-    #[schema(minimum = 0.0, maximum = 3600.0)]
-    pub hover_at_goal_s: f64,
-    pub planner: BitStarParams,
-}
-
-impl Default for MissionSpec {
-    fn default() -> Self {
-        Self {
-            cruise_alt_m: 40.0,
-            band_m: 5.0,
-            margin_m: 5.0,
-            hover_at_goal_s: 10.0,
-            planner: BitStarParams::default(),
-        }
-    }
-}
 
 impl MissionSpec {
     /// The field (relative to the mission) at fault and why, for settings that are out of range
@@ -182,13 +149,20 @@ pub fn plan_out_and_back(
         return Err(MissionError::GoalBlocked);
     }
     let (start, end) = (at_alt(takeoff), at_alt(goal));
-    let path = plan_cancellable(&start, &end, &world, &EuclideanCost, &spec.planner, cancel)
-        .map_err(|e| match e {
-            PlanError::GoalInvalid => MissionError::GoalBlocked,
-            PlanError::StartInvalid => MissionError::TakeoffBlocked,
-            PlanError::Cancelled => MissionError::Cancelled,
-            other => MissionError::Unreachable(other),
-        })?;
+    let path = plan_cancellable(
+        &start,
+        &end,
+        &world,
+        &EuclideanCost,
+        &(&spec.planner).into(),
+        cancel,
+    )
+    .map_err(|e| match e {
+        PlanError::GoalInvalid => MissionError::GoalBlocked,
+        PlanError::StartInvalid => MissionError::TakeoffBlocked,
+        PlanError::Cancelled => MissionError::Cancelled,
+        other => MissionError::Unreachable(other),
+    })?;
     let path = shortcut(&path, &world);
     let mut waypoints = vec![(ground(takeoff), 0.0)];
     let n = path.waypoints.len();

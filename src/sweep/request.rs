@@ -1,8 +1,8 @@
 //! What a sweep asks, and its validation into a [`SweepPlan`]: every check runs before the
 //! first goal is flown, so a job never fails half-way on a bad field.
 
-use super::mission::{MissionSpec, prisms_of};
-use crate::assess::dto::{BatteryDto, FlightProfileDto, RiskDto, VehicleDto, WindDto};
+use super::dto::{GoalLayout, PointDto, SweepRequest};
+use super::mission::prisms_of;
 use crate::assess::{
     AssessContext, FieldError, FlightSettings, FlightSettingsDto, validate_settings,
 };
@@ -11,9 +11,7 @@ use crate::plan::Prism;
 use crate::sim::{Route, RouteError};
 use crate::site::Site;
 use rand::{RngExt, SeedableRng};
-use serde::{Deserialize, Serialize};
 use std::sync::Arc;
-use utoipa::ToSchema;
 
 /// Most goals in one sweep.
 pub const MAX_GOALS: usize = 10_000;
@@ -30,118 +28,6 @@ fn site_reach_m(site: &Site, takeoff_m: [f64; 2]) -> f64 {
         .into_iter()
         .flat_map(|x| [lo.y, hi.y].map(|y| (x - takeoff_m[0]).hypot(y - takeoff_m[1])))
         .fold(0.0, f64::max)
-}
-
-/// A coverage sweep. Everything but `site`, `takeoff` and `radius_m` has a default.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
-#[serde(deny_unknown_fields)]
-#[schema(example = json!({
-    "site": "campus", "takeoff": {"east_m": -60.0, "north_m": -80.0}, "radius_m": 100.0,
-    "goals": 20, "mission": {"cruise_alt_m": 25.0, "band_m": 3.0},
-    "wind": {"direction_from_deg": {"mean": 270.0, "std": 20.0}, "speed_mps": {"mean": 4.0, "std": 1.5}},
-    "battery": {"usable_energy_kj": 120.0}, "runs_per_goal": 100, "risk_limit": 0.5, "seed": 1
-}))]
-pub struct SweepRequest {
-    /// Site with buildings and CFD wind fields.
-    pub site: String,
-    /// Take-off point on the ground.
-    #[schema(schema_with = crate::assess::dto::schemas::takeoff_point)]
-    pub takeoff: PointDto,
-    /// Goals lie within this distance of the take-off point, m; at most the distance to the
-    /// site's farthest corner.
-    #[schema(minimum = 1.0)]
-    pub radius_m: f64,
-    /// Number of goals, 1..=10000. Default 50.
-    #[serde(
-        default = "default_goals",
-        deserialize_with = "crate::json_number::whole_number"
-    )]
-    #[schema(minimum = 1, maximum = 10000)]
-    pub goals: usize,
-    /// How goals are placed in the disc. Default `uniform`.
-    #[serde(default)]
-    pub goal_layout: GoalLayout,
-    #[serde(default)]
-    pub mission: MissionSpec,
-    /// Cruise speed, m/s (over the ground with `dji-waypoint`, through the air with
-    /// `airspeed-hold`). Default 10.
-    #[serde(default = "crate::assess::dto::default_airspeed")]
-    #[schema(exclusive_minimum = 0.0, maximum = 30.0)]
-    pub cruise_airspeed_mps: f64,
-    /// How the vehicle flies each goal's route. Default `dji-waypoint`.
-    #[serde(default)]
-    pub profile: FlightProfileDto,
-    #[serde(default)]
-    pub vehicle: VehicleDto,
-    /// Payload, kg. Default 0.
-    #[serde(default)]
-    #[schema(minimum = 0.0, maximum = 50.0)]
-    pub payload_kg: f64,
-    /// Air density, kg/m^3. Default 1.225.
-    #[serde(default = "crate::assess::dto::default_density")]
-    #[schema(minimum = 0.5, maximum = 1.5)]
-    pub air_density_kgpm3: f64,
-    #[serde(default)]
-    pub battery: BatteryDto,
-    /// Inlet direction and speed distributions (e.g. a year of wind as a mixture).
-    #[serde(default)]
-    pub wind: WindDto,
-    #[serde(default)]
-    pub risk: RiskDto,
-    /// Monte Carlo runs per goal. Default 200.
-    #[serde(
-        default = "default_runs",
-        deserialize_with = "crate::json_number::whole_number"
-    )]
-    #[schema(minimum = 1)]
-    pub runs_per_goal: u64,
-    /// Seed of the goal draw and of every goal's runs. Default 0.
-    #[serde(default, deserialize_with = "crate::json_number::whole_number")]
-    pub seed: u64,
-    /// A goal is covered when its CVaR is at most this. Default 0.5.
-    #[serde(default = "default_limit")]
-    #[schema(minimum = 0.0)]
-    pub risk_limit: f64,
-    /// Cell of the gridded CVaR map, m, at least radius / 200. Default radius / 25.
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    #[schema(exclusive_minimum = 0.0)]
-    pub map_cell_m: Option<f64>,
-}
-
-/// A point on the site: local ENU metres, or WGS84 on a geo-referenced site.
-#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize, ToSchema)]
-#[serde(deny_unknown_fields)]
-pub struct PointDto {
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub east_m: Option<f64>,
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub north_m: Option<f64>,
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub lat_deg: Option<f64>,
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub lon_deg: Option<f64>,
-}
-
-/// Goal placement.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize, ToSchema)]
-#[serde(rename_all = "snake_case")]
-pub enum GoalLayout {
-    /// Drawn uniformly over the disc's area (seeded).
-    #[default]
-    Uniform,
-    /// A square lattice centred on the take-off point, spaced so that about `goals` points fall
-    /// in the disc.
-    Grid,
-}
-
-fn default_goals() -> usize {
-    50
-}
-fn default_runs() -> u64 {
-    200
-}
-fn default_limit() -> f64 {
-    0.5
 }
 
 /// A sweep that cannot run: the field at fault (JSON path) and why, or an engine failure.
