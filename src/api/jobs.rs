@@ -12,6 +12,51 @@ use axum::response::{IntoResponse, Response};
 use serde::{Deserialize, Serialize};
 use utoipa::{IntoParams, ToSchema};
 
+// The wire form of the store's `JobStatus`.
+/// Lifecycle of a job (the OGC API - Processes vocabulary).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, ToSchema)]
+#[serde(rename_all = "snake_case")]
+#[schema(as = JobStatus)]
+pub enum JobState {
+    Accepted,
+    Running,
+    Successful,
+    Failed,
+    Dismissed,
+}
+
+impl From<JobStatus> for JobState {
+    fn from(s: JobStatus) -> Self {
+        match s {
+            JobStatus::Accepted => Self::Accepted,
+            JobStatus::Running => Self::Running,
+            JobStatus::Successful => Self::Successful,
+            JobStatus::Failed => Self::Failed,
+            JobStatus::Dismissed => Self::Dismissed,
+        }
+    }
+}
+
+impl From<JobState> for JobStatus {
+    fn from(s: JobState) -> Self {
+        match s {
+            JobState::Accepted => Self::Accepted,
+            JobState::Running => Self::Running,
+            JobState::Successful => Self::Successful,
+            JobState::Failed => Self::Failed,
+            JobState::Dismissed => Self::Dismissed,
+        }
+    }
+}
+
+/// Why a job failed: a public title and detail (the cause is logged, not sent).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
+#[schema(as = JobError)]
+pub struct JobErrorDto {
+    pub title: String,
+    pub detail: String,
+}
+
 /// Where a job stands.
 #[derive(Debug, Clone, Serialize, Deserialize, ToSchema)]
 #[schema(example = json!({
@@ -25,7 +70,7 @@ pub struct JobStatusDto {
     pub id: String,
     /// Job kind: `assessment` or `sweep`.
     pub kind: String,
-    pub status: JobStatus,
+    pub status: JobState,
     /// Fraction done, 0..1: of the Monte Carlo runs for an assessment, of the goals for a sweep.
     pub progress: f64,
     /// RFC 3339, UTC.
@@ -36,7 +81,7 @@ pub struct JobStatusDto {
     pub attempts: i64,
     /// Why it failed, when it did.
     #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub error: Option<JobError>,
+    pub error: Option<JobErrorDto>,
     pub links: JobLinks,
 }
 
@@ -94,7 +139,7 @@ pub struct Paging {
     /// Only jobs of this kind.
     pub kind: Option<JobKind>,
     /// Only jobs in this state.
-    pub status: Option<JobStatus>,
+    pub status: Option<JobState>,
     /// Jobs per page, 1..=100. Default 20.
     #[param(minimum = 1, maximum = 100)]
     pub limit: Option<usize>,
@@ -118,7 +163,7 @@ pub fn job_status(state: &AppState, job: &JobRecord) -> JobStatusDto {
     JobStatusDto {
         id: job.id.clone(),
         kind: job.kind.clone(),
-        status: job.status,
+        status: job.status.into(),
         progress,
         created_at: rfc3339(job.created_at_ms),
         started_at: job.started_at_ms.map(rfc3339),
@@ -492,7 +537,7 @@ pub async fn list_jobs(
             detail: format!("{offset} must be at most 1000000000"),
         }]));
     }
-    let (kind, status) = (paging.kind, paging.status);
+    let (kind, status) = (paging.kind, paging.status.map(JobStatus::from));
     let (jobs, total) = state
         .store
         .call(move |s| s.list(kind.map(JobKind::as_str), status, limit, offset))
@@ -521,11 +566,15 @@ pub async fn list_jobs(
 
 /// A stored failure as clients see it: the stored [`JobError`], or a plain reason the store
 /// wrote itself (such as the lost-attempts limit).
-fn public_error(stored: &str) -> JobError {
-    serde_json::from_str(stored).unwrap_or_else(|_| JobError {
+fn public_error(stored: &str) -> JobErrorDto {
+    let e = serde_json::from_str(stored).unwrap_or_else(|_| JobError {
         title: "failed".into(),
         detail: stored.into(),
-    })
+    });
+    JobErrorDto {
+        title: e.title,
+        detail: e.detail,
+    }
 }
 
 /// The `{id}` of a job path; a path that does not decode (`/v1/jobs/%ff`) is a problem+json

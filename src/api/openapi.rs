@@ -40,7 +40,7 @@ use utoipa::{Modify, OpenApi};
         problem::Problem,
         problem::ProblemField,
         jobs::JobStatusDto,
-        crate::store::JobStatus,
+        jobs::JobState,
         jobs::JobList,
         catalog::SiteDto,
         catalog::ModelDto,

@@ -33,7 +33,7 @@ const PROGRESS_PERIOD: Duration = Duration::from_millis(500);
 const POLL_PERIOD: Duration = Duration::from_secs(1);
 
 /// Why a job failed, as stored and shown in its status.
-#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize, utoipa::ToSchema)]
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct JobError {
     pub title: String,
     pub detail: String,

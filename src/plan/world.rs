@@ -11,7 +11,7 @@ use super::{Bounds, PlanError, Validity};
 use crate::math::Vec3;
 
 /// A building: a simple polygon footprint extruded from the ground (z = 0) to `height_m`.
-#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+#[derive(Debug, Clone, PartialEq)]
 pub struct Prism {
     /// Footprint vertices (x East, y North), m, in either winding; at least three.
     pub footprint_m: Vec<[f64; 2]>,

@@ -24,10 +24,7 @@ pub const LOST_ERROR: &str =
     "the service stopped unexpectedly while running this job 3 times; it is not run again";
 
 /// Lifecycle of a job (the OGC API - Processes vocabulary).
-#[derive(
-    Debug, Clone, Copy, PartialEq, Eq, Hash, serde::Serialize, serde::Deserialize, utoipa::ToSchema,
-)]
-#[serde(rename_all = "snake_case")]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
 pub enum JobStatus {
     Accepted,
     Running,
