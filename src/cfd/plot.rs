@@ -1,6 +1,6 @@
 //! PNG map of a site's horizontal wind at one height for one inlet direction: speed as colour,
 //! arrows every few nodes, buildings outlined (plotters; text needs a registered font, see
-//! [`crate::train::plots::use_font`]).
+//! [`crate::plotting::use_font`]).
 
 use crate::math::Vec3;
 use crate::site::Site;
