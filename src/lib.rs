@@ -13,7 +13,7 @@
 //! * [`train`]: the Matrice 100 flight data, the fixed split, model fitting.
 //! * [`replay`]: the real flights flown again (recovered routes, wind estimates), the
 //!   calibration of the `dji-waypoint` profile, `models/VALIDATION.md`.
-//! * [`sweep`]: coverage sweeps: out-and-back missions to many goals (in progress).
+//! * [`sweep`]: coverage sweeps: out-and-back missions to many goals, CVaR maps, coverage.
 //! * [`assess`]: the request/response schema shared by the CLI and the HTTP API, and the
 //!   assessment use case that ties the above together.
 //! * [`cfd`]: OpenFOAM cases that build a site's wind fields (tooling, like `train`).
@@ -24,7 +24,8 @@
 //! * [`json_number`]: whole numbers as JSON may carry them (`50` or `50.0`).
 //!
 //! The domain core (math, vehicle, wind, site, energy, sim, risk) knows nothing of HTTP, tokio
-//! or OpenAPI; `assess::dto` is the wire schema and carries the OpenAPI derives.
+//! or OpenAPI; `assess::dto` and `sweep::dto` are the wire schema and carry the OpenAPI derives.
+//! `ARCHITECTURE.md` at the top of the repository maps the layers and where a change goes.
 
 pub mod api;
 pub mod assess;

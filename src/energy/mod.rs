@@ -2,7 +2,7 @@
 //!
 //! Every model maps a flight's feature sequence (one row per sample period) plus its static
 //! context to electrical power per step. Implementations: [`LiuModel`] (Liu et al. 2017,
-//! analytical, 5 fitted parameters). The ONNX TCN plugs in behind the same trait.
+//! analytical, 5 fitted parameters) and the [`tcn`] models (ONNX through tract, or native).
 
 mod features;
 mod liu;

@@ -1,5 +1,5 @@
 //! Training data and model fitting: loading the Matrice 100 flights, the fixed split, and the
-//! Liu baseline fit. (The TCN training pipeline lands here too.)
+//! Liu baseline fit, and (feature `train`) the TCN training pipeline.
 
 pub mod data;
 #[cfg(feature = "train")]
