@@ -20,6 +20,7 @@
 //! * [`store`]: the SQLite job store (the only SQL).
 //! * [`jobs`]: the rayon offload for async callers, durable job workers.
 //! * [`api`]: the axum HTTP service, problem+json errors, auth, metrics, OpenAPI.
+//! * [`error`]: the one error type of the use cases, with typed sources.
 //! * [`config`]: service settings from flags, environment and TOML.
 //! * [`json_number`]: whole numbers as JSON may carry them (`50` or `50.0`).
 //!
@@ -32,6 +33,7 @@ pub mod assess;
 pub mod cfd;
 pub mod config;
 pub mod energy;
+pub mod error;
 pub mod jobs;
 pub mod json_number;
 pub mod math;

@@ -1310,7 +1310,7 @@ fn the_documented_ranges_are_what_validation_accepts() {
             .replace('/', ".");
         let parsed: flightrisk::assess::dto::AssessmentRequest =
             serde_json::from_value(req).unwrap_or_else(|e| panic!("{pointer} = {value}: {e}"));
-        if let Err(flightrisk::assess::AssessError::Invalid(errors)) =
+        if let Err(flightrisk::error::UseCaseError::Invalid(errors)) =
             flightrisk::assess::validate_request(&parsed, &ctx)
         {
             assert!(

@@ -243,7 +243,7 @@ fn a_wind_mixture_weights_its_regimes() {
         "mixture {mixed} kJ, weighted {expected} kJ (calm {calm}, windy {windy})"
     );
     let field = |wind: WindDto| match run(wind, 10) {
-        Err(flightrisk::assess::AssessError::Invalid(e)) => e[0].field.clone(),
+        Err(flightrisk::error::UseCaseError::Invalid(e)) => e[0].field.clone(),
         other => panic!("{:?}", other.map(|_| ())),
     };
     assert_eq!(
@@ -298,7 +298,7 @@ fn invalid_requests_name_their_fields() {
     fifth.battery.usable_energy_kj = -1.0;
     fifth.air_density_kgpm3 = f64::NAN;
     req.routes.push(fifth);
-    let Err(flightrisk::assess::AssessError::Invalid(errors)) = assess(&req, &ctx, &|_, _| {})
+    let Err(flightrisk::error::UseCaseError::Invalid(errors)) = assess(&req, &ctx, &|_, _| {})
     else {
         panic!("expected invalid")
     };
@@ -317,7 +317,7 @@ fn invalid_requests_name_their_fields() {
     );
     let mut unknown = example("hawkins-case1.json", 10);
     unknown.routes[0].site = Some("atlantis".into());
-    let Err(flightrisk::assess::AssessError::Invalid(errors)) = assess(&unknown, &ctx, &|_, _| {})
+    let Err(flightrisk::error::UseCaseError::Invalid(errors)) = assess(&unknown, &ctx, &|_, _| {})
     else {
         panic!()
     };

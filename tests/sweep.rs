@@ -2,10 +2,11 @@
 //! Monte Carlo per goal, the CVaR map and the coverable area.
 
 use flightrisk::assess::{AssessContext, Limits};
+use flightrisk::error::UseCaseError;
 use flightrisk::site::SiteCatalog;
 use flightrisk::sweep::{
-    GoalStatus, SweepError, SweepRequest, assemble, contour_polygons, run_goals, run_sweep,
-    sweep_geojson, sweep_png,
+    GoalStatus, SweepRequest, assemble, contour_polygons, run_goals, run_sweep, sweep_geojson,
+    sweep_png,
 };
 use std::path::Path;
 use std::sync::Arc;
@@ -37,7 +38,7 @@ fn request(extra: serde_json::Value) -> SweepRequest {
 
 fn invalid_fields(req: &SweepRequest, ctx: &AssessContext) -> Vec<String> {
     match req.plan(ctx) {
-        Err(SweepError::Invalid(e)) => e.into_iter().map(|e| e.field).collect(),
+        Err(UseCaseError::Invalid(e)) => e.into_iter().map(|e| e.field).collect(),
         other => panic!(
             "expected a field error, got {:?}",
             other.map(|p| p.goals.len())
@@ -115,7 +116,7 @@ fn chunks_assembled_in_any_order_equal_the_whole_sweep() {
     let cancelled = AtomicBool::new(true);
     assert!(matches!(
         run_goals(&req, &plan, &ctx, 0..5, &|_| {}, &cancelled),
-        Err(SweepError::Cancelled)
+        Err(UseCaseError::Cancelled)
     ));
 }
 

@@ -5,7 +5,7 @@ use super::extract::ApiJson;
 use super::jobs::{JobStatusDto, enqueue};
 use super::problem::{ApiError, Problem};
 use crate::assess::dto::{AssessmentRequest, AssessmentResponse};
-use crate::assess::{AssessError, FieldError, simulated_flight_hours, validate_request};
+use crate::assess::{FieldError, UseCaseError, simulated_flight_hours, validate_request};
 use crate::jobs::{ASSESSMENT, CancelOnDrop, Lane};
 use axum::extract::State;
 use axum::http::HeaderMap;
@@ -124,7 +124,7 @@ pub async fn create_assessment_job(
     let (req, valid) = super::off_runtime(&state, req, validate_request).await?;
     let flight_hours = simulated_flight_hours(&valid?);
     if flight_hours > state.config.job_max_flight_hours {
-        return Err(AssessError::Invalid(vec![FieldError {
+        return Err(UseCaseError::Invalid(vec![FieldError {
             field: "routes".into(),
             detail: format!(
                 "{flight_hours:.0} h of simulated flight in total (runs x route duration); a job takes at most {} h",

@@ -260,24 +260,17 @@ impl From<crate::store::StoreError> for ApiError {
     }
 }
 
-impl From<crate::assess::AssessError> for ApiError {
-    fn from(e: crate::assess::AssessError) -> Self {
-        use crate::assess::AssessError;
+/// The one map from a use case's failure to an answer: invalid input names its fields, a store
+/// locked by another process is a 503 to retry, everything else is logged and sent as a bare
+/// 500.
+impl From<crate::error::UseCaseError> for ApiError {
+    fn from(e: crate::error::UseCaseError) -> Self {
+        use crate::error::UseCaseError;
         match e {
-            AssessError::Invalid(errs) => ApiError::Invalid(errs),
-            AssessError::Engine(e) => ApiError::Internal(e),
-            AssessError::Cancelled => ApiError::Unavailable("the assessment was cancelled".into()),
-        }
-    }
-}
-
-impl From<crate::sweep::SweepError> for ApiError {
-    fn from(e: crate::sweep::SweepError) -> Self {
-        use crate::sweep::SweepError;
-        match e {
-            SweepError::Invalid(errs) => ApiError::Invalid(errs),
-            SweepError::Engine(e) => ApiError::Internal(e),
-            SweepError::Cancelled => ApiError::Unavailable("the sweep was cancelled".into()),
+            UseCaseError::Invalid(errs) => ApiError::Invalid(errs),
+            UseCaseError::Cancelled => ApiError::Unavailable("the request was cancelled".into()),
+            UseCaseError::Store(e) => ApiError::from(e),
+            other => ApiError::Internal(other.to_string()),
         }
     }
 }

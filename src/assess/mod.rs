@@ -10,6 +10,7 @@ pub use validate::{
 };
 
 use crate::energy::EnergyModel;
+pub use crate::error::UseCaseError;
 use crate::risk::{EnergySummary, Histogram, RiskSummary, summarise_risk};
 use crate::sim::{MonteCarloError, MonteCarloResult, run_monte_carlo};
 use crate::site::SiteCatalog;
@@ -58,25 +59,11 @@ pub struct AssessContext {
     pub limits: Limits,
 }
 
-/// Why an assessment failed.
-#[derive(Debug, thiserror::Error)]
-pub enum AssessError {
-    /// The request is invalid; every field error found is listed.
-    #[error("invalid request: {}", .0.iter().map(ToString::to_string).collect::<Vec<_>>().join("; "))]
-    Invalid(Vec<FieldError>),
-    /// The engine failed (a bug or a broken model), not the caller.
-    #[error("engine failure: {0}")]
-    Engine(String),
-    /// The caller cancelled it.
-    #[error("cancelled")]
-    Cancelled,
-}
-
 /// Validates every route of the request, collecting all errors.
 pub fn validate_request(
     req: &AssessmentRequest,
     ctx: &AssessContext,
-) -> Result<Vec<ValidRoute>, AssessError> {
+) -> Result<Vec<ValidRoute>, UseCaseError> {
     let mut errors = Vec::new();
     if req.routes.is_empty() {
         errors.push(FieldError {
@@ -86,7 +73,7 @@ pub fn validate_request(
     }
     if req.routes.len() > ctx.limits.max_routes {
         // Refuse before validating an unbounded number of routes.
-        return Err(AssessError::Invalid(vec![FieldError {
+        return Err(UseCaseError::Invalid(vec![FieldError {
             field: "routes".into(),
             detail: format!(
                 "{} routes; at most {} per request",
@@ -112,7 +99,7 @@ pub fn validate_request(
     if errors.is_empty() {
         Ok(valid)
     } else {
-        Err(AssessError::Invalid(errors))
+        Err(UseCaseError::Invalid(errors))
     }
 }
 
@@ -121,17 +108,17 @@ pub fn assess(
     req: &AssessmentRequest,
     ctx: &AssessContext,
     progress: &(dyn Fn(usize, usize) + Sync),
-) -> Result<AssessmentResponse, AssessError> {
+) -> Result<AssessmentResponse, UseCaseError> {
     assess_cancellable(req, ctx, progress, &AtomicBool::new(false))
 }
 
-/// [`assess`] that stops with [`AssessError::Cancelled`] soon after `cancel` is set.
+/// [`assess`] that stops with [`UseCaseError::Cancelled`] soon after `cancel` is set.
 pub fn assess_cancellable(
     req: &AssessmentRequest,
     ctx: &AssessContext,
     progress: &(dyn Fn(usize, usize) + Sync),
     cancel: &AtomicBool,
-) -> Result<AssessmentResponse, AssessError> {
+) -> Result<AssessmentResponse, UseCaseError> {
     let routes = validate_request(req, ctx)?;
     assess_validated(req, &routes, ctx, progress, cancel)
 }
@@ -168,23 +155,21 @@ impl RouteOutcome {
 
     /// Energy of the completed runs, kJ, with a histogram of `bins`; `None` when every run
     /// failed.
-    pub fn energy_kj(&self, bins: usize) -> Result<Option<EnergySummary>, AssessError> {
+    pub fn energy_kj(&self, bins: usize) -> Result<Option<EnergySummary>, UseCaseError> {
         summary_of(&self.mc.completed_energies_kj(), bins)
     }
 
     /// Flight time of the completed runs, s.
-    pub fn flight_time_s(&self, bins: usize) -> Result<Option<EnergySummary>, AssessError> {
+    pub fn flight_time_s(&self, bins: usize) -> Result<Option<EnergySummary>, UseCaseError> {
         summary_of(&self.mc.completed_flight_times_s(), bins)
     }
 }
 
-fn summary_of(samples: &[f64], bins: usize) -> Result<Option<EnergySummary>, AssessError> {
+fn summary_of(samples: &[f64], bins: usize) -> Result<Option<EnergySummary>, UseCaseError> {
     if samples.is_empty() {
         return Ok(None);
     }
-    EnergySummary::new(samples, bins)
-        .map(Some)
-        .map_err(|e| AssessError::Engine(e.to_string()))
+    Ok(Some(EnergySummary::new(samples, bins)?))
 }
 
 /// Flies one validated route's Monte Carlo and turns its energies into risk: the seam between
@@ -194,7 +179,7 @@ pub fn run_route(
     ctx: &AssessContext,
     progress: &(dyn Fn(usize) + Sync),
     cancel: &AtomicBool,
-) -> Result<RouteOutcome, AssessError> {
+) -> Result<RouteOutcome, UseCaseError> {
     let mc = run_monte_carlo(
         &v.scenario,
         v.runs,
@@ -204,8 +189,8 @@ pub fn run_route(
         cancel,
     )
     .map_err(|e| match e {
-        MonteCarloError::Cancelled => AssessError::Cancelled,
-        MonteCarloError::Energy(e) => AssessError::Engine(e.to_string()),
+        MonteCarloError::Cancelled => UseCaseError::Cancelled,
+        MonteCarloError::Energy(e) => UseCaseError::Energy(e),
     })?;
     let risks: Vec<f64> = mc
         .runs
@@ -215,7 +200,7 @@ pub fn run_route(
                 .map_or(v.profile.max_risk(), |e| v.profile.risk(e))
         })
         .collect();
-    let risk = summarise_risk(&risks, v.level).map_err(|e| AssessError::Engine(e.to_string()))?;
+    let risk = summarise_risk(&risks, v.level)?;
     Ok(RouteOutcome { mc, risks, risk })
 }
 
@@ -227,7 +212,7 @@ pub fn assess_validated(
     ctx: &AssessContext,
     progress: &(dyn Fn(usize, usize) + Sync),
     cancel: &AtomicBool,
-) -> Result<AssessmentResponse, AssessError> {
+) -> Result<AssessmentResponse, UseCaseError> {
     let total: usize = routes.iter().map(|r| r.runs.get()).sum();
     let mut done_before = 0;
     let mut out = Vec::with_capacity(routes.len());
@@ -252,7 +237,7 @@ fn route_assessment(
     outcome: &RouteOutcome,
     ctx: &AssessContext,
     bins: usize,
-) -> Result<RouteAssessment, AssessError> {
+) -> Result<RouteAssessment, UseCaseError> {
     let mc = &outcome.mc;
     let summary = &outcome.risk;
     let mut warnings: Vec<String> = summary.warning.iter().cloned().collect();

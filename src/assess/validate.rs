@@ -6,6 +6,7 @@ use super::dto::{
     BatteryDto, FlightProfileDto, NormalDto, RiskDto, RouteRequest, VehicleDto, WaypointDto,
     WindDto,
 };
+pub use crate::error::FieldError;
 use crate::math::{GeoOrigin, Vec3};
 use crate::risk::{RiskLevel, RiskProfile};
 use crate::sim::{
@@ -13,19 +14,6 @@ use crate::sim::{
 };
 use crate::site::SiteCatalog;
 use crate::wind::{InletDistribution, InletError, InletNormal, MAX_MIXTURE_COMPONENTS};
-
-/// One invalid field: its JSON path (`routes[0].waypoints[2].alt_m`) and why.
-#[derive(Debug, Clone, PartialEq, Eq, serde::Serialize)]
-pub struct FieldError {
-    pub field: String,
-    pub detail: String,
-}
-
-impl std::fmt::Display for FieldError {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        write!(f, "{}: {}", self.field, self.detail)
-    }
-}
 
 /// A route request turned into what the engine runs.
 #[derive(Debug, Clone)]

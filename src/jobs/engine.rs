@@ -7,7 +7,7 @@
 //! latency while a job runs.
 
 use crate::assess::dto::{AssessmentRequest, AssessmentResponse};
-use crate::assess::{AssessContext, AssessError, ValidRoute, assess_validated};
+use crate::assess::{AssessContext, UseCaseError, ValidRoute, assess_validated};
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 
@@ -99,11 +99,11 @@ impl Engine {
         routes: Vec<ValidRoute>,
         progress: Progress,
         cancel: Arc<AtomicBool>,
-    ) -> Result<AssessmentResponse, AssessError> {
+    ) -> Result<AssessmentResponse, UseCaseError> {
         self.run(lane, move |ctx| {
             assess_validated(&req, &routes, ctx, &*progress, &cancel)
         })
         .await
-        .unwrap_or_else(|e| Err(AssessError::Engine(e)))
+        .unwrap_or_else(|e| Err(UseCaseError::Task(e)))
     }
 }

@@ -13,9 +13,8 @@ pub use engine::{CancelOnDrop, Engine, Lane, Progress};
 pub use sweep::chunk_ranges;
 
 use crate::assess::dto::AssessmentRequest;
-use crate::assess::{AssessError, FieldError};
+use crate::error::UseCaseError;
 use crate::store::{JobRecord, JobStore, StoreError, now_ms};
-use crate::sweep::SweepError;
 use std::collections::HashMap;
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::sync::{Arc, Mutex};
@@ -171,7 +170,9 @@ impl JobRunner {
         let outcome = match job.kind.as_str() {
             ASSESSMENT => self.execute_assessment(&job, &live).await,
             SWEEP => self.execute_sweep(&job, &live).await,
-            other => Err(JobFailure::Engine(format!("unknown job kind '{other}'"))),
+            other => Err(UseCaseError::Inconsistent(format!(
+                "unknown job kind '{other}'"
+            ))),
         };
         self.untrack(&job.id);
         record_outcome(&job, &outcome, started.elapsed().as_secs_f64());
@@ -184,21 +185,21 @@ impl JobRunner {
                 );
                 self.store.call(move |s| s.finish(&id, Ok(&result))).await
             }
-            Err(JobFailure::Cancelled) if self.stopping() => {
+            Err(UseCaseError::Cancelled) if self.stopping() => {
                 tracing::info!("job interrupted by shutdown; queued again");
                 self.store.call(move |s| s.requeue(&id)).await
             }
-            Err(JobFailure::Cancelled) => {
+            Err(UseCaseError::Cancelled) => {
                 tracing::info!("job dismissed");
                 Ok(())
             }
-            Err(JobFailure::FinishedElsewhere) => {
+            Err(UseCaseError::FinishedElsewhere) => {
                 tracing::info!("job finished by another worker");
                 Ok(())
             }
             Err(e) => {
                 tracing::warn!(error = %e, "job failed");
-                let error = e.stored();
+                let error = stored_failure(&e);
                 self.store.call(move |s| s.finish(&id, Err(&error))).await
             }
         };
@@ -270,9 +271,13 @@ impl JobRunner {
     }
 
     /// Runs an assessment job; the result as JSON.
-    async fn execute_assessment(&self, job: &JobRecord, live: &Live) -> Result<String, JobFailure> {
-        let req: AssessmentRequest = serde_json::from_str(&job.request)
-            .map_err(|e| JobFailure::Engine(format!("stored request unreadable: {e}")))?;
+    async fn execute_assessment(
+        &self,
+        job: &JobRecord,
+        live: &Live,
+    ) -> Result<String, UseCaseError> {
+        let req: AssessmentRequest =
+            serde_json::from_str(&job.request).map_err(UseCaseError::stored("request"))?;
         let p = live.progress.clone();
         let report: Progress = Arc::new(move |done, total| {
             p.store(
@@ -292,7 +297,7 @@ impl JobRunner {
         let result = self.with_ticks(&job.id, live, run, None).await?;
         metrics::counter!("flightrisk_mc_runs_total")
             .increment(result.routes.iter().map(|r| r.runs).sum());
-        serde_json::to_string(&result).map_err(|e| JobFailure::Engine(e.to_string()))
+        serde_json::to_string(&result).map_err(UseCaseError::stored("result"))
     }
 
     /// Deletes finished jobs older than the retention, every minute, until shutdown.
@@ -321,57 +326,16 @@ impl JobRunner {
     }
 }
 
-/// Why a job did not succeed.
-#[derive(Debug, thiserror::Error)]
-pub(crate) enum JobFailure {
-    #[error("invalid request: {}", .0.iter().map(ToString::to_string).collect::<Vec<_>>().join("; "))]
-    Invalid(Vec<FieldError>),
-    #[error("engine failure: {0}")]
-    Engine(String),
-    /// Dismissed, or interrupted by shutdown.
-    #[error("cancelled")]
-    Cancelled,
-    /// Another worker completed the job (its last chunk) first.
-    #[error("finished by another worker")]
-    FinishedElsewhere,
-}
-
-impl From<AssessError> for JobFailure {
-    fn from(e: AssessError) -> Self {
-        match e {
-            AssessError::Invalid(errors) => JobFailure::Invalid(errors),
-            AssessError::Engine(e) => JobFailure::Engine(e),
-            AssessError::Cancelled => JobFailure::Cancelled,
-        }
-    }
-}
-
-impl From<SweepError> for JobFailure {
-    fn from(e: SweepError) -> Self {
-        match e {
-            SweepError::Invalid(errors) => JobFailure::Invalid(errors),
-            SweepError::Engine(e) => JobFailure::Engine(e),
-            SweepError::Cancelled => JobFailure::Cancelled,
-        }
-    }
-}
-
-impl From<StoreError> for JobFailure {
-    fn from(e: StoreError) -> Self {
-        JobFailure::Engine(e.to_string())
-    }
-}
-
 /// Job metrics: how long each run of a job took and how it ended, by kind and outcome
 /// (`successful`, `failed_invalid`, `failed_engine`, `cancelled`, `finished_elsewhere`), and the
 /// attempt it was on.
-fn record_outcome(job: &JobRecord, outcome: &Result<String, JobFailure>, seconds: f64) {
+fn record_outcome(job: &JobRecord, outcome: &Result<String, UseCaseError>, seconds: f64) {
     let ended = match outcome {
         Ok(_) => "successful",
-        Err(JobFailure::Invalid(_)) => "failed_invalid",
-        Err(JobFailure::Engine(_)) => "failed_engine",
-        Err(JobFailure::Cancelled) => "cancelled",
-        Err(JobFailure::FinishedElsewhere) => "finished_elsewhere",
+        Err(UseCaseError::Invalid(_)) => "failed_invalid",
+        Err(UseCaseError::Cancelled) => "cancelled",
+        Err(UseCaseError::FinishedElsewhere) => "finished_elsewhere",
+        Err(_) => "failed_engine",
     };
     let kind = job.kind.clone();
     metrics::histogram!("flightrisk_job_seconds", "kind" => kind.clone(), "outcome" => ended)
@@ -381,29 +345,28 @@ fn record_outcome(job: &JobRecord, outcome: &Result<String, JobFailure>, seconds
     metrics::histogram!("flightrisk_job_attempt", "kind" => kind).record(job.attempts as f64);
 }
 
-impl JobFailure {
-    /// The stored form: a [`JobError`] as JSON, with a public message only (what clients see).
-    fn stored(&self) -> String {
-        let err = match self {
-            JobFailure::Invalid(errors) => JobError {
-                title: "invalid request".into(),
-                detail: errors
-                    .iter()
-                    .map(ToString::to_string)
-                    .collect::<Vec<_>>()
-                    .join("; "),
-            },
-            // Store, tract or panic text stays in the log (with the job's id from the span).
-            other => {
-                tracing::error!(cause = %other, "job failed in the engine");
-                JobError {
-                    title: "engine failure".into(),
-                    detail: "the engine failed while running this job; the cause is in the \
+/// The stored form of a failure: a [`JobError`] as JSON, with a public message only (what
+/// clients see); the cause is logged.
+pub(super) fn stored_failure(failure: &UseCaseError) -> String {
+    let err = match failure {
+        UseCaseError::Invalid(errors) => JobError {
+            title: "invalid request".into(),
+            detail: errors
+                .iter()
+                .map(ToString::to_string)
+                .collect::<Vec<_>>()
+                .join("; "),
+        },
+        // Store, tract or panic text stays in the log (with the job's id from the span).
+        other => {
+            tracing::error!(cause = %other, "job failed in the engine");
+            JobError {
+                title: "engine failure".into(),
+                detail: "the engine failed while running this job; the cause is in the \
                              service's log under the job's id"
-                        .into(),
-                }
+                    .into(),
             }
-        };
-        serde_json::to_string(&err).unwrap_or_default()
-    }
+        }
+    };
+    serde_json::to_string(&err).unwrap_or_default()
 }

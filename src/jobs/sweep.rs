@@ -3,7 +3,7 @@
 //! finds every chunk done assembles the result. Finished chunks stay in the store, so a
 //! restarted sweep redoes only the goals that were not done.
 
-use super::{JobFailure, JobRunner, Lane, Live, POLL_PERIOD};
+use super::{JobRunner, Lane, Live, POLL_PERIOD, UseCaseError};
 use crate::store::{ChunkClaim, JobRecord, JobStatus};
 use crate::sweep::{GoalResult, SweepPlan, SweepRequest, assemble, run_goals};
 use std::ops::Range;
@@ -37,7 +37,7 @@ pub(super) struct LoadedSweep {
 impl JobRunner {
     /// The job's request and plan: kept from an earlier chunk, or parsed and planned again
     /// (limits or sites may have changed since the job was accepted) off the async runtime.
-    async fn load_sweep(&self, job: &JobRecord) -> Result<Arc<LoadedSweep>, JobFailure> {
+    async fn load_sweep(&self, job: &JobRecord) -> Result<Arc<LoadedSweep>, UseCaseError> {
         let kept = |plans: &Vec<(String, Arc<LoadedSweep>)>| {
             plans
                 .iter()
@@ -49,16 +49,16 @@ impl JobRunner {
         }
         let (request, ctx) = (job.request.clone(), self.engine.ctx.clone());
         let loaded = tokio::task::spawn_blocking(move || {
-            let req: SweepRequest = serde_json::from_str(&request)
-                .map_err(|e| JobFailure::Engine(format!("stored request unreadable: {e}")))?;
+            let req: SweepRequest =
+                serde_json::from_str(&request).map_err(UseCaseError::stored("sweep request"))?;
             let plan = req.plan(&ctx)?;
-            Ok::<_, JobFailure>(Arc::new(LoadedSweep {
+            Ok::<_, UseCaseError>(Arc::new(LoadedSweep {
                 req: Arc::new(req),
                 plan: Arc::new(plan),
             }))
         })
         .await
-        .map_err(|e| JobFailure::Engine(format!("sweep planning task: {e}")))??;
+        .map_err(|e| UseCaseError::Task(format!("sweep planning: {e}")))??;
         let mut plans = self.sweep_plans.lock().expect("sweep plans");
         if kept(&plans).is_none() {
             if plans.len() == PLANS_KEPT {
@@ -74,12 +74,12 @@ impl JobRunner {
         &self,
         job: &JobRecord,
         live: &Live,
-    ) -> Result<String, JobFailure> {
+    ) -> Result<String, UseCaseError> {
         let started = std::time::Instant::now();
         let sweep = self.load_sweep(job).await?;
         loop {
             if live.cancelled() {
-                return Err(JobFailure::Cancelled);
+                return Err(UseCaseError::Cancelled);
             }
             let id = job.id.clone();
             match self
@@ -90,7 +90,7 @@ impl JobRunner {
                 Some(claim) => self.run_chunk(&sweep, claim, live).await?,
                 None => match self.try_assemble(job, &sweep, started).await? {
                     Assembly::Done(result) => return Ok(result),
-                    Assembly::FinishedElsewhere => return Err(JobFailure::FinishedElsewhere),
+                    Assembly::FinishedElsewhere => return Err(UseCaseError::FinishedElsewhere),
                     // Other workers hold the remaining chunks: wait for them, or for their
                     // leases to run out.
                     Assembly::Pending => tokio::time::sleep(POLL_PERIOD).await,
@@ -100,7 +100,7 @@ impl JobRunner {
     }
 
     /// Takes a chunk of any running sweep (an idle worker helping); true if it found one.
-    pub(super) async fn help_with_a_chunk(&self) -> Result<bool, JobFailure> {
+    pub(super) async fn help_with_a_chunk(&self) -> Result<bool, UseCaseError> {
         let Some(claim) = self.store.call(|s| s.claim_chunk(None, LEASE_MS)).await? else {
             return Ok(false);
         };
@@ -122,17 +122,17 @@ impl JobRunner {
                 let id = job.id.clone();
                 self.store.call(move |s| s.finish(&id, Ok(&result))).await?;
             }
-            Ok::<_, JobFailure>(())
+            Ok::<_, UseCaseError>(())
         }
         .await;
         self.untrack(&key);
         match outcome {
-            Ok(()) | Err(JobFailure::Cancelled | JobFailure::FinishedElsewhere) => {}
+            Ok(()) | Err(UseCaseError::Cancelled | UseCaseError::FinishedElsewhere) => {}
             Err(e) => {
                 // Goals are seeded and the plan is the job's: what failed here fails for every
                 // worker, so the job fails instead of its chunk going round again.
                 tracing::warn!(job_id = %job_id, chunk, error = %e, "sweep chunk failed; failing the job");
-                let error = e.stored();
+                let error = super::stored_failure(&e);
                 if let Err(e) = self
                     .store
                     .call(move |s| s.finish(&job_id, Err(&error)))
@@ -152,7 +152,7 @@ impl JobRunner {
         sweep: &LoadedSweep,
         claim: ChunkClaim,
         live: &Live,
-    ) -> Result<(), JobFailure> {
+    ) -> Result<(), UseCaseError> {
         let id = claim.job_id.clone();
         let before = self.store.call(move |s| s.chunk_progress(&id)).await?;
         let total = before.items.max(1) as f64;
@@ -172,8 +172,8 @@ impl JobRunner {
             .await;
         let failure = match outcome {
             Ok(Ok(goals)) => return self.store_chunk(&claim, goals).await,
-            Ok(Err(sweep_error)) => JobFailure::from(sweep_error),
-            Err(panic) => JobFailure::Engine(panic),
+            Ok(Err(sweep_error)) => sweep_error,
+            Err(panic) => UseCaseError::Task(panic),
         };
         let (id, k) = (claim.job_id.clone(), claim.chunk);
         self.store.call(move |s| s.release_chunk(&id, k)).await?;
@@ -185,9 +185,9 @@ impl JobRunner {
         &self,
         claim: &ChunkClaim,
         goals: Vec<GoalResult>,
-    ) -> Result<(), JobFailure> {
+    ) -> Result<(), UseCaseError> {
         let runs: u64 = goals.iter().map(|g| g.runs).sum();
-        let json = serde_json::to_string(&goals).map_err(|e| JobFailure::Engine(e.to_string()))?;
+        let json = serde_json::to_string(&goals).map_err(UseCaseError::stored("chunk"))?;
         let (id, k) = (claim.job_id.clone(), claim.chunk);
         self.store
             .call(move |s| s.complete_chunk(&id, k, &json))
@@ -203,7 +203,7 @@ impl JobRunner {
         job: &JobRecord,
         sweep: &LoadedSweep,
         started: std::time::Instant,
-    ) -> Result<Assembly, JobFailure> {
+    ) -> Result<Assembly, UseCaseError> {
         let id = job.id.clone();
         let progress = self.store.call(move |s| s.chunk_progress(&id)).await?;
         if progress.chunks == 0 {
@@ -235,12 +235,12 @@ impl JobRunner {
             .run(Lane::Batch, move |_| {
                 let mut goals: Vec<GoalResult> = Vec::with_capacity(progress.items);
                 for c in chunks {
-                    let part: Vec<GoalResult> = serde_json::from_str(&c)
-                        .map_err(|e| JobFailure::Engine(format!("stored chunk unreadable: {e}")))?;
+                    let part: Vec<GoalResult> =
+                        serde_json::from_str(&c).map_err(UseCaseError::stored("chunk"))?;
                     goals.extend(part);
                 }
                 if goals.len() != plan.goals.len() {
-                    return Err(JobFailure::Engine(format!(
+                    return Err(UseCaseError::Inconsistent(format!(
                         "{} goal results for {} goals",
                         goals.len(),
                         plan.goals.len()
@@ -249,10 +249,10 @@ impl JobRunner {
                 let result = assemble(&req, &plan, goals, wall_s);
                 serde_json::to_string(&result)
                     .map(Assembly::Done)
-                    .map_err(|e| JobFailure::Engine(e.to_string()))
+                    .map_err(UseCaseError::stored("sweep result"))
             })
             .await
-            .map_err(JobFailure::Engine)?
+            .map_err(UseCaseError::Task)?
     }
 }
 

@@ -9,8 +9,8 @@ use super::dto::{
     CvarMap, GoalEnergy, GoalResult, GoalStatus, GoalTiming, SweepRequest, SweepResult, SweepTiming,
 };
 use super::mission::{MissionError, plan_out_and_back};
-use super::request::{SweepError, SweepPlan, invalid};
-use crate::assess::{AssessContext, AssessError, ValidRoute, run_route, within_duration};
+use super::request::{SweepPlan, invalid};
+use crate::assess::{AssessContext, UseCaseError, ValidRoute, run_route, within_duration};
 use crate::math::Vec3;
 use crate::sim::Route;
 use rayon::prelude::*;
@@ -21,7 +21,7 @@ use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
 use std::time::Instant;
 
 /// Runs the goals `range` of the plan on the current rayon pool (goals in parallel);
-/// `progress(goals_done_in_range)`. Stops with [`SweepError::Cancelled`] soon after `cancel`.
+/// `progress(goals_done_in_range)`. Stops with [`UseCaseError::Cancelled`] soon after `cancel`.
 pub fn run_goals(
     req: &SweepRequest,
     plan: &SweepPlan,
@@ -29,14 +29,14 @@ pub fn run_goals(
     range: Range<usize>,
     progress: &(dyn Fn(usize) + Sync),
     cancel: &AtomicBool,
-) -> Result<Vec<GoalResult>, SweepError> {
+) -> Result<Vec<GoalResult>, UseCaseError> {
     let done = AtomicUsize::new(0);
     let range = range.start.min(plan.goals.len())..range.end.min(plan.goals.len());
     range
         .into_par_iter()
         .map(|i| {
             if cancel.load(Ordering::Relaxed) {
-                return Err(SweepError::Cancelled);
+                return Err(UseCaseError::Cancelled);
             }
             let out = run_goal(req, plan, ctx, i, cancel)?;
             progress(done.fetch_add(1, Ordering::Relaxed) + 1);
@@ -51,7 +51,7 @@ fn run_goal(
     ctx: &AssessContext,
     index: usize,
     cancel: &AtomicBool,
-) -> Result<GoalResult, SweepError> {
+) -> Result<GoalResult, UseCaseError> {
     let goal = plan.goals[index];
     if !plan
         .site
@@ -74,7 +74,7 @@ fn run_goal(
             return Err(invalid("takeoff", MissionError::TakeoffBlocked));
         }
         Err(MissionError::Invalid(e)) => return Err(invalid("mission", e)),
-        Err(MissionError::Cancelled) => return Err(SweepError::Cancelled),
+        Err(MissionError::Cancelled) => return Err(UseCaseError::Cancelled),
         Err(MissionError::GoalBlocked) => Some(GoalStatus::GoalBlocked),
         Err(MissionError::Unreachable(_)) => Some(GoalStatus::Unreachable),
         Ok(_) => None,
@@ -95,19 +95,16 @@ fn run_goal(
     };
     let outcome = match run_route(&goal_route, ctx, &|_| {}, cancel) {
         Ok(o) => o,
-        Err(AssessError::Cancelled) => return Err(SweepError::Cancelled),
-        Err(e) => return Err(SweepError::Engine(e.to_string())),
+        Err(UseCaseError::Cancelled) => return Err(UseCaseError::Cancelled),
+        Err(e) => return Err(e),
     };
     out.route_length_m = Some(goal_route.scenario.route.length_m());
-    out.energy_kj = outcome
-        .energy_kj(ENERGY_BINS)
-        .map_err(|e| SweepError::Engine(e.to_string()))?
-        .map(|e| GoalEnergy {
-            mean: e.mean,
-            std: e.std,
-            p50: e.quantiles.p50,
-            p95: e.quantiles.p95,
-        });
+    out.energy_kj = outcome.energy_kj(ENERGY_BINS)?.map(|e| GoalEnergy {
+        mean: e.mean,
+        std: e.std,
+        p50: e.quantiles.p50,
+        p95: e.quantiles.p95,
+    });
     out.mean_risk = Some(outcome.risk.mean);
     out.var = Some(outcome.risk.var);
     out.cvar = Some(outcome.risk.cvar);
@@ -198,7 +195,7 @@ pub fn run_sweep(
     req: &SweepRequest,
     ctx: &AssessContext,
     progress: &(dyn Fn(usize, usize) + Sync),
-) -> Result<SweepResult, SweepError> {
+) -> Result<SweepResult, UseCaseError> {
     let started = Instant::now();
     let plan = req.plan(ctx)?;
     let total = plan.goals.len();

@@ -19,4 +19,4 @@ pub use dto::{
 pub use geojson::{contour_polygons, sweep_geojson};
 pub use heatmap::sweep_png;
 pub use mission::{Mission, MissionError, plan_out_and_back, prisms_of};
-pub use request::{SweepError, SweepPlan, grid_goals, sample_goals};
+pub use request::{SweepPlan, grid_goals, sample_goals};

@@ -6,6 +6,7 @@ use super::mission::prisms_of;
 use crate::assess::{
     AssessContext, FieldError, FlightSettings, FlightSettingsDto, validate_settings,
 };
+use crate::error::UseCaseError;
 use crate::math::{GeoOrigin, Vec3};
 use crate::plan::Prism;
 use crate::sim::{Route, RouteError};
@@ -30,22 +31,8 @@ fn site_reach_m(site: &Site, takeoff_m: [f64; 2]) -> f64 {
         .fold(0.0, f64::max)
 }
 
-/// A sweep that cannot run: the field at fault (JSON path) and why, or an engine failure.
-#[derive(Debug, thiserror::Error)]
-pub enum SweepError {
-    #[error("{}", .0.iter().map(ToString::to_string).collect::<Vec<_>>().join("; "))]
-    Invalid(Vec<FieldError>),
-    #[error("engine failure: {0}")]
-    Engine(String),
-    #[error("cancelled")]
-    Cancelled,
-}
-
-pub(super) fn invalid(field: &str, detail: impl ToString) -> SweepError {
-    SweepError::Invalid(vec![FieldError {
-        field: field.into(),
-        detail: detail.to_string(),
-    }])
+pub(super) fn invalid(field: &str, detail: impl ToString) -> UseCaseError {
+    UseCaseError::invalid(field, detail)
 }
 
 /// A validated sweep: its site, goals and map geometry.
@@ -67,7 +54,7 @@ pub struct SweepPlan {
 
 impl SweepRequest {
     /// Checks every field and places the goals.
-    pub fn plan(&self, ctx: &AssessContext) -> Result<SweepPlan, SweepError> {
+    pub fn plan(&self, ctx: &AssessContext) -> Result<SweepPlan, UseCaseError> {
         let site = ctx
             .sites
             .get(&self.site)
@@ -123,7 +110,7 @@ site '{}' from the take-off point (every goal beyond it is outside the site)",
                 },
                 _ => e,
             };
-            SweepError::Invalid(errors.into_iter().map(field).collect())
+            UseCaseError::Invalid(errors.into_iter().map(field).collect())
         })?;
         check_takeoff_column(
             &site,
@@ -180,7 +167,7 @@ fn check_takeoff_column(
     takeoff_m: [f64; 2],
     cruise_alt_m: f64,
     cruise_airspeed_mps: f64,
-) -> Result<(), SweepError> {
+) -> Result<(), UseCaseError> {
     let [e, n] = takeoff_m;
     let column = vec![
         Vec3::new(e, n, 0.0),
@@ -200,7 +187,7 @@ pub fn resolve_point(
     p: &PointDto,
     origin: Option<&GeoOrigin>,
     field: &str,
-) -> Result<[f64; 2], SweepError> {
+) -> Result<[f64; 2], UseCaseError> {
     match (p.east_m, p.north_m, p.lat_deg, p.lon_deg) {
         (Some(e), Some(n), None, None) if e.is_finite() && n.is_finite() => Ok([e, n]),
         (Some(_), Some(_), None, None) => Err(invalid(field, "east_m and north_m must be finite")),
@@ -324,8 +311,8 @@ mod tests {
             (p[0] - 120.0).abs() < 1e-3 && (p[1] + 50.0).abs() < 1e-3,
             "{p:?}"
         );
-        let field = |r: Result<[f64; 2], SweepError>| match r {
-            Err(SweepError::Invalid(e)) => e[0].field.clone(),
+        let field = |r: Result<[f64; 2], UseCaseError>| match r {
+            Err(UseCaseError::Invalid(e)) => e[0].field.clone(),
             other => panic!("{other:?}"),
         };
         assert_eq!(field(resolve_point(&geo, None, "takeoff")), "takeoff");
