@@ -71,7 +71,8 @@ fn same_seed_gives_identical_results_on_one_and_two_threads() {
 }
 
 /// The paper's Case 1: energies in a physically sensible band around the paper's 34.86 kJ, no
-/// failures in a 3 m/s mean wind, CVaR >= VaR >= mean-ish, flight time near the nominal.
+/// failures in a 3 m/s mean wind, VaR and CVaR consistent with the energy distribution, flight
+/// time near the nominal.
 #[test]
 fn hawkins_case1_is_physically_plausible() {
     let Some(data) = common::data_dir() else {
@@ -88,7 +89,19 @@ fn hawkins_case1_is_physically_plausible() {
     let e = r.energy_kj.as_ref().unwrap();
     assert!((30.0..48.0).contains(&e.mean), "mean energy {} kJ", e.mean);
     assert!(e.std > 0.05 && e.std < 5.0, "std {}", e.std);
-    assert!(r.risk.cvar >= r.risk.var && r.risk.var >= e.quantiles.p05.min(r.risk.mean) - 1.0);
+    // Risk grows with energy, so the risk's VaR at nu = 0.95 is the risk of an energy near
+    // the 95th percentile: between the risks of the 75th and the 99th, and the CVaR lies
+    // between the VaR and the risk of the largest energy.
+    let k = &r.risk;
+    let g = |e_kj: f64| (k.gamma_kj / (k.battery_kj - e_kj).max(k.lambda_kj)).exp() - 1.0;
+    assert!(
+        g(e.quantiles.p75) <= k.var && k.var <= g(e.quantiles.p99),
+        "VaR {} outside [{}, {}]",
+        k.var,
+        g(e.quantiles.p75),
+        g(e.quantiles.p99)
+    );
+    assert!(k.var <= k.cvar && k.cvar <= g(e.max), "{k:?}");
     let t = r.flight_time_s.as_ref().unwrap();
     assert!((60.0..110.0).contains(&t.mean), "flight time {} s", t.mean);
     assert_eq!(r.wind_field, "hawkins");

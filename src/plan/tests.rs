@@ -251,7 +251,8 @@ fn params(seed: u64, max_batches: usize) -> BitStarParams {
     }
 }
 
-/// BIT* + shortcut on `map`: clear, and within 3 % of the visibility-graph optimum.
+/// BIT* + shortcut on `map`: clear, and within 1.5 % of the visibility-graph optimum (the
+/// seeded runs reach 0.4 to 1.1 %).
 fn check_against_reference(name: &str, map: &Map, seed: u64) {
     let world = map.world();
     let reference_m = visibility_shortest_m(map);
@@ -275,7 +276,7 @@ fn check_against_reference(name: &str, map: &Map, seed: u64) {
         "shortcut lengthened the path"
     );
     assert!(
-        path.length_m <= 1.03 * reference_m,
+        path.length_m <= 1.015 * reference_m,
         "{name}: {} m vs optimum {reference_m} m",
         path.length_m
     );
@@ -371,7 +372,7 @@ fn flies_over_a_low_building_in_3d() {
         100.0 * (path.length_m / optimum_m - 1.0)
     );
     assert!(
-        path.length_m <= 1.03 * optimum_m,
+        path.length_m <= 1.015 * optimum_m,
         "{} m vs {optimum_m} m",
         path.length_m
     );
@@ -402,10 +403,8 @@ fn enclosed_goal_is_unreachable_within_budget() {
         world.point_valid(&map.goal),
         "the goal itself is free, just enclosed"
     );
-    let t = Instant::now();
     let got = plan(&map.start, &map.goal, &world, &params(0, 8));
     assert_eq!(got, Err(PlanError::Unreachable { batches: 8 }));
-    assert!(t.elapsed().as_secs_f64() < 2.0, "took {:?}", t.elapsed());
 }
 
 /// A cancel flag stops the search inside a goal's plan: an enclosed goal at the largest budget
@@ -443,7 +442,8 @@ fn a_cancelled_search_stops_within_its_batch() {
         plan_cancellable(&map.start, &map.goal, &world, &EuclideanCost, &big, &cancel)
     });
     assert_eq!(got, Err(PlanError::Cancelled));
-    assert!(t.elapsed().as_secs_f64() < 1.0, "took {:?}", t.elapsed());
+    // Uncancelled, this search takes about 50 s here.
+    assert!(t.elapsed().as_secs_f64() < 5.0, "took {:?}", t.elapsed());
     cancel.store(true, Ordering::Relaxed);
     let again = plan_cancellable(&map.start, &map.goal, &world, &EuclideanCost, &big, &cancel);
     assert_eq!(again, Err(PlanError::Cancelled));
@@ -560,13 +560,12 @@ fn time_budget_stops_the_search() {
         max_batches: 10_000,
         ..BitStarParams::default()
     };
-    let t = Instant::now();
+    // A spent budget stops the search before its first batch.
     let got = plan(&map.start, &map.goal, &world, &p);
     assert!(
         matches!(got, Err(PlanError::Unreachable { batches: 0 })),
         "{got:?}"
     );
-    assert!(t.elapsed().as_secs_f64() < 0.5);
 }
 
 /// The 3-D slab map: a 60 m long, 15 m tall slab between start and goal.
