@@ -1391,3 +1391,35 @@ fn set_pointer(root: &mut Value, pointer: &str, value: Value) {
         }
     }
 }
+
+/// Every operation of the document is served by the router (not the fallback's 404 or 405),
+/// and the router serves no /v1 operation the document lacks: both come from `api::routes()`.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn every_documented_operation_is_routed() {
+    let app = spawn_app(ServerConfig::default(), None).await;
+    let doc = api::openapi::document();
+    let mut operations = 0;
+    for (path, item) in doc["paths"].as_object().unwrap() {
+        let url = format!("{}{}", app.base, path.replace("{id}", "no-such-job"));
+        for method in item.as_object().unwrap().keys() {
+            let m = reqwest::Method::from_bytes(method.to_uppercase().as_bytes()).unwrap();
+            let mut req = app.client.request(m, &url);
+            if method == "post" {
+                req = req.json(&json!({}));
+            }
+            let resp = req.send().await.unwrap();
+            let status = resp.status();
+            let body = resp.text().await.unwrap();
+            assert_ne!(status, StatusCode::METHOD_NOT_ALLOWED, "{method} {path}");
+            assert!(
+                !body.contains("no such endpoint"),
+                "{method} {path}: {body}"
+            );
+            operations += 1;
+        }
+    }
+    assert_eq!(operations, 12);
+    let unknown = app.get("/v1/no-such-resource").await;
+    assert_eq!(unknown.status(), StatusCode::NOT_FOUND);
+    app.stop().await;
+}

@@ -22,10 +22,10 @@ use std::sync::atomic::AtomicBool;
     post,
     path = "/v1/assessments",
     tag = "assessments",
-    request_body(content = AssessmentRequest, example = json!(super::openapi::example_request())),
+    request_body(content = AssessmentRequest, example = json!(super::examples::example_request())),
     responses(
         (status = 200, description = "Per-route energy distribution and risk", body = AssessmentResponse,
-         example = json!(super::openapi::example_response())),
+         example = json!(super::examples::example_response())),
         (status = 400, description = "Malformed body", body = Problem, content_type = "application/problem+json"),
         (status = 401, description = "Missing or wrong API key", body = Problem, content_type = "application/problem+json"),
         (status = 413, description = "Body too large", body = Problem, content_type = "application/problem+json"),
@@ -101,7 +101,7 @@ pub async fn create_assessment(
     post,
     path = "/v1/assessment-jobs",
     tag = "jobs",
-    request_body(content = AssessmentRequest, example = json!(super::openapi::example_request())),
+    request_body(content = AssessmentRequest, example = json!(super::examples::example_request())),
     params(("Idempotency-Key" = Option<String>, Header, description = "Makes retries of this POST return the first job")),
     responses(
         (status = 202, description = "Job accepted", body = JobStatusDto,

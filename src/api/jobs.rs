@@ -347,7 +347,7 @@ pub struct ResultQuery {
     params(("id" = String, Path, description = "Job id"), ResultQuery),
     responses(
         (status = 200, description = "The result", content(
-            (JobResult = "application/json", example = json!(super::openapi::example_response())),
+            (JobResult = "application/json", example = json!(super::examples::example_response())),
             (GeoJson = "application/geo+json"),
             (PngImage = "image/png"),
         )),

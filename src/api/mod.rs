@@ -4,6 +4,7 @@
 mod assessments;
 mod auth;
 mod catalog;
+mod examples;
 mod extract;
 mod jobs;
 mod listener;
@@ -21,7 +22,7 @@ use crate::store::JobStore;
 use axum::Router;
 use axum::extract::DefaultBodyLimit;
 use axum::http::{HeaderName, HeaderValue, Method, Request};
-use axum::routing::{get, post};
+use axum::routing::get;
 use problem::ApiError;
 use std::future::Future;
 use std::sync::Arc;
@@ -101,24 +102,29 @@ fn cors(origins: &[String]) -> CorsLayer {
         .expose_headers([axum::http::header::LOCATION, REQUEST_ID])
 }
 
+/// Every documented operation, registered with its handler and its OpenAPI path at once: the
+/// router and the document cannot drift apart.
+pub fn routes() -> utoipa_axum::router::OpenApiRouter<AppState> {
+    use utoipa_axum::routes;
+    utoipa_axum::router::OpenApiRouter::with_openapi(<openapi::ApiDoc as utoipa::OpenApi>::openapi())
+        .routes(routes!(assessments::create_assessment))
+        .routes(routes!(assessments::create_assessment_job))
+        .routes(routes!(sweeps::create_sweep))
+        .routes(routes!(jobs::list_jobs))
+        .routes(routes!(jobs::get_job, jobs::delete_job))
+        .routes(routes!(jobs::get_job_result))
+        .routes(routes!(catalog::list_sites))
+        .routes(routes!(catalog::list_models))
+        .routes(routes!(ops::healthz))
+        .routes(routes!(ops::readyz))
+        .routes(routes!(ops::metrics_text))
+}
+
 /// Every route with its layers: auth, limits, request ids, tracing, metrics, panics, CORS.
 pub fn router(state: AppState, keys: ApiKeys) -> Router {
     let max_body = state.config.max_body_bytes;
-    let api = Router::new()
-        .route("/v1/assessments", post(assessments::create_assessment))
-        .route(
-            "/v1/assessment-jobs",
-            post(assessments::create_assessment_job),
-        )
-        .route("/v1/sweeps", post(sweeps::create_sweep))
-        .route("/v1/jobs", get(jobs::list_jobs))
-        .route("/v1/jobs/{id}", get(jobs::get_job).delete(jobs::delete_job))
-        .route("/v1/jobs/{id}/result", get(jobs::get_job_result))
-        .route("/v1/sites", get(catalog::list_sites))
-        .route("/v1/models", get(catalog::list_models))
-        .route("/healthz", get(ops::healthz))
-        .route("/readyz", get(ops::readyz))
-        .route("/metrics", get(ops::metrics_text))
+    let (routes, _) = routes().split_for_parts();
+    let api = routes
         .route(
             "/openapi.json",
             get(|| async {

@@ -2,10 +2,9 @@
 //! `openapi/flightrisk.json` (`flightrisk openapi > openapi/flightrisk.json`); a test fails when
 //! the two differ.
 
-use super::{assessments, catalog, jobs, ops, problem, sweeps};
-use crate::assess::dto;
+use utoipa::Modify;
+use utoipa::OpenApi;
 use utoipa::openapi::security::{Http, HttpAuthScheme, SecurityScheme};
-use utoipa::{Modify, OpenApi};
 
 #[derive(OpenApi)]
 #[openapi(
@@ -15,37 +14,8 @@ use utoipa::{Modify, OpenApi};
         license(name = "MIT", identifier = "MIT")
     ),
     servers((url = "http://127.0.0.1:8080", description = "`flightrisk serve` on its default address")),
-    paths(
-        assessments::create_assessment,
-        assessments::create_assessment_job,
-        sweeps::create_sweep,
-        jobs::list_jobs,
-        jobs::get_job,
-        jobs::get_job_result,
-        jobs::delete_job,
-        catalog::list_sites,
-        catalog::list_models,
-        ops::healthz,
-        ops::readyz,
-        ops::metrics_text,
-    ),
-    components(schemas(
-        dto::AssessmentRequest,
-        dto::AssessmentResponse,
-        crate::sweep::SweepRequest,
-        crate::sweep::SweepResult,
-        jobs::JobResult,
-        jobs::ResultFormat,
-        jobs::JobKind,
-        problem::Problem,
-        problem::ProblemField,
-        jobs::JobStatusDto,
-        jobs::JobState,
-        jobs::JobList,
-        catalog::SiteDto,
-        catalog::ModelDto,
-        ops::Health,
-    )),
+    // The query parameters' enums, which no body references.
+    components(schemas(super::jobs::JobKind, super::jobs::ResultFormat)),
     modifiers(&BearerAuth),
     tags(
         (name = "assessments", description = "Synchronous risk assessment of routes"),
@@ -74,7 +44,8 @@ impl Modify for BearerAuth {
 /// Generators choke on an object default there (openapi-python-client dropped `POST
 /// /v1/sweeps`), and the referenced schema states each field's default anyway.
 pub fn document() -> serde_json::Value {
-    let mut doc = serde_json::to_value(ApiDoc::openapi()).expect("the OpenAPI document serialises");
+    let mut doc = serde_json::to_value(super::routes().into_openapi())
+        .expect("the OpenAPI document serialises");
     unwrap_single_one_of(&mut doc);
     doc
 }
@@ -106,16 +77,4 @@ pub fn openapi_json() -> String {
     let mut s = serde_json::to_string_pretty(&document()).expect("the OpenAPI document serialises");
     s.push('\n');
     s
-}
-
-/// The request example of the schema: `examples/uniform-wind.json`.
-pub fn example_request() -> serde_json::Value {
-    serde_json::from_str(include_str!("../../examples/uniform-wind.json"))
-        .expect("examples/uniform-wind.json is JSON")
-}
-
-/// Its response: the golden of `tests/golden.rs` (`FLIGHTRISK_BLESS=1 cargo test --test golden`).
-pub fn example_response() -> serde_json::Value {
-    serde_json::from_str(include_str!("../../examples/uniform-wind.response.json"))
-        .expect("examples/uniform-wind.response.json is JSON")
 }
