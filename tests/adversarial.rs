@@ -151,9 +151,7 @@ fn hover_route(hover_s: f64, runs: u64, seed: u64) -> Value {
 /// 3.4 h runs stays under 400 MB (measured: 159 MB for 12 runs on 2 threads).
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn long_flights_keep_memory_bounded() {
-    let Some(data) = common::data_dir() else {
-        return;
-    };
+    let data = common::data_path();
     let db = temp_path("memory.sqlite");
     let server = Server::start(&data, &db, &[]).await;
     // 100 hovers of an hour: 100 h, refused before any work, naming the route.
@@ -286,9 +284,7 @@ fn campus_sweep(goals: u64, runs: u64) -> Value {
 /// runs, chunks done once and kept).
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn sigkill_during_a_job_and_a_sweep_loses_nothing() {
-    let Some(data) = common::data_dir() else {
-        return;
-    };
+    let data = common::data_path();
     let db = temp_path("sigkill.sqlite");
     let job_body = hover_route(120.0, 600, 5);
     let sweep_body = campus_sweep(60, 100);
@@ -341,9 +337,7 @@ async fn sigkill_during_a_job_and_a_sweep_loses_nothing() {
 /// 480 once got `database is locked`); every accepted job is seen by both and finishes.
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn two_processes_share_one_store() {
-    let Some(data) = common::data_dir() else {
-        return;
-    };
+    let data = common::data_path();
     let db = temp_path("shared.sqlite");
     let extra = ["--max-queued-jobs", "1000"];
     let a = Server::start(&data, &db, &extra).await;

@@ -24,6 +24,15 @@ fn context(data: &Path) -> AssessContext {
     }
 }
 
+/// A context with no site: for tests of uniform wind, which need no shared data.
+fn uniform_context() -> AssessContext {
+    AssessContext {
+        sites: Arc::new(SiteCatalog::default()),
+        model: shipped_model(),
+        limits: Limits::default(),
+    }
+}
+
 fn example(name: &str, runs: u64) -> AssessmentRequest {
     let text = std::fs::read_to_string(
         Path::new(env!("CARGO_MANIFEST_DIR"))
@@ -151,9 +160,6 @@ fn the_default_step_is_converged_on_case1() {
 /// cannot be flown into: every run fails, counts at the maximum risk, and nothing is dropped.
 #[test]
 fn wind_beyond_the_vehicle_fails_runs_at_worst_case_risk() {
-    let Some(data) = common::data_dir() else {
-        return;
-    };
     let mut req = example("uniform-wind.json", 8);
     let r0 = &mut req.routes[0];
     // Airspeed held: a wind beyond the airspeed stops progress (a ground-speed hold would fly
@@ -170,7 +176,7 @@ fn wind_beyond_the_vehicle_fails_runs_at_worst_case_risk() {
         mean: 270.0,
         std: 0.0,
     });
-    let out = assess(&req, &context(&data), &|_, _| {}).unwrap();
+    let out = assess(&req, &uniform_context(), &|_, _| {}).unwrap();
     let r = &out.routes[0];
     assert_eq!(r.failed_runs, 8);
     assert!(r.energy_kj.is_none());
@@ -182,10 +188,7 @@ fn wind_beyond_the_vehicle_fails_runs_at_worst_case_risk() {
 /// More wind means more energy on the same route (tail wind out, head wind back).
 #[test]
 fn stronger_wind_costs_more_energy() {
-    let Some(data) = common::data_dir() else {
-        return;
-    };
-    let ctx = context(&data);
+    let ctx = uniform_context();
     let energy = |speed: f64| {
         let mut req = example("uniform-wind.json", 32);
         req.routes[0].profile = flightrisk::assess::dto::FlightProfileDto::AirspeedHold;
@@ -209,10 +212,7 @@ fn stronger_wind_costs_more_energy() {
 /// components' (expectation is linear), within Monte Carlo noise; bad components are named.
 #[test]
 fn a_wind_mixture_weights_its_regimes() {
-    let Some(data) = common::data_dir() else {
-        return;
-    };
-    let ctx = context(&data);
+    let ctx = uniform_context();
     let component = |speed: f64, weight: f64| WindComponentDto {
         weight,
         direction_from_deg: NormalDto {
@@ -341,9 +341,6 @@ fn invalid_requests_name_their_fields() {
 /// north and back is about 2 x 111 m.
 #[test]
 fn wgs84_route_is_converted_to_local_metres() {
-    let Some(data) = common::data_dir() else {
-        return;
-    };
     let mut req = example("uniform-wind.json", 4);
     let wp = |lat: f64, alt: f64| flightrisk::assess::dto::WaypointDto {
         east_m: None,
@@ -360,7 +357,7 @@ fn wgs84_route_is_converted_to_local_metres() {
         wp(40.44, 30.0),
         wp(40.44, 0.0),
     ];
-    let out = assess(&req, &context(&data), &|_, _| {}).unwrap();
+    let out = assess(&req, &uniform_context(), &|_, _| {}).unwrap();
     let len = out.routes[0].route_length_m;
     assert!(
         (len - (60.0 + 2.0 * 111.04)).abs() < 0.5,
@@ -368,7 +365,7 @@ fn wgs84_route_is_converted_to_local_metres() {
     );
     // Mixing frames is refused.
     req.routes[0].waypoints[1].east_m = Some(0.0);
-    assert!(assess(&req, &context(&data), &|_, _| {}).is_err());
+    assert!(assess(&req, &uniform_context(), &|_, _| {}).is_err());
 }
 
 /// Regression: a pass-through waypoint at the top of the final descent, reached downwind at
@@ -407,10 +404,7 @@ fn sharp_corner_into_the_descent_is_a_stop_not_an_overshoot() {
 /// none fitted, spreads by the dynamics noise alone.
 #[test]
 fn the_fitted_prediction_error_spreads_a_still_air_assessment() {
-    let Some(data) = common::data_dir() else {
-        return;
-    };
-    let ctx = context(&data);
+    let ctx = uniform_context();
     let fitted = flightrisk::sim::PredictionError::fitted(
         flightrisk::vehicle::FlightProfile::DjiWaypoint,
         &ctx.model.info().name,

@@ -103,10 +103,10 @@ fn assess_example(ctx: &AssessContext, name: &str) -> Value {
     serde_json::to_value(assess(&req, ctx, &|_, _| {}).unwrap()).unwrap()
 }
 
-/// Case 1 of the paper on the hawkins map, and the uniform-wind example, with the s-TCN; the
-/// README's headline Case 1 figures (45.24 kJ, CVaR 0.2207) come from this run.
+/// Case 1 of the paper on the hawkins map with the s-TCN; the README's headline Case 1 figures
+/// (45.24 kJ, CVaR 0.2207) come from this run.
 #[test]
-fn examples_with_the_s_tcn_match_their_goldens() {
+fn case1_with_the_s_tcn_matches_its_golden() {
     let Some(data) = common::data_dir() else {
         return;
     };
@@ -124,6 +124,12 @@ fn examples_with_the_s_tcn_match_their_goldens() {
         "45.24 0.2207",
         "README's Case 1"
     );
+}
+
+/// The uniform-wind example with the s-TCN (no site: it needs no shared data).
+#[test]
+fn the_uniform_wind_example_matches_its_golden() {
+    let ctx = context(&common::data_path(), "s-tcn.json");
     // Its response is the OpenAPI document's example: it is the golden.
     let response = root().join("examples/uniform-wind.response.json");
     let got = assess_example(&ctx, "uniform-wind.json");
@@ -147,10 +153,7 @@ fn case1_with_liu_matches_its_golden() {
 /// The campus sweep example: BIT* paths, every goal's Monte Carlo, the map and the coverage.
 #[test]
 fn the_campus_sweep_matches_its_golden() {
-    let Some(data) = common::data_dir() else {
-        return;
-    };
-    let ctx = context(&data, "s-tcn.json");
+    let ctx = context(&common::data_path(), "s-tcn.json");
     let req: SweepRequest = serde_json::from_str(&example("campus-sweep.json")).unwrap();
     let got = serde_json::to_value(run_sweep(&req, &ctx, &|_, _| {}).unwrap()).unwrap();
     check("campus-sweep.s-tcn", got, 1e-5);

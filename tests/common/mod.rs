@@ -1,16 +1,24 @@
 //! Shared test helpers: where the shared data lives, and skipping when it is absent.
+// Each test binary compiles this module and uses a part of it.
+#![allow(dead_code)]
 
 pub mod still_air;
 
 use std::path::PathBuf;
 
+/// Where the shared data folder is, present or not: for tests that use it when it is there and
+/// need only the shipped sites and models otherwise.
+pub fn data_path() -> PathBuf {
+    std::env::var_os("FLIGHTRISK_DATA_DIR")
+        .map(PathBuf::from)
+        .unwrap_or_else(|| PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../shared/data"))
+}
+
 /// The shared data folder: `FLIGHTRISK_DATA_DIR`, else `../shared/data` beside the checkout.
 /// Returns `None` (and says so) when it is missing outside CI; with `CI=true` a missing folder
 /// fails the test.
 pub fn data_dir() -> Option<PathBuf> {
-    let dir = std::env::var_os("FLIGHTRISK_DATA_DIR")
-        .map(PathBuf::from)
-        .unwrap_or_else(|| PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../shared/data"));
+    let dir = data_path();
     if dir.join("m100-energy").is_dir() && dir.join("windfields/hawkins").is_dir() {
         return Some(dir);
     }
