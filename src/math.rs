@@ -166,6 +166,28 @@ impl GeoOrigin {
 mod tests {
     use super::*;
 
+    /// One point against GeographicLib 2.1.2 (Debian's geographiclib-tools), an independent
+    /// implementation of the same WGS84 local-cartesian frame:
+    /// `echo "40.4435 -79.9445 320" | CartConvert -l 40.4406 -79.9959 300 -p 9`
+    /// prints `4360.934159898 323.310140247 18.503107100` (east, north, up m), 4.4 km away.
+    #[test]
+    fn enu_agrees_with_geographiclib() {
+        let o = GeoOrigin {
+            lat_deg: 40.4406,
+            lon_deg: -79.9959,
+            height_m: 300.0,
+        };
+        let p = o.to_enu(40.4435, -79.9445, 320.0);
+        let reference = Vec3::new(4360.934159898, 323.310140247, 18.503107100);
+        assert!((p - reference).norm() < 1e-6, "{p:?} vs {reference:?}");
+        let (lat, lon, h) = o.to_geodetic(&reference);
+        assert!(
+            (lat - 40.4435).abs() < 1e-11 && (lon + 79.9445).abs() < 1e-11,
+            "{lat} {lon}"
+        );
+        assert!((h - 320.0).abs() < 1e-6, "{h}");
+    }
+
     #[test]
     fn the_sin_cos_cache_answers_as_sin_cos() {
         let mut c = SinCosCache::default();
