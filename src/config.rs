@@ -461,4 +461,79 @@ mod tests {
             );
         }
     }
+
+    /// The defaults live in `ServerConfig::default()`; the flags' help and the README's table
+    /// repeat them for people. This holds both to it: every flag has a README row, and where
+    /// the help or the row states a default, it is the one the code uses.
+    #[test]
+    fn readme_and_flag_help_state_the_real_defaults() {
+        use clap::Args;
+        let d = ServerConfig::default();
+        let defaults: Vec<(&str, String)> = vec![
+            ("bind", d.bind.to_string()),
+            ("db", d.db_path.display().to_string()),
+            ("max-body-bytes", d.max_body_bytes.to_string()),
+            ("max-routes", d.max_routes.to_string()),
+            ("max-waypoints", d.max_waypoints.to_string()),
+            ("max-runs-per-route", d.max_runs_per_route.to_string()),
+            ("sync-max-runs", d.sync_max_runs.to_string()),
+            ("sync-max-flight-hours", d.sync_max_flight_hours.to_string()),
+            ("job-max-flight-hours", d.job_max_flight_hours.to_string()),
+            ("max-run-hours", d.max_run_hours.to_string()),
+            ("max-concurrent-sync", d.max_concurrent_sync.to_string()),
+            ("sweep-max-runs", d.sweep_max_runs.to_string()),
+            ("max-queued-jobs", d.max_queued_jobs.to_string()),
+            ("job-workers", d.job_workers.to_string()),
+            ("request-timeout-s", d.request_timeout_s.to_string()),
+            ("body-timeout-s", d.body_timeout_s.to_string()),
+            ("header-read-timeout-s", d.header_read_timeout_s.to_string()),
+            ("max-connections", d.max_connections.to_string()),
+            ("max-uri-bytes", d.max_uri_bytes.to_string()),
+            ("shutdown-deadline-s", d.shutdown_deadline_s.to_string()),
+            ("job-retention-s", d.job_retention_s.to_string()),
+        ];
+        let readme = include_str!("../README.md");
+        let rows: Vec<&str> = readme.lines().filter(|l| l.starts_with("| `--")).collect();
+        let command = ServeArgs::augment_args(clap::Command::new("serve"));
+        for arg in command.get_arguments() {
+            let Some(flag) = arg.get_long() else { continue };
+            if flag == "config" {
+                continue;
+            }
+            let row = rows
+                .iter()
+                .find(|r| r.contains(&format!("`--{flag}`")))
+                .unwrap_or_else(|| panic!("--{flag} has no row in the README's settings table"));
+            let Some((_, value)) = defaults.iter().find(|(f, _)| *f == flag) else {
+                continue;
+            };
+            // `| flags | defaults | what |`: the flag's position in the first cell is its
+            // default's in the second.
+            let cells: Vec<&str> = row.split('|').map(str::trim).collect();
+            let position = cells[1]
+                .split(", `")
+                .position(|f| f.contains(&format!("--{flag}`")))
+                .unwrap();
+            let stated = cells[2].split(", ").nth(position).unwrap();
+            assert_eq!(stated, value, "README default of --{flag}");
+            let help = arg.get_help().map(ToString::to_string).unwrap_or_default();
+            if let Some(i) = help.find("Default ") {
+                let said = help[i + 8..]
+                    .split([' ', '(', ';'])
+                    .next()
+                    .unwrap()
+                    .trim_end_matches('.');
+                assert_eq!(said, value, "help of --{flag}: {help}");
+            }
+        }
+    }
+
+    /// The engine's own default limits (for library callers) are the service's.
+    #[test]
+    fn engine_limits_default_to_the_service_defaults() {
+        assert_eq!(
+            ServerConfig::default().limits(),
+            crate::assess::Limits::default()
+        );
+    }
 }
