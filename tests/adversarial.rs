@@ -222,15 +222,16 @@ fn without_timing(mut v: Value) -> Value {
     v
 }
 
-/// What the CLI prints for the same assessment body: the reference a job's result must equal.
-fn cli_assess(data: &Path, body: &Value, tag: &str) -> Value {
+/// Runs the CLI on `body` written to a file (`args` around it) and returns its standard output.
+fn cli(data: &Path, command: &str, body: &Value, tag: &str, args: &[&std::ffi::OsStr]) -> Vec<u8> {
     let file = temp_path(tag);
     std::fs::write(&file, body.to_string()).unwrap();
     let out = Command::new(env!("CARGO_BIN_EXE_flightrisk"))
         .arg("--data-dir")
         .arg(data)
-        .arg("assess")
+        .arg(command)
         .arg(&file)
+        .args(args)
         .args(["--threads", "2"])
         .output()
         .unwrap();
@@ -240,34 +241,27 @@ fn cli_assess(data: &Path, body: &Value, tag: &str) -> Value {
         String::from_utf8_lossy(&out.stderr)
     );
     let _ = std::fs::remove_file(file);
-    serde_json::from_slice(&out.stdout).unwrap()
+    out.stdout
+}
+
+/// What the CLI prints for the same assessment body: the reference a job's result must equal.
+fn cli_assess(data: &Path, body: &Value, tag: &str) -> Value {
+    serde_json::from_slice(&cli(data, "assess", body, tag, &[])).unwrap()
 }
 
 /// The CLI's sweep of the same body.
 fn cli_sweep(data: &Path, body: &Value, tag: &str) -> Value {
-    let file = temp_path(tag);
     let dir = temp_path(&format!("{tag}-out"));
-    std::fs::write(&file, body.to_string()).unwrap();
-    let out = Command::new(env!("CARGO_BIN_EXE_flightrisk"))
-        .arg("--data-dir")
-        .arg(data)
-        .arg("sweep")
-        .arg(&file)
-        .arg("--out")
-        .arg(&dir)
-        .args(["--threads", "2"])
-        .output()
-        .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
+    cli(
+        data,
+        "sweep",
+        body,
+        tag,
+        &["--out".as_ref(), dir.as_os_str()],
     );
-    let v =
-        serde_json::from_str(&std::fs::read_to_string(dir.join("sweep.json")).unwrap()).unwrap();
-    let _ = std::fs::remove_file(file);
+    let text = std::fs::read_to_string(dir.join("sweep.json")).unwrap();
     let _ = std::fs::remove_dir_all(dir);
-    v
+    serde_json::from_str(&text).unwrap()
 }
 
 fn campus_sweep(goals: u64, runs: u64) -> Value {

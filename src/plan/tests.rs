@@ -383,21 +383,25 @@ fn flies_over_a_low_building_in_3d() {
     );
 }
 
-#[test]
-fn enclosed_goal_is_unreachable_within_budget() {
-    // Four walls, taller than the band, around the goal.
+/// Four walls, taller than the band, around the goal.
+fn enclosed_goal() -> Map {
     let ring = vec![
         BoxObs::new(60.0, 20.0, 80.0, 22.0),
         BoxObs::new(60.0, 38.0, 80.0, 40.0),
         BoxObs::new(60.0, 20.0, 62.0, 40.0),
         BoxObs::new(78.0, 20.0, 80.0, 40.0),
     ];
-    let map = Map {
+    Map {
         boxes: ring,
         bounds: band(100.0, 60.0),
         start: at_cruise(10.0, 30.0),
         goal: at_cruise(70.0, 30.0),
-    };
+    }
+}
+
+#[test]
+fn enclosed_goal_is_unreachable_within_budget() {
+    let map = enclosed_goal();
     let world = map.world();
     assert!(
         world.point_valid(&map.goal),
@@ -413,18 +417,7 @@ fn enclosed_goal_is_unreachable_within_budget() {
 #[test]
 fn a_cancelled_search_stops_within_its_batch() {
     use std::sync::atomic::{AtomicBool, Ordering};
-    let ring = vec![
-        BoxObs::new(60.0, 20.0, 80.0, 22.0),
-        BoxObs::new(60.0, 38.0, 80.0, 40.0),
-        BoxObs::new(60.0, 20.0, 62.0, 40.0),
-        BoxObs::new(78.0, 20.0, 80.0, 40.0),
-    ];
-    let map = Map {
-        boxes: ring,
-        bounds: band(100.0, 60.0),
-        start: at_cruise(10.0, 30.0),
-        goal: at_cruise(70.0, 30.0),
-    };
+    let map = enclosed_goal();
     let world = map.world();
     let big = BitStarParams {
         batch_size: 10_000,

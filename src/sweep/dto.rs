@@ -194,7 +194,12 @@ pub struct PlannerDto {
 
 impl Default for PlannerDto {
     fn default() -> Self {
-        let p = BitStarParams::default();
+        (&BitStarParams::default()).into()
+    }
+}
+
+impl From<&BitStarParams> for PlannerDto {
+    fn from(p: &BitStarParams) -> Self {
         Self {
             batch_size: p.batch_size,
             max_batches: p.max_batches,
