@@ -22,6 +22,7 @@
 //! * [`api`]: the axum HTTP service, problem+json errors, auth, metrics, OpenAPI.
 //! * [`error`]: the one error type of the use cases, with typed sources.
 //! * [`config`]: service settings from flags, environment and TOML.
+//! * [`telemetry`]: the logging set-up of the service and of the tools.
 //! * [`json_number`]: whole numbers as JSON may carry them (`50` or `50.0`).
 //!
 //! The domain core (math, vehicle, wind, site, energy, sim, risk) knows nothing of HTTP, tokio
@@ -45,6 +46,7 @@ pub mod sim;
 pub mod site;
 pub mod store;
 pub mod sweep;
+pub mod telemetry;
 pub mod train;
 pub mod vehicle;
 pub mod wind;

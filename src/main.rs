@@ -253,22 +253,11 @@ enum ModelCommand {
 
 fn main() -> Result<()> {
     let cli = Cli::parse();
-    let filter = |default: &str| {
-        tracing_subscriber::EnvFilter::try_from_default_env().unwrap_or_else(|_| default.into())
-    };
-    if matches!(cli.command, Command::Serve(_)) {
-        tracing_subscriber::fmt()
-            .json()
-            .with_current_span(true)
-            .with_writer(std::io::stderr)
-            .with_env_filter(filter("info"))
-            .init();
+    flightrisk::telemetry::init(if matches!(cli.command, Command::Serve(_)) {
+        flightrisk::telemetry::Output::Service
     } else {
-        tracing_subscriber::fmt()
-            .with_writer(std::io::stderr)
-            .with_env_filter(filter("warn"))
-            .init();
-    }
+        flightrisk::telemetry::Output::Tool
+    });
     match cli.command {
         Command::Serve(args) => serve(&cli.data_dir, &cli.windfields_dir, &cli.model, &args),
         Command::Windfield(WindfieldCommand::Build {
@@ -679,31 +668,9 @@ fn serve(
         .build()?
         .block_on(async move {
             let server = flightrisk::api::start(config, ctx, manifest).await?;
-            server.run_until(shutdown_signal()).await?;
+            server.run_until(flightrisk::api::shutdown_signal()).await?;
             Ok(())
         })
-}
-
-/// Ctrl-C or SIGTERM.
-async fn shutdown_signal() {
-    let ctrl_c = async {
-        let _ = tokio::signal::ctrl_c().await;
-    };
-    #[cfg(unix)]
-    let term = async {
-        match tokio::signal::unix::signal(tokio::signal::unix::SignalKind::terminate()) {
-            Ok(mut s) => {
-                s.recv().await;
-            }
-            Err(_) => std::future::pending().await,
-        }
-    };
-    #[cfg(not(unix))]
-    let term = std::future::pending::<()>();
-    tokio::select! {
-        _ = ctrl_c => {}
-        _ = term => {}
-    }
 }
 
 fn write_json<T: serde::Serialize>(path: &Path, value: &T) -> Result<()> {

@@ -196,6 +196,28 @@ async fn limit_uri(
     next.run(req).await
 }
 
+/// Resolves on Ctrl-C or SIGTERM: what `flightrisk serve` stops on.
+pub async fn shutdown_signal() {
+    let ctrl_c = async {
+        let _ = tokio::signal::ctrl_c().await;
+    };
+    #[cfg(unix)]
+    let term = async {
+        match tokio::signal::unix::signal(tokio::signal::unix::SignalKind::terminate()) {
+            Ok(mut s) => {
+                s.recv().await;
+            }
+            Err(_) => std::future::pending().await,
+        }
+    };
+    #[cfg(not(unix))]
+    let term = std::future::pending::<()>();
+    tokio::select! {
+        _ = ctrl_c => {}
+        _ = term => {}
+    }
+}
+
 /// A running server: its address, and how to stop it.
 pub struct Server {
     pub addr: std::net::SocketAddr,
