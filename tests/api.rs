@@ -999,7 +999,7 @@ fn committed_openapi_matches_the_code() {
         committed == generated,
         "openapi/flightrisk.json is stale: run `cargo run --bin flightrisk -- openapi > openapi/flightrisk.json`"
     );
-    let doc: Value = serde_json::from_str(&generated).unwrap();
+    let doc: Value = serde_json::from_str(generated).unwrap();
     assert!(doc["openapi"].as_str().unwrap().starts_with("3.1"));
     for p in [
         "/v1/assessments",

@@ -72,9 +72,14 @@ fn unwrap_single_one_of(v: &mut serde_json::Value) {
     }
 }
 
-/// The document as pretty JSON, ending with a newline (the committed file's form).
-pub fn openapi_json() -> String {
-    let mut s = serde_json::to_string_pretty(&document()).expect("the OpenAPI document serialises");
-    s.push('\n');
-    s
+/// The document as pretty JSON, ending with a newline (the committed file's form); built once
+/// per process, as `GET /openapi.json` serves it on every call.
+pub fn openapi_json() -> &'static str {
+    static JSON: std::sync::OnceLock<String> = std::sync::OnceLock::new();
+    JSON.get_or_init(|| {
+        let mut s =
+            serde_json::to_string_pretty(&document()).expect("the OpenAPI document serialises");
+        s.push('\n');
+        s
+    })
 }

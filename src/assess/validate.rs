@@ -111,7 +111,7 @@ impl FlightSettings {
 }
 
 /// Validates flight settings, reporting every independent field error; `at` prefixes the
-/// fields (`routes[0].`, or empty for a sweep), `site` is the wind's site.
+/// fields (`routes[0]`, or empty for a sweep), `site` is the wind's site.
 pub fn validate_settings(
     f: FlightSettingsDto<'_>,
     at: &str,
@@ -119,7 +119,6 @@ pub fn validate_settings(
     limits: &Limits,
     model: &crate::energy::ModelInfo,
 ) -> Result<FlightSettings, Vec<FieldError>> {
-    let at = at.strip_suffix('.').unwrap_or(at);
     let vehicle = vehicle_params(f.vehicle, f.payload_kg, at);
     let density = if f.air_density_kgpm3.is_finite() && (0.5..=1.5).contains(&f.air_density_kgpm3) {
         Ok(f.air_density_kgpm3)

@@ -9,8 +9,9 @@ use super::dto::{
     CvarMap, GoalEnergy, GoalResult, GoalStatus, GoalTiming, SweepRequest, SweepResult, SweepTiming,
 };
 use super::mission::{MissionError, plan_out_and_back};
-use super::request::{SweepPlan, invalid};
-use crate::assess::{AssessContext, UseCaseError, ValidRoute, run_route, within_duration};
+use super::request::SweepPlan;
+use crate::assess::{AssessContext, ValidRoute, run_route, within_duration};
+use crate::error::UseCaseError;
 use crate::math::Vec3;
 use crate::sim::Route;
 use rayon::prelude::*;
@@ -71,9 +72,12 @@ fn run_goal(
     let planning_s = t.elapsed().as_secs_f64();
     let status = match mission {
         Err(MissionError::TakeoffBlocked) => {
-            return Err(invalid("takeoff", MissionError::TakeoffBlocked));
+            return Err(UseCaseError::invalid(
+                "takeoff",
+                MissionError::TakeoffBlocked,
+            ));
         }
-        Err(MissionError::Invalid(e)) => return Err(invalid("mission", e)),
+        Err(MissionError::Invalid(e)) => return Err(UseCaseError::invalid("mission", e)),
         Err(MissionError::Cancelled) => return Err(UseCaseError::Cancelled),
         Err(MissionError::GoalBlocked) => Some(GoalStatus::GoalBlocked),
         Err(MissionError::Unreachable(_)) => Some(GoalStatus::Unreachable),
@@ -152,7 +156,7 @@ pub fn assemble(
         req.radius_m,
         plan.cell_m,
         &goals,
-        plan.max_risk,
+        plan.max_risk(),
     );
     let covered_cells = map
         .cvar
@@ -181,7 +185,7 @@ pub fn assemble(
         takeoff_wgs84,
         radius_m: req.radius_m,
         risk_limit: req.risk_limit,
-        max_risk: plan.max_risk,
+        max_risk: plan.max_risk(),
         coverage_km2: covered_cells as f64 * plan.cell_m * plan.cell_m / 1e6,
         covered_goal_fraction: covered_goals as f64 / goals.len().max(1) as f64,
         goals,

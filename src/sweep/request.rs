@@ -31,10 +31,6 @@ fn site_reach_m(site: &Site, takeoff_m: [f64; 2]) -> f64 {
         .fold(0.0, f64::max)
 }
 
-pub(super) fn invalid(field: &str, detail: impl ToString) -> UseCaseError {
-    UseCaseError::invalid(field, detail)
-}
-
 /// A validated sweep: its site, goals and map geometry.
 #[derive(Debug, Clone)]
 pub struct SweepPlan {
@@ -45,27 +41,31 @@ pub struct SweepPlan {
     /// Goals, ENU m, in a fixed order: goal `i` is always the same point.
     pub goals: Vec<[f64; 2]>,
     pub cell_m: f64,
-    /// The risk an unassessed goal counts as: the profile's maximum.
-    pub max_risk: f64,
     /// Vehicle, wind, battery, risk and runs, validated once; every goal's round trip is flown
     /// with them.
     pub settings: FlightSettings,
 }
 
+impl SweepPlan {
+    /// The risk an unassessed goal counts as: the profile's maximum.
+    pub fn max_risk(&self) -> f64 {
+        self.settings.risk_profile().max_risk()
+    }
+}
+
 impl SweepRequest {
     /// Checks every field and places the goals.
     pub fn plan(&self, ctx: &AssessContext) -> Result<SweepPlan, UseCaseError> {
-        let site = ctx
-            .sites
-            .get(&self.site)
-            .ok_or_else(|| invalid("site", format!("unknown site '{}'", self.site)))?;
+        let site = ctx.sites.get(&self.site).ok_or_else(|| {
+            UseCaseError::invalid("site", format!("unknown site '{}'", self.site))
+        })?;
         let takeoff_m = resolve_point(&self.takeoff, site.geo_origin.as_ref(), "takeoff")?;
         let max_radius_m = site_reach_m(&site, takeoff_m);
         if !(self.radius_m.is_finite()
             && self.radius_m >= MIN_RADIUS_M
             && self.radius_m <= max_radius_m)
         {
-            return Err(invalid(
+            return Err(UseCaseError::invalid(
                 "radius_m",
                 format!(
                     "must be at least {MIN_RADIUS_M} m and at most {max_radius_m:.0} m: the farthest corner of \
@@ -75,10 +75,13 @@ site '{}' from the take-off point (every goal beyond it is outside the site)",
             ));
         }
         if !(1..=MAX_GOALS).contains(&self.goals) {
-            return Err(invalid("goals", format!("must be in [1, {MAX_GOALS}]")));
+            return Err(UseCaseError::invalid(
+                "goals",
+                format!("must be in [1, {MAX_GOALS}]"),
+            ));
         }
         if !(self.risk_limit.is_finite() && self.risk_limit >= 0.0) {
-            return Err(invalid("risk_limit", "must be a number >= 0"));
+            return Err(UseCaseError::invalid("risk_limit", "must be a number >= 0"));
         }
         let cell_m = self.map_cell_m.unwrap_or(self.radius_m / 25.0);
         if !(cell_m.is_finite()
@@ -86,7 +89,7 @@ site '{}' from the take-off point (every goal beyond it is outside the site)",
             && self.radius_m / cell_m <= MAX_CELLS_PER_RADIUS
             && super::coverage::map_side_cells(self.radius_m, cell_m).is_some())
         {
-            return Err(invalid(
+            return Err(UseCaseError::invalid(
                 "map_cell_m",
                 format!("must be positive, at most {MAX_CELLS_PER_RADIUS} cells per radius"),
             ));
@@ -94,7 +97,7 @@ site '{}' from the take-off point (every goal beyond it is outside the site)",
         self.mission
             .validate()
             .and_then(|()| self.mission.validate_sweep_planning(self.goals))
-            .map_err(|(f, d)| invalid(&format!("mission.{f}"), d))?;
+            .map_err(|(f, d)| UseCaseError::invalid(&format!("mission.{f}"), d))?;
         let settings = validate_settings(
             self.flight_settings(),
             "",
@@ -118,13 +121,12 @@ site '{}' from the take-off point (every goal beyond it is outside the site)",
             self.mission.cruise_alt_m,
             self.cruise_airspeed_mps,
         )?;
-        let max_risk = settings.risk_profile().max_risk();
         let goals = match self.goal_layout {
             GoalLayout::Uniform => sample_goals(takeoff_m, self.radius_m, self.goals, self.seed),
             GoalLayout::Grid => grid_goals(takeoff_m, self.radius_m, self.goals),
         };
         if goals.is_empty() {
-            return Err(invalid(
+            return Err(UseCaseError::invalid(
                 "goals",
                 "a grid this coarse has no goal in the disc but the take-off point; ask for more",
             ));
@@ -135,7 +137,6 @@ site '{}' from the take-off point (every goal beyond it is outside the site)",
             takeoff_m,
             goals,
             cell_m,
-            max_risk,
             settings,
         })
     }
@@ -177,8 +178,8 @@ fn check_takeoff_column(
     Route::new(column, vec![0.0; 3], cruise_airspeed_mps)
         .and_then(|r| r.check_site(site))
         .map_err(|e| match e {
-            RouteError::BadAirspeed { .. } => invalid("cruise_airspeed_mps", e),
-            e => invalid("takeoff", e),
+            RouteError::BadAirspeed { .. } => UseCaseError::invalid("cruise_airspeed_mps", e),
+            e => UseCaseError::invalid("takeoff", e),
         })
 }
 
@@ -190,19 +191,25 @@ pub fn resolve_point(
 ) -> Result<[f64; 2], UseCaseError> {
     match (p.east_m, p.north_m, p.lat_deg, p.lon_deg) {
         (Some(e), Some(n), None, None) if e.is_finite() && n.is_finite() => Ok([e, n]),
-        (Some(_), Some(_), None, None) => Err(invalid(field, "east_m and north_m must be finite")),
+        (Some(_), Some(_), None, None) => Err(UseCaseError::invalid(
+            field,
+            "east_m and north_m must be finite",
+        )),
         (None, None, Some(lat), Some(lon)) => {
             if !(lat.is_finite() && (-90.0..=90.0).contains(&lat)) {
-                return Err(invalid(&format!("{field}.lat_deg"), "must be in [-90, 90]"));
+                return Err(UseCaseError::invalid(
+                    &format!("{field}.lat_deg"),
+                    "must be in [-90, 90]",
+                ));
             }
             if !(lon.is_finite() && (-180.0..=180.0).contains(&lon)) {
-                return Err(invalid(
+                return Err(UseCaseError::invalid(
                     &format!("{field}.lon_deg"),
                     "must be in [-180, 180]",
                 ));
             }
             let o = origin.ok_or_else(|| {
-                invalid(
+                UseCaseError::invalid(
                     field,
                     "this site has no geo reference; give east_m and north_m",
                 )
@@ -210,7 +217,7 @@ pub fn resolve_point(
             let enu: Vec3 = o.to_enu(lat, lon, o.height_m);
             Ok([enu.x, enu.y])
         }
-        _ => Err(invalid(
+        _ => Err(UseCaseError::invalid(
             field,
             "give either east_m and north_m, or lat_deg and lon_deg",
         )),
