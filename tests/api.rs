@@ -710,10 +710,16 @@ async fn jobs_survive_shutdown_and_crash() {
     let db = app.stop().await;
     // A crash leaves a job marked running; the next start re-queues and finishes it.
     {
-        let mut store = flightrisk::store::Store::open(&db).unwrap();
+        let mut store = flightrisk::store::SqliteStore::open(&db).unwrap();
         let request = serde_json::to_string(&request(32, 9)).unwrap();
         store
-            .insert("crashed", "assessment", &request, None, 10)
+            .insert(
+                "crashed",
+                flightrisk::store::JobKind::Assessment,
+                &request,
+                None,
+                10,
+            )
             .unwrap();
         store.claim_next().unwrap().unwrap();
     }
@@ -923,7 +929,7 @@ async fn sweep_jobs_answer_json_geojson_and_png() {
     let after = app.wait_for(&big_id, |_| true, 1).await;
     assert_eq!(after["status"], "dismissed");
     let db = app.stop().await;
-    let store = flightrisk::store::Store::open(&db).unwrap();
+    let store = flightrisk::store::SqliteStore::open(&db).unwrap();
     let p = store.chunk_progress(&big_id).unwrap();
     assert!(p.done_chunks < p.chunks, "{p:?}");
     drop(store);
@@ -953,7 +959,7 @@ async fn a_sweep_resumes_after_restart_without_redoing_finished_goals() {
     }
     let db = app.stop().await;
     let (progress, stored) = {
-        let store = flightrisk::store::Store::open(&db).unwrap();
+        let store = flightrisk::store::SqliteStore::open(&db).unwrap();
         let p = store.chunk_progress(&id).unwrap();
         let chunks: Vec<Value> = store
             .chunk_results(&id)
@@ -1030,7 +1036,7 @@ async fn a_sweep_failed_by_a_helper_frees_its_owner() {
         app.wait_for(&id, |s| s == "running", 30).await["status"],
         "running"
     );
-    let mut helper = flightrisk::store::Store::open(&app.db).unwrap();
+    let mut helper = flightrisk::store::SqliteStore::open(&app.db).unwrap();
     let claim = helper.claim_chunk(Some(&id), 3_600_000).unwrap();
     assert!(
         claim.is_some(),

@@ -6,7 +6,8 @@ use super::jobs::{JobStatusDto, enqueue};
 use super::problem::{ApiError, Problem};
 use crate::assess::dto::{AssessmentRequest, AssessmentResponse};
 use crate::assess::{FieldError, UseCaseError, simulated_flight_hours, validate_request};
-use crate::jobs::{ASSESSMENT, CancelOnDrop, Lane};
+use crate::jobs::{CancelOnDrop, Lane};
+use crate::store::JobKind;
 use axum::extract::State;
 use axum::http::HeaderMap;
 use axum::response::Response;
@@ -133,5 +134,5 @@ pub async fn create_assessment_job(
         }])
         .into());
     }
-    enqueue(&state, &headers, ASSESSMENT, &req, Vec::new()).await
+    enqueue(&state, &headers, JobKind::Assessment, &req, Vec::new()).await
 }

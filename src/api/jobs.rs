@@ -4,7 +4,7 @@ use super::AppState;
 use super::problem::{ApiError, Problem};
 use crate::assess::dto::AssessmentResponse;
 use crate::jobs::JobError;
-use crate::store::{Insert, JobRecord, JobStatus};
+use crate::store::{Insert, JobKind, JobRecord, JobStatus};
 use axum::extract::rejection::PathRejection;
 use axum::extract::{Path, Query, State};
 use axum::http::{HeaderMap, HeaderValue, StatusCode, header};
@@ -68,8 +68,7 @@ pub struct JobErrorDto {
 }))]
 pub struct JobStatusDto {
     pub id: String,
-    /// Job kind: `assessment` or `sweep`.
-    pub kind: String,
+    pub kind: JobKindDto,
     pub status: JobState,
     /// Fraction done, 0..1: of the Monte Carlo runs for an assessment, of the goals for a sweep.
     pub progress: f64,
@@ -115,19 +114,31 @@ pub struct JobList {
     pub next: Option<String>,
 }
 
-/// Job kinds.
+// The wire form of the store's `JobKind`.
+/// What a job computes: an assessment (`POST /v1/assessment-jobs`) or a coverage sweep
+/// (`POST /v1/sweeps`).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, ToSchema)]
 #[serde(rename_all = "snake_case")]
-pub enum JobKind {
+#[schema(as = JobKind)]
+pub enum JobKindDto {
     Assessment,
     Sweep,
 }
 
-impl JobKind {
-    fn as_str(self) -> &'static str {
-        match self {
-            JobKind::Assessment => crate::jobs::ASSESSMENT,
-            JobKind::Sweep => crate::jobs::SWEEP,
+impl From<JobKind> for JobKindDto {
+    fn from(k: JobKind) -> Self {
+        match k {
+            JobKind::Assessment => Self::Assessment,
+            JobKind::Sweep => Self::Sweep,
+        }
+    }
+}
+
+impl From<JobKindDto> for JobKind {
+    fn from(k: JobKindDto) -> Self {
+        match k {
+            JobKindDto::Assessment => Self::Assessment,
+            JobKindDto::Sweep => Self::Sweep,
         }
     }
 }
@@ -137,7 +148,7 @@ impl JobKind {
 #[into_params(parameter_in = Query)]
 pub struct Paging {
     /// Only jobs of this kind.
-    pub kind: Option<JobKind>,
+    pub kind: Option<JobKindDto>,
     /// Only jobs in this state.
     pub status: Option<JobState>,
     /// Jobs per page, 1..=100. Default 20.
@@ -162,7 +173,7 @@ pub fn job_status(state: &AppState, job: &JobRecord) -> JobStatusDto {
     };
     JobStatusDto {
         id: job.id.clone(),
-        kind: job.kind.clone(),
+        kind: job.kind.into(),
         status: job.status.into(),
         progress,
         created_at: rfc3339(job.created_at_ms),
@@ -182,7 +193,7 @@ pub fn job_status(state: &AppState, job: &JobRecord) -> JobStatusDto {
 pub(super) async fn enqueue<T: Serialize>(
     state: &AppState,
     headers: &HeaderMap,
-    kind: &'static str,
+    kind: JobKind,
     req: &T,
     chunks: Vec<std::ops::Range<usize>>,
 ) -> Result<Response, ApiError> {
@@ -217,7 +228,7 @@ pub(super) async fn enqueue<T: Serialize>(
         Insert::Existing(job) => (job, StatusCode::OK),
         Insert::Created(job) => {
             state.runner.notify();
-            tracing::info!(job_id = %job.id, kind, "job accepted");
+            tracing::info!(job_id = %job.id, %kind, "job accepted");
             (job, StatusCode::ACCEPTED)
         }
     };
@@ -388,9 +399,9 @@ pub async fn get_job_result(
             )));
         }
     };
-    let body = match (format, job.kind.as_str()) {
+    let body = match (format, job.kind) {
         (ResultFormat::Json, _) => result.into_bytes(),
-        (_, crate::jobs::SWEEP) => render_sweep(&state, result, format).await?,
+        (_, JobKind::Sweep) => render_sweep(&state, result, format).await?,
         (_, kind) => {
             return Err(ApiError::NotAcceptable(format!(
                 "{kind} results are JSON only; GeoJSON and PNG exist for sweeps"
@@ -537,10 +548,13 @@ pub async fn list_jobs(
             detail: format!("{offset} must be at most 1000000000"),
         }]));
     }
-    let (kind, status) = (paging.kind, paging.status.map(JobStatus::from));
+    let (kind, status) = (
+        paging.kind.map(JobKind::from),
+        paging.status.map(JobStatus::from),
+    );
     let (jobs, total) = state
         .store
-        .call(move |s| s.list(kind.map(JobKind::as_str), status, limit, offset))
+        .call(move |s| s.list(kind, status, limit, offset))
         .await?;
     let filters: String = [
         kind.map(|k| format!("&kind={}", k.as_str())),

@@ -15,7 +15,7 @@ use utoipa::openapi::security::{Http, HttpAuthScheme, SecurityScheme};
     ),
     servers((url = "http://127.0.0.1:8080", description = "`flightrisk serve` on its default address")),
     // The query parameters' enums, which no body references.
-    components(schemas(super::jobs::JobKind, super::jobs::ResultFormat)),
+    components(schemas(super::jobs::JobKindDto, super::jobs::ResultFormat)),
     modifiers(&BearerAuth),
     tags(
         (name = "assessments", description = "Synchronous risk assessment of routes"),

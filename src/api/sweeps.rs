@@ -5,7 +5,8 @@ use super::extract::ApiJson;
 use super::jobs::{JobStatusDto, enqueue};
 use super::problem::{ApiError, Problem};
 use crate::assess::FieldError;
-use crate::jobs::{SWEEP, chunk_ranges};
+use crate::jobs::chunk_ranges;
+use crate::store::JobKind;
 use crate::sweep::SweepRequest;
 use axum::extract::State;
 use axum::http::HeaderMap;
@@ -54,5 +55,5 @@ pub async fn create_sweep(
             ),
         }]));
     }
-    enqueue(&state, &headers, SWEEP, &req, chunk_ranges(goals)).await
+    enqueue(&state, &headers, JobKind::Sweep, &req, chunk_ranges(goals)).await
 }

@@ -14,17 +14,12 @@ pub use sweep::chunk_ranges;
 
 use crate::assess::dto::AssessmentRequest;
 use crate::error::UseCaseError;
-use crate::store::{JobRecord, JobStore, StoreError, now_ms};
+use crate::store::{JobKind, JobRecord, JobStore, StoreError, now_ms};
 use std::collections::HashMap;
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::sync::{Arc, Mutex};
 use std::time::Duration;
 use tokio::sync::{Notify, watch};
-
-/// Stable kind name of an assessment job.
-pub const ASSESSMENT: &str = "assessment";
-/// Stable kind name of a coverage sweep job.
-pub const SWEEP: &str = "sweep";
 
 /// How often a running job's progress is written to the store.
 const PROGRESS_PERIOD: Duration = Duration::from_millis(500);
@@ -167,12 +162,9 @@ impl JobRunner {
     async fn run(&self, job: JobRecord) {
         let started = std::time::Instant::now();
         let live = self.track(&job.id);
-        let outcome = match job.kind.as_str() {
-            ASSESSMENT => self.execute_assessment(&job, &live).await,
-            SWEEP => self.execute_sweep(&job, &live).await,
-            other => Err(UseCaseError::Inconsistent(format!(
-                "unknown job kind '{other}'"
-            ))),
+        let outcome = match job.kind {
+            JobKind::Assessment => self.execute_assessment(&job, &live).await,
+            JobKind::Sweep => self.execute_sweep(&job, &live).await,
         };
         self.untrack(&job.id);
         record_outcome(&job, &outcome, started.elapsed().as_secs_f64());
@@ -337,10 +329,10 @@ fn record_outcome(job: &JobRecord, outcome: &Result<String, UseCaseError>, secon
         Err(UseCaseError::FinishedElsewhere) => "finished_elsewhere",
         Err(_) => "failed_engine",
     };
-    let kind = job.kind.clone();
-    metrics::histogram!("flightrisk_job_seconds", "kind" => kind.clone(), "outcome" => ended)
+    let kind = job.kind.as_str();
+    metrics::histogram!("flightrisk_job_seconds", "kind" => kind, "outcome" => ended)
         .record(seconds);
-    metrics::counter!("flightrisk_job_outcomes_total", "kind" => kind.clone(), "outcome" => ended)
+    metrics::counter!("flightrisk_job_outcomes_total", "kind" => kind, "outcome" => ended)
         .increment(1);
     metrics::histogram!("flightrisk_job_attempt", "kind" => kind).record(job.attempts as f64);
 }

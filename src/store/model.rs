@@ -1,0 +1,175 @@
+//! What the store holds, independent of the database behind it: job kinds, statuses, records
+//! and the outcomes of its operations. Every enum has one stable name per variant, the form
+//! written to the database (and, through the API's wire types, shown to clients).
+
+use std::ops::Range;
+
+/// Gives an enum its stored names: `as_str`, `from_stored` and `ALL`, and `Display` as the
+/// stored name.
+macro_rules! stored_names {
+    ($ty:ty { $($variant:ident => $name:literal),+ $(,)? }) => {
+        impl $ty {
+            /// Every variant.
+            pub const ALL: &'static [Self] = &[$(<$ty>::$variant),+];
+
+            /// The stable name written to the database.
+            pub const fn as_str(self) -> &'static str {
+                match self {
+                    $(<$ty>::$variant => $name),+
+                }
+            }
+
+            /// The variant with this stored name.
+            pub fn from_stored(name: &str) -> Option<Self> {
+                Self::ALL.iter().copied().find(|v| v.as_str() == name)
+            }
+        }
+
+        impl std::fmt::Display for $ty {
+            fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+                f.write_str(self.as_str())
+            }
+        }
+    };
+}
+
+/// What a job computes; its request and result formats follow from it.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum JobKind {
+    /// An [`AssessmentRequest`](crate::assess::dto::AssessmentRequest) run as a job.
+    Assessment,
+    /// A coverage sweep ([`SweepRequest`](crate::sweep::SweepRequest)), run in chunks of goals.
+    Sweep,
+}
+
+stored_names!(JobKind { Assessment => "assessment", Sweep => "sweep" });
+
+/// Lifecycle of a job (the OGC API - Processes vocabulary).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum JobStatus {
+    Accepted,
+    Running,
+    Successful,
+    Failed,
+    Dismissed,
+}
+
+stored_names!(JobStatus {
+    Accepted => "accepted",
+    Running => "running",
+    Successful => "successful",
+    Failed => "failed",
+    Dismissed => "dismissed",
+});
+
+impl JobStatus {
+    /// The statuses a job never leaves.
+    pub const FINAL: [JobStatus; 3] = [
+        JobStatus::Successful,
+        JobStatus::Failed,
+        JobStatus::Dismissed,
+    ];
+
+    /// Whether the job will not change any more.
+    pub fn is_final(self) -> bool {
+        Self::FINAL.contains(&self)
+    }
+}
+
+/// Lifecycle of one chunk of a job.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum ChunkStatus {
+    /// Nobody holds it.
+    Pending,
+    /// A worker holds it under a lease.
+    Running,
+    /// Its result is stored.
+    Done,
+}
+
+stored_names!(ChunkStatus { Pending => "pending", Running => "running", Done => "done" });
+
+/// One stored job.
+#[derive(Debug, Clone, PartialEq)]
+pub struct JobRecord {
+    pub id: String,
+    pub kind: JobKind,
+    pub status: JobStatus,
+    /// The request body, JSON.
+    pub request: String,
+    /// SHA-256 of the request body (idempotency checks).
+    pub request_sha256: String,
+    pub idempotency_key: Option<String>,
+    pub progress: f64,
+    pub created_at_ms: i64,
+    pub started_at_ms: Option<i64>,
+    pub finished_at_ms: Option<i64>,
+    /// The result, JSON, when successful.
+    pub result: Option<String>,
+    /// Why it failed.
+    pub error: Option<String>,
+    /// How many times a worker started it (more than 1 after a restart).
+    pub attempts: i64,
+}
+
+/// What an insert did.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Insert {
+    Created(JobRecord),
+    /// The idempotency key was used before with the same body: the first job.
+    Existing(JobRecord),
+    /// The idempotency key was used before with a different body.
+    KeyConflict,
+    /// `waiting` jobs are already accepted, the most allowed.
+    QueueFull {
+        waiting: usize,
+    },
+}
+
+/// A chunk a worker holds.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ChunkClaim {
+    pub job_id: String,
+    pub chunk: i64,
+    /// The items (e.g. goal indices) it covers.
+    pub items: Range<usize>,
+}
+
+/// Chunks and items of a job, all and done.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct ChunkProgress {
+    pub chunks: usize,
+    pub done_chunks: usize,
+    pub items: usize,
+    pub done_items: usize,
+}
+
+impl ChunkProgress {
+    pub fn all_done(&self) -> bool {
+        self.done_chunks == self.chunks
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    macro_rules! round_trips {
+        ($ty:ty) => {
+            for &v in <$ty>::ALL {
+                assert_eq!(<$ty>::from_stored(v.as_str()), Some(v));
+            }
+            assert_eq!(<$ty>::from_stored("no such name"), None);
+        };
+    }
+
+    #[test]
+    fn stored_names_round_trip() {
+        round_trips!(JobKind);
+        round_trips!(JobStatus);
+        round_trips!(ChunkStatus);
+        assert_eq!(JobStatus::ALL.len(), 5);
+        assert!(JobStatus::FINAL.iter().all(|s| s.is_final()));
+        assert!(!JobStatus::Running.is_final() && !JobStatus::Accepted.is_final());
+    }
+}

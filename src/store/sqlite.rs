@@ -1,0 +1,523 @@
+//! The SQLite backend: one file in WAL mode, for one process (or several on one host). Schema
+//! changes are refinery migrations (`migrations/sqlite/`), each applied in its own transaction.
+//!
+//! Claiming a job is one `UPDATE ... RETURNING` on the oldest accepted row; SQLite serialises
+//! writers, so two workers never claim the same job or chunk.
+
+use super::model::{ChunkClaim, ChunkProgress, ChunkStatus, Insert, JobKind, JobRecord, JobStatus};
+use super::{LOST_ERROR, MAX_LOST_ATTEMPTS, StoreError, now_ms, sha256_hex};
+use rusqlite::types::{FromSql, FromSqlError, FromSqlResult, ToSql, ToSqlOutput, ValueRef};
+use rusqlite::{Connection, OptionalExtension, named_params};
+use std::ops::Range;
+use std::path::Path;
+use std::time::Duration;
+
+mod embedded {
+    refinery::embed_migrations!("src/store/migrations/sqlite");
+}
+
+/// How long a statement waits for another connection's write lock before failing as busy.
+const BUSY_TIMEOUT: Duration = Duration::from_secs(5);
+
+macro_rules! sql_by_stored_name {
+    ($($ty:ty),+) => {$(
+        impl ToSql for $ty {
+            fn to_sql(&self) -> rusqlite::Result<ToSqlOutput<'_>> {
+                Ok(ToSqlOutput::from(self.as_str()))
+            }
+        }
+
+        impl FromSql for $ty {
+            fn column_result(value: ValueRef<'_>) -> FromSqlResult<Self> {
+                let name = value.as_str()?;
+                <$ty>::from_stored(name).ok_or_else(|| {
+                    FromSqlError::Other(
+                        format!("'{name}' is not a stored {}", stringify!($ty)).into(),
+                    )
+                })
+            }
+        }
+    )+};
+}
+
+sql_by_stored_name!(JobKind, JobStatus, ChunkStatus);
+
+impl From<rusqlite::Error> for StoreError {
+    fn from(e: rusqlite::Error) -> Self {
+        use rusqlite::ErrorCode::{DatabaseBusy, DatabaseLocked};
+        match e.sqlite_error_code() {
+            Some(DatabaseBusy | DatabaseLocked) => StoreError::Busy(e.to_string()),
+            _ => StoreError::Failed(e.to_string()),
+        }
+    }
+}
+
+const COLUMNS: &str = "id, kind, status, request, request_sha256, idempotency_key, progress, \
+                       created_at_ms, started_at_ms, finished_at_ms, result, error, attempts";
+
+fn row_to_job(r: &rusqlite::Row<'_>) -> rusqlite::Result<JobRecord> {
+    Ok(JobRecord {
+        id: r.get(0)?,
+        kind: r.get(1)?,
+        status: r.get(2)?,
+        request: r.get(3)?,
+        request_sha256: r.get(4)?,
+        idempotency_key: r.get(5)?,
+        progress: r.get(6)?,
+        created_at_ms: r.get(7)?,
+        started_at_ms: r.get(8)?,
+        finished_at_ms: r.get(9)?,
+        result: r.get(10)?,
+        error: r.get(11)?,
+        attempts: r.get(12)?,
+    })
+}
+
+/// The synchronous SQLite store.
+pub struct SqliteStore {
+    conn: Connection,
+}
+
+impl SqliteStore {
+    /// Opens (creating and migrating) the database at `path`.
+    pub fn open(path: &Path) -> Result<Self, StoreError> {
+        let mut conn = Connection::open(path)?;
+        conn.busy_timeout(BUSY_TIMEOUT)?;
+        // Switching a new file to WAL needs its exclusive lock; SQLite refuses at once, without
+        // the busy wait, while another process opening it holds a lock.
+        retry_contended(|| conn.pragma_update(None, "journal_mode", "WAL"))?;
+        conn.pragma_update(None, "synchronous", "NORMAL")?;
+        refuse_partial_ladder(&conn, path)?;
+        let runner = embedded::migrations::runner();
+        retry_contended(|| runner.run(&mut conn))
+            .map_err(|e| StoreError::Failed(format!("migrating {}: {e}", path.display())))?;
+        Ok(Self { conn })
+    }
+
+    /// Stores a new accepted job unless `max_waiting` jobs already wait, or resolves its
+    /// idempotency key (a retry finds its job even when the queue is full).
+    pub fn insert(
+        &mut self,
+        id: &str,
+        kind: JobKind,
+        request: &str,
+        idempotency_key: Option<&str>,
+        max_waiting: usize,
+    ) -> Result<Insert, StoreError> {
+        self.insert_chunked(id, kind, request, idempotency_key, max_waiting, &[])
+    }
+
+    /// [`SqliteStore::insert`] with the job's chunks, each a range of items, stored with it in
+    /// one transaction.
+    pub fn insert_chunked(
+        &mut self,
+        id: &str,
+        kind: JobKind,
+        request: &str,
+        idempotency_key: Option<&str>,
+        max_waiting: usize,
+        chunks: &[Range<usize>],
+    ) -> Result<Insert, StoreError> {
+        let sha = sha256_hex(request.as_bytes());
+        // IMMEDIATE: the write lock is taken (waiting up to the busy timeout) before the reads
+        // it depends on. A deferred transaction upgrading its read lock gets SQLITE_BUSY at
+        // once when another process writes, without waiting.
+        let tx = self
+            .conn
+            .transaction_with_behavior(rusqlite::TransactionBehavior::Immediate)?;
+        if let Some(key) = idempotency_key {
+            let existing = tx
+                .query_row(
+                    &format!("SELECT {COLUMNS} FROM jobs WHERE idempotency_key = ?1"),
+                    [key],
+                    row_to_job,
+                )
+                .optional()?;
+            if let Some(job) = existing {
+                return Ok(if job.request_sha256 == sha && job.kind == kind {
+                    Insert::Existing(job)
+                } else {
+                    Insert::KeyConflict
+                });
+            }
+        }
+        let waiting: i64 = tx.query_row(
+            "SELECT COUNT(*) FROM jobs WHERE status = ?1",
+            [JobStatus::Accepted],
+            |r| r.get(0),
+        )?;
+        if waiting as usize >= max_waiting {
+            return Ok(Insert::QueueFull {
+                waiting: waiting as usize,
+            });
+        }
+        tx.execute(
+            "INSERT INTO jobs (id, kind, status, request, request_sha256, idempotency_key,
+                               created_at_ms)
+             VALUES (:id, :kind, :accepted, :request, :sha, :key, :now)",
+            named_params! {
+                ":id": id, ":kind": kind, ":accepted": JobStatus::Accepted,
+                ":request": request, ":sha": sha, ":key": idempotency_key, ":now": now_ms(),
+            },
+        )?;
+        {
+            let mut add = tx.prepare(
+                "INSERT INTO job_chunks (job_id, chunk, item_start, item_end, status)
+                 VALUES (:id, :chunk, :start, :end, :pending)",
+            )?;
+            for (k, r) in chunks.iter().enumerate() {
+                add.execute(named_params! {
+                    ":id": id, ":chunk": k as i64, ":start": r.start as i64,
+                    ":end": r.end as i64, ":pending": ChunkStatus::Pending,
+                })?;
+            }
+        }
+        let job = tx.query_row(
+            &format!("SELECT {COLUMNS} FROM jobs WHERE id = ?1"),
+            [id],
+            row_to_job,
+        )?;
+        tx.commit()?;
+        Ok(Insert::Created(job))
+    }
+
+    pub fn get(&self, id: &str) -> Result<Option<JobRecord>, StoreError> {
+        Ok(self
+            .conn
+            .query_row(
+                &format!("SELECT {COLUMNS} FROM jobs WHERE id = ?1"),
+                [id],
+                row_to_job,
+            )
+            .optional()?)
+    }
+
+    /// Jobs newest first, `limit` from `offset`, with the total count; only those of `kind`
+    /// and in `status` where given.
+    pub fn list(
+        &self,
+        kind: Option<JobKind>,
+        status: Option<JobStatus>,
+        limit: usize,
+        offset: usize,
+    ) -> Result<(Vec<JobRecord>, usize), StoreError> {
+        const FILTER: &str =
+            "(:kind IS NULL OR kind = :kind) AND (:status IS NULL OR status = :status)";
+        let mut stmt = self.conn.prepare(&format!(
+            "SELECT {COLUMNS} FROM jobs WHERE {FILTER}
+             ORDER BY created_at_ms DESC, id DESC LIMIT :limit OFFSET :offset"
+        ))?;
+        let jobs = stmt
+            .query_map(
+                named_params! {
+                    ":kind": kind, ":status": status,
+                    ":limit": limit as i64, ":offset": offset as i64,
+                },
+                row_to_job,
+            )?
+            .collect::<Result<Vec<_>, _>>()?;
+        let total: i64 = self.conn.query_row(
+            &format!("SELECT COUNT(*) FROM jobs WHERE {FILTER}"),
+            named_params! { ":kind": kind, ":status": status },
+            |r| r.get(0),
+        )?;
+        Ok((jobs, total as usize))
+    }
+
+    /// Marks the oldest accepted job running and returns it.
+    pub fn claim_next(&mut self) -> Result<Option<JobRecord>, StoreError> {
+        Ok(self
+            .conn
+            .query_row(
+                &format!(
+                    "UPDATE jobs SET status = :running, started_at_ms = :now, progress = 0,
+                            attempts = attempts + 1
+                     WHERE id = (SELECT id FROM jobs WHERE status = :accepted
+                                 ORDER BY created_at_ms, id LIMIT 1)
+                     RETURNING {COLUMNS}"
+                ),
+                named_params! {
+                    ":running": JobStatus::Running, ":accepted": JobStatus::Accepted,
+                    ":now": now_ms(),
+                },
+                row_to_job,
+            )
+            .optional()?)
+    }
+
+    /// Stores a running job's progress; false when the job is no longer running (dismissed,
+    /// finished elsewhere, or re-queued), so whoever works on it can stop.
+    pub fn set_progress(&self, id: &str, progress: f64) -> Result<bool, StoreError> {
+        Ok(self.conn.execute(
+            "UPDATE jobs SET progress = :progress WHERE id = :id AND status = :running",
+            named_params! { ":id": id, ":progress": progress, ":running": JobStatus::Running },
+        )? == 1)
+    }
+
+    /// Records the outcome of a running job; a job dismissed meanwhile stays dismissed.
+    pub fn finish(&self, id: &str, outcome: Result<&str, &str>) -> Result<(), StoreError> {
+        let (status, result, error, progress) = match outcome {
+            Ok(r) => (JobStatus::Successful, Some(r), None, 1.0),
+            Err(e) => (JobStatus::Failed, None, Some(e), 0.0),
+        };
+        let tx = self.conn.unchecked_transaction()?;
+        let finished = tx.execute(
+            "UPDATE jobs SET status = :status, result = :result, error = :error,
+                    finished_at_ms = :now, progress = MAX(progress, :progress)
+             WHERE id = :id AND status = :running",
+            named_params! {
+                ":id": id, ":status": status, ":result": result, ":error": error,
+                ":now": now_ms(), ":progress": progress, ":running": JobStatus::Running,
+            },
+        )?;
+        if finished == 1 && outcome.is_ok() {
+            // The result holds everything the chunks held.
+            tx.execute("DELETE FROM job_chunks WHERE job_id = ?1", [id])?;
+        }
+        tx.commit()?;
+        Ok(())
+    }
+
+    /// Dismisses an accepted or running job; returns the job as it is afterwards.
+    pub fn dismiss(&self, id: &str) -> Result<Option<JobRecord>, StoreError> {
+        self.conn.execute(
+            "UPDATE jobs SET status = :dismissed, finished_at_ms = :now
+             WHERE id = :id AND status IN (:accepted, :running)",
+            named_params! {
+                ":id": id, ":now": now_ms(), ":dismissed": JobStatus::Dismissed,
+                ":accepted": JobStatus::Accepted, ":running": JobStatus::Running,
+            },
+        )?;
+        self.get(id)
+    }
+
+    /// Puts a running job back in the queue (shutdown, or a worker that died).
+    pub fn requeue(&self, id: &str) -> Result<(), StoreError> {
+        self.conn.execute(
+            "UPDATE jobs SET status = :accepted, progress = 0 WHERE id = :id AND status = :running",
+            named_params! {
+                ":id": id, ":accepted": JobStatus::Accepted, ":running": JobStatus::Running,
+            },
+        )?;
+        Ok(())
+    }
+
+    /// Puts every running job back in the queue, and their claimed chunks back to pending: at
+    /// start-up of a single-process store, those were interrupted. A job the process has now
+    /// died under [`MAX_LOST_ATTEMPTS`] times fails with that reason instead: a job that
+    /// crashes the service must not crash-loop it. Returns how many jobs were found running.
+    pub fn requeue_all_running(&self) -> Result<usize, StoreError> {
+        self.conn.execute(
+            "UPDATE job_chunks SET status = :pending, lease_until_ms = NULL
+             WHERE status = :running",
+            named_params! { ":pending": ChunkStatus::Pending, ":running": ChunkStatus::Running },
+        )?;
+        let found = self.conn.execute(
+            "UPDATE jobs SET status = :accepted, progress = 0, lost_attempts = lost_attempts + 1
+             WHERE status = :running",
+            named_params! { ":accepted": JobStatus::Accepted, ":running": JobStatus::Running },
+        )?;
+        let gave_up = self.conn.execute(
+            "UPDATE jobs SET status = :failed, finished_at_ms = :now, error = :error
+             WHERE status = :accepted AND lost_attempts >= :max_lost",
+            named_params! {
+                ":failed": JobStatus::Failed, ":accepted": JobStatus::Accepted,
+                ":now": now_ms(), ":error": LOST_ERROR, ":max_lost": MAX_LOST_ATTEMPTS,
+            },
+        )?;
+        if gave_up > 0 {
+            tracing::error!(
+                jobs = gave_up,
+                "jobs failed: the process died under each of them {MAX_LOST_ATTEMPTS} times"
+            );
+        }
+        Ok(found)
+    }
+
+    /// Deletes final jobs that finished before `cutoff_ms`, with their chunks.
+    pub fn purge_finished_before(&self, cutoff_ms: i64) -> Result<usize, StoreError> {
+        const EXPIRED: &str =
+            "status IN (:successful, :failed, :dismissed) AND finished_at_ms < :cutoff";
+        let [successful, failed, dismissed] = JobStatus::FINAL;
+        let params = named_params! {
+            ":successful": successful, ":failed": failed, ":dismissed": dismissed,
+            ":cutoff": cutoff_ms,
+        };
+        let tx = self.conn.unchecked_transaction()?;
+        tx.execute(
+            &format!(
+                "DELETE FROM job_chunks WHERE job_id IN (SELECT id FROM jobs WHERE {EXPIRED})"
+            ),
+            params,
+        )?;
+        let n = tx.execute(&format!("DELETE FROM jobs WHERE {EXPIRED}"), params)?;
+        tx.commit()?;
+        Ok(n)
+    }
+
+    /// Claims a chunk of a running job `job_id` (or, with `None`, of any running job) that is
+    /// pending or whose lease ran out, leasing it for `lease_ms`.
+    pub fn claim_chunk(
+        &mut self,
+        job_id: Option<&str>,
+        lease_ms: i64,
+    ) -> Result<Option<ChunkClaim>, StoreError> {
+        let now = now_ms();
+        Ok(self
+            .conn
+            .query_row(
+                "UPDATE job_chunks SET status = :running, lease_until_ms = :lease_until
+                 WHERE rowid = (
+                    SELECT c.rowid FROM job_chunks c JOIN jobs j ON j.id = c.job_id
+                    WHERE j.status = :job_running AND (:job IS NULL OR c.job_id = :job)
+                      AND (c.status = :pending
+                           OR (c.status = :running AND c.lease_until_ms < :now))
+                    ORDER BY j.created_at_ms, c.job_id, c.chunk LIMIT 1)
+                 RETURNING job_id, chunk, item_start, item_end",
+                named_params! {
+                    ":lease_until": now + lease_ms, ":job": job_id, ":now": now,
+                    ":running": ChunkStatus::Running, ":pending": ChunkStatus::Pending,
+                    ":job_running": JobStatus::Running,
+                },
+                |r| {
+                    Ok(ChunkClaim {
+                        job_id: r.get(0)?,
+                        chunk: r.get(1)?,
+                        items: r.get::<_, i64>(2)? as usize..r.get::<_, i64>(3)? as usize,
+                    })
+                },
+            )
+            .optional()?)
+    }
+
+    /// Extends the lease of a chunk this worker holds; false when the chunk or its job moved on
+    /// (the job was dismissed, or another worker took the chunk over).
+    pub fn renew_chunk(&self, job_id: &str, chunk: i64, lease_ms: i64) -> Result<bool, StoreError> {
+        Ok(self.conn.execute(
+            "UPDATE job_chunks SET lease_until_ms = :lease_until
+             WHERE job_id = :job AND chunk = :chunk AND status = :running
+               AND (SELECT status FROM jobs WHERE id = :job) = :job_running",
+            named_params! {
+                ":job": job_id, ":chunk": chunk, ":lease_until": now_ms() + lease_ms,
+                ":running": ChunkStatus::Running, ":job_running": JobStatus::Running,
+            },
+        )? == 1)
+    }
+
+    /// Stores a chunk's result; false when it was done already (by a worker that took over).
+    pub fn complete_chunk(
+        &self,
+        job_id: &str,
+        chunk: i64,
+        result: &str,
+    ) -> Result<bool, StoreError> {
+        Ok(self.conn.execute(
+            "UPDATE job_chunks SET status = :done, result = :result, lease_until_ms = NULL
+             WHERE job_id = :job AND chunk = :chunk AND status != :done",
+            named_params! {
+                ":job": job_id, ":chunk": chunk, ":result": result, ":done": ChunkStatus::Done,
+            },
+        )? == 1)
+    }
+
+    /// Gives a claimed chunk back (shutdown, cancellation) for any worker to take.
+    pub fn release_chunk(&self, job_id: &str, chunk: i64) -> Result<(), StoreError> {
+        self.conn.execute(
+            "UPDATE job_chunks SET status = :pending, lease_until_ms = NULL
+             WHERE job_id = :job AND chunk = :chunk AND status = :running",
+            named_params! {
+                ":job": job_id, ":chunk": chunk,
+                ":pending": ChunkStatus::Pending, ":running": ChunkStatus::Running,
+            },
+        )?;
+        Ok(())
+    }
+
+    /// How the job's chunks stand.
+    pub fn chunk_progress(&self, job_id: &str) -> Result<ChunkProgress, StoreError> {
+        Ok(self.conn.query_row(
+            "SELECT COUNT(*), COALESCE(SUM(status = :done), 0),
+                    COALESCE(SUM(item_end - item_start), 0),
+                    COALESCE(SUM(CASE WHEN status = :done THEN item_end - item_start END), 0)
+             FROM job_chunks WHERE job_id = :job",
+            named_params! { ":job": job_id, ":done": ChunkStatus::Done },
+            |r| {
+                Ok(ChunkProgress {
+                    chunks: r.get::<_, i64>(0)? as usize,
+                    done_chunks: r.get::<_, i64>(1)? as usize,
+                    items: r.get::<_, i64>(2)? as usize,
+                    done_items: r.get::<_, i64>(3)? as usize,
+                })
+            },
+        )?)
+    }
+
+    /// Results of the job's done chunks, in chunk order.
+    pub fn chunk_results(&self, job_id: &str) -> Result<Vec<String>, StoreError> {
+        let mut stmt = self.conn.prepare(
+            "SELECT result FROM job_chunks WHERE job_id = :job AND status = :done ORDER BY chunk",
+        )?;
+        let rows = stmt
+            .query_map(
+                named_params! { ":job": job_id, ":done": ChunkStatus::Done },
+                |r| r.get::<_, String>(0),
+            )?
+            .collect::<Result<Vec<_>, _>>()?;
+        Ok(rows)
+    }
+
+    /// Number of jobs in each status.
+    pub fn count_by_status(&self) -> Result<Vec<(JobStatus, usize)>, StoreError> {
+        let mut stmt = self
+            .conn
+            .prepare("SELECT status, COUNT(*) FROM jobs GROUP BY status")?;
+        let counts = stmt
+            .query_map([], |r| Ok((r.get::<_, JobStatus>(0)?, r.get::<_, i64>(1)?)))?
+            .collect::<Result<Vec<_>, _>>()?;
+        Ok(JobStatus::ALL
+            .iter()
+            .map(|&s| {
+                let n = counts
+                    .iter()
+                    .find(|(status, _)| *status == s)
+                    .map_or(0, |(_, n)| *n as usize);
+                (s, n)
+            })
+            .collect())
+    }
+}
+
+/// Files of builds before refinery that stopped part-way up their ladder (user_version 1 or
+/// 2) lack columns V1 would not add; they are refused rather than half-migrated.
+fn refuse_partial_ladder(conn: &Connection, path: &Path) -> Result<(), StoreError> {
+    let version: i64 = conn.pragma_query_value(None, "user_version", |r| r.get(0))?;
+    match version {
+        0 | 3 => Ok(()),
+        v => Err(StoreError::Failed(format!(
+            "{} has schema version {v} of an early build, which this one cannot upgrade; \
+             move it away and start with a new file",
+            path.display()
+        ))),
+    }
+}
+
+/// Runs `step` again while it fails, for up to [`BUSY_TIMEOUT`], for the steps of opening a
+/// file that another process may be opening too. Refinery's transactions are deferred, so
+/// SQLite answers a contended one at once instead of waiting; a loser of the race fails on
+/// refinery's history table, and its next pass finds nothing left to do.
+fn retry_contended<T, E: std::fmt::Display>(
+    mut step: impl FnMut() -> Result<T, E>,
+) -> Result<T, E> {
+    const TRIES: u32 = 50;
+    let mut tries = 1;
+    loop {
+        match step() {
+            Err(e) if tries < TRIES => {
+                tracing::debug!(error = %e, tries, "opening the store raced another process");
+                std::thread::sleep(BUSY_TIMEOUT / TRIES);
+                tries += 1;
+            }
+            done => return done,
+        }
+    }
+}
