@@ -2,13 +2,15 @@
 //!
 //! A guided tour of the modules, in dependency order:
 //! * [`math`]: scalar aliases and THE frame convention (ENU world, FLU body), geodesy.
+//! * [`geometry`]: buildings as prisms, exact point and segment tests (validation, planner,
+//!   CFD meshes alike).
 //! * [`vehicle`]: Matrice 100 parameters, dynamics with attitude lag, route-following controller.
 //! * [`wind`]: steady site fields (CFD per inlet direction, uniform), inlet sampling, Dryden
 //!   turbulence, the hawkins importer.
 //! * [`site`]: a site's wind, extent, geo reference and buildings, and the catalogue of sites.
 //! * [`energy`]: the energy-model trait, features from a simulated flight, the Liu 2017 model.
 //! * [`sim`]: routes, scenarios, one simulated flight, the seeded parallel Monte Carlo.
-//! * [`plan`]: BIT* path planning around buildings (depends on math only).
+//! * [`plan`]: BIT* path planning around buildings (depends on math and geometry only).
 //! * [`risk`]: risk profile, VaR/CVaR, histograms, summaries (pure functions).
 //! * [`train`]: the Matrice 100 flight data, the fixed split, model fitting.
 //! * [`replay`]: the real flights flown again (recovered routes, wind estimates), the
@@ -17,6 +19,7 @@
 //! * [`assess`]: the request/response schema shared by the CLI and the HTTP API, and the
 //!   assessment use case that ties the above together.
 //! * [`cfd`]: OpenFOAM cases that build a site's wind fields (tooling, like `train`).
+//! * [`cli`]: the `flightrisk` commands; `main.rs` only calls [`cli::main`].
 //! * [`store`]: the SQLite job store (the only SQL).
 //! * [`jobs`]: the rayon offload for async callers, durable job workers.
 //! * [`api`]: the axum HTTP service, problem+json errors, auth, metrics, OpenAPI.
@@ -25,16 +28,18 @@
 //! * [`telemetry`]: the logging set-up of the service and of the tools.
 //! * [`json_number`]: whole numbers as JSON may carry them (`50` or `50.0`).
 //!
-//! The domain core (math, vehicle, wind, site, energy, sim, risk) knows nothing of HTTP, tokio
+//! The domain core (math, geometry, vehicle, wind, site, energy, sim, risk, plan) knows nothing of HTTP, tokio
 //! or OpenAPI; `assess::dto` and `sweep::dto` are the wire schema and carry the OpenAPI derives.
 //! `ARCHITECTURE.md` at the top of the repository maps the layers and where a change goes.
 
 pub mod api;
 pub mod assess;
 pub mod cfd;
+pub mod cli;
 pub mod config;
 pub mod energy;
 pub mod error;
+pub mod geometry;
 pub mod jobs;
 pub mod json_number;
 pub mod math;

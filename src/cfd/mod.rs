@@ -1,4 +1,4 @@
-//! Building a site's wind fields with OpenFOAM: a building layout, one steady RANS case per
+//! Prism a site's wind fields with OpenFOAM: a building layout, one steady RANS case per
 //! inlet direction (the buildings rotated so the wind blows along +x), sampling onto the site's
 //! regular ENU grid, and the site folder of [`crate::site::format`].
 //!
@@ -10,11 +10,11 @@
 pub mod openfoam;
 pub mod plot;
 
+use crate::geometry::Prism;
 use crate::math::{GeoOrigin, bearing_to_enu_unit};
-use crate::site::Building;
 use crate::site::format::{GridSpec, SiteManifest, obstacle_mask, write_site_dir};
 use crate::wind::{DirectionalField, VectorGrid};
-use openfoam::{CaseSpec, Prism};
+use openfoam::CaseSpec;
 use rand::{Rng, RngExt, SeedableRng};
 use std::path::Path;
 use std::sync::Mutex;
@@ -40,7 +40,7 @@ pub struct SiteSpec {
     pub name: String,
     pub description: String,
     pub geo_origin: GeoOrigin,
-    pub buildings: Vec<Building>,
+    pub buildings: Vec<Prism>,
     pub grid: GridSpec,
     pub directions_from_deg: Vec<f64>,
     pub reference_speed_mps: f64,
@@ -57,7 +57,7 @@ fn place_rectangles<R: Rng>(
     size_m: (f64, f64),
     height_m: (f64, f64),
     clearance_m: f64,
-) -> Vec<Building> {
+) -> Vec<Prism> {
     let [x0, y0, x1, y1] = area;
     let mut placed: Vec<[f64; 4]> = Vec::new();
     let mut out = Vec::new();
@@ -78,7 +78,7 @@ fn place_rectangles<R: Rng>(
         });
         if clear {
             placed.push(r);
-            out.push(Building {
+            out.push(Prism {
                 footprint_m: vec![[r[0], r[1]], [r[2], r[1]], [r[2], r[3]], [r[0], r[3]]],
                 height_m: (rng.random_range(height_m.0..height_m.1) * 2.0).round() / 2.0,
             });
@@ -89,7 +89,7 @@ fn place_rectangles<R: Rng>(
 
 /// The `campus` layout: ten buildings of 5 to 35 m on 300 x 250 m (like the paper's first case
 /// study), seed 7.
-pub fn campus_layout() -> Vec<Building> {
+pub fn campus_layout() -> Vec<Prism> {
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(7);
     place_rectangles(
         &mut rng,
@@ -103,7 +103,7 @@ pub fn campus_layout() -> Vec<Building> {
 
 /// The `city` layout: a 1.6 x 1.6 km district of 8 x 8 blocks (160 m, streets 40 m), one to
 /// three buildings of 10 to 60 m per block, seed 11.
-pub fn city_layout() -> Vec<Building> {
+pub fn city_layout() -> Vec<Prism> {
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(11);
     let mut out = Vec::new();
     for bi in 0..8 {
@@ -124,10 +124,28 @@ pub fn city_layout() -> Vec<Building> {
     out
 }
 
-/// The shipped sites' specifications; `tiny` shrinks one to a seconds-long smoke case.
-pub fn shipped_site(name: &str, tiny: bool) -> Option<SiteSpec> {
-    let mut spec = match name {
-        "campus" => SiteSpec {
+/// The sites whose wind fields this repository builds (`windfields/<name>`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum ShippedSite {
+    /// Synthetic campus, 10 buildings on 300 x 250 m.
+    Campus,
+    /// Synthetic 1.6 x 1.6 km district of 8 x 8 blocks.
+    City,
+}
+
+impl ShippedSite {
+    pub fn name(self) -> &'static str {
+        match self {
+            ShippedSite::Campus => "campus",
+            ShippedSite::City => "city",
+        }
+    }
+}
+
+/// A shipped site's specification; `tiny` shrinks it to a seconds-long smoke case.
+pub fn shipped_site(site: ShippedSite, tiny: bool) -> SiteSpec {
+    let mut spec = match site {
+        ShippedSite::Campus => SiteSpec {
             name: "campus".into(),
             description: "synthetic campus (10 buildings, 5-35 m) on 300 x 250 m; OpenFOAM \
                           v1912 simpleFoam k-epsilon, 12 inlet directions"
@@ -156,7 +174,7 @@ pub fn shipped_site(name: &str, tiny: bool) -> Option<SiteSpec> {
                 iterations: 400,
             },
         },
-        "city" => SiteSpec {
+        ShippedSite::City => SiteSpec {
             name: "city".into(),
             description: "synthetic 1.6 x 1.6 km district (8 x 8 blocks, buildings 10-60 m); \
                           OpenFOAM v1912 simpleFoam k-epsilon, 8 inlet directions"
@@ -185,10 +203,9 @@ pub fn shipped_site(name: &str, tiny: bool) -> Option<SiteSpec> {
                 iterations: 250,
             },
         },
-        _ => return None,
     };
     if tiny {
-        spec.name = format!("{name}-tiny");
+        spec.name = format!("{}-tiny", site.name());
         spec.buildings.truncate(2);
         spec.directions_from_deg = vec![0.0, 180.0];
         spec.grid.size = [5, 4, 2];
@@ -202,7 +219,7 @@ pub fn shipped_site(name: &str, tiny: bool) -> Option<SiteSpec> {
         spec.mesh.box_level = 0;
         spec.mesh.iterations = 10;
     }
-    Some(spec)
+    spec
 }
 
 /// Half the diagonal of the grid's horizontal extent, m, and its centre.
@@ -271,7 +288,7 @@ fn case_for(spec: &SiteSpec, from_deg: f64) -> CaseSpec {
                     footprint.reverse();
                 }
                 Prism {
-                    footprint,
+                    footprint_m: footprint,
                     height_m: b.height_m,
                 }
             })

@@ -7,18 +7,11 @@
 //! back. Patches: `inlet`, `outlet` (x-max), `ground` (rough wall, z0), `buildings` (smooth
 //! walls), `top` and `sides` (slip).
 
+use crate::geometry::Prism;
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 use std::process::Command;
 use std::time::Instant;
-
-/// An extruded polygon in the case frame, m.
-#[derive(Debug, Clone, PartialEq)]
-pub struct Prism {
-    /// Counter-clockwise convex footprint, [x, y].
-    pub footprint: Vec<[f64; 2]>,
-    pub height_m: f64,
-}
 
 /// Everything one case needs.
 #[derive(Debug, Clone)]
@@ -33,6 +26,8 @@ pub struct CaseSpec {
     pub box_level: u32,
     pub refine_box_min: [f64; 3],
     pub refine_box_max: [f64; 3],
+    /// Buildings in the case frame, footprints counter-clockwise and convex (the STL writer
+    /// fans each roof from its first vertex).
     pub buildings: Vec<Prism>,
     /// Inlet speed at `reference_height_m`, m/s.
     pub inlet_speed_mps: f64,
@@ -114,7 +109,7 @@ pub fn prisms_stl(prisms: &[Prism]) -> String {
         );
     };
     for p in prisms {
-        let f = &p.footprint;
+        let f = &p.footprint_m;
         let (z0, z1) = (-1.0, p.height_m); // sunk 1 m so the base cuts the ground cleanly
         for i in 1..f.len() - 1 {
             tri(
@@ -548,7 +543,7 @@ mod tests {
     #[test]
     fn stl_of_a_box_has_twelve_facets() {
         let stl = prisms_stl(&[Prism {
-            footprint: vec![[0.0, 0.0], [10.0, 0.0], [10.0, 5.0], [0.0, 5.0]],
+            footprint_m: vec![[0.0, 0.0], [10.0, 0.0], [10.0, 5.0], [0.0, 5.0]],
             height_m: 8.0,
         }]);
         assert_eq!(stl.matches("facet normal").count(), 12);

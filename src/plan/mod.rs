@@ -9,11 +9,10 @@
 //! Positions are ENU metres ([`crate::math`]). A thin z range in [`Bounds`] (a cruise band)
 //! gives 2.5-D planning; a zero-thickness z range gives exact 2-D planning.
 //!
-//! This module is pure domain code: it depends on [`crate::math`] only, so callers translate
-//! their own building types into [`Prism`]s.
+//! This module is pure domain code: it depends on [`crate::math`] and [`crate::geometry`]
+//! (buildings are [`Prism`](crate::geometry::Prism)s, the same type the sites hold).
 
 pub mod bitstar;
-mod geom;
 mod near;
 mod sampling;
 mod shortcut;
@@ -24,7 +23,7 @@ mod tests;
 
 pub use bitstar::{BitStarParams, plan, plan_cancellable, plan_with_cost};
 pub use shortcut::shortcut;
-pub use world::{Prism, PrismWorld};
+pub use world::PrismWorld;
 
 use crate::math::Vec3;
 

@@ -5,6 +5,7 @@
 use std::time::Instant;
 
 use super::*;
+use crate::geometry::Prism;
 use crate::math::Vec3;
 
 const MARGIN_M: f64 = 2.0;

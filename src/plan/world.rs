@@ -1,62 +1,16 @@
-//! Buildings as extruded polygons, inflated by a safety margin: the [`Validity`] of a site.
-//!
-//! The inflated obstacle of a prism is the closed set of points within `margin_m`
-//! horizontally of its footprint (rounded corners) with `-margin_m <= z <= height_m + margin_m`.
-//! Segment checks are exact up to floating-point rounding, not sampled: the segment is clipped
-//! to the inflated z slab, and the planar distance from the clipped piece to the footprint is
-//! compared with the margin. Inflated bounding boxes prefilter the prisms.
+//! Buildings inflated by a safety margin: the [`Validity`] of a site. The tests themselves are
+//! [`crate::geometry`]'s (exact, not sampled); this adds the planning box and keeps each
+//! prism's inflated box as a prefilter.
 
-use super::geom::{P2, segment_polygon_dist_m};
 use super::{Bounds, PlanError, Validity};
+use crate::geometry::{Aabb, Prism};
 use crate::math::Vec3;
-
-/// A building: a simple polygon footprint extruded from the ground (z = 0) to `height_m`.
-#[derive(Debug, Clone, PartialEq)]
-pub struct Prism {
-    /// Footprint vertices (x East, y North), m, in either winding; at least three.
-    pub footprint_m: Vec<[f64; 2]>,
-    /// Roof height above the ground, m.
-    pub height_m: f64,
-}
-
-/// Inflated axis-aligned box of one prism, the cheap prefilter.
-#[derive(Debug, Clone, Copy)]
-struct InflatedBox {
-    lo: [f64; 3],
-    hi: [f64; 3],
-}
-
-impl InflatedBox {
-    fn of(prism: &Prism, margin_m: f64) -> Self {
-        let mut lo = [f64::INFINITY, f64::INFINITY, -margin_m];
-        let mut hi = [
-            f64::NEG_INFINITY,
-            f64::NEG_INFINITY,
-            prism.height_m + margin_m,
-        ];
-        for v in &prism.footprint_m {
-            for i in 0..2 {
-                lo[i] = lo[i].min(v[i] - margin_m);
-                hi[i] = hi[i].max(v[i] + margin_m);
-            }
-        }
-        Self { lo, hi }
-    }
-
-    fn contains(&self, p: &Vec3) -> bool {
-        (0..3).all(|i| p[i] >= self.lo[i] && p[i] <= self.hi[i])
-    }
-
-    fn overlaps_segment_box(&self, a: &Vec3, b: &Vec3) -> bool {
-        (0..3).all(|i| a[i].min(b[i]) <= self.hi[i] && a[i].max(b[i]) >= self.lo[i])
-    }
-}
 
 /// Buildings inflated by a safety margin inside a planning box.
 #[derive(Debug, Clone)]
 pub struct PrismWorld {
     prisms: Vec<Prism>,
-    boxes: Vec<InflatedBox>,
+    boxes: Vec<Aabb>,
     margin_m: f64,
     bounds: Bounds,
 }
@@ -74,13 +28,10 @@ impl PrismWorld {
             return Err(PlanError::InvalidBounds);
         }
         for (i, p) in prisms.iter().enumerate() {
-            validate_prism(p)
+            p.validate()
                 .map_err(|why| PlanError::InvalidWorld(format!("prism {i}: {why}")))?;
         }
-        let boxes = prisms
-            .iter()
-            .map(|p| InflatedBox::of(p, margin_m))
-            .collect();
+        let boxes = prisms.iter().map(|p| p.inflated_box(margin_m)).collect();
         Ok(Self {
             prisms,
             boxes,
@@ -101,61 +52,13 @@ impl PrismWorld {
 
     /// Whether the point lies in prism `k`'s inflated obstacle.
     fn point_hits(&self, k: usize, p: &Vec3) -> bool {
-        if !self.boxes[k].contains(p) {
-            return false;
-        }
-        let q = [p.x, p.y];
-        segment_polygon_dist_m(q, q, &self.prisms[k].footprint_m, self.margin_m) <= self.margin_m
+        self.prisms[k].point_within(p, self.margin_m, &self.boxes[k])
     }
 
     /// Whether segment `a`-`b` touches prism `k`'s inflated obstacle (exact).
     fn segment_hits(&self, k: usize, a: &Vec3, b: &Vec3) -> bool {
-        let bx = &self.boxes[k];
-        if !bx.overlaps_segment_box(a, b) {
-            return false;
-        }
-        let Some((t0, t1)) = clip_to_slab(a.z, b.z, bx.lo[2], bx.hi[2]) else {
-            return false;
-        };
-        let p0 = lerp_xy(a, b, t0);
-        let p1 = lerp_xy(a, b, t1);
-        let piece_in_box =
-            (0..2).all(|i| p0[i].min(p1[i]) <= bx.hi[i] && p0[i].max(p1[i]) >= bx.lo[i]);
-        piece_in_box
-            && segment_polygon_dist_m(p0, p1, &self.prisms[k].footprint_m, self.margin_m)
-                <= self.margin_m
+        self.prisms[k].segment_within(a, b, self.margin_m, &self.boxes[k])
     }
-}
-
-fn validate_prism(p: &Prism) -> Result<(), &'static str> {
-    if p.footprint_m.len() < 3 {
-        return Err("footprint needs at least three vertices");
-    }
-    if !p.footprint_m.iter().flatten().all(|c| c.is_finite()) {
-        return Err("footprint coordinates must be finite");
-    }
-    if !(p.height_m.is_finite() && p.height_m >= 0.0) {
-        return Err("height_m must be finite and >= 0");
-    }
-    Ok(())
-}
-
-/// Parameter interval `[t0, t1]` within `[0, 1]` where `z(t) = za + t (zb - za)` lies in
-/// `[lo, hi]`, padded by a hair so rounding cannot shave the contact off.
-fn clip_to_slab(za: f64, zb: f64, lo: f64, hi: f64) -> Option<(f64, f64)> {
-    const PAD: f64 = 1e-12;
-    let dz = zb - za;
-    if dz == 0.0 {
-        return (za >= lo && za <= hi).then_some((0.0, 1.0));
-    }
-    let (ta, tb) = ((lo - za) / dz, (hi - za) / dz);
-    let t0 = (ta.min(tb) - PAD).max(0.0);
-    let t1 = (ta.max(tb) + PAD).min(1.0);
-    (t0 <= t1).then_some((t0, t1))
-}
-
-fn lerp_xy(a: &Vec3, b: &Vec3, t: f64) -> P2 {
-    [a.x + t * (b.x - a.x), a.y + t * (b.y - a.y)]
 }
 
 impl Validity for PrismWorld {

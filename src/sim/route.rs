@@ -205,7 +205,7 @@ mod tests {
                 DirectionalField::new(vec![0.0, 180.0], vec![grid.clone(), grid], 10.0).unwrap(),
             ),
             geo_origin: None,
-            buildings: vec![crate::site::Building {
+            buildings: vec![crate::geometry::Prism {
                 footprint_m: vec![[40.0, 40.0], [60.0, 40.0], [60.0, 60.0], [40.0, 60.0]],
                 height_m: 30.0,
             }],

@@ -4,6 +4,10 @@ use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
 
+/// What the hawkins site is, wherever it is loaded or imported from.
+pub const HAWKINS_DESCRIPTION: &str = "external CFD map of the CVaR energy-risk paper's case \
+     study (CMU AirLab, BSD-4-Clause): one horizontal slice, 36 inlet directions, 10 m grid";
+
 /// Failure to load a site that was asked for.
 #[derive(Debug, thiserror::Error)]
 pub enum CatalogError {
@@ -36,10 +40,7 @@ impl SiteCatalog {
             })?;
             cat.insert(Site {
                 name: "hawkins".into(),
-                description:
-                    "external CFD map of the CVaR energy-risk paper's case study (CMU AirLab, \
-                              BSD-4-Clause): one horizontal slice, 36 inlet directions, 10 m grid"
-                        .into(),
+                description: HAWKINS_DESCRIPTION.into(),
                 field: Arc::new(map.field),
                 geo_origin: None,
                 buildings: Vec::new(),

@@ -11,7 +11,8 @@
 //!
 //! Loading validates shapes, finiteness and direction order and fails with the file named.
 
-use super::{Building, Site};
+use super::Site;
+use crate::geometry::Prism;
 use crate::math::{GeoOrigin, Vec3};
 use crate::wind::{DirectionalField, VectorGrid};
 use std::path::{Path, PathBuf};
@@ -128,7 +129,7 @@ pub fn write_npy<T: npyz::Serialize + npyz::AutoSerialize + Copy>(
 }
 
 /// Buildings as an RFC 7946 FeatureCollection (WGS84 lon/lat, `height_m` property).
-pub fn buildings_geojson(buildings: &[Building], origin: &GeoOrigin) -> serde_json::Value {
+pub fn buildings_geojson(buildings: &[Prism], origin: &GeoOrigin) -> serde_json::Value {
     let features: Vec<serde_json::Value> = buildings
         .iter()
         .map(|b| {
@@ -156,7 +157,7 @@ pub fn buildings_geojson(buildings: &[Building], origin: &GeoOrigin) -> serde_js
 pub fn buildings_from_geojson(
     v: &serde_json::Value,
     origin: &GeoOrigin,
-) -> Result<Vec<Building>, String> {
+) -> Result<Vec<Prism>, String> {
     let features = v["features"].as_array().ok_or("not a FeatureCollection")?;
     features
         .iter()
@@ -193,7 +194,7 @@ pub fn buildings_from_geojson(
             if footprint_m.len() < 3 {
                 return Err(format!("feature {i}: a footprint needs 3 corners"));
             }
-            Ok(Building {
+            Ok(Prism {
                 footprint_m,
                 height_m,
             })
@@ -202,7 +203,7 @@ pub fn buildings_from_geojson(
 }
 
 /// 1 at grid nodes inside a building, x fastest (the `obstacle_mask.npy` layout).
-pub fn obstacle_mask(grid: &GridSpec, buildings: &[Building]) -> Vec<u8> {
+pub fn obstacle_mask(grid: &GridSpec, buildings: &[Prism]) -> Vec<u8> {
     let [nx, ny, _] = grid.size;
     (0..grid.len())
         .map(|n| {
@@ -230,7 +231,7 @@ pub fn write_site_dir(
     description: &str,
     geo_origin: Option<GeoOrigin>,
     field: &DirectionalField,
-    buildings: &[Building],
+    buildings: &[Prism],
     reference_height_m: f64,
     roughness_length_m: f64,
     provenance: serde_json::Value,
@@ -355,7 +356,7 @@ mod tests {
             lon_deg: -79.9436,
             height_m: 280.0,
         };
-        let b = vec![Building {
+        let b = vec![Prism {
             footprint_m: vec![[-20.0, -10.0], [30.0, -10.0], [30.0, 15.0], [-20.0, 15.0]],
             height_m: 22.5,
         }];

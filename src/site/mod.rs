@@ -2,13 +2,13 @@
 //! a horizontal extent, optionally a WGS84 reference and buildings. The catalogue loads the
 //! sites the service knows once, and shares them behind `Arc`.
 
-mod building;
 mod catalog;
 pub mod format;
+pub mod import;
 
-pub use building::Building;
-pub use catalog::{CatalogError, SiteCatalog};
+pub use catalog::{CatalogError, HAWKINS_DESCRIPTION, SiteCatalog};
 
+use crate::geometry::Prism;
 use crate::math::{GeoOrigin, Vec3};
 use crate::wind::DirectionalField;
 use std::sync::Arc;
@@ -25,7 +25,7 @@ pub struct Site {
     /// WGS84 position of the ENU origin, when known; WGS84 routes need it.
     pub geo_origin: Option<GeoOrigin>,
     /// Buildings as extruded footprints; routes must not cross them.
-    pub buildings: Vec<Building>,
+    pub buildings: Vec<Prism>,
 }
 
 impl Site {

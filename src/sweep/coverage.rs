@@ -61,14 +61,7 @@ fn run_goal(
         return Ok(GoalResult::unassessed(index, goal, GoalStatus::OutsideSite));
     }
     let t = Instant::now();
-    let mission = plan_out_and_back(
-        &plan.site,
-        &plan.prisms,
-        plan.takeoff_m,
-        goal,
-        &req.mission,
-        cancel,
-    );
+    let mission = plan_out_and_back(&plan.site, plan.takeoff_m, goal, &req.mission, cancel);
     let planning_s = t.elapsed().as_secs_f64();
     let status = match mission {
         Err(MissionError::TakeoffBlocked) => {

@@ -5,7 +5,7 @@
 use super::dto::MissionSpec;
 use crate::math::Vec3;
 use crate::plan::{
-    Bounds, EuclideanCost, PlanError, Prism, PrismWorld, Validity, plan_cancellable, shortcut,
+    Bounds, EuclideanCost, PlanError, PrismWorld, Validity, plan_cancellable, shortcut,
 };
 use crate::site::Site;
 use std::sync::atomic::AtomicBool;
@@ -106,21 +106,9 @@ pub enum MissionError {
     Cancelled,
 }
 
-/// The site's buildings as planner prisms.
-pub fn prisms_of(site: &Site) -> Vec<Prism> {
-    site.buildings
-        .iter()
-        .map(|b| Prism {
-            footprint_m: b.footprint_m.clone(),
-            height_m: b.height_m,
-        })
-        .collect()
-}
-
 /// Plans the round trip from `takeoff` to `goal` (ENU, ground level) on `site`.
 pub fn plan_out_and_back(
     site: &Site,
-    prisms: &[Prism],
     takeoff: [f64; 2],
     goal: [f64; 2],
     spec: &MissionSpec,
@@ -134,7 +122,7 @@ pub fn plan_out_and_back(
         Vec3::new(hi.x, hi.y, spec.cruise_alt_m + spec.band_m),
     )
     .map_err(|e| MissionError::Invalid(e.to_string()))?;
-    let world = PrismWorld::new(prisms.to_vec(), spec.margin_m, bounds)
+    let world = PrismWorld::new(site.buildings.clone(), spec.margin_m, bounds)
         .map_err(|e| MissionError::Invalid(e.to_string()))?;
     let at_alt = |p: [f64; 2]| Vec3::new(p[0], p[1], spec.cruise_alt_m);
     let ground = |p: [f64; 2]| Vec3::new(p[0], p[1], 0.0);
@@ -185,7 +173,7 @@ pub fn plan_out_and_back(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::site::Building;
+    use crate::geometry::Prism;
     use crate::wind::{DirectionalField, VectorGrid};
     use std::sync::Arc;
 
@@ -208,11 +196,11 @@ mod tests {
             geo_origin: None,
             buildings: vec![
                 // A 60 m tall wall across the middle with the goal behind it.
-                Building {
+                Prism {
                     footprint_m: vec![[-10.0, -80.0], [10.0, -80.0], [10.0, 80.0], [-10.0, 80.0]],
                     height_m: 60.0,
                 },
-                Building {
+                Prism {
                     footprint_m: vec![[60.0, 60.0], [80.0, 60.0], [80.0, 80.0], [60.0, 80.0]],
                     height_m: 20.0,
                 },
@@ -223,10 +211,8 @@ mod tests {
     #[test]
     fn round_trip_goes_around_the_wall_and_back() {
         let site = site_with_wall();
-        let prisms = prisms_of(&site);
         let m = plan_out_and_back(
             &site,
-            &prisms,
             [-60.0, 0.0],
             [60.0, 0.0],
             &MissionSpec::default(),
@@ -259,12 +245,10 @@ mod tests {
     #[test]
     fn blocked_goals_and_take_offs_are_reported() {
         let site = site_with_wall();
-        let prisms = prisms_of(&site);
         let spec = MissionSpec::default();
         assert_eq!(
             plan_out_and_back(
                 &site,
-                &prisms,
                 [-60.0, 0.0],
                 [0.0, 0.0],
                 &spec,
@@ -276,7 +260,6 @@ mod tests {
         assert_eq!(
             plan_out_and_back(
                 &site,
-                &prisms,
                 [70.0, 70.0],
                 [-60.0, 0.0],
                 &spec,
@@ -291,7 +274,6 @@ mod tests {
         assert!(matches!(
             plan_out_and_back(
                 &site,
-                &prisms,
                 [-60.0, 0.0],
                 [60.0, 0.0],
                 &bad,

@@ -2,13 +2,11 @@
 //! first goal is flown, so a job never fails half-way on a bad field.
 
 use super::dto::{GoalLayout, PointDto, SweepRequest};
-use super::mission::prisms_of;
 use crate::assess::{
     AssessContext, FieldError, FlightSettings, FlightSettingsDto, validate_settings,
 };
 use crate::error::UseCaseError;
 use crate::math::{GeoOrigin, Vec3};
-use crate::plan::Prism;
 use crate::sim::{Route, RouteError};
 use crate::site::Site;
 use rand::{RngExt, SeedableRng};
@@ -35,7 +33,6 @@ fn site_reach_m(site: &Site, takeoff_m: [f64; 2]) -> f64 {
 #[derive(Debug, Clone)]
 pub struct SweepPlan {
     pub site: Arc<Site>,
-    pub prisms: Vec<Prism>,
     /// Take-off, ENU m.
     pub takeoff_m: [f64; 2],
     /// Goals, ENU m, in a fixed order: goal `i` is always the same point.
@@ -132,7 +129,6 @@ site '{}' from the take-off point (every goal beyond it is outside the site)",
             ));
         }
         Ok(SweepPlan {
-            prisms: prisms_of(&site),
             site,
             takeoff_m,
             goals,

@@ -1,7 +1,8 @@
-//! Planar helpers for footprint polygons (x East, y North, metres).
+//! Planar tests on footprint polygons (x East, y North, metres): point in polygon and exact
+//! distances between points, segments and polygons.
 
 /// A 2-D point, m.
-pub(crate) type P2 = [f64; 2];
+pub type P2 = [f64; 2];
 
 fn sub(a: P2, b: P2) -> P2 {
     [a[0] - b[0], a[1] - b[1]]
@@ -17,7 +18,7 @@ fn cross(a: P2, b: P2) -> f64 {
 
 /// Whether `p` is inside the polygon (even-odd rule; the boundary may go either way, callers
 /// add a distance test for it).
-pub(crate) fn point_in_polygon(p: P2, poly: &[P2]) -> bool {
+pub fn point_in_polygon(p: P2, poly: &[P2]) -> bool {
     let mut inside = false;
     let mut j = poly.len().wrapping_sub(1);
     for (i, &vi) in poly.iter().enumerate() {
@@ -34,7 +35,7 @@ pub(crate) fn point_in_polygon(p: P2, poly: &[P2]) -> bool {
 }
 
 /// Distance from `p` to the segment `a`-`b` (a point when `a == b`), m.
-pub(crate) fn point_segment_dist_m(p: P2, a: P2, b: P2) -> f64 {
+pub fn point_segment_dist_m(p: P2, a: P2, b: P2) -> f64 {
     let ab = sub(b, a);
     let len2 = dot(ab, ab);
     let t = if len2 > 0.0 {
@@ -59,7 +60,7 @@ fn segments_cross(a: P2, b: P2, c: P2, d: P2) -> bool {
 
 /// Distance between segments `a`-`b` and `c`-`d`, m: zero when they cross, else the smallest
 /// endpoint-to-segment distance (exact for non-crossing segments).
-pub(crate) fn segment_segment_dist_m(a: P2, b: P2, c: P2, d: P2) -> f64 {
+pub fn segment_segment_dist_m(a: P2, b: P2, c: P2, d: P2) -> f64 {
     if segments_cross(a, b, c, d) {
         return 0.0;
     }
@@ -71,7 +72,7 @@ pub(crate) fn segment_segment_dist_m(a: P2, b: P2, c: P2, d: P2) -> f64 {
 
 /// Distance from segment `a`-`b` to the filled polygon, m (zero when it touches or enters it).
 /// Stops early once the distance is known to be at most `stop_below_m`.
-pub(crate) fn segment_polygon_dist_m(a: P2, b: P2, poly: &[P2], stop_below_m: f64) -> f64 {
+pub fn segment_polygon_dist_m(a: P2, b: P2, poly: &[P2], stop_below_m: f64) -> f64 {
     if point_in_polygon(a, poly) {
         return 0.0;
     }

@@ -1,0 +1,171 @@
+//! The `flightrisk` command line: clap types and one function per command, in the library so
+//! that argument parsing and wiring are tested; `main.rs` only calls [`main`]. This is the
+//! binary's layer: errors are `anyhow`, each ending in a message to a person.
+
+mod model;
+mod run;
+mod windfield;
+
+pub use model::{Arch, ModelCommand};
+pub use windfield::{ImportCommand, WindfieldCommand, parse_direction_file, parse_geo_origin};
+
+use crate::assess::{AssessContext, Limits};
+use crate::site::SiteCatalog;
+use anyhow::{Context, Result};
+use clap::{Args, Parser, Subcommand};
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+
+#[derive(Parser)]
+#[command(
+    name = "flightrisk",
+    version,
+    about = "Flight energy risk (CVaR) of multirotor routes"
+)]
+pub struct Cli {
+    #[command(flatten)]
+    pub paths: Paths,
+    #[command(subcommand)]
+    pub command: Command,
+}
+
+/// Where the shared data, the site folders and the energy model are (every command).
+#[derive(Args, Debug, Clone)]
+pub struct Paths {
+    /// Folder with the shared data (m100-energy/, windfields/hawkins/).
+    #[arg(
+        long,
+        global = true,
+        env = "FLIGHTRISK_DATA_DIR",
+        default_value = "../shared/data"
+    )]
+    pub data_dir: PathBuf,
+    /// Folder of site folders (each with a site.json) to load besides the data directory's.
+    #[arg(
+        long,
+        global = true,
+        env = "FLIGHTRISK_WINDFIELDS_DIR",
+        default_value = "windfields"
+    )]
+    pub windfields_dir: PathBuf,
+    /// Energy model manifest to load.
+    #[arg(
+        long,
+        global = true,
+        env = "FLIGHTRISK_MODEL",
+        default_value = "models/s-tcn.json"
+    )]
+    pub model: PathBuf,
+}
+
+impl Paths {
+    /// The sites and the model, loaded once, with `limits`.
+    pub fn context(&self, limits: Limits) -> Result<AssessContext> {
+        Ok(AssessContext {
+            sites: Arc::new(SiteCatalog::load(&self.data_dir, &self.windfields_dir)?),
+            model: crate::energy::load_model(&self.model)?,
+            limits,
+        })
+    }
+
+    /// The Matrice 100 flight data under the data directory.
+    pub fn m100_dir(&self) -> PathBuf {
+        self.data_dir.join("m100-energy")
+    }
+}
+
+#[derive(Subcommand)]
+pub enum Command {
+    /// Assess the routes of a request (the body of POST /v1/assessments) and print the result JSON.
+    Assess(run::AssessArgs),
+    /// Coverage sweep: out-and-back missions to goals around a take-off point, their CVaR, and
+    /// the coverable area; writes DIR/sweep.json, DIR/sweep.png and, on geo-referenced sites,
+    /// DIR/sweep.geojson.
+    Sweep(run::SweepArgs),
+    /// Run the HTTP service on the loaded model and wind fields (JSON logs on stderr).
+    Serve(Box<crate::config::ServeArgs>),
+    /// Print the OpenAPI document (the committed openapi/flightrisk.json).
+    Openapi,
+    /// Wind-field tooling.
+    #[command(subcommand)]
+    Windfield(WindfieldCommand),
+    /// Energy-model tooling.
+    #[command(subcommand)]
+    Model(ModelCommand),
+    /// Replay the real Matrice 100 flights through the engine, compare predicted with measured
+    /// energy and flight time, and write models/VALIDATION.md and models/replay-routes.json.
+    Validate(model::ValidateArgs),
+}
+
+/// Parses the arguments, sets up logging and runs the command.
+pub fn main() -> Result<()> {
+    let cli = Cli::parse();
+    crate::telemetry::init(match cli.command {
+        Command::Serve(_) => crate::telemetry::Output::Service,
+        _ => crate::telemetry::Output::Tool,
+    });
+    run(cli)
+}
+
+/// Runs a parsed command line.
+pub fn run(cli: Cli) -> Result<()> {
+    let paths = &cli.paths;
+    match cli.command {
+        Command::Assess(args) => run::assess(paths, &args),
+        Command::Sweep(args) => run::sweep(paths, &args),
+        Command::Serve(args) => run::serve(paths, &args),
+        Command::Openapi => {
+            print!("{}", crate::api::openapi::openapi_json());
+            Ok(())
+        }
+        Command::Windfield(cmd) => windfield::run(paths, cmd),
+        Command::Model(cmd) => model::run(paths, cmd),
+        Command::Validate(args) => model::validate(paths, &args),
+    }
+}
+
+/// Writes pretty JSON with a final newline, creating the folder.
+fn write_json<T: serde::Serialize>(path: &Path, value: &T) -> Result<()> {
+    if let Some(dir) = path.parent() {
+        std::fs::create_dir_all(dir)?;
+    }
+    std::fs::write(path, serde_json::to_string_pretty(value)? + "\n")
+        .with_context(|| format!("writing {}", path.display()))
+}
+
+/// A file's text, or standard input for `-`.
+fn read_input(path: &Path) -> Result<String> {
+    if path == Path::new("-") {
+        Ok(std::io::read_to_string(std::io::stdin())?)
+    } else {
+        std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use clap::CommandFactory;
+
+    #[test]
+    fn the_command_line_is_well_formed() {
+        Cli::command().debug_assert();
+    }
+
+    #[test]
+    fn global_paths_come_before_or_after_the_command() {
+        let cli = Cli::try_parse_from([
+            "flightrisk",
+            "assess",
+            "req.json",
+            "--model",
+            "models/liu.json",
+        ])
+        .unwrap();
+        assert_eq!(cli.paths.model, Path::new("models/liu.json"));
+        let Command::Assess(a) = cli.command else {
+            panic!("not assess")
+        };
+        assert_eq!(a.request, Path::new("req.json"));
+    }
+}
