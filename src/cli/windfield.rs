@@ -19,7 +19,7 @@ pub enum WindfieldCommand {
         /// A seconds-long smoke case (2 buildings, 2 directions, coarse mesh, 10 iterations).
         #[arg(long)]
         tiny: bool,
-        /// Site folder to write (default windfields/<site>).
+        /// Site folder to write (default windfields/SITE).
         #[arg(long)]
         out: Option<PathBuf>,
         /// Where the OpenFOAM cases are written.
