@@ -5,12 +5,16 @@ use serde::Deserialize;
 use std::net::SocketAddr;
 use std::path::{Path, PathBuf};
 
-/// `flightrisk serve` flags; each also reads the environment variable it names. Unset ones fall
-/// back to the TOML file given by `--config`, then to [`ServerConfig::default`].
-#[derive(Debug, Clone, Default, clap::Args)]
+/// The service's settings as given: `flightrisk serve` flags (each also reads the environment
+/// variable it names) and, with the same type, the TOML file of `--config` (the same names in
+/// snake_case). Each setting is declared once, here; unset ones fall back from the flags to
+/// the file, then to [`ServerConfig::default`], which holds every default.
+#[derive(Debug, Clone, Default, clap::Args, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct ServeArgs {
     /// TOML file with any of the settings below (snake_case keys, e.g. `bind = "0.0.0.0:8080"`).
     #[arg(long, env = "FLIGHTRISK_CONFIG")]
+    #[serde(skip)]
     pub config: Option<PathBuf>,
     /// Address to listen on. Default 127.0.0.1:8080.
     #[arg(long, env = "FLIGHTRISK_BIND")]
@@ -18,15 +22,17 @@ pub struct ServeArgs {
     /// SQLite file holding the jobs. Default flightrisk-jobs.sqlite.
     #[arg(long, env = "FLIGHTRISK_DB")]
     pub db: Option<PathBuf>,
-    /// Comma-separated bearer API keys. Without keys the server listens on loopback only.
-    #[arg(long, env = "FLIGHTRISK_API_KEYS", hide_env_values = true)]
-    pub api_keys: Option<String>,
+    /// Comma-separated bearer API keys (a list in the file). Without keys the server listens
+    /// on loopback only.
+    #[arg(long, env = "FLIGHTRISK_API_KEYS", hide_env_values = true, value_parser = List::parse)]
+    pub api_keys: Option<List>,
     /// File with one API key per line (# comments allowed), added to `--api-keys`.
     #[arg(long, env = "FLIGHTRISK_API_KEYS_FILE")]
     pub api_keys_file: Option<PathBuf>,
-    /// Comma-separated origins allowed by CORS (`*` for any). Default: none.
-    #[arg(long, env = "FLIGHTRISK_CORS_ORIGINS")]
-    pub cors_origins: Option<String>,
+    /// Comma-separated origins allowed by CORS, `*` for any (a list in the file). Default:
+    /// none.
+    #[arg(long, env = "FLIGHTRISK_CORS_ORIGINS", value_parser = List::parse)]
+    pub cors_origins: Option<List>,
     /// Largest request body, bytes. Default 1048576.
     #[arg(long, env = "FLIGHTRISK_MAX_BODY_BYTES")]
     pub max_body_bytes: Option<usize>,
@@ -97,35 +103,30 @@ pub struct ServeArgs {
     pub threads: Option<usize>,
 }
 
-/// The TOML file: the same settings as [`ServeArgs`], API keys as a list.
-#[derive(Debug, Clone, Default, Deserialize)]
-#[serde(deny_unknown_fields)]
-struct FileConfig {
-    bind: Option<SocketAddr>,
-    db: Option<PathBuf>,
-    api_keys: Option<Vec<String>>,
-    api_keys_file: Option<PathBuf>,
-    cors_origins: Option<Vec<String>>,
-    max_body_bytes: Option<usize>,
-    max_routes: Option<usize>,
-    max_waypoints: Option<usize>,
-    max_runs_per_route: Option<usize>,
-    sync_max_runs: Option<usize>,
-    sync_max_flight_hours: Option<f64>,
-    job_max_flight_hours: Option<f64>,
-    max_run_hours: Option<f64>,
-    max_concurrent_sync: Option<usize>,
-    sweep_max_runs: Option<usize>,
-    max_queued_jobs: Option<usize>,
-    job_workers: Option<usize>,
-    request_timeout_s: Option<f64>,
-    body_timeout_s: Option<f64>,
-    header_read_timeout_s: Option<f64>,
-    max_connections: Option<usize>,
-    max_uri_bytes: Option<usize>,
-    shutdown_deadline_s: Option<f64>,
-    job_retention_s: Option<u64>,
-    threads: Option<usize>,
+/// A list setting: comma-separated on the command line and in the environment, a list (or
+/// one comma-separated string) in the TOML file. Blank items are dropped.
+#[derive(Debug, Clone, Default, PartialEq, Eq)]
+pub struct List(pub Vec<String>);
+
+impl List {
+    fn parse(s: &str) -> Result<Self, String> {
+        Ok(Self(split_list(s)))
+    }
+}
+
+impl<'de> Deserialize<'de> for List {
+    fn deserialize<D: serde::Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        #[derive(Deserialize)]
+        #[serde(untagged)]
+        enum Form {
+            Items(Vec<String>),
+            Joined(String),
+        }
+        Ok(match Form::deserialize(d)? {
+            Form::Items(items) => Self(split_list(&items.join(","))),
+            Form::Joined(s) => Self(split_list(&s)),
+        })
+    }
 }
 
 /// Resolved settings of the service.
@@ -240,35 +241,35 @@ impl ServerConfig {
                     path: path.display().to_string(),
                     source,
                 })?;
-                toml::from_str::<FileConfig>(&text).map_err(|e| ConfigError::Toml {
+                toml::from_str::<ServeArgs>(&text).map_err(|e| ConfigError::Toml {
                     path: path.display().to_string(),
                     source: Box::new(e),
                 })?
             }
-            None => FileConfig::default(),
+            None => ServeArgs::default(),
         };
         let d = Self::default();
-        let mut api_keys = match &args.api_keys {
-            Some(s) => split_list(s),
-            None => file.api_keys.clone().unwrap_or_default(),
-        };
-        if let Some(path) = args.api_keys_file.as_ref().or(file.api_keys_file.as_ref()) {
-            api_keys.extend(read_keys_file(path)?);
+        // Flag or environment, else the file.
+        macro_rules! given {
+            ($f:ident) => {
+                args.$f.clone().or(file.$f.clone())
+            };
         }
-        // Flag or environment, else the file, else the default.
+        // ... else the default.
         macro_rules! pick {
             ($f:ident) => {
-                args.$f.or(file.$f).unwrap_or(d.$f)
+                given!($f).unwrap_or(d.$f)
             };
+        }
+        let mut api_keys = given!(api_keys).map_or(d.api_keys, |l| l.0);
+        if let Some(path) = given!(api_keys_file) {
+            api_keys.extend(read_keys_file(&path)?);
         }
         let c = Self {
             bind: pick!(bind),
-            db_path: args.db.clone().or(file.db).unwrap_or(d.db_path),
+            db_path: given!(db).unwrap_or(d.db_path),
             api_keys,
-            cors_origins: match &args.cors_origins {
-                Some(s) => split_list(s),
-                None => file.cors_origins.unwrap_or_default(),
-            },
+            cors_origins: given!(cors_origins).map_or(d.cors_origins, |l| l.0),
             max_body_bytes: pick!(max_body_bytes),
             max_routes: pick!(max_routes),
             max_waypoints: pick!(max_waypoints),
@@ -288,7 +289,7 @@ impl ServerConfig {
             max_uri_bytes: pick!(max_uri_bytes),
             shutdown_deadline_s: pick!(shutdown_deadline_s),
             job_retention_s: pick!(job_retention_s),
-            threads: args.threads.or(file.threads),
+            threads: given!(threads),
         };
         c.validate()?;
         Ok(c)
@@ -418,6 +419,38 @@ mod tests {
         let e = ServerConfig::resolve(&args).unwrap_err().to_string();
         assert!(e.contains("max_rutes"), "{e}");
         std::fs::remove_dir_all(&dir).unwrap();
+    }
+
+    /// Lists read the same from a flag, a TOML list and a TOML string.
+    #[test]
+    fn list_settings_take_every_form() {
+        use clap::{Args, FromArgMatches};
+        let command = ServeArgs::augment_args(clap::Command::new("serve"));
+        let matches = command
+            .try_get_matches_from(["serve", "--api-keys", "k1, k2,", "--cors-origins", "*"])
+            .unwrap();
+        let flags = ServeArgs::from_arg_matches(&matches).unwrap();
+        let c = ServerConfig::resolve(&flags).unwrap();
+        assert_eq!(
+            (c.api_keys, c.cors_origins),
+            (vec!["k1".into(), "k2".into()], vec!["*".into()])
+        );
+        for toml in [
+            "cors_origins = [\"https://a.example\", \"https://b.example\"]",
+            "cors_origins = \"https://a.example, https://b.example\"",
+        ] {
+            let file: ServeArgs = toml::from_str(toml).unwrap();
+            assert_eq!(
+                file.cors_origins.unwrap().0,
+                ["https://a.example", "https://b.example"],
+                "{toml}"
+            );
+        }
+        let e = toml::from_str::<ServeArgs>("config = \"other.toml\"").unwrap_err();
+        assert!(
+            e.to_string().contains("config"),
+            "the file cannot name another file: {e}"
+        );
     }
 
     #[test]
