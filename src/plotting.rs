@@ -10,6 +10,23 @@ use std::ops::Range;
 use std::path::Path;
 use std::sync::Once;
 
+/// Why a plot was not made.
+#[derive(Debug, thiserror::Error)]
+pub enum PlotError {
+    #[error("font {path}: {reason}")]
+    Font { path: String, reason: String },
+    #[error("drawing: {0}")]
+    Draw(String),
+    #[error("PNG encoding: {0}")]
+    Encode(#[from] png::EncodingError),
+}
+
+impl<E: std::error::Error + Send + Sync> From<DrawingAreaErrorKind<E>> for PlotError {
+    fn from(e: DrawingAreaErrorKind<E>) -> Self {
+        PlotError::Draw(e.to_string())
+    }
+}
+
 /// A chart over a site's horizontal ENU plane, metres.
 pub type EnuChart<'a, DB> = ChartContext<'a, DB, Cartesian2d<RangedCoordf64, RangedCoordf64>>;
 
@@ -19,7 +36,7 @@ pub fn enu_chart<'a, DB: DrawingBackend>(
     caption: &str,
     east_m: Range<f64>,
     north_m: Range<f64>,
-) -> anyhow::Result<EnuChart<'a, DB>>
+) -> Result<EnuChart<'a, DB>, PlotError>
 where
     DB::ErrorType: 'static,
 {
@@ -41,7 +58,7 @@ where
 
 /// Registers the font plotters draws "sans-serif" text with: the file at `path`, or the
 /// embedded DejaVu Sans. Call before plotting; calling again with `None` is free.
-pub fn use_font(path: Option<&Path>) -> anyhow::Result<()> {
+pub fn use_font(path: Option<&Path>) -> Result<(), PlotError> {
     let Some(path) = path else {
         static EMBEDDED: Once = Once::new();
         EMBEDDED.call_once(|| {
@@ -50,11 +67,15 @@ pub fn use_font(path: Option<&Path>) -> anyhow::Result<()> {
         });
         return Ok(());
     };
-    let bytes = std::fs::read(path).map_err(|e| anyhow::anyhow!("font {}: {e}", path.display()))?;
+    let font_error = |reason: String| PlotError::Font {
+        path: path.display().to_string(),
+        reason,
+    };
+    let bytes = std::fs::read(path).map_err(|e| font_error(e.to_string()))?;
     register_font(
         "sans-serif",
         FontStyle::Normal,
         Box::leak(bytes.into_boxed_slice()),
     )
-    .map_err(|_| anyhow::anyhow!("font {} is not a usable TrueType font", path.display()))
+    .map_err(|_| font_error("not a usable TrueType font".into()))
 }

@@ -240,12 +240,26 @@ impl Server {
     }
 }
 
+/// Why the service did not start.
+#[derive(Debug, thiserror::Error)]
+pub enum StartError {
+    #[error(transparent)]
+    Store(#[from] crate::store::StoreError),
+    #[error("thread pool: {0}")]
+    Pool(#[from] rayon::ThreadPoolBuildError),
+    #[error("cannot listen on {bind}: {source}")]
+    Bind {
+        bind: std::net::SocketAddr,
+        source: std::io::Error,
+    },
+}
+
 /// Binds, starts the job workers and serves. The model and sites in `ctx` are loaded already.
 pub async fn start(
     config: ServerConfig,
     ctx: crate::assess::AssessContext,
     model_manifest: serde_json::Value,
-) -> anyhow::Result<Server> {
+) -> Result<Server, StartError> {
     let _ = prometheus();
     let config = Arc::new(config);
     let store = JobStore::open(&config.db_path)?;
@@ -272,8 +286,11 @@ pub async fn start(
     };
     let shutting_down = state.shutting_down.clone();
     let app = router(state, keys);
-    let listener = tokio::net::TcpListener::bind(bind).await?;
-    let addr = listener.local_addr()?;
+    let bind_error = |source| StartError::Bind { bind, source };
+    let listener = tokio::net::TcpListener::bind(bind)
+        .await
+        .map_err(bind_error)?;
+    let addr = listener.local_addr().map_err(bind_error)?;
     tracing::info!(%addr, threads = config.threads, "flightrisk listening");
     let (tx, rx) = tokio::sync::watch::channel(false);
     let limits = listener::ConnectionLimits {

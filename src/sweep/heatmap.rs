@@ -3,6 +3,7 @@
 
 use super::dto::{GoalStatus, SweepResult};
 use super::geojson::contour_polygons;
+use crate::plotting::PlotError;
 use crate::site::Site;
 use plotters::prelude::*;
 
@@ -32,7 +33,7 @@ fn risk_colour(t: f64) -> RGBColor {
 }
 
 /// PNG bytes of the sweep's map over `site`.
-pub fn sweep_png(result: &SweepResult, site: &Site) -> anyhow::Result<Vec<u8>> {
+pub fn sweep_png(result: &SweepResult, site: &Site) -> Result<Vec<u8>, PlotError> {
     crate::plotting::use_font(None)?;
     let (w, h) = (MAP_PX + LEGEND_PX, MAP_PX + 40);
     let mut rgb = vec![255u8; (w * h * 3) as usize];
@@ -45,7 +46,7 @@ pub fn sweep_png(result: &SweepResult, site: &Site) -> anyhow::Result<Vec<u8>> {
     Ok(out)
 }
 
-fn draw(rgb: &mut [u8], size: (u32, u32), r: &SweepResult, site: &Site) -> anyhow::Result<()> {
+fn draw(rgb: &mut [u8], size: (u32, u32), r: &SweepResult, site: &Site) -> Result<(), PlotError> {
     let root = BitMapBackend::with_buffer(rgb, size).into_drawing_area();
     root.fill(&WHITE)?;
     let (map_area, legend) = root.split_horizontally(MAP_PX);
@@ -147,7 +148,7 @@ fn clip_to_box(polygon: &[[f64; 2]], lo: [f64; 2], hi: [f64; 2]) -> Vec<(f64, f6
 fn draw_legend<DB: DrawingBackend>(
     area: &DrawingArea<DB, plotters::coord::Shift>,
     r: &SweepResult,
-) -> anyhow::Result<()>
+) -> Result<(), PlotError>
 where
     DB::ErrorType: 'static,
 {
