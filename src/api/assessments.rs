@@ -3,6 +3,7 @@
 use super::AppState;
 use super::extract::ApiJson;
 use super::jobs::{JobStatusDto, enqueue};
+use super::problem::shared::{JsonBodyProblems, Unauthorized};
 use super::problem::{ApiError, Problem};
 use crate::assess::dto::{AssessmentRequest, AssessmentResponse};
 use crate::assess::{FieldError, UseCaseError, simulated_flight_hours, validate_request};
@@ -27,10 +28,8 @@ use std::sync::atomic::AtomicBool;
     responses(
         (status = 200, description = "Per-route energy distribution and risk", body = AssessmentResponse,
          example = json!(super::examples::example_response())),
-        (status = 400, description = "Malformed body", body = Problem, content_type = "application/problem+json"),
-        (status = 401, description = "Missing or wrong API key", body = Problem, content_type = "application/problem+json"),
-        (status = 413, description = "Body too large", body = Problem, content_type = "application/problem+json"),
-        (status = 415, description = "Not JSON", body = Problem, content_type = "application/problem+json"),
+        JsonBodyProblems,
+        Unauthorized,
         (status = 422, description = "Invalid request, or too large for a synchronous answer", body = Problem, content_type = "application/problem+json"),
         (status = 429, description = "Saturated; retry later", body = Problem, content_type = "application/problem+json"),
         (status = 503, description = "Timed out or not ready", body = Problem, content_type = "application/problem+json"),
@@ -108,10 +107,8 @@ pub async fn create_assessment(
         (status = 202, description = "Job accepted", body = JobStatusDto,
          headers(("Location" = String, description = "The job's status URL"))),
         (status = 200, description = "Same Idempotency-Key and body as an earlier POST: that job", body = JobStatusDto),
-        (status = 400, description = "Malformed body", body = Problem, content_type = "application/problem+json"),
-        (status = 401, description = "Missing or wrong API key", body = Problem, content_type = "application/problem+json"),
-        (status = 413, description = "Body too large", body = Problem, content_type = "application/problem+json"),
-        (status = 415, description = "Not JSON", body = Problem, content_type = "application/problem+json"),
+        JsonBodyProblems,
+        Unauthorized,
         (status = 422, description = "Invalid request, or Idempotency-Key reused with another body", body = Problem, content_type = "application/problem+json"),
         (status = 429, description = "Queue full; retry later", body = Problem, content_type = "application/problem+json"),
     ),

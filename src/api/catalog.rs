@@ -1,7 +1,7 @@
 //! `GET /v1/sites` and `GET /v1/models`: what the service can assess with.
 
 use super::AppState;
-use super::problem::Problem;
+use super::problem::shared::Unauthorized;
 use axum::extract::State;
 use serde::{Deserialize, Serialize};
 use utoipa::ToSchema;
@@ -74,7 +74,7 @@ pub struct ModelDto {
     tag = "catalog",
     responses(
         (status = 200, body = Vec<SiteDto>),
-        (status = 401, body = Problem, content_type = "application/problem+json"),
+        Unauthorized,
     ),
     security(("bearer" = []), ())
 )]
@@ -121,7 +121,7 @@ pub async fn list_sites(State(state): State<AppState>) -> axum::Json<Vec<SiteDto
     tag = "catalog",
     responses(
         (status = 200, body = Vec<ModelDto>),
-        (status = 401, body = Problem, content_type = "application/problem+json"),
+        Unauthorized,
     ),
     security(("bearer" = []), ())
 )]

@@ -1,6 +1,7 @@
 //! `/v1/jobs`: status, result, cancel, list.
 
 use super::AppState;
+use super::problem::shared::Unauthorized;
 use super::problem::{ApiError, Problem};
 use crate::assess::dto::AssessmentResponse;
 use crate::jobs::JobError;
@@ -257,7 +258,7 @@ async fn load(state: &AppState, id: String) -> Result<JobRecord, ApiError> {
     params(("id" = String, Path, description = "Job id")),
     responses(
         (status = 200, body = JobStatusDto),
-        (status = 401, body = Problem, content_type = "application/problem+json"),
+        Unauthorized,
         (status = 404, body = Problem, content_type = "application/problem+json"),
     ),
     security(("bearer" = []), ())
@@ -363,7 +364,7 @@ pub struct ResultQuery {
             (PngImage = "image/png"),
         )),
         (status = 400, description = "Unreadable query", body = Problem, content_type = "application/problem+json"),
-        (status = 401, body = Problem, content_type = "application/problem+json"),
+        Unauthorized,
         (status = 404, body = Problem, content_type = "application/problem+json"),
         (status = 406, description = "This job's result has no such representation", body = Problem, content_type = "application/problem+json"),
         (status = 409, description = "Not successful (yet)", body = Problem, content_type = "application/problem+json"),
@@ -478,7 +479,7 @@ mod tests {
     params(("id" = String, Path, description = "Job id")),
     responses(
         (status = 200, description = "The job, now dismissed", body = JobStatusDto),
-        (status = 401, body = Problem, content_type = "application/problem+json"),
+        Unauthorized,
         (status = 404, body = Problem, content_type = "application/problem+json"),
         (status = 409, description = "Already finished", body = Problem, content_type = "application/problem+json"),
     ),
@@ -521,7 +522,7 @@ pub async fn delete_job(
     responses(
         (status = 200, body = JobList),
         (status = 400, description = "Unreadable query", body = Problem, content_type = "application/problem+json"),
-        (status = 401, body = Problem, content_type = "application/problem+json"),
+        Unauthorized,
         (status = 422, description = "limit or offset out of range", body = Problem, content_type = "application/problem+json"),
     ),
     security(("bearer" = []), ())

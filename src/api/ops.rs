@@ -1,6 +1,7 @@
 //! Operations endpoints: liveness, readiness, Prometheus metrics, and the request metrics layer.
 
 use super::AppState;
+use super::problem::shared::Unauthorized;
 use super::problem::{ApiError, Problem};
 use axum::extract::{MatchedPath, Request, State};
 use axum::http::{HeaderValue, header};
@@ -92,7 +93,7 @@ pub async fn readyz(State(state): State<AppState>) -> Result<axum::Json<Health>,
     tag = "operations",
     responses(
         (status = 200, description = "Prometheus text format", body = String, content_type = "text/plain"),
-        (status = 401, body = Problem, content_type = "application/problem+json"),
+        Unauthorized,
     ),
     security(("bearer" = []), ())
 )]

@@ -36,6 +36,54 @@ pub struct ProblemField {
 }
 
 /// Everything a handler can answer besides success.
+/// Problem responses several operations share, declared once for their `responses(...)`.
+pub mod shared {
+    use std::collections::BTreeMap;
+    use utoipa::openapi::{ContentBuilder, Ref, RefOr, Response, ResponseBuilder};
+
+    fn problem(description: &str) -> RefOr<Response> {
+        ResponseBuilder::new()
+            .description(description)
+            .content(
+                "application/problem+json",
+                ContentBuilder::new()
+                    .schema(Some(Ref::from_schema_name("Problem")))
+                    .build(),
+            )
+            .build()
+            .into()
+    }
+
+    fn map(items: &[(&str, &str)]) -> BTreeMap<String, RefOr<Response>> {
+        items
+            .iter()
+            .map(|(status, description)| (status.to_string(), problem(description)))
+            .collect()
+    }
+
+    /// 401 on every operation behind the API keys.
+    pub struct Unauthorized;
+
+    impl utoipa::IntoResponses for Unauthorized {
+        fn responses() -> BTreeMap<String, RefOr<Response>> {
+            map(&[("401", "Missing or wrong API key")])
+        }
+    }
+
+    /// 400, 413 and 415 of an operation that reads a JSON body.
+    pub struct JsonBodyProblems;
+
+    impl utoipa::IntoResponses for JsonBodyProblems {
+        fn responses() -> BTreeMap<String, RefOr<Response>> {
+            map(&[
+                ("400", "Malformed body"),
+                ("413", "Body too large"),
+                ("415", "Not JSON"),
+            ])
+        }
+    }
+}
+
 #[derive(Debug)]
 pub enum ApiError {
     /// The body is not the JSON the endpoint takes (syntax or shape).

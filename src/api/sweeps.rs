@@ -3,6 +3,7 @@
 use super::AppState;
 use super::extract::ApiJson;
 use super::jobs::{JobStatusDto, enqueue};
+use super::problem::shared::{JsonBodyProblems, Unauthorized};
 use super::problem::{ApiError, Problem};
 use crate::assess::FieldError;
 use crate::jobs::chunk_ranges;
@@ -29,10 +30,8 @@ use axum::response::Response;
         (status = 202, description = "Sweep accepted", body = JobStatusDto,
          headers(("Location" = String, description = "The job's status URL"))),
         (status = 200, description = "Same Idempotency-Key and body as an earlier POST: that job", body = JobStatusDto),
-        (status = 400, description = "Malformed body", body = Problem, content_type = "application/problem+json"),
-        (status = 401, description = "Missing or wrong API key", body = Problem, content_type = "application/problem+json"),
-        (status = 413, description = "Body too large", body = Problem, content_type = "application/problem+json"),
-        (status = 415, description = "Not JSON", body = Problem, content_type = "application/problem+json"),
+        JsonBodyProblems,
+        Unauthorized,
         (status = 422, description = "Invalid sweep, more runs than `sweep_max_runs`, or Idempotency-Key reused with another body", body = Problem, content_type = "application/problem+json"),
         (status = 429, description = "Queue full; retry later", body = Problem, content_type = "application/problem+json"),
     ),
