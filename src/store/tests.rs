@@ -2,14 +2,19 @@
 
 use super::*;
 
-fn temp_store() -> (SqliteStore, std::path::PathBuf) {
+/// A path no other test uses, for a database file.
+fn temp_path() -> std::path::PathBuf {
     static NEXT: std::sync::atomic::AtomicUsize = std::sync::atomic::AtomicUsize::new(0);
     let n = NEXT.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
-    let path = std::env::temp_dir().join(format!(
+    std::env::temp_dir().join(format!(
         "flightrisk-store-{}-{}-{n}.sqlite",
         std::process::id(),
         now_ms()
-    ));
+    ))
+}
+
+fn temp_store() -> (SqliteStore, std::path::PathBuf) {
+    let path = temp_path();
     (SqliteStore::open(&path).unwrap(), path)
 }
 
@@ -213,11 +218,7 @@ fn a_dismissed_running_job_stays_dismissed() {
 /// the refinery migration takes the file over and the job is still there.
 #[test]
 fn a_file_from_the_old_migration_ladder_opens_with_its_jobs() {
-    let path = std::env::temp_dir().join(format!(
-        "flightrisk-store-ladder-{}-{}.sqlite",
-        std::process::id(),
-        now_ms()
-    ));
+    let path = temp_path();
     {
         let conn = rusqlite::Connection::open(&path).unwrap();
         conn.execute_batch(include_str!("migrations/sqlite/V1__jobs_and_chunks.sql"))
@@ -248,11 +249,7 @@ fn a_file_from_the_old_migration_ladder_opens_with_its_jobs() {
 /// Processes starting together on a new file each run the migrations; all of them open it.
 #[test]
 fn concurrent_first_opens_all_succeed() {
-    let path = std::env::temp_dir().join(format!(
-        "flightrisk-store-race-{}-{}.sqlite",
-        std::process::id(),
-        now_ms()
-    ));
+    let path = temp_path();
     let barrier = std::sync::Arc::new(std::sync::Barrier::new(4));
     let opens: Vec<_> = (0..4)
         .map(|_| {
