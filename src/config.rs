@@ -95,6 +95,10 @@ pub struct ServeArgs {
     /// them (running jobs are re-queued either way). Default 30.
     #[arg(long, env = "FLIGHTRISK_SHUTDOWN_DEADLINE_S")]
     pub shutdown_deadline_s: Option<f64>,
+    /// Seconds a job or sweep chunk stays claimed by a worker that stopped renewing it (it
+    /// renews every third of this); another worker or replica then takes it over. Default 30.
+    #[arg(long, env = "FLIGHTRISK_LEASE_S")]
+    pub lease_s: Option<f64>,
     /// Seconds a finished job and its result are kept. Default 604800 (7 days).
     #[arg(long, env = "FLIGHTRISK_JOB_RETENTION_S")]
     pub job_retention_s: Option<u64>,
@@ -155,6 +159,7 @@ pub struct ServerConfig {
     pub max_connections: usize,
     pub max_uri_bytes: usize,
     pub shutdown_deadline_s: f64,
+    pub lease_s: f64,
     pub job_retention_s: u64,
     pub threads: Option<usize>,
 }
@@ -184,6 +189,7 @@ impl Default for ServerConfig {
             max_connections: 512,
             max_uri_bytes: 8192,
             shutdown_deadline_s: 30.0,
+            lease_s: 30.0,
             job_retention_s: 7 * 24 * 3600,
             threads: None,
         }
@@ -228,8 +234,8 @@ fn read_keys_file(path: &Path) -> Result<Vec<String>, ConfigError> {
         .collect())
 }
 
-/// Longest accepted `request_timeout_s`, `body_timeout_s`, `header_read_timeout_s` and
-/// `shutdown_deadline_s`, s.
+/// Longest accepted `request_timeout_s`, `body_timeout_s`, `header_read_timeout_s`,
+/// `shutdown_deadline_s` and `lease_s`, s.
 pub const MAX_REQUEST_TIMEOUT_S: f64 = 86_400.0;
 
 impl ServerConfig {
@@ -288,6 +294,7 @@ impl ServerConfig {
             max_connections: pick!(max_connections),
             max_uri_bytes: pick!(max_uri_bytes),
             shutdown_deadline_s: pick!(shutdown_deadline_s),
+            lease_s: pick!(lease_s),
             job_retention_s: pick!(job_retention_s),
             threads: given!(threads),
         };
@@ -342,6 +349,7 @@ impl ServerConfig {
             ("body_timeout_s", self.body_timeout_s),
             ("header_read_timeout_s", self.header_read_timeout_s),
             ("shutdown_deadline_s", self.shutdown_deadline_s),
+            ("lease_s", self.lease_s),
         ];
         for (field, v) in seconds {
             if !(v.is_finite() && v > 0.0 && v <= MAX_REQUEST_TIMEOUT_S) {
@@ -523,6 +531,7 @@ mod tests {
             ("max-connections", d.max_connections.to_string()),
             ("max-uri-bytes", d.max_uri_bytes.to_string()),
             ("shutdown-deadline-s", d.shutdown_deadline_s.to_string()),
+            ("lease-s", d.lease_s.to_string()),
             ("job-retention-s", d.job_retention_s.to_string()),
         ];
         let readme = include_str!("../README.md");

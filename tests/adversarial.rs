@@ -274,7 +274,8 @@ fn campus_sweep(goals: u64, runs: u64) -> Value {
 }
 
 /// SIGKILL while an assessment job runs, restart, SIGKILL while the sweep queued behind it
-/// runs, restart: both finish, and their results equal the CLI's for the same bodies (seeded
+/// runs, restart (each process taking over the last one's work when its lease runs out): both
+/// finish, and their results equal the CLI's for the same bodies (seeded
 /// runs, chunks done once and kept).
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn sigkill_during_a_job_and_a_sweep_loses_nothing() {
@@ -282,7 +283,9 @@ async fn sigkill_during_a_job_and_a_sweep_loses_nothing() {
     let db = temp_path("sigkill.sqlite");
     let job_body = hover_route(120.0, 600, 5);
     let sweep_body = campus_sweep(60, 100);
-    let server = Server::start(&data, &db, &[]).await;
+    // A killed process's jobs and chunks are taken over when their 2 s leases run out.
+    const LEASE: &[&str] = &["--lease-s", "2"];
+    let server = Server::start(&data, &db, LEASE).await;
     let job: Value = server
         .post("/v1/assessment-jobs", &job_body)
         .await
@@ -300,18 +303,24 @@ async fn sigkill_during_a_job_and_a_sweep_loses_nothing() {
     let seen = server.wait_for(job_id, running, 120).await;
     assert!(running(&seen), "{seen}");
     server.sigkill();
-    let server = Server::start(&data, &db, &[]).await;
+    // The new process takes the sweep at once and the job when its lease has run out (or the
+    // other way round, if the lease ran out before it started).
+    let server = Server::start(&data, &db, LEASE).await;
     let seen = server.wait_for(sweep_id, running, 300).await;
     assert!(running(&seen), "{seen}");
-    let job_done = server.get(&format!("/v1/jobs/{job_id}")).await;
-    assert_eq!(job_done["status"], "successful", "{job_done}");
-    assert_eq!(job_done["attempts"], 2, "{job_done}");
     server.sigkill();
-    let server = Server::start(&data, &db, &[]).await;
+    let server = Server::start(&data, &db, LEASE).await;
     let done = server
         .wait_for(sweep_id, |j| j["status"] == "successful", 600)
         .await;
     assert_eq!(done["status"], "successful", "{done}");
+    let job_done = server
+        .wait_for(job_id, |j| j["status"] == "successful", 300)
+        .await;
+    assert_eq!(job_done["status"], "successful", "{job_done}");
+    // Run by the first process and by whichever took it over; one worker each, so the second
+    // process ran it to its end before or after its sweep.
+    assert_eq!(job_done["attempts"], 2, "{job_done}");
     let job_result = server.get(&format!("/v1/jobs/{job_id}/result")).await;
     let sweep_result = server.get(&format!("/v1/jobs/{sweep_id}/result")).await;
     drop(server);

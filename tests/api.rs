@@ -708,7 +708,8 @@ async fn jobs_survive_shutdown_and_crash() {
     assert_eq!(done["status"], "successful", "{done}");
     assert_eq!(done["attempts"], 2);
     let db = app.stop().await;
-    // A crash leaves a job marked running; the next start re-queues and finishes it.
+    // A crash leaves a job marked running under a lease nobody renews; once it runs out, the
+    // next start takes the job over and finishes it.
     {
         let mut store = flightrisk::store::SqliteStore::open(&db).unwrap();
         let request = serde_json::to_string(&request(32, 9)).unwrap();
@@ -721,7 +722,7 @@ async fn jobs_survive_shutdown_and_crash() {
                 10,
             )
             .unwrap();
-        store.claim_next().unwrap().unwrap();
+        store.claim_next("vanished", -1).unwrap().unwrap();
     }
     let app = spawn_app(ServerConfig::default(), Some(db)).await;
     let done = app.wait_for("crashed", |s| s == "successful", 60).await;
@@ -1037,7 +1038,7 @@ async fn a_sweep_failed_by_a_helper_frees_its_owner() {
         "running"
     );
     let mut helper = flightrisk::store::SqliteStore::open(&app.db).unwrap();
-    let claim = helper.claim_chunk(Some(&id), 3_600_000).unwrap();
+    let claim = helper.claim_chunk(Some(&id), "helper", 3_600_000).unwrap();
     assert!(
         claim.is_some(),
         "the owner took every chunk before the helper could"
@@ -1052,7 +1053,7 @@ async fn a_sweep_failed_by_a_helper_frees_its_owner() {
         tokio::time::sleep(Duration::from_millis(50)).await;
     }
     tokio::time::sleep(Duration::from_millis(300)).await;
-    helper.finish(&id, Err("a helper failed")).unwrap();
+    assert!(helper.finish(&id, None, Err("a helper failed")).unwrap());
     drop(helper);
     let next: Value = app
         .post("/v1/assessment-jobs", &request(32, 2))

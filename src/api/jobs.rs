@@ -5,7 +5,7 @@ use super::problem::shared::Unauthorized;
 use super::problem::{ApiError, Problem};
 use crate::assess::dto::AssessmentResponse;
 use crate::jobs::JobError;
-use crate::store::{Insert, JobKind, JobRecord, JobStatus};
+use crate::store::{Insert, JobKind, JobRecord, JobStatus, NewJob};
 use axum::extract::rejection::PathRejection;
 use axum::extract::{Path, Query, State};
 use axum::http::{HeaderMap, HeaderValue, StatusCode, header};
@@ -216,7 +216,14 @@ pub(super) async fn enqueue<T: Serialize>(
     let max_queued = state.config.max_queued_jobs;
     let outcome = state
         .store
-        .call(move |s| s.insert_chunked(&id, kind, &body, key.as_deref(), max_queued, &chunks))
+        .insert(NewJob {
+            id,
+            kind,
+            request: body,
+            idempotency_key: key,
+            max_waiting: max_queued,
+            chunks,
+        })
         .await?;
     let (job, status) = match outcome {
         Insert::QueueFull { waiting } => {
@@ -242,10 +249,9 @@ pub(super) async fn enqueue<T: Serialize>(
 }
 
 async fn load(state: &AppState, id: String) -> Result<JobRecord, ApiError> {
-    let key = id.clone();
     state
         .store
-        .call(move |s| s.get(&key))
+        .get(&id)
         .await?
         .ok_or_else(|| ApiError::NotFound(format!("no job '{id}'")))
 }
@@ -497,10 +503,9 @@ pub async fn delete_job(
             before.status.as_str()
         )));
     }
-    let key = id.clone();
     let after = state
         .store
-        .call(move |s| s.dismiss(&key))
+        .dismiss(&id)
         .await?
         .ok_or_else(|| ApiError::NotFound(format!("no job '{id}'")))?;
     state.runner.cancel(&id);
@@ -553,10 +558,7 @@ pub async fn list_jobs(
         paging.kind.map(JobKind::from),
         paging.status.map(JobStatus::from),
     );
-    let (jobs, total) = state
-        .store
-        .call(move |s| s.list(kind, status, limit, offset))
-        .await?;
+    let (jobs, total) = state.store.list(kind, status, limit, offset).await?;
     let filters: String = [
         kind.map(|k| format!("&kind={}", k.as_str())),
         status.map(|s| format!("&status={}", s.as_str())),

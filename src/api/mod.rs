@@ -262,10 +262,11 @@ pub async fn start(
 ) -> Result<Server, StartError> {
     let _ = prometheus();
     let config = Arc::new(config);
-    let store = JobStore::open(&config.db_path)?;
+    let store = JobStore::open_sqlite(&config.db_path)?;
     let engine = Engine::new(ctx, config.threads)?;
-    let runner = JobRunner::new(store.clone(), engine.clone()).await?;
+    let runner = JobRunner::new(store.clone(), engine.clone(), config.lease_s);
     let workers = runner.spawn_workers(config.job_workers);
+    let leases = runner.spawn_lease_keeper();
     let retention = runner.spawn_retention(config.job_retention_s);
     let keys = ApiKeys::new(&config.api_keys);
     let bind = config.effective_bind();
@@ -308,6 +309,7 @@ pub async fn start(
         let ((), ()) = tokio::join!(listener::serve(listener, app, limits, rx, deadline), flag);
         runner.shutdown(workers).await;
         retention.abort();
+        leases.abort();
         Ok(())
     });
     Ok(Server {

@@ -77,7 +77,7 @@ pub async fn readyz(State(state): State<AppState>) -> Result<axum::Json<Health>,
     }
     state
         .store
-        .call(|s| s.count_by_status())
+        .ping()
         .await
         .map_err(|e| ApiError::Unavailable(format!("job store: {e}")))?;
     Ok(axum::Json(Health {
@@ -98,7 +98,7 @@ pub async fn readyz(State(state): State<AppState>) -> Result<axum::Json<Health>,
     security(("bearer" = []), ())
 )]
 pub async fn metrics_text(State(state): State<AppState>) -> Result<Response, ApiError> {
-    let counts = state.store.call(|s| s.count_by_status()).await?;
+    let counts = state.store.count_by_status().await?;
     for (status, n) in &counts {
         metrics::gauge!("flightrisk_jobs", "state" => status.as_str()).set(*n as f64);
     }

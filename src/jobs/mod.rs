@@ -1,10 +1,12 @@
 //! Durable background jobs: kinds with stable names, the workers that claim them from the
 //! [`JobStore`], run them on the [`Engine`], and record the outcome.
 //!
-//! Durability: a job is in the database before its 202 is sent; a worker claims it atomically;
-//! at shutdown running jobs go back to `accepted`, and at start-up any job left `running` (a
-//! crash) is re-queued, so no accepted job is lost. Runs are seeded, so a re-run gives the same
-//! result.
+//! Durability: a job is in the database before its 202 is sent; a worker claims it atomically
+//! under a lease that this process renews while it runs the job; at shutdown running jobs go
+//! back to `accepted`, and a job whose process vanished (a crash, a killed replica) is taken
+//! over by any worker of any process once its lease runs out, so no accepted job is lost and
+//! no process takes over a job another one is still running. Runs are seeded, so a re-run
+//! gives the same result.
 
 mod engine;
 mod sweep;
@@ -58,6 +60,10 @@ impl Live {
 /// The workers and what they are running.
 pub struct JobRunner {
     store: JobStore,
+    /// This process's name on the leases it holds (host, pid and a random tag).
+    owner: String,
+    /// How long a job or chunk stays claimed without renewal, ms.
+    lease_ms: i64,
     engine: Engine,
     notify: Notify,
     live: Mutex<HashMap<String, Live>>,
@@ -67,23 +73,26 @@ pub struct JobRunner {
 }
 
 impl JobRunner {
-    /// Re-queues jobs a previous process left running, then returns the runner (no workers yet).
-    pub async fn new(store: JobStore, engine: Engine) -> Result<Arc<Self>, StoreError> {
-        let requeued = store.call(|s| s.requeue_all_running()).await?;
-        if requeued > 0 {
-            tracing::warn!(
-                requeued,
-                "jobs interrupted by the last shutdown are queued again"
-            );
-        }
-        Ok(Arc::new(Self {
+    /// The runner of this process (no workers yet); jobs and chunks it claims are leased for
+    /// `lease_s`.
+    pub fn new(store: JobStore, engine: Engine, lease_s: f64) -> Arc<Self> {
+        let owner = process_name();
+        tracing::info!(%owner, lease_s, "job runner ready");
+        Arc::new(Self {
             store,
+            owner,
+            lease_ms: (lease_s * 1000.0).round() as i64,
             engine,
             notify: Notify::new(),
             live: Mutex::new(HashMap::new()),
             sweep_plans: Mutex::new(Vec::new()),
             stop: watch::channel(false).0,
-        }))
+        })
+    }
+
+    /// The name this process's leases carry.
+    pub fn owner(&self) -> &str {
+        &self.owner
     }
 
     /// Starts `n` workers.
@@ -136,7 +145,7 @@ impl JobRunner {
     async fn worker(self: Arc<Self>, index: usize) {
         let mut stop = self.stop.subscribe();
         while !self.stopping() {
-            match self.store.call(|s| s.claim_next()).await {
+            match self.store.claim_next(&self.owner, self.lease_ms).await {
                 Ok(Some(job)) => self.run(job).await,
                 Ok(None) => {
                     match self.help_with_a_chunk().await {
@@ -175,11 +184,11 @@ impl JobRunner {
                     elapsed_s = started.elapsed().as_secs_f64(),
                     "job successful"
                 );
-                self.store.call(move |s| s.finish(&id, Ok(&result))).await
+                self.record(&id, Ok(result)).await
             }
             Err(UseCaseError::Cancelled) if self.stopping() => {
                 tracing::info!("job interrupted by shutdown; queued again");
-                self.store.call(move |s| s.requeue(&id)).await
+                self.store.requeue(&id, &self.owner).await
             }
             Err(UseCaseError::Cancelled) => {
                 tracing::info!("job dismissed");
@@ -191,13 +200,20 @@ impl JobRunner {
             }
             Err(e) => {
                 tracing::warn!(error = %e, "job failed");
-                let error = stored_failure(&e);
-                self.store.call(move |s| s.finish(&id, Err(&error))).await
+                self.record(&id, Err(stored_failure(&e))).await
             }
         };
         if let Err(e) = write {
             tracing::error!(error = %e, "cannot record the job's outcome");
         }
+    }
+
+    /// Stores the outcome of a job this process holds.
+    async fn record(&self, id: &str, outcome: Result<String, String>) -> Result<(), StoreError> {
+        if !self.store.finish(id, Some(&self.owner), outcome).await? {
+            tracing::info!("outcome not stored: the job was dismissed or taken over meanwhile");
+        }
+        Ok(())
     }
 
     /// Registers a job running in this process, for cancellation and live progress. A job
@@ -246,15 +262,19 @@ impl JobRunner {
     /// store, not this process's cancel flag alone, says whether a job is wanted (a dismissal
     /// can land before the worker registered the job, or on another replica).
     async fn tick(&self, job_id: &str, live: &Live, chunk: Option<i64>) {
-        let (id, value) = (job_id.to_string(), live.progress());
-        let wanted = self
-            .store
-            .call(move |s| {
-                let running = s.set_progress(&id, value)?;
-                let leased = chunk.map_or(Ok(true), |k| s.renew_chunk(&id, k, sweep::LEASE_MS))?;
-                Ok(running && leased)
-            })
-            .await;
+        let wanted = async {
+            let running = self.store.set_progress(job_id, live.progress()).await?;
+            let leased = match chunk {
+                Some(k) => {
+                    self.store
+                        .renew_chunk(job_id, k, &self.owner, self.lease_ms)
+                        .await?
+                }
+                None => true,
+            };
+            Ok::<_, StoreError>(running && leased)
+        }
+        .await;
         match wanted {
             Ok(true) => {}
             Ok(false) => live.cancel.store(true, Ordering::Relaxed),
@@ -292,6 +312,42 @@ impl JobRunner {
         serde_json::to_string(&result).map_err(UseCaseError::stored("result"))
     }
 
+    /// Renews the leases of the jobs this process runs, three times per lease, until shutdown;
+    /// a job whose lease cannot be renewed (dismissed, or taken over after this process
+    /// stalled past its lease) is cancelled here.
+    pub fn spawn_lease_keeper(self: &Arc<Self>) -> tokio::task::JoinHandle<()> {
+        let me = self.clone();
+        tokio::spawn(async move {
+            let mut stop = me.stop.subscribe();
+            let period = Duration::from_millis((me.lease_ms / 3).max(1) as u64);
+            let mut tick = tokio::time::interval(period);
+            loop {
+                tokio::select! {
+                    _ = tick.tick() => {}
+                    _ = stop.changed() => return,
+                }
+                for (id, live) in me.owned_jobs() {
+                    match me.store.renew_job(&id, &me.owner, me.lease_ms).await {
+                        Ok(true) => {}
+                        Ok(false) => live.cancel.store(true, Ordering::Relaxed),
+                        Err(e) => tracing::warn!(job_id = %id, error = %e, "cannot renew a lease"),
+                    }
+                }
+            }
+        })
+    }
+
+    /// The jobs (not helpers' chunks, which renew their own leases) this process runs.
+    fn owned_jobs(&self) -> Vec<(String, Live)> {
+        self.live
+            .lock()
+            .expect("live jobs")
+            .iter()
+            .filter(|(key, _)| !key.contains('/'))
+            .map(|(key, live)| (key.clone(), live.clone()))
+            .collect()
+    }
+
     /// Deletes finished jobs older than the retention, every minute, until shutdown.
     pub fn spawn_retention(self: &Arc<Self>, retention_s: u64) -> tokio::task::JoinHandle<()> {
         let me = self.clone();
@@ -304,11 +360,7 @@ impl JobRunner {
                     _ = stop.changed() => return,
                 }
                 let cutoff = now_ms() - (retention_s as i64).saturating_mul(1000);
-                match me
-                    .store
-                    .call(move |s| s.purge_finished_before(cutoff))
-                    .await
-                {
+                match me.store.purge_finished_before(cutoff).await {
                     Ok(0) => {}
                     Ok(n) => tracing::info!(purged = n, "expired jobs deleted"),
                     Err(e) => tracing::warn!(error = %e, "cannot purge expired jobs"),
@@ -335,6 +387,19 @@ fn record_outcome(job: &JobRecord, outcome: &Result<String, UseCaseError>, secon
     metrics::counter!("flightrisk_job_outcomes_total", "kind" => kind, "outcome" => ended)
         .increment(1);
     metrics::histogram!("flightrisk_job_attempt", "kind" => kind).record(job.attempts as f64);
+}
+
+/// This process's lease name: host, process id and a random tag (a restarted container keeps
+/// its host name and often its pid).
+fn process_name() -> String {
+    let host = std::fs::read_to_string("/proc/sys/kernel/hostname")
+        .ok()
+        .or_else(|| std::env::var("HOSTNAME").ok())
+        .map(|h| h.trim().to_string())
+        .filter(|h| !h.is_empty())
+        .unwrap_or_else(|| "host".into());
+    let tag = &uuid::Uuid::new_v4().simple().to_string()[..6];
+    format!("{host}-{}-{tag}", std::process::id())
 }
 
 /// The stored form of a failure: a [`JobError`] as JSON, with a public message only (what

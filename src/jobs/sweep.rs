@@ -1,6 +1,7 @@
 //! Sweep jobs, run chunk by chunk: the worker that claimed the job works through its chunks,
-//! idle workers (of this or another replica) take chunks of running sweeps, and whoever
-//! finds every chunk done assembles the result. Finished chunks stay in the store, so a
+//! idle workers (of this or another replica) take chunks of running sweeps, and the job's
+//! worker assembles the result once every chunk is done (if it vanished, whoever takes the job
+//! over when its lease runs out). Finished chunks stay in the store, so a taken-over or
 //! restarted sweep redoes only the goals that were not done.
 
 use super::{JobRunner, Lane, Live, POLL_PERIOD, UseCaseError};
@@ -13,8 +14,6 @@ use std::sync::atomic::Ordering;
 /// Goals per chunk: a few seconds of work at 200 runs per goal on two cores, so a restart
 /// loses little and progress moves often.
 pub const GOALS_PER_CHUNK: usize = 16;
-/// A chunk not renewed for this long is taken over by another worker.
-pub(super) const LEASE_MS: i64 = 60_000;
 
 /// The chunks of a sweep with `goals` goals.
 pub fn chunk_ranges(goals: usize) -> Vec<Range<usize>> {
@@ -81,10 +80,9 @@ impl JobRunner {
             if live.cancelled() {
                 return Err(UseCaseError::Cancelled);
             }
-            let id = job.id.clone();
             match self
                 .store
-                .call(move |s| s.claim_chunk(Some(&id), LEASE_MS))
+                .claim_chunk(Some(&job.id), &self.owner, self.lease_ms)
                 .await?
             {
                 Some(claim) => self.run_chunk(&sweep, claim, live).await?,
@@ -101,14 +99,16 @@ impl JobRunner {
 
     /// Takes a chunk of any running sweep (an idle worker helping); true if it found one.
     pub(super) async fn help_with_a_chunk(&self) -> Result<bool, UseCaseError> {
-        let Some(claim) = self.store.call(|s| s.claim_chunk(None, LEASE_MS)).await? else {
+        let Some(claim) = self
+            .store
+            .claim_chunk(None, &self.owner, self.lease_ms)
+            .await?
+        else {
             return Ok(false);
         };
-        let id = claim.job_id.clone();
-        let Some(job) = self.store.call(move |s| s.get(&id)).await? else {
+        let Some(job) = self.store.get(&claim.job_id).await? else {
             return Ok(true);
         };
-        let started = std::time::Instant::now();
         let (job_id, chunk) = (claim.job_id.clone(), claim.chunk);
         // Tracked under its own key: shutdown interrupts it; a dismissal reaches it through
         // the lease renewal.
@@ -116,13 +116,7 @@ impl JobRunner {
         let live = self.track(&key);
         let outcome = async {
             let sweep = self.load_sweep(&job).await?;
-            self.run_chunk(&sweep, claim, &live).await?;
-            // The last chunk done: finish the job here, in case its owner is gone.
-            if let Assembly::Done(result) = self.try_assemble(&job, &sweep, started).await? {
-                let id = job.id.clone();
-                self.store.call(move |s| s.finish(&id, Ok(&result))).await?;
-            }
-            Ok::<_, UseCaseError>(())
+            self.run_chunk(&sweep, claim, &live).await
         }
         .await;
         self.untrack(&key);
@@ -133,11 +127,7 @@ impl JobRunner {
                 // worker, so the job fails instead of its chunk going round again.
                 tracing::warn!(job_id = %job_id, chunk, error = %e, "sweep chunk failed; failing the job");
                 let error = super::stored_failure(&e);
-                if let Err(e) = self
-                    .store
-                    .call(move |s| s.finish(&job_id, Err(&error)))
-                    .await
-                {
+                if let Err(e) = self.store.finish(&job_id, None, Err(error)).await {
                     tracing::error!(error = %e, "cannot record the job's failure");
                 }
             }
@@ -153,8 +143,7 @@ impl JobRunner {
         claim: ChunkClaim,
         live: &Live,
     ) -> Result<(), UseCaseError> {
-        let id = claim.job_id.clone();
-        let before = self.store.call(move |s| s.chunk_progress(&id)).await?;
+        let before = self.store.chunk_progress(&claim.job_id).await?;
         let total = before.items.max(1) as f64;
         live.set_progress(before.done_items as f64 / total);
         let (req, plan, range) = (sweep.req.clone(), sweep.plan.clone(), claim.items.clone());
@@ -175,8 +164,9 @@ impl JobRunner {
             Ok(Err(sweep_error)) => sweep_error,
             Err(panic) => UseCaseError::Task(panic),
         };
-        let (id, k) = (claim.job_id.clone(), claim.chunk);
-        self.store.call(move |s| s.release_chunk(&id, k)).await?;
+        self.store
+            .release_chunk(&claim.job_id, claim.chunk, &self.owner)
+            .await?;
         Err(failure)
     }
 
@@ -188,9 +178,8 @@ impl JobRunner {
     ) -> Result<(), UseCaseError> {
         let runs: u64 = goals.iter().map(|g| g.runs).sum();
         let json = serde_json::to_string(&goals).map_err(UseCaseError::stored("chunk"))?;
-        let (id, k) = (claim.job_id.clone(), claim.chunk);
         self.store
-            .call(move |s| s.complete_chunk(&id, k, &json))
+            .complete_chunk(&claim.job_id, claim.chunk, &self.owner, json)
             .await?;
         metrics::counter!("flightrisk_mc_runs_total").increment(runs);
         metrics::counter!("flightrisk_sweep_goals_total").increment(claim.items.len() as u64);
@@ -204,8 +193,7 @@ impl JobRunner {
         sweep: &LoadedSweep,
         started: std::time::Instant,
     ) -> Result<Assembly, UseCaseError> {
-        let id = job.id.clone();
-        let progress = self.store.call(move |s| s.chunk_progress(&id)).await?;
+        let progress = self.store.chunk_progress(&job.id).await?;
         if progress.chunks == 0 {
             // Finishing a job deletes its chunks: another worker got there first.
             return Ok(Assembly::FinishedElsewhere);
@@ -213,20 +201,14 @@ impl JobRunner {
         if !progress.all_done() {
             // A helper that failed the job (or a dismissal) leaves chunks undone for good:
             // waiting is only worth it while the job still runs.
-            let id = job.id.clone();
-            let status = self
-                .store
-                .call(move |s| s.get(&id))
-                .await?
-                .map(|j| j.status);
+            let status = self.store.get(&job.id).await?.map(|j| j.status);
             return Ok(if status == Some(JobStatus::Running) {
                 Assembly::Pending
             } else {
                 Assembly::FinishedElsewhere
             });
         }
-        let id = job.id.clone();
-        let chunks = self.store.call(move |s| s.chunk_results(&id)).await?;
+        let chunks = self.store.chunk_results(&job.id).await?;
         let (req, plan) = (sweep.req.clone(), sweep.plan.clone());
         let wall_s = started.elapsed().as_secs_f64();
         // Parsing, the map (cells x goals) and serialising take a while for big sweeps: off the

@@ -1,28 +1,33 @@
 //! The job store: the only module with SQL. Jobs, their chunks and their outcomes live in a
-//! database so that an accepted job survives the process; today that is one SQLite file
-//! ([`SqliteStore`]). Calls are synchronous and short; async callers run them through
-//! [`JobStore::call`], on tokio's blocking pool, so the runtime never waits on disk.
+//! database so that an accepted job survives the process: one SQLite file ([`SqliteStore`],
+//! the embedded default, for one host) or a PostgreSQL database ([`PgStore`]) that several
+//! replicas share. [`JobStore`] is the one interface the service uses, whichever is behind it;
+//! the same behaviour tests run against both.
 //!
-//! A job may be split into chunks (e.g. the goals of a sweep): a worker claims one chunk at a
-//! time under a lease it renews while working, so several workers share a job, a chunk whose
-//! worker vanished is taken over when its lease runs out, and finished chunks are kept: a
-//! restarted job redoes only what was not done.
+//! A worker claims a job under a lease it renews while it works; a job whose worker vanished
+//! (a crash, a killed replica) is taken over by any worker once its lease runs out, and no
+//! process takes over a job whose worker is alive. A job may be split into chunks (e.g. the
+//! goals of a sweep), leased the same way, so several workers share a job, and finished
+//! chunks are kept: a taken-over job redoes only what was not done.
 //!
-//! Files: [`model`] (what is stored: kinds, statuses, records), [`sqlite`] (queries and
-//! migrations of the SQLite backend), `migrations/` (the SQL, applied by refinery).
+//! Files: [`model`] (what is stored: kinds, statuses, records), [`sqlite`] and [`postgres`]
+//! (each backend's queries and migrations), `migrations/` (the SQL, applied by refinery).
 
 pub mod model;
+pub mod postgres;
 pub mod sqlite;
 
 pub use model::{ChunkClaim, ChunkProgress, ChunkStatus, Insert, JobKind, JobRecord, JobStatus};
+pub use postgres::{PgStore, PoolSettings};
 pub use sqlite::SqliteStore;
 
-use std::path::Path;
+use std::ops::Range;
+use std::path::{Path, PathBuf};
 use std::sync::{Arc, Mutex};
 use std::time::{SystemTime, UNIX_EPOCH};
 
-/// Times the process may die under one job (the job found running at start-up) before the job
-/// fails instead of being run again. A clean shutdown's re-queue does not count.
+/// Times a job's worker may vanish under it (its lease ran out: a crash, a killed replica)
+/// before the job fails instead of being run again. A clean shutdown's re-queue does not count.
 pub const MAX_LOST_ATTEMPTS: i64 = 3;
 
 /// The public reason of a job that used up its lost attempts.
@@ -55,34 +60,301 @@ pub fn now_ms() -> i64 {
         .map_or(0, |d| d.as_millis() as i64)
 }
 
-/// The store shared by the async service: every call runs on tokio's blocking pool.
+/// A job to store.
+#[derive(Debug, Clone)]
+pub struct NewJob {
+    pub id: String,
+    pub kind: JobKind,
+    /// The request body, JSON.
+    pub request: String,
+    pub idempotency_key: Option<String>,
+    /// Refused ([`Insert::QueueFull`]) when this many jobs already wait.
+    pub max_waiting: usize,
+    /// The items of each chunk, if the job is split (a sweep's goals).
+    pub chunks: Vec<Range<usize>>,
+}
+
+/// Where the jobs live: `--db` is a file path (SQLite) or a `postgres://` URL.
+#[derive(Clone, PartialEq, Eq)]
+pub enum StoreLocation {
+    Sqlite(PathBuf),
+    Postgres(String),
+}
+
+impl StoreLocation {
+    pub fn parse(db: &str) -> Self {
+        if db.starts_with("postgres://") || db.starts_with("postgresql://") {
+            Self::Postgres(db.to_owned())
+        } else {
+            Self::Sqlite(PathBuf::from(db))
+        }
+    }
+}
+
+impl std::fmt::Display for StoreLocation {
+    /// The location as it may be logged: a URL's password is replaced by `***`.
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Self::Sqlite(path) => write!(f, "{}", path.display()),
+            Self::Postgres(url) => f.write_str(&redact_password(url)),
+        }
+    }
+}
+
+impl std::fmt::Debug for StoreLocation {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "StoreLocation({self})")
+    }
+}
+
+/// `postgres://user:secret@host/db` as `postgres://user:***@host/db`.
+fn redact_password(url: &str) -> String {
+    let Some((scheme, rest)) = url.split_once("://") else {
+        return url.to_owned();
+    };
+    let authority_end = rest.find(['/', '?']).unwrap_or(rest.len());
+    let (authority, tail) = rest.split_at(authority_end);
+    match authority.rsplit_once('@') {
+        Some((userinfo, host)) => match userinfo.split_once(':') {
+            Some((user, _)) => format!("{scheme}://{user}:***@{host}{tail}"),
+            None => url.to_owned(),
+        },
+        None => url.to_owned(),
+    }
+}
+
+/// The store the service uses, whichever database is behind it. Every operation is one short
+/// transaction; SQLite's run on tokio's blocking pool, so the runtime never waits on disk.
 #[derive(Clone)]
 pub struct JobStore {
-    inner: Arc<Mutex<SqliteStore>>,
+    backend: Backend,
+}
+
+#[derive(Clone)]
+enum Backend {
+    Sqlite(Arc<Mutex<SqliteStore>>),
+    Postgres(PgStore),
+}
+
+/// Runs `f` on the SQLite store off the async runtime.
+async fn blocking<T, F>(db: &Arc<Mutex<SqliteStore>>, f: F) -> Result<T, StoreError>
+where
+    T: Send + 'static,
+    F: FnOnce(&mut SqliteStore) -> Result<T, StoreError> + Send + 'static,
+{
+    let db = db.clone();
+    tokio::task::spawn_blocking(move || {
+        let mut store = db
+            .lock()
+            .map_err(|_| StoreError::Failed("store lock poisoned".into()))?;
+        f(&mut store)
+    })
+    .await
+    .map_err(|e| StoreError::Failed(format!("store task: {e}")))?
+}
+
+/// One operation on whichever backend: both backends have the method `$call` names, with the
+/// same parameters; SQLite's (synchronous) runs off the runtime, PostgreSQL's is awaited.
+macro_rules! on_backend {
+    ($self:ident, |$s:ident| $call:expr) => {
+        match &$self.backend {
+            Backend::Sqlite(db) => blocking(db, move |$s| $call).await,
+            Backend::Postgres($s) => $call.await,
+        }
+    };
 }
 
 impl JobStore {
-    pub fn open(path: &Path) -> Result<Self, StoreError> {
+    /// Opens (creating and migrating) the store at `location`; `pool` sizes PostgreSQL's
+    /// connection pool.
+    pub async fn open(location: &StoreLocation, pool: PoolSettings) -> Result<Self, StoreError> {
+        match location {
+            StoreLocation::Sqlite(path) => {
+                let path = path.clone();
+                tokio::task::spawn_blocking(move || Self::open_sqlite(&path))
+                    .await
+                    .map_err(|e| StoreError::Failed(format!("store task: {e}")))?
+            }
+            StoreLocation::Postgres(url) => Ok(Self {
+                backend: Backend::Postgres(PgStore::connect(url, pool).await?),
+            }),
+        }
+    }
+
+    /// Opens (creating and migrating) the SQLite file at `path`.
+    pub fn open_sqlite(path: &Path) -> Result<Self, StoreError> {
         Ok(Self {
-            inner: Arc::new(Mutex::new(SqliteStore::open(path)?)),
+            backend: Backend::Sqlite(Arc::new(Mutex::new(SqliteStore::open(path)?))),
         })
     }
 
-    /// Runs `f` on the store off the async runtime.
-    pub async fn call<T, F>(&self, f: F) -> Result<T, StoreError>
-    where
-        T: Send + 'static,
-        F: FnOnce(&mut SqliteStore) -> Result<T, StoreError> + Send + 'static,
-    {
-        let inner = self.inner.clone();
-        tokio::task::spawn_blocking(move || {
-            let mut store = inner
-                .lock()
-                .map_err(|_| StoreError::Failed("store lock poisoned".into()))?;
-            f(&mut store)
-        })
-        .await
-        .map_err(|e| StoreError::Failed(format!("store task: {e}")))?
+    /// Which backend this is, for logs and metrics.
+    pub fn backend_name(&self) -> &'static str {
+        match self.backend {
+            Backend::Sqlite(_) => "sqlite",
+            Backend::Postgres(_) => "postgres",
+        }
+    }
+
+    /// Stores a new accepted job with its chunks, or resolves its idempotency key.
+    pub async fn insert(&self, job: NewJob) -> Result<Insert, StoreError> {
+        on_backend!(self, |s| s.insert_chunked(
+            &job.id,
+            job.kind,
+            &job.request,
+            job.idempotency_key.as_deref(),
+            job.max_waiting,
+            &job.chunks
+        ))
+    }
+
+    pub async fn get(&self, id: &str) -> Result<Option<JobRecord>, StoreError> {
+        let id = id.to_owned();
+        on_backend!(self, |s| s.get(&id))
+    }
+
+    /// Jobs newest first, a page of `limit` from `offset`, with the total count.
+    pub async fn list(
+        &self,
+        kind: Option<JobKind>,
+        status: Option<JobStatus>,
+        limit: usize,
+        offset: usize,
+    ) -> Result<(Vec<JobRecord>, usize), StoreError> {
+        on_backend!(self, |s| s.list(kind, status, limit, offset))
+    }
+
+    /// Claims the next job for `owner` (see [`SqliteStore::claim_next`]).
+    pub async fn claim_next(
+        &self,
+        owner: &str,
+        lease_ms: i64,
+    ) -> Result<Option<JobRecord>, StoreError> {
+        let owner = owner.to_owned();
+        on_backend!(self, |s| s.claim_next(&owner, lease_ms))
+    }
+
+    /// Extends `owner`'s lease on a running job; false when it moved on.
+    pub async fn renew_job(
+        &self,
+        id: &str,
+        owner: &str,
+        lease_ms: i64,
+    ) -> Result<bool, StoreError> {
+        let (id, owner) = (id.to_owned(), owner.to_owned());
+        on_backend!(self, |s| s.renew_job(&id, &owner, lease_ms))
+    }
+
+    /// Stores a running job's progress; false when the job is no longer running.
+    pub async fn set_progress(&self, id: &str, progress: f64) -> Result<bool, StoreError> {
+        let id = id.to_owned();
+        on_backend!(self, |s| s.set_progress(&id, progress))
+    }
+
+    /// Records the outcome (result JSON, or the stored failure) of `owner`'s running job
+    /// (`None`: whoever holds it); false when it was dismissed or taken over meanwhile.
+    pub async fn finish(
+        &self,
+        id: &str,
+        owner: Option<&str>,
+        outcome: Result<String, String>,
+    ) -> Result<bool, StoreError> {
+        let (id, owner) = (id.to_owned(), owner.map(str::to_owned));
+        on_backend!(self, |s| s.finish(
+            &id,
+            owner.as_deref(),
+            outcome.as_deref().map_err(|e| e.as_str())
+        ))
+    }
+
+    /// Dismisses an accepted or running job; the job as it is afterwards.
+    pub async fn dismiss(&self, id: &str) -> Result<Option<JobRecord>, StoreError> {
+        let id = id.to_owned();
+        on_backend!(self, |s| s.dismiss(&id))
+    }
+
+    /// Puts `owner`'s running job back in the queue (graceful shutdown).
+    pub async fn requeue(&self, id: &str, owner: &str) -> Result<(), StoreError> {
+        let (id, owner) = (id.to_owned(), owner.to_owned());
+        on_backend!(self, |s| s.requeue(&id, &owner))
+    }
+
+    /// Deletes final jobs that finished before `cutoff_ms`; how many.
+    pub async fn purge_finished_before(&self, cutoff_ms: i64) -> Result<usize, StoreError> {
+        on_backend!(self, |s| s.purge_finished_before(cutoff_ms))
+    }
+
+    /// Claims a chunk of job `job_id` (or of any running job) for `owner`.
+    pub async fn claim_chunk(
+        &self,
+        job_id: Option<&str>,
+        owner: &str,
+        lease_ms: i64,
+    ) -> Result<Option<ChunkClaim>, StoreError> {
+        let (job_id, owner) = (job_id.map(str::to_owned), owner.to_owned());
+        on_backend!(self, |s| s.claim_chunk(job_id.as_deref(), &owner, lease_ms))
+    }
+
+    /// Extends `owner`'s lease on a chunk; false when the chunk or its job moved on.
+    pub async fn renew_chunk(
+        &self,
+        job_id: &str,
+        chunk: i64,
+        owner: &str,
+        lease_ms: i64,
+    ) -> Result<bool, StoreError> {
+        let (job_id, owner) = (job_id.to_owned(), owner.to_owned());
+        on_backend!(self, |s| s.renew_chunk(&job_id, chunk, &owner, lease_ms))
+    }
+
+    /// Stores a chunk's result as `owner`'s; false when it was done already.
+    pub async fn complete_chunk(
+        &self,
+        job_id: &str,
+        chunk: i64,
+        owner: &str,
+        result: String,
+    ) -> Result<bool, StoreError> {
+        let (job_id, owner) = (job_id.to_owned(), owner.to_owned());
+        on_backend!(self, |s| s.complete_chunk(&job_id, chunk, &owner, &result))
+    }
+
+    /// Gives `owner`'s chunk back for any worker to take.
+    pub async fn release_chunk(
+        &self,
+        job_id: &str,
+        chunk: i64,
+        owner: &str,
+    ) -> Result<(), StoreError> {
+        let (job_id, owner) = (job_id.to_owned(), owner.to_owned());
+        on_backend!(self, |s| s.release_chunk(&job_id, chunk, &owner))
+    }
+
+    pub async fn chunk_progress(&self, job_id: &str) -> Result<ChunkProgress, StoreError> {
+        let job_id = job_id.to_owned();
+        on_backend!(self, |s| s.chunk_progress(&job_id))
+    }
+
+    /// Results of the job's done chunks, in chunk order.
+    pub async fn chunk_results(&self, job_id: &str) -> Result<Vec<String>, StoreError> {
+        let job_id = job_id.to_owned();
+        on_backend!(self, |s| s.chunk_results(&job_id))
+    }
+
+    /// Who stored each done chunk's result: `(chunk, owner)` in chunk order.
+    pub async fn chunk_done_by(&self, job_id: &str) -> Result<Vec<(i64, String)>, StoreError> {
+        let job_id = job_id.to_owned();
+        on_backend!(self, |s| s.chunk_done_by(&job_id))
+    }
+
+    /// Number of jobs in each status.
+    pub async fn count_by_status(&self) -> Result<Vec<(JobStatus, usize)>, StoreError> {
+        on_backend!(self, |s| s.count_by_status())
+    }
+
+    /// Whether the database answers.
+    pub async fn ping(&self) -> Result<(), StoreError> {
+        on_backend!(self, |s| s.ping())
     }
 }
 

@@ -224,25 +224,70 @@ impl SqliteStore {
         Ok((jobs, total as usize))
     }
 
-    /// Marks the oldest accepted job running and returns it.
-    pub fn claim_next(&mut self) -> Result<Option<JobRecord>, StoreError> {
-        Ok(self
+    /// Claims the oldest job that is accepted, or running under a lease that ran out (its
+    /// worker vanished: a lost attempt), for `owner` until `lease_ms` from now. A job whose
+    /// worker vanished [`MAX_LOST_ATTEMPTS`] times fails with [`LOST_ERROR`] instead: a job
+    /// that kills the service must not kill every replica in turn.
+    pub fn claim_next(
+        &mut self,
+        owner: &str,
+        lease_ms: i64,
+    ) -> Result<Option<JobRecord>, StoreError> {
+        let now = now_ms();
+        let tx = self
             .conn
+            .transaction_with_behavior(rusqlite::TransactionBehavior::Immediate)?;
+        let gave_up = tx.execute(
+            "UPDATE jobs SET status = :failed, finished_at_ms = :now, error = :error,
+                    lease_owner = NULL
+             WHERE status = :running AND lease_until_ms < :now
+               AND lost_attempts + 1 >= :max_lost",
+            named_params! {
+                ":failed": JobStatus::Failed, ":running": JobStatus::Running, ":now": now,
+                ":error": LOST_ERROR, ":max_lost": MAX_LOST_ATTEMPTS,
+            },
+        )?;
+        if gave_up > 0 {
+            tracing::error!(
+                jobs = gave_up,
+                "jobs failed: their worker vanished under each of them {MAX_LOST_ATTEMPTS} times"
+            );
+        }
+        let job = tx
             .query_row(
                 &format!(
                     "UPDATE jobs SET status = :running, started_at_ms = :now, progress = 0,
-                            attempts = attempts + 1
-                     WHERE id = (SELECT id FROM jobs WHERE status = :accepted
+                            attempts = attempts + 1,
+                            lost_attempts = lost_attempts + (status = :running),
+                            lease_owner = :owner, lease_until_ms = :until
+                     WHERE id = (SELECT id FROM jobs
+                                 WHERE status = :accepted
+                                    OR (status = :running AND lease_until_ms < :now)
                                  ORDER BY created_at_ms, id LIMIT 1)
                      RETURNING {COLUMNS}"
                 ),
                 named_params! {
                     ":running": JobStatus::Running, ":accepted": JobStatus::Accepted,
-                    ":now": now_ms(),
+                    ":now": now, ":owner": owner, ":until": now + lease_ms,
                 },
                 row_to_job,
             )
-            .optional()?)
+            .optional()?;
+        tx.commit()?;
+        Ok(job)
+    }
+
+    /// Extends `owner`'s lease on a running job; false when the job is no longer running or
+    /// another worker took it over, so its worker can stop.
+    pub fn renew_job(&self, id: &str, owner: &str, lease_ms: i64) -> Result<bool, StoreError> {
+        Ok(self.conn.execute(
+            "UPDATE jobs SET lease_until_ms = :until
+             WHERE id = :id AND status = :running AND lease_owner = :owner",
+            named_params! {
+                ":id": id, ":owner": owner, ":until": now_ms() + lease_ms,
+                ":running": JobStatus::Running,
+            },
+        )? == 1)
     }
 
     /// Stores a running job's progress; false when the job is no longer running (dismissed,
@@ -254,8 +299,16 @@ impl SqliteStore {
         )? == 1)
     }
 
-    /// Records the outcome of a running job; a job dismissed meanwhile stays dismissed.
-    pub fn finish(&self, id: &str, outcome: Result<&str, &str>) -> Result<(), StoreError> {
+    /// Records the outcome of `owner`'s running job (with `None`, of the job whoever holds it:
+    /// a sweep chunk's failure, which every worker would meet); false (nothing written) when
+    /// the job was dismissed meanwhile or another worker took it over, so an outcome is stored
+    /// once.
+    pub fn finish(
+        &self,
+        id: &str,
+        owner: Option<&str>,
+        outcome: Result<&str, &str>,
+    ) -> Result<bool, StoreError> {
         let (status, result, error, progress) = match outcome {
             Ok(r) => (JobStatus::Successful, Some(r), None, 1.0),
             Err(e) => (JobStatus::Failed, None, Some(e), 0.0),
@@ -263,19 +316,22 @@ impl SqliteStore {
         let tx = self.conn.unchecked_transaction()?;
         let finished = tx.execute(
             "UPDATE jobs SET status = :status, result = :result, error = :error,
-                    finished_at_ms = :now, progress = MAX(progress, :progress)
-             WHERE id = :id AND status = :running",
+                    finished_at_ms = :now, progress = MAX(progress, :progress),
+                    lease_owner = NULL, lease_until_ms = NULL
+             WHERE id = :id AND status = :running
+               AND (:owner IS NULL OR lease_owner = :owner)",
             named_params! {
-                ":id": id, ":status": status, ":result": result, ":error": error,
-                ":now": now_ms(), ":progress": progress, ":running": JobStatus::Running,
+                ":id": id, ":owner": owner, ":status": status, ":result": result,
+                ":error": error, ":now": now_ms(), ":progress": progress,
+                ":running": JobStatus::Running,
             },
-        )?;
-        if finished == 1 && outcome.is_ok() {
+        )? == 1;
+        if finished && outcome.is_ok() {
             // The result holds everything the chunks held.
             tx.execute("DELETE FROM job_chunks WHERE job_id = ?1", [id])?;
         }
         tx.commit()?;
-        Ok(())
+        Ok(finished)
     }
 
     /// Dismisses an accepted or running job; returns the job as it is afterwards.
@@ -291,47 +347,19 @@ impl SqliteStore {
         self.get(id)
     }
 
-    /// Puts a running job back in the queue (shutdown, or a worker that died).
-    pub fn requeue(&self, id: &str) -> Result<(), StoreError> {
+    /// Puts `owner`'s running job back in the queue (a graceful shutdown), not counted as a
+    /// lost attempt.
+    pub fn requeue(&self, id: &str, owner: &str) -> Result<(), StoreError> {
         self.conn.execute(
-            "UPDATE jobs SET status = :accepted, progress = 0 WHERE id = :id AND status = :running",
+            "UPDATE jobs SET status = :accepted, progress = 0, lease_owner = NULL,
+                    lease_until_ms = NULL
+             WHERE id = :id AND status = :running AND lease_owner = :owner",
             named_params! {
-                ":id": id, ":accepted": JobStatus::Accepted, ":running": JobStatus::Running,
+                ":id": id, ":owner": owner,
+                ":accepted": JobStatus::Accepted, ":running": JobStatus::Running,
             },
         )?;
         Ok(())
-    }
-
-    /// Puts every running job back in the queue, and their claimed chunks back to pending: at
-    /// start-up of a single-process store, those were interrupted. A job the process has now
-    /// died under [`MAX_LOST_ATTEMPTS`] times fails with that reason instead: a job that
-    /// crashes the service must not crash-loop it. Returns how many jobs were found running.
-    pub fn requeue_all_running(&self) -> Result<usize, StoreError> {
-        self.conn.execute(
-            "UPDATE job_chunks SET status = :pending, lease_until_ms = NULL
-             WHERE status = :running",
-            named_params! { ":pending": ChunkStatus::Pending, ":running": ChunkStatus::Running },
-        )?;
-        let found = self.conn.execute(
-            "UPDATE jobs SET status = :accepted, progress = 0, lost_attempts = lost_attempts + 1
-             WHERE status = :running",
-            named_params! { ":accepted": JobStatus::Accepted, ":running": JobStatus::Running },
-        )?;
-        let gave_up = self.conn.execute(
-            "UPDATE jobs SET status = :failed, finished_at_ms = :now, error = :error
-             WHERE status = :accepted AND lost_attempts >= :max_lost",
-            named_params! {
-                ":failed": JobStatus::Failed, ":accepted": JobStatus::Accepted,
-                ":now": now_ms(), ":error": LOST_ERROR, ":max_lost": MAX_LOST_ATTEMPTS,
-            },
-        )?;
-        if gave_up > 0 {
-            tracing::error!(
-                jobs = gave_up,
-                "jobs failed: the process died under each of them {MAX_LOST_ATTEMPTS} times"
-            );
-        }
-        Ok(found)
     }
 
     /// Deletes final jobs that finished before `cutoff_ms`, with their chunks.
@@ -356,17 +384,19 @@ impl SqliteStore {
     }
 
     /// Claims a chunk of a running job `job_id` (or, with `None`, of any running job) that is
-    /// pending or whose lease ran out, leasing it for `lease_ms`.
+    /// pending or whose lease ran out, leasing it to `owner` for `lease_ms`.
     pub fn claim_chunk(
         &mut self,
         job_id: Option<&str>,
+        owner: &str,
         lease_ms: i64,
     ) -> Result<Option<ChunkClaim>, StoreError> {
         let now = now_ms();
         Ok(self
             .conn
             .query_row(
-                "UPDATE job_chunks SET status = :running, lease_until_ms = :lease_until
+                "UPDATE job_chunks SET status = :running, lease_owner = :owner,
+                        lease_until_ms = :lease_until
                  WHERE rowid = (
                     SELECT c.rowid FROM job_chunks c JOIN jobs j ON j.id = c.job_id
                     WHERE j.status = :job_running AND (:job IS NULL OR c.job_id = :job)
@@ -375,7 +405,7 @@ impl SqliteStore {
                     ORDER BY j.created_at_ms, c.job_id, c.chunk LIMIT 1)
                  RETURNING job_id, chunk, item_start, item_end",
                 named_params! {
-                    ":lease_until": now + lease_ms, ":job": job_id, ":now": now,
+                    ":lease_until": now + lease_ms, ":job": job_id, ":now": now, ":owner": owner,
                     ":running": ChunkStatus::Running, ":pending": ChunkStatus::Pending,
                     ":job_running": JobStatus::Running,
                 },
@@ -390,43 +420,56 @@ impl SqliteStore {
             .optional()?)
     }
 
-    /// Extends the lease of a chunk this worker holds; false when the chunk or its job moved on
-    /// (the job was dismissed, or another worker took the chunk over).
-    pub fn renew_chunk(&self, job_id: &str, chunk: i64, lease_ms: i64) -> Result<bool, StoreError> {
+    /// Extends `owner`'s lease on a chunk; false when the chunk or its job moved on (the job
+    /// was dismissed, or another worker took the chunk over).
+    pub fn renew_chunk(
+        &self,
+        job_id: &str,
+        chunk: i64,
+        owner: &str,
+        lease_ms: i64,
+    ) -> Result<bool, StoreError> {
         Ok(self.conn.execute(
             "UPDATE job_chunks SET lease_until_ms = :lease_until
              WHERE job_id = :job AND chunk = :chunk AND status = :running
+               AND lease_owner = :owner
                AND (SELECT status FROM jobs WHERE id = :job) = :job_running",
             named_params! {
                 ":job": job_id, ":chunk": chunk, ":lease_until": now_ms() + lease_ms,
+                ":owner": owner,
                 ":running": ChunkStatus::Running, ":job_running": JobStatus::Running,
             },
         )? == 1)
     }
 
-    /// Stores a chunk's result; false when it was done already (by a worker that took over).
+    /// Stores a chunk's result as `owner`'s; false when it was done already (by a worker that
+    /// took over), so a chunk is finished once.
     pub fn complete_chunk(
         &self,
         job_id: &str,
         chunk: i64,
+        owner: &str,
         result: &str,
     ) -> Result<bool, StoreError> {
         Ok(self.conn.execute(
-            "UPDATE job_chunks SET status = :done, result = :result, lease_until_ms = NULL
+            "UPDATE job_chunks SET status = :done, result = :result, lease_until_ms = NULL,
+                    lease_owner = NULL, done_by = :owner
              WHERE job_id = :job AND chunk = :chunk AND status != :done",
             named_params! {
-                ":job": job_id, ":chunk": chunk, ":result": result, ":done": ChunkStatus::Done,
+                ":job": job_id, ":chunk": chunk, ":result": result, ":owner": owner,
+                ":done": ChunkStatus::Done,
             },
         )? == 1)
     }
 
-    /// Gives a claimed chunk back (shutdown, cancellation) for any worker to take.
-    pub fn release_chunk(&self, job_id: &str, chunk: i64) -> Result<(), StoreError> {
+    /// Gives `owner`'s chunk back (shutdown, cancellation) for any worker to take.
+    pub fn release_chunk(&self, job_id: &str, chunk: i64, owner: &str) -> Result<(), StoreError> {
         self.conn.execute(
-            "UPDATE job_chunks SET status = :pending, lease_until_ms = NULL
-             WHERE job_id = :job AND chunk = :chunk AND status = :running",
+            "UPDATE job_chunks SET status = :pending, lease_until_ms = NULL, lease_owner = NULL
+             WHERE job_id = :job AND chunk = :chunk AND status = :running
+               AND lease_owner = :owner",
             named_params! {
-                ":job": job_id, ":chunk": chunk,
+                ":job": job_id, ":chunk": chunk, ":owner": owner,
                 ":pending": ChunkStatus::Pending, ":running": ChunkStatus::Running,
             },
         )?;
@@ -464,6 +507,27 @@ impl SqliteStore {
             )?
             .collect::<Result<Vec<_>, _>>()?;
         Ok(rows)
+    }
+
+    /// Who stored each done chunk's result, in chunk order.
+    pub fn chunk_done_by(&self, job_id: &str) -> Result<Vec<(i64, String)>, StoreError> {
+        let mut stmt = self.conn.prepare(
+            "SELECT chunk, COALESCE(done_by, '') FROM job_chunks
+             WHERE job_id = :job AND status = :done ORDER BY chunk",
+        )?;
+        let rows = stmt
+            .query_map(
+                named_params! { ":job": job_id, ":done": ChunkStatus::Done },
+                |r| Ok((r.get(0)?, r.get(1)?)),
+            )?
+            .collect::<Result<Vec<_>, _>>()?;
+        Ok(rows)
+    }
+
+    /// Whether the database answers (readiness).
+    pub fn ping(&self) -> Result<(), StoreError> {
+        self.conn.query_row("SELECT 1", [], |_| Ok(()))?;
+        Ok(())
     }
 
     /// Number of jobs in each status.

@@ -1,4 +1,5 @@
-//! Behaviour of the store, through its public operations.
+//! Behaviour of the store through [`JobStore`]: every test in [`behaviour`] runs on each
+//! backend, then a few on what only one backend has (SQLite's file history).
 
 use super::*;
 
@@ -13,214 +14,390 @@ fn temp_path() -> std::path::PathBuf {
     ))
 }
 
-fn temp_store() -> (SqliteStore, std::path::PathBuf) {
-    let path = temp_path();
-    (SqliteStore::open(&path).unwrap(), path)
+/// A database of its own for one test, on one backend.
+enum TestDb {
+    Sqlite(std::path::PathBuf),
 }
 
-#[test]
-fn lifecycle_idempotency_and_requeue() {
-    let (mut s, path) = temp_store();
-    let Insert::Created(a) = s
-        .insert("a", JobKind::Assessment, "{}", Some("k"), 10)
-        .unwrap()
-    else {
-        panic!()
-    };
-    assert_eq!(a.status, JobStatus::Accepted);
-    assert_eq!(
-        s.insert("b", JobKind::Assessment, "{}", Some("k"), 10)
-            .unwrap(),
-        Insert::Existing(a.clone())
-    );
-    assert_eq!(
-        s.insert("c", JobKind::Assessment, "{\"x\":1}", Some("k"), 10)
-            .unwrap(),
-        Insert::KeyConflict
-    );
-    let claimed = s.claim_next().unwrap().unwrap();
-    assert_eq!(
-        (claimed.id.as_str(), claimed.status),
-        ("a", JobStatus::Running)
-    );
-    assert!(s.claim_next().unwrap().is_none(), "one job, claimed once");
-    assert_eq!(s.requeue_all_running().unwrap(), 1);
-    let again = s.claim_next().unwrap().unwrap();
-    assert_eq!(again.attempts, 2);
-    s.finish("a", Ok("{\"r\":1}")).unwrap();
-    let done = s.get("a").unwrap().unwrap();
-    assert_eq!(done.status, JobStatus::Successful);
-    assert_eq!(done.result.as_deref(), Some("{\"r\":1}"));
-    // A finished job cannot be dismissed or finished again.
-    assert_eq!(
-        s.dismiss("a").unwrap().unwrap().status,
-        JobStatus::Successful
-    );
-    s.finish("a", Err("late")).unwrap();
-    assert_eq!(s.get("a").unwrap().unwrap().status, JobStatus::Successful);
-    assert_eq!(s.purge_finished_before(now_ms() + 1).unwrap(), 1);
-    assert!(s.get("a").unwrap().is_none());
-    drop(s);
-    let _ = std::fs::remove_file(&path);
-}
-
-/// A job that kills the process under it is run MAX_LOST_ATTEMPTS times, then fails with a
-/// reason; a clean shutdown's re-queue does not use up an attempt.
-#[test]
-fn a_job_that_keeps_killing_the_process_fails() {
-    let (mut s, path) = temp_store();
-    s.insert("p", JobKind::Sweep, "{}", None, 10).unwrap();
-    s.claim_next().unwrap().unwrap();
-    s.requeue("p").unwrap(); // graceful shutdown
-    for _ in 0..MAX_LOST_ATTEMPTS {
-        assert_eq!(s.claim_next().unwrap().unwrap().id, "p");
-        assert_eq!(s.requeue_all_running().unwrap(), 1); // the start after a crash
+impl TestDb {
+    fn sqlite() -> Self {
+        Self::Sqlite(temp_path())
     }
-    assert!(s.claim_next().unwrap().is_none());
-    let failed = s.get("p").unwrap().unwrap();
-    assert_eq!(failed.status, JobStatus::Failed);
-    assert_eq!(failed.error.as_deref(), Some(LOST_ERROR));
-    assert_eq!(failed.attempts, MAX_LOST_ATTEMPTS + 1);
-    assert!(LOST_ERROR.contains(&MAX_LOST_ATTEMPTS.to_string()));
-    drop(s);
-    let _ = std::fs::remove_file(&path);
+
+    /// A handle on the database; each call is another connection, as another process's.
+    async fn open(&self) -> JobStore {
+        match self {
+            Self::Sqlite(path) => JobStore::open_sqlite(path).unwrap(),
+        }
+    }
 }
 
-/// Two connections (as two processes would) submitting at once into one file: every
-/// submission is stored, none answers "database is locked".
-#[test]
-fn two_writers_on_one_file_lose_no_submission() {
-    let (s, path) = temp_store();
-    drop(s);
-    let writers: Vec<_> = (0..2)
-        .map(|w| {
-            let path = path.clone();
-            std::thread::spawn(move || {
-                let mut s = SqliteStore::open(&path).unwrap();
-                (0..150)
-                    .filter(|i| {
-                        let id = format!("w{w}-{i}");
-                        let key = format!("key-{w}-{i}");
-                        let chunks = [0..16, 16..20];
-                        let r = s.insert_chunked(
-                            &id,
-                            JobKind::Sweep,
-                            "{}",
-                            Some(&key),
-                            100_000,
-                            &chunks,
-                        );
-                        if let Err(e) = &r {
-                            eprintln!("{id}: {e}");
-                        }
-                        matches!(r, Ok(Insert::Created(_)))
-                    })
-                    .count()
+impl Drop for TestDb {
+    fn drop(&mut self) {
+        match self {
+            Self::Sqlite(path) => {
+                for suffix in ["", "-wal", "-shm"] {
+                    let mut p = path.clone().into_os_string();
+                    p.push(suffix);
+                    let _ = std::fs::remove_file(p);
+                }
+            }
+        }
+    }
+}
+
+fn job(id: &str, kind: JobKind, request: &str) -> NewJob {
+    NewJob {
+        id: id.into(),
+        kind,
+        request: request.into(),
+        idempotency_key: None,
+        max_waiting: 10,
+        chunks: Vec::new(),
+    }
+}
+
+fn keyed(id: &str, request: &str, key: &str) -> NewJob {
+    NewJob {
+        idempotency_key: Some(key.into()),
+        ..job(id, JobKind::Assessment, request)
+    }
+}
+
+/// A lease that has run out by the time anyone looks: the worker holding it vanished.
+const GONE: i64 = -1;
+const LEASE: i64 = 60_000;
+
+/// The tests every backend passes, each given a fresh database.
+mod behaviour {
+    use super::*;
+
+    pub async fn lifecycle_idempotency_and_requeue(db: TestDb) {
+        let s = db.open().await;
+        let Insert::Created(a) = s.insert(keyed("a", "{}", "k")).await.unwrap() else {
+            panic!()
+        };
+        assert_eq!(a.status, JobStatus::Accepted);
+        assert_eq!(
+            s.insert(keyed("b", "{}", "k")).await.unwrap(),
+            Insert::Existing(a.clone())
+        );
+        assert_eq!(
+            s.insert(keyed("c", "{\"x\":1}", "k")).await.unwrap(),
+            Insert::KeyConflict
+        );
+        let claimed = s.claim_next("w1", LEASE).await.unwrap().unwrap();
+        assert_eq!(
+            (claimed.id.as_str(), claimed.status),
+            ("a", JobStatus::Running)
+        );
+        assert!(
+            s.claim_next("w2", LEASE).await.unwrap().is_none(),
+            "one job, claimed once, while its lease holds"
+        );
+        s.requeue("a", "w2").await.unwrap();
+        assert_eq!(
+            s.get("a").await.unwrap().unwrap().status,
+            JobStatus::Running,
+            "only the holder puts a job back"
+        );
+        s.requeue("a", "w1").await.unwrap();
+        let again = s.claim_next("w2", LEASE).await.unwrap().unwrap();
+        assert_eq!(again.attempts, 2);
+        assert!(
+            !s.finish("a", Some("w1"), Ok("{\"r\":0}".into()))
+                .await
+                .unwrap(),
+            "the old holder's outcome is refused"
+        );
+        assert!(
+            s.finish("a", Some("w2"), Ok("{\"r\":1}".into()))
+                .await
+                .unwrap()
+        );
+        let done = s.get("a").await.unwrap().unwrap();
+        assert_eq!(done.status, JobStatus::Successful);
+        assert_eq!(done.result.as_deref(), Some("{\"r\":1}"));
+        // A finished job cannot be dismissed or finished again.
+        assert_eq!(
+            s.dismiss("a").await.unwrap().unwrap().status,
+            JobStatus::Successful
+        );
+        assert!(!s.finish("a", None, Err("late".into())).await.unwrap());
+        assert_eq!(
+            s.get("a").await.unwrap().unwrap().status,
+            JobStatus::Successful
+        );
+        assert_eq!(s.purge_finished_before(now_ms() + 1).await.unwrap(), 1);
+        assert!(s.get("a").await.unwrap().is_none());
+    }
+
+    /// A job whose worker vanished is taken over once its lease runs out, and only then; the
+    /// vanished worker's renewals fail from then on, the new holder's succeed.
+    pub async fn a_vanished_workers_job_is_taken_over(db: TestDb) {
+        let s = db.open().await;
+        s.insert(job("a", JobKind::Assessment, "{}")).await.unwrap();
+        s.insert(job("b", JobKind::Assessment, "{}")).await.unwrap();
+        let a = s.claim_next("w1", LEASE).await.unwrap().unwrap();
+        assert!(s.renew_job("a", "w1", LEASE).await.unwrap());
+        let b = s.claim_next("w2", GONE).await.unwrap().unwrap();
+        assert_eq!((a.id.as_str(), b.id.as_str()), ("a", "b"));
+        // w1 is alive: nothing of its is taken; w2's lease ran out: b is.
+        let taken = s.claim_next("w3", LEASE).await.unwrap().unwrap();
+        assert_eq!((taken.id.as_str(), taken.attempts), ("b", 2));
+        assert!(!s.renew_job("b", "w2", LEASE).await.unwrap());
+        assert!(s.renew_job("b", "w3", LEASE).await.unwrap());
+        assert!(s.claim_next("w4", LEASE).await.unwrap().is_none());
+        // A dismissed job's lease is not renewed: its worker stops.
+        s.dismiss("a").await.unwrap();
+        assert!(!s.renew_job("a", "w1", LEASE).await.unwrap());
+    }
+
+    /// A job whose worker vanishes under it MAX_LOST_ATTEMPTS times fails with a reason; a
+    /// clean shutdown's re-queue does not use up an attempt.
+    pub async fn a_job_that_keeps_killing_its_worker_fails(db: TestDb) {
+        let s = db.open().await;
+        s.insert(job("p", JobKind::Sweep, "{}")).await.unwrap();
+        s.claim_next("w0", LEASE).await.unwrap().unwrap();
+        s.requeue("p", "w0").await.unwrap(); // graceful shutdown
+        for i in 0..MAX_LOST_ATTEMPTS {
+            let owner = format!("w{}", i + 1);
+            assert_eq!(s.claim_next(&owner, GONE).await.unwrap().unwrap().id, "p");
+        }
+        assert!(s.claim_next("w9", LEASE).await.unwrap().is_none());
+        let failed = s.get("p").await.unwrap().unwrap();
+        assert_eq!(failed.status, JobStatus::Failed);
+        assert_eq!(failed.error.as_deref(), Some(LOST_ERROR));
+        assert_eq!(failed.attempts, MAX_LOST_ATTEMPTS + 1);
+        assert!(LOST_ERROR.contains(&MAX_LOST_ATTEMPTS.to_string()));
+    }
+
+    /// Two handles (as two processes would) submitting at once: every submission is stored,
+    /// none answers "busy"; and the queue's capacity holds across them (exactly `max_waiting`
+    /// accepted), which needs the count and the insert in one serialised transaction.
+    pub async fn two_writers_lose_no_submission_and_keep_the_capacity(db: TestDb) {
+        async fn submit(s: JobStore, w: usize, n: usize, max_waiting: usize) -> usize {
+            let mut stored = 0;
+            for i in 0..n {
+                let new = NewJob {
+                    idempotency_key: Some(format!("key-{max_waiting}-{w}-{i}")),
+                    max_waiting,
+                    chunks: vec![0..16, 16..20],
+                    ..job(&format!("w{max_waiting}-{w}-{i}"), JobKind::Sweep, "{}")
+                };
+                match s.insert(new).await {
+                    Ok(Insert::Created(_)) => stored += 1,
+                    Ok(Insert::QueueFull { .. }) => {}
+                    other => panic!("{other:?}"),
+                }
+            }
+            stored
+        }
+        let (s1, s2) = (db.open().await, db.open().await);
+        let (a, b) = tokio::join!(
+            tokio::spawn(submit(s1.clone(), 0, 150, 100_000)),
+            tokio::spawn(submit(s2.clone(), 1, 150, 100_000))
+        );
+        assert_eq!(a.unwrap() + b.unwrap(), 300);
+        let (a, b) = tokio::join!(
+            tokio::spawn(submit(s1, 0, 40, 320)),
+            tokio::spawn(submit(s2.clone(), 1, 40, 320))
+        );
+        assert_eq!(a.unwrap() + b.unwrap(), 20, "room for 20 more");
+        let (_, total) = s2
+            .list(None, Some(JobStatus::Accepted), 1, 0)
+            .await
+            .unwrap();
+        assert_eq!(total, 320);
+    }
+
+    pub async fn chunks_are_leased_once_taken_over_after_expiry_and_kept(db: TestDb) {
+        let s = db.open().await;
+        let sweep = NewJob {
+            chunks: vec![0..10, 10..20, 20..25],
+            ..job("a", JobKind::Sweep, "{}")
+        };
+        s.insert(sweep).await.unwrap();
+        assert!(
+            s.claim_chunk(None, "w1", LEASE).await.unwrap().is_none(),
+            "job not running yet"
+        );
+        s.claim_next("w1", LEASE).await.unwrap().unwrap();
+        let c0 = s
+            .claim_chunk(Some("a"), "w1", LEASE)
+            .await
+            .unwrap()
+            .unwrap();
+        assert_eq!((c0.chunk, c0.items.clone()), (0, 0..10));
+        let c1 = s.claim_chunk(None, "w2", GONE).await.unwrap().unwrap();
+        assert_eq!(c1.chunk, 1, "another worker gets the next chunk");
+        // Chunk 1's lease has run out: a third worker takes it over.
+        let c1b = s
+            .claim_chunk(Some("a"), "w3", LEASE)
+            .await
+            .unwrap()
+            .unwrap();
+        assert_eq!(c1b.chunk, 1);
+        assert!(!s.renew_chunk("a", 1, "w2", LEASE).await.unwrap());
+        assert!(s.complete_chunk("a", 0, "w1", "[0]".into()).await.unwrap());
+        assert!(s.complete_chunk("a", 1, "w3", "[1]".into()).await.unwrap());
+        assert!(
+            !s.complete_chunk("a", 1, "w2", "[1 again]".into())
+                .await
+                .unwrap(),
+            "done once"
+        );
+        assert_eq!(
+            s.chunk_done_by("a").await.unwrap(),
+            [(0, "w1".to_string()), (1, "w3".to_string())]
+        );
+        let p = s.chunk_progress("a").await.unwrap();
+        assert_eq!(
+            (p.chunks, p.done_chunks, p.items, p.done_items),
+            (3, 2, 25, 20)
+        );
+        // A shutdown: the chunk and the job go back; done chunks stay done.
+        let c2 = s
+            .claim_chunk(Some("a"), "w1", LEASE)
+            .await
+            .unwrap()
+            .unwrap();
+        s.release_chunk("a", c2.chunk, "w2").await.unwrap();
+        assert!(
+            s.renew_chunk("a", 2, "w1", LEASE).await.unwrap(),
+            "only the holder releases"
+        );
+        s.release_chunk("a", c2.chunk, "w1").await.unwrap();
+        assert!(
+            !s.renew_chunk("a", 2, "w1", LEASE).await.unwrap(),
+            "released"
+        );
+        s.requeue("a", "w1").await.unwrap();
+        s.claim_next("w2", LEASE).await.unwrap().unwrap();
+        let c2 = s
+            .claim_chunk(Some("a"), "w2", LEASE)
+            .await
+            .unwrap()
+            .unwrap();
+        assert_eq!(c2.chunk, 2);
+        assert!(
+            s.claim_chunk(Some("a"), "w2", LEASE)
+                .await
+                .unwrap()
+                .is_none()
+        );
+        assert_eq!(s.chunk_results("a").await.unwrap(), ["[0]", "[1]"]);
+        // A dismissed job's chunks are not handed out or renewed.
+        s.dismiss("a").await.unwrap();
+        assert!(!s.renew_chunk("a", 2, "w2", LEASE).await.unwrap());
+        assert!(s.claim_chunk(None, "w1", LEASE).await.unwrap().is_none());
+        assert_eq!(s.purge_finished_before(now_ms() + 1).await.unwrap(), 1);
+        assert_eq!(
+            s.chunk_progress("a").await.unwrap().chunks,
+            0,
+            "chunks purged"
+        );
+    }
+
+    pub async fn a_dismissed_running_job_stays_dismissed(db: TestDb) {
+        let s = db.open().await;
+        s.insert(job("a", JobKind::Assessment, "{}")).await.unwrap();
+        let full = NewJob {
+            max_waiting: 1,
+            ..job("b", JobKind::Assessment, "{}")
+        };
+        assert_eq!(
+            s.insert(full).await.unwrap(),
+            Insert::QueueFull { waiting: 1 }
+        );
+        s.claim_next("w1", LEASE).await.unwrap();
+        assert!(s.set_progress("a", 0.5).await.unwrap());
+        assert_eq!(
+            s.get("a").await.unwrap().unwrap().progress,
+            0.5,
+            "progress is seen by every handle"
+        );
+        assert_eq!(
+            s.dismiss("a").await.unwrap().unwrap().status,
+            JobStatus::Dismissed
+        );
+        assert!(
+            !s.set_progress("a", 0.6).await.unwrap(),
+            "the worker learns of it"
+        );
+        assert!(!s.finish("a", Some("w1"), Ok("{}".into())).await.unwrap());
+        assert_eq!(
+            s.get("a").await.unwrap().unwrap().status,
+            JobStatus::Dismissed
+        );
+        let counts = s.count_by_status().await.unwrap();
+        assert!(counts.contains(&(JobStatus::Dismissed, 1)), "{counts:?}");
+        assert_eq!(counts.len(), JobStatus::ALL.len());
+        s.insert(job("c", JobKind::Sweep, "{}")).await.unwrap();
+        let ids = async |kind, status| {
+            let (jobs, total) = s.list(kind, status, 10, 0).await.unwrap();
+            assert_eq!(jobs.len(), total);
+            jobs.into_iter().map(|j| j.id).collect::<Vec<_>>()
+        };
+        assert_eq!(ids(None, None).await, ["c", "a"]);
+        assert_eq!(ids(Some(JobKind::Sweep), None).await, ["c"]);
+        assert_eq!(ids(None, Some(JobStatus::Dismissed)).await, ["a"]);
+        assert!(
+            ids(Some(JobKind::Sweep), Some(JobStatus::Dismissed))
+                .await
+                .is_empty()
+        );
+        s.ping().await.unwrap();
+    }
+
+    /// Processes starting together on a new database each run the migrations; all of them
+    /// open it.
+    pub async fn concurrent_first_opens_all_succeed(db: TestDb) {
+        let db = std::sync::Arc::new(db);
+        let opens: Vec<_> = (0..4)
+            .map(|_| {
+                let db = db.clone();
+                tokio::spawn(async move { db.open().await.ping().await })
             })
-        })
-        .collect();
-    let stored: usize = writers.into_iter().map(|w| w.join().unwrap()).sum();
-    assert_eq!(stored, 300);
-    let _ = std::fs::remove_file(&path);
+            .collect();
+        for o in opens {
+            o.await.unwrap().unwrap();
+        }
+    }
 }
 
-#[test]
-fn chunks_are_leased_once_taken_over_after_expiry_and_survive_a_restart() {
-    let (mut s, path) = temp_store();
-    s.insert_chunked(
-        "a",
-        JobKind::Sweep,
-        "{}",
-        None,
-        10,
-        &[0..10, 10..20, 20..25],
-    )
-    .unwrap();
-    assert!(
-        s.claim_chunk(None, 60_000).unwrap().is_none(),
-        "job not running yet"
-    );
-    s.claim_next().unwrap().unwrap();
-    let c0 = s.claim_chunk(Some("a"), 60_000).unwrap().unwrap();
-    assert_eq!((c0.chunk, c0.items.clone()), (0, 0..10));
-    let c1 = s.claim_chunk(None, -1).unwrap().unwrap();
-    assert_eq!(c1.chunk, 1, "another worker gets the next chunk");
-    // Chunk 1's lease has run out: a third worker takes it over.
-    let c1b = s.claim_chunk(Some("a"), 60_000).unwrap().unwrap();
-    assert_eq!(c1b.chunk, 1);
-    assert!(s.complete_chunk("a", 0, "[0]").unwrap());
-    assert!(s.complete_chunk("a", 1, "[1]").unwrap());
-    assert!(!s.complete_chunk("a", 1, "[1 again]").unwrap(), "done once");
-    let p = s.chunk_progress("a").unwrap();
-    assert_eq!(
-        (p.chunks, p.done_chunks, p.items, p.done_items),
-        (3, 2, 25, 20)
-    );
-    // Restart: the job is queued again, done chunks stay done, chunk 2 is left.
-    s.claim_chunk(Some("a"), 60_000).unwrap().unwrap();
-    s.requeue_all_running().unwrap();
-    s.claim_next().unwrap().unwrap();
-    let c2 = s.claim_chunk(Some("a"), 60_000).unwrap().unwrap();
-    assert_eq!(c2.chunk, 2);
-    assert!(s.claim_chunk(Some("a"), 60_000).unwrap().is_none());
-    assert!(s.renew_chunk("a", 2, 60_000).unwrap());
-    s.release_chunk("a", 2).unwrap();
-    assert!(!s.renew_chunk("a", 2, 60_000).unwrap(), "released");
-    assert_eq!(s.chunk_results("a").unwrap(), ["[0]", "[1]"]);
-    // A dismissed job's chunks are not handed out or renewed.
-    let c2 = s.claim_chunk(Some("a"), 60_000).unwrap().unwrap();
-    s.dismiss("a").unwrap();
-    assert!(!s.renew_chunk("a", c2.chunk, 60_000).unwrap());
-    assert!(s.claim_chunk(None, 60_000).unwrap().is_none());
-    assert_eq!(s.purge_finished_before(now_ms() + 1).unwrap(), 1);
-    assert_eq!(s.chunk_progress("a").unwrap().chunks, 0, "chunks purged");
-    drop(s);
-    let _ = std::fs::remove_file(&path);
-}
-
-#[test]
-fn a_dismissed_running_job_stays_dismissed() {
-    let (mut s, path) = temp_store();
-    s.insert("a", JobKind::Assessment, "{}", None, 10).unwrap();
-    assert_eq!(
-        s.insert("b", JobKind::Assessment, "{}", None, 0).unwrap(),
-        Insert::QueueFull { waiting: 1 }
-    );
-    s.claim_next().unwrap();
-    assert!(s.set_progress("a", 0.5).unwrap());
-    assert_eq!(
-        s.dismiss("a").unwrap().unwrap().status,
-        JobStatus::Dismissed
-    );
-    assert!(
-        !s.set_progress("a", 0.6).unwrap(),
-        "the worker learns of it"
-    );
-    s.finish("a", Ok("{}")).unwrap();
-    assert_eq!(s.get("a").unwrap().unwrap().status, JobStatus::Dismissed);
-    let counts = s.count_by_status().unwrap();
-    assert!(counts.contains(&(JobStatus::Dismissed, 1)));
-    s.insert("c", JobKind::Sweep, "{}", None, 10).unwrap();
-    let ids = |kind, status| {
-        let (jobs, total) = s.list(kind, status, 10, 0).unwrap();
-        assert_eq!(jobs.len(), total);
-        jobs.into_iter().map(|j| j.id).collect::<Vec<_>>()
+/// One `#[tokio::test]` per behaviour and backend.
+macro_rules! on_every_backend {
+    ($($name:ident),+ $(,)?) => {
+        mod sqlite {
+            $(
+                #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+                async fn $name() {
+                    super::behaviour::$name(super::TestDb::sqlite()).await
+                }
+            )+
+        }
     };
-    assert_eq!(ids(None, None), ["c", "a"]);
-    assert_eq!(ids(Some(JobKind::Sweep), None), ["c"]);
-    assert_eq!(ids(None, Some(JobStatus::Dismissed)), ["a"]);
-    assert!(ids(Some(JobKind::Sweep), Some(JobStatus::Dismissed)).is_empty());
-    drop(s);
-    let _ = std::fs::remove_file(&path);
 }
+
+on_every_backend!(
+    lifecycle_idempotency_and_requeue,
+    a_vanished_workers_job_is_taken_over,
+    a_job_that_keeps_killing_its_worker_fails,
+    two_writers_lose_no_submission_and_keep_the_capacity,
+    chunks_are_leased_once_taken_over_after_expiry_and_kept,
+    a_dismissed_running_job_stays_dismissed,
+    concurrent_first_opens_all_succeed,
+);
 
 /// The schema the hand-kept ladder of earlier builds wrote (user_version 3), with a job in it:
-/// the refinery migration takes the file over and the job is still there.
+/// the refinery migrations take the file over and the job is still there.
 #[test]
 fn a_file_from_the_old_migration_ladder_opens_with_its_jobs() {
-    let path = temp_path();
+    let db = TestDb::sqlite();
+    let TestDb::Sqlite(path) = &db;
     {
-        let conn = rusqlite::Connection::open(&path).unwrap();
+        let conn = rusqlite::Connection::open(path).unwrap();
         conn.execute_batch(include_str!("migrations/sqlite/V1__jobs_and_chunks.sql"))
             .unwrap();
         conn.execute_batch(
@@ -230,58 +407,35 @@ fn a_file_from_the_old_migration_ladder_opens_with_its_jobs() {
         )
         .unwrap();
     }
-    let mut s = SqliteStore::open(&path).unwrap();
-    let old = s.claim_next().unwrap().unwrap();
+    let mut s = SqliteStore::open(path).unwrap();
+    let old = s.claim_next("w1", LEASE).unwrap().unwrap();
     assert_eq!((old.id.as_str(), old.kind), ("old", JobKind::Sweep));
     drop(s);
     // Opening again applies nothing twice.
-    SqliteStore::open(&path).unwrap();
+    SqliteStore::open(path).unwrap();
     // A file an early build left part-way up its ladder is refused with a reason.
-    rusqlite::Connection::open(&path)
+    rusqlite::Connection::open(path)
         .unwrap()
         .pragma_update(None, "user_version", 2)
         .unwrap();
-    let refused = SqliteStore::open(&path).err().unwrap().to_string();
+    let refused = SqliteStore::open(path).err().unwrap().to_string();
     assert!(refused.contains("schema version 2"), "{refused}");
-    let _ = std::fs::remove_file(&path);
-}
-
-/// Processes starting together on a new file each run the migrations; all of them open it.
-#[test]
-fn concurrent_first_opens_all_succeed() {
-    let path = temp_path();
-    let barrier = std::sync::Arc::new(std::sync::Barrier::new(4));
-    let opens: Vec<_> = (0..4)
-        .map(|_| {
-            let (path, barrier) = (path.clone(), barrier.clone());
-            std::thread::spawn(move || {
-                barrier.wait();
-                SqliteStore::open(&path)
-                    .map(|_| ())
-                    .map_err(|e| e.to_string())
-            })
-        })
-        .collect();
-    for o in opens {
-        o.join().unwrap().unwrap();
-    }
-    let _ = std::fs::remove_file(&path);
 }
 
 /// A row whose status no build knows is an error naming it, not a panic or a guess.
 #[test]
 fn an_unknown_stored_status_is_an_error() {
-    let (s, path) = temp_store();
-    drop(s);
-    rusqlite::Connection::open(&path)
+    let db = TestDb::sqlite();
+    let TestDb::Sqlite(path) = &db;
+    drop(SqliteStore::open(path).unwrap());
+    rusqlite::Connection::open(path)
         .unwrap()
         .execute_batch(
             "INSERT INTO jobs (id, kind, status, request, request_sha256, created_at_ms)
              VALUES ('odd', 'assessment', 'paused', '{}', 'x', 1)",
         )
         .unwrap();
-    let s = SqliteStore::open(&path).unwrap();
+    let s = SqliteStore::open(path).unwrap();
     let e = s.get("odd").err().unwrap().to_string();
     assert!(e.contains("'paused' is not a stored JobStatus"), "{e}");
-    let _ = std::fs::remove_file(&path);
 }
