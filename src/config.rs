@@ -1,6 +1,7 @@
 //! Service settings from flags, environment variables and an optional TOML file, in that order
 //! of precedence, over documented defaults.
 
+use crate::store::{PoolSettings, StoreLocation};
 use serde::Deserialize;
 use std::net::SocketAddr;
 use std::path::{Path, PathBuf};
@@ -19,9 +20,17 @@ pub struct ServeArgs {
     /// Address to listen on. Default 127.0.0.1:8080.
     #[arg(long, env = "FLIGHTRISK_BIND")]
     pub bind: Option<SocketAddr>,
-    /// SQLite file holding the jobs. Default flightrisk-jobs.sqlite.
-    #[arg(long, env = "FLIGHTRISK_DB")]
-    pub db: Option<PathBuf>,
+    /// Where the jobs live: a SQLite file (one host), or a `postgres://` URL that several
+    /// replicas share. Default flightrisk-jobs.sqlite.
+    #[arg(long, env = "FLIGHTRISK_DB", hide_env_values = true)]
+    pub db: Option<String>,
+    /// PostgreSQL connections this process holds at most. Default 8.
+    #[arg(long, env = "FLIGHTRISK_DB_POOL_SIZE")]
+    pub db_pool_size: Option<usize>,
+    /// Seconds PostgreSQL may take to connect, to free a pooled connection, or to run one
+    /// statement before the operation fails (503 to a client). Default 5.
+    #[arg(long, env = "FLIGHTRISK_DB_TIMEOUT_S")]
+    pub db_timeout_s: Option<f64>,
     /// Comma-separated bearer API keys (a list in the file). Without keys the server listens
     /// on loopback only.
     #[arg(long, env = "FLIGHTRISK_API_KEYS", hide_env_values = true, value_parser = List::parse)]
@@ -137,7 +146,9 @@ impl<'de> Deserialize<'de> for List {
 #[derive(Debug, Clone, PartialEq)]
 pub struct ServerConfig {
     pub bind: SocketAddr,
-    pub db_path: PathBuf,
+    pub db: StoreLocation,
+    pub db_pool_size: usize,
+    pub db_timeout_s: f64,
     /// Bearer keys; empty means no authentication (and loopback only).
     pub api_keys: Vec<String>,
     pub cors_origins: Vec<String>,
@@ -168,7 +179,9 @@ impl Default for ServerConfig {
     fn default() -> Self {
         Self {
             bind: SocketAddr::from(([127, 0, 0, 1], 8080)),
-            db_path: PathBuf::from("flightrisk-jobs.sqlite"),
+            db: StoreLocation::Sqlite(PathBuf::from("flightrisk-jobs.sqlite")),
+            db_pool_size: 8,
+            db_timeout_s: 5.0,
             api_keys: Vec::new(),
             cors_origins: Vec::new(),
             max_body_bytes: 1 << 20,
@@ -235,7 +248,7 @@ fn read_keys_file(path: &Path) -> Result<Vec<String>, ConfigError> {
 }
 
 /// Longest accepted `request_timeout_s`, `body_timeout_s`, `header_read_timeout_s`,
-/// `shutdown_deadline_s` and `lease_s`, s.
+/// `shutdown_deadline_s`, `lease_s` and `db_timeout_s`, s.
 pub const MAX_REQUEST_TIMEOUT_S: f64 = 86_400.0;
 
 impl ServerConfig {
@@ -273,7 +286,9 @@ impl ServerConfig {
         }
         let c = Self {
             bind: pick!(bind),
-            db_path: given!(db).unwrap_or(d.db_path),
+            db: given!(db).map_or(d.db, |db| StoreLocation::parse(&db)),
+            db_pool_size: pick!(db_pool_size),
+            db_timeout_s: pick!(db_timeout_s),
             api_keys,
             cors_origins: given!(cors_origins).map_or(d.cors_origins, |l| l.0),
             max_body_bytes: pick!(max_body_bytes),
@@ -313,6 +328,7 @@ impl ServerConfig {
             ("sweep_max_runs", self.sweep_max_runs),
             ("max_queued_jobs", self.max_queued_jobs),
             ("job_workers", self.job_workers),
+            ("db_pool_size", self.db_pool_size),
             ("max_connections", self.max_connections),
             ("max_uri_bytes", self.max_uri_bytes),
         ];
@@ -350,6 +366,7 @@ impl ServerConfig {
             ("header_read_timeout_s", self.header_read_timeout_s),
             ("shutdown_deadline_s", self.shutdown_deadline_s),
             ("lease_s", self.lease_s),
+            ("db_timeout_s", self.db_timeout_s),
         ];
         for (field, v) in seconds {
             if !(v.is_finite() && v > 0.0 && v <= MAX_REQUEST_TIMEOUT_S) {
@@ -368,6 +385,14 @@ impl ServerConfig {
             });
         }
         Ok(())
+    }
+
+    /// PostgreSQL's connection pool.
+    pub fn pool(&self) -> PoolSettings {
+        PoolSettings {
+            max_size: self.db_pool_size,
+            timeout: Self::duration(self.db_timeout_s),
+        }
     }
 
     /// The engine's per-request limits.
@@ -512,7 +537,9 @@ mod tests {
         let d = ServerConfig::default();
         let defaults: Vec<(&str, String)> = vec![
             ("bind", d.bind.to_string()),
-            ("db", d.db_path.display().to_string()),
+            ("db", d.db.to_string()),
+            ("db-pool-size", d.db_pool_size.to_string()),
+            ("db-timeout-s", d.db_timeout_s.to_string()),
             ("max-body-bytes", d.max_body_bytes.to_string()),
             ("max-routes", d.max_routes.to_string()),
             ("max-waypoints", d.max_waypoints.to_string()),

@@ -49,7 +49,7 @@ async fn spawn_app(config: ServerConfig, db: Option<PathBuf>) -> App {
     let db = db.unwrap_or_else(|| temp_db("app"));
     let config = ServerConfig {
         bind: "127.0.0.1:0".parse().unwrap(),
-        db_path: db.clone(),
+        db: flightrisk::store::StoreLocation::Sqlite(db.clone()),
         threads: Some(2),
         ..config
     };

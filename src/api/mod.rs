@@ -262,7 +262,8 @@ pub async fn start(
 ) -> Result<Server, StartError> {
     let _ = prometheus();
     let config = Arc::new(config);
-    let store = JobStore::open_sqlite(&config.db_path)?;
+    let store = JobStore::open(&config.db, config.pool()).await?;
+    tracing::info!(db = %config.db, backend = store.backend_name(), "job store open");
     let engine = Engine::new(ctx, config.threads)?;
     let runner = JobRunner::new(store.clone(), engine.clone(), config.lease_s);
     let workers = runner.spawn_workers(config.job_workers);

@@ -178,9 +178,16 @@ impl JobRunner {
     ) -> Result<(), UseCaseError> {
         let runs: u64 = goals.iter().map(|g| g.runs).sum();
         let json = serde_json::to_string(&goals).map_err(UseCaseError::stored("chunk"))?;
-        self.store
+        let stored = self
+            .store
             .complete_chunk(&claim.job_id, claim.chunk, &self.owner, json)
             .await?;
+        if !stored {
+            // Its lease ran out while it ran and another worker finished it first.
+            tracing::warn!(job_id = %claim.job_id, chunk = claim.chunk, "chunk was done already; result dropped");
+            return Ok(());
+        }
+        tracing::info!(job_id = %claim.job_id, chunk = claim.chunk, "chunk stored");
         metrics::counter!("flightrisk_mc_runs_total").increment(runs);
         metrics::counter!("flightrisk_sweep_goals_total").increment(claim.items.len() as u64);
         Ok(())
@@ -193,20 +200,15 @@ impl JobRunner {
         sweep: &LoadedSweep,
         started: std::time::Instant,
     ) -> Result<Assembly, UseCaseError> {
-        let progress = self.store.chunk_progress(&job.id).await?;
-        if progress.chunks == 0 {
-            // Finishing a job deletes its chunks: another worker got there first.
+        // Dismissed, failed by a helper, or finished by a worker that took the job over:
+        // nothing to wait for or assemble.
+        let status = self.store.get(&job.id).await?.map(|j| j.status);
+        if status != Some(JobStatus::Running) {
             return Ok(Assembly::FinishedElsewhere);
         }
+        let progress = self.store.chunk_progress(&job.id).await?;
         if !progress.all_done() {
-            // A helper that failed the job (or a dismissal) leaves chunks undone for good:
-            // waiting is only worth it while the job still runs.
-            let status = self.store.get(&job.id).await?.map(|j| j.status);
-            return Ok(if status == Some(JobStatus::Running) {
-                Assembly::Pending
-            } else {
-                Assembly::FinishedElsewhere
-            });
+            return Ok(Assembly::Pending);
         }
         let chunks = self.store.chunk_results(&job.id).await?;
         let (req, plan) = (sweep.req.clone(), sweep.plan.clone());

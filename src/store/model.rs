@@ -108,8 +108,10 @@ pub struct JobRecord {
     pub result: Option<String>,
     /// Why it failed.
     pub error: Option<String>,
-    /// How many times a worker started it (more than 1 after a restart).
+    /// How many times a worker started it (more than 1 after a restart or a take-over).
     pub attempts: i64,
+    /// The worker holding it while it runs (a process name: host, pid, a random tag).
+    pub lease_owner: Option<String>,
 }
 
 /// What an insert did.

@@ -121,7 +121,8 @@ impl From<deadpool_postgres::PoolError> for StoreError {
 }
 
 const COLUMNS: &str = "id, kind, status, request, request_sha256, idempotency_key, progress, \
-                       created_at_ms, started_at_ms, finished_at_ms, result, error, attempts";
+                       created_at_ms, started_at_ms, finished_at_ms, result, error, attempts, \
+                       lease_owner";
 
 fn row_to_job(r: &Row) -> Result<JobRecord, StoreError> {
     Ok(JobRecord {
@@ -138,6 +139,7 @@ fn row_to_job(r: &Row) -> Result<JobRecord, StoreError> {
         result: r.try_get(10)?,
         error: r.try_get(11)?,
         attempts: r.try_get(12)?,
+        lease_owner: r.try_get(13)?,
     })
 }
 
@@ -409,8 +411,8 @@ impl PgStore {
             == 1)
     }
 
-    /// As [`SqliteStore::finish`](super::SqliteStore::finish); a success's chunks are deleted
-    /// in the same transaction.
+    /// As [`SqliteStore::finish`](super::SqliteStore::finish); a success's chunks lose their
+    /// results (the job's holds them) in the same transaction.
     pub async fn finish(
         &self,
         id: &str,
@@ -445,8 +447,12 @@ impl PgStore {
             .await?
             == 1;
         if finished && outcome.is_ok() {
-            tx.execute("DELETE FROM job_chunks WHERE job_id = $1", &[&id])
-                .await?;
+            // The result holds everything the chunks held; who did each is kept.
+            tx.execute(
+                "UPDATE job_chunks SET result = NULL WHERE job_id = $1",
+                &[&id],
+            )
+            .await?;
         }
         tx.commit().await?;
         Ok(finished)
@@ -627,7 +633,8 @@ impl PgStore {
         let conn = self.conn().await?;
         let rows = conn
             .query(
-                "SELECT result FROM job_chunks WHERE job_id = $1 AND status = $2 ORDER BY chunk",
+                "SELECT result FROM job_chunks
+                 WHERE job_id = $1 AND status = $2 AND result IS NOT NULL ORDER BY chunk",
                 &[&job_id, &ChunkStatus::Done],
             )
             .await?;

@@ -53,7 +53,8 @@ impl From<rusqlite::Error> for StoreError {
 }
 
 const COLUMNS: &str = "id, kind, status, request, request_sha256, idempotency_key, progress, \
-                       created_at_ms, started_at_ms, finished_at_ms, result, error, attempts";
+                       created_at_ms, started_at_ms, finished_at_ms, result, error, attempts, \
+                       lease_owner";
 
 fn row_to_job(r: &rusqlite::Row<'_>) -> rusqlite::Result<JobRecord> {
     Ok(JobRecord {
@@ -70,6 +71,7 @@ fn row_to_job(r: &rusqlite::Row<'_>) -> rusqlite::Result<JobRecord> {
         result: r.get(10)?,
         error: r.get(11)?,
         attempts: r.get(12)?,
+        lease_owner: r.get(13)?,
     })
 }
 
@@ -327,8 +329,11 @@ impl SqliteStore {
             },
         )? == 1;
         if finished && outcome.is_ok() {
-            // The result holds everything the chunks held.
-            tx.execute("DELETE FROM job_chunks WHERE job_id = ?1", [id])?;
+            // The result holds everything the chunks held; who did each is kept.
+            tx.execute(
+                "UPDATE job_chunks SET result = NULL WHERE job_id = ?1",
+                [id],
+            )?;
         }
         tx.commit()?;
         Ok(finished)
@@ -498,7 +503,8 @@ impl SqliteStore {
     /// Results of the job's done chunks, in chunk order.
     pub fn chunk_results(&self, job_id: &str) -> Result<Vec<String>, StoreError> {
         let mut stmt = self.conn.prepare(
-            "SELECT result FROM job_chunks WHERE job_id = :job AND status = :done ORDER BY chunk",
+            "SELECT result FROM job_chunks
+             WHERE job_id = :job AND status = :done AND result IS NOT NULL ORDER BY chunk",
         )?;
         let rows = stmt
             .query_map(

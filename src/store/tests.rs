@@ -17,19 +17,69 @@ fn temp_path() -> std::path::PathBuf {
 /// A database of its own for one test, on one backend.
 enum TestDb {
     Sqlite(std::path::PathBuf),
+    /// A schema of its own in the test server's database (`url` reaches it).
+    Postgres {
+        admin_url: String,
+        schema: String,
+    },
 }
+
+/// The PostgreSQL server the tests use (`.ci/with-postgres` starts one and sets it).
+const POSTGRES_URL_VAR: &str = "FLIGHTRISK_TEST_POSTGRES_URL";
 
 impl TestDb {
     fn sqlite() -> Self {
         Self::Sqlite(temp_path())
     }
 
+    /// A fresh schema on the test server; `None` (the test skips, saying so) without one,
+    /// except under CI, where a missing server fails the run.
+    async fn postgres(test: &str) -> Option<Self> {
+        let Ok(admin_url) = std::env::var(POSTGRES_URL_VAR) else {
+            assert!(
+                std::env::var("CI").as_deref() != Ok("true"),
+                "{POSTGRES_URL_VAR} is not set: CI runs the tests under .ci/with-postgres"
+            );
+            eprintln!("{test}: skipped on PostgreSQL ({POSTGRES_URL_VAR} not set)");
+            return None;
+        };
+        let schema = temp_path()
+            .file_stem()
+            .unwrap()
+            .to_string_lossy()
+            .replace('-', "_");
+        admin(&admin_url, &format!("CREATE SCHEMA {schema}")).await;
+        Some(Self::Postgres { admin_url, schema })
+    }
+
     /// A handle on the database; each call is another connection, as another process's.
     async fn open(&self) -> JobStore {
-        match self {
-            Self::Sqlite(path) => JobStore::open_sqlite(path).unwrap(),
-        }
+        let location = match self {
+            Self::Sqlite(path) => StoreLocation::Sqlite(path.clone()),
+            Self::Postgres { admin_url, schema } => {
+                let sep = if admin_url.contains('?') { '&' } else { '?' };
+                StoreLocation::Postgres(format!(
+                    "{admin_url}{sep}options=-c%20search_path%3D{schema}"
+                ))
+            }
+        };
+        let pool = PoolSettings {
+            max_size: 4,
+            timeout: std::time::Duration::from_secs(10),
+        };
+        JobStore::open(&location, pool).await.unwrap()
     }
+}
+
+/// Runs one statement on the test server.
+async fn admin(url: &str, sql: &str) {
+    let (client, connection) = tokio_postgres::connect(url, tokio_postgres::NoTls)
+        .await
+        .unwrap();
+    let task = tokio::spawn(connection);
+    client.batch_execute(sql).await.unwrap();
+    drop(client);
+    let _ = task.await;
 }
 
 impl Drop for TestDb {
@@ -41,6 +91,19 @@ impl Drop for TestDb {
                     p.push(suffix);
                     let _ = std::fs::remove_file(p);
                 }
+            }
+            Self::Postgres { admin_url, schema } => {
+                let (url, sql) = (admin_url.clone(), format!("DROP SCHEMA {schema} CASCADE"));
+                // Drop may run inside the test's runtime: the clean-up gets a thread and a
+                // runtime of its own.
+                let _ = std::thread::spawn(move || {
+                    tokio::runtime::Builder::new_current_thread()
+                        .enable_all()
+                        .build()
+                        .unwrap()
+                        .block_on(admin(&url, &sql))
+                })
+                .join();
             }
         }
     }
@@ -287,6 +350,10 @@ mod behaviour {
                 .is_none()
         );
         assert_eq!(s.chunk_results("a").await.unwrap(), ["[0]", "[1]"]);
+        assert_eq!(
+            s.get("a").await.unwrap().unwrap().lease_owner.as_deref(),
+            Some("w2")
+        );
         // A dismissed job's chunks are not handed out or renewed.
         s.dismiss("a").await.unwrap();
         assert!(!s.renew_chunk("a", 2, "w2", LEASE).await.unwrap());
@@ -297,6 +364,37 @@ mod behaviour {
             0,
             "chunks purged"
         );
+    }
+
+    /// A finished sweep keeps who did each chunk (the results move into the job's).
+    pub async fn a_finished_job_keeps_who_did_its_chunks(db: TestDb) {
+        let s = db.open().await;
+        let sweep = NewJob {
+            chunks: vec![0..1, 1..2],
+            ..job("a", JobKind::Sweep, "{}")
+        };
+        s.insert(sweep).await.unwrap();
+        s.claim_next("w1", LEASE).await.unwrap().unwrap();
+        for (owner, chunk) in [("w1", 0), ("w2", 1)] {
+            let c = s
+                .claim_chunk(Some("a"), owner, LEASE)
+                .await
+                .unwrap()
+                .unwrap();
+            assert_eq!(c.chunk, chunk);
+            assert!(
+                s.complete_chunk("a", chunk, owner, "[]".into())
+                    .await
+                    .unwrap()
+            );
+        }
+        assert!(s.finish("a", Some("w1"), Ok("{}".into())).await.unwrap());
+        assert!(s.chunk_results("a").await.unwrap().is_empty());
+        assert_eq!(
+            s.chunk_done_by("a").await.unwrap(),
+            [(0, "w1".to_string()), (1, "w2".to_string())]
+        );
+        assert_eq!(s.get("a").await.unwrap().unwrap().lease_owner, None);
     }
 
     pub async fn a_dismissed_running_job_stays_dismissed(db: TestDb) {
@@ -377,6 +475,17 @@ macro_rules! on_every_backend {
                 }
             )+
         }
+
+        mod postgres {
+            $(
+                #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+                async fn $name() {
+                    if let Some(db) = super::TestDb::postgres(stringify!($name)).await {
+                        super::behaviour::$name(db).await
+                    }
+                }
+            )+
+        }
     };
 }
 
@@ -387,15 +496,35 @@ on_every_backend!(
     two_writers_lose_no_submission_and_keep_the_capacity,
     chunks_are_leased_once_taken_over_after_expiry_and_kept,
     a_dismissed_running_job_stays_dismissed,
+    a_finished_job_keeps_who_did_its_chunks,
     concurrent_first_opens_all_succeed,
 );
+
+#[test]
+fn a_logged_database_url_hides_its_password() {
+    let url = "postgres://flightrisk:s3cret@db.internal:5432/jobs?application_name=x";
+    let location = StoreLocation::parse(url);
+    assert_eq!(location, StoreLocation::Postgres(url.into()));
+    let shown = format!("{location} {location:?}");
+    assert!(!shown.contains("s3cret"), "{shown}");
+    assert!(
+        shown.contains("postgres://flightrisk:***@db.internal:5432/jobs"),
+        "{shown}"
+    );
+    assert_eq!(
+        StoreLocation::parse("jobs.sqlite"),
+        StoreLocation::Sqlite("jobs.sqlite".into())
+    );
+}
 
 /// The schema the hand-kept ladder of earlier builds wrote (user_version 3), with a job in it:
 /// the refinery migrations take the file over and the job is still there.
 #[test]
 fn a_file_from_the_old_migration_ladder_opens_with_its_jobs() {
     let db = TestDb::sqlite();
-    let TestDb::Sqlite(path) = &db;
+    let TestDb::Sqlite(path) = &db else {
+        unreachable!()
+    };
     {
         let conn = rusqlite::Connection::open(path).unwrap();
         conn.execute_batch(include_str!("migrations/sqlite/V1__jobs_and_chunks.sql"))
@@ -426,7 +555,9 @@ fn a_file_from_the_old_migration_ladder_opens_with_its_jobs() {
 #[test]
 fn an_unknown_stored_status_is_an_error() {
     let db = TestDb::sqlite();
-    let TestDb::Sqlite(path) = &db;
+    let TestDb::Sqlite(path) = &db else {
+        unreachable!()
+    };
     drop(SqliteStore::open(path).unwrap());
     rusqlite::Connection::open(path)
         .unwrap()
