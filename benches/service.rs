@@ -31,10 +31,10 @@ fn main() {
         serde_json::from_str(&std::fs::read_to_string(root.join(example)).unwrap()).unwrap();
     let model_path = root.join("models/s-tcn.json");
     let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
+    let db = std::env::temp_dir().join(format!("flightrisk-bench-{}.sqlite", std::process::id()));
     let config = ServerConfig {
         bind: "127.0.0.1:0".parse().unwrap(),
-        db_path: std::env::temp_dir()
-            .join(format!("flightrisk-bench-{}.sqlite", std::process::id())),
+        db: flightrisk::store::StoreLocation::Sqlite(db.clone()),
         max_concurrent_sync: 64,
         ..Default::default()
     };
@@ -114,7 +114,7 @@ fn main() {
         }
     }
     rt.block_on(server.stop()).unwrap();
-    let _ = std::fs::remove_file(&config.db_path);
+    let _ = std::fs::remove_file(&db);
 }
 
 /// `total` requests from `clients` concurrent clients; sorted latencies (s) and wall time (s).
