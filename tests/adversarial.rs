@@ -12,6 +12,7 @@ use std::time::{Duration, Instant};
 
 /// A `flightrisk serve` process on an ephemeral loopback port.
 struct Server {
+    port: u16,
     child: Child,
     base: String,
     client: reqwest::Client,
@@ -33,10 +34,16 @@ fn free_port() -> u16 {
 }
 
 impl Server {
-    /// Starts a process on `db` and waits until it is ready.
+    /// Starts a process on the SQLite file `db` and waits until it is ready.
     async fn start(data: &Path, db: &Path, extra: &[&str]) -> Server {
+        Self::start_on(data, db.as_os_str(), extra).await
+    }
+
+    /// Starts a process on `db` (a path or a URL) and waits until it is ready; its log is
+    /// [`Server::log_path`].
+    async fn start_on(data: &Path, db: &std::ffi::OsStr, extra: &[&str]) -> Server {
         let port = free_port();
-        let log = std::fs::File::create(db.with_extension(format!("{port}.log"))).unwrap();
+        let log = std::fs::File::create(Self::log_path(port)).unwrap();
         let child = Command::new(env!("CARGO_BIN_EXE_flightrisk"))
             .arg("--data-dir")
             .arg(data)
@@ -55,6 +62,7 @@ impl Server {
             .spawn()
             .unwrap();
         let server = Server {
+            port,
             child,
             base: format!("http://127.0.0.1:{port}"),
             client: reqwest::Client::new(),
@@ -115,6 +123,20 @@ impl Server {
             .and_then(|v| v.trim().trim_end_matches("kB").trim().parse().ok())
             .unwrap();
         kb * 1024
+    }
+
+    fn log_path(port: u16) -> PathBuf {
+        temp_path(&format!("serve-{port}.log"))
+    }
+
+    /// What the process logged so far.
+    fn log(&self) -> String {
+        std::fs::read_to_string(Self::log_path(self.port)).unwrap_or_default()
+    }
+
+    /// Whether `owner` (a lease holder's name: host, pid, tag) is this process.
+    fn is(&self, owner: &str) -> bool {
+        owner.contains(&format!("-{}-", self.child.id()))
     }
 
     fn sigkill(mut self) {
@@ -386,4 +408,380 @@ async fn two_processes_share_one_store() {
     }
     drop((a, b));
     let _ = std::fs::remove_file(db);
+}
+
+/// A schema of its own on the test PostgreSQL server (`.ci/with-postgres` sets
+/// FLIGHTRISK_TEST_POSTGRES_URL); `None`, saying so, without one, except under CI.
+struct PgSchema {
+    admin_url: String,
+    name: String,
+}
+
+impl PgSchema {
+    async fn new(test: &str) -> Option<Self> {
+        let Ok(admin_url) = std::env::var("FLIGHTRISK_TEST_POSTGRES_URL") else {
+            assert!(
+                std::env::var("CI").as_deref() != Ok("true"),
+                "FLIGHTRISK_TEST_POSTGRES_URL is not set: CI runs the tests under .ci/with-postgres"
+            );
+            eprintln!("{test}: skipped (FLIGHTRISK_TEST_POSTGRES_URL not set)");
+            return None;
+        };
+        let name = format!("{test}_{}", std::process::id());
+        pg_admin(&admin_url, &format!("CREATE SCHEMA {name}")).await;
+        Some(Self { admin_url, name })
+    }
+
+    /// The URL of this schema (through `port` instead of the server's own, if given).
+    fn url_via(&self, port: Option<u16>) -> String {
+        let mut url = self.admin_url.clone();
+        if let Some(port) = port {
+            let at = url.rfind(':').unwrap();
+            let slash = at + url[at..].find('/').unwrap();
+            url.replace_range(at + 1..slash, &port.to_string());
+        }
+        let sep = if url.contains('?') { '&' } else { '?' };
+        format!("{url}{sep}options=-c%20search_path%3D{}", self.name)
+    }
+
+    fn url(&self) -> String {
+        self.url_via(None)
+    }
+
+    async fn store(&self) -> flightrisk::store::JobStore {
+        let pool = flightrisk::store::PoolSettings {
+            max_size: 2,
+            timeout: Duration::from_secs(10),
+        };
+        let location = flightrisk::store::StoreLocation::Postgres(self.url());
+        flightrisk::store::JobStore::open(&location, pool)
+            .await
+            .unwrap()
+    }
+
+    /// The server's host and port.
+    fn server_addr(&self) -> String {
+        let after = self.admin_url.rsplit_once('@').unwrap().1;
+        after[..after.find('/').unwrap()].to_string()
+    }
+}
+
+async fn pg_admin(url: &str, sql: &str) {
+    let (client, connection) = tokio_postgres::connect(url, tokio_postgres::NoTls)
+        .await
+        .unwrap();
+    let task = tokio::spawn(connection);
+    client.batch_execute(sql).await.unwrap();
+    drop(client);
+    let _ = task.await;
+}
+
+impl Drop for PgSchema {
+    fn drop(&mut self) {
+        let (url, sql) = (
+            self.admin_url.clone(),
+            format!("DROP SCHEMA {} CASCADE", self.name),
+        );
+        let _ = std::thread::spawn(move || {
+            tokio::runtime::Builder::new_current_thread()
+                .enable_all()
+                .build()
+                .unwrap()
+                .block_on(pg_admin(&url, &sql))
+        })
+        .join();
+    }
+}
+
+/// Three replicas on one PostgreSQL: a sweep submitted to one is worked on by all three (each
+/// chunk records who stored it), the replica holding the job is SIGKILLed once all three have
+/// stored chunks, and another takes the job over when its lease runs out. The result equals
+/// the CLI's; every chunk was stored once (no "done already" anywhere in the logs).
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn three_replicas_share_a_sweep_and_survive_losing_its_owner() {
+    let Some(schema) = PgSchema::new("replica_sweep").await else {
+        return;
+    };
+    let data = common::data_path();
+    let url = schema.url();
+    let extra = ["--lease-s", "2"];
+    let mut replicas = Vec::new();
+    for _ in 0..3 {
+        replicas.push(Server::start_on(&data, url.as_ref(), &extra).await);
+    }
+    let store = schema.store().await;
+    let body = campus_sweep(160, 60);
+    let job: Value = replicas[0]
+        .post("/v1/sweeps", &body)
+        .await
+        .json()
+        .await
+        .unwrap();
+    let id = job["id"].as_str().unwrap().to_string();
+    // Wait until each replica has stored a chunk, then kill the job's holder.
+    let deadline = Instant::now() + Duration::from_secs(300);
+    let owner = loop {
+        let done_by = store.chunk_done_by(&id).await.unwrap();
+        let workers: std::collections::BTreeSet<_> = done_by.iter().map(|(_, w)| w).collect();
+        let holder = store.get(&id).await.unwrap().unwrap().lease_owner;
+        if let Some(holder) = holder.filter(|_| workers.len() == 3) {
+            break holder;
+        }
+        assert!(
+            Instant::now() < deadline,
+            "not all replicas took chunks: {done_by:?}"
+        );
+        tokio::time::sleep(Duration::from_millis(100)).await;
+    };
+    let progress = store.chunk_progress(&id).await.unwrap();
+    assert!(
+        !progress.all_done(),
+        "the sweep ended before the kill: {progress:?}"
+    );
+    let killed = replicas.iter().position(|r| r.is(&owner)).unwrap();
+    let killed_log_port = replicas[killed].port;
+    replicas.remove(killed).sigkill();
+    // Both survivors show the same status, progress and, in the end, the result.
+    let done = replicas[0]
+        .wait_for(&id, |j| j["status"] == "successful", 300)
+        .await;
+    assert_eq!(done["status"], "successful", "{done}");
+    assert_eq!(done["attempts"], 2, "taken over once: {done}");
+    let on_other = replicas[1].get(&format!("/v1/jobs/{id}")).await;
+    assert_eq!(on_other["status"], "successful");
+    let result = replicas[1].get(&format!("/v1/jobs/{id}/result")).await;
+    let done_by = store.chunk_done_by(&id).await.unwrap();
+    assert_eq!(done_by.len(), 10, "{done_by:?}");
+    let logs: String = replicas
+        .iter()
+        .map(Server::log)
+        .chain([std::fs::read_to_string(Server::log_path(killed_log_port)).unwrap()])
+        .collect();
+    assert!(!logs.contains("chunk was done already"));
+    let stored = logs.matches("chunk stored").count();
+    assert_eq!(stored, done_by.len(), "each chunk stored once");
+    drop(replicas);
+    assert_eq!(
+        without_timing(result),
+        without_timing(cli_sweep(&data, &body, "replica-sweep.json"))
+    );
+}
+
+/// Assessment jobs spread over three replicas on one PostgreSQL: progress and cancellation
+/// reach across replicas (a DELETE on one stops the job where it runs), one replica is
+/// SIGKILLed while it runs a job, and every accepted job finishes with the result the CLI
+/// gives for its body.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn assessment_jobs_spread_over_replicas_survive_a_kill() {
+    let Some(schema) = PgSchema::new("replica_jobs").await else {
+        return;
+    };
+    let data = common::data_path();
+    let url = schema.url();
+    let extra = ["--lease-s", "2"];
+    let mut replicas = Vec::new();
+    for _ in 0..3 {
+        replicas.push(Server::start_on(&data, url.as_ref(), &extra).await);
+    }
+    let store = schema.store().await;
+    // A long job, cancelled through a replica that is not running it.
+    let long: Value = replicas[0]
+        .post("/v1/assessment-jobs", &hover_route(600.0, 400, 99))
+        .await
+        .json()
+        .await
+        .unwrap();
+    let long_id = long["id"].as_str().unwrap().to_string();
+    let running = |j: &Value| j["status"] == "running" && j["progress"].as_f64() > Some(0.0);
+    let holder = loop {
+        let seen = replicas[0].wait_for(&long_id, running, 120).await;
+        assert!(running(&seen), "{seen}");
+        if let Some(owner) = store.get(&long_id).await.unwrap().unwrap().lease_owner {
+            break replicas.iter().position(|r| r.is(&owner)).unwrap();
+        }
+    };
+    let other = (holder + 1) % 3;
+    // The holder writes its progress to the store twice a second; the others read it there.
+    let seen_elsewhere = replicas[other].wait_for(&long_id, running, 10).await;
+    assert!(
+        running(&seen_elsewhere),
+        "progress on another replica: {seen_elsewhere}"
+    );
+    let cancelled = replicas[other]
+        .client
+        .delete(format!("{}/v1/jobs/{long_id}", replicas[other].base))
+        .send()
+        .await
+        .unwrap();
+    assert_eq!(cancelled.status(), 200);
+    let deadline = Instant::now() + Duration::from_secs(10);
+    while !replicas[holder].log().contains("job dismissed") {
+        assert!(
+            Instant::now() < deadline,
+            "the holder did not stop the dismissed job"
+        );
+        tokio::time::sleep(Duration::from_millis(100)).await;
+    }
+    // Nine jobs, three to each replica.
+    let bodies: Vec<Value> = (0..9).map(|i| hover_route(60.0, 80, i)).collect();
+    let mut ids = Vec::new();
+    for (i, body) in bodies.iter().enumerate() {
+        let job: Value = replicas[i % 3]
+            .post("/v1/assessment-jobs", body)
+            .await
+            .json()
+            .await
+            .unwrap();
+        ids.push(job["id"].as_str().unwrap().to_string());
+    }
+    // Kill a replica while it holds one of them.
+    let deadline = Instant::now() + Duration::from_secs(120);
+    let victim = 'found: loop {
+        for id in &ids {
+            let job = store.get(id).await.unwrap().unwrap();
+            if let Some(owner) = job.lease_owner.filter(|_| job.progress > 0.0) {
+                break 'found replicas.iter().position(|r| r.is(&owner)).unwrap();
+            }
+        }
+        assert!(Instant::now() < deadline, "no job started");
+        tokio::time::sleep(Duration::from_millis(50)).await;
+    };
+    replicas.remove(victim).sigkill();
+    let mut results = Vec::new();
+    for id in &ids {
+        let done = replicas[0]
+            .wait_for(id, |j| j["status"] == "successful", 300)
+            .await;
+        assert_eq!(done["status"], "successful", "{done}");
+        results.push(replicas[1].get(&format!("/v1/jobs/{id}/result")).await);
+    }
+    let retried = store
+        .list(None, None, 100, 0)
+        .await
+        .unwrap()
+        .0
+        .iter()
+        .filter(|j| j.attempts > 1)
+        .count();
+    assert!(retried >= 1, "the killed replica's job was taken over");
+    drop(replicas);
+    for (i, (body, result)) in bodies.iter().zip(results).enumerate() {
+        assert_eq!(
+            without_timing(result),
+            without_timing(cli_assess(&data, body, &format!("replica-job-{i}.json"))),
+            "job {i}"
+        );
+    }
+}
+
+/// A TCP relay to PostgreSQL that the test can cut (every connection dropped, new ones
+/// refused) and restore, as a network partition or a database restart would.
+struct Relay {
+    port: u16,
+    up: std::sync::Arc<std::sync::atomic::AtomicBool>,
+    conns: std::sync::Arc<std::sync::Mutex<Vec<tokio::task::JoinHandle<()>>>>,
+}
+
+impl Relay {
+    async fn start(target: String) -> Self {
+        use std::sync::atomic::Ordering;
+        let listener = tokio::net::TcpListener::bind("127.0.0.1:0").await.unwrap();
+        let port = listener.local_addr().unwrap().port();
+        let relay = Self {
+            port,
+            up: Default::default(),
+            conns: Default::default(),
+        };
+        relay.up.store(true, Ordering::SeqCst);
+        let (up, conns) = (relay.up.clone(), relay.conns.clone());
+        tokio::spawn(async move {
+            loop {
+                let Ok((mut client, _)) = listener.accept().await else {
+                    return;
+                };
+                if !up.load(Ordering::SeqCst) {
+                    continue; // dropped: the connection is refused
+                }
+                let target = target.clone();
+                let task = tokio::spawn(async move {
+                    if let Ok(mut server) = tokio::net::TcpStream::connect(&target).await {
+                        let _ = tokio::io::copy_bidirectional(&mut client, &mut server).await;
+                    }
+                });
+                conns.lock().unwrap().push(task);
+            }
+        });
+        relay
+    }
+
+    fn cut(&self) {
+        self.up.store(false, std::sync::atomic::Ordering::SeqCst);
+        for task in self.conns.lock().unwrap().drain(..) {
+            task.abort();
+        }
+    }
+
+    fn restore(&self) {
+        self.up.store(true, std::sync::atomic::Ordering::SeqCst);
+    }
+}
+
+/// /readyz reports the store: 503 while PostgreSQL is unreachable, 200 again once it is back,
+/// without a restart; a submission meanwhile gets 503 with Retry-After, not a 500.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn readiness_follows_postgres_and_recovers() {
+    let Some(schema) = PgSchema::new("readiness").await else {
+        return;
+    };
+    let data = common::data_path();
+    let relay = Relay::start(schema.server_addr()).await;
+    let url = schema.url_via(Some(relay.port));
+    let server = Server::start_on(&data, url.as_ref(), &["--db-timeout-s", "1"]).await;
+    let ready = async || {
+        server
+            .client
+            .get(format!("{}/readyz", server.base))
+            .send()
+            .await
+            .unwrap()
+            .status()
+            .as_u16()
+    };
+    assert_eq!(ready().await, 200);
+    relay.cut();
+    let deadline = Instant::now() + Duration::from_secs(10);
+    while ready().await != 503 {
+        assert!(
+            Instant::now() < deadline,
+            "still ready with the database gone"
+        );
+    }
+    let refused = server
+        .post("/v1/assessment-jobs", &hover_route(1.0, 2, 0))
+        .await;
+    assert_eq!(refused.status(), 503);
+    assert!(refused.headers().contains_key("retry-after"));
+    relay.restore();
+    let deadline = Instant::now() + Duration::from_secs(20);
+    while ready().await != 200 {
+        assert!(
+            Instant::now() < deadline,
+            "not ready again after the database came back"
+        );
+        tokio::time::sleep(Duration::from_millis(200)).await;
+    }
+    let job: Value = server
+        .post("/v1/assessment-jobs", &hover_route(1.0, 2, 0))
+        .await
+        .json()
+        .await
+        .unwrap();
+    let done = server
+        .wait_for(
+            job["id"].as_str().unwrap(),
+            |j| j["status"] == "successful",
+            60,
+        )
+        .await;
+    assert_eq!(done["status"], "successful", "{done}");
 }
