@@ -3,8 +3,11 @@
 //!    PostgreSQL with 1, 2 and 4 workers sharing one handle, as a replica's job workers do.
 //!    Baselines measured in the same run: SQLite with one worker, and the machine's limit on
 //!    durable commits (fsync of a 4 KiB write, per second, in the same temporary folder).
+//!    PostgreSQL flushes its WAL at every commit; SQLite in WAL mode with `synchronous=NORMAL`
+//!    only at checkpoints (a commit survives the process, not a power cut), so SQLite can
+//!    exceed the fsync limit.
 //! 2. A sweep's wall time with 1, 2 and 3 `flightrisk serve` replicas on one PostgreSQL
-//!    (release binary; `campus`, 160 goals x 60 runs, 10 chunks), the one-replica time as
+//!    (release binary; `campus`, 480 goals x 200 runs, 30 chunks), the one-replica time as
 //!    the baseline. On a 2-core machine more replicas cannot be faster; the ratio is the cost
 //!    of sharing the work.
 //!
@@ -18,7 +21,10 @@ use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
 
 fn temp(tag: &str) -> PathBuf {
-    std::env::temp_dir().join(format!("flightrisk-bench-store-{}-{tag}", std::process::id()))
+    std::env::temp_dir().join(format!(
+        "flightrisk-bench-store-{}-{tag}",
+        std::process::id()
+    ))
 }
 
 /// Durable commits per second this disk allows: 4 KiB written and fsynced, repeatedly.
@@ -115,7 +121,9 @@ fn pool() -> PoolSettings {
 async fn store_rows(pg: Option<&str>, jobs: usize) {
     let fsync = fsyncs_per_s();
     println!("durable commits this disk allows (4 KiB write + fsync): {fsync:.0}/s");
-    println!("| store | workers | jobs/s | vs SQLite, 1 worker | commits/s (3 per job) vs fsync limit |");
+    println!(
+        "| store | workers | jobs/s | vs SQLite, 1 worker | commits/s (3 per job) vs fsync limit |"
+    );
     println!("|---|---|---|---|---|");
     let mut baseline = None;
     for backend in ["sqlite", "postgres"] {
@@ -124,12 +132,16 @@ async fn store_rows(pg: Option<&str>, jobs: usize) {
             let store = match backend {
                 "sqlite" => {
                     let path = temp(&format!("{tag}.sqlite"));
-                    JobStore::open(&StoreLocation::Sqlite(path), pool()).await.unwrap()
+                    JobStore::open(&StoreLocation::Sqlite(path), pool())
+                        .await
+                        .unwrap()
                 }
                 _ => {
                     let Some(admin) = pg else { continue };
                     let url = fresh_schema(admin, &tag).await;
-                    JobStore::open(&StoreLocation::Postgres(url), pool()).await.unwrap()
+                    JobStore::open(&StoreLocation::Postgres(url), pool())
+                        .await
+                        .unwrap()
                 }
             };
             let rate = jobs_per_s(&store, workers, jobs, &tag).await;
@@ -199,9 +211,9 @@ async fn start_replica(root: &Path, url: &str) -> Replica {
 fn campus_sweep() -> serde_json::Value {
     serde_json::json!({
         "site": "campus", "takeoff": {"east_m": -60.0, "north_m": -80.0}, "radius_m": 100.0,
-        "goals": 160, "mission": {"cruise_alt_m": 25.0, "band_m": 3.0},
+        "goals": 480, "mission": {"cruise_alt_m": 25.0, "band_m": 3.0},
         "wind": {"direction_from_deg": {"mean": 270.0, "std": 20.0}, "speed_mps": {"mean": 4.0, "std": 1.5}},
-        "battery": {"usable_energy_kj": 120.0}, "runs_per_goal": 60, "risk_limit": 0.5, "seed": 1
+        "battery": {"usable_energy_kj": 120.0}, "runs_per_goal": 200, "risk_limit": 0.5, "seed": 1
     })
 }
 
@@ -251,12 +263,14 @@ async fn main() {
         .unwrap_or(2000);
     let pg = std::env::var("FLIGHTRISK_TEST_POSTGRES_URL").ok();
     if pg.is_none() {
-        println!("FLIGHTRISK_TEST_POSTGRES_URL not set: SQLite rows only (run under .ci/with-postgres)");
+        println!(
+            "FLIGHTRISK_TEST_POSTGRES_URL not set: SQLite rows only (run under .ci/with-postgres)"
+        );
     }
     store_rows(pg.as_deref(), jobs).await;
     let Some(admin) = pg else { return };
     println!();
-    println!("| replicas on PostgreSQL | sweep wall time (160 goals x 60 runs) | vs 1 replica |");
+    println!("| replicas on PostgreSQL | sweep wall time (480 goals x 200 runs) | vs 1 replica |");
     println!("|---|---|---|");
     let mut base = None;
     for replicas in [1, 2, 3] {

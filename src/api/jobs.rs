@@ -77,7 +77,8 @@ pub struct JobStatusDto {
     pub created_at: String,
     pub started_at: Option<String>,
     pub finished_at: Option<String>,
-    /// Times a worker started the job (above 1 after a restart re-ran it).
+    /// Times a worker started the job (above 1 after a shutdown, or after another worker took it
+    /// over from one that vanished).
     pub attempts: i64,
     /// Why it failed, when it did.
     #[serde(default, skip_serializing_if = "Option::is_none")]

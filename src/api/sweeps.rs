@@ -17,8 +17,8 @@ use axum::response::Response;
 ///
 /// Every field is checked first, and the goals placed (an invalid sweep never becomes a job).
 /// 202 with `Location: /v1/jobs/{id}`; the status reports the share of goals done. The sweep
-/// runs in chunks of goals that any worker may take, and a restart redoes only unfinished
-/// chunks. The result, at `/v1/jobs/{id}/result`, comes as JSON, GeoJSON or a PNG heatmap.
+/// runs in chunks of goals that any worker of any replica may take, and a worker taking over
+/// from one that stopped redoes only unfinished chunks. The result, at `/v1/jobs/{id}/result`, comes as JSON, GeoJSON or a PNG heatmap.
 /// With an `Idempotency-Key` header a retried POST returns the first job (200).
 #[utoipa::path(
     post,
