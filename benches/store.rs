@@ -15,6 +15,7 @@
 //! FLIGHTRISK_TEST_POSTGRES_URL; without it only the SQLite rows and the fsync baseline run).
 //! FLIGHTRISK_BENCH_JOBS sets the jobs per row (default 2000).
 
+use flightrisk::store::postgres::{execute_once, url_with_schema};
 use flightrisk::store::{JobKind, JobStore, NewJob, PoolSettings, StoreLocation};
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
@@ -85,30 +86,16 @@ async fn jobs_per_s(store: &JobStore, workers: usize, jobs: usize, tag: &str) ->
     jobs as f64 / start.elapsed().as_secs_f64()
 }
 
-fn schema_url(admin_url: &str, schema: &str) -> String {
-    let sep = if admin_url.contains('?') { '&' } else { '?' };
-    format!("{admin_url}{sep}options=-c%20search_path%3D{schema}")
-}
-
-async fn pg_admin(url: &str, sql: &str) {
-    let (client, conn) = tokio_postgres::connect(url, tokio_postgres::NoTls)
-        .await
-        .unwrap();
-    let task = tokio::spawn(conn);
-    client.batch_execute(sql).await.unwrap();
-    drop(client);
-    let _ = task.await;
-}
-
 /// A fresh schema on the PostgreSQL server; its URL.
 async fn fresh_schema(admin_url: &str, name: &str) -> String {
     let schema = format!("bench_{name}_{}", std::process::id());
-    pg_admin(
+    execute_once(
         admin_url,
         &format!("DROP SCHEMA IF EXISTS {schema} CASCADE; CREATE SCHEMA {schema}"),
     )
-    .await;
-    schema_url(admin_url, &schema)
+    .await
+    .unwrap();
+    url_with_schema(admin_url, &schema)
 }
 
 fn pool() -> PoolSettings {

@@ -5,6 +5,7 @@
 
 mod common;
 
+use flightrisk::store::postgres::{execute_once, url_with_schema};
 use serde_json::{Value, json};
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
@@ -428,7 +429,9 @@ impl PgSchema {
             return None;
         };
         let name = format!("{test}_{}", std::process::id());
-        pg_admin(&admin_url, &format!("CREATE SCHEMA {name}")).await;
+        execute_once(&admin_url, &format!("CREATE SCHEMA {name}"))
+            .await
+            .unwrap();
         Some(Self { admin_url, name })
     }
 
@@ -440,8 +443,7 @@ impl PgSchema {
             let slash = at + url[at..].find('/').unwrap();
             url.replace_range(at + 1..slash, &port.to_string());
         }
-        let sep = if url.contains('?') { '&' } else { '?' };
-        format!("{url}{sep}options=-c%20search_path%3D{}", self.name)
+        url_with_schema(&url, &self.name)
     }
 
     fn url(&self) -> String {
@@ -459,21 +461,21 @@ impl PgSchema {
             .unwrap()
     }
 
+    /// `n` replicas on this schema, with 2 s leases.
+    async fn replicas(&self, data: &Path, n: usize) -> Vec<Server> {
+        let url = self.url();
+        let mut replicas = Vec::new();
+        for _ in 0..n {
+            replicas.push(Server::start_on(data, url.as_ref(), &["--lease-s", "2"]).await);
+        }
+        replicas
+    }
+
     /// The server's host and port.
     fn server_addr(&self) -> String {
         let after = self.admin_url.rsplit_once('@').unwrap().1;
         after[..after.find('/').unwrap()].to_string()
     }
-}
-
-async fn pg_admin(url: &str, sql: &str) {
-    let (client, connection) = tokio_postgres::connect(url, tokio_postgres::NoTls)
-        .await
-        .unwrap();
-    let task = tokio::spawn(connection);
-    client.batch_execute(sql).await.unwrap();
-    drop(client);
-    let _ = task.await;
 }
 
 impl Drop for PgSchema {
@@ -487,7 +489,7 @@ impl Drop for PgSchema {
                 .enable_all()
                 .build()
                 .unwrap()
-                .block_on(pg_admin(&url, &sql))
+                .block_on(execute_once(&url, &sql))
         })
         .join();
     }
@@ -503,12 +505,7 @@ async fn three_replicas_share_a_sweep_and_survive_losing_its_owner() {
         return;
     };
     let data = common::data_path();
-    let url = schema.url();
-    let extra = ["--lease-s", "2"];
-    let mut replicas = Vec::new();
-    for _ in 0..3 {
-        replicas.push(Server::start_on(&data, url.as_ref(), &extra).await);
-    }
+    let mut replicas = schema.replicas(&data, 3).await;
     let store = schema.store().await;
     let body = campus_sweep(160, 60);
     let job: Value = replicas[0]
@@ -577,12 +574,7 @@ async fn assessment_jobs_spread_over_replicas_survive_a_kill() {
         return;
     };
     let data = common::data_path();
-    let url = schema.url();
-    let extra = ["--lease-s", "2"];
-    let mut replicas = Vec::new();
-    for _ in 0..3 {
-        replicas.push(Server::start_on(&data, url.as_ref(), &extra).await);
-    }
+    let mut replicas = schema.replicas(&data, 3).await;
     let store = schema.store().await;
     // A long job, cancelled through a replica that is not running it.
     let long: Value = replicas[0]

@@ -147,6 +147,24 @@ fn count(r: &Row, i: usize) -> Result<usize, StoreError> {
     Ok(r.try_get::<_, i64>(i)?.max(0) as usize)
 }
 
+/// `url` with every connection's `search_path` set to `schema`: a store of its own inside a
+/// shared database (tests and benchmarks use one per run).
+pub fn url_with_schema(url: &str, schema: &str) -> String {
+    let sep = if url.contains('?') { '&' } else { '?' };
+    format!("{url}{sep}options=-c%20search_path%3D{schema}")
+}
+
+/// Runs `sql` (one or more statements) on a connection of its own, for set-up outside the
+/// store: creating or dropping a schema.
+pub async fn execute_once(url: &str, sql: &str) -> Result<(), StoreError> {
+    let (client, connection) = tokio_postgres::connect(url, NoTls).await?;
+    let task = tokio::spawn(connection);
+    let done = client.batch_execute(sql).await;
+    drop(client);
+    let _ = task.await;
+    Ok(done?)
+}
+
 /// The PostgreSQL store: a connection pool.
 #[derive(Clone)]
 pub struct PgStore {

@@ -48,7 +48,9 @@ impl TestDb {
             .unwrap()
             .to_string_lossy()
             .replace('-', "_");
-        admin(&admin_url, &format!("CREATE SCHEMA {schema}")).await;
+        super::postgres::execute_once(&admin_url, &format!("CREATE SCHEMA {schema}"))
+            .await
+            .unwrap();
         Some(Self::Postgres { admin_url, schema })
     }
 
@@ -57,10 +59,7 @@ impl TestDb {
         let location = match self {
             Self::Sqlite(path) => StoreLocation::Sqlite(path.clone()),
             Self::Postgres { admin_url, schema } => {
-                let sep = if admin_url.contains('?') { '&' } else { '?' };
-                StoreLocation::Postgres(format!(
-                    "{admin_url}{sep}options=-c%20search_path%3D{schema}"
-                ))
+                StoreLocation::Postgres(super::postgres::url_with_schema(admin_url, schema))
             }
         };
         let pool = PoolSettings {
@@ -69,17 +68,6 @@ impl TestDb {
         };
         JobStore::open(&location, pool).await.unwrap()
     }
-}
-
-/// Runs one statement on the test server.
-async fn admin(url: &str, sql: &str) {
-    let (client, connection) = tokio_postgres::connect(url, tokio_postgres::NoTls)
-        .await
-        .unwrap();
-    let task = tokio::spawn(connection);
-    client.batch_execute(sql).await.unwrap();
-    drop(client);
-    let _ = task.await;
 }
 
 impl Drop for TestDb {
@@ -101,7 +89,7 @@ impl Drop for TestDb {
                         .enable_all()
                         .build()
                         .unwrap()
-                        .block_on(admin(&url, &sql))
+                        .block_on(super::postgres::execute_once(&url, &sql))
                 })
                 .join();
             }
