@@ -13,4 +13,7 @@ pub use error::RiskError;
 pub use histogram::Histogram;
 pub use profile::{RiskLevel, RiskProfile};
 pub use stats::{EnergySummary, Quantiles, quantile_sorted};
-pub use tail::{MIN_TAIL_SAMPLES, RiskSummary, TailEstimate, summarise_risk, tail_of};
+pub use tail::{
+    MIN_TAIL_SAMPLES, RiskSummary, TailEstimate, TailInterval, summarise_risk, tail_interval,
+    tail_of,
+};

@@ -32,6 +32,60 @@ pub fn tail_of(samples: &[f64], level: RiskLevel) -> Result<TailEstimate, RiskEr
     Ok(TailEstimate { var, cvar })
 }
 
+/// Two-sided 95 % confidence intervals for the VaR and the CVaR of an estimate from `N`
+/// independent runs, and the CVaR's standard error.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct TailInterval {
+    /// Distribution-free interval for the VaR: the order statistics `X_(lo)`, `X_(hi)` whose
+    /// ranks are `N nu -/+ 1.96 sqrt(N nu (1 - nu))` (the normal approximation of the binomial
+    /// count below the true quantile).
+    pub var_low: f64,
+    pub var_high: f64,
+    /// Asymptotic standard error of the CVaR estimate: the sample standard deviation of its
+    /// influence function `VaR + (X - VaR)+ / (1 - nu)` over `sqrt(N)` (Hong and Liu 2009).
+    pub cvar_se: f64,
+    /// `CVaR -/+ 1.96 cvar_se`.
+    pub cvar_low: f64,
+    pub cvar_high: f64,
+}
+
+/// The 97.5 % standard normal quantile.
+const Z_95: f64 = 1.959_963_984_540_054;
+
+/// 95 % intervals around [`tail_of`]'s estimates of `samples`.
+pub fn tail_interval(samples: &[f64], level: RiskLevel) -> Result<TailInterval, RiskError> {
+    let tail = tail_of(samples, level)?;
+    let mut sorted = samples.to_vec();
+    sorted.sort_by(f64::total_cmp);
+    let n = sorted.len() as f64;
+    let nu = level.get();
+    let half = Z_95 * (n * nu * (1.0 - nu)).sqrt();
+    let rank = |r: f64| (r.round() as usize).clamp(1, sorted.len()) - 1;
+    let (var_low, var_high) = (
+        sorted[rank(n * nu - half)],
+        sorted[rank(n * nu + half + 1.0)],
+    );
+    let influence = |x: f64| tail.var + (x - tail.var).max(0.0) / (1.0 - nu);
+    let mean = sorted.iter().map(|&x| influence(x)).sum::<f64>() / n;
+    let variance = if sorted.len() > 1 {
+        sorted
+            .iter()
+            .map(|&x| (influence(x) - mean).powi(2))
+            .sum::<f64>()
+            / (n - 1.0)
+    } else {
+        0.0
+    };
+    let cvar_se = (variance / n).sqrt();
+    Ok(TailInterval {
+        var_low,
+        var_high,
+        cvar_se,
+        cvar_low: tail.cvar - Z_95 * cvar_se,
+        cvar_high: tail.cvar + Z_95 * cvar_se,
+    })
+}
+
 fn check_finite(samples: &[f64]) -> Result<(), RiskError> {
     if samples.is_empty() {
         return Err(RiskError::Empty);
@@ -183,6 +237,63 @@ mod tests {
             b.var,
             a.var
         );
+    }
+
+    /// Coverage of the 95 % intervals on a distribution with known tail values: unit
+    /// exponential energies, nu = 0.95, so VaR = ln 20 and CVaR = ln 20 + 1. Over 1000 seeded
+    /// repetitions of 2000 runs each, both intervals must contain the true value in 93 to 97 %
+    /// of them.
+    #[test]
+    fn intervals_cover_the_true_tail_95_percent_of_the_time() {
+        use rand::{RngExt, SeedableRng};
+        let level = RiskLevel::new(0.95).unwrap();
+        let (true_var, true_cvar) = (20f64.ln(), 20f64.ln() + 1.0);
+        let (mut var_hits, mut cvar_hits) = (0, 0);
+        let repetitions = 1000;
+        for seed in 0..repetitions {
+            let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+            let xs: Vec<f64> = (0..2000)
+                .map(|_| -(1.0 - rng.random::<f64>()).ln())
+                .collect();
+            let ci = tail_interval(&xs, level).unwrap();
+            var_hits += usize::from(ci.var_low <= true_var && true_var <= ci.var_high);
+            cvar_hits += usize::from(ci.cvar_low <= true_cvar && true_cvar <= ci.cvar_high);
+        }
+        let share = |hits: usize| hits as f64 / repetitions as f64;
+        eprintln!(
+            "coverage of 95 % intervals: VaR {:.3}, CVaR {:.3}",
+            share(var_hits),
+            share(cvar_hits)
+        );
+        assert!(
+            (0.93..=0.97).contains(&share(var_hits)),
+            "VaR {}",
+            share(var_hits)
+        );
+        assert!(
+            (0.93..=0.97).contains(&share(cvar_hits)),
+            "CVaR {}",
+            share(cvar_hits)
+        );
+    }
+
+    #[test]
+    fn intervals_bracket_the_estimates_and_shrink_with_runs() {
+        let level = RiskLevel::new(0.9).unwrap();
+        let xs = |n: usize| -> Vec<f64> { (0..n).map(|i| (i as f64 + 0.5) / n as f64).collect() };
+        let (small, large) = (
+            tail_interval(&xs(200), level).unwrap(),
+            tail_interval(&xs(20_000), level).unwrap(),
+        );
+        let t = tail_of(&xs(200), level).unwrap();
+        assert!(small.var_low <= t.var && t.var <= small.var_high);
+        assert!(small.cvar_low < t.cvar && t.cvar < small.cvar_high);
+        assert!(
+            large.cvar_se < small.cvar_se / 5.0,
+            "{large:?} vs {small:?}"
+        );
+        let one = tail_interval(&[2.0], level).unwrap();
+        assert_eq!((one.var_low, one.var_high, one.cvar_se), (2.0, 2.0, 0.0));
     }
 
     proptest! {
