@@ -112,13 +112,17 @@ pub struct RiskSummary {
     pub cvar: f64,
     /// Expected number of samples in the tail, `N (1 - nu)`.
     pub tail_samples: f64,
+    /// 95 % confidence intervals of the VaR and the CVaR.
+    pub interval: TailInterval,
     /// Set when the tail holds fewer than [`MIN_TAIL_SAMPLES`] samples.
     pub warning: Option<String>,
 }
 
-/// Mean, VaR and CVaR of per-run risks, with a warning when the tail is thin.
+/// Mean, VaR and CVaR of per-run risks with their 95 % intervals, and a warning when the tail
+/// is thin.
 pub fn summarise_risk(risks: &[f64], level: RiskLevel) -> Result<RiskSummary, RiskError> {
     let tail = tail_of(risks, level)?;
+    let interval = tail_interval(risks, level)?;
     let n = risks.len() as f64;
     let tail_samples = n * (1.0 - level.get());
     let warning = (tail_samples < MIN_TAIL_SAMPLES).then(|| {
@@ -135,6 +139,7 @@ pub fn summarise_risk(risks: &[f64], level: RiskLevel) -> Result<RiskSummary, Ri
         var: tail.var,
         cvar: tail.cvar,
         tail_samples,
+        interval,
         warning,
     })
 }
