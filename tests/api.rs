@@ -256,6 +256,48 @@ async fn every_kind_of_bad_input_gets_a_problem_naming_the_field() {
         ),
         (
             with(
+                "routes.0.battery",
+                json!({"usable_energy_kj": 300.0, "capacity_wh": 100.0, "state_of_charge": 0.9}),
+            ),
+            StatusCode::UNPROCESSABLE_ENTITY,
+            "routes[0].battery",
+        ),
+        (
+            with("routes.0.battery", json!({})),
+            StatusCode::UNPROCESSABLE_ENTITY,
+            "routes[0].battery",
+        ),
+        (
+            with("routes.0.battery", json!({"capacity_wh": 100.0})),
+            StatusCode::UNPROCESSABLE_ENTITY,
+            "routes[0].battery.state_of_charge",
+        ),
+        (
+            with(
+                "routes.0.battery",
+                json!({"capacity_wh": 100.0, "state_of_charge": 1.5}),
+            ),
+            StatusCode::UNPROCESSABLE_ENTITY,
+            "routes[0].battery.state_of_charge",
+        ),
+        (
+            with(
+                "routes.0.battery",
+                json!({"capacity_wh": 1e9, "state_of_charge": 0.5}),
+            ),
+            StatusCode::UNPROCESSABLE_ENTITY,
+            "routes[0].battery.capacity_wh",
+        ),
+        (
+            with(
+                "routes.0.battery",
+                json!({"capacity_wh": 100.0, "state_of_charge": 0.5, "usable_share": 0.0}),
+            ),
+            StatusCode::UNPROCESSABLE_ENTITY,
+            "routes[0].battery.usable_share",
+        ),
+        (
+            with(
                 "routes.0.waypoints",
                 json!([{"east_m": 0.0, "north_m": 0.0, "alt_m": 5.0}]),
             ),
@@ -1428,5 +1470,39 @@ async fn every_documented_operation_is_routed() {
     assert_eq!(operations, 12);
     let unknown = app.get("/v1/no-such-resource").await;
     assert_eq!(unknown.status(), StatusCode::NOT_FOUND);
+    app.stop().await;
+}
+
+/// The battery as operators give it (capacity and state of charge) is the same assessment as
+/// the usable energy it amounts to: 100 Wh at 90 % is 324 kJ.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_battery_by_capacity_and_charge_equals_its_energy() {
+    let app = spawn_app(ServerConfig::default(), None).await;
+    let mut by_energy = request(64, 4);
+    by_energy["routes"][0]["battery"] = json!({"usable_energy_kj": 324.0});
+    let mut by_charge = request(64, 4);
+    by_charge["routes"][0]["battery"] = json!({"capacity_wh": 100.0, "state_of_charge": 0.9});
+    let a: Value = app
+        .post("/v1/assessments", &by_energy)
+        .await
+        .json()
+        .await
+        .unwrap();
+    let b: Value = app
+        .post("/v1/assessments", &by_charge)
+        .await
+        .json()
+        .await
+        .unwrap();
+    let risk = |v: &Value| v["routes"][0]["risk"].clone();
+    assert!(
+        (risk(&b)["battery_kj"].as_f64().unwrap() - 324.0).abs() < 1e-9,
+        "{b}"
+    );
+    assert_eq!(risk(&a)["cvar"], risk(&b)["cvar"]);
+    assert_eq!(
+        without_timing(a)["routes"][0]["energy_kj"],
+        without_timing(b)["routes"][0]["energy_kj"]
+    );
     app.stop().await;
 }

@@ -308,7 +308,7 @@ fn invalid_requests_name_their_fields() {
     req.routes.push(fourth);
     // One route wrong in three independent places: all three are named.
     let mut fifth = req.routes[3].clone();
-    fifth.battery.usable_energy_kj = -1.0;
+    fifth.battery.usable_energy_kj = Some(-1.0);
     fifth.air_density_kgpm3 = f64::NAN;
     req.routes.push(fifth);
     let Err(flightrisk::error::UseCaseError::Invalid(errors)) = assess(&req, &ctx, &|_, _| {})

@@ -129,19 +129,99 @@ pub struct WaypointDto {
     pub hover_s: f64,
 }
 
-/// The battery.
+/// The battery, in one of two forms: the usable energy itself (`usable_energy_kj`), or as
+/// operators give it, the pack's capacity with its state of charge at take-off (and optionally
+/// the share of the charge that may be used; the landing reserve is the risk profile's
+/// `lambda_kj`). Exactly one form; a body without `battery` gets 369.36 kJ.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
 #[serde(deny_unknown_fields)]
+#[schema(example = json!({"capacity_wh": 129.96, "state_of_charge": 0.95}))]
 pub struct BatteryDto {
-    /// Usable energy b, kJ. Default 369.36 (the paper's Matrice 100 case study).
+    /// Usable energy b, kJ (369.36 is the paper's Matrice 100 case study).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
     #[schema(exclusive_minimum = 0.0, maximum = 100000.0)]
-    pub usable_energy_kj: f64,
+    pub usable_energy_kj: Option<f64>,
+    /// Rated pack energy, Wh (the Matrice 100's TB48D: 129.96 Wh); needs `state_of_charge`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[schema(exclusive_minimum = 0.0, maximum = 27777.0)]
+    pub capacity_wh: Option<f64>,
+    /// State of charge at take-off, share of `capacity_wh` in (0, 1].
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[schema(exclusive_minimum = 0.0, maximum = 1.0)]
+    pub state_of_charge: Option<f64>,
+    /// Share of the charge that may be used, (0, 1]. Default 1.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[schema(exclusive_minimum = 0.0, maximum = 1.0)]
+    pub usable_share: Option<f64>,
 }
 
 impl Default for BatteryDto {
     fn default() -> Self {
+        Self::energy_kj(369.36)
+    }
+}
+
+/// kJ per Wh.
+const KJ_PER_WH: f64 = 3.6;
+
+impl BatteryDto {
+    /// The energy form.
+    pub fn energy_kj(usable_energy_kj: f64) -> Self {
         Self {
-            usable_energy_kj: 369.36,
+            usable_energy_kj: Some(usable_energy_kj),
+            capacity_wh: None,
+            state_of_charge: None,
+            usable_share: None,
+        }
+    }
+
+    /// The usable energy b, kJ, from whichever form was given (its range is the risk
+    /// profile's to check); `(field, reason)` when the form is incomplete, mixed or out of
+    /// range.
+    pub fn usable_kj(&self) -> Result<f64, (&'static str, String)> {
+        let share_of = |field: &'static str, v: f64| {
+            if v.is_finite() && v > 0.0 && v <= 1.0 {
+                Ok(v)
+            } else {
+                Err((field, format!("{v} must be in (0, 1]")))
+            }
+        };
+        match (
+            self.usable_energy_kj,
+            self.capacity_wh,
+            self.state_of_charge,
+        ) {
+            (Some(kj), None, None) if self.usable_share.is_none() => Ok(kj),
+            (Some(_), _, _) | (None, None, Some(_)) => Err((
+                "battery",
+                "give either usable_energy_kj or capacity_wh with state_of_charge (and \
+                 optionally usable_share), not both"
+                    .into(),
+            )),
+            (None, Some(_), None) => Err((
+                "battery.state_of_charge",
+                "required with capacity_wh (the share of the pack charged at take-off)".into(),
+            )),
+            (None, None, None) => Err((
+                "battery",
+                if self.usable_share.is_some() {
+                    "usable_share needs capacity_wh and state_of_charge"
+                } else {
+                    "give usable_energy_kj, or capacity_wh with state_of_charge"
+                }
+                .into(),
+            )),
+            (None, Some(wh), Some(soc)) => {
+                if !(wh.is_finite() && wh > 0.0 && wh <= 27_777.0) {
+                    return Err((
+                        "battery.capacity_wh",
+                        format!("{wh} Wh must be in (0, 27777] (at most 100 MJ)"),
+                    ));
+                }
+                let soc = share_of("battery.state_of_charge", soc)?;
+                let share = share_of("battery.usable_share", self.usable_share.unwrap_or(1.0))?;
+                Ok(wh * KJ_PER_WH * soc * share)
+            }
         }
     }
 }
@@ -603,5 +683,37 @@ pub(crate) mod schemas {
             .min_items(Some(2))
             .max_items(Some(1000))
             .into()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::BatteryDto;
+
+    /// The Matrice 100's TB48D pack (129.96 Wh) at 95 % charge with 80 % usable: 129.96 x 3.6
+    /// x 0.95 x 0.8 kJ; the energy form passes through.
+    #[test]
+    fn battery_forms_give_the_usable_energy() {
+        let pack = BatteryDto {
+            usable_energy_kj: None,
+            capacity_wh: Some(129.96),
+            state_of_charge: Some(0.95),
+            usable_share: Some(0.8),
+        };
+        let kj = pack.usable_kj().unwrap();
+        assert!((kj - 355.570_56).abs() < 1e-9, "{kj}");
+        let full = BatteryDto {
+            usable_share: None,
+            state_of_charge: Some(1.0),
+            ..pack.clone()
+        };
+        assert!((full.usable_kj().unwrap() - 467.856).abs() < 1e-9);
+        assert_eq!(BatteryDto::energy_kj(120.0).usable_kj(), Ok(120.0));
+        assert_eq!(BatteryDto::default().usable_kj(), Ok(369.36));
+        let mixed = BatteryDto {
+            usable_energy_kj: Some(100.0),
+            ..pack
+        };
+        assert_eq!(mixed.usable_kj().unwrap_err().0, "battery");
     }
 }

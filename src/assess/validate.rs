@@ -140,14 +140,22 @@ pub fn validate_settings(
         (true, w20_mps) => Ok(TurbulenceSpec::Dryden { w20_mps }),
     };
     let profile = f
-        .risk
-        .profile(f.battery.usable_energy_kj)
-        .map_err(|e| match e {
-            crate::risk::RiskError::InvalidBattery { .. } => {
-                err(at, "battery.usable_energy_kj", &e)
-            }
-            crate::risk::RiskError::InvalidReserve { .. } => err(at, "risk.lambda_kj", &e),
-            _ => err(at, "risk.gamma_kj", &e),
+        .battery
+        .usable_kj()
+        .map_err(|(field, detail)| err(at, field, detail))
+        .and_then(|battery_kj| {
+            f.risk.profile(battery_kj).map_err(|e| match e {
+                crate::risk::RiskError::InvalidBattery { .. } => {
+                    let field = if f.battery.usable_energy_kj.is_some() {
+                        "battery.usable_energy_kj"
+                    } else {
+                        "battery.capacity_wh"
+                    };
+                    err(at, field, &e)
+                }
+                crate::risk::RiskError::InvalidReserve { .. } => err(at, "risk.lambda_kj", &e),
+                _ => err(at, "risk.gamma_kj", &e),
+            })
         });
     let level = RiskLevel::new(f.risk.nu.unwrap_or(0.95)).map_err(|e| err(at, "risk.nu", &e));
     let runs = RunCount::new(f.runs)
