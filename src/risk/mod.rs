@@ -3,12 +3,14 @@
 //! Pure functions on slices; no simulation or I/O. Failed runs enter as the worst case, risk
 //! [`RiskProfile::max_risk`], so they are never dropped silently.
 
+mod decision;
 mod error;
 mod histogram;
 mod profile;
 mod stats;
 mod tail;
 
+pub use decision::{Decision, DecisionRule, Verdict, decide, wilson_95};
 pub use error::RiskError;
 pub use histogram::Histogram;
 pub use profile::{RiskLevel, RiskProfile};
