@@ -1346,6 +1346,14 @@ fn the_documented_ranges_are_what_validation_accepts() {
             // The reserve lies below the battery: give it the largest one.
             req["routes"][0]["battery"]["usable_energy_kj"] = json!(100_000.0);
         }
+        if pointer.contains("/decision/") {
+            // A decision needs its limit.
+            req["routes"][0]["decision"] = json!({"risk_limit": 0.5});
+        }
+        if pointer.contains("/battery/") && !pointer.ends_with("usable_energy_kj") {
+            // The capacity form, complete, instead of the example's energy.
+            req["routes"][0]["battery"] = json!({"capacity_wh": 100.0, "state_of_charge": 0.9});
+        }
         if pointer.ends_with("max_thrust_n") {
             // The thrust lifts 1.2 x the weight: give it the lightest vehicle, no payload.
             req["routes"][0]["vehicle"]["mass_kg"] = json!(1e-12);
@@ -1504,5 +1512,81 @@ async fn a_battery_by_capacity_and_charge_equals_its_energy() {
         without_timing(a)["routes"][0]["energy_kj"],
         without_timing(b)["routes"][0]["energy_kj"]
     );
+    app.stop().await;
+}
+
+/// A route with a `decision` block gets a verdict: go well below the limit, no_go with a
+/// battery too small, uncertain with the limit inside the CVaR's interval; the landing
+/// statistics are shares of the battery; bad rules are 422s naming the field.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_decision_block_gets_a_verdict() {
+    let app = spawn_app(ServerConfig::default(), None).await;
+    let assess = async |battery_kj: f64, decision: Value| -> Value {
+        let mut body = request(200, 7);
+        body["routes"][0]["battery"] = json!({"usable_energy_kj": battery_kj});
+        body["routes"][0]["decision"] = decision;
+        let out: Value = app
+            .post("/v1/assessments", &body)
+            .await
+            .json()
+            .await
+            .unwrap();
+        out["routes"][0].clone()
+    };
+    let go = assess(369.36, json!({"risk_limit": 0.5, "reserve_share": 0.2})).await;
+    let d = &go["decision"];
+    assert_eq!(d["verdict"], "go", "{go}");
+    assert!((d["reserve_kj"].as_f64().unwrap() - 0.2 * 369.36).abs() < 1e-9);
+    assert_eq!(d["p_below_reserve"], 0.0);
+    let upper = d["p_below_reserve_ci95"][1].as_f64().unwrap();
+    assert!(
+        upper > 0.0 && upper < 0.03,
+        "Wilson upper bound of 0 of 200: {upper}"
+    );
+    let (mean, p05) = (
+        d["landing_charge"]["mean"].as_f64().unwrap(),
+        d["landing_charge"]["p05"].as_f64().unwrap(),
+    );
+    let energy = go["energy_kj"]["mean"].as_f64().unwrap();
+    assert!(
+        (mean - (1.0 - energy / 369.36)).abs() < 1e-9,
+        "{mean} vs {energy} kJ used"
+    );
+    assert!(p05 <= mean && p05 > 0.8, "{p05}");
+    let small = assess(40.0, json!({"risk_limit": 0.5, "reserve_kj": 5.0})).await;
+    assert_eq!(small["decision"]["verdict"], "no_go", "{small}");
+    let cvar = go["risk"]["cvar"].as_f64().unwrap();
+    let on_the_line = assess(369.36, json!({"risk_limit": cvar})).await;
+    let d = &on_the_line["decision"];
+    assert_eq!(d["verdict"], "uncertain", "{on_the_line}");
+    assert!(d["reason"].as_str().unwrap().contains("straddles"));
+    assert_eq!(
+        d["reserve_kj"], go["risk"]["lambda_kj"],
+        "the default reserve is lambda"
+    );
+    for (decision, field) in [
+        (
+            json!({"risk_limit": 0.5, "reserve_share": 1.5}),
+            "routes[0].decision.reserve_share",
+        ),
+        (
+            json!({"risk_limit": 0.5, "reserve_kj": 400.0}),
+            "routes[0].decision.reserve_kj",
+        ),
+        (json!({"risk_limit": -1.0}), "routes[0].decision.risk_limit"),
+        (
+            json!({"risk_limit": 0.5, "reserve_kj": 10.0, "reserve_share": 0.1}),
+            "routes[0].decision",
+        ),
+    ] {
+        let mut body = request(10, 1);
+        body["routes"][0]["decision"] = decision.clone();
+        let p = problem(
+            app.post("/v1/assessments", &body).await,
+            StatusCode::UNPROCESSABLE_ENTITY,
+        )
+        .await;
+        assert_eq!(p["errors"][0]["field"], field, "{decision}: {p}");
+    }
     app.stop().await;
 }

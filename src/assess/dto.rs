@@ -75,6 +75,120 @@ pub struct RouteRequest {
     /// Seed of all randomness; the same seed gives the same answer. Default 0.
     #[serde(default, deserialize_with = "whole_number")]
     pub seed: u64,
+    /// Ask for a go / no-go verdict on this route.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub decision: Option<DecisionDto>,
+}
+
+/// What a verdict is judged against: the CVaR may not exceed `risk_limit`, and landing with
+/// less than the reserve left counts as landing below it. The reserve is `reserve_kj` or
+/// `reserve_share` of the usable battery energy (at most one); default the risk profile's
+/// `lambda_kj`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
+#[serde(deny_unknown_fields)]
+#[schema(example = json!({"risk_limit": 0.5, "reserve_share": 0.2}))]
+pub struct DecisionDto {
+    /// Largest acceptable CVaR of the risk.
+    #[schema(exclusive_minimum = 0.0)]
+    pub risk_limit: f64,
+    /// Reserve, kJ, below the usable battery energy.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[schema(exclusive_minimum = 0.0)]
+    pub reserve_kj: Option<f64>,
+    /// Reserve as a share of the usable battery energy, in (0, 1).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[schema(exclusive_minimum = 0.0, exclusive_maximum = 1.0)]
+    pub reserve_share: Option<f64>,
+}
+
+/// A route's verdict.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
+pub struct DecisionReport {
+    /// `go` (the CVaR's whole 95 % interval is at or below the limit), `no_go` (all of it is
+    /// above) or `uncertain` (it straddles the limit: more runs would decide).
+    pub verdict: VerdictDto,
+    pub reason: String,
+    pub risk_limit: f64,
+    pub reserve_kj: f64,
+    /// Share of runs landing with less than the reserve left (failed runs included).
+    pub p_below_reserve: f64,
+    /// Wilson 95 % interval of `p_below_reserve`.
+    pub p_below_reserve_ci95: [f64; 2],
+    /// Share of the usable energy left at landing over the runs (a failed run counts as 0).
+    pub landing_charge: LandingChargeDto,
+}
+
+/// Share of the usable battery energy left at landing.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, ToSchema)]
+pub struct LandingChargeDto {
+    pub mean: f64,
+    pub p05: f64,
+}
+
+/// The wire form of [`crate::risk::Verdict`].
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, ToSchema)]
+#[serde(rename_all = "snake_case")]
+pub enum VerdictDto {
+    Go,
+    NoGo,
+    Uncertain,
+}
+
+impl From<crate::risk::Verdict> for VerdictDto {
+    fn from(v: crate::risk::Verdict) -> Self {
+        match v {
+            crate::risk::Verdict::Go => Self::Go,
+            crate::risk::Verdict::NoGo => Self::NoGo,
+            crate::risk::Verdict::Uncertain => Self::Uncertain,
+        }
+    }
+}
+
+impl DecisionDto {
+    /// The rule for a battery of `battery_kj` whose risk reserve is `lambda_kj`; `(field,
+    /// reason)` when a value is out of range.
+    pub fn rule(
+        &self,
+        battery_kj: f64,
+        lambda_kj: f64,
+    ) -> Result<crate::risk::DecisionRule, (&'static str, String)> {
+        if !(self.risk_limit.is_finite() && self.risk_limit > 0.0) {
+            return Err((
+                "decision.risk_limit",
+                format!("{} must be a positive number", self.risk_limit),
+            ));
+        }
+        let reserve_kj = match (self.reserve_kj, self.reserve_share) {
+            (Some(_), Some(_)) => {
+                return Err((
+                    "decision",
+                    "give reserve_kj or reserve_share, not both".into(),
+                ));
+            }
+            (Some(kj), None) if kj.is_finite() && kj > 0.0 && kj < battery_kj => kj,
+            (Some(kj), None) => {
+                return Err((
+                    "decision.reserve_kj",
+                    format!("{kj} kJ must be in (0, {battery_kj}) (the usable battery energy)"),
+                ));
+            }
+            (None, Some(share)) if share.is_finite() && share > 0.0 && share < 1.0 => {
+                share * battery_kj
+            }
+            (None, Some(share)) => {
+                return Err((
+                    "decision.reserve_share",
+                    format!("{share} must be in (0, 1)"),
+                ));
+            }
+            (None, None) => lambda_kj,
+        };
+        Ok(crate::risk::DecisionRule {
+            risk_limit: self.risk_limit,
+            reserve_kj,
+            battery_kj,
+        })
+    }
 }
 
 /// How the vehicle flies the route (the wire form of [`FlightProfile`]).
@@ -356,6 +470,9 @@ pub struct RouteAssessment {
     /// Flight time of completed runs, s.
     pub flight_time_s: Option<DistributionDto>,
     pub risk: RiskReport,
+    /// The verdict, when the route asked for one (`decision`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub decision: Option<DecisionReport>,
     /// Route length, m.
     pub route_length_m: f64,
     pub warnings: Vec<String>,

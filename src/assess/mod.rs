@@ -14,7 +14,10 @@ pub use crate::error::UseCaseError;
 use crate::risk::{EnergySummary, Histogram, RiskSummary, summarise_risk};
 use crate::sim::{MonteCarloError, MonteCarloResult, run_monte_carlo};
 use crate::site::SiteCatalog;
-use dto::{AssessmentRequest, AssessmentResponse, ModelRef, RiskReport, RouteAssessment, Timing};
+use dto::{
+    AssessmentRequest, AssessmentResponse, DecisionDto, DecisionReport, LandingChargeDto, ModelRef,
+    RiskReport, RouteAssessment, RouteRequest, Timing,
+};
 use std::collections::BTreeMap;
 use std::sync::Arc;
 use std::sync::atomic::AtomicBool;
@@ -219,20 +222,45 @@ pub fn assess_validated(
     for (v, r) in routes.iter().zip(&req.routes) {
         let outcome = run_route(v, ctx, &|d| progress(done_before + d, total), cancel)?;
         done_before += v.runs.get();
-        out.push(route_assessment(
-            r.id.clone(),
-            v,
-            &outcome,
-            ctx,
-            req.histogram_bins,
-        )?);
+        out.push(route_assessment(r, v, &outcome, ctx, req.histogram_bins)?);
     }
     Ok(AssessmentResponse { routes: out })
 }
 
+/// The verdict a route asked for (its rule was checked by validation).
+fn decision_report(
+    d: &DecisionDto,
+    v: &ValidRoute,
+    outcome: &RouteOutcome,
+) -> Result<DecisionReport, UseCaseError> {
+    let rule = d
+        .rule(v.profile.battery_kj(), v.profile.lambda_kj())
+        .map_err(|(field, detail)| UseCaseError::invalid(field, detail))?;
+    let energies: Vec<Option<f64>> = outcome.mc.runs.iter().map(|r| r.energy_kj).collect();
+    let i = &outcome.risk.interval;
+    let made = crate::risk::decide(
+        &rule,
+        &energies,
+        outcome.risk.cvar,
+        (i.cvar_low, i.cvar_high),
+    );
+    Ok(DecisionReport {
+        verdict: made.verdict.into(),
+        reason: made.reason,
+        risk_limit: rule.risk_limit,
+        reserve_kj: rule.reserve_kj,
+        p_below_reserve: made.p_below_reserve,
+        p_below_reserve_ci95: [made.p_below_reserve_ci95.0, made.p_below_reserve_ci95.1],
+        landing_charge: LandingChargeDto {
+            mean: made.landing_share_mean,
+            p05: made.landing_share_p05,
+        },
+    })
+}
+
 /// One route's response.
 fn route_assessment(
-    id: Option<String>,
+    r: &RouteRequest,
     v: &ValidRoute,
     outcome: &RouteOutcome,
     ctx: &AssessContext,
@@ -249,8 +277,14 @@ fn route_assessment(
         ));
     }
     let info = ctx.model.info();
+    let decision = r
+        .decision
+        .as_ref()
+        .map(|d| decision_report(d, v, outcome))
+        .transpose()?;
     Ok(RouteAssessment {
-        id,
+        id: r.id.clone(),
+        decision,
         wind_field: v
             .scenario
             .wind

@@ -228,13 +228,22 @@ pub fn validate_route(
     let geometry = route_geometry(r, &at, sites, limits);
     let site = geometry.as_ref().ok().and_then(|(_, site)| site.clone());
     let settings = validate_settings(FlightSettingsDto::of_route(r), &at, site, limits, model);
-    match (geometry, settings) {
-        (Ok((route, _)), Ok(settings)) => {
+    // The decision's ranges depend on the battery: checked once the settings are valid.
+    let decision = match (&settings, &r.decision) {
+        (Ok(s), Some(d)) => d
+            .rule(s.risk.battery_kj(), s.risk.lambda_kj())
+            .map(|_| ())
+            .map_err(|(field, detail)| err(&at, field, detail)),
+        _ => Ok(()),
+    };
+    match (geometry, settings, decision) {
+        (Ok((route, _)), Ok(settings), Ok(())) => {
             within_duration(settings.with_route(route, r.seed), &at, limits)
         }
-        (geometry, settings) => {
+        (geometry, settings, decision) => {
             let mut errors: Vec<FieldError> = geometry.err().into_iter().collect();
             errors.extend(settings.err().into_iter().flatten());
+            errors.extend(decision.err());
             Err(errors)
         }
     }
