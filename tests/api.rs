@@ -1590,3 +1590,32 @@ async fn a_decision_block_gets_a_verdict() {
     }
     app.stop().await;
 }
+
+/// The dispatcher's example (`examples/dispatch-decision.json`: the uniform-wind leg with a
+/// TB48D pack at 90 % charge, 90 % usable, and a decision block) answers with a verdict.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn the_dispatch_example_gets_a_verdict() {
+    let app = spawn_app(ServerConfig::default(), None).await;
+    let body: Value =
+        serde_json::from_str(include_str!("../examples/dispatch-decision.json")).unwrap();
+    let out: Value = app
+        .post("/v1/assessments", &body)
+        .await
+        .json()
+        .await
+        .unwrap();
+    let route = &out["routes"][0];
+    let battery_kj = route["risk"]["battery_kj"].as_f64().unwrap();
+    assert!(
+        (battery_kj - 129.96 * 3.6 * 0.81).abs() < 1e-9,
+        "{battery_kj}"
+    );
+    let d = &route["decision"];
+    eprintln!("{d}");
+    assert!(
+        ["go", "no_go", "uncertain"].contains(&d["verdict"].as_str().unwrap()),
+        "{d}"
+    );
+    assert!((d["reserve_kj"].as_f64().unwrap() - 0.25 * battery_kj).abs() < 1e-9);
+    app.stop().await;
+}

@@ -51,7 +51,18 @@ pub fn wilson_95(k: usize, n: usize) -> (f64, f64) {
     let z2 = Z_95 * Z_95;
     let centre = (p + z2 / (2.0 * n)) / (1.0 + z2 / n);
     let half = Z_95 * (p * (1.0 - p) / n + z2 / (4.0 * n * n)).sqrt() / (1.0 + z2 / n);
-    ((centre - half).max(0.0), (centre + half).min(1.0))
+    // At 0 or n the bound is 0 or 1 exactly, not a rounding residue of it.
+    let low = if k == 0.0 {
+        0.0
+    } else {
+        (centre - half).max(0.0)
+    };
+    let high = if k == n {
+        1.0
+    } else {
+        (centre + half).min(1.0)
+    };
+    (low, high)
 }
 
 /// Decides from each run's energy (`None`: the run failed) and the CVaR with its interval.
@@ -118,7 +129,8 @@ mod tests {
             "{lo} {hi}"
         );
         let (lo, hi) = wilson_95(0, 50);
-        assert!(lo.abs() < 1e-12, "{lo}");
+        assert_eq!(lo, 0.0);
+        assert_eq!(wilson_95(50, 50).1, 1.0);
         assert!((hi - 0.071_349).abs() < 1e-5, "{hi}");
         assert_eq!(wilson_95(0, 0), (0.0, 1.0));
     }
