@@ -19,9 +19,19 @@ pub struct TailEstimate {
 /// mass `1 - nu` in which the sample at the VaR contributes only its fractional atom
 /// `F(VaR) - nu`, so it is exact for any N, including `N (1 - nu)` not an integer.
 pub fn tail_of(samples: &[f64], level: RiskLevel) -> Result<TailEstimate, RiskError> {
+    Ok(tail_of_sorted(&sorted_finite(samples)?, level))
+}
+
+/// `samples` sorted ascending, once they are known to be finite and not empty.
+fn sorted_finite(samples: &[f64]) -> Result<Vec<f64>, RiskError> {
     check_finite(samples)?;
     let mut sorted = samples.to_vec();
     sorted.sort_by(f64::total_cmp);
+    Ok(sorted)
+}
+
+/// [`tail_of`] on samples already sorted ascending (and finite, not empty).
+fn tail_of_sorted(sorted: &[f64], level: RiskLevel) -> TailEstimate {
     let n = sorted.len() as f64;
     let nu = level.get();
     // Smallest k (1-based) with k / N >= nu; the tolerance absorbs rounding of nu * N.
@@ -29,7 +39,7 @@ pub fn tail_of(samples: &[f64], level: RiskLevel) -> Result<TailEstimate, RiskEr
     let var = sorted[k - 1];
     let excess: f64 = sorted[k..].iter().map(|x| x - var).sum();
     let cvar = var + excess / (n * (1.0 - nu));
-    Ok(TailEstimate { var, cvar })
+    TailEstimate { var, cvar }
 }
 
 /// Two-sided 95 % confidence intervals for the VaR and the CVaR of an estimate from `N`
@@ -54,9 +64,16 @@ const Z_95: f64 = 1.959_963_984_540_054;
 
 /// 95 % intervals around [`tail_of`]'s estimates of `samples`.
 pub fn tail_interval(samples: &[f64], level: RiskLevel) -> Result<TailInterval, RiskError> {
-    let tail = tail_of(samples, level)?;
-    let mut sorted = samples.to_vec();
-    sorted.sort_by(f64::total_cmp);
+    let sorted = sorted_finite(samples)?;
+    Ok(interval_of_sorted(
+        &sorted,
+        tail_of_sorted(&sorted, level),
+        level,
+    ))
+}
+
+/// [`tail_interval`] on sorted samples whose tail estimate is `tail`.
+fn interval_of_sorted(sorted: &[f64], tail: TailEstimate, level: RiskLevel) -> TailInterval {
     let n = sorted.len() as f64;
     let nu = level.get();
     let half = Z_95 * (n * nu * (1.0 - nu)).sqrt();
@@ -77,13 +94,13 @@ pub fn tail_interval(samples: &[f64], level: RiskLevel) -> Result<TailInterval, 
         0.0
     };
     let cvar_se = (variance / n).sqrt();
-    Ok(TailInterval {
+    TailInterval {
         var_low,
         var_high,
         cvar_se,
         cvar_low: tail.cvar - Z_95 * cvar_se,
         cvar_high: tail.cvar + Z_95 * cvar_se,
-    })
+    }
 }
 
 fn check_finite(samples: &[f64]) -> Result<(), RiskError> {
@@ -121,8 +138,9 @@ pub struct RiskSummary {
 /// Mean, VaR and CVaR of per-run risks with their 95 % intervals, and a warning when the tail
 /// is thin.
 pub fn summarise_risk(risks: &[f64], level: RiskLevel) -> Result<RiskSummary, RiskError> {
-    let tail = tail_of(risks, level)?;
-    let interval = tail_interval(risks, level)?;
+    let sorted = sorted_finite(risks)?;
+    let tail = tail_of_sorted(&sorted, level);
+    let interval = interval_of_sorted(&sorted, tail, level);
     let n = risks.len() as f64;
     let tail_samples = n * (1.0 - level.get());
     let warning = (tail_samples < MIN_TAIL_SAMPLES).then(|| {

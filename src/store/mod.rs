@@ -347,9 +347,18 @@ impl JobStore {
         on_backend!(self, |s| s.chunk_done_by(&job_id))
     }
 
-    /// Number of jobs in each status.
+    /// Number of jobs in each status, every status listed (0 where none).
     pub async fn count_by_status(&self) -> Result<Vec<(JobStatus, usize)>, StoreError> {
-        on_backend!(self, |s| s.count_by_status())
+        let found = on_backend!(self, |s| s.count_by_status())?;
+        Ok(JobStatus::ALL
+            .iter()
+            .map(|&s| {
+                (
+                    s,
+                    found.iter().find(|(f, _)| *f == s).map_or(0, |(_, n)| *n),
+                )
+            })
+            .collect())
     }
 
     /// Whether the database answers.

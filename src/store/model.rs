@@ -128,6 +128,18 @@ pub enum Insert {
     },
 }
 
+impl Insert {
+    /// What a submission whose idempotency key `job` already holds gets: that job when it is
+    /// the same request (kind and body digest), a conflict otherwise.
+    pub fn retried(job: JobRecord, kind: JobKind, request_sha256: &str) -> Self {
+        if job.request_sha256 == request_sha256 && job.kind == kind {
+            Insert::Existing(job)
+        } else {
+            Insert::KeyConflict
+        }
+    }
+}
+
 /// A chunk a worker holds.
 #[derive(Debug, Clone, PartialEq)]
 pub struct ChunkClaim {

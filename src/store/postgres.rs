@@ -253,11 +253,7 @@ impl PgStore {
                 .await?;
             if let Some(row) = existing {
                 let job = row_to_job(&row)?;
-                return Ok(if job.request_sha256 == sha && job.kind == kind {
-                    Insert::Existing(job)
-                } else {
-                    Insert::KeyConflict
-                });
+                return Ok(Insert::retried(job, kind, &sha));
             }
         }
         let waiting = count(
@@ -678,21 +674,14 @@ impl PgStore {
         Ok(())
     }
 
+    /// Number of jobs in each status that has any.
     pub async fn count_by_status(&self) -> Result<Vec<(JobStatus, usize)>, StoreError> {
         let conn = self.conn().await?;
         let rows = conn
             .query("SELECT status, COUNT(*) FROM jobs GROUP BY status", &[])
             .await?;
-        let counts = rows
-            .iter()
+        rows.iter()
             .map(|r| Ok((r.try_get::<_, JobStatus>(0)?, count(r, 1)?)))
-            .collect::<Result<Vec<_>, StoreError>>()?;
-        Ok(JobStatus::ALL
-            .iter()
-            .map(|&s| {
-                let n = counts.iter().find(|(c, _)| *c == s).map_or(0, |(_, n)| *n);
-                (s, n)
-            })
-            .collect())
+            .collect()
     }
 }

@@ -136,11 +136,7 @@ impl SqliteStore {
                 )
                 .optional()?;
             if let Some(job) = existing {
-                return Ok(if job.request_sha256 == sha && job.kind == kind {
-                    Insert::Existing(job)
-                } else {
-                    Insert::KeyConflict
-                });
+                return Ok(Insert::retried(job, kind, &sha));
             }
         }
         let waiting: i64 = tx.query_row(
@@ -536,24 +532,17 @@ impl SqliteStore {
         Ok(())
     }
 
-    /// Number of jobs in each status.
+    /// Number of jobs in each status that has any.
     pub fn count_by_status(&self) -> Result<Vec<(JobStatus, usize)>, StoreError> {
         let mut stmt = self
             .conn
             .prepare("SELECT status, COUNT(*) FROM jobs GROUP BY status")?;
         let counts = stmt
-            .query_map([], |r| Ok((r.get::<_, JobStatus>(0)?, r.get::<_, i64>(1)?)))?
+            .query_map([], |r| {
+                Ok((r.get::<_, JobStatus>(0)?, r.get::<_, i64>(1)? as usize))
+            })?
             .collect::<Result<Vec<_>, _>>()?;
-        Ok(JobStatus::ALL
-            .iter()
-            .map(|&s| {
-                let n = counts
-                    .iter()
-                    .find(|(status, _)| *status == s)
-                    .map_or(0, |(_, n)| *n as usize);
-                (s, n)
-            })
-            .collect())
+        Ok(counts)
     }
 }
 
