@@ -67,7 +67,7 @@ fn main() {
     for runs in [100u64, 1000] {
         let mut req = base.clone();
         for r in &mut req.routes {
-            r.runs = runs;
+            r.runs = flightrisk::assess::dto::RunsDto::Fixed(runs);
         }
         let body = serde_json::to_vec(&req).unwrap();
         // The engine alone, the baseline.

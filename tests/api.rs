@@ -250,6 +250,35 @@ async fn every_kind_of_bad_input_gets_a_problem_naming_the_field() {
             "routes[0].runs",
         ),
         (
+            with(
+                "routes.0.runs",
+                json!({"target_cvar_halfwidth": 0.01, "max": 6000}),
+            ),
+            StatusCode::UNPROCESSABLE_ENTITY,
+            "routes[0].runs.max",
+        ),
+        (
+            with(
+                "routes.0.runs",
+                json!({"target_cvar_halfwidth": -0.01, "max": 500}),
+            ),
+            StatusCode::UNPROCESSABLE_ENTITY,
+            "routes[0].runs.target_cvar_halfwidth",
+        ),
+        (
+            with(
+                "routes.0.runs",
+                json!({"target_cvar_halfwidth": 0.01, "max": 500, "min": 600}),
+            ),
+            StatusCode::UNPROCESSABLE_ENTITY,
+            "routes[0].runs.min",
+        ),
+        (
+            with("routes.0.runs", json!({"target_cvar_halfwidth": 0.01})),
+            StatusCode::BAD_REQUEST,
+            "routes[0].runs",
+        ),
+        (
             with("routes.0.battery", json!({"usable_energy_kj": -5.0})),
             StatusCode::UNPROCESSABLE_ENTITY,
             "routes[0].battery.usable_energy_kj",
@@ -427,6 +456,15 @@ async fn every_kind_of_bad_input_gets_a_problem_naming_the_field() {
             .unwrap()
             .contains("/v1/assessment-jobs")
     );
+    // An adaptive count is budgeted at its maximum, however early it would stop.
+    let mut adaptive = request(10, 1);
+    adaptive["routes"][0]["runs"] = json!({"target_cvar_halfwidth": 10.0, "max": 2000, "min": 10});
+    let p = problem(
+        app.post("/v1/assessments", &adaptive).await,
+        StatusCode::UNPROCESSABLE_ENTITY,
+    )
+    .await;
+    assert!(p["detail"].as_str().unwrap().contains("2000 runs"), "{p}");
     // Syntax error, wrong media type, oversized body, unknown path, wrong method.
     let resp = app
         .client

@@ -2,7 +2,9 @@
 
 mod common;
 
-use flightrisk::assess::dto::{AssessmentRequest, NormalDto, WindComponentDto, WindDto};
+use flightrisk::assess::dto::{
+    AdaptiveRunsDto, AssessmentRequest, NormalDto, RunsDto, WindComponentDto, WindDto,
+};
 use flightrisk::assess::{AssessContext, Limits, assess};
 use flightrisk::energy::{EnergyModel, LiuModel};
 use flightrisk::site::SiteCatalog;
@@ -42,7 +44,7 @@ fn example(name: &str, runs: u64) -> AssessmentRequest {
     .unwrap();
     let mut req: AssessmentRequest = serde_json::from_str(&text).unwrap();
     for r in &mut req.routes {
-        r.runs = runs;
+        r.runs = RunsDto::Fixed(runs);
     }
     req
 }
@@ -304,7 +306,7 @@ fn invalid_requests_name_their_fields() {
     req.routes.push(third);
     let mut fourth = req.routes[2].clone();
     fourth.waypoints[3].east_m = Some(35.0);
-    fourth.runs = 0;
+    fourth.runs = RunsDto::Fixed(0);
     req.routes.push(fourth);
     // One route wrong in three independent places: all three are named.
     let mut fifth = req.routes[3].clone();
@@ -437,4 +439,61 @@ fn the_fitted_prediction_error_spreads_a_still_air_assessment() {
         "log spread {dji:.4} against the fitted {fitted:.4}"
     );
     assert!(hold < 0.25 * fitted, "airspeed-hold log spread {hold:.4}");
+}
+
+/// The uniform-wind example with an adaptive run count.
+fn adaptive(target_cvar_halfwidth: f64, min: u64, max: u64) -> AssessmentRequest {
+    let mut req = example("uniform-wind.json", 1);
+    req.routes[0].runs = RunsDto::Adaptive(AdaptiveRunsDto {
+        target_cvar_halfwidth,
+        max,
+        min: Some(min),
+    });
+    req
+}
+
+/// An adaptive run count stops where its CVaR interval is narrow enough: the same runs and the
+/// same answer on 1 and 2 threads, exactly what a fixed count of that many runs gives, within
+/// its budget; a target beyond the budget spends the budget and says so.
+#[test]
+fn adaptive_runs_stop_at_the_target_on_any_thread_count() {
+    let ctx = uniform_context();
+    // The half-width after a first batch of 64 runs, then a target of a third of it: about
+    // nine times the runs, so more than one batch after the first.
+    let first = assess(&example("uniform-wind.json", 64), &ctx, &|_, _| {}).unwrap();
+    let ci = first.routes[0].risk.cvar_ci95;
+    let target = (ci[1] - ci[0]) / 2.0 / 3.0;
+    let req = adaptive(target, 64, 5000);
+    let a = on_threads(1, || assess(&req, &ctx, &|_, _| {})).unwrap();
+    let b = on_threads(2, || assess(&req, &ctx, &|_, _| {})).unwrap();
+    let (ra, rb) = (&a.routes[0], &b.routes[0]);
+    assert_eq!(
+        (ra.runs, &ra.risk, &ra.energy_kj),
+        (rb.runs, &rb.risk, &rb.energy_kj)
+    );
+    let report = ra.adaptive_runs.unwrap();
+    assert!(report.target_reached, "{report:?}");
+    assert!(report.cvar_halfwidth <= target, "{report:?}");
+    assert_eq!(
+        report.cvar_halfwidth,
+        (ra.risk.cvar_ci95[1] - ra.risk.cvar_ci95[0]) / 2.0
+    );
+    assert!((64 * 3..=5000).contains(&ra.runs), "{} runs", ra.runs);
+    assert!(ra.warnings.is_empty(), "{:?}", ra.warnings);
+    // The runs of a fixed count of the same number, bit for bit.
+    let fixed = assess(&example("uniform-wind.json", ra.runs), &ctx, &|_, _| {}).unwrap();
+    assert_eq!(ra.risk, fixed.routes[0].risk);
+    assert_eq!(ra.energy_kj, fixed.routes[0].energy_kj);
+    assert!(fixed.routes[0].adaptive_runs.is_none());
+
+    // A target the budget cannot reach: all of the budget, and a warning.
+    let short = assess(&adaptive(target / 100.0, 64, 300), &ctx, &|_, _| {}).unwrap();
+    let r = &short.routes[0];
+    assert_eq!(r.runs, 300);
+    assert!(!r.adaptive_runs.unwrap().target_reached);
+    assert!(
+        r.warnings.iter().any(|w| w.contains("budget of 300 runs")),
+        "{:?}",
+        r.warnings
+    );
 }

@@ -1,6 +1,7 @@
 //! The assessment use case shared by the CLI and the HTTP API: request DTO -> validated
 //! scenarios -> Monte Carlo -> energy model -> risk summary -> response DTO.
 
+pub mod adaptive;
 pub mod dto;
 mod validate;
 
@@ -12,11 +13,11 @@ pub use validate::{
 use crate::energy::EnergyModel;
 pub use crate::error::UseCaseError;
 use crate::risk::{EnergySummary, Histogram, RiskSummary, summarise_risk};
-use crate::sim::{MonteCarloError, MonteCarloResult, run_monte_carlo};
+use crate::sim::{MonteCarloError, MonteCarloResult, chunk_runs, run_monte_carlo_range};
 use crate::site::SiteCatalog;
 use dto::{
-    AssessmentRequest, AssessmentResponse, DecisionDto, DecisionReport, LandingChargeDto, ModelRef,
-    RiskReport, RouteAssessment, RouteRequest, Timing,
+    AdaptiveRunsReport, AssessmentRequest, AssessmentResponse, DecisionDto, DecisionReport,
+    LandingChargeDto, ModelRef, RiskReport, RouteAssessment, RouteRequest, Timing,
 };
 use std::collections::BTreeMap;
 use std::sync::Arc;
@@ -176,35 +177,48 @@ fn summary_of(samples: &[f64], bins: usize) -> Result<Option<EnergySummary>, Use
 }
 
 /// Flies one validated route's Monte Carlo and turns its energies into risk: the seam between
-/// the engine and its use cases (assessments, sweep goals). `progress(done_runs)`.
+/// the engine and its use cases (assessments, sweep goals). With a CVaR target, batches of runs
+/// until it is met or the budget is spent ([`adaptive`]). `progress(done_runs)`.
 pub fn run_route(
     v: &ValidRoute,
     ctx: &AssessContext,
     progress: &(dyn Fn(usize) + Sync),
     cancel: &AtomicBool,
 ) -> Result<RouteOutcome, UseCaseError> {
-    let mc = run_monte_carlo(
-        &v.scenario,
-        v.runs,
-        v.seed,
-        ctx.model.as_ref(),
-        progress,
-        cancel,
-    )
-    .map_err(|e| match e {
-        MonteCarloError::Cancelled => UseCaseError::Cancelled,
-        MonteCarloError::Energy(e) => UseCaseError::Energy(e),
-    })?;
-    let risks: Vec<f64> = mc
-        .runs
-        .iter()
-        .map(|r| {
+    let chunk = chunk_runs(v.scenario.nominal_duration_s());
+    let mut end = v.target.as_ref().map_or(v.runs.get(), |t| {
+        adaptive::first_batch_end(t, v.runs, chunk)
+    });
+    let mut mc = MonteCarloResult::default();
+    let mut risks = Vec::new();
+    loop {
+        let done = mc.runs.len();
+        let batch = run_monte_carlo_range(
+            &v.scenario,
+            done..end,
+            v.seed,
+            ctx.model.as_ref(),
+            &|d| progress(done + d),
+            cancel,
+        )
+        .map_err(|e| match e {
+            MonteCarloError::Cancelled => UseCaseError::Cancelled,
+            MonteCarloError::Energy(e) => UseCaseError::Energy(e),
+        })?;
+        risks.extend(batch.runs.iter().map(|r| {
             r.energy_kj
                 .map_or(v.profile.max_risk(), |e| v.profile.risk(e))
-        })
-        .collect();
-    let risk = summarise_risk(&risks, v.level)?;
-    Ok(RouteOutcome { mc, risks, risk })
+        }));
+        mc.append(batch);
+        let risk = summarise_risk(&risks, v.level)?;
+        let next = v.target.as_ref().and_then(|t| {
+            adaptive::next_batch_end(end, risk.interval.cvar_halfwidth(), t, v.runs, chunk)
+        });
+        match next {
+            Some(e) => end = e,
+            None => return Ok(RouteOutcome { mc, risks, risk }),
+        }
+    }
 }
 
 /// Runs routes [`validate_request`] already turned into scenarios (`routes[i]` from
@@ -276,6 +290,22 @@ fn route_assessment(
             mc.runs.len()
         ));
     }
+    let adaptive_runs = v.target.map(|t| {
+        let reached = summary.interval.cvar_halfwidth();
+        AdaptiveRunsReport {
+            target_cvar_halfwidth: t.halfwidth,
+            cvar_halfwidth: reached,
+            target_reached: adaptive::reached(reached, &t),
+            min: t.first_batch.get() as u64,
+            max: v.runs.get() as u64,
+        }
+    });
+    if let Some(a) = adaptive_runs.filter(|a| !a.target_reached) {
+        warnings.push(format!(
+            "the budget of {} runs ran out with the CVaR's 95 % half-width at {:.4}, above the target {}",
+            a.max, a.cvar_halfwidth, a.target_cvar_halfwidth
+        ));
+    }
     let info = ctx.model.info();
     let decision = r
         .decision
@@ -299,6 +329,7 @@ fn route_assessment(
         },
         seed: v.seed,
         runs: mc.runs.len() as u64,
+        adaptive_runs,
         completed_runs: (mc.runs.len() - failed) as u64,
         failed_runs: failed as u64,
         failures: outcome.failures(),

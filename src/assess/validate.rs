@@ -2,9 +2,10 @@
 //! field errors naming the JSON path of what was wrong.
 
 use super::Limits;
+use super::adaptive::CvarTarget;
 use super::dto::{
-    BatteryDto, FlightProfileDto, NormalDto, RiskDto, RouteRequest, VehicleDto, WaypointDto,
-    WindDto,
+    BatteryDto, DEFAULT_FIRST_BATCH, FlightProfileDto, NormalDto, RiskDto, RouteRequest, RunsDto,
+    VehicleDto, WaypointDto, WindDto,
 };
 pub use crate::error::FieldError;
 use crate::math::{GeoOrigin, Vec3};
@@ -19,7 +20,10 @@ use crate::wind::{InletDistribution, InletError, InletNormal, MAX_MIXTURE_COMPON
 #[derive(Debug, Clone)]
 pub struct ValidRoute {
     pub scenario: Scenario,
+    /// The most runs: a fixed count, or an adaptive count's budget.
     pub runs: RunCount,
+    /// Stop early once the CVaR is known this closely (adaptive runs).
+    pub target: Option<CvarTarget>,
     pub seed: u64,
     pub profile: RiskProfile,
     pub level: RiskLevel,
@@ -47,7 +51,7 @@ pub struct FlightSettingsDto<'a> {
     pub battery: &'a BatteryDto,
     pub wind: &'a WindDto,
     pub risk: &'a RiskDto,
-    pub runs: u64,
+    pub runs: RunsDto,
 }
 
 impl<'a> FlightSettingsDto<'a> {
@@ -78,6 +82,7 @@ pub struct FlightSettings {
     prediction_error: PredictionError,
     sim: SimParams,
     runs: RunCount,
+    target: Option<CvarTarget>,
     risk: RiskProfile,
     level: RiskLevel,
 }
@@ -98,6 +103,7 @@ impl FlightSettings {
                 sim: self.sim,
             },
             runs: self.runs,
+            target: self.target,
             seed,
             profile: self.risk,
             level: self.level,
@@ -158,19 +164,7 @@ pub fn validate_settings(
             })
         });
     let level = RiskLevel::new(f.risk.nu.unwrap_or(0.95)).map_err(|e| err(at, "risk.nu", &e));
-    let runs = RunCount::new(f.runs)
-        .ok()
-        .filter(|n| n.get() <= limits.max_runs_per_route)
-        .ok_or_else(|| {
-            err(
-                at,
-                "runs",
-                format!(
-                    "{} runs; between 1 and {} are accepted",
-                    f.runs, limits.max_runs_per_route
-                ),
-            )
-        });
+    let runs = run_plan(&f.runs, limits).map_err(|(field, detail)| err(at, &field, detail));
     let flight_profile = crate::vehicle::FlightProfile::from(f.profile);
     match (vehicle, density, inlet, turbulence, profile, level, runs) {
         (
@@ -180,7 +174,7 @@ pub fn validate_settings(
             Ok(turbulence),
             Ok(risk),
             Ok(level),
-            Ok(runs),
+            Ok((runs, target)),
         ) => Ok(FlightSettings {
             vehicle,
             profile: flight_profile,
@@ -197,6 +191,7 @@ pub fn validate_settings(
                 ..SimParams::default()
             },
             runs,
+            target,
             risk,
             level,
         }),
@@ -212,6 +207,58 @@ pub fn validate_settings(
         .into_iter()
         .flatten()
         .collect()),
+    }
+}
+
+/// The run budget and, for an adaptive count, its target; on error the field (relative to the
+/// route) and why.
+fn run_plan(
+    runs: &RunsDto,
+    limits: &Limits,
+) -> Result<(RunCount, Option<CvarTarget>), (String, String)> {
+    let count = |n: u64, field: &str| {
+        RunCount::new(n)
+            .ok()
+            .filter(|c| c.get() <= limits.max_runs_per_route)
+            .ok_or_else(|| {
+                (
+                    field.to_string(),
+                    format!(
+                        "{n} runs; between 1 and {} are accepted",
+                        limits.max_runs_per_route
+                    ),
+                )
+            })
+    };
+    match runs {
+        RunsDto::Fixed(n) => Ok((count(*n, "runs")?, None)),
+        RunsDto::Adaptive(a) => {
+            let budget = count(a.max, "runs.max")?;
+            let h = a.target_cvar_halfwidth;
+            if !(h.is_finite() && h > 0.0) {
+                return Err((
+                    "runs.target_cvar_halfwidth".into(),
+                    format!("{h} must be a positive number (risk units)"),
+                ));
+            }
+            let first = a.min.unwrap_or(DEFAULT_FIRST_BATCH.min(a.max));
+            let first_batch = RunCount::new(first)
+                .ok()
+                .filter(|c| c <= &budget)
+                .ok_or_else(|| {
+                    (
+                        "runs.min".to_string(),
+                        format!("{first} runs must be between 1 and max ({})", a.max),
+                    )
+                })?;
+            Ok((
+                budget,
+                Some(CvarTarget {
+                    halfwidth: h,
+                    first_batch,
+                }),
+            ))
+        }
     }
 }
 

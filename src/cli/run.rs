@@ -58,14 +58,17 @@ pub fn assess(paths: &Paths, args: &AssessArgs) -> Result<()> {
     let mut req: AssessmentRequest =
         serde_json::from_str(&read_input(&args.request)?).context("parsing the request")?;
     for r in &mut req.routes {
-        r.runs = args.runs.unwrap_or(r.runs);
+        r.runs = args
+            .runs
+            .map(crate::assess::dto::RunsDto::Fixed)
+            .unwrap_or(r.runs);
         r.seed = args.seed.unwrap_or(r.seed);
     }
     let ctx = paths.context(Limits {
         max_runs_per_route: crate::sim::RunCount::MAX,
         ..Limits::default()
     })?;
-    let bar = progress_bar(req.routes.iter().map(|r| r.runs).sum());
+    let bar = progress_bar(req.routes.iter().map(|r| r.runs.max()).sum());
     let progress = |done: usize, _total: usize| {
         if let Some(b) = &bar {
             b.set_position(done as u64);

@@ -59,6 +59,13 @@ pub struct TailInterval {
     pub cvar_high: f64,
 }
 
+impl TailInterval {
+    /// Half the width of the CVaR's interval: what an adaptive run count aims at.
+    pub fn cvar_halfwidth(&self) -> f64 {
+        0.5 * (self.cvar_high - self.cvar_low)
+    }
+}
+
 /// The 97.5 % standard normal quantile.
 const Z_95: f64 = 1.959_963_984_540_054;
 

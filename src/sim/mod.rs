@@ -10,7 +10,7 @@ mod scenario;
 pub use flight::{FailureKind, FlightOutcome, simulate_flight};
 pub use monte_carlo::{
     CHUNK_FLIGHT_S, CHUNK_RUNS, MonteCarloError, MonteCarloResult, RunCount, RunCountError,
-    RunOutcome, chunk_runs, run_monte_carlo, run_rng,
+    RunOutcome, chunk_runs, run_monte_carlo, run_monte_carlo_range, run_rng,
 };
 pub use prediction_error::{
     ModelSpread, PREDICTION_ERROR_FILE, PredictionError, PredictionErrorFit,

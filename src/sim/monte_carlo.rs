@@ -72,7 +72,7 @@ pub struct RunOutcome {
 }
 
 /// All runs plus where the time went.
-#[derive(Debug, Clone)]
+#[derive(Debug, Clone, Default)]
 pub struct MonteCarloResult {
     /// In run-index order.
     pub runs: Vec<RunOutcome>,
@@ -85,6 +85,14 @@ pub struct MonteCarloResult {
 }
 
 impl MonteCarloResult {
+    /// Appends the runs that follow these (the next index range), adding up the times.
+    pub fn append(&mut self, next: MonteCarloResult) {
+        self.runs.extend(next.runs);
+        self.simulation_cpu += next.simulation_cpu;
+        self.inference_cpu += next.inference_cpu;
+        self.wall += next.wall;
+    }
+
     /// Energies of the completed runs in run order, kJ.
     pub fn completed_energies_kj(&self) -> Vec<f64> {
         self.runs.iter().filter_map(|r| r.energy_kj).collect()
@@ -127,29 +135,40 @@ pub fn run_monte_carlo(
     progress: &(dyn Fn(usize) + Sync),
     cancel: &AtomicBool,
 ) -> Result<MonteCarloResult, MonteCarloError> {
+    run_monte_carlo_range(scn, 0..runs.get(), seed, model, progress, cancel)
+}
+
+/// Runs `range` of a Monte Carlo's run indices: what [`run_monte_carlo`] of `range.end` runs
+/// gives for them, bit for bit, when `range.start` is a multiple of [`chunk_runs`] (chunks are
+/// cut at multiples of it from index 0, so the energy model sees the same batches). `progress`
+/// counts the runs of this range.
+pub fn run_monte_carlo_range(
+    scn: &Scenario,
+    range: std::ops::Range<usize>,
+    seed: u64,
+    model: &dyn EnergyModel,
+    progress: &(dyn Fn(usize) + Sync),
+    cancel: &AtomicBool,
+) -> Result<MonteCarloResult, MonteCarloError> {
     let start = Instant::now();
-    let n = runs.get();
     let size = chunk_runs(scn.nominal_duration_s());
     let done = std::sync::atomic::AtomicUsize::new(0);
-    let chunks: Vec<ChunkResult> = (0..n.div_ceil(size))
+    let (first, end) = (range.start, range.end.max(range.start));
+    let chunks: Vec<ChunkResult> = (first / size..end.div_ceil(size))
         .into_par_iter()
         .map(|c| {
             if cancel.load(Ordering::Relaxed) {
                 return Err(MonteCarloError::Cancelled);
             }
-            let range = c * size..((c + 1) * size).min(n);
+            let range = (c * size).max(first)..((c + 1) * size).min(end);
             let len = range.len();
             let r = run_chunk(scn, range, seed, model)?;
             progress(done.fetch_add(len, Ordering::Relaxed) + len);
             Ok(r)
         })
         .collect::<Result<_, _>>()?;
-    let mut result = MonteCarloResult {
-        runs: Vec::with_capacity(n),
-        simulation_cpu: Duration::ZERO,
-        inference_cpu: Duration::ZERO,
-        wall: Duration::ZERO,
-    };
+    let mut result = MonteCarloResult::default();
+    result.runs.reserve(end - first);
     for c in chunks {
         result.runs.extend(c.runs);
         result.simulation_cpu += c.simulation;

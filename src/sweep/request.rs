@@ -147,7 +147,7 @@ site '{}' from the take-off point (every goal beyond it is outside the site)",
             battery: &self.battery,
             wind: &self.wind,
             risk: &self.risk,
-            runs: self.runs_per_goal,
+            runs: crate::assess::dto::RunsDto::Fixed(self.runs_per_goal),
         }
     }
 

@@ -12,6 +12,9 @@ use utoipa::ToSchema;
 
 pub use crate::json_number::whole_number;
 
+mod runs;
+pub use runs::{AdaptiveRunsDto, DEFAULT_FIRST_BATCH, RunsDto};
+
 /// One or more routes assessed together (a fleet is one query).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
 #[serde(deny_unknown_fields)]
@@ -67,11 +70,11 @@ pub struct RouteRequest {
     pub wind: WindDto,
     #[serde(default)]
     pub risk: RiskDto,
-    /// Monte Carlo runs. Default 1000; at most the server's `max_runs_per_route` (default
-    /// 100000, the maximum given here; a deployment may raise it to 1000000).
-    #[serde(default = "default_runs", deserialize_with = "whole_number")]
-    #[schema(minimum = 1, maximum = 100000)]
-    pub runs: u64,
+    /// Monte Carlo runs: a count, or an adaptive count that stops once the CVaR is known
+    /// closely enough.
+    #[serde(default)]
+    #[schema(schema_with = schemas::runs)]
+    pub runs: RunsDto,
     /// Seed of all randomness; the same seed gives the same answer. Default 0.
     #[serde(default, deserialize_with = "whole_number")]
     pub seed: u64,
@@ -219,9 +222,6 @@ pub(crate) fn default_airspeed() -> f64 {
 }
 pub(crate) fn default_density() -> f64 {
     crate::math::RHO_SEA_LEVEL_KGPM3
-}
-fn default_runs() -> u64 {
-    1000
 }
 
 /// A waypoint. `alt_m` is the height above the site's ground datum (z = 0 of its frame), or
@@ -459,7 +459,11 @@ pub struct RouteAssessment {
     pub wind_field: String,
     pub model: ModelRef,
     pub seed: u64,
+    /// Runs flown (for an adaptive count, where it stopped).
     pub runs: u64,
+    /// How an adaptive run count ended; absent for a fixed count.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub adaptive_runs: Option<AdaptiveRunsReport>,
     pub completed_runs: u64,
     /// Runs that could not follow the route; they count as the worst case in the risk.
     pub failed_runs: u64,
@@ -477,6 +481,21 @@ pub struct RouteAssessment {
     pub route_length_m: f64,
     pub warnings: Vec<String>,
     pub timing: Timing,
+}
+
+/// How an adaptive run count ended.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, ToSchema)]
+pub struct AdaptiveRunsReport {
+    /// The half-width asked for (risk units).
+    pub target_cvar_halfwidth: f64,
+    /// The half-width reached: half of `risk.cvar_ci95`'s width.
+    pub cvar_halfwidth: f64,
+    /// Whether it is at most the target; if not, the budget ran out first.
+    pub target_reached: bool,
+    /// Runs of the first batch.
+    pub min: u64,
+    /// The budget.
+    pub max: u64,
 }
 
 /// Energy model used.
@@ -779,6 +798,51 @@ pub(crate) mod schemas {
             ("lat_deg", number("Latitude, degrees.", -90.0, 90.0)),
             ("lon_deg", number("Longitude, degrees.", -180.0, 180.0)),
         ]
+    }
+
+    fn count(description: &str) -> ObjectBuilder {
+        ObjectBuilder::new()
+            .schema_type(Type::Integer)
+            .description(Some(description))
+            .minimum(Some(1))
+            .maximum(Some(100_000))
+    }
+
+    /// A fixed run count, or an adaptive one.
+    pub fn runs() -> Schema {
+        let adaptive = closed(ObjectBuilder::new())
+            .description(Some(
+                "Batches of runs in index order until the half-width of the CVaR's 95 % interval is at most `target_cvar_halfwidth`, or `max` runs are spent. Seeded: the same answer for any thread count, and the runs a fixed count of the same number would fly.",
+            ))
+            .property(
+                "target_cvar_halfwidth",
+                ObjectBuilder::new()
+                    .schema_type(Type::Number)
+                    .description(Some(
+                        "Half-width of the CVaR's 95 % interval to reach (risk units, as `risk.cvar_ci95`).",
+                    ))
+                    .exclusive_minimum(Some(0.0))
+                    .examples([serde_json::json!(0.005)]),
+            )
+            .required("target_cvar_halfwidth")
+            .property(
+                "max",
+                count("Budget: the most runs. The server's run limits apply to it.")
+                    .examples([serde_json::json!(20000)]),
+            )
+            .required("max")
+            .property(
+                "min",
+                count("Runs of the first batch, before the interval is first looked at; at most `max`. Default 1000 (or `max` if smaller).")
+                    .default(Some(super::DEFAULT_FIRST_BATCH.into())),
+            );
+        OneOfBuilder::new()
+            .description(Some(
+                "Monte Carlo runs: a whole number, or an adaptive count. Default 1000; at most the server's `max_runs_per_route` (default 100000, the maximum given here; a deployment may raise it to 1000000).",
+            ))
+            .item(count("A fixed number of runs.").default(Some(1000.into())))
+            .item(adaptive)
+            .into()
     }
 
     /// The waypoints of a route: at least two, each local (`east_m`, `north_m` in the site's
