@@ -456,6 +456,65 @@ async fn every_kind_of_bad_input_gets_a_problem_naming_the_field() {
             .unwrap()
             .contains("/v1/assessment-jobs")
     );
+    // What-if limits: each bad form names its field.
+    let with_limits = |decision: Value, limits: Value, wind: Option<Value>| {
+        let mut r = request(10, 1);
+        r["routes"][0]["decision"] = decision;
+        r["routes"][0]["limits"] = limits;
+        if let Some(w) = wind {
+            r["routes"][0]["wind"] = w;
+        }
+        r
+    };
+    let rule = json!({"risk_limit": 0.5});
+    let mixture = json!({"mixture": [
+        {"weight": 1.0, "direction_from_deg": {"mean": 270.0}, "speed_mps": {"mean": 4.0}}]});
+    for (body, field) in [
+        (
+            with_limits(Value::Null, json!({"payload_kg": {}}), None),
+            "routes[0].limits",
+        ),
+        (
+            with_limits(rule.clone(), json!({}), None),
+            "routes[0].limits",
+        ),
+        (
+            with_limits(rule.clone(), json!({"payload_kg": {"max": 10.0}}), None),
+            "routes[0].limits.payload_kg.max",
+        ),
+        (
+            with_limits(rule.clone(), json!({"wind_speed_mps": {"max": 3.0}}), None),
+            "routes[0].limits.wind_speed_mps.max",
+        ),
+        (
+            with_limits(
+                rule.clone(),
+                json!({"wind_speed_mps": {"tolerance": 0.0}}),
+                None,
+            ),
+            "routes[0].limits.wind_speed_mps.tolerance",
+        ),
+        (
+            with_limits(rule.clone(), json!({"wind_speed_mps": {}}), Some(mixture)),
+            "routes[0].limits.wind_speed_mps",
+        ),
+    ] {
+        let p = problem(
+            app.post("/v1/assessments", &body).await,
+            StatusCode::UNPROCESSABLE_ENTITY,
+        )
+        .await;
+        assert_eq!(p["errors"][0]["field"], field, "{p}");
+    }
+    // The searches count in the budget: 100 runs, and 7 + 7 evaluations of them.
+    let mut searches = with_limits(rule, json!({"payload_kg": {}, "wind_speed_mps": {}}), None);
+    searches["routes"][0]["runs"] = json!(100);
+    let p = problem(
+        app.post("/v1/assessments", &searches).await,
+        StatusCode::UNPROCESSABLE_ENTITY,
+    )
+    .await;
+    assert!(p["detail"].as_str().unwrap().contains("1500 runs"), "{p}");
     // An adaptive count is budgeted at its maximum, however early it would stop.
     let mut adaptive = request(10, 1);
     adaptive["routes"][0]["runs"] = json!({"target_cvar_halfwidth": 10.0, "max": 2000, "min": 10});
@@ -1384,7 +1443,7 @@ fn the_documented_ranges_are_what_validation_accepts() {
             // The reserve lies below the battery: give it the largest one.
             req["routes"][0]["battery"]["usable_energy_kj"] = json!(100_000.0);
         }
-        if pointer.contains("/decision/") {
+        if pointer.contains("/decision/") || pointer.contains("/limits/") {
             // A decision needs its limit.
             req["routes"][0]["decision"] = json!({"risk_limit": 0.5});
         }

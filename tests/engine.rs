@@ -497,3 +497,91 @@ fn adaptive_runs_stop_at_the_target_on_any_thread_count() {
         r.warnings
     );
 }
+
+/// The dispatch example (a decision block) with fewer runs and the given margins asked.
+fn with_limits(runs: u64, limits: serde_json::Value) -> AssessmentRequest {
+    let mut req = example("dispatch-decision.json", runs);
+    req.routes[0].limits = Some(serde_json::from_value(limits).unwrap());
+    req
+}
+
+/// Where the verdict changes from `go` to not `go` on a grid over `range` at `step`: the last
+/// `go` value before each change, `set` putting a value into the request.
+fn changes_on_grid(
+    req: &AssessmentRequest,
+    ctx: &AssessContext,
+    range: [f64; 2],
+    step: f64,
+    set: impl Fn(&mut flightrisk::assess::dto::RouteRequest, f64),
+) -> Vec<f64> {
+    let go = |x: f64| {
+        let mut at = req.clone();
+        at.routes[0].limits = None;
+        set(&mut at.routes[0], x);
+        let out = assess(&at, ctx, &|_, _| {}).unwrap();
+        out.routes[0].decision.as_ref().unwrap().verdict == flightrisk::assess::dto::VerdictDto::Go
+    };
+    let grid: Vec<f64> = (0..)
+        .map(|k| range[0] + k as f64 * step)
+        .take_while(|x| *x <= range[1])
+        .collect();
+    let verdicts: Vec<bool> = grid.iter().map(|&x| go(x)).collect();
+    assert!(verdicts[0], "not go as requested");
+    (1..grid.len())
+        .filter(|&k| verdicts[k - 1] && !verdicts[k])
+        .map(|k| grid[k - 1])
+        .collect()
+}
+
+/// The heaviest payload and the highest mean wind at which the route stays `go`, by
+/// bisection, agree with brute-force scans of their ranges at the tolerance's step (the same
+/// seed, so the same runs): the bisection's answer lies within the tolerance of a change of
+/// verdict on the scan. The payload's verdict changes once; the wind's, with only 32 runs
+/// (a tail of 1.6 runs), changes back and forth near its margin, and the answer is one of
+/// those changes (as documented).
+#[test]
+fn the_margins_agree_with_a_brute_force_scan() {
+    let ctx = uniform_context();
+    let req = with_limits(
+        32,
+        serde_json::json!({"payload_kg": {"tolerance": 0.05}, "wind_speed_mps": {"tolerance": 0.25}}),
+    );
+    let out = assess(&req, &ctx, &|_, _| {}).unwrap();
+    let limits = out.routes[0].limits.unwrap();
+    let payload = limits.payload_kg.unwrap();
+    let wind = limits.wind_speed_mps.unwrap();
+    assert_eq!(payload.range[0], 0.25);
+    assert_eq!(wind.range, [5.0, 20.0]);
+    let payload_changes = changes_on_grid(&req, &ctx, payload.range, payload.tolerance, |r, kg| {
+        r.payload_kg = kg
+    });
+    assert_eq!(payload_changes.len(), 1, "{payload_changes:?}");
+    let wind_changes = changes_on_grid(&req, &ctx, wind.range, wind.tolerance, |r, mps| {
+        r.wind.speed_mps.as_mut().unwrap().mean = mps
+    });
+    for (found, changes) in [(payload, payload_changes), (wind, wind_changes)] {
+        assert_eq!(
+            found.end,
+            flightrisk::assess::dto::LimitEndDto::Found,
+            "{found:?}"
+        );
+        assert!(found.bracket[1] - found.bracket[0] <= found.tolerance);
+        let value = found.value.unwrap();
+        eprintln!(
+            "bisection {value:.3}, scan's changes {changes:?}, tolerance {}",
+            found.tolerance
+        );
+        assert!(
+            changes.iter().any(|c| (value - c).abs() < found.tolerance),
+            "bisection {value}, scan's changes {changes:?} (step {})",
+            found.tolerance
+        );
+    }
+    // The search is reproducible: the same request, the same margins.
+    let again = assess(&req, &ctx, &|_, _| {}).unwrap();
+    let repeated = again.routes[0].limits.unwrap();
+    assert_eq!(
+        (repeated.payload_kg, repeated.wind_speed_mps),
+        (Some(payload), Some(wind))
+    );
+}

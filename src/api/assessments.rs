@@ -42,7 +42,7 @@ pub async fn create_assessment(
 ) -> Result<axum::Json<AssessmentResponse>, ApiError> {
     let (req, valid) = super::off_runtime(&state, req, validate_request).await?;
     let valid = valid?;
-    let runs: usize = valid.iter().map(|v| v.runs.get()).sum();
+    let runs: usize = valid.iter().map(|v| v.budget_runs()).sum();
     if runs > state.config.sync_max_runs {
         return Err(ApiError::TooLargeForSync {
             detail: format!(

@@ -4,6 +4,7 @@
 pub mod adaptive;
 pub mod dto;
 mod validate;
+pub mod what_if;
 
 pub use validate::{
     FieldError, FlightSettings, FlightSettingsDto, ValidRoute, validate_route, validate_settings,
@@ -12,12 +13,14 @@ pub use validate::{
 
 use crate::energy::EnergyModel;
 pub use crate::error::UseCaseError;
+use crate::risk::{Decision, DecisionRule, Verdict};
 use crate::risk::{EnergySummary, Histogram, RiskSummary, summarise_risk};
 use crate::sim::{MonteCarloError, MonteCarloResult, chunk_runs, run_monte_carlo_range};
 use crate::site::SiteCatalog;
 use dto::{
     AdaptiveRunsReport, AssessmentRequest, AssessmentResponse, DecisionDto, DecisionReport,
-    LandingChargeDto, ModelRef, RiskReport, RouteAssessment, RouteRequest, Timing,
+    LandingChargeDto, LimitReport, LimitsReport, ModelRef, RiskReport, RouteAssessment,
+    RouteRequest, Timing,
 };
 use std::collections::BTreeMap;
 use std::sync::Arc;
@@ -50,7 +53,7 @@ impl Default for Limits {
 pub fn simulated_flight_hours(routes: &[ValidRoute]) -> f64 {
     routes
         .iter()
-        .map(|v| v.runs.get() as f64 * v.scenario.nominal_duration_s())
+        .map(|v| v.budget_runs() as f64 * v.scenario.nominal_duration_s())
         .sum::<f64>()
         / 3600.0
 }
@@ -230,35 +233,74 @@ pub fn assess_validated(
     progress: &(dyn Fn(usize, usize) + Sync),
     cancel: &AtomicBool,
 ) -> Result<AssessmentResponse, UseCaseError> {
-    let total: usize = routes.iter().map(|r| r.runs.get()).sum();
+    let total: usize = routes.iter().map(ValidRoute::budget_runs).sum();
     let mut done_before = 0;
     let mut out = Vec::with_capacity(routes.len());
-    for (v, r) in routes.iter().zip(&req.routes) {
+    for (index, (v, r)) in routes.iter().zip(&req.routes).enumerate() {
         let outcome = run_route(v, ctx, &|d| progress(done_before + d, total), cancel)?;
-        done_before += v.runs.get();
-        out.push(route_assessment(r, v, &outcome, ctx, req.histogram_bins)?);
+        let decision = r
+            .decision
+            .as_ref()
+            .map(|d| decision_of(d, v, &outcome))
+            .transpose()?;
+        let limits = match (&v.what_if, &decision) {
+            (Some(plan), Some((rule, made))) => {
+                let after = done_before + v.runs.get();
+                let at = RouteAt { r, index, rule };
+                Some(what_if_report(
+                    &at,
+                    plan,
+                    made.verdict == Verdict::Go,
+                    ctx,
+                    &|d| progress(after + d, total),
+                    cancel,
+                )?)
+            }
+            _ => None,
+        };
+        done_before += v.budget_runs();
+        let made = decision.map(|(rule, made)| decision_report(&rule, made));
+        out.push(route_assessment(
+            r,
+            v,
+            &outcome,
+            made,
+            limits,
+            ctx,
+            req.histogram_bins,
+        )?);
     }
     Ok(AssessmentResponse { routes: out })
 }
 
-/// The verdict a route asked for (its rule was checked by validation).
-fn decision_report(
+/// The rule a route's decision block gives (checked by validation) and its verdict on
+/// `outcome`.
+fn decision_of(
     d: &DecisionDto,
     v: &ValidRoute,
     outcome: &RouteOutcome,
-) -> Result<DecisionReport, UseCaseError> {
+) -> Result<(DecisionRule, Decision), UseCaseError> {
     let rule = d
         .rule(v.profile.battery_kj(), v.profile.lambda_kj())
         .map_err(|(field, detail)| UseCaseError::invalid(field, detail))?;
+    let made = verdict_on(&rule, outcome);
+    Ok((rule, made))
+}
+
+/// `rule`'s verdict on a route's runs.
+fn verdict_on(rule: &DecisionRule, outcome: &RouteOutcome) -> Decision {
     let energies: Vec<Option<f64>> = outcome.mc.runs.iter().map(|r| r.energy_kj).collect();
     let i = &outcome.risk.interval;
-    let made = crate::risk::decide(
-        &rule,
+    crate::risk::decide(
+        rule,
         &energies,
         outcome.risk.cvar,
         (i.cvar_low, i.cvar_high),
-    );
-    Ok(DecisionReport {
+    )
+}
+
+fn decision_report(rule: &DecisionRule, made: Decision) -> DecisionReport {
+    DecisionReport {
         verdict: made.verdict.into(),
         reason: made.reason,
         risk_limit: rule.risk_limit,
@@ -269,7 +311,68 @@ fn decision_report(
             mean: made.landing_share_mean,
             p05: made.landing_share_p05,
         },
+    }
+}
+
+/// A route request, its place in the request (for validation's field names) and its rule.
+struct RouteAt<'a> {
+    r: &'a RouteRequest,
+    index: usize,
+    rule: &'a DecisionRule,
+}
+
+/// Searches the margins of `plan`; `go_as_requested` is the route's own verdict.
+/// `progress(done_runs)` counts each evaluation's whole budget.
+fn what_if_report(
+    at: &RouteAt<'_>,
+    plan: &what_if::WhatIfPlan,
+    go_as_requested: bool,
+    ctx: &AssessContext,
+    progress: &(dyn Fn(usize) + Sync),
+    cancel: &AtomicBool,
+) -> Result<LimitsReport, UseCaseError> {
+    let started = std::time::Instant::now();
+    let mut flown = 0;
+    let mut search = |s: &what_if::Search, set: fn(&mut RouteRequest, f64)| {
+        let found = what_if::bisect(s, go_as_requested, |x| {
+            let mut varied = at.r.clone();
+            varied.limits = None;
+            set(&mut varied, x);
+            let v = validate_route(&varied, at.index, &ctx.sites, &ctx.limits, ctx.model.info())
+                .map_err(UseCaseError::Invalid)?;
+            let before = flown;
+            let outcome = run_route(&v, ctx, &|d| progress(before + d), cancel)?;
+            flown += v.runs.get();
+            Ok::<_, UseCaseError>(verdict_on(at.rule, &outcome).verdict == Verdict::Go)
+        })?;
+        Ok::<_, UseCaseError>(LimitReport {
+            value: found.value,
+            bracket: [found.bracket.0, found.bracket.1],
+            range: [s.from, s.to],
+            tolerance: s.tolerance,
+            evaluations: found.evaluations as u64,
+            end: found.end.into(),
+        })
+    };
+    let payload_kg = plan
+        .payload_kg
+        .map(|s| search(&s, |r, kg| r.payload_kg = kg))
+        .transpose()?;
+    let wind_speed_mps = plan
+        .wind_speed_mps
+        .map(|s| search(&s, with_mean_wind_speed))
+        .transpose()?;
+    Ok(LimitsReport {
+        payload_kg,
+        wind_speed_mps,
+        wall_ms: started.elapsed().as_secs_f64() * 1e3,
     })
+}
+
+/// The route's single wind with its mean speed at `mps` (its spread and direction kept).
+fn with_mean_wind_speed(r: &mut RouteRequest, mps: f64) {
+    let std = r.wind.speed_mps.map_or(0.0, |s| s.std);
+    r.wind.speed_mps = Some(dto::NormalDto { mean: mps, std });
 }
 
 /// One route's response.
@@ -277,6 +380,8 @@ fn route_assessment(
     r: &RouteRequest,
     v: &ValidRoute,
     outcome: &RouteOutcome,
+    decision: Option<DecisionReport>,
+    limits: Option<LimitsReport>,
     ctx: &AssessContext,
     bins: usize,
 ) -> Result<RouteAssessment, UseCaseError> {
@@ -307,14 +412,10 @@ fn route_assessment(
         ));
     }
     let info = ctx.model.info();
-    let decision = r
-        .decision
-        .as_ref()
-        .map(|d| decision_report(d, v, outcome))
-        .transpose()?;
     Ok(RouteAssessment {
         id: r.id.clone(),
         decision,
+        limits,
         wind_field: v
             .scenario
             .wind

@@ -7,6 +7,7 @@ use super::dto::{
     BatteryDto, DEFAULT_FIRST_BATCH, FlightProfileDto, NormalDto, RiskDto, RouteRequest, RunsDto,
     VehicleDto, WaypointDto, WindDto,
 };
+use super::what_if::{Search, WhatIfPlan};
 pub use crate::error::FieldError;
 use crate::math::{GeoOrigin, Vec3};
 use crate::risk::{RiskLevel, RiskProfile};
@@ -27,6 +28,17 @@ pub struct ValidRoute {
     pub seed: u64,
     pub profile: RiskProfile,
     pub level: RiskLevel,
+    /// Margins to search after the route's own assessment.
+    pub what_if: Option<WhatIfPlan>,
+}
+
+impl ValidRoute {
+    /// Most runs the route flies: its run budget times its Monte Carlos (its own and every
+    /// what-if evaluation). What budgets are checked against.
+    pub fn budget_runs(&self) -> usize {
+        let evaluations = self.what_if.map_or(0, |w| w.max_evaluations());
+        self.runs.get().saturating_mul(1 + evaluations)
+    }
 }
 
 fn err(prefix: &str, field: &str, detail: impl ToString) -> FieldError {
@@ -107,6 +119,7 @@ impl FlightSettings {
             seed,
             profile: self.risk,
             level: self.level,
+            what_if: None,
         }
     }
 
@@ -283,17 +296,128 @@ pub fn validate_route(
             .map_err(|(field, detail)| err(&at, field, detail)),
         _ => Ok(()),
     };
-    match (geometry, settings, decision) {
-        (Ok((route, _)), Ok(settings), Ok(())) => {
-            within_duration(settings.with_route(route, r.seed), &at, limits)
+    let what_if = match &settings {
+        Ok(s) => what_if_plan(r, s).map_err(|(field, detail)| err(&at, &field, detail)),
+        Err(_) => Ok(None),
+    };
+    match (geometry, settings, decision, what_if) {
+        (Ok((route, _)), Ok(settings), Ok(()), Ok(what_if)) => {
+            let mut v = settings.with_route(route, r.seed);
+            v.what_if = what_if;
+            within_duration(v, &at, limits)
         }
-        (geometry, settings, decision) => {
+        (geometry, settings, decision, what_if) => {
             let mut errors: Vec<FieldError> = geometry.err().into_iter().collect();
             errors.extend(settings.err().into_iter().flatten());
             errors.extend(decision.err());
+            errors.extend(what_if.err());
             Err(errors)
         }
     }
+}
+
+/// Finest bracket a margin's search may ask for (kg or m/s): far beyond what the Monte Carlo
+/// resolves, and it keeps a search to a few dozen evaluations.
+const MIN_TOLERANCE: f64 = 1e-3;
+
+/// Top of a wind-speed search without a `max`, m/s.
+const DEFAULT_WIND_SEARCH_MAX_MPS: f64 = 20.0;
+
+/// The margins a route asks for, checked against its settings; on error the field (relative
+/// to the route) and why.
+fn what_if_plan(
+    r: &RouteRequest,
+    settings: &FlightSettings,
+) -> Result<Option<WhatIfPlan>, (String, String)> {
+    let Some(limits) = &r.limits else {
+        return Ok(None);
+    };
+    if r.decision.is_none() {
+        return Err((
+            "limits".into(),
+            "needs a decision block: its risk_limit says what go means".into(),
+        ));
+    }
+    if limits.payload_kg.is_none() && limits.wind_speed_mps.is_none() {
+        return Err((
+            "limits".into(),
+            "ask for payload_kg, wind_speed_mps or both".into(),
+        ));
+    }
+    let heaviest = settings.vehicle.max_payload_kg().min(50.0);
+    let payload_kg = limits
+        .payload_kg
+        .map(|p| {
+            search(
+                "limits.payload_kg",
+                r.payload_kg,
+                p,
+                heaviest,
+                heaviest,
+                0.05,
+                "kg",
+            )
+        })
+        .transpose()?;
+    let wind_speed_mps = limits
+        .wind_speed_mps
+        .map(|w| {
+            if r.wind.mixture.is_some() {
+                return Err((
+                    "limits.wind_speed_mps".to_string(),
+                    "needs a single wind (direction_from_deg and speed_mps), not a mixture"
+                        .to_string(),
+                ));
+            }
+            let from = r.wind.speed_mps.map_or(0.0, |s| s.mean);
+            search(
+                "limits.wind_speed_mps",
+                from,
+                w,
+                DEFAULT_WIND_SEARCH_MAX_MPS,
+                40.0,
+                0.25,
+                "m/s",
+            )
+        })
+        .transpose()?;
+    Ok(Some(WhatIfPlan {
+        payload_kg,
+        wind_speed_mps,
+    }))
+}
+
+/// One margin's search from `from` up to its `max` (default `default_max`, at most `ceiling`).
+fn search(
+    at: &str,
+    from: f64,
+    s: super::dto::LimitSearchDto,
+    default_max: f64,
+    ceiling: f64,
+    default_tolerance: f64,
+    unit: &str,
+) -> Result<Search, (String, String)> {
+    let to = s.max.unwrap_or(default_max);
+    if !(to.is_finite() && to > from && to <= ceiling) {
+        let why = if s.max.is_some() {
+            format!("{to} {unit} must lie above the route's own {from} and at most {ceiling}")
+        } else {
+            format!("the route's own {from} {unit} is already at the default top {to}; give a max")
+        };
+        return Err((format!("{at}.max"), why));
+    }
+    let tolerance = s.tolerance.unwrap_or(default_tolerance);
+    if !(tolerance.is_finite() && tolerance >= MIN_TOLERANCE) {
+        return Err((
+            format!("{at}.tolerance"),
+            format!("{tolerance} {unit} must be at least {MIN_TOLERANCE}"),
+        ));
+    }
+    Ok(Search {
+        from,
+        to,
+        tolerance,
+    })
 }
 
 /// Refuses a route whose one run would last longer than the limit (its samples are kept until

@@ -56,6 +56,12 @@ pub struct ParamsError {
 }
 
 impl VehicleParams {
+    /// Heaviest payload [`Self::validate`] accepts, kg: thrust of 1.2 x the weight (0 when the
+    /// vehicle cannot lift itself that well).
+    pub fn max_payload_kg(&self) -> f64 {
+        (self.max_thrust_n / (1.2 * GRAVITY_MPS2) - self.mass_kg).max(0.0)
+    }
+
     /// Checks every field's range, and that the vehicle can lift itself with `payload_kg`.
     pub fn validate(&self, payload_kg: f64) -> Result<(), ParamsError> {
         let checks: [(&'static str, f64, bool, &'static str); 9] = [

@@ -81,6 +81,97 @@ pub struct RouteRequest {
     /// Ask for a go / no-go verdict on this route.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub decision: Option<DecisionDto>,
+    /// Ask how much margin the route has: the largest payload and the highest mean wind
+    /// speed at which it stays `go`. Needs `decision`; each search flies the route's Monte
+    /// Carlo several times (`limits` in the response says how often), all within the request's
+    /// budget.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub limits: Option<LimitsDto>,
+}
+
+/// Which margins to search; at least one.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, ToSchema)]
+#[serde(deny_unknown_fields)]
+#[schema(example = json!({"payload_kg": {"tolerance": 0.05}, "wind_speed_mps": {"max": 15.0}}))]
+pub struct LimitsDto {
+    /// The heaviest payload, kg, from the route's own `payload_kg` up to `max` (default: the
+    /// heaviest the vehicle can lift, thrust 1.2 x weight). Default tolerance 0.05 kg.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub payload_kg: Option<LimitSearchDto>,
+    /// The highest mean inlet wind speed, m/s, with the route's wind direction distribution
+    /// and speed spread, from its own mean speed up to `max` (default 20, at most 40). Needs
+    /// a single wind, not a mixture. Default tolerance 0.25 m/s.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub wind_speed_mps: Option<LimitSearchDto>,
+}
+
+/// One margin's search range and precision, in the margin's unit.
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize, ToSchema)]
+#[serde(deny_unknown_fields)]
+pub struct LimitSearchDto {
+    /// Top of the search range: above the route's own value, at most the heaviest payload
+    /// the vehicle lifts or 40 m/s.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub max: Option<f64>,
+    /// Width of the bracket to reach, at least 0.001.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[schema(minimum = 0.001, maximum = 50.0)]
+    pub tolerance: Option<f64>,
+}
+
+/// The margins found.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, ToSchema)]
+pub struct LimitsReport {
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub payload_kg: Option<LimitReport>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub wind_speed_mps: Option<LimitReport>,
+    /// Wall-clock time of the searches, ms (the route's own Monte Carlo is in `timing`).
+    pub wall_ms: f64,
+}
+
+/// One margin, in its unit (kg, m/s).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, ToSchema)]
+pub struct LimitReport {
+    /// Largest value found `go`; null when the route is not `go` as requested. The search
+    /// assumes the verdict changes once over the range; with few runs it can change back and
+    /// forth near the margin (32 runs of the dispatch example: at 8.75 and again at 9.25 m/s),
+    /// and the answer is one of those changes. Enough runs for a narrow CVaR interval make the
+    /// change single.
+    pub value: Option<f64>,
+    /// Last value found `go` and first found not `go` (`uncertain` counts as not `go`); equal
+    /// at the top of the range.
+    pub bracket: [f64; 2],
+    /// The range searched: the route's own value and the top.
+    pub range: [f64; 2],
+    /// Width of the bracket asked for.
+    pub tolerance: f64,
+    /// Monte Carlos flown for this search (each with the route's runs and seed).
+    pub evaluations: u64,
+    pub end: LimitEndDto,
+}
+
+/// How a margin's search ended.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, ToSchema)]
+#[serde(rename_all = "snake_case")]
+pub enum LimitEndDto {
+    /// The bracket is within the tolerance.
+    Found,
+    /// Still `go` at the top of the range: the margin lies beyond it.
+    GoAtSearchMax,
+    /// The route is not `go` as requested: no margin.
+    NotGoAsRequested,
+}
+
+impl From<super::what_if::SearchEnd> for LimitEndDto {
+    fn from(e: super::what_if::SearchEnd) -> Self {
+        use super::what_if::SearchEnd;
+        match e {
+            SearchEnd::Found => Self::Found,
+            SearchEnd::GoAtSearchMax => Self::GoAtSearchMax,
+            SearchEnd::NotGoAsRequested => Self::NotGoAsRequested,
+        }
+    }
 }
 
 /// What a verdict is judged against: the CVaR may not exceed `risk_limit`, and landing with
@@ -477,6 +568,9 @@ pub struct RouteAssessment {
     /// The verdict, when the route asked for one (`decision`).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub decision: Option<DecisionReport>,
+    /// The margins, when the route asked for them (`limits`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub limits: Option<LimitsReport>,
     /// Route length, m.
     pub route_length_m: f64,
     pub warnings: Vec<String>,
