@@ -351,6 +351,7 @@ fn wgs84_route_is_converted_to_local_metres() {
         lon_deg: Some(-79.94),
         alt_m: alt,
         hover_s: 0.0,
+        speed_mps: None,
     };
     req.routes[0].waypoints = vec![
         wp(40.44, 0.0),
@@ -583,5 +584,41 @@ fn the_margins_agree_with_a_brute_force_scan() {
     assert_eq!(
         (repeated.payload_kg, repeated.wind_speed_mps),
         (Some(payload), Some(wind))
+    );
+}
+
+/// A waypoint's `speed_mps` sets the cruise speed from it on: the out-and-back flown at 10 m/s
+/// out and 5 m/s back takes the time between all-10 and all-5, and about the mean of the two
+/// (each leg is half the distance); a bad speed names its waypoint.
+#[test]
+fn a_speed_change_at_a_waypoint_holds_from_it_on() {
+    let ctx = uniform_context();
+    let time = |out: Option<f64>, back: Option<f64>, cruise: f64| {
+        let mut req = example("uniform-wind.json", 4);
+        let r = &mut req.routes[0];
+        r.wind = WindDto::default();
+        r.cruise_airspeed_mps = cruise;
+        r.waypoints[1].speed_mps = out;
+        r.waypoints[2].speed_mps = back;
+        let out = assess(&req, &ctx, &|_, _| {}).unwrap();
+        out.routes[0].flight_time_s.as_ref().unwrap().mean
+    };
+    let fast = time(None, None, 10.0);
+    let slow = time(None, None, 5.0);
+    let mixed = time(Some(10.0), Some(5.0), 7.0);
+    assert!(fast < mixed && mixed < slow, "{fast} {mixed} {slow} s");
+    assert!(
+        (mixed - 0.5 * (fast + slow)).abs() < 0.02 * mixed,
+        "{fast} {mixed} {slow} s"
+    );
+    let mut bad = example("uniform-wind.json", 4);
+    bad.routes[0].waypoints[2].speed_mps = Some(45.0);
+    let Err(flightrisk::error::UseCaseError::Invalid(errors)) = assess(&bad, &ctx, &|_, _| {})
+    else {
+        panic!("a 45 m/s leg was accepted");
+    };
+    assert_eq!(
+        errors[0].field, "routes[0].waypoints[2].speed_mps",
+        "{errors:?}"
     );
 }

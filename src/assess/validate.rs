@@ -474,11 +474,33 @@ fn route_geometry(
     let origin = site.as_ref().and_then(|s| s.geo_origin);
     let points = waypoints_to_enu(&r.waypoints, origin, site.is_some(), at)?;
     let hover: Vec<f64> = r.waypoints.iter().map(|w| w.hover_s).collect();
-    let route = Route::new(points, hover, r.cruise_airspeed_mps).map_err(|e| route_error(at, e))?;
+    let route = if r.waypoints.iter().all(|w| w.speed_mps.is_none()) {
+        Route::new(points, hover, r.cruise_airspeed_mps)
+    } else {
+        Route::with_leg_speeds(
+            points,
+            hover,
+            leg_speeds(&r.waypoints, r.cruise_airspeed_mps),
+        )
+    }
+    .map_err(|e| route_error(at, e))?;
     if let Some(s) = &site {
         route.check_site(s).map_err(|e| route_error(at, e))?;
     }
     Ok((route, site))
+}
+
+/// Cruise speed of each leg: a waypoint's `speed_mps` holds from it on, `cruise_mps` before
+/// the first.
+fn leg_speeds(ws: &[WaypointDto], cruise_mps: f64) -> Vec<f64> {
+    let mut speed = cruise_mps;
+    ws[..ws.len().saturating_sub(1)]
+        .iter()
+        .map(|w| {
+            speed = w.speed_mps.unwrap_or(speed);
+            speed
+        })
+        .collect()
 }
 
 /// Vehicle parameters, with the payload they must lift.
@@ -509,6 +531,7 @@ fn route_error(at: &str, e: RouteError) -> FieldError {
         }
         RouteError::BelowGround { index, .. } => format!("waypoints[{index}].alt_m"),
         RouteError::BadHover { index, .. } => format!("waypoints[{index}].hover_s"),
+        RouteError::BadLegSpeed { index, .. } => format!("waypoints[{index}].speed_mps"),
         RouteError::BadAirspeed { .. } => "cruise_airspeed_mps".to_string(),
         RouteError::ThroughBuilding { index, .. } => format!("waypoints[{}]", index + 1),
     };

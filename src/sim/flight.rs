@@ -88,7 +88,7 @@ fn fly<R: Rng + ?Sized>(
     let mut guidance = Guidance::new(
         route.points_m(),
         route.hover_s(),
-        route.cruise_airspeed_mps(),
+        route.leg_speeds_mps(),
         scn.controller,
         &scn.vehicle,
     );

@@ -2,12 +2,14 @@ use crate::math::Vec3;
 use crate::site::Site;
 
 /// A planned route: straight legs between waypoints (ENU m, z above the site's ground datum),
-/// an optional hover at each waypoint, flown at one cruise airspeed.
+/// an optional hover at each waypoint, each leg flown at its cruise speed (ground or air speed,
+/// as the flight profile flies).
 #[derive(Debug, Clone, PartialEq)]
 pub struct Route {
     points_m: Vec<Vec3>,
     hover_s: Vec<f64>,
-    cruise_airspeed_mps: f64,
+    /// One per leg.
+    leg_speeds_mps: Vec<f64>,
 }
 
 /// Why a route was refused; indices refer to waypoints.
@@ -23,6 +25,8 @@ pub enum RouteError {
     BadHover { index: usize, hover_s: f64 },
     #[error("cruise airspeed {airspeed_mps} m/s must be in (0, 30]")]
     BadAirspeed { airspeed_mps: f64 },
+    #[error("cruise speed {speed_mps} m/s from waypoint {index} must be in (0, 30]")]
+    BadLegSpeed { index: usize, speed_mps: f64 },
     #[error("route is {length_m} m long; at most {max_m} m is accepted")]
     TooLong { length_m: f64, max_m: f64 },
     #[error("waypoint {index} lies outside the wind field of site '{site}'")]
@@ -39,11 +43,27 @@ pub enum RouteError {
 pub const MAX_ROUTE_LENGTH_M: f64 = 50_000.0;
 
 impl Route {
-    /// Validates the geometry on its own (finite, above ground, sane hovers and speed).
+    /// Validates the geometry on its own (finite, above ground, sane hovers and speed), every
+    /// leg at one cruise speed.
     pub fn new(
         points_m: Vec<Vec3>,
         hover_s: Vec<f64>,
         cruise_airspeed_mps: f64,
+    ) -> Result<Self, RouteError> {
+        if !valid_speed(cruise_airspeed_mps) {
+            return Err(RouteError::BadAirspeed {
+                airspeed_mps: cruise_airspeed_mps,
+            });
+        }
+        let legs = points_m.len().saturating_sub(1);
+        Self::with_leg_speeds(points_m, hover_s, vec![cruise_airspeed_mps; legs])
+    }
+
+    /// [`Route::new`] with a cruise speed per leg (`leg_speeds_mps[i]` from waypoint `i`).
+    pub fn with_leg_speeds(
+        points_m: Vec<Vec3>,
+        hover_s: Vec<f64>,
+        leg_speeds_mps: Vec<f64>,
     ) -> Result<Self, RouteError> {
         if points_m.len() < 2 {
             return Err(RouteError::TooFewWaypoints {
@@ -63,18 +83,21 @@ impl Route {
                 return Err(RouteError::BadHover { index, hover_s: h });
             }
         }
-        if !(cruise_airspeed_mps.is_finite()
-            && cruise_airspeed_mps > 0.0
-            && cruise_airspeed_mps <= 30.0)
-        {
-            return Err(RouteError::BadAirspeed {
-                airspeed_mps: cruise_airspeed_mps,
+        assert_eq!(
+            (hover_s.len(), leg_speeds_mps.len() + 1),
+            (points_m.len(), points_m.len()),
+            "a hover per waypoint, a speed per leg"
+        );
+        if let Some(index) = leg_speeds_mps.iter().position(|v| !valid_speed(*v)) {
+            return Err(RouteError::BadLegSpeed {
+                index,
+                speed_mps: leg_speeds_mps[index],
             });
         }
         let route = Self {
             points_m,
             hover_s,
-            cruise_airspeed_mps,
+            leg_speeds_mps,
         };
         let length_m = route.length_m();
         if length_m > MAX_ROUTE_LENGTH_M {
@@ -118,8 +141,9 @@ impl Route {
         &self.hover_s
     }
 
-    pub fn cruise_airspeed_mps(&self) -> f64 {
-        self.cruise_airspeed_mps
+    /// Cruise speed of each leg, m/s.
+    pub fn leg_speeds_mps(&self) -> &[f64] {
+        &self.leg_speeds_mps
     }
 
     /// Total path length, m.
@@ -131,6 +155,10 @@ impl Route {
     pub fn total_hover_s(&self) -> f64 {
         self.hover_s.iter().sum()
     }
+}
+
+fn valid_speed(v: f64) -> bool {
+    v.is_finite() && v > 0.0 && v <= 30.0
 }
 
 #[cfg(test)]

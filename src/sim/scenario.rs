@@ -82,12 +82,12 @@ impl Scenario {
     /// Duration of the route flown at its still-air commanded speeds
     /// ([`crate::vehicle::leg_speed_mps`]), hovers included, s.
     pub fn nominal_duration_s(&self) -> f64 {
-        let v = self.route.cruise_airspeed_mps();
         let legs: f64 = self
             .route
             .points_m()
             .windows(2)
-            .map(|w| self.controller.still_air_leg_time_s(&w[0], &w[1], v))
+            .zip(self.route.leg_speeds_mps())
+            .map(|(w, &v)| self.controller.still_air_leg_time_s(&w[0], &w[1], v))
             .sum();
         legs + self.route.total_hover_s()
     }

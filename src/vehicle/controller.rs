@@ -196,6 +196,8 @@ struct Leg {
     /// Unit direction (zero for a degenerate leg).
     dir: Vec3,
     len_m: f64,
+    /// Commanded cruise speed of the leg, m/s (ground or air speed, as the profile flies).
+    cruise_mps: f64,
     /// Heading to fly, rad; `None` on vertical legs (the previous heading is held).
     heading_rad: Option<f64>,
     /// Whether the vehicle stops at the end (hover point or final waypoint).
@@ -216,7 +218,6 @@ impl Leg {
 pub struct Guidance {
     legs: Vec<Leg>,
     hover_s: Vec<f64>,
-    cruise_airspeed_mps: f64,
     params: ControllerParams,
     /// `tan` of the vehicle's tilt limit.
     tan_max_tilt: f64,
@@ -234,16 +235,18 @@ pub struct Guidance {
 }
 
 impl Guidance {
-    /// A controller for the route `points_m` (ENU) with hover times per point; the first
-    /// point's hover happens before the first leg. Needs at least two points.
+    /// A controller for the route `points_m` (ENU) with hover times per point and a cruise
+    /// speed per leg; the first point's hover happens before the first leg. Needs at least two
+    /// points.
     pub fn new(
         points_m: &[Vec3],
         hover_s: &[f64],
-        cruise_airspeed_mps: f64,
+        leg_speeds_mps: &[f64],
         params: ControllerParams,
         vehicle: &VehicleParams,
     ) -> Self {
         debug_assert!(points_m.len() >= 2 && points_m.len() == hover_s.len());
+        debug_assert_eq!(leg_speeds_mps.len() + 1, points_m.len());
         let last = points_m.len() - 1;
         let unit = |a: Vec3, b: Vec3| (b - a).try_normalize(1e-9).unwrap_or_else(Vec3::zeros);
         // A pass-through waypoint whose turn is sharper than MAX_PASS_TURN_DEG is a stop: no
@@ -274,6 +277,7 @@ impl Guidance {
                     end_m: w[1],
                     dir,
                     len_m,
+                    cruise_mps: leg_speeds_mps[i],
                     heading_rad: (horizontal_norm(dir.x, dir.y) > MIN_HORIZONTAL_SHARE)
                         .then(|| dir.y.atan2(dir.x)),
                     stops: i + 1 == last || hover_s[i + 1] > 0.0 || sharp_turn(i),
@@ -296,7 +300,6 @@ impl Guidance {
         Self {
             legs,
             hover_s: hover_s.to_vec(),
-            cruise_airspeed_mps,
             params,
             tan_max_tilt: vehicle.max_tilt_deg.to_radians().tan(),
             state,
@@ -390,7 +393,7 @@ impl Guidance {
                             until_s: t_s + self.hover_s[i + 1],
                         }
                     } else {
-                        if leg.len_m - leg.along_m(&s.p_m) > self.switch_distance_m() {
+                        if leg.len_m - leg.along_m(&s.p_m) > self.switch_distance_m(leg) {
                             return;
                         }
                         GuidanceState::Leg(i + 1)
@@ -413,9 +416,8 @@ impl Guidance {
     }
 
     /// Distance before a pass-through waypoint at which the next leg takes over, m.
-    fn switch_distance_m(&self) -> f64 {
-        (0.5 * self.params.look_ahead_s * self.cruise_airspeed_mps)
-            .max(self.params.arrival_radius_m)
+    fn switch_distance_m(&self, leg: &Leg) -> f64 {
+        (0.5 * self.params.look_ahead_s * leg.cruise_mps).max(self.params.arrival_radius_m)
     }
 
     /// Desired velocity on leg `i`: towards the carrot at [`leg_speed_mps`] (ramped up at
@@ -444,13 +446,7 @@ impl Guidance {
             }
         }
         let vertical = leg.heading_rad.is_none();
-        let mut speed = leg_speed_mps(
-            &leg.dir,
-            wind,
-            self.cruise_airspeed_mps,
-            s.p_m.z,
-            &self.params,
-        );
+        let mut speed = leg_speed_mps(&leg.dir, wind, leg.cruise_mps, s.p_m.z, &self.params);
         if leg.stops {
             let decel = if vertical {
                 self.params.vertical_stop_decel_mps2

@@ -332,6 +332,10 @@ pub struct WaypointDto {
     /// Hover time at this waypoint, s. Default 0.
     #[serde(default)]
     pub hover_s: f64,
+    /// Cruise speed from this waypoint on, m/s, until a later waypoint sets another (a
+    /// mission's speed change); before the first, the route's `cruise_airspeed_mps`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub speed_mps: Option<f64>,
 }
 
 /// The battery, in one of two forms: the usable energy itself (`usable_energy_kj`), or as
@@ -855,6 +859,16 @@ pub(crate) mod schemas {
             "hover_s",
             number("Hover time at this waypoint, s. Default 0.", 0.0, 3600.0)
                 .default(Some(0.0.into())),
+        )
+        .property(
+            "speed_mps",
+            ObjectBuilder::new()
+                .schema_type(Type::Number)
+                .description(Some(
+                    "Cruise speed from this waypoint on, m/s, until a later waypoint sets another (a mission's speed change); before the first, the route's `cruise_airspeed_mps`.",
+                ))
+                .exclusive_minimum(Some(0.0))
+                .maximum(Some(30.0)),
         )
         .into()
     }
