@@ -10,6 +10,8 @@
 //! * [`site`]: a site's wind, extent, geo reference and buildings, and the catalogue of sites.
 //! * [`energy`]: the energy-model trait, features from a simulated flight, the Liu 2017 model.
 //! * [`sim`]: routes, scenarios, one simulated flight, the seeded parallel Monte Carlo.
+//! * [`mission`]: mission files (QGroundControl `.plan`, `QGC WPL 110`, GeoJSON) into route
+//!   points, refusing what a route cannot say.
 //! * [`plan`]: BIT* path planning around buildings (depends on math and geometry only).
 //! * [`risk`]: risk profile, VaR/CVaR, histograms, summaries (pure functions).
 //! * [`train`]: the Matrice 100 flight data, the fixed split, model fitting.
@@ -28,7 +30,7 @@
 //! * [`telemetry`]: the logging set-up of the service and of the tools.
 //! * [`json_number`]: whole numbers as JSON may carry them (`50` or `50.0`).
 //!
-//! The domain core (math, geometry, vehicle, wind, site, energy, sim, risk, plan) knows nothing of HTTP, tokio
+//! The domain core (math, geometry, vehicle, wind, site, energy, sim, risk, plan, mission) knows nothing of HTTP, tokio
 //! or OpenAPI; `assess::dto` and `sweep::dto` are the wire schema and carry the OpenAPI derives.
 //! `ARCHITECTURE.md` at the top of the repository maps the layers and where a change goes.
 
@@ -43,6 +45,7 @@ pub mod geometry;
 pub mod jobs;
 pub mod json_number;
 pub mod math;
+pub mod mission;
 pub mod plan;
 pub mod plotting;
 pub mod replay;

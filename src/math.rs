@@ -91,6 +91,11 @@ pub fn rot_z(yaw_rad: f64) -> Mat3 {
     Mat3::new(c, -s, 0.0, s, c, 0.0, 0.0, 0.0, 1.0)
 }
 
+/// Whether `lat_deg`, `lon_deg` are WGS84 degrees (finite, within [-90, 90] and [-180, 180]).
+pub fn is_wgs84(lat_deg: f64, lon_deg: f64) -> bool {
+    (-90.0..=90.0).contains(&lat_deg) && (-180.0..=180.0).contains(&lon_deg)
+}
+
 /// WGS84 geodetic reference point of a local ENU frame.
 #[derive(Debug, Clone, Copy, PartialEq, Default, serde::Serialize, serde::Deserialize)]
 pub struct GeoOrigin {

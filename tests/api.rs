@@ -456,6 +456,27 @@ async fn every_kind_of_bad_input_gets_a_problem_naming_the_field() {
             .unwrap()
             .contains("/v1/assessment-jobs")
     );
+    // A mission with an item the route cannot say: the item and its command.
+    let mut gimbal = request(10, 1);
+    gimbal["routes"][0]
+        .as_object_mut()
+        .unwrap()
+        .remove("waypoints");
+    gimbal["routes"][0]["mission"] = json!({"format": "qgc-plan", "content":
+        serde_json::from_str::<Value>(include_str!("data/missions/mavsdk-qgroundcontrol-sample.plan")).unwrap()});
+    let p = problem(
+        app.post("/v1/assessments", &gimbal).await,
+        StatusCode::UNPROCESSABLE_ENTITY,
+    )
+    .await;
+    assert_eq!(p["errors"][0]["field"], "routes[0].mission.items[2]", "{p}");
+    assert!(
+        p["errors"][0]["detail"]
+            .as_str()
+            .unwrap()
+            .contains("DO_MOUNT_CONTROL"),
+        "{p}"
+    );
     // What-if limits: each bad form names its field.
     let with_limits = |decision: Value, limits: Value, wind: Option<Value>| {
         let mut r = request(10, 1);
@@ -1708,11 +1729,36 @@ async fn the_dispatch_example_gets_a_verdict() {
         "{battery_kj}"
     );
     let d = &route["decision"];
-    eprintln!("{d}");
-    assert!(
-        ["go", "no_go", "uncertain"].contains(&d["verdict"].as_str().unwrap()),
-        "{d}"
-    );
+    // CVaR 0.344 against a limit of 0.5 (README): far from it, whatever the runtime's rounding.
+    assert_eq!(d["verdict"], "go", "{d}");
     assert!((d["reserve_kj"].as_f64().unwrap() - 0.25 * battery_kj).abs() < 1e-9);
+    app.stop().await;
+}
+
+/// The dispatcher's mission example (`examples/delivery-mission.json`: `examples/delivery.plan`
+/// inline, a decision and both margins) is answered synchronously: go, with both margins found
+/// inside their ranges (README: payload 0.81 kg, wind 10.6 m/s).
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn the_delivery_mission_example_gets_a_verdict_and_its_margins() {
+    let body: Value =
+        serde_json::from_str(include_str!("../examples/delivery-mission.json")).unwrap();
+    let plan: Value = serde_json::from_str(include_str!("../examples/delivery.plan")).unwrap();
+    assert_eq!(
+        body["routes"][0]["mission"]["content"], plan,
+        "the request carries the plan file"
+    );
+    let app = spawn_app(ServerConfig::default(), None).await;
+    let resp = app.post("/v1/assessments", &body).await;
+    assert_eq!(resp.status(), StatusCode::OK);
+    let out: Value = resp.json().await.unwrap();
+    let route = &out["routes"][0];
+    assert_eq!(route["decision"]["verdict"], "go", "{}", route["decision"]);
+    for (margin, from, within) in [("payload_kg", 0.5, 1.2), ("wind_speed_mps", 5.0, 15.0)] {
+        let m = &route["limits"][margin];
+        assert_eq!(m["end"], "found", "{m}");
+        let v = m["value"].as_f64().unwrap();
+        assert!(v > from && v < within, "{margin}: {m}");
+        assert_eq!(m["evaluations"], 7, "{m}");
+    }
     app.stop().await;
 }

@@ -24,7 +24,10 @@ use std::sync::atomic::AtomicBool;
     post,
     path = "/v1/assessments",
     tag = "assessments",
-    request_body(content = AssessmentRequest, example = json!(super::examples::example_request())),
+    request_body(content = AssessmentRequest, examples(
+        ("uniform-wind" = (summary = "An out-and-back leg in a uniform wind", value = json!(super::examples::example_request()))),
+        ("delivery-mission" = (summary = "A QGroundControl plan with a go / no-go decision and its payload and wind margins", value = json!(super::examples::delivery_mission_request())))
+    )),
     responses(
         (status = 200, description = "Per-route energy distribution and risk", body = AssessmentResponse,
          example = json!(super::examples::example_response())),
@@ -101,7 +104,10 @@ pub async fn create_assessment(
     post,
     path = "/v1/assessment-jobs",
     tag = "jobs",
-    request_body(content = AssessmentRequest, example = json!(super::examples::example_request())),
+    request_body(content = AssessmentRequest, examples(
+        ("uniform-wind" = (summary = "An out-and-back leg in a uniform wind", value = json!(super::examples::example_request()))),
+        ("delivery-mission" = (summary = "A QGroundControl plan with a go / no-go decision and its payload and wind margins", value = json!(super::examples::delivery_mission_request())))
+    )),
     params(("Idempotency-Key" = Option<String>, Header, description = "Makes retries of this POST return the first job")),
     responses(
         (status = 202, description = "Job accepted", body = JobStatusDto,

@@ -31,7 +31,7 @@ pub fn first_batch_end(target: &CvarTarget, budget: RunCount, chunk: usize) -> u
 /// End of the next batch after `done` runs whose CVaR half-width is `halfwidth`, or `None`
 /// when the target is reached or the budget spent. The half-width falls as `1/sqrt(N)`, so the
 /// projection is `N (halfwidth / target)^2`, padded, at least one more chunk, at most
-/// [`MAX_GROWTH`] times `N`, rounded up to whole chunks.
+/// four times `N` (`MAX_GROWTH`), rounded up to whole chunks.
 pub fn next_batch_end(
     done: usize,
     halfwidth: f64,

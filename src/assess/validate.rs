@@ -460,34 +460,98 @@ fn route_geometry(
         })?),
         None => None,
     };
-    if r.waypoints.len() > limits.max_waypoints {
-        return Err(err(
+    let (waypoints, sources) = match (&r.mission, r.waypoints.is_empty()) {
+        (None, _) => (std::borrow::Cow::Borrowed(&r.waypoints[..]), None),
+        (Some(m), true) => {
+            let (w, s) = mission_waypoints(m, at)?;
+            (std::borrow::Cow::Owned(w), Some(s))
+        }
+        (Some(_), false) => {
+            return Err(err(at, "mission", "give waypoints or a mission, not both"));
+        }
+    };
+    // A mission's errors name the item a route point came from, not the point.
+    let located = |e: FieldError| match &sources {
+        Some(s) => in_mission(e, at, s),
+        None => e,
+    };
+    if waypoints.len() > limits.max_waypoints {
+        return Err(located(err(
             at,
             "waypoints",
             format!(
                 "{} waypoints; at most {} are accepted",
-                r.waypoints.len(),
+                waypoints.len(),
                 limits.max_waypoints
             ),
-        ));
+        )));
     }
     let origin = site.as_ref().and_then(|s| s.geo_origin);
-    let points = waypoints_to_enu(&r.waypoints, origin, site.is_some(), at)?;
-    let hover: Vec<f64> = r.waypoints.iter().map(|w| w.hover_s).collect();
-    let route = if r.waypoints.iter().all(|w| w.speed_mps.is_none()) {
+    let points = waypoints_to_enu(&waypoints, origin, site.is_some(), at).map_err(located)?;
+    let hover: Vec<f64> = waypoints.iter().map(|w| w.hover_s).collect();
+    let route = if waypoints.iter().all(|w| w.speed_mps.is_none()) {
         Route::new(points, hover, r.cruise_airspeed_mps)
     } else {
-        Route::with_leg_speeds(
-            points,
-            hover,
-            leg_speeds(&r.waypoints, r.cruise_airspeed_mps),
-        )
+        Route::with_leg_speeds(points, hover, leg_speeds(&waypoints, r.cruise_airspeed_mps))
     }
-    .map_err(|e| route_error(at, e))?;
+    .map_err(|e| located(route_error(at, e)))?;
     if let Some(s) = &site {
-        route.check_site(s).map_err(|e| route_error(at, e))?;
+        route
+            .check_site(s)
+            .map_err(|e| located(route_error(at, e)))?;
     }
     Ok((route, site))
+}
+
+/// A mission's route as waypoints, with where in the file each came from.
+fn mission_waypoints(
+    m: &super::dto::MissionDto,
+    at: &str,
+) -> Result<(Vec<WaypointDto>, Vec<crate::mission::Source>), FieldError> {
+    let points = m.route().map_err(|e| {
+        let field = if e.at.is_empty() {
+            "mission".to_string()
+        } else {
+            format!("mission.{}", e.at)
+        };
+        err(at, &field, e.detail)
+    })?;
+    let waypoints = points
+        .iter()
+        .map(|p| WaypointDto {
+            east_m: None,
+            north_m: None,
+            lat_deg: Some(p.lat_deg),
+            lon_deg: Some(p.lon_deg),
+            alt_m: p.alt_m,
+            hover_s: p.hover_s,
+            speed_mps: p.speed_mps,
+        })
+        .collect();
+    Ok((waypoints, points.iter().map(|p| p.from).collect()))
+}
+
+/// `e`, found at route point `i` of a mission (`{at}.waypoints[i]...`), moved to the item
+/// the point came from (`{at}.mission.items[k]`); other errors say they concern the mission.
+fn in_mission(e: FieldError, at: &str, sources: &[crate::mission::Source]) -> FieldError {
+    let rest = e.field.strip_prefix(at).unwrap_or(&e.field);
+    let point = rest
+        .strip_prefix(".waypoints[")
+        .and_then(|r| r.split_once(']'))
+        .and_then(|(i, _)| i.parse::<usize>().ok());
+    match point.and_then(|i| Some((i, sources.get(i)?))) {
+        Some((i, source)) => FieldError {
+            field: format!("{at}.mission.{source}"),
+            detail: format!(
+                "the mission's route point {i} (from {source}): {}",
+                e.detail
+            ),
+        },
+        None => FieldError {
+            field: format!("{at}.mission"),
+            detail: e.detail,
+        },
+    }
 }
 
 /// Cruise speed of each leg: a waypoint's `speed_mps` holds from it on, `cruise_mps` before

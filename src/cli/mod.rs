@@ -166,6 +166,6 @@ mod tests {
         let Command::Assess(a) = cli.command else {
             panic!("not assess")
         };
-        assert_eq!(a.request, Path::new("req.json"));
+        assert_eq!(a.request.as_deref(), Some(Path::new("req.json")));
     }
 }

@@ -1,16 +1,26 @@
 //! The commands that run the engine: `assess`, `sweep` and `serve`.
 
 use super::{Paths, read_input, write_json};
-use crate::assess::{Limits, dto::AssessmentRequest};
+use crate::assess::Limits;
+use crate::assess::dto::{AssessmentRequest, MissionDto, MissionFormatDto, RunsDto};
 use anyhow::{Context, Result, bail};
 use clap::Args;
 use std::io::IsTerminal;
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 
 #[derive(Args, Debug)]
+#[command(group = clap::ArgGroup::new("route").required(true).multiple(true).args(["request", "mission"]))]
 pub struct AssessArgs {
-    /// Request file, or - for standard input.
-    pub request: PathBuf,
+    /// Request file, or - for standard input; with --mission, optional (one route with the
+    /// defaults).
+    pub request: Option<PathBuf>,
+    /// A mission file every route flies instead of its waypoints: a QGroundControl .plan,
+    /// QGC WPL 110 (.waypoints, .txt) or GeoJSON (.geojson).
+    #[arg(long)]
+    pub mission: Option<PathBuf>,
+    /// The mission file's format, where its extension does not say.
+    #[arg(long, value_enum)]
+    pub mission_format: Option<MissionFormatArg>,
     /// Override every route's run count.
     #[arg(long)]
     pub runs: Option<u64>,
@@ -36,6 +46,71 @@ pub struct SweepArgs {
     pub threads: Option<usize>,
 }
 
+/// A mission file's format on the command line.
+#[derive(clap::ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
+pub enum MissionFormatArg {
+    QgcPlan,
+    QgcWpl,
+    Geojson,
+}
+
+impl From<MissionFormatArg> for MissionFormatDto {
+    fn from(f: MissionFormatArg) -> Self {
+        match f {
+            MissionFormatArg::QgcPlan => Self::QgcPlan,
+            MissionFormatArg::QgcWpl => Self::QgcWpl,
+            MissionFormatArg::Geojson => Self::Geojson,
+        }
+    }
+}
+
+/// The request `assess` runs: the request file's (or one route of defaults), every route
+/// flying the mission file when there is one.
+fn assess_request(args: &AssessArgs) -> Result<AssessmentRequest> {
+    let mission = args
+        .mission
+        .as_ref()
+        .map(|path| mission_of(path, args.mission_format))
+        .transpose()?;
+    let mut req: AssessmentRequest = match (&args.request, &mission) {
+        (Some(path), _) => {
+            serde_json::from_str(&read_input(path)?).context("parsing the request")?
+        }
+        (None, Some(m)) => serde_json::from_value(serde_json::json!({"routes": [{"mission": m}]}))
+            .context("a request of defaults")?,
+        (None, None) => bail!("give a request file, a mission file, or both"),
+    };
+    for r in &mut req.routes {
+        if let Some(m) = &mission {
+            r.waypoints.clear();
+            r.mission = Some(m.clone());
+        }
+        r.runs = args.runs.map(RunsDto::Fixed).unwrap_or(r.runs);
+        r.seed = args.seed.unwrap_or(r.seed);
+    }
+    Ok(req)
+}
+
+/// A mission file as a request's mission, its format from `format` or its extension.
+fn mission_of(path: &Path, format: Option<MissionFormatArg>) -> Result<MissionDto> {
+    let format = match format {
+        Some(f) => f.into(),
+        None => match crate::mission::MissionFormat::from_extension(path) {
+            Some(crate::mission::MissionFormat::QgcPlan) => MissionFormatDto::QgcPlan,
+            Some(crate::mission::MissionFormat::QgcWpl) => MissionFormatDto::QgcWpl,
+            Some(crate::mission::MissionFormat::GeoJson) => MissionFormatDto::Geojson,
+            None => bail!(
+                "{}: the extension does not say the mission's format; give --mission-format",
+                path.display()
+            ),
+        },
+    };
+    Ok(MissionDto {
+        format,
+        content: serde_json::Value::String(read_input(path)?),
+    })
+}
+
 /// A rayon pool of `threads` (all cores when `None`).
 fn pool(threads: Option<usize>) -> Result<rayon::ThreadPool> {
     let mut pool = rayon::ThreadPoolBuilder::new();
@@ -55,15 +130,7 @@ fn progress_bar(total: u64) -> Option<indicatif::ProgressBar> {
 /// `flightrisk assess`: no per-route run limit (the caller's own machine), the service's
 /// other limits.
 pub fn assess(paths: &Paths, args: &AssessArgs) -> Result<()> {
-    let mut req: AssessmentRequest =
-        serde_json::from_str(&read_input(&args.request)?).context("parsing the request")?;
-    for r in &mut req.routes {
-        r.runs = args
-            .runs
-            .map(crate::assess::dto::RunsDto::Fixed)
-            .unwrap_or(r.runs);
-        r.seed = args.seed.unwrap_or(r.seed);
-    }
+    let req = assess_request(args)?;
     let ctx = paths.context(Limits {
         max_runs_per_route: crate::sim::RunCount::MAX,
         ..Limits::default()
@@ -157,4 +224,67 @@ pub fn serve(paths: &Paths, args: &crate::config::ServeArgs) -> Result<()> {
             server.run_until(crate::api::shutdown_signal()).await?;
             Ok(())
         })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use clap::Parser;
+
+    #[derive(Parser)]
+    struct Cli {
+        #[command(flatten)]
+        assess: AssessArgs,
+    }
+
+    fn args(argv: &[&str]) -> AssessArgs {
+        Cli::try_parse_from(std::iter::once("assess").chain(argv.iter().copied()))
+            .unwrap()
+            .assess
+    }
+
+    fn repo(path: &str) -> String {
+        format!("{}/{path}", env!("CARGO_MANIFEST_DIR"))
+    }
+
+    /// `--mission` alone is one route of defaults flying it; with a request, every route flies
+    /// it instead of its waypoints; the format comes from the extension or the flag.
+    #[test]
+    fn a_mission_file_becomes_the_routes_mission() {
+        let wpl = repo("tests/data/missions/ardupilot-nav-delay.txt");
+        let alone = assess_request(&args(&["--mission", &wpl, "--runs", "7"])).unwrap();
+        assert_eq!(alone.routes.len(), 1);
+        let m = alone.routes[0].mission.as_ref().unwrap();
+        assert_eq!(m.format, MissionFormatDto::QgcWpl);
+        assert_eq!(alone.routes[0].runs, RunsDto::Fixed(7));
+        let with = assess_request(&args(&[
+            &repo("examples/uniform-wind.json"),
+            "--mission",
+            &wpl,
+        ]))
+        .unwrap();
+        assert!(
+            with.routes
+                .iter()
+                .all(|r| r.waypoints.is_empty() && r.mission.is_some())
+        );
+        assert_eq!(
+            with.routes[0].payload_kg, 0.25,
+            "the request's other fields stay"
+        );
+        let plan = repo("tests/data/missions/qgc-simple-square.plan");
+        let forced =
+            assess_request(&args(&["--mission", &plan, "--mission-format", "qgc-wpl"])).unwrap();
+        assert_eq!(
+            forced.routes[0].mission.as_ref().unwrap().format,
+            MissionFormatDto::QgcWpl
+        );
+        let unknown = repo("README.md");
+        let e = assess_request(&args(&["--mission", &unknown])).unwrap_err();
+        assert!(e.to_string().contains("--mission-format"), "{e}");
+        assert!(
+            Cli::try_parse_from(["assess"]).is_err(),
+            "a request or a mission is needed"
+        );
+    }
 }

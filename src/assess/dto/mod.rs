@@ -31,7 +31,8 @@ fn default_bins() -> usize {
     20
 }
 
-/// A route and its conditions. Everything but `waypoints` has a default.
+/// A route and its conditions. Everything but the route itself (`waypoints` or `mission`) has
+/// a default.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
 #[serde(deny_unknown_fields)]
 pub struct RouteRequest {
@@ -41,8 +42,14 @@ pub struct RouteRequest {
     /// Site whose CFD wind fields to fly in (`GET /v1/sites`); absent: uniform wind.
     #[serde(default)]
     pub site: Option<String>,
+    /// The route's waypoints; or give a `mission` instead.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
     #[schema(schema_with = schemas::waypoints)]
     pub waypoints: Vec<WaypointDto>,
+    /// The route as a mission file (QGroundControl plan, QGC WPL 110 or GeoJSON) instead of
+    /// `waypoints`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub mission: Option<MissionDto>,
     /// Cruise speed, m/s: over the ground with the `dji-waypoint` profile (as a DJI waypoint
     /// mission's speed setting), through the air with `airspeed-hold`. Default 10.
     #[serde(default = "default_airspeed")]
@@ -87,6 +94,59 @@ pub struct RouteRequest {
     /// budget.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub limits: Option<LimitsDto>,
+}
+
+/// A mission file as the route. Its positions are WGS84 with heights above home, the take-off
+/// point on the ground where the route starts: on a geo-referenced site, home is taken to lie
+/// on the site's ground datum; without a site, the route is placed around home. What each
+/// format's items become, and what is refused (camera and gimbal items, jumps, conditions,
+/// patterns, other frames), is in the README's "Missions" section; a refused item is a 422
+/// naming it (`routes[0].mission.items[3]`) and its command.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
+#[serde(deny_unknown_fields)]
+#[schema(example = json!({"format": "qgc-wpl", "content": "QGC WPL 110\n0\t1\t0\t16\t0\t0\t0\t0\t40.4406\t-79.9959\t250\t1\n1\t0\t3\t22\t0\t0\t0\t0\t0\t0\t30\t1\n2\t0\t3\t16\t0\t0\t0\t0\t40.4436\t-79.9959\t30\t1\n3\t0\t3\t20\t0\t0\t0\t0\t0\t0\t0\t1\n"}))]
+pub struct MissionDto {
+    pub format: MissionFormatDto,
+    /// The file's content as a string; for `qgc-plan` and `geojson` also the JSON itself.
+    #[schema(schema_with = schemas::mission_content)]
+    pub content: serde_json::Value,
+}
+
+/// A mission file's format.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, ToSchema)]
+#[serde(rename_all = "kebab-case")]
+pub enum MissionFormatDto {
+    /// QGroundControl's `.plan` (JSON, mission version 2).
+    QgcPlan,
+    /// MAVLink's `QGC WPL 110` text (`.waypoints`), item 0 home.
+    QgcWpl,
+    /// A GeoJSON LineString (or a Feature of one) of `[lon, lat, height]`, heights above the
+    /// first position (`properties.altitude_reference`: `take-off`, default, or `amsl`);
+    /// optional `properties.speed_mps` and `properties.hover_s` per position.
+    Geojson,
+}
+
+impl From<MissionFormatDto> for crate::mission::MissionFormat {
+    fn from(f: MissionFormatDto) -> Self {
+        match f {
+            MissionFormatDto::QgcPlan => Self::QgcPlan,
+            MissionFormatDto::QgcWpl => Self::QgcWpl,
+            MissionFormatDto::Geojson => Self::GeoJson,
+        }
+    }
+}
+
+impl MissionDto {
+    /// The mission's route points.
+    pub fn route(
+        &self,
+    ) -> Result<Vec<crate::mission::MissionWaypoint>, crate::mission::MissionError> {
+        let source = match &self.content {
+            serde_json::Value::String(text) => crate::mission::MissionSource::Text(text),
+            json => crate::mission::MissionSource::Json(json),
+        };
+        crate::mission::parse(self.format.into(), source)
+    }
 }
 
 /// Which margins to search; at least one.
@@ -914,6 +974,17 @@ pub(crate) mod schemas {
             .description(Some(description))
             .minimum(Some(1))
             .maximum(Some(100_000))
+    }
+
+    /// A mission file's content: text, or JSON.
+    pub fn mission_content() -> Schema {
+        OneOfBuilder::new()
+            .description(Some(
+                "The mission file's content: its text as a string (every format), or the JSON document itself (`qgc-plan`, `geojson`).",
+            ))
+            .item(ObjectBuilder::new().schema_type(Type::String))
+            .item(ObjectBuilder::new().schema_type(Type::Object))
+            .into()
     }
 
     /// A fixed run count, or an adaptive one.

@@ -1,0 +1,324 @@
+//! MAVLink mission items, as QGroundControl `.plan` files and `QGC WPL 110` text files both
+//! carry them, turned into the route a multirotor flies.
+//!
+//! What each supported command becomes (the route starts on the ground at home):
+//! - `NAV_TAKEOFF` (22): a vertical climb over the current position to its altitude; a
+//!   take-off with its own latitude and longitude then flies there at that altitude.
+//! - `NAV_WAYPOINT` (16): a waypoint, hovering `param1` s. The acceptance radius (`param2`) is
+//!   not modelled: the route passes through each waypoint, slightly longer than a cut corner.
+//! - `NAV_LOITER_TIME` (19): a waypoint hovering `param1` s.
+//! - `NAV_DELAY` (93): a hover of `param1` s where the vehicle is.
+//! - `NAV_LAND` (21): to its position (or where the vehicle is) at the current altitude, then
+//!   down to the ground; the mission ends there.
+//! - `NAV_RETURN_TO_LAUNCH` (20): home at the current altitude, then down; the mission ends.
+//! - `DO_CHANGE_SPEED` (178): the cruise speed from the current waypoint on (air or ground
+//!   speed, as the flight profile flies; a negative speed keeps the current one).
+//!
+//! Latitude and longitude both 0 mean "where the vehicle is", as ArduPilot reads them.
+//! Altitude frames: relative to home (3, 6) as given; AMSL (0, 5) minus home's AMSL altitude
+//! (home is on the ground); above terrain (10, 11) as relative, since our sites' ground is flat
+//! at the datum (a real terrain model would be needed otherwise). Everything else, camera and
+//! gimbal items, jumps, conditions, unbounded loiters and other frames included, is refused
+//! naming the item: it would change the flight in a way the route cannot say.
+
+use super::{MissionError, MissionWaypoint, Source};
+
+/// One mission item: its index in the file's list (for error messages), command, frame and
+/// seven parameters (`NaN` where the file has `null`).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct MissionItem {
+    pub index: usize,
+    pub command: u16,
+    pub frame: u8,
+    pub params: [f64; 7],
+}
+
+/// Home: where the route starts, on the ground; `amsl_m` for AMSL frames.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Home {
+    pub lat_deg: f64,
+    pub lon_deg: f64,
+    pub amsl_m: f64,
+}
+
+const NAV_WAYPOINT: u16 = 16;
+const NAV_LOITER_UNLIM: u16 = 17;
+const NAV_LOITER_TURNS: u16 = 18;
+const NAV_LOITER_TIME: u16 = 19;
+const NAV_RETURN_TO_LAUNCH: u16 = 20;
+const NAV_LAND: u16 = 21;
+const NAV_TAKEOFF: u16 = 22;
+const NAV_DELAY: u16 = 93;
+const DO_CHANGE_SPEED: u16 = 178;
+
+/// The MAVLink name of a command, for messages.
+pub fn command_name(command: u16) -> &'static str {
+    match command {
+        16 => "NAV_WAYPOINT",
+        17 => "NAV_LOITER_UNLIM",
+        18 => "NAV_LOITER_TURNS",
+        19 => "NAV_LOITER_TIME",
+        20 => "NAV_RETURN_TO_LAUNCH",
+        21 => "NAV_LAND",
+        22 => "NAV_TAKEOFF",
+        31 => "NAV_LOITER_TO_ALT",
+        82 => "NAV_SPLINE_WAYPOINT",
+        84 => "NAV_VTOL_TAKEOFF",
+        85 => "NAV_VTOL_LAND",
+        93 => "NAV_DELAY",
+        94 => "NAV_PAYLOAD_PLACE",
+        112 => "CONDITION_DELAY",
+        113 => "CONDITION_CHANGE_ALT",
+        114 => "CONDITION_DISTANCE",
+        115 => "CONDITION_YAW",
+        177 => "DO_JUMP",
+        178 => "DO_CHANGE_SPEED",
+        179 => "DO_SET_HOME",
+        181 => "DO_SET_RELAY",
+        183 => "DO_SET_SERVO",
+        189 => "DO_LAND_START",
+        195 => "DO_SET_ROI_LOCATION",
+        197 => "DO_SET_ROI_NONE",
+        201 => "DO_SET_ROI",
+        203 => "DO_DIGICAM_CONTROL",
+        205 => "DO_MOUNT_CONTROL",
+        206 => "DO_SET_CAM_TRIGG_DIST",
+        208 => "DO_PARACHUTE",
+        211 => "DO_GRIPPER",
+        530 => "SET_CAMERA_MODE",
+        2000 => "IMAGE_START_CAPTURE",
+        2001 => "IMAGE_STOP_CAPTURE",
+        2500 => "VIDEO_START_CAPTURE",
+        2501 => "VIDEO_STOP_CAPTURE",
+        _ => "unknown",
+    }
+}
+
+/// Why a command is refused, for the ones a mission commonly holds.
+fn refusal(command: u16) -> &'static str {
+    match command {
+        NAV_LOITER_UNLIM => "an unbounded loiter has no end to assess",
+        NAV_LOITER_TURNS | 31 => "loiter circles are not expanded into a route",
+        82 => "spline paths are not modelled (give straight-leg waypoints)",
+        112..=115 => "conditions are not modelled (the route would not say when it moves on)",
+        177 | 189 => "jumps are not followed (the route would not say how often it repeats)",
+        195 | 197 | 201 | 203 | 205 | 206 | 530 | 2000 | 2001 | 2500 | 2501 => {
+            "camera and gimbal control is not modelled (it can change the flight: stops for photos, survey triggering); remove it to assess the flight path alone"
+        }
+        _ => "this command is not modelled",
+    }
+}
+
+/// Builds the route of `items` flown from `home`, `default_speed_mps` from the start (a
+/// file's own speed setting, if any).
+pub fn route_of_items(
+    items: &[MissionItem],
+    home: Home,
+    default_speed_mps: Option<f64>,
+) -> Result<Vec<MissionWaypoint>, MissionError> {
+    let mut route = Route {
+        points: vec![MissionWaypoint {
+            lat_deg: home.lat_deg,
+            lon_deg: home.lon_deg,
+            alt_m: 0.0,
+            hover_s: 0.0,
+            speed_mps: default_speed_mps,
+            from: Source::Home,
+        }],
+        home,
+        item: 0,
+    };
+    let mut ended: Option<&MissionItem> = None;
+    for item in items {
+        if let Some(end) = ended {
+            return Err(item_error(
+                item,
+                format!(
+                    "follows the mission's end at item {} ({}); nothing after a landing is flown",
+                    end.index,
+                    command_name(end.command)
+                ),
+            ));
+        }
+        route.item = item.index;
+        if route.apply(item)? {
+            ended = Some(item);
+        }
+    }
+    Ok(route.points)
+}
+
+/// The route so far.
+struct Route {
+    points: Vec<MissionWaypoint>,
+    home: Home,
+    /// Index of the item being applied.
+    item: usize,
+}
+
+impl Route {
+    fn here(&self) -> MissionWaypoint {
+        *self.points.last().expect("the route starts at home")
+    }
+
+    fn go_to(&mut self, lat_deg: f64, lon_deg: f64, alt_m: f64, hover_s: f64) {
+        self.points.push(MissionWaypoint {
+            lat_deg,
+            lon_deg,
+            alt_m,
+            hover_s,
+            speed_mps: None,
+            from: Source::Item(self.item),
+        });
+    }
+
+    fn hover(&mut self, s: f64) {
+        self.points
+            .last_mut()
+            .expect("the route starts at home")
+            .hover_s += s;
+    }
+
+    /// Applies one item; `true` when the mission ends with it.
+    fn apply(&mut self, item: &MissionItem) -> Result<bool, MissionError> {
+        let p = item.params;
+        match item.command {
+            NAV_TAKEOFF => {
+                let (lat, lon, alt) = self.position(item)?;
+                let here = self.here();
+                self.go_to(here.lat_deg, here.lon_deg, alt, 0.0);
+                if (lat, lon) != (here.lat_deg, here.lon_deg) {
+                    self.go_to(lat, lon, alt, 0.0);
+                }
+            }
+            NAV_WAYPOINT | NAV_LOITER_TIME => {
+                let hold = duration(item, p[0])?;
+                let (lat, lon, alt) = self.position(item)?;
+                self.go_to(lat, lon, alt, hold);
+            }
+            NAV_DELAY => {
+                if p[0] < 0.0 {
+                    return Err(item_error(
+                        item,
+                        "a delay until a time of day is not modelled; give the delay in seconds (param1)",
+                    ));
+                }
+                let s = duration(item, p[0])?;
+                self.hover(s);
+            }
+            NAV_LAND => {
+                let (lat, lon, _) = self.position(item)?;
+                let here = self.here();
+                if (lat, lon) != (here.lat_deg, here.lon_deg) {
+                    self.go_to(lat, lon, here.alt_m, 0.0);
+                }
+                self.go_to(lat, lon, 0.0, 0.0);
+                return Ok(true);
+            }
+            NAV_RETURN_TO_LAUNCH => {
+                let (home, here) = (self.home, self.here());
+                self.go_to(home.lat_deg, home.lon_deg, here.alt_m, 0.0);
+                self.go_to(home.lat_deg, home.lon_deg, 0.0, 0.0);
+                return Ok(true);
+            }
+            DO_CHANGE_SPEED => self.change_speed(item)?,
+            c => {
+                return Err(item_error(
+                    item,
+                    format!("is not supported: {}", refusal(c)),
+                ));
+            }
+        }
+        Ok(false)
+    }
+
+    fn change_speed(&mut self, item: &MissionItem) -> Result<(), MissionError> {
+        let (kind, speed) = (item.params[0], item.params[1]);
+        if kind == 2.0 || kind == 3.0 {
+            return Err(item_error(
+                item,
+                "a climb or descent speed (param1 = 2 or 3) is not modelled: the flight profile sets those",
+            ));
+        }
+        if !(kind.is_nan() || kind == 0.0 || kind == 1.0) {
+            return Err(item_error(
+                item,
+                format!("speed type (param1) {kind} is not 0 (air speed) or 1 (ground speed)"),
+            ));
+        }
+        if speed.is_nan() || speed < 0.0 {
+            return Ok(()); // -1: no change
+        }
+        if !(speed > 0.0 && speed <= 30.0) {
+            return Err(item_error(
+                item,
+                format!("speed (param2) {speed} m/s must be in (0, 30]"),
+            ));
+        }
+        self.points
+            .last_mut()
+            .expect("the route starts at home")
+            .speed_mps = Some(speed);
+        Ok(())
+    }
+
+    /// Latitude, longitude and height above home of a positional item.
+    fn position(&self, item: &MissionItem) -> Result<(f64, f64, f64), MissionError> {
+        let [.., lat, lon, alt] = item.params;
+        let alt_m = match item.frame {
+            3 | 6 | 10 | 11 => alt,
+            0 | 5 => alt - self.home.amsl_m,
+            f => {
+                return Err(item_error(
+                    item,
+                    format!(
+                        "frame {f} is not supported: give positions in a global frame (0 AMSL, 3 relative to home, 10 above terrain)"
+                    ),
+                ));
+            }
+        };
+        if !alt_m.is_finite() {
+            return Err(item_error(item, "has no altitude (param7)"));
+        }
+        let here = self.here();
+        // Integer frames (5, 6, 11) carry degrees x 1e7 on the wire, but .plan and WPL files
+        // write degrees in every frame.
+        match (lat, lon) {
+            (la, lo) if (la == 0.0 && lo == 0.0) || (la.is_nan() && lo.is_nan()) => {
+                Ok((here.lat_deg, here.lon_deg, alt_m))
+            }
+            (la, lo) if crate::math::is_wgs84(la, lo) => Ok((la, lo, alt_m)),
+            (la, lo) => Err(item_error(
+                item,
+                format!("latitude {la} / longitude {lo} (param5, param6) are not WGS84 degrees"),
+            )),
+        }
+    }
+}
+
+/// A hold or delay time, s.
+fn duration(item: &MissionItem, s: f64) -> Result<f64, MissionError> {
+    if s.is_nan() {
+        return Ok(0.0);
+    }
+    if (0.0..=3600.0).contains(&s) {
+        Ok(s)
+    } else {
+        Err(item_error(
+            item,
+            format!("hold time (param1) {s} s must be in [0, 3600]"),
+        ))
+    }
+}
+
+/// An error at `item`, naming its command.
+pub fn item_error(item: &MissionItem, detail: impl std::fmt::Display) -> MissionError {
+    MissionError {
+        at: format!("items[{}]", item.index),
+        detail: format!(
+            "command {} ({}) {detail}",
+            item.command,
+            command_name(item.command)
+        ),
+    }
+}

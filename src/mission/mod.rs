@@ -1,0 +1,111 @@
+//! Missions as autopilots and ground stations hold them, turned into the waypoints of a route:
+//! QGroundControl `.plan` files, MAVLink `QGC WPL 110` text files and GeoJSON line strings.
+//!
+//! Every format gives WGS84 positions and heights above home (the take-off point, on the
+//! ground); [`MissionWaypoint`]s start at home. Anything a format can say that the route
+//! cannot is refused with the item it came from, never dropped.
+
+mod geojson_line;
+pub mod mavlink;
+mod qgc_plan;
+mod wpl;
+
+/// A waypoint of a mission's route.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct MissionWaypoint {
+    pub lat_deg: f64,
+    pub lon_deg: f64,
+    /// Height above home, m.
+    pub alt_m: f64,
+    /// Hover here, s.
+    pub hover_s: f64,
+    /// Cruise speed from here on, m/s; `None` keeps the current one.
+    pub speed_mps: Option<f64>,
+    /// What in the file this point comes from (`items[3]`, `coordinates[2]`, `home`), for
+    /// errors found later (a leg through a building, a point outside the site).
+    pub from: Source,
+}
+
+/// Where in a mission file a route point comes from.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Source {
+    /// The home position (the take-off point).
+    Home,
+    /// Item `i` of the mission's items (`.plan`, WPL).
+    Item(usize),
+    /// Position `i` of a GeoJSON line.
+    Coordinate(usize),
+}
+
+impl std::fmt::Display for Source {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Self::Home => f.write_str("home"),
+            Self::Item(i) => write!(f, "items[{i}]"),
+            Self::Coordinate(i) => write!(f, "coordinates[{i}]"),
+        }
+    }
+}
+
+/// The mission file formats read.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum MissionFormat {
+    /// QGroundControl's JSON plan (`.plan`, mission version 2).
+    QgcPlan,
+    /// The MAVLink waypoint text format (`QGC WPL 110`, `.waypoints` / `.txt`).
+    QgcWpl,
+    /// A GeoJSON LineString with heights (`.geojson`).
+    GeoJson,
+}
+
+impl MissionFormat {
+    /// The format a file name's extension says, if any.
+    pub fn from_extension(path: &std::path::Path) -> Option<Self> {
+        match path.extension()?.to_str()?.to_ascii_lowercase().as_str() {
+            "plan" => Some(Self::QgcPlan),
+            "waypoints" | "wpl" | "txt" => Some(Self::QgcWpl),
+            "geojson" => Some(Self::GeoJson),
+            _ => None,
+        }
+    }
+}
+
+/// A mission's content: a file's text, or (for the JSON formats) the JSON itself.
+#[derive(Debug, Clone, Copy)]
+pub enum MissionSource<'a> {
+    Text(&'a str),
+    Json(&'a serde_json::Value),
+}
+
+/// Why a mission was refused: where in it (`items[3]`, `coordinates[2]`, or empty for the
+/// file as a whole) and why.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[error("{}{detail}", if at.is_empty() { String::new() } else { format!("{at}: ") })]
+pub struct MissionError {
+    pub at: String,
+    pub detail: String,
+}
+
+impl MissionError {
+    fn whole(detail: impl Into<String>) -> Self {
+        Self {
+            at: String::new(),
+            detail: detail.into(),
+        }
+    }
+}
+
+/// The route of a mission, starting at home on the ground.
+pub fn parse(
+    format: MissionFormat,
+    source: MissionSource<'_>,
+) -> Result<Vec<MissionWaypoint>, MissionError> {
+    match (format, source) {
+        (MissionFormat::QgcPlan, s) => qgc_plan::parse(s),
+        (MissionFormat::QgcWpl, MissionSource::Text(t)) => wpl::parse(t),
+        (MissionFormat::QgcWpl, MissionSource::Json(_)) => Err(MissionError::whole(
+            "a QGC WPL 110 mission is text: give the file's content as a string",
+        )),
+        (MissionFormat::GeoJson, s) => geojson_line::parse(s),
+    }
+}

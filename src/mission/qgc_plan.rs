@@ -1,0 +1,127 @@
+//! QGroundControl `.plan` files: JSON with `mission.items` (MAVLink items as `SimpleItem`s,
+//! patterns as `ComplexItem`s), `mission.plannedHomePosition` `[lat, lon, AMSL m]` and the
+//! multirotor cruise speed `mission.hoverSpeed`. Format: QGroundControl's "Plan File Format"
+//! (file version 1, mission version 2).
+
+use super::mavlink::{Home, MissionItem, route_of_items};
+use super::{MissionError, MissionSource, MissionWaypoint};
+use serde::Deserialize;
+use serde_json::Value;
+
+#[derive(Deserialize)]
+#[serde(rename_all = "camelCase")]
+struct PlanFile {
+    file_type: String,
+    mission: Mission,
+}
+
+#[derive(Deserialize)]
+#[serde(rename_all = "camelCase")]
+struct Mission {
+    version: u32,
+    items: Vec<Value>,
+    planned_home_position: Vec<Option<f64>>,
+    #[serde(default)]
+    hover_speed: Option<f64>,
+    #[serde(default)]
+    vehicle_type: Option<u32>,
+}
+
+/// MAV_TYPE values of multirotors (quad, coaxial, hexa, octo, tri, dodeca, deca).
+const MULTIROTORS: [u32; 7] = [2, 3, 13, 14, 15, 29, 44];
+
+pub fn parse(source: MissionSource<'_>) -> Result<Vec<MissionWaypoint>, MissionError> {
+    let plan: PlanFile = match source {
+        MissionSource::Text(t) => serde_json::from_str(t),
+        MissionSource::Json(v) => PlanFile::deserialize(v),
+    }
+    .map_err(|e| MissionError::whole(format!("not a QGroundControl plan: {e}")))?;
+    if plan.file_type != "Plan" {
+        return Err(MissionError::whole(format!(
+            "fileType is '{}', not 'Plan'",
+            plan.file_type
+        )));
+    }
+    let m = plan.mission;
+    if m.version != 2 {
+        return Err(MissionError::whole(format!(
+            "mission version {} is not supported (QGroundControl writes 2)",
+            m.version
+        )));
+    }
+    if let Some(t) = m.vehicle_type.filter(|t| !MULTIROTORS.contains(t)) {
+        return Err(MissionError::whole(format!(
+            "vehicleType {t} is not a multirotor; this service assesses multirotors"
+        )));
+    }
+    let home = match m.planned_home_position[..] {
+        [Some(lat_deg), Some(lon_deg), amsl] => Home {
+            lat_deg,
+            lon_deg,
+            amsl_m: amsl.unwrap_or(0.0),
+        },
+        _ => {
+            return Err(MissionError {
+                at: "plannedHomePosition".into(),
+                detail: "needs [latitude, longitude, AMSL altitude]".into(),
+            });
+        }
+    };
+    let items = m
+        .items
+        .iter()
+        .enumerate()
+        .map(|(index, v)| simple_item(index, v))
+        .collect::<Result<Vec<_>, _>>()?;
+    route_of_items(&items, home, m.hover_speed.filter(|v| *v > 0.0))
+}
+
+/// A `SimpleItem` as a MAVLink item; a `ComplexItem` (survey, corridor or structure scan) is
+/// refused by name: its transects are the ground station's to generate.
+fn simple_item(index: usize, v: &Value) -> Result<MissionItem, MissionError> {
+    let at = || format!("items[{index}]");
+    match v["type"].as_str() {
+        Some("SimpleItem") => {}
+        Some("ComplexItem") => {
+            return Err(MissionError {
+                at: at(),
+                detail: format!(
+                    "complex item '{}' is not supported: patterns are not expanded into a route (export the mission with its waypoints, or give them as simple items)",
+                    v["complexItemType"].as_str().unwrap_or("unknown")
+                ),
+            });
+        }
+        other => {
+            return Err(MissionError {
+                at: at(),
+                detail: format!("item type {other:?} is neither SimpleItem nor ComplexItem"),
+            });
+        }
+    }
+    #[derive(Deserialize)]
+    struct Simple {
+        command: u16,
+        frame: u8,
+        params: Vec<Option<f64>>,
+    }
+    let s = Simple::deserialize(v).map_err(|e| MissionError {
+        at: at(),
+        detail: format!("not a mission item: {e}"),
+    })?;
+    if s.params.len() != 7 {
+        return Err(MissionError {
+            at: at(),
+            detail: format!("has {} params; MAVLink items have 7", s.params.len()),
+        });
+    }
+    let mut params = [f64::NAN; 7];
+    for (p, v) in params.iter_mut().zip(&s.params) {
+        *p = v.unwrap_or(f64::NAN);
+    }
+    Ok(MissionItem {
+        index,
+        command: s.command,
+        frame: s.frame,
+        params,
+    })
+}

@@ -1,0 +1,461 @@
+//! Mission files written by others (tests/data/missions, sources and licences in its README)
+//! parse to the routes they describe, and what cannot be flown as a route is refused naming
+//! the item and its command.
+
+use flightrisk::assess::dto::{AssessmentRequest, MissionDto, MissionFormatDto};
+use flightrisk::assess::{AssessContext, Limits, assess};
+use flightrisk::energy::LiuModel;
+use flightrisk::error::UseCaseError;
+use flightrisk::mission::{MissionFormat, MissionSource, MissionWaypoint, Source, parse};
+use flightrisk::site::SiteCatalog;
+use serde_json::json;
+use std::path::Path;
+use std::sync::Arc;
+
+fn file(name: &str) -> String {
+    let path = Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("tests/data/missions")
+        .join(name);
+    std::fs::read_to_string(&path).unwrap_or_else(|e| panic!("{}: {e}", path.display()))
+}
+
+fn route(name: &str) -> Vec<MissionWaypoint> {
+    let format = MissionFormat::from_extension(Path::new(name)).unwrap();
+    parse(format, MissionSource::Text(&file(name))).unwrap_or_else(|e| panic!("{name}: {e}"))
+}
+
+fn refusal(name: &str) -> flightrisk::mission::MissionError {
+    let format = MissionFormat::from_extension(Path::new(name)).unwrap();
+    parse(format, MissionSource::Text(&file(name))).expect_err(name)
+}
+
+/// (lat, lon, height above home, hover s, speed from here m/s) of each route point.
+fn points(route: &[MissionWaypoint]) -> Vec<(f64, f64, f64, f64, Option<f64>)> {
+    route
+        .iter()
+        .map(|p| (p.lat_deg, p.lon_deg, p.alt_m, p.hover_s, p.speed_mps))
+        .collect()
+}
+
+/// QGroundControl's square: take-off at home to 20 m (its position is home's: no extra leg),
+/// four corners at 20 m relative to home, the multirotor speed (`hoverSpeed`) 5 m/s from home.
+#[test]
+fn the_qgc_square_plan_is_its_four_corners_at_20_m() {
+    let r = route("qgc-simple-square.plan");
+    let home = (47.397742, 8.545594);
+    assert_eq!(
+        points(&r),
+        vec![
+            (home.0, home.1, 0.0, 0.0, Some(5.0)),
+            (home.0, home.1, 20.0, 0.0, None),
+            (47.398742, 8.546594, 20.0, 0.0, None),
+            (47.398742, 8.544594, 20.0, 0.0, None),
+            (47.396742, 8.544594, 20.0, 0.0, None),
+            (47.396742, 8.546594, 20.0, 0.0, None),
+        ]
+    );
+    assert_eq!(r[0].from, Source::Home);
+    assert_eq!(r[2].from, Source::Item(1));
+}
+
+/// ArduPilot's DO_CHANGE_SPEED test: each speed change holds from the waypoint before it (air
+/// speed 4, then ground speeds 15, 10, 16 m/s), and return-to-launch comes home at the current
+/// 20 m and lands. Heights are relative to home (frame 3).
+#[test]
+fn ardupilot_speed_changes_hold_from_their_waypoint() {
+    let r = route("ardupilot-do-change-speed.txt");
+    let home = (-35.3632620, 149.1652370);
+    assert_eq!(
+        points(&r),
+        vec![
+            (home.0, home.1, 0.0, 0.0, None),
+            (home.0, home.1, 20.0, 0.0, Some(4.0)),
+            (-35.362656, 149.165072, 20.0, 0.0, Some(15.0)),
+            (-35.360174, 149.167908, 14.0, 0.0, Some(10.0)),
+            (-35.363296, 149.169244, 18.0, 0.0, Some(16.0)),
+            (-35.364115, 149.165747, 20.0, 0.0, None),
+            (home.0, home.1, 20.0, 0.0, None),
+            (home.0, home.1, 0.0, 0.0, None),
+        ]
+    );
+    assert_eq!(r[2].from, Source::Item(3));
+    assert_eq!(r[7].from, Source::Item(10));
+}
+
+/// ArduPilot's NAV_DELAY test: a take-off with its own position climbs over home and flies
+/// there, a waypoint, the 60 s delay hovers at it, then home.
+#[test]
+fn ardupilot_nav_delay_hovers_at_the_waypoint() {
+    let r = route("ardupilot-nav-delay.txt");
+    let home = (-35.363262, 149.165237);
+    assert_eq!(
+        points(&r),
+        vec![
+            (home.0, home.1, 0.0, 0.0, None),
+            (home.0, home.1, 20.0, 0.0, None),
+            (-35.362968, 149.165146, 20.0, 0.0, None),
+            (-35.362881, 149.165222, 20.0, 60.0, None),
+            (home.0, home.1, 20.0, 0.0, None),
+            (home.0, home.1, 0.0, 0.0, None),
+        ]
+    );
+}
+
+/// Real files with items the route cannot say are refused at the first such item, by index
+/// and command, never with the item dropped.
+#[test]
+fn real_missions_with_unsupported_items_name_the_item_and_command() {
+    for (name, at, says) in [
+        (
+            "mavsdk-qgroundcontrol-sample.plan",
+            "items[2]",
+            "command 205 (DO_MOUNT_CONTROL) is not supported: camera and gimbal",
+        ),
+        (
+            "qgc-ardupilot-sitl-arducopter.plan",
+            "items[4]",
+            "command 201 (DO_SET_ROI) is not supported",
+        ),
+        (
+            "ardupilot-chiai.txt",
+            "items[3]",
+            "command 115 (CONDITION_YAW) is not supported: conditions",
+        ),
+    ] {
+        let e = refusal(name);
+        assert_eq!(e.at, at, "{name}: {e}");
+        assert!(e.detail.contains(says), "{name}: {e}");
+    }
+}
+
+/// A plan of the given items (MAVLink `[command, frame, params]`) from a home at 300 m AMSL.
+fn plan(items: serde_json::Value) -> serde_json::Value {
+    let items: Vec<serde_json::Value> = items
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|i| {
+            if i.get("type").is_some() {
+                i.clone()
+            } else {
+                json!({"type": "SimpleItem", "command": i[0], "frame": i[1], "params": i[2],
+                       "autoContinue": true, "doJumpId": 1})
+            }
+        })
+        .collect();
+    json!({"fileType": "Plan", "version": 1, "groundStation": "QGroundControl",
+           "mission": {"version": 2, "items": items, "hoverSpeed": 6, "vehicleType": 2,
+                       "plannedHomePosition": [40.0, -80.0, 300.0]}})
+}
+
+fn parse_plan(
+    p: &serde_json::Value,
+) -> Result<Vec<MissionWaypoint>, flightrisk::mission::MissionError> {
+    parse(MissionFormat::QgcPlan, MissionSource::Json(p))
+}
+
+/// Frames: AMSL heights lose home's altitude, terrain heights count above the flat ground,
+/// local frames are refused; a landing at a position flies there first; loiter time hovers.
+#[test]
+fn frames_and_landings_become_heights_above_home() {
+    let p = plan(json!([
+        [22, 3, [0, 0, 0, null, 0, 0, 25]],
+        [16, 0, [5, 0, 0, null, 40.001, -80.0, 340]],
+        [19, 10, [12, 0, 0, 0, 40.001, -80.001, 30]],
+        [178, 2, [1, -1, -1, 0, 0, 0, 0]],
+        [21, 3, [0, 0, 0, null, 40.0, -80.001, 0]]
+    ]));
+    let r = parse_plan(&p).unwrap();
+    assert_eq!(
+        points(&r),
+        vec![
+            (40.0, -80.0, 0.0, 0.0, Some(6.0)),
+            (40.0, -80.0, 25.0, 0.0, None),
+            (40.001, -80.0, 40.0, 5.0, None),
+            (40.001, -80.001, 30.0, 12.0, None),
+            (40.0, -80.001, 30.0, 0.0, None),
+            (40.0, -80.001, 0.0, 0.0, None),
+        ]
+    );
+}
+
+/// Every kind of item the route cannot say is refused naming its index and command (or what
+/// is wrong with the file).
+#[test]
+fn unsupported_items_are_refused_by_index_and_command() {
+    let take_off = json!([22, 3, [0, 0, 0, null, 0, 0, 25]]);
+    let cases = [
+        (
+            json!([17, 3, [0, 0, 0, 0, 40.001, -80.0, 30]]),
+            "command 17 (NAV_LOITER_UNLIM)",
+        ),
+        (
+            json!([18, 3, [2, 0, 0, 0, 40.001, -80.0, 30]]),
+            "command 18 (NAV_LOITER_TURNS)",
+        ),
+        (
+            json!([82, 3, [0, 0, 0, 0, 40.001, -80.0, 30]]),
+            "command 82 (NAV_SPLINE_WAYPOINT)",
+        ),
+        (
+            json!([177, 2, [1, 3, 0, 0, 0, 0, 0]]),
+            "command 177 (DO_JUMP) is not supported: jumps",
+        ),
+        (
+            json!([112, 2, [5, 0, 0, 0, 0, 0, 0]]),
+            "command 112 (CONDITION_DELAY)",
+        ),
+        (
+            json!([2000, 2, [0, 0, 1, 0, 0, 0, 0]]),
+            "command 2000 (IMAGE_START_CAPTURE)",
+        ),
+        (
+            json!([206, 2, [25, 0, 1, 0, 0, 0, 0]]),
+            "command 206 (DO_SET_CAM_TRIGG_DIST)",
+        ),
+        (
+            json!([4242, 2, [0, 0, 0, 0, 0, 0, 0]]),
+            "command 4242 (unknown)",
+        ),
+        (
+            json!([16, 1, [0, 0, 0, 0, 10.0, 5.0, 30]]),
+            "frame 1 is not supported",
+        ),
+        (
+            json!([16, 3, [0, 0, 0, 0, 40.001, -80.0, null]]),
+            "has no altitude",
+        ),
+        (
+            json!([16, 3, [-5, 0, 0, 0, 40.001, -80.0, 30]]),
+            "hold time (param1) -5 s",
+        ),
+        (
+            json!([16, 3, [0, 0, 0, 0, 95.0, -80.0, 30]]),
+            "not WGS84 degrees",
+        ),
+        (
+            json!([93, 2, [-1, 12, 30, 0, 0, 0, 0]]),
+            "a delay until a time of day",
+        ),
+        (
+            json!([178, 2, [2, 3, -1, 0, 0, 0, 0]]),
+            "a climb or descent speed",
+        ),
+        (
+            json!([178, 2, [1, 45, -1, 0, 0, 0, 0]]),
+            "speed (param2) 45 m/s",
+        ),
+        (
+            json!({"type": "ComplexItem", "complexItemType": "survey", "polygon": []}),
+            "complex item 'survey' is not supported",
+        ),
+    ];
+    for (item, says) in cases {
+        let p = plan(json!([take_off, item]));
+        let e = parse_plan(&p).expect_err(&item.to_string());
+        assert_eq!(e.at, "items[1]", "{item}: {e}");
+        assert!(e.detail.contains(says), "{item}: {e}");
+    }
+    // Nothing is flown after a landing.
+    let after = plan(json!([
+        take_off,
+        [20, 2, [0, 0, 0, 0, 0, 0, 0]],
+        [16, 3, [0, 0, 0, 0, 40.001, -80.0, 30]]
+    ]));
+    let e = parse_plan(&after).unwrap_err();
+    assert_eq!(e.at, "items[2]");
+    assert!(
+        e.detail.contains("follows the mission's end at item 1"),
+        "{e}"
+    );
+    // Whole-file problems.
+    for (bad, says) in [
+        (
+            json!({"fileType": "Plan", "mission": {"version": 1, "items": [], "plannedHomePosition": [40, -80, 0]}}),
+            "mission version 1",
+        ),
+        (
+            json!({"fileType": "Plan", "mission": {"version": 2, "items": [], "vehicleType": 1, "plannedHomePosition": [40, -80, 0]}}),
+            "vehicleType 1 is not a multirotor",
+        ),
+        (
+            json!({"fileType": "GeoFence", "mission": {"version": 2, "items": [], "plannedHomePosition": [40, -80, 0]}}),
+            "fileType is 'GeoFence'",
+        ),
+    ] {
+        let e = parse_plan(&bad).unwrap_err();
+        assert!(e.to_string().contains(says), "{bad}: {e}");
+    }
+    for (text, says) in [
+        ("QGC WPL 100\n", "not 'QGC WPL 110'"),
+        ("QGC WPL 110\n0\t1\t0\t16\t0\t0\t0\n", "has 7 fields"),
+        (
+            "QGC WPL 110\n0\t1\t0\t16\t0\t0\t0\t0\t40\t-80\t300\t1\n2\t0\t3\t16\t0\t0\t0\t0\t40\t-80\t30\t1\n",
+            "sequence number 2 out of order",
+        ),
+        (
+            "QGC WPL 110\n0\t1\t0\t16\t0\t0\t0\t0\t40\t-80\t300\t1\n1\t0\t3\t16\tx\t0\t0\t0\t40\t-80\t30\t1\n",
+            "param1 'x' is not a number",
+        ),
+    ] {
+        let e = parse(MissionFormat::QgcWpl, MissionSource::Text(text)).unwrap_err();
+        assert!(e.to_string().contains(says), "{text:?}: {e}");
+    }
+}
+
+/// GeoJSON: a Feature's LineString with heights, per-position speeds and hovers, AMSL heights
+/// made relative to the first position; bad forms name their place.
+#[test]
+fn a_geojson_line_is_a_route() {
+    let line = json!({"type": "Feature",
+        "geometry": {"type": "LineString", "coordinates": [
+            [-80.0, 40.0, 250.0], [-80.0, 40.0, 280.0], [-80.0, 40.002, 280.0], [-80.0, 40.002, 250.0]]},
+        "properties": {"altitude_reference": "amsl", "speed_mps": [null, 8.0, null, null],
+                       "hover_s": [0, 0, 15, 0]}});
+    let r = parse(MissionFormat::GeoJson, MissionSource::Json(&line)).unwrap();
+    assert_eq!(
+        points(&r),
+        vec![
+            (40.0, -80.0, 0.0, 0.0, None),
+            (40.0, -80.0, 30.0, 0.0, Some(8.0)),
+            (40.002, -80.0, 30.0, 15.0, None),
+            (40.002, -80.0, 0.0, 0.0, None),
+        ]
+    );
+    assert_eq!(r[3].from, Source::Coordinate(3));
+    let text = line.to_string();
+    assert_eq!(
+        parse(MissionFormat::GeoJson, MissionSource::Text(&text)).unwrap(),
+        r
+    );
+    for (bad, at, says) in [
+        (
+            json!({"type": "Point", "coordinates": [-80.0, 40.0, 10.0]}),
+            "geometry",
+            "a Point",
+        ),
+        (
+            json!({"type": "LineString", "coordinates": [[-80.0, 40.0], [-80.0, 40.001]]}),
+            "coordinates[0]",
+            "has 2 values",
+        ),
+        (
+            json!({"type": "Feature", "geometry": {"type": "LineString", "coordinates": [[-80.0, 40.0, 0.0], [-80.0, 40.001, 10.0]]},
+                "properties": {"hover_s": [1, 2, 3]}}),
+            "properties.hover_s",
+            "has 3 values for 2 positions",
+        ),
+        (
+            json!({"type": "Feature", "geometry": {"type": "LineString", "coordinates": [[-80.0, 40.0, 0.0], [-80.0, 40.001, 10.0]]},
+                "properties": {"altitude_reference": "ellipsoid"}}),
+            "properties.altitude_reference",
+            "not \"take-off\" or \"amsl\"",
+        ),
+        (
+            json!({"type": "FeatureCollection", "features": []}),
+            "",
+            "of 0 features",
+        ),
+    ] {
+        let e = parse(MissionFormat::GeoJson, MissionSource::Json(&bad)).unwrap_err();
+        assert_eq!(e.at, at, "{bad}: {e}");
+        assert!(e.detail.contains(says), "{bad}: {e}");
+    }
+}
+
+fn context() -> AssessContext {
+    let text =
+        std::fs::read_to_string(Path::new(env!("CARGO_MANIFEST_DIR")).join("models/liu.json"))
+            .unwrap();
+    AssessContext {
+        sites: Arc::new(SiteCatalog::default()),
+        model: Arc::new(serde_json::from_str::<LiuModel>(&text).unwrap()),
+        limits: Limits::default(),
+    }
+}
+
+/// A real mission assessed end to end: the ArduPilot speed-change mission in still air flies
+/// its legs at their speeds (its route length is the sum of its legs'), and a refused item is
+/// a field error naming `routes[0].mission.items[k]`.
+#[test]
+fn a_real_mission_is_assessed_and_a_refused_one_names_its_item() {
+    let ctx = context();
+    let request = |format: &str, name: &str| -> AssessmentRequest {
+        serde_json::from_value(json!({"routes": [{
+            "mission": {"format": format, "content": file(name)},
+            "runs": 8, "seed": 1
+        }]}))
+        .unwrap()
+    };
+    let out = assess(
+        &request("qgc-wpl", "ardupilot-do-change-speed.txt"),
+        &ctx,
+        &|_, _| {},
+    )
+    .unwrap();
+    let r = &out.routes[0];
+    assert_eq!(r.failed_runs, 0, "{:?}", r.failures);
+    // The route's length is its legs' (great-circle distances on a 6371 km sphere, within
+    // 0.5 % of the WGS84 frame's, and the heights).
+    let pts = route("ardupilot-do-change-speed.txt");
+    let expected: f64 = pts
+        .windows(2)
+        .map(|w| {
+            let (a, b) = (w[0], w[1]);
+            let (p1, p2) = (a.lat_deg.to_radians(), b.lat_deg.to_radians());
+            let (dp, dl) = (p2 - p1, (b.lon_deg - a.lon_deg).to_radians());
+            let h = (dp / 2.0).sin().powi(2) + p1.cos() * p2.cos() * (dl / 2.0).sin().powi(2);
+            let ground = 2.0 * 6_371_000.0 * h.sqrt().asin();
+            ground.hypot(b.alt_m - a.alt_m)
+        })
+        .sum();
+    assert!(
+        (r.route_length_m / expected - 1.0).abs() < 0.005,
+        "{} m against {expected} m",
+        r.route_length_m
+    );
+    // The legs are flown at their own speeds (4, 15, 10, 16 m/s): slower than all at 16.
+    let t = r.flight_time_s.as_ref().unwrap().mean;
+    assert!(
+        t > r.route_length_m / 16.0 + 20.0,
+        "{t} s for {} m",
+        r.route_length_m
+    );
+    let bad = request("qgc-plan", "mavsdk-qgroundcontrol-sample.plan");
+    let Err(UseCaseError::Invalid(errors)) = assess(&bad, &ctx, &|_, _| {}) else {
+        panic!("a mission with a gimbal item was accepted");
+    };
+    assert_eq!(errors[0].field, "routes[0].mission.items[2]", "{errors:?}");
+    assert!(
+        errors[0].detail.contains("205 (DO_MOUNT_CONTROL)"),
+        "{errors:?}"
+    );
+    // A mission and waypoints together, or a format that is not its content.
+    let mut both = request("qgc-wpl", "ardupilot-nav-delay.txt");
+    both.routes[0].waypoints = request_waypoints();
+    let Err(UseCaseError::Invalid(errors)) = assess(&both, &ctx, &|_, _| {}) else {
+        panic!("waypoints and a mission were accepted");
+    };
+    assert_eq!(errors[0].field, "routes[0].mission", "{errors:?}");
+    let mut wrong = request("qgc-plan", "ardupilot-nav-delay.txt");
+    wrong.routes[0].mission = Some(MissionDto {
+        format: MissionFormatDto::QgcPlan,
+        content: json!(file("ardupilot-nav-delay.txt")),
+    });
+    let Err(UseCaseError::Invalid(errors)) = assess(&wrong, &ctx, &|_, _| {}) else {
+        panic!("a WPL file read as a plan was accepted");
+    };
+    assert_eq!(errors[0].field, "routes[0].mission", "{errors:?}");
+    assert!(
+        errors[0].detail.contains("not a QGroundControl plan"),
+        "{errors:?}"
+    );
+}
+
+fn request_waypoints() -> Vec<flightrisk::assess::dto::WaypointDto> {
+    serde_json::from_value(json!([
+        {"east_m": 0.0, "north_m": 0.0, "alt_m": 0.0},
+        {"east_m": 0.0, "north_m": 0.0, "alt_m": 20.0}
+    ]))
+    .unwrap()
+}
