@@ -3,6 +3,7 @@
 //! sites the service knows once, and shares them behind `Arc`.
 
 mod catalog;
+pub mod footprints;
 pub mod format;
 pub mod import;
 

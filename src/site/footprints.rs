@@ -1,0 +1,622 @@
+//! An operator's buildings as a site's prisms: GeoJSON footprints or an OpenStreetMap extract,
+//! in WGS84, into the site's ENU frame, repaired where a repair is sound and refused where it
+//! is not. Every repair is counted in the [`ImportReport`].
+//!
+//! Heights: `height` (m; "12", "12 m", "12.5m"), else `building:levels` x [`STOREY_M`], else
+//! [`DEFAULT_HEIGHT_M`]; a height that does not parse or lies outside (0, [`MAX_HEIGHT_M`]] is
+//! treated as missing and listed. GeoJSON may also give `height_m`.
+//!
+//! Repairs: an unclosed ring is closed; holes (courtyards) are filled, since a mesh of metres
+//! per cell does not resolve them and a route over one must clear the roof anyway; buildings
+//! that overlap or touch are merged into one footprint at the tallest one's height (a prism has
+//! one height; the taller roof is the safe one for routes); a footprint crossing the requested
+//! area's edge is cut at it, one wholly outside is dropped; a footprint smaller than the mesh
+//! resolves (its shorter side below `min_size_m`) is dropped. Refused: a self-intersecting
+//! ring, coordinates that are not WGS84 degrees (projected coordinates, a GeoJSON `crs` other
+//! than WGS84), a file with no buildings left.
+
+use crate::geometry::Prism;
+use crate::geometry::planar::point_in_polygon;
+use crate::math::GeoOrigin;
+use i_overlay::core::fill_rule::FillRule;
+use i_overlay::core::overlay_rule::OverlayRule;
+use i_overlay::float::single::SingleFloatOverlay;
+use std::collections::HashMap;
+
+/// Height of a storey when only `building:levels` is given, m.
+pub const STOREY_M: f64 = 3.0;
+/// Height of a building with neither `height` nor `building:levels`, m (three storeys).
+pub const DEFAULT_HEIGHT_M: f64 = 9.0;
+/// Tallest height believed, m; above it a height counts as a mistake.
+pub const MAX_HEIGHT_M: f64 = 400.0;
+
+/// One building as read: an outer ring of `(lon, lat)` degrees and its height tags.
+#[derive(Debug, Clone, PartialEq)]
+pub struct RawBuilding {
+    /// Where it came from (`feature 3`, `way 22464723`, `relation 167018`).
+    pub id: String,
+    /// Outer ring, `(lon, lat)`, not repeating the first point.
+    pub outer: Vec<(f64, f64)>,
+    /// Inner rings (courtyards) the file gave.
+    pub holes: usize,
+    /// The ring was not closed in the file.
+    pub unclosed: bool,
+    /// `height` as written.
+    pub height: Option<String>,
+    /// `building:levels` as written.
+    pub levels: Option<String>,
+}
+
+/// Why a buildings file was refused, naming the building.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[error("{}{detail}", if at.is_empty() { String::new() } else { format!("{at}: ") })]
+pub struct FootprintError {
+    pub at: String,
+    pub detail: String,
+}
+
+fn refuse(at: impl Into<String>, detail: impl Into<String>) -> FootprintError {
+    FootprintError {
+        at: at.into(),
+        detail: detail.into(),
+    }
+}
+
+/// What the import did, for the site's manifest and the build's log.
+#[derive(Debug, Clone, Default, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct ImportReport {
+    /// Buildings read from the file.
+    pub read: usize,
+    /// Buildings in the site.
+    pub kept: usize,
+    pub closed_rings: usize,
+    pub holes_filled: usize,
+    /// Buildings merged into a neighbour they overlap or touch (read - kept - dropped).
+    pub merged: usize,
+    pub clipped_at_area_edge: usize,
+    pub dropped_outside_area: usize,
+    /// Dropped for being smaller than the mesh resolves.
+    pub dropped_too_small: usize,
+    pub heights_from_levels: usize,
+    pub heights_defaulted: usize,
+    /// Heights that did not parse or were out of range (treated as missing), by building.
+    pub heights_refused: Vec<String>,
+}
+
+/// How buildings become a site's prisms.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ImportRules {
+    /// ENU origin; default the centre of the buildings' extent, at height 0.
+    pub origin: Option<GeoOrigin>,
+    /// Only this area, `[south, west, north, east]` degrees.
+    pub area: Option<[f64; 4]>,
+    /// Shortest footprint side the mesh resolves, m.
+    pub min_size_m: f64,
+}
+
+/// The site's buildings from `raw`, with the ENU origin used and what was repaired.
+pub fn site_buildings(
+    raw: &[RawBuilding],
+    rules: &ImportRules,
+) -> Result<(Vec<Prism>, GeoOrigin, ImportReport), FootprintError> {
+    if raw.is_empty() {
+        return Err(refuse("", "no buildings in the file"));
+    }
+    let mut report = ImportReport {
+        read: raw.len(),
+        ..ImportReport::default()
+    };
+    let origin = rules.origin.unwrap_or_else(|| centre_of(raw));
+    let mut pieces: Vec<Prism> = Vec::new();
+    for b in raw {
+        report.closed_rings += usize::from(b.unclosed);
+        report.holes_filled += b.holes;
+        let footprint: Vec<[f64; 2]> = b
+            .outer
+            .iter()
+            .map(|&(lon, lat)| {
+                let p = origin.to_enu(lat, lon, origin.height_m);
+                [p.x, p.y]
+            })
+            .collect();
+        check_ring(&b.id, &footprint)?;
+        let height_m = height_of(b, &mut report);
+        let parts = match rules.area {
+            Some(area) => clip_to_area(&footprint, area, &origin, &mut report),
+            None => vec![footprint],
+        };
+        pieces.extend(parts.into_iter().map(|footprint_m| Prism {
+            footprint_m,
+            height_m,
+        }));
+    }
+    let merged = merge(&pieces);
+    let dropped_before = report.dropped_outside_area;
+    let kept: Vec<Prism> = merged
+        .into_iter()
+        .filter(|p| {
+            let big_enough = shorter_side_m(&p.footprint_m) >= rules.min_size_m;
+            report.dropped_too_small += usize::from(!big_enough);
+            big_enough
+        })
+        .collect();
+    if kept.is_empty() {
+        return Err(refuse(
+            "",
+            format!(
+                "no buildings left: {} outside the area, {} smaller than the mesh resolves ({} m)",
+                report.dropped_outside_area, report.dropped_too_small, rules.min_size_m
+            ),
+        ));
+    }
+    report.kept = kept.len();
+    // Every building read is kept, dropped (outside or too small) or merged; clipping can
+    // split one in several pieces, so merges are what is left over (at least 0).
+    report.merged = report
+        .read
+        .saturating_sub(report.kept + dropped_before + report.dropped_too_small);
+    Ok((kept, origin, report))
+}
+
+/// The centre of the buildings' extent, at height 0.
+fn centre_of(raw: &[RawBuilding]) -> GeoOrigin {
+    let (mut lo, mut hi) = ((f64::MAX, f64::MAX), (f64::MIN, f64::MIN));
+    for &(lon, lat) in raw.iter().flat_map(|b| &b.outer) {
+        lo = (lo.0.min(lon), lo.1.min(lat));
+        hi = (hi.0.max(lon), hi.1.max(lat));
+    }
+    GeoOrigin {
+        lat_deg: 0.5 * (lo.1 + hi.1),
+        lon_deg: 0.5 * (lo.0 + hi.0),
+        height_m: 0.0,
+    }
+}
+
+/// Refuses a ring with fewer than three corners or whose edges cross.
+fn check_ring(id: &str, ring: &[[f64; 2]]) -> Result<(), FootprintError> {
+    if ring.len() < 3 {
+        return Err(refuse(id, "a footprint needs at least three corners"));
+    }
+    let n = ring.len();
+    for i in 0..n {
+        for j in i + 2..n {
+            if i == 0 && j == n - 1 {
+                continue; // neighbours through the closing edge
+            }
+            let (a, b) = (ring[i], ring[(i + 1) % n]);
+            let (c, d) = (ring[j], ring[(j + 1) % n]);
+            if proper_cross(a, b, c, d) {
+                return Err(refuse(
+                    id,
+                    format!(
+                        "the ring crosses itself (edge {i} and edge {j}); fix the footprint's outline"
+                    ),
+                ));
+            }
+        }
+    }
+    Ok(())
+}
+
+/// Whether the segments cross at a point inside both (not merely touching at an end).
+fn proper_cross(a: [f64; 2], b: [f64; 2], c: [f64; 2], d: [f64; 2]) -> bool {
+    let cross = |o: [f64; 2], p: [f64; 2], q: [f64; 2]| {
+        (p[0] - o[0]) * (q[1] - o[1]) - (p[1] - o[1]) * (q[0] - o[0])
+    };
+    let (o1, o2) = (cross(a, b, c), cross(a, b, d));
+    let (o3, o4) = (cross(c, d, a), cross(c, d, b));
+    o1 * o2 < 0.0 && o3 * o4 < 0.0
+}
+
+/// The building's height, m, counting how it was found.
+fn height_of(b: &RawBuilding, report: &mut ImportReport) -> f64 {
+    let believable = |h: f64| h.is_finite() && h > 0.0 && h <= MAX_HEIGHT_M;
+    if let Some(text) = &b.height {
+        match metres(text).filter(|h| believable(*h)) {
+            Some(h) => return h,
+            None => report
+                .heights_refused
+                .push(format!("{}: height '{text}'", b.id)),
+        }
+    }
+    if let Some(text) = &b.levels {
+        match metres(text)
+            .map(|l| l * STOREY_M)
+            .filter(|h| believable(*h))
+        {
+            Some(h) => {
+                report.heights_from_levels += 1;
+                return h;
+            }
+            None => report
+                .heights_refused
+                .push(format!("{}: building:levels '{text}'", b.id)),
+        }
+    }
+    report.heights_defaulted += 1;
+    DEFAULT_HEIGHT_M
+}
+
+/// A number of metres as OpenStreetMap writes them: "12", "12.5", "12 m", "12m", "12,5".
+fn metres(text: &str) -> Option<f64> {
+    let t = text.trim();
+    let t = t.strip_suffix('m').unwrap_or(t).trim_end();
+    t.replace(',', ".").parse::<f64>().ok()
+}
+
+/// The parts of `footprint` inside the area (none when wholly outside).
+fn clip_to_area(
+    footprint: &[[f64; 2]],
+    [s, w, n, e]: [f64; 4],
+    origin: &GeoOrigin,
+    report: &mut ImportReport,
+) -> Vec<Vec<[f64; 2]>> {
+    let corner = |lat: f64, lon: f64| {
+        let p = origin.to_enu(lat, lon, origin.height_m);
+        [p.x, p.y]
+    };
+    let area = vec![corner(s, w), corner(s, e), corner(n, e), corner(n, w)];
+    let inside = footprint.iter().all(|&p| point_in_polygon(p, &area));
+    if inside {
+        return vec![footprint.to_vec()];
+    }
+    let parts: Vec<Vec<[f64; 2]>> = footprint
+        .to_vec()
+        .overlay(&area, OverlayRule::Intersect, FillRule::NonZero)
+        .into_iter()
+        .filter_map(|shape| shape.into_iter().next())
+        .filter(|ring| ring.len() >= 3)
+        .collect();
+    if parts.is_empty() {
+        report.dropped_outside_area += 1;
+    } else {
+        report.clipped_at_area_edge += 1;
+    }
+    parts
+}
+
+/// The union of the footprints: overlapping or touching ones become one, at the tallest
+/// height among them, holes of the union filled.
+fn merge(pieces: &[Prism]) -> Vec<Prism> {
+    let contours: Vec<Vec<[f64; 2]>> = pieces.iter().map(|p| p.footprint_m.clone()).collect();
+    let none: Vec<Vec<[f64; 2]>> = Vec::new();
+    let union = contours.overlay(&none, OverlayRule::Subject, FillRule::NonZero);
+    let mut heights: HashMap<usize, f64> = HashMap::new();
+    let outers: Vec<Vec<[f64; 2]>> = union
+        .into_iter()
+        .filter_map(|shape| shape.into_iter().next())
+        .collect();
+    for p in pieces {
+        let probe = interior_point(&p.footprint_m);
+        if let Some(k) = outers.iter().position(|o| point_in_polygon(probe, o)) {
+            let h = heights.entry(k).or_insert(0.0);
+            *h = h.max(p.height_m);
+        }
+    }
+    outers
+        .into_iter()
+        .enumerate()
+        .map(|(k, footprint_m)| Prism {
+            footprint_m,
+            height_m: heights.get(&k).copied().unwrap_or(DEFAULT_HEIGHT_M),
+        })
+        .collect()
+}
+
+/// A point inside a simple polygon: the middle of the first diagonal-ish chord that lies in
+/// it, else the vertex centroid.
+fn interior_point(ring: &[[f64; 2]]) -> [f64; 2] {
+    let n = ring.len();
+    let centroid = [
+        ring.iter().map(|p| p[0]).sum::<f64>() / n as f64,
+        ring.iter().map(|p| p[1]).sum::<f64>() / n as f64,
+    ];
+    if point_in_polygon(centroid, ring) {
+        return centroid;
+    }
+    (0..n)
+        .flat_map(|i| (i + 2..n).map(move |j| (i, j)))
+        .map(|(i, j)| {
+            [
+                0.5 * (ring[i][0] + ring[j][0]),
+                0.5 * (ring[i][1] + ring[j][1]),
+            ]
+        })
+        .find(|m| point_in_polygon(*m, ring))
+        .unwrap_or(centroid)
+}
+
+/// The shorter side of the footprint's minimum-area bounding rectangle over its edge
+/// directions, m: what the mesh must resolve.
+fn shorter_side_m(ring: &[[f64; 2]]) -> f64 {
+    let n = ring.len();
+    (0..n)
+        .filter_map(|i| {
+            let (a, b) = (ring[i], ring[(i + 1) % n]);
+            let (dx, dy) = (b[0] - a[0], b[1] - a[1]);
+            let len = dx.hypot(dy);
+            (len > 1e-9).then(|| (dx / len, dy / len))
+        })
+        .map(|(ux, uy)| {
+            let (mut lo, mut hi) = ([f64::MAX; 2], [f64::MIN; 2]);
+            for p in ring {
+                let (u, v) = (p[0] * ux + p[1] * uy, -p[0] * uy + p[1] * ux);
+                lo = [lo[0].min(u), lo[1].min(v)];
+                hi = [hi[0].max(u), hi[1].max(v)];
+            }
+            let (w, d) = (hi[0] - lo[0], hi[1] - lo[1]);
+            (w * d, w.min(d))
+        })
+        .min_by(|a, b| a.0.total_cmp(&b.0))
+        .map_or(0.0, |(_, side)| side)
+}
+
+/// Whether `(lon, lat)` are WGS84 degrees.
+fn wgs84(lon: f64, lat: f64) -> bool {
+    crate::math::is_wgs84(lat, lon)
+}
+
+/// A ring of `(lon, lat)`, closed or not: the points without the repeated first, and whether
+/// it was unclosed. Refuses projected coordinates.
+fn ring_of(id: &str, points: Vec<(f64, f64)>) -> Result<(Vec<(f64, f64)>, bool), FootprintError> {
+    if let Some(&(lon, lat)) = points.iter().find(|(lon, lat)| !wgs84(*lon, *lat)) {
+        return Err(refuse(
+            id,
+            format!(
+                "({lon}, {lat}) is not WGS84 longitude and latitude in degrees (projected coordinates? reproject to EPSG:4326)"
+            ),
+        ));
+    }
+    let mut points = points;
+    let closed = points.len() > 1 && points.first() == points.last();
+    if closed {
+        points.pop();
+    }
+    Ok((points, !closed))
+}
+
+/// Building footprints from a GeoJSON FeatureCollection (or one Feature) of Polygons and
+/// MultiPolygons (one building per polygon), heights from `height`, `height_m` or
+/// `building:levels` properties.
+pub fn read_geojson(text: &str) -> Result<Vec<RawBuilding>, FootprintError> {
+    let value: serde_json::Value =
+        serde_json::from_str(text).map_err(|e| refuse("", format!("not JSON: {e}")))?;
+    if let Some(crs) = value.get("crs") {
+        let name = crs["properties"]["name"].as_str().unwrap_or("");
+        if !(name.contains("CRS84") || name.ends_with("4326")) {
+            return Err(refuse(
+                "crs",
+                format!(
+                    "'{name}' is not WGS84; reproject to EPSG:4326 (RFC 7946 has no crs member)"
+                ),
+            ));
+        }
+    }
+    let features: Vec<geojson::Feature> = match geojson::GeoJson::from_reader(text.as_bytes())
+        .map_err(|e| refuse("", format!("not GeoJSON: {e}")))?
+    {
+        geojson::GeoJson::FeatureCollection(c) => c.features,
+        geojson::GeoJson::Feature(f) => vec![f],
+        geojson::GeoJson::Geometry(_) => {
+            return Err(refuse(
+                "",
+                "a bare geometry has no heights; give Features with height properties",
+            ));
+        }
+    };
+    let mut out = Vec::new();
+    for (i, f) in features.iter().enumerate() {
+        let id = format!("feature {i}");
+        let props = f.properties.clone().unwrap_or_default();
+        let text_of = |k: &str| match props.get(k) {
+            Some(serde_json::Value::String(s)) => Some(s.clone()),
+            Some(serde_json::Value::Number(n)) => Some(n.to_string()),
+            _ => None,
+        };
+        let height = text_of("height").or_else(|| text_of("height_m"));
+        let levels = text_of("building:levels");
+        let polygons = match f.geometry.as_ref().map(|g| &g.value) {
+            Some(geojson::GeometryValue::Polygon { coordinates }) => vec![coordinates.clone()],
+            Some(geojson::GeometryValue::MultiPolygon { coordinates }) => coordinates.clone(),
+            Some(other) => {
+                return Err(refuse(
+                    id,
+                    format!(
+                        "a {}; a footprint is a Polygon or MultiPolygon",
+                        other.type_name()
+                    ),
+                ));
+            }
+            None => return Err(refuse(id, "no geometry")),
+        };
+        for (k, rings) in polygons.into_iter().enumerate() {
+            let id = if k == 0 {
+                id.clone()
+            } else {
+                format!("{id} polygon {k}")
+            };
+            let Some(outer) = rings.first() else {
+                return Err(refuse(id, "a polygon without rings"));
+            };
+            let points = outer
+                .iter()
+                .map(|p| match p.as_slice() {
+                    [lon, lat, ..] => Ok((*lon, *lat)),
+                    _ => Err(refuse(&id, "a position needs longitude and latitude")),
+                })
+                .collect::<Result<Vec<_>, _>>()?;
+            let (outer, unclosed) = ring_of(&id, points)?;
+            out.push(RawBuilding {
+                id,
+                outer,
+                holes: rings.len() - 1,
+                unclosed,
+                height: height.clone(),
+                levels: levels.clone(),
+            });
+        }
+    }
+    Ok(out)
+}
+
+/// Buildings from an OpenStreetMap XML extract (`.osm`): ways tagged `building=*` (not `no`)
+/// and multipolygon relations tagged `building=*` (their outer ways, joined into rings where
+/// a ring is split over several ways; inner ways are courtyards). `building:part` outlines are
+/// not read. A way whose nodes the extract lacks is refused.
+pub fn read_osm(text: &str) -> Result<Vec<RawBuilding>, FootprintError> {
+    let doc = roxmltree::Document::parse(text)
+        .map_err(|e| refuse("", format!("not OpenStreetMap XML: {e}")))?;
+    let osm = doc.root_element();
+    if osm.tag_name().name() != "osm" {
+        return Err(refuse("", "the root element is not <osm>"));
+    }
+    let mut nodes: HashMap<i64, (f64, f64)> = HashMap::new();
+    let mut ways: HashMap<i64, (Vec<i64>, HashMap<String, String>)> = HashMap::new();
+    let mut relations = Vec::new();
+    let tags = |e: roxmltree::Node| -> HashMap<String, String> {
+        e.children()
+            .filter(|c| c.has_tag_name("tag"))
+            .filter_map(|t| Some((t.attribute("k")?.to_string(), t.attribute("v")?.to_string())))
+            .collect()
+    };
+    let number = |e: roxmltree::Node, a: &str| -> Result<f64, FootprintError> {
+        e.attribute(a)
+            .and_then(|v| v.parse::<f64>().ok())
+            .ok_or_else(|| {
+                refuse(
+                    format!(
+                        "{} {}",
+                        e.tag_name().name(),
+                        e.attribute("id").unwrap_or("?")
+                    ),
+                    format!("no number in '{a}'"),
+                )
+            })
+    };
+    for e in osm.children().filter(|c| c.is_element()) {
+        let id = number(e, "id")? as i64;
+        match e.tag_name().name() {
+            "node" => {
+                nodes.insert(id, (number(e, "lon")?, number(e, "lat")?));
+            }
+            "way" => {
+                let refs = e
+                    .children()
+                    .filter(|c| c.has_tag_name("nd"))
+                    .filter_map(|c| c.attribute("ref")?.parse::<i64>().ok())
+                    .collect();
+                ways.insert(id, (refs, tags(e)));
+            }
+            "relation" => {
+                let members: Vec<(String, i64, String)> = e
+                    .children()
+                    .filter(|c| c.has_tag_name("member"))
+                    .filter_map(|m| {
+                        Some((
+                            m.attribute("type")?.to_string(),
+                            m.attribute("ref")?.parse().ok()?,
+                            m.attribute("role").unwrap_or("").to_string(),
+                        ))
+                    })
+                    .collect();
+                relations.push((id, members, tags(e)));
+            }
+            _ => {}
+        }
+    }
+    let is_building = |t: &HashMap<String, String>| t.get("building").is_some_and(|v| v != "no");
+    let coords = |id: &str, refs: &[i64]| -> Result<Vec<(f64, f64)>, FootprintError> {
+        refs.iter()
+            .map(|r| {
+                nodes.get(r).copied().ok_or_else(|| {
+                    refuse(
+                        id,
+                        format!(
+                            "node {r} is not in the extract (cut the extract with complete ways)"
+                        ),
+                    )
+                })
+            })
+            .collect()
+    };
+    let mut out = Vec::new();
+    let mut outer_of_relation = std::collections::HashSet::new();
+    relations.sort_by_key(|r| r.0);
+    for (rid, members, rtags) in &relations {
+        if !(is_building(rtags) && rtags.get("type").is_some_and(|t| t == "multipolygon")) {
+            continue;
+        }
+        let id = format!("relation {rid}");
+        let member_ways = |role: &str| -> Vec<i64> {
+            members
+                .iter()
+                .filter(|(t, _, r)| t == "way" && r == role)
+                .map(|(_, w, _)| *w)
+                .collect()
+        };
+        let outer_ways = member_ways("outer");
+        let holes = member_ways("inner").len();
+        outer_of_relation.extend(outer_ways.iter().copied());
+        let mut parts = Vec::new();
+        for w in &outer_ways {
+            let (refs, _) = ways
+                .get(w)
+                .ok_or_else(|| refuse(&id, format!("outer way {w} is not in the extract")))?;
+            parts.push(refs.clone());
+        }
+        for ring in join_rings(parts) {
+            let (outer, unclosed) = ring_of(&id, coords(&id, &ring)?)?;
+            out.push(RawBuilding {
+                id: id.clone(),
+                outer,
+                holes,
+                unclosed,
+                height: rtags.get("height").cloned(),
+                levels: rtags.get("building:levels").cloned(),
+            });
+        }
+    }
+    let mut way_ids: Vec<&i64> = ways.keys().collect();
+    way_ids.sort();
+    for wid in way_ids {
+        let (refs, t) = &ways[wid];
+        if !is_building(t) || outer_of_relation.contains(wid) {
+            continue;
+        }
+        let id = format!("way {wid}");
+        let (outer, unclosed) = ring_of(&id, coords(&id, refs)?)?;
+        out.push(RawBuilding {
+            id,
+            outer,
+            holes: 0,
+            unclosed,
+            height: t.get("height").cloned(),
+            levels: t.get("building:levels").cloned(),
+        });
+    }
+    Ok(out)
+}
+
+/// Ways (node id lists) joined end to end into rings; a way that closes on itself is a ring.
+/// What cannot be joined is returned as it is (and closed later as an unclosed ring).
+fn join_rings(mut parts: Vec<Vec<i64>>) -> Vec<Vec<i64>> {
+    let mut rings = Vec::new();
+    while let Some(mut ring) = parts.pop() {
+        while ring.len() > 1 && ring.first() != ring.last() {
+            let end = *ring.last().expect("not empty");
+            let Some(k) = parts
+                .iter()
+                .position(|p| p.first() == Some(&end) || p.last() == Some(&end))
+            else {
+                break;
+            };
+            let mut next = parts.swap_remove(k);
+            if next.first() != Some(&end) {
+                next.reverse();
+            }
+            ring.extend(next.into_iter().skip(1));
+        }
+        rings.push(ring);
+    }
+    rings
+}
