@@ -47,6 +47,194 @@ pub struct SiteSpec {
     pub reference_height_m: f64,
     pub roughness_length_m: f64,
     pub mesh: MeshSettings,
+    /// Where the buildings came from, for the manifest's provenance.
+    pub layout: String,
+    /// What importing the operator's buildings repaired (own-area sites).
+    pub import: Option<crate::site::footprints::ImportReport>,
+    /// Whether a build whose figures miss [`QUALITY`] fails (off for `--tiny` smoke cases,
+    /// which stop after a few iterations by design).
+    pub quality_gate: bool,
+}
+
+/// What a built site's fields must reach, or the build fails.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
+pub struct QualityGate {
+    /// Largest initial residual of any field at the last iteration.
+    pub max_residual: f64,
+    /// Largest relative divergence of a sampled field ([`relative_divergence`]).
+    pub max_relative_divergence: f64,
+    /// Largest share of fluid grid nodes the mesh did not reach.
+    pub max_unresolved_share: f64,
+}
+
+/// The gate of every full build: residuals down three orders from the start (the shipped
+/// sites end near 1e-3 at most), divergence a few per cent of the speed, near-wall nodes
+/// the mesh missed under 5 %.
+pub const QUALITY: QualityGate = QualityGate {
+    max_residual: 5e-3,
+    max_relative_divergence: 0.05,
+    max_unresolved_share: 0.05,
+};
+
+/// A site's quality figures over its directions (the worst of each).
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct QualityFigures {
+    pub max_residual: f64,
+    pub max_relative_divergence: f64,
+    pub max_unresolved_share: f64,
+}
+
+impl QualityFigures {
+    fn of(reports: &[DirectionReport], fluid_nodes: usize) -> Self {
+        let worst = |f: &dyn Fn(&DirectionReport) -> f64| {
+            reports.iter().map(f).fold(0.0, |a: f64, b| a.max(b))
+        };
+        Self {
+            max_residual: worst(&|r| r.case.final_residuals.values().copied().fold(0.0, f64::max)),
+            max_relative_divergence: worst(&|r| {
+                if r.relative_divergence.is_nan() {
+                    0.0
+                } else {
+                    r.relative_divergence
+                }
+            }),
+            max_unresolved_share: worst(&|r| r.unresolved_nodes as f64 / fluid_nodes.max(1) as f64),
+        }
+    }
+
+    /// What misses the gate, in words; empty when it passes.
+    pub fn misses(&self, gate: &QualityGate) -> Vec<String> {
+        let mut out = Vec::new();
+        if self.max_residual > gate.max_residual {
+            out.push(format!(
+                "a residual ended at {:.1e} (at most {:.0e}): not converged; raise the iterations",
+                self.max_residual, gate.max_residual
+            ));
+        }
+        if self.max_relative_divergence > gate.max_relative_divergence {
+            out.push(format!(
+                "relative divergence {:.3} (at most {})",
+                self.max_relative_divergence, gate.max_relative_divergence
+            ));
+        }
+        if self.max_unresolved_share > gate.max_unresolved_share {
+            out.push(format!(
+                "{:.1} % of the fluid nodes unresolved (at most {:.0} %): refine the mesh",
+                100.0 * self.max_unresolved_share,
+                100.0 * gate.max_unresolved_share
+            ));
+        }
+        out
+    }
+}
+
+/// How an own-area site is built.
+#[derive(Debug, Clone, PartialEq)]
+pub struct OwnSiteOptions {
+    pub name: String,
+    /// Inlet directions, evenly spaced from North.
+    pub directions: usize,
+    /// Spacing of the site's wind grid, m (the mesh's finest cell near walls).
+    pub resolution_m: f64,
+    /// A seconds-long smoke case: 2 directions, a coarse mesh, 10 iterations.
+    pub tiny: bool,
+}
+
+impl OwnSiteOptions {
+    /// The mesh of the build.
+    pub fn mesh(&self) -> MeshSettings {
+        let r = self.resolution_m;
+        let mut mesh = MeshSettings {
+            cell_m: 2.0 * r,
+            surface_level: 1,
+            box_level: 1,
+            margin_m: 0.0, // set from the site's size
+            domain_height_m: 0.0,
+            iterations: 400,
+        };
+        if self.tiny {
+            mesh.cell_m *= 3.0;
+            mesh.surface_level = 0;
+            mesh.box_level = 0;
+            mesh.iterations = 10;
+        }
+        mesh
+    }
+
+    /// Shortest footprint side the mesh resolves, m: its finest cell.
+    pub fn min_building_m(&self) -> f64 {
+        let m = self.mesh();
+        m.cell_m / f64::from(1u32 << m.surface_level)
+    }
+}
+
+/// The spec of an own-area site around `buildings` (ENU of `origin`): the grid covers them
+/// with a margin of a fifth of their extent (at least 40 m), up to 1.5 times the tallest (at
+/// least 50 m); the CFD domain adds 100 m or 40 % of the site's radius around it and reaches
+/// four times the tallest (at least 150 m).
+pub fn own_site(
+    options: &OwnSiteOptions,
+    buildings: Vec<Prism>,
+    origin: GeoOrigin,
+    layout: String,
+    import: crate::site::footprints::ImportReport,
+) -> SiteSpec {
+    let (mut lo, mut hi) = ([f64::MAX; 2], [f64::MIN; 2]);
+    for p in buildings.iter().flat_map(|b| &b.footprint_m) {
+        lo = [lo[0].min(p[0]), lo[1].min(p[1])];
+        hi = [hi[0].max(p[0]), hi[1].max(p[1])];
+    }
+    let tallest = buildings.iter().map(|b| b.height_m).fold(0.0, f64::max);
+    let extent = (hi[0] - lo[0]).max(hi[1] - lo[1]);
+    let margin = (0.2 * extent).max(40.0);
+    let r = options.resolution_m;
+    let count = |span: f64| (span / r).ceil() as usize + 1;
+    let top = (1.5 * tallest).max(50.0);
+    let mut grid = GridSpec {
+        origin_m: [lo[0] - margin, lo[1] - margin, r / 2.0],
+        spacing_m: [r, r, r],
+        size: [
+            count(hi[0] - lo[0] + 2.0 * margin),
+            count(hi[1] - lo[1] + 2.0 * margin),
+            count(top - r / 2.0),
+        ],
+    };
+    let mut mesh = options.mesh();
+    let (radius, _) = site_circle(&grid);
+    mesh.margin_m = (0.4 * radius).max(100.0);
+    mesh.domain_height_m = (4.0 * tallest).max(150.0);
+    let mut directions: Vec<f64> = (0..options.directions)
+        .map(|i| 360.0 * i as f64 / options.directions as f64)
+        .collect();
+    if options.tiny {
+        directions = vec![0.0, 180.0];
+        let coarse = |n: usize| n.div_ceil(12).max(2);
+        grid.spacing_m = [
+            (grid.size[0] - 1) as f64 * r / (coarse(grid.size[0]) - 1) as f64,
+            (grid.size[1] - 1) as f64 * r / (coarse(grid.size[1]) - 1) as f64,
+            r,
+        ];
+        grid.size = [coarse(grid.size[0]), coarse(grid.size[1]), 2];
+    }
+    SiteSpec {
+        name: options.name.clone(),
+        description: format!(
+            "{layout}: {} buildings; OpenFOAM v1912 simpleFoam k-epsilon, {} inlet directions",
+            buildings.len(),
+            directions.len()
+        ),
+        geo_origin: origin,
+        buildings,
+        grid,
+        directions_from_deg: directions,
+        reference_speed_mps: 10.0,
+        reference_height_m: 10.0,
+        roughness_length_m: 0.5,
+        mesh,
+        layout,
+        import: Some(import),
+        quality_gate: !options.tiny,
+    }
 }
 
 /// Non-overlapping axis-aligned rectangles `w x d` with a clearance, placed by rejection.
@@ -173,6 +361,9 @@ pub fn shipped_site(site: ShippedSite, tiny: bool) -> SiteSpec {
                 domain_height_m: 150.0,
                 iterations: 400,
             },
+            layout: SYNTHETIC_LAYOUT.into(),
+            import: None,
+            quality_gate: true,
         },
         ShippedSite::City => SiteSpec {
             name: "city".into(),
@@ -202,6 +393,9 @@ pub fn shipped_site(site: ShippedSite, tiny: bool) -> SiteSpec {
                 domain_height_m: 300.0,
                 iterations: 250,
             },
+            layout: SYNTHETIC_LAYOUT.into(),
+            import: None,
+            quality_gate: true,
         },
     };
     if tiny {
@@ -218,9 +412,13 @@ pub fn shipped_site(site: ShippedSite, tiny: bool) -> SiteSpec {
         spec.mesh.surface_level = 0;
         spec.mesh.box_level = 0;
         spec.mesh.iterations = 10;
+        spec.quality_gate = false;
     }
     spec
 }
+
+const SYNTHETIC_LAYOUT: &str =
+    "synthetic, generated by flightrisk::cfd (seeded), committed as buildings.geojson";
 
 /// Half the diagonal of the grid's horizontal extent, m, and its centre.
 fn site_circle(g: &GridSpec) -> (f64, [f64; 2]) {
@@ -388,13 +586,27 @@ pub fn build_site(
         grids,
         spec.reference_speed_mps,
     )?;
+    let fluid_nodes = mask.iter().filter(|&&m| m == 0).count();
+    let quality = QualityFigures::of(&reports, fluid_nodes);
+    let misses = quality.misses(&QUALITY);
+    if spec.quality_gate && !misses.is_empty() {
+        anyhow::bail!(
+            "{}: the wind fields miss the quality gate: {} (cases kept in {})",
+            spec.name,
+            misses.join("; "),
+            work_dir.display()
+        );
+    }
     let provenance = serde_json::json!({
         "produced_by": "OpenFOAM v1912 (Debian openfoam): blockMesh, snappyHexMesh, simpleFoam (steady RANS, standard k-epsilon), atmBoundaryLayerInlet* conditions, sets/cloud sampling (cellPoint)",
         "command": command,
-        "layout": "synthetic, generated by flightrisk::cfd (seeded), committed as buildings.geojson",
+        "layout": spec.layout,
+        "import": spec.import,
         "mesh": spec.mesh,
         "wall_time_s": started.elapsed().as_secs_f64().round(),
         "parallel_cases": jobs,
+        "quality": quality,
+        "quality_gate": if spec.quality_gate { Some(QUALITY) } else { None },
         "directions": reports,
     });
     Ok(write_site_dir(
@@ -517,6 +729,80 @@ mod tests {
         // From the West: East maps to +x.
         let q = to_case([10.0, 0.0], [0.0, 0.0], downwind(270.0));
         assert!((q[0] - 10.0).abs() < 1e-9 && q[1].abs() < 1e-9, "{q:?}");
+    }
+
+    fn options(tiny: bool) -> OwnSiteOptions {
+        OwnSiteOptions {
+            name: "town".into(),
+            directions: 12,
+            resolution_m: 5.0,
+            tiny,
+        }
+    }
+
+    /// An own-area site's grid covers its buildings with the documented margin and height;
+    /// the CFD domain holds the grid; the tiny case keeps the extent on a coarse grid.
+    #[test]
+    fn an_own_site_is_sized_around_its_buildings() {
+        let b = campus_layout();
+        let spec = own_site(
+            &options(false),
+            b.clone(),
+            GeoOrigin::default(),
+            "test".into(),
+            Default::default(),
+        );
+        let g = spec.grid;
+        let far = |i: usize| g.origin_m[i] + (g.size[i] - 1) as f64 * g.spacing_m[i];
+        for p in b.iter().flat_map(|b| &b.footprint_m) {
+            for i in 0..2 {
+                assert!(
+                    p[i] - g.origin_m[i] >= 40.0 - 1e-9 && far(i) - p[i] >= 40.0 - 1e-9,
+                    "{p:?} {g:?}"
+                );
+            }
+        }
+        let tallest = b.iter().map(|b| b.height_m).fold(0.0, f64::max);
+        assert!(far(2) >= 1.5 * tallest, "{g:?}");
+        assert_eq!(spec.directions_from_deg.len(), 12);
+        assert_eq!(spec.directions_from_deg[3], 90.0);
+        assert!(spec.quality_gate);
+        assert!(spec.mesh.domain_height_m >= 4.0 * tallest);
+        let (r, _) = site_circle(&g);
+        let case = case_for(&spec, 0.0);
+        assert!(case.domain_min[0] < -r && case.domain_max[1] > r);
+        let tiny = own_site(
+            &options(true),
+            b,
+            GeoOrigin::default(),
+            "test".into(),
+            Default::default(),
+        );
+        assert_eq!(tiny.directions_from_deg, vec![0.0, 180.0]);
+        assert!(
+            !tiny.quality_gate && tiny.grid.len() < 100,
+            "{:?}",
+            tiny.grid
+        );
+        let far_tiny =
+            tiny.grid.origin_m[0] + (tiny.grid.size[0] - 1) as f64 * tiny.grid.spacing_m[0];
+        assert!((far_tiny - far(0)).abs() < 1e-6);
+        assert_eq!(options(false).min_building_m(), 5.0);
+    }
+
+    /// The gate passes the shipped sites' figures (residuals near 1e-3, divergence 0.01,
+    /// 0.3 % unresolved) and fails a case stopped early, a noisy field or a coarse mesh.
+    #[test]
+    fn the_quality_gate_passes_the_shipped_sites_and_fails_bad_builds() {
+        let fig = |r: f64, d: f64, u: f64| QualityFigures {
+            max_residual: r,
+            max_relative_divergence: d,
+            max_unresolved_share: u,
+        };
+        assert!(fig(1.3e-3, 0.014, 0.003).misses(&QUALITY).is_empty());
+        let m = fig(0.05, 0.014, 0.003).misses(&QUALITY);
+        assert!(m.len() == 1 && m[0].contains("not converged"), "{m:?}");
+        assert_eq!(fig(1e-3, 0.2, 0.1).misses(&QUALITY).len(), 2);
     }
 
     #[test]

@@ -14,9 +14,32 @@ use std::path::{Path, PathBuf};
 pub enum WindfieldCommand {
     /// Compute a shipped site's wind fields with OpenFOAM (apt-get install openfoam) and write
     /// its site folder.
+    #[command(group = clap::ArgGroup::new("what").required(true).args(["site", "buildings"]))]
     Build {
-        site: ShippedSite,
-        /// A seconds-long smoke case (2 buildings, 2 directions, coarse mesh, 10 iterations).
+        /// A shipped site (or give --buildings for your own area).
+        site: Option<ShippedSite>,
+        /// Your own area's buildings: a GeoJSON FeatureCollection of footprints (.geojson,
+        /// .json) or an OpenStreetMap XML extract (.osm), WGS84.
+        #[arg(long, requires = "name")]
+        buildings: Option<PathBuf>,
+        /// The own-area site's name (lower-case letters, digits, '-').
+        #[arg(long, value_parser = parse_site_name)]
+        name: Option<String>,
+        /// ENU origin of the own-area site: LAT,LON[,HEIGHT] (default: the buildings' centre,
+        /// height 0).
+        #[arg(long, value_parser = parse_geo_origin)]
+        origin: Option<GeoOrigin>,
+        /// Only the buildings in SOUTH,WEST,NORTH,EAST (degrees); ones across its edge are cut.
+        #[arg(long, value_parser = parse_area)]
+        area: Option<[f64; 4]>,
+        /// Inlet directions of an own-area site, evenly spaced from North.
+        #[arg(long, default_value_t = 12, value_parser = clap::value_parser!(u16).range(2..=36))]
+        directions: u16,
+        /// Wind grid spacing of an own-area site, m (the mesh's finest cell at walls).
+        #[arg(long, default_value_t = 5.0)]
+        resolution: f64,
+        /// A seconds-long smoke case (2 directions, coarse mesh, 10 iterations; shipped sites
+        /// keep 2 buildings).
         #[arg(long)]
         tiny: bool,
         /// Site folder to write (default windfields/SITE).
@@ -102,15 +125,17 @@ pub fn parse_direction_file(arg: &str) -> Result<(f64, PathBuf), String> {
     Ok((deg, PathBuf::from(file)))
 }
 
-/// `LAT,LON,HEIGHT`: a WGS84 point (degrees, degrees, m above the ellipsoid).
+/// `LAT,LON[,HEIGHT]`: a WGS84 point (degrees, degrees, m above the ellipsoid, default 0).
 pub fn parse_geo_origin(arg: &str) -> Result<GeoOrigin, String> {
     let v: Vec<f64> = arg
         .split(',')
         .map(|x| x.trim().parse::<f64>())
         .collect::<Result<_, _>>()
-        .map_err(|_| format!("'{arg}': expected three numbers LAT,LON,HEIGHT"))?;
-    let [lat_deg, lon_deg, height_m] = v[..] else {
-        return Err(format!("'{arg}': expected three numbers LAT,LON,HEIGHT"));
+        .map_err(|_| format!("'{arg}': expected LAT,LON or LAT,LON,HEIGHT"))?;
+    let (lat_deg, lon_deg, height_m) = match v[..] {
+        [lat, lon] => (lat, lon, 0.0),
+        [lat, lon, h] => (lat, lon, h),
+        _ => return Err(format!("'{arg}': expected LAT,LON or LAT,LON,HEIGHT")),
     };
     if !(lat_deg.is_finite() && (-90.0..=90.0).contains(&lat_deg)) {
         return Err(format!("latitude {lat_deg} is outside [-90, 90]"));
@@ -132,20 +157,34 @@ pub(super) fn run(paths: &Paths, cmd: WindfieldCommand) -> Result<()> {
     match cmd {
         WindfieldCommand::Build {
             site,
+            buildings,
+            name,
+            origin,
+            area,
+            directions,
+            resolution,
             tiny,
             out,
             work,
             jobs,
         } => {
-            let spec = crate::cfd::shipped_site(site, tiny);
+            let spec = match (site, buildings) {
+                (Some(site), _) => crate::cfd::shipped_site(site, tiny),
+                (None, Some(file)) => {
+                    let options = crate::cfd::OwnSiteOptions {
+                        name: name.context("--name is needed with --buildings")?,
+                        directions: usize::from(directions),
+                        resolution_m: resolution,
+                        tiny,
+                    };
+                    own_site_spec(&file, &options, origin, area)?
+                }
+                (None, None) => bail!("give a shipped site or --buildings"),
+            };
             let out = out.unwrap_or_else(|| PathBuf::from("windfields").join(&spec.name));
             let jobs =
                 jobs.unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
-            let command = format!(
-                "flightrisk windfield build {}{}",
-                site.name(),
-                if tiny { " --tiny" } else { "" }
-            );
+            let command = std::env::args().collect::<Vec<_>>().join(" ");
             let m = crate::cfd::build_site(&spec, &work, &out, jobs, &command)?;
             report_written(&out, &m);
             Ok(())
@@ -198,6 +237,100 @@ pub(super) fn run(paths: &Paths, cmd: WindfieldCommand) -> Result<()> {
     }
 }
 
+/// The spec of an own-area site from a buildings file, its import report on stderr.
+fn own_site_spec(
+    file: &Path,
+    options: &crate::cfd::OwnSiteOptions,
+    origin: Option<GeoOrigin>,
+    area: Option<[f64; 4]>,
+) -> Result<crate::cfd::SiteSpec> {
+    use crate::site::footprints::{ImportRules, read_geojson, read_osm, site_buildings};
+    if !(options.resolution_m.is_finite() && (1.0..=50.0).contains(&options.resolution_m)) {
+        bail!("--resolution {} m must be in [1, 50]", options.resolution_m);
+    }
+    let text =
+        std::fs::read_to_string(file).with_context(|| format!("reading {}", file.display()))?;
+    let ext = file
+        .extension()
+        .and_then(|e| e.to_str())
+        .unwrap_or("")
+        .to_ascii_lowercase();
+    let raw = match ext.as_str() {
+        "osm" => read_osm(&text),
+        "geojson" | "json" => read_geojson(&text),
+        _ => bail!(
+            "{}: a buildings file is .geojson, .json or .osm",
+            file.display()
+        ),
+    }
+    .with_context(|| format!("reading buildings from {}", file.display()))?;
+    let rules = ImportRules {
+        origin,
+        area,
+        min_size_m: options.min_building_m(),
+    };
+    let (buildings, origin, report) =
+        site_buildings(&raw, &rules).with_context(|| format!("buildings of {}", file.display()))?;
+    eprintln!(
+        "{}: {} buildings read, {} kept ({} merged, {} too small, {} outside the area, {} cut at its edge, {} courtyards filled, {} rings closed); heights: {} from levels, {} default, {} refused",
+        file.display(),
+        report.read,
+        report.kept,
+        report.merged,
+        report.dropped_too_small,
+        report.dropped_outside_area,
+        report.clipped_at_area_edge,
+        report.holes_filled,
+        report.closed_rings,
+        report.heights_from_levels,
+        report.heights_defaulted,
+        report.heights_refused.len()
+    );
+    let name = file
+        .file_name()
+        .map_or_else(String::new, |n| n.to_string_lossy().into_owned());
+    let layout = format!("buildings from {name}");
+    Ok(crate::cfd::own_site(
+        options, buildings, origin, layout, report,
+    ))
+}
+
+/// A site name: 1 to 40 lower-case letters, digits and '-'.
+pub fn parse_site_name(arg: &str) -> Result<String, String> {
+    let ok = !arg.is_empty()
+        && arg.len() <= 40
+        && arg
+            .chars()
+            .all(|c| c.is_ascii_lowercase() || c.is_ascii_digit() || c == '-');
+    if ok {
+        Ok(arg.to_string())
+    } else {
+        Err(format!(
+            "'{arg}': a site name is 1 to 40 lower-case letters, digits and '-'"
+        ))
+    }
+}
+
+/// `SOUTH,WEST,NORTH,EAST` in degrees.
+pub fn parse_area(arg: &str) -> Result<[f64; 4], String> {
+    let v: Vec<f64> = arg
+        .split(',')
+        .map(|x| x.trim().parse::<f64>())
+        .collect::<Result<_, _>>()
+        .map_err(|_| format!("'{arg}': expected four numbers SOUTH,WEST,NORTH,EAST"))?;
+    let [s, w, n, e] = v[..] else {
+        return Err(format!(
+            "'{arg}': expected four numbers SOUTH,WEST,NORTH,EAST"
+        ));
+    };
+    if !(crate::math::is_wgs84(s, w) && crate::math::is_wgs84(n, e) && s < n && w < e) {
+        return Err(format!(
+            "'{arg}': needs -90 <= south < north <= 90 and -180 <= west < east <= 180"
+        ));
+    }
+    Ok([s, w, n, e])
+}
+
 fn report_written(out: &Path, m: &SiteManifest) {
     eprintln!(
         "wrote {} ({} directions)",
@@ -239,10 +372,15 @@ mod tests {
             (o.lat_deg, o.lon_deg, o.height_m),
             (40.4433, -79.9436, 280.0)
         );
+        let two = parse_geo_origin("60.165,24.947").unwrap();
+        assert_eq!(
+            (two.lat_deg, two.lon_deg, two.height_m),
+            (60.165, 24.947, 0.0)
+        );
         for (bad, why) in [
-            ("40.4,-79.9", "three numbers"),
-            ("40.4,-79.9,1,2", "three numbers"),
-            ("north,-79.9,1", "three numbers"),
+            ("40.4", "LAT,LON or LAT,LON,HEIGHT"),
+            ("40.4,-79.9,1,2", "LAT,LON or LAT,LON,HEIGHT"),
+            ("north,-79.9,1", "LAT,LON or LAT,LON,HEIGHT"),
             ("91,0,0", "latitude"),
             ("0,181,0", "longitude"),
             ("0,0,inf", "height"),
@@ -250,6 +388,49 @@ mod tests {
             let e = parse_geo_origin(bad).unwrap_err();
             assert!(e.contains(why), "{bad}: {e}");
         }
+    }
+
+    #[test]
+    fn own_area_arguments_parse_and_bad_ones_say_why() {
+        use clap::Parser;
+        let build = |args: &[&str]| {
+            super::super::Cli::try_parse_from(
+                ["flightrisk", "windfield", "build"]
+                    .iter()
+                    .chain(args)
+                    .copied(),
+            )
+        };
+        assert!(
+            build(&[
+                "--buildings",
+                "b.osm",
+                "--name",
+                "my-town",
+                "--area",
+                "60.1,24.9,60.2,25.0"
+            ])
+            .is_ok()
+        );
+        // A name is needed, and one that is a folder name; a shipped site or buildings, not none.
+        assert!(build(&["--buildings", "b.osm"]).is_err());
+        assert!(build(&["--buildings", "b.osm", "--name", "My Town"]).is_err());
+        assert!(build(&["--name", "x"]).is_err());
+        assert!(build(&["--buildings", "b.osm", "--name", "x", "--directions", "1"]).is_err());
+        assert_eq!(
+            parse_area("60.1,24.9,60.2,25.0"),
+            Ok([60.1, 24.9, 60.2, 25.0])
+        );
+        for bad in [
+            "60.2,24.9,60.1,25.0",
+            "60.1,24.9,60.2",
+            "a,b,c,d",
+            "95,0,96,1",
+        ] {
+            assert!(parse_area(bad).is_err(), "{bad}");
+        }
+        assert!(parse_site_name("helsinki-erottaja").is_ok());
+        assert!(parse_site_name("").is_err() && parse_site_name("../etc").is_err());
     }
 
     #[test]
