@@ -150,6 +150,7 @@ pub fn assemble(
         plan.cell_m,
         &goals,
         plan.max_risk(),
+        &|c| plan.site.contains_horizontally(&Vec3::new(c[0], c[1], 0.0)),
     );
     let covered_cells = map
         .cvar
@@ -217,13 +218,15 @@ pub fn map_side_cells(radius_m: f64, cell_m: f64) -> Option<usize> {
     (n.is_finite() && n >= 1.0 && n <= MAX_MAP_SIDE_CELLS as f64).then_some(n as usize)
 }
 
-/// Nearest-goal CVaR on cells of the disc.
+/// Nearest-goal CVaR on cells of the disc; cells whose centre lies outside the site's wind
+/// field (`in_field` false) have no data (`None`), like those outside the disc.
 fn cvar_map(
     centre: [f64; 2],
     radius_m: f64,
     cell_m: f64,
     goals: &[GoalResult],
     max_risk: f64,
+    in_field: &dyn Fn([f64; 2]) -> bool,
 ) -> CvarMap {
     let n = map_side_cells(radius_m, cell_m).unwrap_or(0);
     let mut map = CvarMap {
@@ -233,11 +236,12 @@ fn cvar_map(
         ny: n,
         cvar: Vec::with_capacity(n * n),
     };
-    // A goal inside a building says nothing of the ground around it; unreachable goals and
-    // goals outside the site do: nothing there can be flown.
+    // A goal inside a building says nothing of the ground around it, nor does one outside
+    // the wind field (its cells have no data); unreachable goals do: nothing there can be
+    // flown.
     let informative: Vec<GeomWithData<[f64; 2], Option<f64>>> = goals
         .iter()
-        .filter(|g| g.status != GoalStatus::GoalBlocked)
+        .filter(|g| !matches!(g.status, GoalStatus::GoalBlocked | GoalStatus::OutsideSite))
         .map(|g| GeomWithData::new([g.east_m, g.north_m], g.cvar))
         .collect();
     // An R*-tree: the nearest goal of each cell in log time, for maps of 10^5 cells and 10^4
@@ -246,7 +250,7 @@ fn cvar_map(
     for j in 0..n {
         for i in 0..n {
             let c = map.cell_centre(i, j);
-            if (c[0] - centre[0]).hypot(c[1] - centre[1]) > radius_m {
+            if (c[0] - centre[0]).hypot(c[1] - centre[1]) > radius_m || !in_field(c) {
                 map.cvar.push(None);
                 continue;
             }
@@ -283,6 +287,7 @@ mod tests {
             1.0,
             &[goal(-5.0, Some(0.2)), goal(5.0, None), blocked],
             1.0,
+            &|_| true,
         );
         assert_eq!((m.nx, m.ny), (20, 20));
         let at = |i: usize, j: usize| m.cvar[i + 20 * j];
@@ -292,5 +297,38 @@ mod tests {
         // Next to the goal inside a building the cell takes the nearest other goal.
         assert_eq!(at(9, 18), Some(0.2));
         assert_eq!(at(11, 18), Some(1.0));
+    }
+
+    /// Cells outside the site's wind field have no data, not the maximum risk, and goals out
+    /// there lend their cells nothing.
+    #[test]
+    fn cells_outside_the_wind_field_have_no_data() {
+        let goal = |e: f64, cvar: Option<f64>, status| GoalResult {
+            cvar,
+            ..GoalResult::unassessed(0, [e, 0.0], status)
+        };
+        let m = cvar_map(
+            [0.0, 0.0],
+            10.0,
+            1.0,
+            &[
+                goal(-5.0, Some(0.2), GoalStatus::Assessed),
+                goal(8.0, None, GoalStatus::OutsideSite),
+            ],
+            1.0,
+            &|c| c[0] < 3.0,
+        );
+        let at = |i: usize, j: usize| m.cvar[i + 20 * j];
+        assert_eq!(
+            at(12, 10),
+            Some(0.2),
+            "inside the field, nearest informative goal"
+        );
+        assert_eq!(at(13, 10), None, "east of x = 3: no data");
+        assert_eq!(
+            at(18, 10),
+            None,
+            "around the goal outside the field: no data"
+        );
     }
 }

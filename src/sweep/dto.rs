@@ -311,7 +311,8 @@ pub struct CvarMap {
     pub cell_m: f64,
     pub nx: usize,
     pub ny: usize,
-    /// Row-major from the south, x (east) fastest.
+    /// Row-major from the south, x (east) fastest; null where there is no data: outside the
+    /// disc, or outside the site's wind field.
     pub cvar: Vec<Option<f64>>,
 }
 

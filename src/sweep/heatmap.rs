@@ -1,11 +1,15 @@
 //! The sweep's CVaR map as a PNG: cells coloured by CVaR (green safe, red at the profile's
-//! maximum), the contour at the risk limit, buildings, goals and the take-off point.
+//! maximum), cells without data (outside the site's wind field) hatched grey, the contour at
+//! the risk limit, buildings, goals and the take-off point.
 
 use super::dto::{GoalStatus, SweepResult};
 use super::geojson::contour_polygons;
 use crate::plotting::PlotError;
 use crate::site::Site;
 use plotters::prelude::*;
+
+/// The hatching of cells without data.
+const NO_DATA: RGBColor = RGBColor(150, 150, 150);
 
 /// Map area, px (square); the legend adds to the right.
 const MAP_PX: u32 = 760;
@@ -69,6 +73,22 @@ fn draw(rgb: &mut [u8], size: (u32, u32), r: &SweepResult, site: &Site) -> Resul
         Some(Rectangle::new(
             [(cx, cy), (cx + m.cell_m, cy + m.cell_m)],
             risk_colour(c / scale).filled(),
+        ))
+    }))?;
+    // No data inside the disc (outside the site's wind field): hatched, not coloured.
+    let disc = |i: usize, j: usize| {
+        let c = m.cell_centre(i, j);
+        (c[0] - r.takeoff_m[0]).hypot(c[1] - r.takeoff_m[1]) <= r.radius_m
+    };
+    chart.draw_series((0..m.nx * m.ny).filter_map(|k| {
+        let (i, j) = (k % m.nx, k / m.nx);
+        if m.cvar[k].is_some() || !disc(i, j) {
+            return None;
+        }
+        let (cx, cy) = (x0 + i as f64 * m.cell_m, y0 + j as f64 * m.cell_m);
+        Some(PathElement::new(
+            vec![(cx, cy), (cx + m.cell_m, cy + m.cell_m)],
+            NO_DATA.stroke_width(1),
         ))
     }))?;
     for b in &site.buildings {
@@ -182,6 +202,30 @@ where
         "limit",
         (left + width + 50, y - 7),
         ("sans-serif", 13).into_font().color(&BLUE),
+    ))?;
+    // The no-data swatch under the scale.
+    let (sy, side) = (bottom + 24, 14i32);
+    for d in (0..side).step_by(4) {
+        for line in [
+            vec![(left + d, sy + side), (left + side, sy + d)],
+            vec![(left, sy + side - d), (left + side - d, sy)],
+        ] {
+            area.draw(&PathElement::new(line, NO_DATA.stroke_width(1)))?;
+        }
+    }
+    area.draw(&Rectangle::new(
+        [(left, sy), (left + side, sy + side)],
+        NO_DATA.stroke_width(1),
+    ))?;
+    area.draw(&Text::new(
+        "no data (outside",
+        (left + side + 6, sy - 2),
+        ("sans-serif", 12),
+    ))?;
+    area.draw(&Text::new(
+        "the wind field)",
+        (left + side + 6, sy + 11),
+        ("sans-serif", 12),
     ))?;
     Ok(())
 }
