@@ -25,8 +25,8 @@ pub enum WindfieldCommand {
         /// The own-area site's name (lower-case letters, digits, '-').
         #[arg(long, value_parser = parse_site_name)]
         name: Option<String>,
-        /// ENU origin of the own-area site: LAT,LON[,HEIGHT] (default: the buildings' centre,
-        /// height 0).
+        /// ENU origin of the own-area site: LAT,LON or LAT,LON,HEIGHT (default: the
+        /// buildings' centre, height 0).
         #[arg(long, value_parser = parse_geo_origin)]
         origin: Option<GeoOrigin>,
         /// Only the buildings in SOUTH,WEST,NORTH,EAST (degrees); ones across its edge are cut.
@@ -184,7 +184,10 @@ pub(super) fn run(paths: &Paths, cmd: WindfieldCommand) -> Result<()> {
             let out = out.unwrap_or_else(|| PathBuf::from("windfields").join(&spec.name));
             let jobs =
                 jobs.unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
-            let command = std::env::args().collect::<Vec<_>>().join(" ");
+            let command = std::iter::once("flightrisk".to_string())
+                .chain(std::env::args().skip(1))
+                .collect::<Vec<_>>()
+                .join(" ");
             let m = crate::cfd::build_site(&spec, &work, &out, jobs, &command)?;
             report_written(&out, &m);
             Ok(())
