@@ -1747,7 +1747,13 @@ async fn the_delivery_mission_example_gets_a_verdict_and_its_margins() {
         body["routes"][0]["mission"]["content"], plan,
         "the request carries the plan file"
     );
-    let app = spawn_app(ServerConfig::default(), None).await;
+    // 15 Monte Carlos of 300 runs: several seconds in a release build, more in a debug build on
+    // a busy 2-core machine; this checks the answer, not the latency.
+    let config = ServerConfig {
+        request_timeout_s: 600.0,
+        ..ServerConfig::default()
+    };
+    let app = spawn_app(config, None).await;
     let resp = app.post("/v1/assessments", &body).await;
     assert_eq!(resp.status(), StatusCode::OK);
     let out: Value = resp.json().await.unwrap();
