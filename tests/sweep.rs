@@ -87,9 +87,34 @@ fn campus_sweep_assesses_reachable_goals_and_maps_them() {
     assert!(out.goals.iter().any(|g| g.status == GoalStatus::Assessed));
     let inside = out.map.cvar.iter().flatten().count() as f64 * 100.0 / 1e6;
     assert!(out.coverage_km2 <= inside + 1e-12);
+    // The disc's cells: with data where their centre lies in the site's wind field, none
+    // (no data) where it does not.
+    let m = &out.map;
+    let mut disc_cells = 0;
+    for j in 0..m.ny {
+        for i in 0..m.nx {
+            let c = m.cell_centre(i, j);
+            if (c[0] - out.takeoff_m[0]).hypot(c[1] - out.takeoff_m[1]) > out.radius_m {
+                continue;
+            }
+            disc_cells += 1;
+            let in_field =
+                site.contains_horizontally(&flightrisk::math::Vec3::new(c[0], c[1], 0.0));
+            assert_eq!(
+                m.cvar[i + m.nx * j].is_some(),
+                in_field,
+                "cell {i}, {j} at {c:?}"
+            );
+        }
+    }
+    let disc = disc_cells as f64 * 100.0 / 1e6;
     assert!(
-        (inside - std::f64::consts::PI * 0.12 * 0.12).abs() < 0.005,
-        "{inside} km^2 of map"
+        (disc - std::f64::consts::PI * 0.12 * 0.12).abs() < 0.005,
+        "{disc} km^2 of disc"
+    );
+    assert!(
+        inside < disc,
+        "part of the disc lies outside the campus field"
     );
 }
 
