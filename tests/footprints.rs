@@ -246,3 +246,27 @@ fn osm_rings_split_over_ways_are_joined_and_missing_nodes_refused() {
             .contains("not <osm>")
     );
 }
+
+/// The GeoJSON example (examples/sites/campus-corner.geojson): a 24 m hall, a five-storey
+/// block round a courtyard, and a garage in two parts without a height.
+#[test]
+fn the_geojson_example_imports() {
+    let text = std::fs::read_to_string(
+        Path::new(env!("CARGO_MANIFEST_DIR")).join("examples/sites/campus-corner.geojson"),
+    )
+    .unwrap();
+    let raw = read_geojson(&text).unwrap();
+    assert_eq!(raw.len(), 4, "the MultiPolygon is two buildings");
+    let (b, _, r) = site_buildings(&raw, &rules(4.0)).unwrap();
+    assert_eq!(b.len(), 4, "{r:?}");
+    assert_eq!(
+        (r.holes_filled, r.heights_from_levels, r.heights_defaulted),
+        (1, 1, 2)
+    );
+    let mut heights: Vec<f64> = b.iter().map(|p| p.height_m).collect();
+    heights.sort_by(f64::total_cmp);
+    assert_eq!(
+        heights,
+        vec![DEFAULT_HEIGHT_M, DEFAULT_HEIGHT_M, 5.0 * STOREY_M, 24.0]
+    );
+}
