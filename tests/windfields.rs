@@ -99,6 +99,12 @@ fn city_is_physical() {
     check_site("city", 8);
 }
 
+/// The own-area site built from the Helsinki OpenStreetMap extract (examples/sites).
+#[test]
+fn helsinki_erottaja_is_physical() {
+    check_site("helsinki-erottaja", 12);
+}
+
 /// Wind from the West: just East (downwind) of the tallest campus building the wind is much
 /// weaker than just West of it, at half its height.
 #[test]
