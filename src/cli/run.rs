@@ -95,15 +95,14 @@ fn assess_request(args: &AssessArgs) -> Result<AssessmentRequest> {
 fn mission_of(path: &Path, format: Option<MissionFormatArg>) -> Result<MissionDto> {
     let format = match format {
         Some(f) => f.into(),
-        None => match crate::mission::MissionFormat::from_extension(path) {
-            Some(crate::mission::MissionFormat::QgcPlan) => MissionFormatDto::QgcPlan,
-            Some(crate::mission::MissionFormat::QgcWpl) => MissionFormatDto::QgcWpl,
-            Some(crate::mission::MissionFormat::GeoJson) => MissionFormatDto::Geojson,
-            None => bail!(
-                "{}: the extension does not say the mission's format; give --mission-format",
-                path.display()
-            ),
-        },
+        None => crate::mission::MissionFormat::from_extension(path)
+            .map(MissionFormatDto::from)
+            .with_context(|| {
+                format!(
+                    "{}: the extension does not say the mission's format; give --mission-format",
+                    path.display()
+                )
+            })?,
     };
     Ok(MissionDto {
         format,

@@ -131,7 +131,6 @@ pub fn site_buildings(
         }));
     }
     let merged = merge(&pieces);
-    let dropped_before = report.dropped_outside_area;
     let kept: Vec<Prism> = merged
         .into_iter()
         .filter(|p| {
@@ -154,7 +153,7 @@ pub fn site_buildings(
     // split one in several pieces, so merges are what is left over (at least 0).
     report.merged = report
         .read
-        .saturating_sub(report.kept + dropped_before + report.dropped_too_small);
+        .saturating_sub(report.kept + report.dropped_outside_area + report.dropped_too_small);
     Ok((kept, origin, report))
 }
 
@@ -351,15 +350,13 @@ fn shorter_side_m(ring: &[[f64; 2]]) -> f64 {
         .map_or(0.0, |(_, side)| side)
 }
 
-/// Whether `(lon, lat)` are WGS84 degrees.
-fn wgs84(lon: f64, lat: f64) -> bool {
-    crate::math::is_wgs84(lat, lon)
-}
-
 /// A ring of `(lon, lat)`, closed or not: the points without the repeated first, and whether
 /// it was unclosed. Refuses projected coordinates.
 fn ring_of(id: &str, points: Vec<(f64, f64)>) -> Result<(Vec<(f64, f64)>, bool), FootprintError> {
-    if let Some(&(lon, lat)) = points.iter().find(|(lon, lat)| !wgs84(*lon, *lat)) {
+    if let Some(&(lon, lat)) = points
+        .iter()
+        .find(|(lon, lat)| !crate::math::is_wgs84(*lat, *lon))
+    {
         return Err(refuse(
             id,
             format!(

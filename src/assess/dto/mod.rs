@@ -136,6 +136,16 @@ impl From<MissionFormatDto> for crate::mission::MissionFormat {
     }
 }
 
+impl From<crate::mission::MissionFormat> for MissionFormatDto {
+    fn from(f: crate::mission::MissionFormat) -> Self {
+        match f {
+            crate::mission::MissionFormat::QgcPlan => Self::QgcPlan,
+            crate::mission::MissionFormat::QgcWpl => Self::QgcWpl,
+            crate::mission::MissionFormat::GeoJson => Self::Geojson,
+        }
+    }
+}
+
 impl MissionDto {
     /// The mission's route points.
     pub fn route(
