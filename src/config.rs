@@ -83,6 +83,14 @@ pub struct ServeArgs {
     /// Jobs run at once. Default 1.
     #[arg(long, env = "FLIGHTRISK_JOB_WORKERS")]
     pub job_workers: Option<usize>,
+    /// Site builds (POST /v1/sites) this process runs at once, on workers of their own, each
+    /// about one core; 0: this process neither accepts nor runs them. Default 1.
+    #[arg(long, env = "FLIGHTRISK_MAX_CONCURRENT_SITE_BUILDS")]
+    pub max_concurrent_site_builds: Option<usize>,
+    /// Cells per inlet direction a site build may mesh (estimated before it starts; more
+    /// gets 422). Default 1000000 (the Helsinki extract at 5 m meshes 264000).
+    #[arg(long, env = "FLIGHTRISK_MAX_SITE_CELLS")]
+    pub max_site_cells: Option<usize>,
     /// Seconds a synchronous request may take before it is abandoned with 503. Default 30.
     #[arg(long, env = "FLIGHTRISK_REQUEST_TIMEOUT_S")]
     pub request_timeout_s: Option<f64>,
@@ -164,6 +172,8 @@ pub struct ServerConfig {
     pub sweep_max_runs: usize,
     pub max_queued_jobs: usize,
     pub job_workers: usize,
+    pub max_concurrent_site_builds: usize,
+    pub max_site_cells: usize,
     pub request_timeout_s: f64,
     pub body_timeout_s: f64,
     pub header_read_timeout_s: f64,
@@ -196,6 +206,8 @@ impl Default for ServerConfig {
             sweep_max_runs: 2_000_000,
             max_queued_jobs: 100,
             job_workers: 1,
+            max_concurrent_site_builds: 1,
+            max_site_cells: 1_000_000,
             request_timeout_s: 30.0,
             body_timeout_s: 30.0,
             header_read_timeout_s: 30.0,
@@ -303,6 +315,8 @@ impl ServerConfig {
             sweep_max_runs: pick!(sweep_max_runs),
             max_queued_jobs: pick!(max_queued_jobs),
             job_workers: pick!(job_workers),
+            max_concurrent_site_builds: pick!(max_concurrent_site_builds),
+            max_site_cells: pick!(max_site_cells),
             request_timeout_s: pick!(request_timeout_s),
             body_timeout_s: pick!(body_timeout_s),
             header_read_timeout_s: pick!(header_read_timeout_s),
@@ -328,6 +342,7 @@ impl ServerConfig {
             ("sweep_max_runs", self.sweep_max_runs),
             ("max_queued_jobs", self.max_queued_jobs),
             ("job_workers", self.job_workers),
+            ("max_site_cells", self.max_site_cells),
             ("db_pool_size", self.db_pool_size),
             ("max_connections", self.max_connections),
             ("max_uri_bytes", self.max_uri_bytes),
@@ -552,6 +567,11 @@ mod tests {
             ("sweep-max-runs", d.sweep_max_runs.to_string()),
             ("max-queued-jobs", d.max_queued_jobs.to_string()),
             ("job-workers", d.job_workers.to_string()),
+            (
+                "max-concurrent-site-builds",
+                d.max_concurrent_site_builds.to_string(),
+            ),
+            ("max-site-cells", d.max_site_cells.to_string()),
             ("request-timeout-s", d.request_timeout_s.to_string()),
             ("body-timeout-s", d.body_timeout_s.to_string()),
             ("header-read-timeout-s", d.header_read_timeout_s.to_string()),

@@ -21,6 +21,8 @@
 //! * [`assess`]: the request/response schema shared by the CLI and the HTTP API, and the
 //!   assessment use case that ties the above together.
 //! * [`cfd`]: OpenFOAM cases that build a site's wind fields (tooling, like `train`).
+//! * [`site_build`]: a site from an operator's buildings file, built and installed into the
+//!   running catalogue (the CLI's `windfield build --buildings` and `POST /v1/sites`).
 //! * [`cli`]: the `flightrisk` commands; `main.rs` only calls [`cli::main`].
 //! * [`store`]: the SQLite job store (the only SQL).
 //! * [`jobs`]: the rayon offload for async callers, durable job workers.
@@ -31,7 +33,7 @@
 //! * [`json_number`]: whole numbers as JSON may carry them (`50` or `50.0`).
 //!
 //! The domain core (math, geometry, vehicle, wind, site, energy, sim, risk, plan, mission) knows nothing of HTTP, tokio
-//! or OpenAPI; `assess::dto` and `sweep::dto` are the wire schema and carry the OpenAPI derives.
+//! or OpenAPI; `assess::dto`, `sweep::dto` and `site_build::dto` are the wire schema and carry the OpenAPI derives.
 //! `ARCHITECTURE.md` at the top of the repository maps the layers and where a change goes.
 
 pub mod api;
@@ -52,6 +54,7 @@ pub mod replay;
 pub mod risk;
 pub mod sim;
 pub mod site;
+pub mod site_build;
 pub mod store;
 pub mod sweep;
 pub mod telemetry;

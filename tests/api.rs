@@ -882,7 +882,10 @@ async fn jobs_survive_shutdown_and_crash() {
                 10,
             )
             .unwrap();
-        store.claim_next("vanished", -1).unwrap().unwrap();
+        store
+            .claim_next("vanished", -1, flightrisk::store::KindFilter::Any)
+            .unwrap()
+            .unwrap();
     }
     let app = spawn_app(ServerConfig::default(), Some(db)).await;
     let done = app.wait_for("crashed", |s| s == "successful", 60).await;
@@ -1575,7 +1578,12 @@ async fn every_documented_operation_is_routed() {
     let doc = api::openapi::document();
     let mut operations = 0;
     for (path, item) in doc["paths"].as_object().unwrap() {
-        let url = format!("{}{}", app.base, path.replace("{id}", "no-such-job"));
+        let url = format!(
+            "{}{}",
+            app.base,
+            path.replace("{id}", "no-such-job")
+                .replace("{name}", "no-such-site")
+        );
         for method in item.as_object().unwrap().keys() {
             let m = reqwest::Method::from_bytes(method.to_uppercase().as_bytes()).unwrap();
             let mut req = app.client.request(m, &url);
@@ -1593,7 +1601,7 @@ async fn every_documented_operation_is_routed() {
             operations += 1;
         }
     }
-    assert_eq!(operations, 12);
+    assert_eq!(operations, 15);
     let unknown = app.get("/v1/no-such-resource").await;
     assert_eq!(unknown.status(), StatusCode::NOT_FOUND);
     app.stop().await;

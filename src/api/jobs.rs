@@ -71,7 +71,8 @@ pub struct JobStatusDto {
     pub id: String,
     pub kind: JobKindDto,
     pub status: JobState,
-    /// Fraction done, 0..1: of the Monte Carlo runs for an assessment, of the goals for a sweep.
+    /// Fraction done, 0..1: of the Monte Carlo runs for an assessment, of the goals for a
+    /// sweep, of the inlet directions for a site build.
     pub progress: f64,
     /// RFC 3339, UTC.
     pub created_at: String,
@@ -117,14 +118,15 @@ pub struct JobList {
 }
 
 // The wire form of the store's `JobKind`.
-/// What a job computes: an assessment (`POST /v1/assessment-jobs`) or a coverage sweep
-/// (`POST /v1/sweeps`).
+/// What a job computes: an assessment (`POST /v1/assessment-jobs`), a coverage sweep
+/// (`POST /v1/sweeps`) or a site's wind fields (`POST /v1/sites`).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, ToSchema)]
 #[serde(rename_all = "snake_case")]
 #[schema(as = JobKind)]
 pub enum JobKindDto {
     Assessment,
     Sweep,
+    SiteBuild,
 }
 
 impl From<JobKind> for JobKindDto {
@@ -132,6 +134,7 @@ impl From<JobKind> for JobKindDto {
         match k {
             JobKind::Assessment => Self::Assessment,
             JobKind::Sweep => Self::Sweep,
+            JobKind::SiteBuild => Self::SiteBuild,
         }
     }
 }
@@ -141,6 +144,7 @@ impl From<JobKindDto> for JobKind {
         match k {
             JobKindDto::Assessment => Self::Assessment,
             JobKindDto::Sweep => Self::Sweep,
+            JobKindDto::SiteBuild => Self::SiteBuild,
         }
     }
 }
@@ -236,7 +240,7 @@ pub(super) async fn enqueue<T: Serialize>(
         Insert::KeyConflict => return Err(ApiError::IdempotencyMismatch),
         Insert::Existing(job) => (job, StatusCode::OK),
         Insert::Created(job) => {
-            state.runner.notify();
+            state.runner.notify(kind);
             tracing::info!(job_id = %job.id, %kind, "job accepted");
             (job, StatusCode::ACCEPTED)
         }
@@ -280,12 +284,13 @@ pub async fn get_job(
 }
 
 /// The body of a successful job: what `POST /v1/assessments` returns for an assessment job,
-/// the sweep's result for a sweep.
+/// the sweep's result for a sweep, the built site's figures for a site build.
 #[derive(Debug, Clone, Serialize, Deserialize, ToSchema)]
 #[serde(untagged)]
 pub enum JobResult {
     Assessment(AssessmentResponse),
     Sweep(crate::sweep::SweepResult),
+    SiteBuild(crate::site_build::SiteBuildResult),
 }
 
 /// A PNG image (schema only: the body is the bytes).

@@ -3,14 +3,15 @@
 
 mod assessments;
 mod auth;
-mod catalog;
 mod examples;
 mod extract;
 mod jobs;
 mod listener;
+mod models;
 pub mod openapi;
 mod ops;
 pub mod problem;
+mod sites;
 mod sweeps;
 
 pub use auth::ApiKeys;
@@ -113,8 +114,10 @@ pub fn routes() -> utoipa_axum::router::OpenApiRouter<AppState> {
         .routes(routes!(jobs::list_jobs))
         .routes(routes!(jobs::get_job, jobs::delete_job))
         .routes(routes!(jobs::get_job_result))
-        .routes(routes!(catalog::list_sites))
-        .routes(routes!(catalog::list_models))
+        .routes(routes!(sites::list_sites, sites::create_site))
+        .routes(routes!(sites::get_site))
+        .routes(routes!(sites::get_wind_map))
+        .routes(routes!(models::list_models))
         .routes(routes!(ops::healthz))
         .routes(routes!(ops::readyz))
         .routes(routes!(ops::metrics_text))
@@ -265,7 +268,11 @@ pub async fn start(
     let store = JobStore::open(&config.db, config.pool()).await?;
     tracing::info!(db = %config.db, backend = store.backend_name(), "job store open");
     let engine = Engine::new(ctx, config.threads)?;
-    let runner = JobRunner::new(store.clone(), engine.clone(), config.lease_s);
+    let site_builds = crate::jobs::SiteBuilds {
+        max_concurrent: config.max_concurrent_site_builds,
+        work_dir: std::env::temp_dir().join("flightrisk-site-builds"),
+    };
+    let runner = JobRunner::new(store.clone(), engine.clone(), config.lease_s, site_builds);
     let workers = runner.spawn_workers(config.job_workers);
     let leases = runner.spawn_lease_keeper();
     let retention = runner.spawn_retention(config.job_retention_s);

@@ -18,7 +18,7 @@ use openfoam::CaseSpec;
 use rand::{Rng, RngExt, SeedableRng};
 use std::path::Path;
 use std::sync::Mutex;
-use std::sync::atomic::{AtomicUsize, Ordering};
+use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
 
 /// Mesh and solver settings of a build.
 #[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
@@ -236,6 +236,57 @@ pub fn own_site(
         quality_gate: !options.tiny,
     }
 }
+
+/// Cells per direction that meshing `spec` will make, estimated before any OpenFOAM runs (a
+/// server refuses builds above its limit without spending minutes on them): the background
+/// mesh, split [`MeshSettings::box_level`] times inside the refinement box, minus the
+/// buildings' volume, plus the surface refinement's shell around every wall and roof
+/// ([`SURFACE_SHELL_CELLS`] cells deep). Within 4 % of the three committed sites' meshes.
+pub fn estimated_cells(spec: &SiteSpec) -> usize {
+    let case = case_for(spec, 0.0);
+    let m = &spec.mesh;
+    let volume =
+        |lo: [f64; 3], hi: [f64; 3]| (0..3).map(|i| (hi[i] - lo[i]).max(0.0)).product::<f64>();
+    let clamp = |v: [f64; 3]| -> [f64; 3] {
+        std::array::from_fn(|i| v[i].clamp(case.domain_min[i], case.domain_max[i]))
+    };
+    let boxed = volume(clamp(case.refine_box_min), clamp(case.refine_box_max));
+    let c = m.cell_m;
+    let split = |levels: u32| 8f64.powi(levels as i32);
+    let solid: f64 = spec
+        .buildings
+        .iter()
+        .map(|b| signed_area(&b.footprint_m).abs() * b.height_m)
+        .sum();
+    let background = (volume(case.domain_min, case.domain_max) - boxed) / c.powi(3)
+        + (boxed - solid) / c.powi(3) * split(m.box_level);
+    let shell = if m.surface_level > m.box_level {
+        let coarse = c / f64::from(1u32 << m.box_level);
+        let surface: f64 = spec
+            .buildings
+            .iter()
+            .map(|b| {
+                let n = b.footprint_m.len();
+                let perimeter: f64 = (0..n)
+                    .map(|i| {
+                        let (p, q) = (b.footprint_m[i], b.footprint_m[(i + 1) % n]);
+                        (q[0] - p[0]).hypot(q[1] - p[1])
+                    })
+                    .sum();
+                perimeter * b.height_m + signed_area(&b.footprint_m).abs()
+            })
+            .sum();
+        SURFACE_SHELL_CELLS * surface / coarse.powi(2)
+            * (split(m.surface_level - m.box_level) - 1.0)
+    } else {
+        0.0
+    };
+    (background + shell).round().max(0.0) as usize
+}
+
+/// Depth of the shell of cells the surface refinement splits around a wall, in coarse cells:
+/// snappyHexMesh's `nCellsBetweenLevels` of the included `snappyHexMeshDict.cfg`.
+pub const SURFACE_SHELL_CELLS: f64 = 3.0;
 
 /// Non-overlapping axis-aligned rectangles `w x d` with a clearance, placed by rejection.
 fn place_rectangles<R: Rng>(
@@ -522,19 +573,53 @@ pub struct DirectionReport {
     pub relative_divergence: f64,
 }
 
+/// How a caller steers a build while it runs.
+pub struct BuildControl<'a> {
+    /// Once set, the running OpenFOAM steps are killed and the build fails with
+    /// [`openfoam::CaseError::Cancelled`] in its chain.
+    pub cancel: &'a AtomicBool,
+    /// Called from the case threads after each direction: `(done, total)`.
+    pub on_direction: &'a (dyn Fn(usize, usize) + Sync),
+    /// Keep each direction's case folder (to inspect it), or delete it once sampled (a
+    /// server's disk: the full cases of a site take gigabytes).
+    pub keep_cases: bool,
+}
+
+static NEVER_CANCELLED: AtomicBool = AtomicBool::new(false);
+
+fn no_progress(_done: usize, _total: usize) {}
+
+impl BuildControl<'static> {
+    /// A build nobody cancels, that keeps its cases: the command line's.
+    pub fn unattended() -> Self {
+        Self {
+            cancel: &NEVER_CANCELLED,
+            on_direction: &no_progress,
+            keep_cases: true,
+        }
+    }
+}
+
 /// Runs every direction (`jobs` at a time) in `work_dir` and writes the site folder `out_dir`.
+/// A failed direction stops the others.
 pub fn build_site(
     spec: &SiteSpec,
     work_dir: &Path,
     out_dir: &Path,
     jobs: usize,
     command: &str,
+    control: &BuildControl,
 ) -> anyhow::Result<SiteManifest> {
     let mask = obstacle_mask(&spec.grid, &spec.buildings);
     let started = std::time::Instant::now();
     let next = AtomicUsize::new(0);
+    let done = AtomicUsize::new(0);
+    let total = spec.directions_from_deg.len();
     let results = Mutex::new(Vec::new());
     let failure = Mutex::new(None);
+    // Set by a failed direction: the other threads' running cases stop too.
+    let failed = AtomicBool::new(false);
+    let stop = || failed.load(Ordering::Relaxed) || control.cancel.load(Ordering::Relaxed);
     std::thread::scope(|scope| {
         for _ in 0..jobs.max(1) {
             scope.spawn(|| {
@@ -543,7 +628,10 @@ pub fn build_site(
                     let Some(&from) = spec.directions_from_deg.get(idx) else {
                         return;
                     };
-                    match run_direction(spec, from, &mask, work_dir) {
+                    if stop() {
+                        return;
+                    }
+                    match run_direction(spec, from, &mask, work_dir, control, &failed) {
                         Ok((r, data)) => {
                             eprintln!(
                                 "{}: {from:5.1} deg done: {} cells, {} iterations{}, {:.0} s",
@@ -554,9 +642,15 @@ pub fn build_site(
                                 r.case.mesh_s + r.case.solve_s
                             );
                             results.lock().expect("results").push((idx, r, data));
+                            (control.on_direction)(done.fetch_add(1, Ordering::Relaxed) + 1, total);
                         }
                         Err(e) => {
-                            *failure.lock().expect("failure") = Some(format!("{from} deg: {e}"));
+                            let mut first = failure.lock().expect("failure");
+                            // The first failure is the cause; the others were stopped by it.
+                            if first.is_none() {
+                                *first = Some(e.context(format!("{from} deg")));
+                            }
+                            failed.store(true, Ordering::Relaxed);
                             return;
                         }
                     }
@@ -565,7 +659,10 @@ pub fn build_site(
         }
     });
     if let Some(e) = failure.into_inner().expect("failure") {
-        anyhow::bail!("{e}");
+        return Err(e);
+    }
+    if control.cancel.load(Ordering::Relaxed) {
+        return Err(openfoam::CaseError::Cancelled.into());
     }
     let mut runs = results.into_inner().expect("results");
     runs.sort_by_key(|(i, _, _)| *i);
@@ -623,11 +720,14 @@ pub fn build_site(
 }
 
 /// One direction's case, run; its report and the field on the site grid (ENU, x fastest).
+/// Stops when the caller cancels or another direction `failed`.
 fn run_direction(
     spec: &SiteSpec,
     from_deg: f64,
     mask: &[u8],
     work_dir: &Path,
+    control: &BuildControl,
+    failed: &AtomicBool,
 ) -> anyhow::Result<(DirectionReport, Vec<[f32; 3]>)> {
     let case = case_for(spec, from_deg);
     let dir = work_dir.join(format!("{}-{:03}", spec.name, from_deg.round() as i64));
@@ -635,7 +735,12 @@ fn run_direction(
         std::fs::remove_dir_all(&dir)?;
     }
     case.write(&dir)?;
-    let (report, samples) = openfoam::run_case(&case, &dir)?;
+    let stop = || control.cancel.load(Ordering::Relaxed) || failed.load(Ordering::Relaxed);
+    let outcome = openfoam::run_case(&case, &dir, &stop);
+    if !control.keep_cases || matches!(outcome, Err(openfoam::CaseError::Cancelled)) {
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+    let (report, samples) = outcome?;
     let (c, s) = downwind(from_deg);
     let mut unresolved = 0;
     let data: Vec<[f32; 3]> = samples
@@ -803,6 +908,48 @@ mod tests {
         let m = fig(0.05, 0.014, 0.003).misses(&QUALITY);
         assert!(m.len() == 1 && m[0].contains("not converged"), "{m:?}");
         assert_eq!(fig(1e-3, 0.2, 0.1).misses(&QUALITY).len(), 2);
+    }
+
+    #[test]
+    fn the_cell_estimate_is_near_the_shipped_meshes() {
+        let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+        let recorded = |name: &str| {
+            let text =
+                std::fs::read_to_string(root.join("windfields").join(name).join("site.json"))
+                    .unwrap();
+            let m: serde_json::Value = serde_json::from_str(&text).unwrap();
+            m["provenance"]["directions"][0]["case"]["cells"]
+                .as_f64()
+                .unwrap()
+        };
+        let osm =
+            std::fs::read_to_string(root.join("examples/sites/helsinki-erottaja.osm")).unwrap();
+        let raw = crate::site::footprints::read_osm(&osm).unwrap();
+        let options = OwnSiteOptions {
+            name: "helsinki-erottaja".into(),
+            directions: 12,
+            resolution_m: 5.0,
+            tiny: false,
+        };
+        let rules = crate::site::footprints::ImportRules {
+            origin: None,
+            area: None,
+            min_size_m: options.min_building_m(),
+        };
+        let (b, origin, report) = crate::site::footprints::site_buildings(&raw, &rules).unwrap();
+        let helsinki = own_site(&options, b, origin, String::new(), report);
+        for (spec, name) in [
+            (shipped_site(ShippedSite::Campus, false), "campus"),
+            (shipped_site(ShippedSite::City, false), "city"),
+            (helsinki, "helsinki-erottaja"),
+        ] {
+            let (estimate, real) = (estimated_cells(&spec) as f64, recorded(name));
+            eprintln!("{name}: estimated {estimate}, meshed {real}");
+            assert!(
+                (estimate / real - 1.0).abs() < 0.1,
+                "{name}: estimated {estimate}, meshed {real}"
+            );
+        }
     }
 
     #[test]

@@ -11,7 +11,10 @@ use crate::geometry::Prism;
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 use std::process::Command;
-use std::time::Instant;
+use std::time::{Duration, Instant};
+
+/// How often a running step asks whether to stop.
+const CANCEL_POLL: Duration = Duration::from_millis(100);
 
 /// Everything one case needs.
 #[derive(Debug, Clone)]
@@ -65,6 +68,9 @@ pub enum CaseError {
     Io(#[from] std::io::Error),
     #[error("sample output: {0}")]
     Sample(String),
+    /// The caller asked to stop; the running step was killed.
+    #[error("cancelled")]
+    Cancelled,
 }
 
 const HEADER: &str = "/*--- written by flightrisk (src/cfd/openfoam.rs) ---*/\n";
@@ -364,6 +370,13 @@ solvers\n{\n p { solver GAMG; smoother GaussSeidel; tolerance 1e-6; relTol 0.1; 
 SIMPLE\n{\n residualControl { p 1e-4; U 1e-4; \"(k|epsilon)\" 1e-4; }\n nNonOrthogonalCorrectors 0;\n consistent yes;\n}\n\
 relaxationFactors\n{\n fields { p 0.5; }\n equations { U 0.7; \"(k|epsilon).*\" 0.7; }\n}\n";
 
+/// Whether OpenFOAM (Debian's package) is installed, so that builds can run here (looked up
+/// once per process).
+pub fn available() -> bool {
+    static AVAILABLE: std::sync::OnceLock<bool> = std::sync::OnceLock::new();
+    *AVAILABLE.get_or_init(|| foam_env().is_ok())
+}
+
 /// The shell prelude that puts OpenFOAM v1912 on PATH (Debian's package).
 fn foam_env() -> Result<String, CaseError> {
     let out = Command::new("sh")
@@ -381,19 +394,38 @@ fn foam_env() -> Result<String, CaseError> {
     Ok(format!("set +u; . '{bashrc}' 2>/dev/null"))
 }
 
-fn run_step(dir: &Path, env: &str, app: &str) -> Result<String, CaseError> {
+/// Runs one OpenFOAM application in `dir`, its output in `dir/log.APP`. The shell `exec`s the
+/// application, so the child is the solver itself: it is killed within [`CANCEL_POLL`] of
+/// `stop()` turning true, and no orphan keeps a core busy.
+fn run_step(
+    dir: &Path,
+    env: &str,
+    app: &str,
+    stop: &dyn Fn() -> bool,
+) -> Result<String, CaseError> {
     let log = dir.join(format!(
         "log.{}",
         app.split_whitespace().next().unwrap_or(app)
     ));
-    let status = Command::new("bash")
+    let mut child = Command::new("bash")
         .arg("-c")
         .arg(format!(
-            "{env}; cd '{}' && {app} > '{}' 2>&1",
+            "{env}; cd '{}' && exec {app} > '{}' 2>&1",
             dir.display(),
             log.display()
         ))
-        .status()?;
+        .spawn()?;
+    let status = loop {
+        if let Some(status) = child.try_wait()? {
+            break status;
+        }
+        if stop() {
+            let _ = child.kill();
+            let _ = child.wait();
+            return Err(CaseError::Cancelled);
+        }
+        std::thread::sleep(CANCEL_POLL);
+    };
     let text = std::fs::read_to_string(&log).unwrap_or_default();
     if !status.success() || text.contains("FOAM FATAL") {
         let tail: String = text
@@ -418,13 +450,18 @@ fn run_step(dir: &Path, env: &str, app: &str) -> Result<String, CaseError> {
 pub type Samples = Vec<Option<[f64; 3]>>;
 
 /// Meshes and solves the case in `dir` (already written); returns the report and, per sample
-/// point, the velocity (`None` where the point is not in the fluid: inside a building).
-pub fn run_case(spec: &CaseSpec, dir: &Path) -> Result<(CaseReport, Samples), CaseError> {
+/// point, the velocity (`None` where the point is not in the fluid: inside a building). Stops
+/// with [`CaseError::Cancelled`] soon after `stop()` turns true.
+pub fn run_case(
+    spec: &CaseSpec,
+    dir: &Path,
+    stop: &dyn Fn() -> bool,
+) -> Result<(CaseReport, Samples), CaseError> {
     let env = foam_env()?;
     let t0 = Instant::now();
-    run_step(dir, &env, "blockMesh")?;
-    run_step(dir, &env, "snappyHexMesh -overwrite")?;
-    let check = run_step(dir, &env, "checkMesh -constant")?;
+    run_step(dir, &env, "blockMesh", stop)?;
+    run_step(dir, &env, "snappyHexMesh -overwrite", stop)?;
+    let check = run_step(dir, &env, "checkMesh -constant", stop)?;
     let mesh_s = t0.elapsed().as_secs_f64();
     let cells = check
         .lines()
@@ -432,7 +469,7 @@ pub fn run_case(spec: &CaseSpec, dir: &Path) -> Result<(CaseReport, Samples), Ca
         .and_then(|v| v.trim().parse().ok())
         .unwrap_or(0);
     let t1 = Instant::now();
-    let solve = run_step(dir, &env, "simpleFoam")?;
+    let solve = run_step(dir, &env, "simpleFoam", stop)?;
     let solve_s = t1.elapsed().as_secs_f64();
     let (iterations, final_residuals) = parse_residuals(&solve);
     let converged = solve.contains("reached convergence");

@@ -8,13 +8,42 @@ use crate::wind::{InletCondition, WindField};
 use plotters::prelude::*;
 use std::path::Path;
 
-/// Draws the wind of `site` for an inlet from `from_deg` at its reference speed, at `height_m`.
+/// Writes [`wind_png`] to `path`.
 pub fn plot_wind(path: &Path, site: &Site, from_deg: f64, height_m: f64) -> anyhow::Result<()> {
+    std::fs::write(path, wind_png(site, from_deg, height_m)?)?;
+    Ok(())
+}
+
+/// PNG of the wind of `site` for an inlet from `from_deg` at its reference speed, at
+/// `height_m`.
+pub fn wind_png(site: &Site, from_deg: f64, height_m: f64) -> anyhow::Result<Vec<u8>> {
     let (lo, hi) = site.bounds_m();
     let (w, h) = (hi.x - lo.x, hi.y - lo.y);
     let px = 900u32;
     let py = ((px as f64) * h / w).round() as u32 + 60;
-    let root = BitMapBackend::new(path, (px + 140, py)).into_drawing_area();
+    let size = (px + 140, py);
+    let mut rgb = vec![255u8; (size.0 * size.1 * 3) as usize];
+    draw(&mut rgb, size, px, site, from_deg, height_m)?;
+    let mut out = Vec::new();
+    let mut encoder = png::Encoder::new(&mut out, size.0, size.1);
+    encoder.set_color(png::ColorType::Rgb);
+    encoder.set_depth(png::BitDepth::Eight);
+    encoder.write_header()?.write_image_data(&rgb)?;
+    Ok(out)
+}
+
+fn draw(
+    rgb: &mut [u8],
+    size: (u32, u32),
+    px: u32,
+    site: &Site,
+    from_deg: f64,
+    height_m: f64,
+) -> anyhow::Result<()> {
+    let (lo, hi) = site.bounds_m();
+    let w = hi.x - lo.x;
+    let h = hi.y - lo.y;
+    let root = BitMapBackend::with_buffer(rgb, size).into_drawing_area();
     root.fill(&WHITE)?;
     let (map, legend) = root.split_horizontally(px);
     let field = site.field.at_inlet(InletCondition {

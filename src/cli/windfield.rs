@@ -188,7 +188,8 @@ pub(super) fn run(paths: &Paths, cmd: WindfieldCommand) -> Result<()> {
                 .chain(std::env::args().skip(1))
                 .collect::<Vec<_>>()
                 .join(" ");
-            let m = crate::cfd::build_site(&spec, &work, &out, jobs, &command)?;
+            let control = crate::cfd::BuildControl::unattended();
+            let m = crate::cfd::build_site(&spec, &work, &out, jobs, &command, &control)?;
             report_written(&out, &m);
             Ok(())
         }
@@ -247,71 +248,51 @@ fn own_site_spec(
     origin: Option<GeoOrigin>,
     area: Option<[f64; 4]>,
 ) -> Result<crate::cfd::SiteSpec> {
-    use crate::site::footprints::{ImportRules, read_geojson, read_osm, site_buildings};
-    if !(options.resolution_m.is_finite() && (1.0..=50.0).contains(&options.resolution_m)) {
-        bail!("--resolution {} m must be in [1, 50]", options.resolution_m);
-    }
-    let text =
-        std::fs::read_to_string(file).with_context(|| format!("reading {}", file.display()))?;
-    let ext = file
-        .extension()
-        .and_then(|e| e.to_str())
-        .unwrap_or("")
-        .to_ascii_lowercase();
-    let raw = match ext.as_str() {
-        "osm" => read_osm(&text),
-        "geojson" | "json" => read_geojson(&text),
-        _ => bail!(
+    use crate::site_build::{BuildingsFormat, OwnArea, own_area_spec};
+    let format = BuildingsFormat::of_path(file).with_context(|| {
+        format!(
             "{}: a buildings file is .geojson, .json or .osm",
             file.display()
-        ),
-    }
-    .with_context(|| format!("reading buildings from {}", file.display()))?;
-    let rules = ImportRules {
-        origin,
-        area,
-        min_size_m: options.min_building_m(),
-    };
-    let (buildings, origin, report) =
-        site_buildings(&raw, &rules).with_context(|| format!("buildings of {}", file.display()))?;
-    eprintln!(
-        "{}: {} buildings read, {} kept ({} merged, {} too small, {} outside the area, {} cut at its edge, {} courtyards filled, {} rings closed); heights: {} from levels, {} default, {} refused",
-        file.display(),
-        report.read,
-        report.kept,
-        report.merged,
-        report.dropped_too_small,
-        report.dropped_outside_area,
-        report.clipped_at_area_edge,
-        report.holes_filled,
-        report.closed_rings,
-        report.heights_from_levels,
-        report.heights_defaulted,
-        report.heights_refused.len()
-    );
-    let name = file
+        )
+    })?;
+    let text =
+        std::fs::read_to_string(file).with_context(|| format!("reading {}", file.display()))?;
+    let source = file
         .file_name()
         .map_or_else(String::new, |n| n.to_string_lossy().into_owned());
-    let layout = format!("buildings from {name}");
-    Ok(crate::cfd::own_site(
-        options, buildings, origin, layout, report,
-    ))
+    let own = OwnArea {
+        buildings: &text,
+        format,
+        source: &source,
+        origin,
+        area,
+    };
+    let spec =
+        own_area_spec(&own, options).with_context(|| format!("buildings of {}", file.display()))?;
+    if let Some(report) = &spec.import {
+        eprintln!(
+            "{}: {} buildings read, {} kept ({} merged, {} too small, {} outside the area, {} cut at its edge, {} courtyards filled, {} rings closed); heights: {} from levels, {} default, {} refused; about {} cells per direction",
+            file.display(),
+            report.read,
+            report.kept,
+            report.merged,
+            report.dropped_too_small,
+            report.dropped_outside_area,
+            report.clipped_at_area_edge,
+            report.holes_filled,
+            report.closed_rings,
+            report.heights_from_levels,
+            report.heights_defaulted,
+            report.heights_refused.len(),
+            crate::cfd::estimated_cells(&spec)
+        );
+    }
+    Ok(spec)
 }
 
 /// A site name: 1 to 40 lower-case letters, digits and '-'.
 pub fn parse_site_name(arg: &str) -> Result<String, String> {
-    let ok = !arg.is_empty()
-        && arg.len() <= 40
-        && arg
-            .chars()
-            .all(|c| c.is_ascii_lowercase() || c.is_ascii_digit() || c == '-');
-    if ok {
-        Ok(arg.to_string())
-    } else {
-        Err(format!(
-            "'{arg}': a site name is 1 to 40 lower-case letters, digits and '-'"
-        ))
-    }
+    crate::site_build::dto::check_site_name(arg).map(|()| arg.to_string())
 }
 
 /// `SOUTH,WEST,NORTH,EAST` in degrees.

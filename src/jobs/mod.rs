@@ -9,14 +9,16 @@
 //! gives the same result.
 
 mod engine;
+mod site_build;
 mod sweep;
 
 pub use engine::{CancelOnDrop, Engine, Lane, Progress};
+pub use site_build::SiteBuilds;
 pub use sweep::chunk_ranges;
 
 use crate::assess::dto::AssessmentRequest;
 use crate::error::UseCaseError;
-use crate::store::{JobKind, JobRecord, JobStore, StoreError, now_ms};
+use crate::store::{JobKind, JobRecord, JobStore, KindFilter, StoreError, now_ms};
 use std::collections::HashMap;
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::sync::{Arc, Mutex};
@@ -65,17 +67,25 @@ pub struct JobRunner {
     /// How long a job or chunk stays claimed without renewal, ms.
     lease_ms: i64,
     engine: Engine,
+    /// Wake a general worker, and a site-build worker.
     notify: Notify,
+    notify_builds: Notify,
     live: Mutex<HashMap<String, Live>>,
     /// The last [`sweep::PLANS_KEPT`] sweeps' plans, by job id.
     sweep_plans: Mutex<Vec<(String, Arc<sweep::LoadedSweep>)>>,
+    site_builds: SiteBuilds,
     stop: watch::Sender<bool>,
 }
 
 impl JobRunner {
     /// The runner of this process (no workers yet); jobs and chunks it claims are leased for
     /// `lease_s`.
-    pub fn new(store: JobStore, engine: Engine, lease_s: f64) -> Arc<Self> {
+    pub fn new(
+        store: JobStore,
+        engine: Engine,
+        lease_s: f64,
+        site_builds: SiteBuilds,
+    ) -> Arc<Self> {
         let owner = process_name();
         tracing::info!(%owner, lease_s, "job runner ready");
         Arc::new(Self {
@@ -84,8 +94,10 @@ impl JobRunner {
             lease_ms: (lease_s * 1000.0).round() as i64,
             engine,
             notify: Notify::new(),
+            notify_builds: Notify::new(),
             live: Mutex::new(HashMap::new()),
             sweep_plans: Mutex::new(Vec::new()),
+            site_builds,
             stop: watch::channel(false).0,
         })
     }
@@ -95,19 +107,28 @@ impl JobRunner {
         &self.owner
     }
 
-    /// Starts `n` workers.
+    /// Starts `n` workers for assessments and sweeps, and the site-build workers
+    /// ([`SiteBuilds::max_concurrent`]): a build holds its worker for up to an hour, so builds
+    /// never take the workers that sweeps need, and at most that many run here at once.
     pub fn spawn_workers(self: &Arc<Self>, n: usize) -> Vec<tokio::task::JoinHandle<()>> {
-        (0..n)
-            .map(|i| {
+        let general = (0..n).map(|i| (i, KindFilter::AllBut(JobKind::SiteBuild)));
+        let builders = (n..n + self.site_builds.max_concurrent)
+            .map(|i| (i, KindFilter::Only(JobKind::SiteBuild)));
+        general
+            .chain(builders)
+            .map(|(i, filter)| {
                 let me = self.clone();
-                tokio::spawn(async move { me.worker(i).await })
+                tokio::spawn(async move { me.worker(i, filter).await })
             })
             .collect()
     }
 
-    /// Wakes a worker (a job was just stored).
-    pub fn notify(&self) {
-        self.notify.notify_one();
+    /// Wakes a worker that takes `kind` (a job of it was just stored).
+    pub fn notify(&self, kind: JobKind) {
+        match kind {
+            JobKind::SiteBuild => self.notify_builds.notify_one(),
+            _ => self.notify.notify_one(),
+        }
     }
 
     /// Stops the job's Monte Carlo if it runs here.
@@ -142,19 +163,35 @@ impl JobRunner {
         *self.stop.borrow()
     }
 
-    async fn worker(self: Arc<Self>, index: usize) {
+    async fn worker(self: Arc<Self>, index: usize, filter: KindFilter) {
         let mut stop = self.stop.subscribe();
+        // Site builds have no chunks to help with.
+        let builds = filter == KindFilter::Only(JobKind::SiteBuild);
+        let notify = if builds {
+            &self.notify_builds
+        } else {
+            &self.notify
+        };
         while !self.stopping() {
-            match self.store.claim_next(&self.owner, self.lease_ms).await {
+            match self
+                .store
+                .claim_next_of(&self.owner, self.lease_ms, filter)
+                .await
+            {
                 Ok(Some(job)) => self.run(job).await,
                 Ok(None) => {
-                    match self.help_with_a_chunk().await {
+                    let helped = if builds {
+                        Ok(false)
+                    } else {
+                        self.help_with_a_chunk().await
+                    };
+                    match helped {
                         Ok(true) => continue,
                         Ok(false) => {}
                         Err(e) => tracing::warn!(worker = index, error = %e, "cannot take a chunk"),
                     }
                     tokio::select! {
-                        _ = self.notify.notified() => {}
+                        _ = notify.notified() => {}
                         _ = tokio::time::sleep(POLL_PERIOD) => {}
                         _ = stop.changed() => {}
                     }
@@ -174,6 +211,7 @@ impl JobRunner {
         let outcome = match job.kind {
             JobKind::Assessment => self.execute_assessment(&job, &live).await,
             JobKind::Sweep => self.execute_sweep(&job, &live).await,
+            JobKind::SiteBuild => self.execute_site_build(&job, &live).await,
         };
         self.untrack(&job.id);
         record_outcome(&job, &outcome, started.elapsed().as_secs_f64());

@@ -2,7 +2,7 @@ use super::Site;
 use crate::wind::hawkins;
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
-use std::sync::Arc;
+use std::sync::{Arc, RwLock};
 
 /// What the hawkins site is, wherever it is loaded or imported from.
 pub const HAWKINS_DESCRIPTION: &str = "external CFD map of the CVaR energy-risk paper's case \
@@ -19,10 +19,22 @@ pub enum CatalogError {
     },
 }
 
-/// The sites a process knows, loaded once.
-#[derive(Debug, Clone, Default)]
+/// A loaded site and the folder it came from (none for the data directory's hawkins map).
+#[derive(Debug, Clone)]
+struct Entry {
+    site: Arc<Site>,
+    dir: Option<PathBuf>,
+}
+
+/// The sites a process knows. Shared behind `Arc` and changed in place: a site built while
+/// the service runs is added with [`Self::insert`], and one that another process wrote into
+/// the windfields folder (a replica on a shared volume) is loaded on its first request, so
+/// neither needs a restart. Readers hold the lock only to clone an `Arc`.
+#[derive(Debug, Default)]
 pub struct SiteCatalog {
-    sites: BTreeMap<String, Arc<Site>>,
+    sites: RwLock<BTreeMap<String, Entry>>,
+    /// Where site folders live and new ones are written.
+    windfields_dir: Option<PathBuf>,
 }
 
 impl SiteCatalog {
@@ -30,7 +42,7 @@ impl SiteCatalog {
     /// `windfields/hawkins/` becomes site `hawkins`. A missing directory gives an empty
     /// catalogue; a present but broken one is an error.
     pub fn load_data_dir(data_dir: &Path) -> Result<Self, CatalogError> {
-        let mut cat = Self::default();
+        let cat = Self::default();
         let dir = data_dir.join("windfields").join("hawkins");
         if dir.join("dataset_hawkins.npy").is_file() {
             let map = hawkins::read_hawkins(&dir).map_err(|e| CatalogError::Load {
@@ -38,21 +50,26 @@ impl SiteCatalog {
                 path: dir.clone(),
                 reason: e.to_string(),
             })?;
-            cat.insert(Site {
-                name: "hawkins".into(),
-                description: HAWKINS_DESCRIPTION.into(),
-                field: Arc::new(map.field),
-                geo_origin: None,
-                buildings: Vec::new(),
-            });
+            cat.insert(
+                Site {
+                    name: "hawkins".into(),
+                    description: HAWKINS_DESCRIPTION.into(),
+                    field: Arc::new(map.field),
+                    geo_origin: None,
+                    buildings: Vec::new(),
+                },
+                None,
+            );
         }
         Ok(cat)
     }
 
     /// The sites of a data directory plus every site folder (with a `site.json`) under
-    /// `windfields_dir` (the repository's `windfields/`).
+    /// `windfields_dir` (the repository's `windfields/`), which is also where
+    /// [`Self::site_dir`] puts new sites.
     pub fn load(data_dir: &Path, windfields_dir: &Path) -> Result<Self, CatalogError> {
         let mut cat = Self::load_data_dir(data_dir)?;
+        cat.windfields_dir = Some(windfields_dir.to_path_buf());
         let Ok(entries) = std::fs::read_dir(windfields_dir) else {
             return Ok(cat);
         };
@@ -62,30 +79,130 @@ impl SiteCatalog {
             .collect();
         dirs.sort();
         for dir in dirs {
-            let site = super::format::load_site_dir(&dir).map_err(|e| CatalogError::Load {
-                name: dir
-                    .file_name()
-                    .map_or(String::new(), |n| n.to_string_lossy().into_owned()),
-                path: dir.clone(),
-                reason: e.to_string(),
-            })?;
-            cat.insert(site);
+            let site = load_dir(&dir)?;
+            cat.insert(site, Some(dir));
         }
         Ok(cat)
     }
 
-    /// Adds or replaces a site.
-    pub fn insert(&mut self, site: Site) {
-        self.sites.insert(site.name.clone(), Arc::new(site));
+    /// Adds or replaces a site; `dir` is its folder, if it has one.
+    pub fn insert(&self, site: Site, dir: Option<PathBuf>) {
+        let entry = Entry {
+            site: Arc::new(site),
+            dir,
+        };
+        self.write().insert(entry.site.name.clone(), entry);
     }
 
-    /// The site of that name.
+    /// The site of that name; one not loaded yet whose folder exists in the windfields
+    /// folder (written by another process) is loaded now. A folder that does not load is
+    /// logged and the site stays unknown.
     pub fn get(&self, name: &str) -> Option<Arc<Site>> {
-        self.sites.get(name).cloned()
+        if let Some(e) = self.read().get(name) {
+            return Some(e.site.clone());
+        }
+        let dir = self.site_dir(name)?;
+        if !dir.join("site.json").is_file() {
+            return None;
+        }
+        match load_dir(&dir) {
+            Ok(site) => {
+                tracing::info!(site = name, dir = %dir.display(), "site folder found and loaded");
+                self.insert(site, Some(dir));
+                self.read().get(name).map(|e| e.site.clone())
+            }
+            Err(e) => {
+                tracing::warn!(site = name, error = %e, "site folder present but not loadable");
+                None
+            }
+        }
+    }
+
+    /// The folder a site was loaded from, if it has one.
+    pub fn dir_of(&self, name: &str) -> Option<PathBuf> {
+        self.read().get(name).and_then(|e| e.dir.clone())
+    }
+
+    /// Where the folder of a site of this name is, or would be written: under the windfields
+    /// folder. `None` for a catalogue without one, or a name that is no plain folder name.
+    pub fn site_dir(&self, name: &str) -> Option<PathBuf> {
+        let plain = !name.is_empty()
+            && name
+                .chars()
+                .all(|c| c.is_ascii_alphanumeric() || c == '-' || c == '_');
+        plain.then(|| self.windfields_dir.as_ref().map(|d| d.join(name)))?
+    }
+
+    /// The windfields folder, if the catalogue has one.
+    pub fn windfields_dir(&self) -> Option<&Path> {
+        self.windfields_dir.as_deref()
+    }
+
+    /// Whether a site of this name is loaded or has a folder in the windfields folder.
+    pub fn contains(&self, name: &str) -> bool {
+        self.read().contains_key(name)
+            || self
+                .site_dir(name)
+                .is_some_and(|d| d.join("site.json").is_file())
     }
 
     /// Names in order.
     pub fn names(&self) -> Vec<String> {
-        self.sites.keys().cloned().collect()
+        self.read().keys().cloned().collect()
+    }
+
+    fn read(&self) -> std::sync::RwLockReadGuard<'_, BTreeMap<String, Entry>> {
+        // A panic while holding the lock cannot leave the map half-written (inserts are one
+        // call), so a poisoned lock is still a consistent map.
+        self.sites.read().unwrap_or_else(|p| p.into_inner())
+    }
+
+    fn write(&self) -> std::sync::RwLockWriteGuard<'_, BTreeMap<String, Entry>> {
+        self.sites.write().unwrap_or_else(|p| p.into_inner())
+    }
+}
+
+fn load_dir(dir: &Path) -> Result<Site, CatalogError> {
+    super::format::load_site_dir(dir).map_err(|e| CatalogError::Load {
+        name: dir
+            .file_name()
+            .map_or(String::new(), |n| n.to_string_lossy().into_owned()),
+        path: dir.to_path_buf(),
+        reason: e.to_string(),
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn shipped() -> PathBuf {
+        Path::new(env!("CARGO_MANIFEST_DIR")).join("windfields")
+    }
+
+    #[test]
+    fn a_folder_written_after_loading_is_found_on_first_request() {
+        let dir = std::env::temp_dir().join(format!("catalog-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        std::fs::create_dir_all(&dir).unwrap();
+        let cat = SiteCatalog::load(&dir.join("no-data"), &dir).unwrap();
+        assert!(cat.names().is_empty() && cat.get("campus").is_none());
+        assert!(!cat.contains("campus"));
+        // Another process writes the folder (as a build on a shared volume does).
+        let copy = dir.join("campus");
+        std::fs::create_dir_all(&copy).unwrap();
+        for f in std::fs::read_dir(shipped().join("campus")).unwrap() {
+            let f = f.unwrap().path();
+            std::fs::copy(&f, copy.join(f.file_name().unwrap())).unwrap();
+        }
+        assert!(cat.contains("campus"));
+        let site = cat.get("campus").expect("loaded on first request");
+        assert_eq!(site.name, "campus");
+        assert_eq!(cat.names(), ["campus"]);
+        assert_eq!(cat.dir_of("campus"), Some(copy));
+        // Names that are not plain folder names never reach the file system.
+        assert_eq!(cat.site_dir("../campus"), None);
+        assert_eq!(cat.site_dir(""), None);
+        std::fs::remove_dir_all(&dir).unwrap();
     }
 }

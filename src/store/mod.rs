@@ -17,7 +17,9 @@ pub mod model;
 pub mod postgres;
 pub mod sqlite;
 
-pub use model::{ChunkClaim, ChunkProgress, ChunkStatus, Insert, JobKind, JobRecord, JobStatus};
+pub use model::{
+    ChunkClaim, ChunkProgress, ChunkStatus, Insert, JobKind, JobRecord, JobStatus, KindFilter,
+};
 pub use postgres::{PgStore, PoolSettings};
 pub use sqlite::SqliteStore;
 
@@ -230,8 +232,19 @@ impl JobStore {
         owner: &str,
         lease_ms: i64,
     ) -> Result<Option<JobRecord>, StoreError> {
+        self.claim_next_of(owner, lease_ms, KindFilter::Any).await
+    }
+
+    /// [`Self::claim_next`] of the kinds `filter` lets through (site builds have workers of
+    /// their own, so an hour-long build never holds up a sweep).
+    pub async fn claim_next_of(
+        &self,
+        owner: &str,
+        lease_ms: i64,
+        filter: KindFilter,
+    ) -> Result<Option<JobRecord>, StoreError> {
         let owner = owner.to_owned();
-        on_backend!(self, |s| s.claim_next(&owner, lease_ms))
+        on_backend!(self, |s| s.claim_next(&owner, lease_ms, filter))
     }
 
     /// Extends `owner`'s lease on a running job; false when it moved on.

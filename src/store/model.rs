@@ -40,9 +40,38 @@ pub enum JobKind {
     Assessment,
     /// A coverage sweep ([`SweepRequest`](crate::sweep::SweepRequest)), run in chunks of goals.
     Sweep,
+    /// A site's wind fields computed with OpenFOAM from an operator's buildings
+    /// ([`SiteBuildRequest`](crate::site_build::SiteBuildRequest)).
+    SiteBuild,
 }
 
-stored_names!(JobKind { Assessment => "assessment", Sweep => "sweep" });
+stored_names!(JobKind { Assessment => "assessment", Sweep => "sweep", SiteBuild => "site_build" });
+
+/// Which kinds of job a worker takes.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum KindFilter {
+    Any,
+    Only(JobKind),
+    AllBut(JobKind),
+}
+
+impl KindFilter {
+    /// The kind a claim is limited to, if any.
+    pub fn only(self) -> Option<JobKind> {
+        match self {
+            Self::Only(k) => Some(k),
+            _ => None,
+        }
+    }
+
+    /// The kind a claim passes over, if any.
+    pub fn skip(self) -> Option<JobKind> {
+        match self {
+            Self::AllBut(k) => Some(k),
+            _ => None,
+        }
+    }
+}
 
 /// Lifecycle of a job (the OGC API - Processes vocabulary).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]

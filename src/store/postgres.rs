@@ -15,7 +15,9 @@
 //! Times are taken from the database's clock, so leases mean the same on every replica
 //! whatever their clocks say.
 
-use super::model::{ChunkClaim, ChunkProgress, ChunkStatus, Insert, JobKind, JobRecord, JobStatus};
+use super::model::{
+    ChunkClaim, ChunkProgress, ChunkStatus, Insert, JobKind, JobRecord, JobStatus, KindFilter,
+};
 use super::{LOST_ERROR, MAX_LOST_ATTEMPTS, StoreError, sha256_hex};
 use deadpool_postgres::{Manager, ManagerConfig, Pool, RecyclingMethod, Runtime};
 use std::ops::Range;
@@ -346,6 +348,7 @@ impl PgStore {
         &self,
         owner: &str,
         lease_ms: i64,
+        filter: KindFilter,
     ) -> Result<Option<JobRecord>, StoreError> {
         let mut conn = self.conn().await?;
         let tx = conn.transaction().await?;
@@ -381,13 +384,22 @@ impl PgStore {
                             lost_attempts = lost_attempts + (status = $1)::int,
                             lease_owner = $3, lease_until_ms = {NOW_MS} + $4
                      WHERE id = (SELECT id FROM jobs
-                                 WHERE status = $2
-                                    OR (status = $1 AND lease_until_ms < {NOW_MS})
+                                 WHERE (status = $2
+                                        OR (status = $1 AND lease_until_ms < {NOW_MS}))
+                                   AND ($5::text IS NULL OR kind = $5)
+                                   AND ($6::text IS NULL OR kind <> $6)
                                  ORDER BY created_at_ms, id LIMIT 1
                                  FOR UPDATE SKIP LOCKED)
                      RETURNING {COLUMNS}"
                 ),
-                &[&JobStatus::Running, &JobStatus::Accepted, &owner, &lease_ms],
+                &[
+                    &JobStatus::Running,
+                    &JobStatus::Accepted,
+                    &owner,
+                    &lease_ms,
+                    &filter.only(),
+                    &filter.skip(),
+                ],
             )
             .await?;
         let job = row.as_ref().map(row_to_job).transpose()?;

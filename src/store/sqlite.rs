@@ -4,7 +4,9 @@
 //! Claiming a job is one `UPDATE ... RETURNING` on the oldest accepted row; SQLite serialises
 //! writers, so two workers never claim the same job or chunk.
 
-use super::model::{ChunkClaim, ChunkProgress, ChunkStatus, Insert, JobKind, JobRecord, JobStatus};
+use super::model::{
+    ChunkClaim, ChunkProgress, ChunkStatus, Insert, JobKind, JobRecord, JobStatus, KindFilter,
+};
 use super::{LOST_ERROR, MAX_LOST_ATTEMPTS, StoreError, now_ms, sha256_hex};
 use rusqlite::types::{FromSql, FromSqlError, FromSqlResult, ToSql, ToSqlOutput, ValueRef};
 use rusqlite::{Connection, OptionalExtension, named_params};
@@ -230,6 +232,7 @@ impl SqliteStore {
         &mut self,
         owner: &str,
         lease_ms: i64,
+        filter: KindFilter,
     ) -> Result<Option<JobRecord>, StoreError> {
         let now = now_ms();
         let tx = self
@@ -259,14 +262,17 @@ impl SqliteStore {
                             lost_attempts = lost_attempts + (status = :running),
                             lease_owner = :owner, lease_until_ms = :until
                      WHERE id = (SELECT id FROM jobs
-                                 WHERE status = :accepted
-                                    OR (status = :running AND lease_until_ms < :now)
+                                 WHERE (status = :accepted
+                                        OR (status = :running AND lease_until_ms < :now))
+                                   AND (:only IS NULL OR kind = :only)
+                                   AND (:skip IS NULL OR kind <> :skip)
                                  ORDER BY created_at_ms, id LIMIT 1)
                      RETURNING {COLUMNS}"
                 ),
                 named_params! {
                     ":running": JobStatus::Running, ":accepted": JobStatus::Accepted,
                     ":now": now, ":owner": owner, ":until": now + lease_ms,
+                    ":only": filter.only(), ":skip": filter.skip(),
                 },
                 row_to_job,
             )

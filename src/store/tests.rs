@@ -436,6 +436,37 @@ mod behaviour {
         s.ping().await.unwrap();
     }
 
+    /// General workers pass over site builds to the next job; site-build workers take only
+    /// those.
+    pub async fn claims_take_only_the_kinds_asked_for(db: TestDb) {
+        let s = db.open().await;
+        s.insert(job("build", JobKind::SiteBuild, "{}"))
+            .await
+            .unwrap();
+        s.insert(job("sweep", JobKind::Sweep, "{}")).await.unwrap();
+        s.insert(job("x-build", JobKind::SiteBuild, "{}"))
+            .await
+            .unwrap();
+        let general = || s.claim_next_of("w1", LEASE, KindFilter::AllBut(JobKind::SiteBuild));
+        let builder = || s.claim_next_of("w2", LEASE, KindFilter::Only(JobKind::SiteBuild));
+        assert_eq!(general().await.unwrap().unwrap().id, "sweep");
+        assert!(general().await.unwrap().is_none(), "only builds are left");
+        assert_eq!(builder().await.unwrap().unwrap().id, "build");
+        s.insert(job("y-sweep", JobKind::Sweep, "{}"))
+            .await
+            .unwrap();
+        assert_eq!(
+            builder().await.unwrap().unwrap().id,
+            "x-build",
+            "the sweep is not its"
+        );
+        assert!(builder().await.unwrap().is_none());
+        assert_eq!(
+            s.claim_next("w3", LEASE).await.unwrap().unwrap().id,
+            "y-sweep"
+        );
+    }
+
     /// Processes starting together on a new database each run the migrations; all of them
     /// open it.
     pub async fn concurrent_first_opens_all_succeed(db: TestDb) {
@@ -485,6 +516,7 @@ on_every_backend!(
     chunks_are_leased_once_taken_over_after_expiry_and_kept,
     a_dismissed_running_job_stays_dismissed,
     a_finished_job_keeps_who_did_its_chunks,
+    claims_take_only_the_kinds_asked_for,
     concurrent_first_opens_all_succeed,
 );
 
@@ -525,7 +557,7 @@ fn a_file_from_the_old_migration_ladder_opens_with_its_jobs() {
         .unwrap();
     }
     let mut s = SqliteStore::open(path).unwrap();
-    let old = s.claim_next("w1", LEASE).unwrap().unwrap();
+    let old = s.claim_next("w1", LEASE, KindFilter::Any).unwrap().unwrap();
     assert_eq!((old.id.as_str(), old.kind), ("old", JobKind::Sweep));
     drop(s);
     // Opening again applies nothing twice.

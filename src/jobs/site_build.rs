@@ -1,0 +1,115 @@
+//! Site-build jobs: OpenFOAM over an operator's buildings, one inlet direction after another,
+//! on a thread of its own (the solver runs in child processes; the thread waits on them), so
+//! neither the async runtime nor the Monte Carlo pools wait for a build. Progress is the share
+//! of directions done; a dismissal or a shutdown kills the running solver within a fraction of
+//! a second. A build interrupted by a shutdown starts again from its first direction.
+
+use super::{JobRunner, Live, UseCaseError};
+use crate::cfd::BuildControl;
+use crate::site_build::{BuildError, SiteBuildRequest, SiteBuildResult, dto};
+use crate::store::JobRecord;
+use std::path::PathBuf;
+use std::sync::atomic::Ordering;
+
+/// How this process builds sites.
+#[derive(Debug, Clone)]
+pub struct SiteBuilds {
+    /// Builds this process runs at once, on workers of their own (each build runs one
+    /// OpenFOAM process at a time, so about one core).
+    pub max_concurrent: usize,
+    /// Where the cases of running builds are written (each deleted once sampled).
+    pub work_dir: PathBuf,
+}
+
+impl JobRunner {
+    /// Runs a site-build job this worker claimed; the result as JSON.
+    pub(super) async fn execute_site_build(
+        &self,
+        job: &JobRecord,
+        live: &Live,
+    ) -> Result<String, UseCaseError> {
+        let req: SiteBuildRequest = serde_json::from_str(&job.request)
+            .map_err(UseCaseError::stored("site build request"))?;
+        let catalog = self.engine.ctx.sites.clone();
+        let work_dir = self.site_builds.work_dir.join(&job.id);
+        let command = format!("POST /v1/sites (job {})", job.id);
+        let (cancel, progress) = (live.cancel.clone(), live.progress.clone());
+        let (tx, rx) = tokio::sync::oneshot::channel();
+        let span = tracing::Span::current();
+        let thread = std::thread::Builder::new()
+            .name(format!("site-build-{}", &job.id[..job.id.len().min(8)]))
+            .spawn(move || {
+                let _entered = span.enter();
+                let built = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
+                    // Validated again: the catalogue may have gained the name since.
+                    let spec = req.spec().map_err(UseCaseError::Invalid)?;
+                    let estimated_cells = crate::cfd::estimated_cells(&spec);
+                    let report = |done: usize, total: usize| {
+                        tracing::info!(done, total, "inlet direction done");
+                        progress.store(
+                            (done as f64 / total.max(1) as f64).to_bits(),
+                            Ordering::Relaxed,
+                        );
+                    };
+                    let control = BuildControl {
+                        cancel: &cancel,
+                        on_direction: &report,
+                        keep_cases: false,
+                    };
+                    let installed =
+                        crate::site_build::install(&spec, &catalog, &work_dir, &control, &command);
+                    let _ = std::fs::remove_dir_all(&work_dir);
+                    let installed = installed.map_err(|e| match e {
+                        BuildError::Cancelled => UseCaseError::Cancelled,
+                        BuildError::Exists(name) => UseCaseError::invalid(
+                            "name",
+                            format!("a site named '{name}' exists already (built meanwhile)"),
+                        ),
+                        other => UseCaseError::Task(format!("site build: {other}")),
+                    })?;
+                    result_of(&spec, estimated_cells, &installed)
+                }));
+                let _ =
+                    tx.send(built.unwrap_or_else(|_| {
+                        Err(UseCaseError::Task("the site build panicked".into()))
+                    }));
+            })
+            .map_err(|e| UseCaseError::Task(format!("cannot start the build thread: {e}")))?;
+        let outcome = self
+            .with_ticks(&job.id, live, rx, None)
+            .await
+            .unwrap_or_else(|_| Err(UseCaseError::Task("the build thread vanished".into())));
+        let _ = tokio::task::spawn_blocking(move || thread.join()).await;
+        let result = outcome?;
+        tracing::info!(site = %result.site, cells = result.cells, wall_time_s = result.wall_time_s, "site built and serving");
+        serde_json::to_string(&result).map_err(UseCaseError::stored("site build result"))
+    }
+}
+
+/// The job's result from what the build wrote.
+fn result_of(
+    spec: &crate::cfd::SiteSpec,
+    estimated_cells: usize,
+    installed: &crate::site_build::Installed,
+) -> Result<SiteBuildResult, UseCaseError> {
+    let provenance = &installed.manifest.provenance;
+    let cells = provenance["directions"].as_array().map_or(0, |d| {
+        d.iter()
+            .filter_map(|r| r["case"]["cells"].as_u64())
+            .max()
+            .unwrap_or(0) as usize
+    });
+    let quality: dto::QualityDto = serde_json::from_value(provenance["quality"].clone())
+        .map_err(UseCaseError::stored("site quality figures"))?;
+    Ok(SiteBuildResult {
+        site: spec.name.clone(),
+        inlet_directions_from_deg: spec.directions_from_deg.clone(),
+        cells,
+        estimated_cells,
+        quality,
+        quality_gate_applied: spec.quality_gate,
+        import: serde_json::to_value(&spec.import).unwrap_or_default(),
+        wall_time_s: (installed.wall_time_s * 10.0).round() / 10.0,
+        links: dto::SiteLinks::of(&spec.name),
+    })
+}

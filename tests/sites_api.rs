@@ -1,0 +1,468 @@
+//! Sites built through the API: `POST /v1/sites` as a durable job on a real server, the built
+//! site serving assessments without a restart, its details and wind map, the limits, and a
+//! cancel that kills the running OpenFOAM solver. The builds need OpenFOAM (Debian's
+//! `openfoam`): without it the build tests say they skipped, and fail under `CI=true`.
+
+use flightrisk::api;
+use flightrisk::assess::AssessContext;
+use flightrisk::config::ServerConfig;
+use flightrisk::site::SiteCatalog;
+use reqwest::StatusCode;
+use serde_json::{Value, json};
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+use std::time::{Duration, Instant};
+
+struct App {
+    base: String,
+    client: reqwest::Client,
+    server: api::Server,
+    /// The server's windfields folder (a temporary one, empty at start).
+    windfields: PathBuf,
+}
+
+fn temp_dir(tag: &str) -> PathBuf {
+    static N: std::sync::atomic::AtomicUsize = std::sync::atomic::AtomicUsize::new(0);
+    let n = N.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+    let dir =
+        std::env::temp_dir().join(format!("flightrisk-sites-{}-{tag}-{n}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    dir
+}
+
+async fn spawn_app(config: ServerConfig, tag: &str) -> App {
+    let dir = temp_dir(tag);
+    let windfields = dir.join("windfields");
+    std::fs::create_dir_all(&windfields).unwrap();
+    let config = ServerConfig {
+        bind: "127.0.0.1:0".parse().unwrap(),
+        db: flightrisk::store::StoreLocation::Sqlite(dir.join("jobs.sqlite")),
+        threads: Some(2),
+        ..config
+    };
+    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+    let manifest = root.join("models/s-tcn.json");
+    let ctx = AssessContext {
+        sites: Arc::new(SiteCatalog::load(&dir.join("no-data"), &windfields).unwrap()),
+        model: flightrisk::energy::load_model(&manifest).unwrap(),
+        limits: config.limits(),
+    };
+    let m = serde_json::from_str(&std::fs::read_to_string(manifest).unwrap()).unwrap();
+    let server = api::start(config, ctx, m).await.unwrap();
+    App {
+        base: format!("http://{}", server.addr),
+        client: reqwest::Client::new(),
+        server,
+        windfields,
+    }
+}
+
+impl App {
+    async fn post(&self, path: &str, body: &Value) -> reqwest::Response {
+        let url = format!("{}{path}", self.base);
+        self.client.post(url).json(body).send().await.unwrap()
+    }
+
+    async fn get(&self, path: &str) -> reqwest::Response {
+        let url = format!("{}{path}", self.base);
+        self.client.get(url).send().await.unwrap()
+    }
+
+    async fn status(&self, id: &str) -> Value {
+        self.get(&format!("/v1/jobs/{id}"))
+            .await
+            .json()
+            .await
+            .unwrap()
+    }
+
+    /// Polls a job until `done(status)` or the deadline.
+    async fn wait_for(&self, id: &str, done: impl Fn(&Value) -> bool, secs: u64) -> Value {
+        let deadline = Instant::now() + Duration::from_secs(secs);
+        loop {
+            let s = self.status(id).await;
+            if done(&s) || Instant::now() > deadline {
+                return s;
+            }
+            tokio::time::sleep(Duration::from_millis(100)).await;
+        }
+    }
+}
+
+/// Whether OpenFOAM is here; says it skipped otherwise, and fails under `CI=true`.
+fn openfoam() -> bool {
+    if flightrisk::cfd::openfoam::available() {
+        return true;
+    }
+    assert!(
+        std::env::var("CI").map_or(true, |v| v != "true"),
+        "OpenFOAM missing (required with CI=true): apt-get install openfoam"
+    );
+    eprintln!("SKIPPED: OpenFOAM is not installed (apt-get install openfoam)");
+    false
+}
+
+fn helsinki_build(name: &str, tiny: bool) -> Value {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+    let osm = std::fs::read_to_string(root.join("examples/sites/helsinki-erottaja.osm")).unwrap();
+    json!({"name": name, "buildings": {"format": "osm", "content": osm}, "tiny": tiny})
+}
+
+async fn problem(resp: reqwest::Response, status: StatusCode) -> Value {
+    assert_eq!(resp.status(), status);
+    assert_eq!(
+        resp.headers()["content-type"].to_str().unwrap(),
+        "application/problem+json"
+    );
+    resp.json().await.unwrap()
+}
+
+fn error_fields(p: &Value) -> Vec<String> {
+    p["errors"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|e| e["field"].as_str().unwrap().to_string())
+        .collect()
+}
+
+/// The OpenFOAM processes (by name) whose working directory lies under `dir`.
+fn solvers_under(dir: &Path) -> Vec<(u32, String)> {
+    let names = ["blockMesh", "snappyHexMesh", "checkMesh", "simpleFoam"];
+    std::fs::read_dir("/proc")
+        .unwrap()
+        .filter_map(|e| {
+            let path = e.ok()?.path();
+            let pid: u32 = path.file_name()?.to_str()?.parse().ok()?;
+            let comm = std::fs::read_to_string(path.join("comm")).ok()?;
+            let cwd = std::fs::read_link(path.join("cwd")).ok()?;
+            let comm = comm.trim().to_string();
+            (names.contains(&comm.as_str()) && cwd.starts_with(dir)).then_some((pid, comm))
+        })
+        .collect()
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_site_built_through_the_api_serves_assessments_without_restart() {
+    if !openfoam() {
+        return;
+    }
+    let app = spawn_app(ServerConfig::default(), "build").await;
+    let resp = app
+        .post("/v1/sites", &helsinki_build("erottaja-tiny", true))
+        .await;
+    assert_eq!(resp.status(), StatusCode::ACCEPTED);
+    let location = resp.headers()["location"].to_str().unwrap().to_string();
+    let job: Value = resp.json().await.unwrap();
+    assert_eq!(job["kind"], "site_build");
+    assert_eq!(
+        location,
+        format!("/v1/jobs/{}", job["id"].as_str().unwrap())
+    );
+    let id = job["id"].as_str().unwrap();
+    let done = app
+        .wait_for(
+            id,
+            |s| s["status"] != "accepted" && s["status"] != "running",
+            300,
+        )
+        .await;
+    assert_eq!(done["status"], "successful", "{done}");
+    let result: Value = app
+        .get(&format!("/v1/jobs/{id}/result"))
+        .await
+        .json()
+        .await
+        .unwrap();
+    assert_eq!(result["site"], "erottaja-tiny");
+    assert_eq!(result["inlet_directions_from_deg"], json!([0.0, 180.0]));
+    assert!(result["cells"].as_u64().unwrap() > 1000, "{result}");
+    assert_eq!(result["import"]["read"], 46);
+    assert_eq!(
+        result["quality_gate_applied"], false,
+        "tiny builds are exempt"
+    );
+    assert_eq!(result["links"]["site"], "/v1/sites/erottaja-tiny");
+
+    // Listed and assessable at once, no restart.
+    let sites: Value = app.get("/v1/sites").await.json().await.unwrap();
+    assert!(
+        sites
+            .as_array()
+            .unwrap()
+            .iter()
+            .any(|s| s["name"] == "erottaja-tiny")
+    );
+    let route = json!({"routes": [{"site": "erottaja-tiny", "runs": 20, "seed": 3, "waypoints": [
+        {"lat_deg": 60.16384, "lon_deg": 24.94344, "alt_m": 0},
+        {"lat_deg": 60.16384, "lon_deg": 24.94344, "alt_m": 40},
+        {"lat_deg": 60.16654, "lon_deg": 24.9503, "alt_m": 40, "hover_s": 5},
+        {"lat_deg": 60.16654, "lon_deg": 24.9503, "alt_m": 0}],
+        "wind": {"direction_from_deg": {"mean": 200, "std": 10}, "speed_mps": {"mean": 5, "std": 1}}}]});
+    let resp = app.post("/v1/assessments", &route).await;
+    assert_eq!(resp.status(), StatusCode::OK);
+    let assessed: Value = resp.json().await.unwrap();
+    let r = &assessed["routes"][0];
+    assert_eq!(
+        (r["wind_field"].as_str(), r["completed_runs"].as_u64()),
+        (Some("erottaja-tiny"), Some(20))
+    );
+    assert!(r["energy_kj"]["mean"].as_f64().unwrap() > 10.0, "{r}");
+
+    // Its details: the manifest with the import report, convergence per direction, quality.
+    let detail: Value = app
+        .get("/v1/sites/erottaja-tiny")
+        .await
+        .json()
+        .await
+        .unwrap();
+    assert_eq!(detail["site"]["name"], "erottaja-tiny");
+    assert_eq!(detail["manifest"]["provenance"]["import"]["read"], 46);
+    let convergence = detail["convergence"].as_array().unwrap();
+    assert_eq!(convergence.len(), 2);
+    for c in convergence {
+        assert_eq!(c["iterations"], 10, "{c}");
+        assert!(c["final_residuals"]["p"].as_f64().unwrap() > 0.0, "{c}");
+        assert!(c["cells"].as_u64().unwrap() > 1000);
+    }
+    assert!(detail["quality"]["max_residual"].as_f64().unwrap() > 0.0);
+    // Its wind map.
+    let map = app
+        .get("/v1/sites/erottaja-tiny/wind-map?direction_from_deg=180&height_m=20")
+        .await;
+    assert_eq!(map.status(), StatusCode::OK);
+    assert_eq!(map.headers()["content-type"], "image/png");
+    let png = map.bytes().await.unwrap();
+    assert!(
+        png.starts_with(b"\x89PNG\r\n\x1a\n") && png.len() > 10_000,
+        "{} bytes",
+        png.len()
+    );
+    let p = problem(
+        app.get("/v1/sites/erottaja-tiny/wind-map?direction_from_deg=400")
+            .await,
+        StatusCode::UNPROCESSABLE_ENTITY,
+    )
+    .await;
+    assert_eq!(error_fields(&p), ["direction_from_deg"]);
+    problem(app.get("/v1/sites/nowhere").await, StatusCode::NOT_FOUND).await;
+    problem(
+        app.get("/v1/sites/nowhere/wind-map").await,
+        StatusCode::NOT_FOUND,
+    )
+    .await;
+
+    // The name is taken now.
+    let p = problem(
+        app.post("/v1/sites", &helsinki_build("erottaja-tiny", true))
+            .await,
+        StatusCode::UNPROCESSABLE_ENTITY,
+    )
+    .await;
+    assert_eq!(error_fields(&p), ["name"]);
+
+    // It persists: the folder is in the windfields folder, complete, with no build left over.
+    let folder = app.windfields.join("erottaja-tiny");
+    assert!(folder.join("site.json").is_file());
+    let leftovers: Vec<_> = std::fs::read_dir(&app.windfields)
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+        .filter(|n| n != "erottaja-tiny")
+        .collect();
+    assert!(leftovers.is_empty(), "{leftovers:?}");
+    let reloaded = SiteCatalog::load(Path::new("no-data"), &app.windfields).unwrap();
+    assert_eq!(reloaded.names(), ["erottaja-tiny"]);
+    app.server.stop().await.unwrap();
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn site_build_limits_and_bad_requests_are_422s_naming_the_field() {
+    let config = ServerConfig {
+        max_site_cells: 100_000,
+        ..ServerConfig::default()
+    };
+    let app = spawn_app(config, "limits").await;
+    // The full build of the extract meshes about 260,000 cells per direction.
+    let p = problem(
+        app.post("/v1/sites", &helsinki_build("erottaja", false))
+            .await,
+        StatusCode::UNPROCESSABLE_ENTITY,
+    )
+    .await;
+    assert_eq!(error_fields(&p), ["resolution_m"]);
+    let detail = p["errors"][0]["detail"].as_str().unwrap();
+    assert!(
+        detail.contains("100000") && detail.contains("cells"),
+        "{detail}"
+    );
+    let mut bad = helsinki_build("Erottaja!", false);
+    bad["resolution_m"] = json!(0.1);
+    let p = problem(
+        app.post("/v1/sites", &bad).await,
+        StatusCode::UNPROCESSABLE_ENTITY,
+    )
+    .await;
+    assert_eq!(
+        error_fields(&p),
+        ["name"],
+        "the name is checked before the buildings are read"
+    );
+    let mut bad = helsinki_build("erottaja", false);
+    bad["resolution_m"] = json!(0.1);
+    let p = problem(
+        app.post("/v1/sites", &bad).await,
+        StatusCode::UNPROCESSABLE_ENTITY,
+    )
+    .await;
+    assert_eq!(error_fields(&p), ["resolution_m"]);
+    let p = problem(
+        app.post(
+            "/v1/sites",
+            &json!({"name": "x", "buildings": {"format": "osm", "content": "<osm></osm>"}}),
+        )
+        .await,
+        StatusCode::UNPROCESSABLE_ENTITY,
+    )
+    .await;
+    assert_eq!(error_fields(&p), ["buildings.content"]);
+    assert!(
+        p["errors"][0]["detail"]
+            .as_str()
+            .unwrap()
+            .contains("no buildings"),
+        "{p}"
+    );
+    let p = problem(
+        app.post(
+            "/v1/sites",
+            &json!({"name": "x", "buildings": {"format": "shp", "content": ""}}),
+        )
+        .await,
+        StatusCode::BAD_REQUEST,
+    )
+    .await;
+    assert!(
+        p["detail"].as_str().unwrap().contains("shp") || p["errors"].to_string().contains("format"),
+        "{p}"
+    );
+    app.server.stop().await.unwrap();
+
+    // A server that builds no sites says so, after checking the request.
+    let off = ServerConfig {
+        max_concurrent_site_builds: 0,
+        ..ServerConfig::default()
+    };
+    let app = spawn_app(off, "off").await;
+    problem(
+        app.post("/v1/sites", &helsinki_build("erottaja", true))
+            .await,
+        StatusCode::SERVICE_UNAVAILABLE,
+    )
+    .await;
+    app.server.stop().await.unwrap();
+}
+
+/// Two full builds with room for one: the second waits, an assessment job still runs, and
+/// cancelling kills the first one's solver at once.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn builds_wait_for_their_slot_and_a_cancel_kills_the_solver() {
+    if !openfoam() {
+        return;
+    }
+    let app = spawn_app(ServerConfig::default(), "cancel").await;
+    let first: Value = app
+        .post("/v1/sites", &helsinki_build("first", false))
+        .await
+        .json()
+        .await
+        .unwrap();
+    assert!(first["id"].is_string(), "{first}");
+    let second: Value = app
+        .post("/v1/sites", &helsinki_build("second", false))
+        .await
+        .json()
+        .await
+        .unwrap();
+    let (a, b) = (
+        first["id"].as_str().unwrap(),
+        second["id"].as_str().unwrap(),
+    );
+    let work = std::env::temp_dir().join("flightrisk-site-builds").join(a);
+    // Running, with a solver process in its case folder.
+    let deadline = Instant::now() + Duration::from_secs(60);
+    while solvers_under(&work).is_empty() {
+        assert!(
+            Instant::now() < deadline,
+            "no OpenFOAM process appeared for the first build"
+        );
+        tokio::time::sleep(Duration::from_millis(100)).await;
+    }
+    assert_eq!(app.status(a).await["status"], "running");
+    // One build slot: the second waits, while the general worker still runs other jobs.
+    let job: Value = app
+        .post("/v1/assessment-jobs", &json!({"routes": [{"runs": 20, "waypoints": [
+            {"east_m": 0, "north_m": 0, "alt_m": 0}, {"east_m": 0, "north_m": 0, "alt_m": 30},
+            {"east_m": 300, "north_m": 0, "alt_m": 30}, {"east_m": 300, "north_m": 0, "alt_m": 0}]}]}))
+        .await
+        .json()
+        .await
+        .unwrap();
+    assert!(job["id"].is_string(), "{job}");
+    let assessed = app
+        .wait_for(
+            job["id"].as_str().unwrap(),
+            |s| s["status"] == "successful",
+            60,
+        )
+        .await;
+    assert_eq!(
+        assessed["status"], "successful",
+        "an assessment job waits for no site build"
+    );
+    assert_eq!(app.status(b).await["status"], "accepted");
+    // Cancel: the solver is gone within a second or two, the job dismissed, nothing written.
+    let resp = app
+        .client
+        .delete(format!("{}/v1/jobs/{a}", app.base))
+        .send()
+        .await
+        .unwrap();
+    assert!(resp.status().is_success(), "{}", resp.status());
+    let killed_by = Instant::now() + Duration::from_secs(5);
+    while !solvers_under(&work).is_empty() {
+        assert!(
+            Instant::now() < killed_by,
+            "solver still running: {:?}",
+            solvers_under(&work)
+        );
+        tokio::time::sleep(Duration::from_millis(50)).await;
+    }
+    assert_eq!(app.status(a).await["status"], "dismissed");
+    // The second takes the slot; cancel it too once its solver runs.
+    let work_b = std::env::temp_dir().join("flightrisk-site-builds").join(b);
+    let deadline = Instant::now() + Duration::from_secs(60);
+    while solvers_under(&work_b).is_empty() {
+        assert!(Instant::now() < deadline, "the second build did not start");
+        tokio::time::sleep(Duration::from_millis(100)).await;
+    }
+    app.client
+        .delete(format!("{}/v1/jobs/{b}", app.base))
+        .send()
+        .await
+        .unwrap();
+    let killed_by = Instant::now() + Duration::from_secs(5);
+    while !solvers_under(&work_b).is_empty() {
+        assert!(Instant::now() < killed_by, "second solver still running");
+        tokio::time::sleep(Duration::from_millis(50)).await;
+    }
+    // Give the build threads a moment to clean up after the kill.
+    let clean_by = Instant::now() + Duration::from_secs(5);
+    while work.exists() || work_b.exists() {
+        assert!(Instant::now() < clean_by, "case folders left behind");
+        tokio::time::sleep(Duration::from_millis(50)).await;
+    }
+    let left: Vec<_> = std::fs::read_dir(&app.windfields).unwrap().collect();
+    assert!(left.is_empty(), "no site folder, no staging folder");
+    app.server.stop().await.unwrap();
+}
