@@ -27,11 +27,16 @@ fn context(data: &Path, model: &str) -> AssessContext {
     }
 }
 
-/// A result with every wall-clock measurement taken out.
+/// A result with every wall-clock measurement taken out, and the model's `runtime` (the
+/// kernel set this CPU picked: `native-avx512`, `native-avx2-fma`, ...), which the numbers'
+/// tolerance covers.
 fn without_timing(v: &mut Value) {
     match v {
         Value::Object(map) => {
             map.remove("timing");
+            if let Some(Value::Object(model)) = map.get_mut("model") {
+                model.remove("runtime");
+            }
             map.values_mut().for_each(without_timing);
         }
         Value::Array(items) => items.iter_mut().for_each(without_timing),
