@@ -131,16 +131,23 @@ fn site_dto(s: &Site) -> SiteDto {
     ),
     security(("bearer" = []), ())
 )]
-pub async fn list_sites(State(state): State<AppState>) -> axum::Json<Vec<SiteDto>> {
-    let sites = &state.engine.ctx.sites;
-    axum::Json(
+pub async fn list_sites(
+    State(state): State<AppState>,
+) -> Result<axum::Json<Vec<SiteDto>>, ApiError> {
+    let sites = state.engine.ctx.sites.clone();
+    // Sites another replica built into a shared windfields folder are listed too.
+    let listed = tokio::task::spawn_blocking(move || {
+        sites.discover();
         sites
             .names()
             .iter()
             .filter_map(|n| sites.get(n))
             .map(|s| site_dto(&s))
-            .collect(),
-    )
+            .collect()
+    })
+    .await
+    .map_err(|e| ApiError::Internal(format!("site listing: {e}")))?;
+    Ok(axum::Json(listed))
 }
 
 fn site_name(name: Result<Path<String>, PathRejection>) -> Result<String, ApiError> {

@@ -66,23 +66,41 @@ impl SiteCatalog {
 
     /// The sites of a data directory plus every site folder (with a `site.json`) under
     /// `windfields_dir` (the repository's `windfields/`), which is also where
-    /// [`Self::site_dir`] puts new sites.
+    /// [`Self::site_dir`] puts new sites. Hidden folders (a build's `.building-*` staging
+    /// folder left by a crash) are not sites.
     pub fn load(data_dir: &Path, windfields_dir: &Path) -> Result<Self, CatalogError> {
         let mut cat = Self::load_data_dir(data_dir)?;
         cat.windfields_dir = Some(windfields_dir.to_path_buf());
-        let Ok(entries) = std::fs::read_dir(windfields_dir) else {
-            return Ok(cat);
-        };
-        let mut dirs: Vec<PathBuf> = entries
-            .filter_map(|e| e.ok().map(|e| e.path()))
-            .filter(|p| p.join("site.json").is_file())
-            .collect();
-        dirs.sort();
-        for dir in dirs {
+        for dir in site_folders(windfields_dir) {
             let site = load_dir(&dir)?;
             cat.insert(site, Some(dir));
         }
         Ok(cat)
+    }
+
+    /// Loads the site folders that appeared in the windfields folder since (built by another
+    /// process on a shared volume); a folder that does not load is logged and skipped. Returns
+    /// how many were added.
+    pub fn discover(&self) -> usize {
+        let Some(root) = self.windfields_dir.as_deref() else {
+            return 0;
+        };
+        let known: Vec<PathBuf> = self.read().values().filter_map(|e| e.dir.clone()).collect();
+        let mut added = 0;
+        for dir in site_folders(root)
+            .into_iter()
+            .filter(|d| !known.contains(d))
+        {
+            match load_dir(&dir) {
+                Ok(site) => {
+                    tracing::info!(site = %site.name, dir = %dir.display(), "site folder found and loaded");
+                    self.insert(site, Some(dir));
+                    added += 1;
+                }
+                Err(e) => tracing::warn!(error = %e, "site folder present but not loadable"),
+            }
+        }
+        added
     }
 
     /// Adds or replaces a site; `dir` is its folder, if it has one.
@@ -162,6 +180,23 @@ impl SiteCatalog {
     }
 }
 
+/// The folders under `root` with a `site.json`, hidden ones left out, sorted.
+fn site_folders(root: &Path) -> Vec<PathBuf> {
+    let Ok(entries) = std::fs::read_dir(root) else {
+        return Vec::new();
+    };
+    let mut dirs: Vec<PathBuf> = entries
+        .filter_map(|e| e.ok().map(|e| e.path()))
+        .filter(|p| {
+            !p.file_name()
+                .is_some_and(|n| n.to_string_lossy().starts_with('.'))
+        })
+        .filter(|p| p.join("site.json").is_file())
+        .collect();
+    dirs.sort();
+    dirs
+}
+
 fn load_dir(dir: &Path) -> Result<Site, CatalogError> {
     super::format::load_site_dir(dir).map_err(|e| CatalogError::Load {
         name: dir
@@ -180,26 +215,44 @@ mod tests {
         Path::new(env!("CARGO_MANIFEST_DIR")).join("windfields")
     }
 
+    fn copy_campus_into(dir: &Path) {
+        std::fs::create_dir_all(dir).unwrap();
+        for f in std::fs::read_dir(shipped().join("campus")).unwrap() {
+            let f = f.unwrap().path();
+            std::fs::copy(&f, dir.join(f.file_name().unwrap())).unwrap();
+        }
+    }
+
     #[test]
-    fn a_folder_written_after_loading_is_found_on_first_request() {
+    fn a_folder_written_after_loading_is_found_on_first_request_or_by_a_scan() {
         let dir = std::env::temp_dir().join(format!("catalog-{}", std::process::id()));
         let _ = std::fs::remove_dir_all(&dir);
         std::fs::create_dir_all(&dir).unwrap();
         let cat = SiteCatalog::load(&dir.join("no-data"), &dir).unwrap();
+        let scanning = SiteCatalog::load(&dir.join("no-data"), &dir).unwrap();
         assert!(cat.names().is_empty() && cat.get("campus").is_none());
         assert!(!cat.contains("campus"));
+        // A staging folder (a build that crashed before its rename) is no site.
+        copy_campus_into(&dir.join(".building-campus-1"));
+        assert_eq!(scanning.discover(), 0);
+        assert!(!cat.contains("campus") && cat.get("campus").is_none());
         // Another process writes the folder (as a build on a shared volume does).
         let copy = dir.join("campus");
-        std::fs::create_dir_all(&copy).unwrap();
-        for f in std::fs::read_dir(shipped().join("campus")).unwrap() {
-            let f = f.unwrap().path();
-            std::fs::copy(&f, copy.join(f.file_name().unwrap())).unwrap();
-        }
+        copy_campus_into(&copy);
         assert!(cat.contains("campus"));
         let site = cat.get("campus").expect("loaded on first request");
         assert_eq!(site.name, "campus");
         assert_eq!(cat.names(), ["campus"]);
         assert_eq!(cat.dir_of("campus"), Some(copy));
+        assert_eq!(scanning.discover(), 1);
+        assert_eq!(scanning.names(), ["campus"]);
+        assert_eq!(scanning.discover(), 0, "loaded once");
+        assert_eq!(
+            SiteCatalog::load(&dir.join("no-data"), &dir)
+                .unwrap()
+                .names(),
+            ["campus"]
+        );
         // Names that are not plain folder names never reach the file system.
         assert_eq!(cat.site_dir("../campus"), None);
         assert_eq!(cat.site_dir(""), None);
