@@ -84,9 +84,14 @@ pub struct ServeArgs {
     #[arg(long, env = "FLIGHTRISK_JOB_WORKERS")]
     pub job_workers: Option<usize>,
     /// Site builds (POST /v1/sites) this process runs at once, on workers of their own, each
-    /// about one core; 0: this process neither accepts nor runs them. Default 1.
+    /// taking about `site_build_cases` cores; 0: this process neither accepts nor runs them.
+    /// Default 1.
     #[arg(long, env = "FLIGHTRISK_MAX_CONCURRENT_SITE_BUILDS")]
     pub max_concurrent_site_builds: Option<usize>,
+    /// OpenFOAM cases (inlet directions) one site build runs at once, each about one core.
+    /// Default 1.
+    #[arg(long, env = "FLIGHTRISK_SITE_BUILD_CASES")]
+    pub site_build_cases: Option<usize>,
     /// Cells per inlet direction a site build may mesh (estimated before it starts; more
     /// gets 422). Default 1000000 (the Helsinki extract at 5 m meshes 264000).
     #[arg(long, env = "FLIGHTRISK_MAX_SITE_CELLS")]
@@ -173,6 +178,7 @@ pub struct ServerConfig {
     pub max_queued_jobs: usize,
     pub job_workers: usize,
     pub max_concurrent_site_builds: usize,
+    pub site_build_cases: usize,
     pub max_site_cells: usize,
     pub request_timeout_s: f64,
     pub body_timeout_s: f64,
@@ -207,6 +213,7 @@ impl Default for ServerConfig {
             max_queued_jobs: 100,
             job_workers: 1,
             max_concurrent_site_builds: 1,
+            site_build_cases: 1,
             max_site_cells: 1_000_000,
             request_timeout_s: 30.0,
             body_timeout_s: 30.0,
@@ -316,6 +323,7 @@ impl ServerConfig {
             max_queued_jobs: pick!(max_queued_jobs),
             job_workers: pick!(job_workers),
             max_concurrent_site_builds: pick!(max_concurrent_site_builds),
+            site_build_cases: pick!(site_build_cases),
             max_site_cells: pick!(max_site_cells),
             request_timeout_s: pick!(request_timeout_s),
             body_timeout_s: pick!(body_timeout_s),
@@ -343,6 +351,7 @@ impl ServerConfig {
             ("max_queued_jobs", self.max_queued_jobs),
             ("job_workers", self.job_workers),
             ("max_site_cells", self.max_site_cells),
+            ("site_build_cases", self.site_build_cases),
             ("db_pool_size", self.db_pool_size),
             ("max_connections", self.max_connections),
             ("max_uri_bytes", self.max_uri_bytes),

@@ -270,6 +270,7 @@ pub async fn start(
     let engine = Engine::new(ctx, config.threads)?;
     let site_builds = crate::jobs::SiteBuilds {
         max_concurrent: config.max_concurrent_site_builds,
+        cases_per_build: config.site_build_cases,
         work_dir: std::env::temp_dir().join("flightrisk-site-builds"),
     };
     let runner = JobRunner::new(store.clone(), engine.clone(), config.lease_s, site_builds);

@@ -1,5 +1,5 @@
-//! Site-build jobs: OpenFOAM over an operator's buildings, one inlet direction after another,
-//! on a thread of its own (the solver runs in child processes; the thread waits on them), so
+//! Site-build jobs: OpenFOAM over an operator's buildings, [`SiteBuilds::cases_per_build`]
+//! inlet directions at a time, from a thread of its own (the solver runs in child processes; the thread waits on them), so
 //! neither the async runtime nor the Monte Carlo pools wait for a build. Progress is the share
 //! of directions done; a dismissal or a shutdown kills the running solver within a fraction of
 //! a second. A build interrupted by a shutdown starts again from its first direction.
@@ -14,9 +14,10 @@ use std::sync::atomic::Ordering;
 /// How this process builds sites.
 #[derive(Debug, Clone)]
 pub struct SiteBuilds {
-    /// Builds this process runs at once, on workers of their own (each build runs one
-    /// OpenFOAM process at a time, so about one core).
+    /// Builds this process runs at once, on workers of their own.
     pub max_concurrent: usize,
+    /// Inlet directions one build runs at once (each one OpenFOAM process).
+    pub cases_per_build: usize,
     /// Where the cases of running builds are written (each deleted once sampled).
     pub work_dir: PathBuf,
 }
@@ -33,6 +34,7 @@ impl JobRunner {
         let catalog = self.engine.ctx.sites.clone();
         let work_dir = self.site_builds.work_dir.join(&job.id);
         let command = format!("POST /v1/sites (job {})", job.id);
+        let cases = self.site_builds.cases_per_build;
         let (cancel, progress) = (live.cancel.clone(), live.progress.clone());
         let (tx, rx) = tokio::sync::oneshot::channel();
         let span = tracing::Span::current();
@@ -56,8 +58,9 @@ impl JobRunner {
                         on_direction: &report,
                         keep_cases: false,
                     };
-                    let installed =
-                        crate::site_build::install(&spec, &catalog, &work_dir, &control, &command);
+                    let installed = crate::site_build::install(
+                        &spec, &catalog, &work_dir, cases, &control, &command,
+                    );
                     let _ = std::fs::remove_dir_all(&work_dir);
                     let installed = installed.map_err(|e| match e {
                         BuildError::Cancelled => UseCaseError::Cancelled,

@@ -123,13 +123,14 @@ pub struct Installed {
     pub wall_time_s: f64,
 }
 
-/// Builds `spec` (one OpenFOAM case at a time, cases deleted once sampled) into a hidden
-/// folder beside its place in the catalogue's windfields folder, moves it into place and adds
-/// the site to `catalog`. `work_dir` holds the cases meanwhile.
+/// Builds `spec` (`cases` OpenFOAM cases at a time) into a hidden folder beside its place in
+/// the catalogue's windfields folder, moves it into place and adds the site to `catalog`.
+/// `work_dir` holds the cases meanwhile.
 pub fn install(
     spec: &SiteSpec,
     catalog: &SiteCatalog,
     work_dir: &Path,
+    cases: usize,
     control: &BuildControl,
     command: &str,
 ) -> Result<Installed, BuildError> {
@@ -141,7 +142,7 @@ pub fn install(
     let parent = dir.parent().ok_or(BuildError::NoFolder)?;
     let staging = parent.join(format!(".building-{}-{}", spec.name, std::process::id()));
     let _ = std::fs::remove_dir_all(&staging);
-    let built = cfd::build_site(spec, work_dir, &staging, 1, command, control);
+    let built = cfd::build_site(spec, work_dir, &staging, cases, command, control);
     let manifest = match built {
         Ok(m) => m,
         Err(e) => {
