@@ -10,7 +10,7 @@ from pathlib import Path
 
 from flightrisk_client import Client
 from flightrisk_client.api.assessments import create_assessment
-from flightrisk_client.api.catalog import list_models, list_sites
+from flightrisk_client.api.catalog import create_site, get_site, get_wind_map, list_models, list_sites
 from flightrisk_client.api.jobs import (
     create_assessment_job,
     delete_job,
@@ -20,7 +20,7 @@ from flightrisk_client.api.jobs import (
 )
 from flightrisk_client.api.operations import healthz, metrics_text, readyz
 from flightrisk_client.api.sweeps import create_sweep
-from flightrisk_client.models import AssessmentRequest, SweepRequest
+from flightrisk_client.models import AssessmentRequest, SiteBuildRequest, SweepRequest
 
 root = Path(__file__).resolve().parent.parent
 client = Client(base_url=sys.argv[1], timeout=120)
@@ -65,8 +65,12 @@ sweep = {
     "mission": {"cruise_alt_m": 25.0, "band_m": 3.0, "planner": {"batch_size": 50, "max_batches": 10}},
 }
 sweep_job = call("create_sweep", create_sweep, 202, body=SweepRequest.from_dict(sweep))
+# A site from the GeoJSON example, with the seconds-long mesh (the server has OpenFOAM).
+buildings = json.loads((root / "examples/sites/campus-corner.geojson").read_text())
+build = {"name": "ci-corner", "buildings": {"format": "geojson", "content": buildings}, "tiny": True}
+site_job = call("create_site", create_site, 202, body=SiteBuildRequest.from_dict(build))
 
-for j in (job, sweep_job):
+for j in (job, sweep_job, site_job):
     deadline = time.time() + 300
     while True:
         status = call("get_job", get_job, 200, id=j.id)
@@ -76,6 +80,12 @@ for j in (job, sweep_job):
     assert status.status.value == "successful", status
     result = call("get_job_result", get_job_result, 200, id=j.id)
     assert result is not None
+
+site = call("get_site", get_site, 200, name="ci-corner")
+assert site.site.name == "ci-corner" and len(site.convergence) == 2, site
+png = get_wind_map.sync_detailed(client=client, name="ci-corner", height_m=10.0)
+assert png.status_code == 200 and png.content.startswith(b"\x89PNG"), (png.status_code, png.content[:100])
+called.add("get_wind_map")
 
 page = call("list_jobs", list_jobs, 200, limit=10)
 assert {job.id, sweep_job.id} <= {j.id for j in page.jobs}, page

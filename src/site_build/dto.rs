@@ -60,7 +60,7 @@ fn default_resolution() -> f64 {
 pub struct BuildingsDto {
     pub format: BuildingsFormatDto,
     /// The file's text; for `geojson` also the JSON document itself.
-    #[schema(value_type = Object)]
+    #[schema(schema_with = crate::assess::dto::schemas::buildings_content)]
     pub content: serde_json::Value,
 }
 

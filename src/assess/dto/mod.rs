@@ -988,10 +988,21 @@ pub(crate) mod schemas {
 
     /// A mission file's content: text, or JSON.
     pub fn mission_content() -> Schema {
+        text_or_json(
+            "The mission file's content: its text as a string (every format), or the JSON document itself (`qgc-plan`, `geojson`).",
+        )
+    }
+
+    /// A buildings file's content (`POST /v1/sites`).
+    pub fn buildings_content() -> Schema {
+        text_or_json(
+            "The buildings file's content: its text as a string (both formats), or the GeoJSON document itself.",
+        )
+    }
+
+    fn text_or_json(description: &str) -> Schema {
         OneOfBuilder::new()
-            .description(Some(
-                "The mission file's content: its text as a string (every format), or the JSON document itself (`qgc-plan`, `geojson`).",
-            ))
+            .description(Some(description))
             .item(ObjectBuilder::new().schema_type(Type::String))
             .item(ObjectBuilder::new().schema_type(Type::Object))
             .into()
