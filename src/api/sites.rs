@@ -234,8 +234,10 @@ fn convergence_of(d: &serde_json::Value) -> Option<DirectionConvergenceDto> {
 pub struct WindMapQuery {
     /// Inlet direction the wind comes from, degrees in [0, 360). Default: the site's inlet
     /// direction nearest 270 (westerly).
+    #[param(minimum = 0, exclusive_maximum = 360)]
     pub direction_from_deg: Option<f64>,
     /// Height above ground, m, in [0, 1000]. Default 20.
+    #[param(minimum = 0, maximum = 1000)]
     pub height_m: Option<f64>,
 }
 

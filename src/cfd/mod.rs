@@ -128,6 +128,13 @@ impl QualityFigures {
     }
 }
 
+/// The wind fields of a build missed [`QUALITY`]: what missed, in words.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[error("{}", misses.join("; "))]
+pub struct QualityMiss {
+    pub misses: Vec<String>,
+}
+
 /// How an own-area site is built.
 #[derive(Debug, Clone, PartialEq)]
 pub struct OwnSiteOptions {
@@ -242,8 +249,9 @@ pub fn own_site(
 /// mesh, split [`MeshSettings::box_level`] times inside the refinement box, minus the
 /// buildings' volume, plus the surface refinement's shell around every wall and roof
 /// ([`SURFACE_SHELL_CELLS`] cells deep). Within 4 % of the three committed sites' meshes.
+/// Allocates nothing per grid node, so it is safe on any request.
 pub fn estimated_cells(spec: &SiteSpec) -> usize {
-    let case = case_for(spec, 0.0);
+    let case = case_boxes(spec);
     let m = &spec.mesh;
     let volume =
         |lo: [f64; 3], hi: [f64; 3]| (0..3).map(|i| (hi[i] - lo[i]).max(0.0)).product::<f64>();
@@ -493,10 +501,18 @@ fn to_case([x, y]: [f64; 2], centre: [f64; 2], (c, s): (f64, f64)) -> [f64; 2] {
     [c * dx + s * dy, -s * dx + c * dy]
 }
 
-/// The case of one inlet direction.
-fn case_for(spec: &SiteSpec, from_deg: f64) -> CaseSpec {
-    let (r, centre) = site_circle(&spec.grid);
-    let rot = downwind(from_deg);
+/// A case's domain and refinement box, case frame, m: the same for every inlet direction.
+struct CaseBoxes {
+    domain_min: [f64; 3],
+    domain_max: [f64; 3],
+    refine_box_min: [f64; 3],
+    refine_box_max: [f64; 3],
+}
+
+/// The domain around the site's bounding circle (the margin upstream and to the sides, twice
+/// it downstream) and the refinement box around the circle, up to 1.3 times the top.
+fn case_boxes(spec: &SiteSpec) -> CaseBoxes {
+    let (r, _) = site_circle(&spec.grid);
     let m = &spec.mesh;
     let top = spec
         .buildings
@@ -505,6 +521,20 @@ fn case_for(spec: &SiteSpec, from_deg: f64) -> CaseSpec {
         .fold(0.0, f64::max)
         .max(spec.grid.node_m(0, 0, spec.grid.size[2] - 1)[2]);
     let half = r + m.margin_m;
+    CaseBoxes {
+        domain_min: [-half, -half, 0.0],
+        domain_max: [half + m.margin_m, half, m.domain_height_m],
+        refine_box_min: [-r - 10.0, -r - 10.0, 0.0],
+        refine_box_max: [r + 10.0, r + 10.0, 1.3 * top],
+    }
+}
+
+/// The case of one inlet direction.
+fn case_for(spec: &SiteSpec, from_deg: f64) -> CaseSpec {
+    let (_, centre) = site_circle(&spec.grid);
+    let rot = downwind(from_deg);
+    let m = &spec.mesh;
+    let boxes = case_boxes(spec);
     let mut sample_points = Vec::with_capacity(spec.grid.len());
     let [nx, ny, nz] = spec.grid.size;
     for k in 0..nz {
@@ -517,13 +547,13 @@ fn case_for(spec: &SiteSpec, from_deg: f64) -> CaseSpec {
         }
     }
     CaseSpec {
-        domain_min: [-half, -half, 0.0],
-        domain_max: [half + m.margin_m, half, m.domain_height_m],
+        domain_min: boxes.domain_min,
+        domain_max: boxes.domain_max,
         cell_m: m.cell_m,
         surface_level: m.surface_level,
         box_level: m.box_level,
-        refine_box_min: [-r - 10.0, -r - 10.0, 0.0],
-        refine_box_max: [r + 10.0, r + 10.0, 1.3 * top],
+        refine_box_min: boxes.refine_box_min,
+        refine_box_max: boxes.refine_box_max,
         buildings: spec
             .buildings
             .iter()
@@ -687,12 +717,15 @@ pub fn build_site(
     let quality = QualityFigures::of(&reports, fluid_nodes);
     let misses = quality.misses(&QUALITY);
     if spec.quality_gate && !misses.is_empty() {
-        anyhow::bail!(
-            "{}: the wind fields miss the quality gate: {} (cases kept in {})",
-            spec.name,
-            misses.join("; "),
-            work_dir.display()
-        );
+        let kept = if control.keep_cases {
+            format!(" (cases kept in {})", work_dir.display())
+        } else {
+            String::new()
+        };
+        return Err(anyhow::Error::new(QualityMiss { misses }).context(format!(
+            "{}: the wind fields miss the quality gate{kept}",
+            spec.name
+        )));
     }
     let provenance = serde_json::json!({
         "produced_by": "OpenFOAM v1912 (Debian openfoam): blockMesh, snappyHexMesh, simpleFoam (steady RANS, standard k-epsilon), atmBoundaryLayerInlet* conditions, sets/cloud sampling (cellPoint)",

@@ -68,6 +68,11 @@ impl JobRunner {
                             "name",
                             format!("a site named '{name}' exists already (built meanwhile)"),
                         ),
+                        // The client's to act on (a finer mesh), so its words are public.
+                        BuildError::Quality(miss) => UseCaseError::invalid(
+                            "resolution_m",
+                            format!("the wind fields miss the quality gate: {miss}"),
+                        ),
                         other => UseCaseError::Task(format!("site build: {other}")),
                     })?;
                     result_of(&spec, estimated_cells, &installed)

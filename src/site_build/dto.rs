@@ -299,6 +299,28 @@ mod tests {
         }
     }
 
+    /// Two sheds 22 km apart at 1 m: a grid of billions of nodes, which the estimate sizes
+    /// without allocating it (a server refuses it by the estimate, not by running out of
+    /// memory).
+    #[test]
+    fn a_huge_area_is_estimated_without_building_its_grid() {
+        let shed = |lon: f64| {
+            serde_json::json!({"type": "Feature", "properties": {"height": "6"}, "geometry": {
+                "type": "Polygon", "coordinates": [[[lon, 60.0], [lon + 0.0002, 60.0],
+                [lon + 0.0002, 60.0001], [lon, 60.0001], [lon, 60.0]]]}})
+        };
+        let r = request(serde_json::json!({
+            "name": "far", "resolution_m": 1.0,
+            "buildings": {"format": "geojson", "content": {"type": "FeatureCollection",
+                "features": [shed(24.0), shed(24.4)]}}
+        }));
+        let spec = r.spec().unwrap();
+        let nodes: usize = spec.grid.size.iter().product();
+        assert!(nodes > 1_000_000_000, "{nodes}");
+        let cells = crate::cfd::estimated_cells(&spec);
+        assert!(cells > 10_000_000_000, "{cells}");
+    }
+
     #[test]
     fn every_bad_field_is_named() {
         let base = serde_json::json!({

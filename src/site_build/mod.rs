@@ -109,10 +109,31 @@ pub enum BuildError {
     /// The catalogue has no windfields folder to write into.
     #[error("the service has no windfields folder to write sites into")]
     NoFolder,
-    /// OpenFOAM failed, the fields missed the quality gate, or the folder could not be
-    /// written or loaded.
+    /// The fields missed the quality gate (what missed, in words): the request's mesh cannot
+    /// resolve this area well enough.
+    #[error("the wind fields miss the quality gate: {0}")]
+    Quality(cfd::QualityMiss),
+    /// OpenFOAM failed, or the folder could not be written or loaded.
     #[error("{0:#}")]
     Failed(anyhow::Error),
+}
+
+/// What a failed [`cfd::build_site`] means for the caller: a cancel (the flag, or a killed
+/// step), the quality gate missed (the client's to act on), or a failure of the machinery.
+fn classify(e: anyhow::Error, cancelled: bool) -> BuildError {
+    let killed = e.chain().any(|c| {
+        matches!(
+            c.downcast_ref::<cfd::openfoam::CaseError>(),
+            Some(cfd::openfoam::CaseError::Cancelled)
+        )
+    });
+    if cancelled || killed {
+        return BuildError::Cancelled;
+    }
+    match e.chain().find_map(|c| c.downcast_ref::<cfd::QualityMiss>()) {
+        Some(miss) => BuildError::Quality(miss.clone()),
+        None => BuildError::Failed(e),
+    }
 }
 
 /// What [`install`] did.
@@ -147,18 +168,8 @@ pub fn install(
         Ok(m) => m,
         Err(e) => {
             let _ = std::fs::remove_dir_all(&staging);
-            let cancelled = control.cancel.load(std::sync::atomic::Ordering::Relaxed)
-                || e.chain().any(|c| {
-                    matches!(
-                        c.downcast_ref::<cfd::openfoam::CaseError>(),
-                        Some(cfd::openfoam::CaseError::Cancelled)
-                    )
-                });
-            return Err(if cancelled {
-                BuildError::Cancelled
-            } else {
-                BuildError::Failed(e)
-            });
+            let cancelled = control.cancel.load(std::sync::atomic::Ordering::Relaxed);
+            return Err(classify(e, cancelled));
         }
     };
     // rename(2) onto an existing non-empty folder fails: of two builds of one name, the
@@ -200,6 +211,27 @@ mod tests {
             resolution_m,
             tiny: false,
         }
+    }
+
+    #[test]
+    fn a_failed_build_is_told_apart_by_its_cause() {
+        let miss = || {
+            anyhow::Error::new(cfd::QualityMiss {
+                misses: vec!["relative divergence 0.200 (at most 0.05)".into()],
+            })
+            .context("x: the wind fields miss the quality gate")
+        };
+        let e = classify(miss(), false);
+        assert!(
+            matches!(&e, BuildError::Quality(m) if m.misses.len() == 1),
+            "{e}"
+        );
+        assert!(e.to_string().contains("relative divergence 0.200"), "{e}");
+        assert!(matches!(classify(miss(), true), BuildError::Cancelled));
+        let killed = anyhow::Error::new(cfd::openfoam::CaseError::Cancelled).context("90 deg");
+        assert!(matches!(classify(killed, false), BuildError::Cancelled));
+        let crashed = anyhow::anyhow!("snappyHexMesh failed").context("0 deg");
+        assert!(matches!(classify(crashed, false), BuildError::Failed(_)));
     }
 
     #[test]
