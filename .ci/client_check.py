@@ -27,13 +27,13 @@ client = Client(base_url=sys.argv[1], timeout=120)
 called = set()
 
 
-def call(name, module, expected, **kwargs):
+def call(operation, module, expected, **kwargs):
     """One operation: the status it must answer and the parsed body."""
     r = module.sync_detailed(client=client, **kwargs)
-    assert r.status_code == expected, (name, r.status_code, r.content[:500])
-    if r.parsed is None and expected != 204 and name != "metrics_text":
-        raise AssertionError(f"{name}: the generated client did not parse {r.content[:300]!r}")
-    called.add(name)
+    assert r.status_code == expected, (operation, r.status_code, r.content[:500])
+    if r.parsed is None and expected != 204 and operation != "metrics_text":
+        raise AssertionError(f"{operation}: the generated client did not parse {r.content[:300]!r}")
+    called.add(operation)
     return r.parsed
 
 
