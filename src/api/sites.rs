@@ -71,7 +71,8 @@ pub struct SiteDetailDto {
     /// site without a folder (the data directory's hawkins map).
     #[schema(value_type = Option<Object>)]
     pub manifest: Option<serde_json::Value>,
-    /// The worst figures over the inlet directions, for sites this service's CFD built.
+    /// The worst figures over the inlet directions, for sites this service's CFD built
+    /// (recorded at the build, or computed from the manifest's per-direction reports).
     pub quality: Option<QualityDto>,
     /// Per inlet direction, for sites this service's CFD built.
     pub convergence: Vec<DirectionConvergenceDto>,
@@ -188,19 +189,24 @@ pub async fn get_site(
 ) -> Result<axum::Json<SiteDetailDto>, ApiError> {
     let site = find(&state, site_name(name)?).await?;
     let dir = state.engine.ctx.sites.dir_of(&site.name);
-    let manifest = match dir {
+    let (manifest, quality) = match dir {
         Some(dir) => tokio::task::spawn_blocking(move || {
             let text = std::fs::read_to_string(dir.join("site.json"))?;
-            serde_json::from_str::<serde_json::Value>(&text).map_err(std::io::Error::other)
+            let manifest: serde_json::Value =
+                serde_json::from_str(&text).map_err(std::io::Error::other)?;
+            let quality = crate::cfd::QualityFigures::of_site_dir(&dir).map(|q| QualityDto {
+                max_residual: q.max_residual,
+                max_relative_divergence: q.max_relative_divergence,
+                max_unresolved_share: q.max_unresolved_share,
+            });
+            Ok::<_, std::io::Error>((Some(manifest), quality))
         })
         .await
         .map_err(|e| ApiError::Internal(format!("manifest read: {e}")))?
-        .map(Some)
         .map_err(|e| ApiError::Internal(format!("site.json of '{}': {e}", site.name)))?,
-        None => None,
+        None => (None, None),
     };
     let provenance = manifest.as_ref().map(|m| &m["provenance"]);
-    let quality = provenance.and_then(|p| serde_json::from_value(p["quality"].clone()).ok());
     let convergence = provenance
         .and_then(|p| p["directions"].as_array())
         .map(|d| d.iter().filter_map(convergence_of).collect())

@@ -85,6 +85,22 @@ pub struct QualityFigures {
 }
 
 impl QualityFigures {
+    /// The figures of a site folder this pipeline built: as its build recorded them, or, for
+    /// folders built before the gate existed (campus, city), computed the same way from its
+    /// per-direction reports and obstacle mask. `None` for folders from elsewhere.
+    pub fn of_site_dir(dir: &Path) -> Option<Self> {
+        let text = std::fs::read_to_string(dir.join("site.json")).ok()?;
+        let m: SiteManifest = serde_json::from_str(&text).ok()?;
+        if let Ok(recorded) = serde_json::from_value(m.provenance["quality"].clone()) {
+            return Some(recorded);
+        }
+        let reports: Vec<DirectionReport> =
+            serde_json::from_value(m.provenance["directions"].clone()).ok()?;
+        let mask = crate::site::format::read_obstacle_mask(dir, &m).ok()?;
+        let fluid = mask.iter().filter(|&&v| v == 0).count();
+        Some(Self::of(&reports, fluid))
+    }
+
     fn of(reports: &[DirectionReport], fluid_nodes: usize) -> Self {
         let worst = |f: &dyn Fn(&DirectionReport) -> f64| {
             reports.iter().map(f).fold(0.0, |a: f64, b| a.max(b))
@@ -941,6 +957,26 @@ mod tests {
         let m = fig(0.05, 0.014, 0.003).misses(&QUALITY);
         assert!(m.len() == 1 && m[0].contains("not converged"), "{m:?}");
         assert_eq!(fig(1e-3, 0.2, 0.1).misses(&QUALITY).len(), 2);
+    }
+
+    #[test]
+    fn the_committed_sites_have_their_quality_figures() {
+        let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("windfields");
+        for name in ["campus", "city", "helsinki-erottaja"] {
+            let q = QualityFigures::of_site_dir(&root.join(name)).unwrap();
+            assert!(q.misses(&QUALITY).is_empty(), "{name}: {q:?}");
+            assert!(
+                q.max_residual > 1e-5 && q.max_relative_divergence > 1e-4,
+                "{name}: {q:?}"
+            );
+        }
+        // City's unresolved nodes (79 to 118 of 39,366): the computed share.
+        let city = QualityFigures::of_site_dir(&root.join("city")).unwrap();
+        assert!(
+            (city.max_unresolved_share - 118.0 / 39_366.0).abs() < 2e-3,
+            "{city:?}"
+        );
+        assert!(QualityFigures::of_site_dir(&root.join("nowhere")).is_none());
     }
 
     #[test]

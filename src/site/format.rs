@@ -295,6 +295,12 @@ pub fn write_site_dir(
     Ok(m)
 }
 
+/// The obstacle mask of a site folder (1 inside a building), x fastest.
+pub fn read_obstacle_mask(dir: &Path, m: &SiteManifest) -> Result<Vec<u8>, FormatError> {
+    let [nx, ny, nz] = m.grid.size;
+    read_npy(&dir.join(&m.obstacle_mask_file), &[nz, ny, nx])
+}
+
 /// Loads `dir/site.json` and everything it names.
 pub fn load_site_dir(dir: &Path) -> Result<Site, FormatError> {
     let manifest_path = dir.join("site.json");
