@@ -143,6 +143,19 @@ fn solvers_under(dir: &Path) -> Vec<(u32, String)> {
         .collect()
 }
 
+/// Waits until OpenFOAM processes run under `dir` (`running`) or none do, within `secs`.
+async fn wait_for_solvers(dir: &Path, running: bool, secs: u64, what: &str) {
+    let deadline = Instant::now() + Duration::from_secs(secs);
+    while solvers_under(dir).is_empty() == running {
+        assert!(
+            Instant::now() < deadline,
+            "{what}: {:?}",
+            solvers_under(dir)
+        );
+        tokio::time::sleep(Duration::from_millis(50)).await;
+    }
+}
+
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn a_site_built_through_the_api_serves_assessments_without_restart() {
     if !openfoam() {
@@ -390,14 +403,7 @@ async fn builds_wait_for_their_slot_and_a_cancel_kills_the_solver() {
     );
     let work = std::env::temp_dir().join("flightrisk-site-builds").join(a);
     // Running, with a solver process in its case folder.
-    let deadline = Instant::now() + Duration::from_secs(60);
-    while solvers_under(&work).is_empty() {
-        assert!(
-            Instant::now() < deadline,
-            "no OpenFOAM process appeared for the first build"
-        );
-        tokio::time::sleep(Duration::from_millis(100)).await;
-    }
+    wait_for_solvers(&work, true, 60, "no OpenFOAM process for the first build").await;
     assert_eq!(app.status(a).await["status"], "running");
     // One build slot: the second waits, while the general worker still runs other jobs.
     let job: Value = app
@@ -429,33 +435,17 @@ async fn builds_wait_for_their_slot_and_a_cancel_kills_the_solver() {
         .await
         .unwrap();
     assert!(resp.status().is_success(), "{}", resp.status());
-    let killed_by = Instant::now() + Duration::from_secs(5);
-    while !solvers_under(&work).is_empty() {
-        assert!(
-            Instant::now() < killed_by,
-            "solver still running: {:?}",
-            solvers_under(&work)
-        );
-        tokio::time::sleep(Duration::from_millis(50)).await;
-    }
+    wait_for_solvers(&work, false, 5, "solver still running").await;
     assert_eq!(app.status(a).await["status"], "dismissed");
     // The second takes the slot; cancel it too once its solver runs.
     let work_b = std::env::temp_dir().join("flightrisk-site-builds").join(b);
-    let deadline = Instant::now() + Duration::from_secs(60);
-    while solvers_under(&work_b).is_empty() {
-        assert!(Instant::now() < deadline, "the second build did not start");
-        tokio::time::sleep(Duration::from_millis(100)).await;
-    }
+    wait_for_solvers(&work_b, true, 60, "the second build did not start").await;
     app.client
         .delete(format!("{}/v1/jobs/{b}", app.base))
         .send()
         .await
         .unwrap();
-    let killed_by = Instant::now() + Duration::from_secs(5);
-    while !solvers_under(&work_b).is_empty() {
-        assert!(Instant::now() < killed_by, "second solver still running");
-        tokio::time::sleep(Duration::from_millis(50)).await;
-    }
+    wait_for_solvers(&work_b, false, 5, "second solver still running").await;
     // Give the build threads a moment to clean up after the kill.
     let clean_by = Instant::now() + Duration::from_secs(5);
     while work.exists() || work_b.exists() {

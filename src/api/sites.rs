@@ -194,11 +194,10 @@ pub async fn get_site(
             let text = std::fs::read_to_string(dir.join("site.json"))?;
             let manifest: serde_json::Value =
                 serde_json::from_str(&text).map_err(std::io::Error::other)?;
-            let quality = crate::cfd::QualityFigures::of_site_dir(&dir).map(|q| QualityDto {
-                max_residual: q.max_residual,
-                max_relative_divergence: q.max_relative_divergence,
-                max_unresolved_share: q.max_unresolved_share,
-            });
+            let quality = serde_json::from_value(manifest.clone())
+                .ok()
+                .and_then(|m| crate::cfd::QualityFigures::of_site(&dir, &m))
+                .map(QualityDto::from);
             Ok::<_, std::io::Error>((Some(manifest), quality))
         })
         .await

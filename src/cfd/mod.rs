@@ -85,18 +85,17 @@ pub struct QualityFigures {
 }
 
 impl QualityFigures {
-    /// The figures of a site folder this pipeline built: as its build recorded them, or, for
-    /// folders built before the gate existed (campus, city), computed the same way from its
-    /// per-direction reports and obstacle mask. `None` for folders from elsewhere.
-    pub fn of_site_dir(dir: &Path) -> Option<Self> {
-        let text = std::fs::read_to_string(dir.join("site.json")).ok()?;
-        let m: SiteManifest = serde_json::from_str(&text).ok()?;
+    /// The figures of a site folder this pipeline built, from its manifest `m`: as its build
+    /// recorded them, or, for folders built before the gate existed (campus, city), computed
+    /// the same way from the per-direction reports and the folder's obstacle mask. `None` for
+    /// folders from elsewhere.
+    pub fn of_site(dir: &Path, m: &SiteManifest) -> Option<Self> {
         if let Ok(recorded) = serde_json::from_value(m.provenance["quality"].clone()) {
             return Some(recorded);
         }
         let reports: Vec<DirectionReport> =
             serde_json::from_value(m.provenance["directions"].clone()).ok()?;
-        let mask = crate::site::format::read_obstacle_mask(dir, &m).ok()?;
+        let mask = crate::site::format::read_obstacle_mask(dir, m).ok()?;
         let fluid = mask.iter().filter(|&&v| v == 0).count();
         Some(Self::of(&reports, fluid))
     }
@@ -677,7 +676,7 @@ pub fn build_site(
                     if stop() {
                         return;
                     }
-                    match run_direction(spec, from, &mask, work_dir, control, &failed) {
+                    match run_direction(spec, from, &mask, work_dir, &stop, control.keep_cases) {
                         Ok((r, data)) => {
                             eprintln!(
                                 "{}: {from:5.1} deg done: {} cells, {} iterations{}, {:.0} s",
@@ -769,14 +768,14 @@ pub fn build_site(
 }
 
 /// One direction's case, run; its report and the field on the site grid (ENU, x fastest).
-/// Stops when the caller cancels or another direction `failed`.
+/// Stops soon after `stop()` turns true (the caller cancelled, or another direction failed).
 fn run_direction(
     spec: &SiteSpec,
     from_deg: f64,
     mask: &[u8],
     work_dir: &Path,
-    control: &BuildControl,
-    failed: &AtomicBool,
+    stop: &dyn Fn() -> bool,
+    keep_cases: bool,
 ) -> anyhow::Result<(DirectionReport, Vec<[f32; 3]>)> {
     let case = case_for(spec, from_deg);
     let dir = work_dir.join(format!("{}-{:03}", spec.name, from_deg.round() as i64));
@@ -784,9 +783,8 @@ fn run_direction(
         std::fs::remove_dir_all(&dir)?;
     }
     case.write(&dir)?;
-    let stop = || control.cancel.load(Ordering::Relaxed) || failed.load(Ordering::Relaxed);
-    let outcome = openfoam::run_case(&case, &dir, &stop);
-    if !control.keep_cases || matches!(outcome, Err(openfoam::CaseError::Cancelled)) {
+    let outcome = openfoam::run_case(&case, &dir, stop);
+    if !keep_cases || matches!(outcome, Err(openfoam::CaseError::Cancelled)) {
         let _ = std::fs::remove_dir_all(&dir);
     }
     let (report, samples) = outcome?;
@@ -962,8 +960,12 @@ mod tests {
     #[test]
     fn the_committed_sites_have_their_quality_figures() {
         let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("windfields");
+        let of_site_dir = |dir: &Path| {
+            let text = std::fs::read_to_string(dir.join("site.json")).ok()?;
+            QualityFigures::of_site(dir, &serde_json::from_str(&text).ok()?)
+        };
         for name in ["campus", "city", "helsinki-erottaja"] {
-            let q = QualityFigures::of_site_dir(&root.join(name)).unwrap();
+            let q = of_site_dir(&root.join(name)).unwrap();
             assert!(q.misses(&QUALITY).is_empty(), "{name}: {q:?}");
             assert!(
                 q.max_residual > 1e-5 && q.max_relative_divergence > 1e-4,
@@ -971,12 +973,12 @@ mod tests {
             );
         }
         // City's unresolved nodes (79 to 118 of 39,366): the computed share.
-        let city = QualityFigures::of_site_dir(&root.join("city")).unwrap();
+        let city = of_site_dir(&root.join("city")).unwrap();
         assert!(
             (city.max_unresolved_share - 118.0 / 39_366.0).abs() < 2e-3,
             "{city:?}"
         );
-        assert!(QualityFigures::of_site_dir(&root.join("nowhere")).is_none());
+        assert!(of_site_dir(&root.join("nowhere")).is_none());
     }
 
     #[test]

@@ -42,45 +42,24 @@ impl JobRunner {
             .name(format!("site-build-{}", &job.id[..job.id.len().min(8)]))
             .spawn(move || {
                 let _entered = span.enter();
-                let built = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
-                    // Validated again: the catalogue may have gained the name since.
-                    let spec = req.spec().map_err(UseCaseError::Invalid)?;
-                    let estimated_cells = crate::cfd::estimated_cells(&spec);
+                let run = || {
                     let report = |done: usize, total: usize| {
                         tracing::info!(done, total, "inlet direction done");
-                        progress.store(
-                            (done as f64 / total.max(1) as f64).to_bits(),
-                            Ordering::Relaxed,
-                        );
+                        let share = done as f64 / total.max(1) as f64;
+                        progress.store(share.to_bits(), Ordering::Relaxed);
                     };
                     let control = BuildControl {
                         cancel: &cancel,
                         on_direction: &report,
                         keep_cases: false,
                     };
-                    let installed = crate::site_build::install(
-                        &spec, &catalog, &work_dir, cases, &control, &command,
-                    );
+                    let built = build(&req, &catalog, &work_dir, cases, &control, &command);
                     let _ = std::fs::remove_dir_all(&work_dir);
-                    let installed = installed.map_err(|e| match e {
-                        BuildError::Cancelled => UseCaseError::Cancelled,
-                        BuildError::Exists(name) => UseCaseError::invalid(
-                            "name",
-                            format!("a site named '{name}' exists already (built meanwhile)"),
-                        ),
-                        // The client's to act on (a finer mesh), so its words are public.
-                        BuildError::Quality(miss) => UseCaseError::invalid(
-                            "resolution_m",
-                            format!("the wind fields miss the quality gate: {miss}"),
-                        ),
-                        other => UseCaseError::Task(format!("site build: {other}")),
-                    })?;
-                    result_of(&spec, estimated_cells, &installed)
-                }));
-                let _ =
-                    tx.send(built.unwrap_or_else(|_| {
-                        Err(UseCaseError::Task("the site build panicked".into()))
-                    }));
+                    built
+                };
+                let built = std::panic::catch_unwind(std::panic::AssertUnwindSafe(run))
+                    .unwrap_or_else(|_| Err(UseCaseError::Task("the site build panicked".into())));
+                let _ = tx.send(built);
             })
             .map_err(|e| UseCaseError::Task(format!("cannot start the build thread: {e}")))?;
         let outcome = self
@@ -92,6 +71,35 @@ impl JobRunner {
         tracing::info!(site = %result.site, cells = result.cells, wall_time_s = result.wall_time_s, "site built and serving");
         serde_json::to_string(&result).map_err(UseCaseError::stored("site build result"))
     }
+}
+
+/// Validates the request again (the catalogue may have gained the name since), builds and
+/// installs the site; the job's result.
+fn build(
+    req: &SiteBuildRequest,
+    catalog: &crate::site::SiteCatalog,
+    work_dir: &std::path::Path,
+    cases: usize,
+    control: &BuildControl,
+    command: &str,
+) -> Result<SiteBuildResult, UseCaseError> {
+    let spec = req.spec().map_err(UseCaseError::Invalid)?;
+    let estimated_cells = crate::cfd::estimated_cells(&spec);
+    let installed = crate::site_build::install(&spec, catalog, work_dir, cases, control, command)
+        .map_err(|e| match e {
+        BuildError::Cancelled => UseCaseError::Cancelled,
+        BuildError::Exists(name) => UseCaseError::invalid(
+            "name",
+            format!("a site named '{name}' exists already (built meanwhile)"),
+        ),
+        // The client's to act on (a finer mesh), so its words are public.
+        BuildError::Quality(miss) => UseCaseError::invalid(
+            "resolution_m",
+            format!("the wind fields miss the quality gate: {miss}"),
+        ),
+        other => UseCaseError::Task(format!("site build: {other}")),
+    })?;
+    result_of(&spec, estimated_cells, &installed)
 }
 
 /// The job's result from what the build wrote.
@@ -107,14 +115,14 @@ fn result_of(
             .max()
             .unwrap_or(0) as usize
     });
-    let quality: dto::QualityDto = serde_json::from_value(provenance["quality"].clone())
-        .map_err(UseCaseError::stored("site quality figures"))?;
+    let quality = crate::cfd::QualityFigures::of_site(&installed.dir, &installed.manifest)
+        .ok_or_else(|| UseCaseError::Inconsistent("a built site without quality figures".into()))?;
     Ok(SiteBuildResult {
         site: spec.name.clone(),
         inlet_directions_from_deg: spec.directions_from_deg.clone(),
         cells,
         estimated_cells,
-        quality,
+        quality: quality.into(),
         quality_gate_applied: spec.quality_gate,
         import: serde_json::to_value(&spec.import).unwrap_or_default(),
         wall_time_s: (installed.wall_time_s * 10.0).round() / 10.0,

@@ -115,6 +115,16 @@ pub struct QualityDto {
     pub max_unresolved_share: f64,
 }
 
+impl From<crate::cfd::QualityFigures> for QualityDto {
+    fn from(q: crate::cfd::QualityFigures) -> Self {
+        Self {
+            max_residual: q.max_residual,
+            max_relative_divergence: q.max_relative_divergence,
+            max_unresolved_share: q.max_unresolved_share,
+        }
+    }
+}
+
 /// What a finished `site_build` job made.
 #[derive(Debug, Clone, Serialize, Deserialize, ToSchema)]
 pub struct SiteBuildResult {
