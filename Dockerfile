@@ -12,7 +12,7 @@ COPY Cargo.toml Cargo.lock ./
 COPY src ./src
 COPY benches ./benches
 COPY examples ./examples
-RUN cargo build --release --locked --no-default-features --bin flightrisk
+RUN cargo build --release --locked --bin flightrisk
 
 FROM debian:bookworm-slim
 # Unpinned on purpose: bookworm-slim's ca-certificates and curl take security updates.
