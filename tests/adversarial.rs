@@ -5,6 +5,7 @@
 
 mod common;
 
+use common::{LIVENESS_S, solvers_under};
 use flightrisk::store::postgres::{execute_once, url_with_schema};
 use serde_json::{Value, json};
 use std::path::{Path, PathBuf};
@@ -43,9 +44,22 @@ impl Server {
     /// Starts a process on `db` (a path or a URL) and waits until it is ready; its log is
     /// [`Server::log_path`].
     async fn start_on(data: &Path, db: &std::ffi::OsStr, extra: &[&str]) -> Server {
+        Self::start_with(data, db, extra, |_| {}).await
+    }
+
+    /// [`Server::start_on`], with `prepare` adding to the command first (its environment,
+    /// options before `serve`).
+    async fn start_with(
+        data: &Path,
+        db: &std::ffi::OsStr,
+        extra: &[&str],
+        prepare: impl FnOnce(&mut Command),
+    ) -> Server {
         let port = free_port();
         let log = std::fs::File::create(Self::log_path(port)).unwrap();
-        let child = Command::new(env!("CARGO_BIN_EXE_flightrisk"))
+        let mut command = Command::new(env!("CARGO_BIN_EXE_flightrisk"));
+        prepare(&mut command);
+        let child = command
             .arg("--data-dir")
             .arg(data)
             .args([
@@ -68,7 +82,7 @@ impl Server {
             base: format!("http://127.0.0.1:{port}"),
             client: reqwest::Client::new(),
         };
-        let deadline = Instant::now() + Duration::from_secs(120);
+        let deadline = Instant::now() + Duration::from_secs(LIVENESS_S);
         loop {
             let ready = server
                 .client
@@ -358,6 +372,87 @@ async fn sigkill_during_a_job_and_a_sweep_loses_nothing() {
     let _ = std::fs::remove_file(db);
 }
 
+/// Waits until OpenFOAM processes work under `dir` (`running`) or none do.
+async fn wait_for_solvers(dir: &Path, running: bool, what: &str) {
+    let deadline = Instant::now() + Duration::from_secs(LIVENESS_S);
+    while solvers_under(dir).is_empty() == running {
+        assert!(
+            Instant::now() < deadline,
+            "{what}: {:?}",
+            solvers_under(dir)
+        );
+        tokio::time::sleep(Duration::from_millis(50)).await;
+    }
+}
+
+/// SIGKILL of a server mid site-build takes its solver with it (the solver once ran on as an
+/// orphan, beside the next attempt's, in the same case folder). The next server deletes the
+/// dead attempt's folder and runs its own attempt in a folder of its own.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_killed_server_leaves_no_solver_running() {
+    if !common::openfoam() {
+        return;
+    }
+    let data = common::data_path();
+    let db = temp_path("solver.sqlite");
+    // The server's temporary folder (its case folders) and sites folder are the test's own.
+    let tmp = temp_path("solver-tmp");
+    let sites = temp_path("solver-sites");
+    for d in [&tmp, &sites] {
+        let _ = std::fs::remove_dir_all(d);
+        std::fs::create_dir_all(d).unwrap();
+    }
+    let start = || {
+        Server::start_with(&data, db.as_os_str(), &["--lease-s", "2"], |c| {
+            c.env("TMPDIR", &tmp).arg("--windfields-dir").arg(&sites);
+        })
+    };
+    let server = start().await;
+    let osm = std::fs::read_to_string(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/examples/sites/helsinki-erottaja.osm"
+    ))
+    .unwrap();
+    let build = json!({"name": "killed", "buildings": {"format": "osm", "content": osm}});
+    let job: Value = server.post("/v1/sites", &build).await.json().await.unwrap();
+    let id = job["id"].as_str().unwrap().to_string();
+    let cases = tmp.join("flightrisk-site-builds").join(&id);
+    wait_for_solvers(
+        &cases.join("attempt-1"),
+        true,
+        "no solver for the first attempt",
+    )
+    .await;
+    server.sigkill();
+    wait_for_solvers(&cases, false, "a solver outlived its server").await;
+    // The next server takes the job over once its lease has run out, in a new folder.
+    let server = start().await;
+    assert!(
+        !cases.join("attempt-1").exists(),
+        "the dead attempt's case folder is still there"
+    );
+    wait_for_solvers(
+        &cases.join("attempt-2"),
+        true,
+        "no solver for the second attempt",
+    )
+    .await;
+    let status = server.get(&format!("/v1/jobs/{id}")).await;
+    assert_eq!(status["attempts"], 2, "{status}");
+    let dismissed = server
+        .client
+        .delete(format!("{}/v1/jobs/{id}", server.base))
+        .send()
+        .await
+        .unwrap();
+    assert_eq!(dismissed.status(), 200);
+    wait_for_solvers(&cases, false, "the dismissed build's solver").await;
+    drop(server);
+    let _ = std::fs::remove_dir_all(&tmp);
+    let _ = std::fs::remove_dir_all(&sites);
+    let _ = std::fs::remove_file(db);
+}
+
 /// Two processes on one SQLite file, 240 submissions at once across both: each is accepted
 /// (202) or refused with a status to retry (429 or 503, with Retry-After), never a 500 (5 of
 /// 480 once got `database is locked`); every accepted job is seen by both and finishes.
@@ -594,7 +689,9 @@ async fn assessment_jobs_spread_over_replicas_survive_a_kill() {
     };
     let other = (holder + 1) % 3;
     // The holder writes its progress to the store twice a second; the others read it there.
-    let seen_elsewhere = replicas[other].wait_for(&long_id, running, 10).await;
+    let seen_elsewhere = replicas[other]
+        .wait_for(&long_id, running, LIVENESS_S)
+        .await;
     assert!(
         running(&seen_elsewhere),
         "progress on another replica: {seen_elsewhere}"
@@ -606,7 +703,7 @@ async fn assessment_jobs_spread_over_replicas_survive_a_kill() {
         .await
         .unwrap();
     assert_eq!(cancelled.status(), 200);
-    let deadline = Instant::now() + Duration::from_secs(10);
+    let deadline = Instant::now() + Duration::from_secs(LIVENESS_S);
     while !replicas[holder].log().contains("job dismissed") {
         assert!(
             Instant::now() < deadline,
@@ -627,7 +724,7 @@ async fn assessment_jobs_spread_over_replicas_survive_a_kill() {
         ids.push(job["id"].as_str().unwrap().to_string());
     }
     // Kill a replica while it holds one of them.
-    let deadline = Instant::now() + Duration::from_secs(120);
+    let deadline = Instant::now() + Duration::from_secs(LIVENESS_S);
     let victim = 'found: loop {
         for id in &ids {
             let job = store.get(id).await.unwrap().unwrap();
@@ -741,7 +838,7 @@ async fn readiness_follows_postgres_and_recovers() {
     };
     assert_eq!(ready().await, 200);
     relay.cut();
-    let deadline = Instant::now() + Duration::from_secs(10);
+    let deadline = Instant::now() + Duration::from_secs(LIVENESS_S);
     while ready().await != 503 {
         assert!(
             Instant::now() < deadline,
@@ -754,7 +851,7 @@ async fn readiness_follows_postgres_and_recovers() {
     assert_eq!(refused.status(), 503);
     assert!(refused.headers().contains_key("retry-after"));
     relay.restore();
-    let deadline = Instant::now() + Duration::from_secs(20);
+    let deadline = Instant::now() + Duration::from_secs(LIVENESS_S);
     while ready().await != 200 {
         assert!(
             Instant::now() < deadline,

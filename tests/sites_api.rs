@@ -3,6 +3,9 @@
 //! cancel that kills the running OpenFOAM solver. The builds need OpenFOAM (Debian's
 //! `openfoam`): without it the build tests say they skipped, and fail under `CI=true`.
 
+mod common;
+
+use common::{LIVENESS_S, openfoam, solvers_under};
 use flightrisk::api;
 use flightrisk::assess::AssessContext;
 use flightrisk::config::ServerConfig;
@@ -90,19 +93,6 @@ impl App {
     }
 }
 
-/// Whether OpenFOAM is here; says it skipped otherwise, and fails under `CI=true`.
-fn openfoam() -> bool {
-    if flightrisk::cfd::openfoam::available() {
-        return true;
-    }
-    assert!(
-        std::env::var("CI").map_or(true, |v| v != "true"),
-        "OpenFOAM missing (required with CI=true): apt-get install openfoam"
-    );
-    eprintln!("SKIPPED: OpenFOAM is not installed (apt-get install openfoam)");
-    false
-}
-
 fn helsinki_build(name: &str, tiny: bool) -> Value {
     let root = Path::new(env!("CARGO_MANIFEST_DIR"));
     let osm = std::fs::read_to_string(root.join("examples/sites/helsinki-erottaja.osm")).unwrap();
@@ -124,22 +114,6 @@ fn error_fields(p: &Value) -> Vec<String> {
         .unwrap()
         .iter()
         .map(|e| e["field"].as_str().unwrap().to_string())
-        .collect()
-}
-
-/// The OpenFOAM processes (by name) whose working directory lies under `dir`.
-fn solvers_under(dir: &Path) -> Vec<(u32, String)> {
-    let names = ["blockMesh", "snappyHexMesh", "checkMesh", "simpleFoam"];
-    std::fs::read_dir("/proc")
-        .unwrap()
-        .filter_map(|e| {
-            let path = e.ok()?.path();
-            let pid: u32 = path.file_name()?.to_str()?.parse().ok()?;
-            let comm = std::fs::read_to_string(path.join("comm")).ok()?;
-            let cwd = std::fs::read_link(path.join("cwd")).ok()?;
-            let comm = comm.trim().to_string();
-            (names.contains(&comm.as_str()) && cwd.starts_with(dir)).then_some((pid, comm))
-        })
         .collect()
 }
 
@@ -403,7 +377,13 @@ async fn builds_wait_for_their_slot_and_a_cancel_kills_the_solver() {
     );
     let work = std::env::temp_dir().join("flightrisk-site-builds").join(a);
     // Running, with a solver process in its case folder.
-    wait_for_solvers(&work, true, 60, "no OpenFOAM process for the first build").await;
+    wait_for_solvers(
+        &work,
+        true,
+        LIVENESS_S,
+        "no OpenFOAM process for the first build",
+    )
+    .await;
     assert_eq!(app.status(a).await["status"], "running");
     // One build slot: the second waits, while the general worker still runs other jobs.
     let job: Value = app
@@ -419,7 +399,7 @@ async fn builds_wait_for_their_slot_and_a_cancel_kills_the_solver() {
         .wait_for(
             job["id"].as_str().unwrap(),
             |s| s["status"] == "successful",
-            60,
+            LIVENESS_S,
         )
         .await;
     assert_eq!(
@@ -435,19 +415,19 @@ async fn builds_wait_for_their_slot_and_a_cancel_kills_the_solver() {
         .await
         .unwrap();
     assert!(resp.status().is_success(), "{}", resp.status());
-    wait_for_solvers(&work, false, 5, "solver still running").await;
+    wait_for_solvers(&work, false, LIVENESS_S, "solver still running").await;
     assert_eq!(app.status(a).await["status"], "dismissed");
     // The second takes the slot; cancel it too once its solver runs.
     let work_b = std::env::temp_dir().join("flightrisk-site-builds").join(b);
-    wait_for_solvers(&work_b, true, 60, "the second build did not start").await;
+    wait_for_solvers(&work_b, true, LIVENESS_S, "the second build did not start").await;
     app.client
         .delete(format!("{}/v1/jobs/{b}", app.base))
         .send()
         .await
         .unwrap();
-    wait_for_solvers(&work_b, false, 5, "second solver still running").await;
-    // Give the build threads a moment to clean up after the kill.
-    let clean_by = Instant::now() + Duration::from_secs(5);
+    wait_for_solvers(&work_b, false, LIVENESS_S, "second solver still running").await;
+    // The build threads clean up after the kill.
+    let clean_by = Instant::now() + Duration::from_secs(LIVENESS_S);
     while work.exists() || work_b.exists() {
         assert!(Instant::now() < clean_by, "case folders left behind");
         tokio::time::sleep(Duration::from_millis(50)).await;

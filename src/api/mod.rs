@@ -273,6 +273,16 @@ pub async fn start(
         cases_per_build: config.site_build_cases,
         work_dir: std::env::temp_dir().join("flightrisk-site-builds"),
     };
+    let stale = site_builds.clone();
+    let cleaned = tokio::task::spawn_blocking(move || stale.clean_stale())
+        .await
+        .unwrap_or(0);
+    if cleaned > 0 {
+        tracing::warn!(
+            cleaned,
+            "deleted site-build cases of servers that died mid-build"
+        );
+    }
     let runner = JobRunner::new(store.clone(), engine.clone(), config.lease_s, site_builds);
     let workers = runner.spawn_workers(config.job_workers);
     let leases = runner.spawn_lease_keeper();

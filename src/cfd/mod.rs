@@ -9,6 +9,7 @@
 
 pub mod openfoam;
 pub mod plot;
+pub mod process;
 
 use crate::geometry::Prism;
 use crate::math::{GeoOrigin, bearing_to_enu_unit};

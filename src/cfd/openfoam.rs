@@ -395,33 +395,29 @@ fn foam_env() -> Result<String, CaseError> {
 }
 
 /// Runs one OpenFOAM application in `dir`, its output in `dir/log.APP`. The shell `exec`s the
-/// application, so the child is the solver itself: it is killed within [`CANCEL_POLL`] of
-/// `stop()` turning true, and no orphan keeps a core busy.
+/// application, so the child is the solver itself, started by [`super::process::spawn_step`]:
+/// its group is killed within [`CANCEL_POLL`] of `stop()` turning true, and it dies with the
+/// server, so no orphan keeps a core busy.
 fn run_step(
     dir: &Path,
     env: &str,
     app: &str,
     stop: &dyn Fn() -> bool,
 ) -> Result<String, CaseError> {
-    let log = dir.join(format!(
-        "log.{}",
-        app.split_whitespace().next().unwrap_or(app)
-    ));
-    let mut child = Command::new("bash")
-        .arg("-c")
-        .arg(format!(
-            "{env}; cd '{}' && exec {app} > '{}' 2>&1",
-            dir.display(),
-            log.display()
-        ))
-        .spawn()?;
+    let log_name = format!("log.{}", app.split_whitespace().next().unwrap_or(app));
+    let log = dir.join(&log_name);
+    let mut child = super::process::spawn_step(
+        Command::new("bash")
+            .arg("-c")
+            .arg(format!("{env}; exec {app} > '{log_name}' 2>&1"))
+            .current_dir(dir),
+    )?;
     let status = loop {
         if let Some(status) = child.try_wait()? {
             break status;
         }
         if stop() {
-            let _ = child.kill();
-            let _ = child.wait();
+            super::process::kill_step(&mut child);
             return Err(CaseError::Cancelled);
         }
         std::thread::sleep(CANCEL_POLL);

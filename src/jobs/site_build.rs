@@ -8,7 +8,7 @@ use super::{JobRunner, Live, UseCaseError};
 use crate::cfd::BuildControl;
 use crate::site_build::{BuildError, SiteBuildRequest, SiteBuildResult, dto};
 use crate::store::JobRecord;
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::sync::atomic::Ordering;
 
 /// How this process builds sites.
@@ -18,8 +18,93 @@ pub struct SiteBuilds {
     pub max_concurrent: usize,
     /// Inlet directions one build runs at once (each one OpenFOAM process).
     pub cases_per_build: usize,
-    /// Where the cases of running builds are written (each deleted once sampled).
+    /// Where the cases of running builds are written (each deleted once sampled): one folder
+    /// per job, in it one per attempt (`attempt-N/`) beside the lock that names the server
+    /// running it (`attempt-N.lock`), so two attempts never share a case folder.
     pub work_dir: PathBuf,
+}
+
+/// What an attempt's lock file says: the server process that runs it.
+#[derive(serde::Serialize, serde::Deserialize)]
+struct AttemptLock {
+    pid: u32,
+    owner: String,
+    attempt: i64,
+}
+
+impl SiteBuilds {
+    /// Claims the case folder of this attempt of `job` for this process: the lock first, then
+    /// the empty folder.
+    fn claim_attempt(&self, job: &JobRecord, owner: &str) -> std::io::Result<PathBuf> {
+        let job_dir = self.work_dir.join(&job.id);
+        std::fs::create_dir_all(&job_dir)?;
+        let name = format!("attempt-{}", job.attempts);
+        let lock = AttemptLock {
+            pid: std::process::id(),
+            owner: owner.to_string(),
+            attempt: job.attempts,
+        };
+        std::fs::write(
+            job_dir.join(format!("{name}.lock")),
+            serde_json::to_vec(&lock).map_err(std::io::Error::other)?,
+        )?;
+        let dir = job_dir.join(name);
+        if dir.exists() {
+            std::fs::remove_dir_all(&dir)?;
+        }
+        std::fs::create_dir(&dir)?;
+        Ok(dir)
+    }
+
+    /// Deletes an attempt's folder and lock, and the job's folder once empty.
+    fn release_attempt(dir: &Path) {
+        let _ = std::fs::remove_dir_all(dir);
+        let _ = std::fs::remove_file(dir.with_extension("lock"));
+        if let Some(job_dir) = dir.parent() {
+            let _ = std::fs::remove_dir(job_dir);
+        }
+    }
+
+    /// Cleans up after servers that died mid-build (SIGKILL, OOM): every attempt whose lock
+    /// names a process that is gone, and every job folder without a lock (left by a version
+    /// before the locks), loses the solvers still working in it and is deleted. Attempts of
+    /// live servers, this one included, are left alone. Returns the folders deleted.
+    pub fn clean_stale(&self) -> usize {
+        let Ok(jobs) = std::fs::read_dir(&self.work_dir) else {
+            return 0;
+        };
+        let mut cleaned = 0;
+        for job_dir in jobs
+            .filter_map(|e| Some(e.ok()?.path()))
+            .filter(|p| p.is_dir())
+        {
+            let locks: Vec<PathBuf> = std::fs::read_dir(&job_dir)
+                .into_iter()
+                .flatten()
+                .filter_map(|e| Some(e.ok()?.path()))
+                .filter(|p| p.extension().is_some_and(|x| x == "lock"))
+                .collect();
+            if locks.is_empty() {
+                crate::cfd::process::kill_processes_under(&job_dir);
+                cleaned += usize::from(std::fs::remove_dir_all(&job_dir).is_ok());
+                continue;
+            }
+            for lock in locks {
+                let holder = std::fs::read(&lock)
+                    .ok()
+                    .and_then(|b| serde_json::from_slice::<AttemptLock>(&b).ok());
+                if holder.is_some_and(|h| crate::cfd::process::alive(h.pid)) {
+                    continue;
+                }
+                let dir = lock.with_extension("");
+                crate::cfd::process::kill_processes_under(&dir);
+                tracing::warn!(dir = %dir.display(), "deleting a dead server's site-build case");
+                Self::release_attempt(&dir);
+                cleaned += 1;
+            }
+        }
+        cleaned
+    }
 }
 
 impl JobRunner {
@@ -32,7 +117,12 @@ impl JobRunner {
         let req: SiteBuildRequest = serde_json::from_str(&job.request)
             .map_err(UseCaseError::stored("site build request"))?;
         let catalog = self.engine.ctx.sites.clone();
-        let work_dir = self.site_builds.work_dir.join(&job.id);
+        let work_dir = self
+            .site_builds
+            .claim_attempt(job, &self.owner)
+            .map_err(|e| {
+                UseCaseError::Task(format!("cannot create the build's case folder: {e}"))
+            })?;
         let command = format!("POST /v1/sites (job {})", job.id);
         let cases = self.site_builds.cases_per_build;
         let (cancel, progress) = (live.cancel.clone(), live.progress.clone());
@@ -54,7 +144,7 @@ impl JobRunner {
                         keep_cases: false,
                     };
                     let built = build(&req, &catalog, &work_dir, cases, &control, &command);
-                    let _ = std::fs::remove_dir_all(&work_dir);
+                    SiteBuilds::release_attempt(&work_dir);
                     built
                 };
                 let built = std::panic::catch_unwind(std::panic::AssertUnwindSafe(run))

@@ -4,7 +4,12 @@
 
 pub mod still_air;
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
+
+/// The bound on a wait for a state that small work reaches (a job claimed, a slot freed, a
+/// solver gone): long enough for a debug build on one loaded core, so that only a hang fails
+/// it. Tests bound waits, never assert how fast something was.
+pub const LIVENESS_S: u64 = 300;
 
 /// Where the shared data folder is, present or not: for tests that use it when it is there and
 /// need only the shipped sites and models otherwise.
@@ -33,4 +38,26 @@ pub fn data_dir() -> Option<PathBuf> {
         dir.display()
     );
     None
+}
+
+/// The OpenFOAM processes (by name) whose working directory lies under `dir`.
+pub fn solvers_under(dir: &Path) -> Vec<(u32, String)> {
+    let names = ["blockMesh", "snappyHexMesh", "checkMesh", "simpleFoam"];
+    flightrisk::cfd::process::processes_under(dir)
+        .into_iter()
+        .filter(|(_, comm)| names.contains(&comm.as_str()))
+        .collect()
+}
+
+/// Whether OpenFOAM is here; says it skipped otherwise, and fails under `CI=true`.
+pub fn openfoam() -> bool {
+    if flightrisk::cfd::openfoam::available() {
+        return true;
+    }
+    assert!(
+        std::env::var("CI").map_or(true, |v| v != "true"),
+        "OpenFOAM missing (required with CI=true): apt-get install openfoam"
+    );
+    eprintln!("SKIPPED: OpenFOAM is not installed (apt-get install openfoam)");
+    false
 }
