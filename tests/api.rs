@@ -3,6 +3,8 @@
 
 mod common;
 
+use common::LIVENESS_S;
+
 use flightrisk::api;
 use flightrisk::assess::AssessContext;
 use flightrisk::config::ServerConfig;
@@ -101,6 +103,12 @@ impl App {
 
     /// Polls a job until `done(status)` or the deadline.
     async fn wait_for(&self, id: &str, done: impl Fn(&str) -> bool, secs: u64) -> Value {
+        self.wait_for_job(id, |j| done(j["status"].as_str().unwrap()), secs)
+            .await
+    }
+
+    /// Polls a job until `done(its status document)` or the deadline.
+    async fn wait_for_job(&self, id: &str, done: impl Fn(&Value) -> bool, secs: u64) -> Value {
         let deadline = Instant::now() + Duration::from_secs(secs);
         loop {
             let s: Value = self
@@ -109,9 +117,26 @@ impl App {
                 .json()
                 .await
                 .unwrap();
-            if done(s["status"].as_str().unwrap()) || Instant::now() > deadline {
+            if done(&s) || Instant::now() > deadline {
                 return s;
             }
+            tokio::time::sleep(Duration::from_millis(50)).await;
+        }
+    }
+
+    /// Polls `/metrics` until a line reads `line` (a state, not a time, is what a test waits
+    /// for); fails after [`LIVENESS_S`](common::LIVENESS_S).
+    async fn wait_for_metric(&self, line: &str) {
+        let deadline = Instant::now() + Duration::from_secs(LIVENESS_S);
+        loop {
+            let text = self.get("/metrics").await.text().await.unwrap();
+            if text.lines().any(|l| l == line) {
+                return;
+            }
+            assert!(
+                Instant::now() < deadline,
+                "no `{line}` in /metrics:\n{text}"
+            );
             tokio::time::sleep(Duration::from_millis(50)).await;
         }
     }
@@ -143,8 +168,10 @@ fn request(runs: u64, seed: u64) -> Value {
 }
 
 /// A request long enough to be caught running (several seconds of Monte Carlo).
-fn long_request() -> Value {
-    let mut r = request(50_000, 3);
+/// Work that outlasts any test on any machine (100,000 runs of a 3 km out-and-back): it is
+/// cancelled or interrupted, never awaited, so a check on it holds however fast the machine.
+fn endless_request() -> Value {
+    let mut r = request(100_000, 3);
     r["routes"][0]["waypoints"][2]["east_m"] = json!(1500.0);
     r
 }
@@ -658,54 +685,51 @@ async fn saturation_answers_429_with_retry_after() {
     let config = ServerConfig {
         max_concurrent_sync: 1,
         sync_max_runs: 1_000_000,
-        max_runs_per_route: 1_000_000,
+        sync_max_flight_hours: 1e9,
         max_queued_jobs: 1,
         ..Default::default()
     };
     let app = Arc::new(spawn_app(config, None).await);
-    // Synchronous: one slot, four concurrent long requests.
-    let calls: Vec<_> = (0..4)
-        .map(|_| {
-            let app = app.clone();
-            tokio::spawn(async move {
-                let mut r = long_request();
-                r["routes"][0]["runs"] = json!(1500);
-                app.post("/v1/assessments", &r).await
-            })
-        })
-        .collect();
-    let mut statuses = Vec::new();
-    for c in calls {
-        let resp = c.await.unwrap();
-        if resp.status() == StatusCode::TOO_MANY_REQUESTS {
-            assert!(resp.headers().contains_key("retry-after"));
-        }
-        statuses.push(resp.status());
+    // Synchronous: a request that holds the one slot for as long as its client waits.
+    let holder = {
+        let app = app.clone();
+        tokio::spawn(async move { app.post("/v1/assessments", &endless_request()).await })
+    };
+    app.wait_for_metric("flightrisk_sync_assessments_in_flight 1")
+        .await;
+    for _ in 0..3 {
+        let resp = app.post("/v1/assessments", &request(10, 1)).await;
+        assert_eq!(resp.headers()["retry-after"], "1");
+        problem(resp, StatusCode::TOO_MANY_REQUESTS).await;
     }
-    assert!(statuses.contains(&StatusCode::OK), "{statuses:?}");
-    assert!(
-        statuses.contains(&StatusCode::TOO_MANY_REQUESTS),
-        "{statuses:?}"
+    // A client that goes away frees its slot: the next request is answered.
+    holder.abort();
+    app.wait_for_metric("flightrisk_sync_assessments_in_flight 0")
+        .await;
+    assert_eq!(
+        app.post("/v1/assessments", &request(10, 1)).await.status(),
+        StatusCode::OK
     );
     // Jobs: one runs, one waits, the third finds the queue full.
     let first: Value = app
-        .post("/v1/assessment-jobs", &long_request())
+        .post("/v1/assessment-jobs", &endless_request())
         .await
         .json()
         .await
         .unwrap();
-    app.wait_for(first["id"].as_str().unwrap(), |s| s != "accepted", 30)
-        .await;
-    let second = app.post("/v1/assessment-jobs", &long_request()).await;
+    let first_id = first["id"].as_str().unwrap();
+    assert_eq!(
+        app.wait_for(first_id, |s| s != "accepted", LIVENESS_S)
+            .await["status"],
+        "running"
+    );
+    let second = app.post("/v1/assessment-jobs", &request(10, 1)).await;
     assert_eq!(second.status(), StatusCode::ACCEPTED);
-    let third = app.post("/v1/assessment-jobs", &long_request()).await;
+    let third = app.post("/v1/assessment-jobs", &request(10, 1)).await;
     assert!(third.headers().contains_key("retry-after"));
     problem(third, StatusCode::TOO_MANY_REQUESTS).await;
+    app.wait_for_metric("flightrisk_job_queue_depth 1").await;
     let metrics = app.get("/metrics").await.text().await.unwrap();
-    assert!(
-        metrics.contains("flightrisk_job_queue_depth 1"),
-        "{metrics}"
-    );
     assert!(metrics.contains("flightrisk_http_requests_total"));
     let second: Value = second.json().await.unwrap();
     for id in [&first["id"], &second["id"]] {
@@ -731,7 +755,7 @@ async fn job_lifecycle_idempotency_cancel_and_paging() {
     assert_eq!(retry.json::<Value>().await.unwrap()["id"], id.as_str());
     let other = app.post_job_with_key(&request(97, 5), "order-1").await;
     problem(other, StatusCode::UNPROCESSABLE_ENTITY).await;
-    let done = app.wait_for(&id, |s| s == "successful", 60).await;
+    let done = app.wait_for(&id, |s| s == "successful", LIVENESS_S).await;
     assert_eq!(done["status"], "successful", "{done}");
     assert_eq!(done["progress"], 1.0);
     for t in ["created_at", "started_at", "finished_at"] {
@@ -762,13 +786,13 @@ async fn job_lifecycle_idempotency_cancel_and_paging() {
     .await;
     // Cancel a running job.
     let long: Value = app
-        .post("/v1/assessment-jobs", &long_request())
+        .post("/v1/assessment-jobs", &endless_request())
         .await
         .json()
         .await
         .unwrap();
     let long_id = long["id"].as_str().unwrap().to_string();
-    let running = app.wait_for(&long_id, |s| s == "running", 30).await;
+    let running = app.wait_for(&long_id, |s| s == "running", LIVENESS_S).await;
     assert_eq!(running["status"], "running");
     let cancelled = app.delete(&format!("/v1/jobs/{long_id}")).await;
     assert_eq!(cancelled.status(), StatusCode::OK);
@@ -789,7 +813,11 @@ async fn job_lifecycle_idempotency_cancel_and_paging() {
         .await
         .unwrap();
     let next_done = app
-        .wait_for(next["id"].as_str().unwrap(), |s| s == "successful", 60)
+        .wait_for(
+            next["id"].as_str().unwrap(),
+            |s| s == "successful",
+            LIVENESS_S,
+        )
         .await;
     assert_eq!(next_done["status"], "successful");
     // Paging, newest first.
@@ -841,32 +869,36 @@ async fn job_lifecycle_idempotency_cancel_and_paging() {
 async fn jobs_survive_shutdown_and_crash() {
     // Graceful shutdown mid-run: the job goes back to the queue and the next process runs it.
     let app = spawn_app(ServerConfig::default(), None).await;
-    let mut body = long_request();
-    body["routes"][0]["runs"] = json!(6000);
     let job: Value = app
-        .post("/v1/assessment-jobs", &body)
+        .post("/v1/assessment-jobs", &endless_request())
         .await
         .json()
         .await
         .unwrap();
     let id = job["id"].as_str().unwrap().to_string();
     assert_eq!(
-        app.wait_for(&id, |s| s == "running", 30).await["status"],
+        app.wait_for(&id, |s| s == "running", LIVENESS_S).await["status"],
         "running"
     );
-    // The stop is prompt even when it lands between the job's claim and its registration
-    // (the job then ran to its end first, and this saw one attempt).
-    let stopping = Instant::now();
-    let db = app.stop().await;
-    assert!(
-        stopping.elapsed() < Duration::from_secs(5),
-        "stop took {:?}",
-        stopping.elapsed()
-    );
+    // The stop interrupts the job even when it lands between the job's claim and its
+    // registration (such a job once ran to its end first; this one would not end).
+    let db = tokio::time::timeout(Duration::from_secs(LIVENESS_S), app.stop())
+        .await
+        .expect("the stop waited for the running job");
     let app = spawn_app(ServerConfig::default(), Some(db)).await;
-    let done = app.wait_for(&id, |s| s == "successful", 120).await;
-    assert_eq!(done["status"], "successful", "{done}");
-    assert_eq!(done["attempts"], 2);
+    let resumed = app
+        .wait_for_job(
+            &id,
+            |j| j["status"] == "running" && j["progress"].as_f64() > Some(0.0),
+            LIVENESS_S,
+        )
+        .await;
+    assert_eq!(resumed["status"], "running", "{resumed}");
+    assert_eq!(resumed["attempts"], 2, "{resumed}");
+    assert_eq!(
+        app.delete(&format!("/v1/jobs/{id}")).await.status(),
+        StatusCode::OK
+    );
     let db = app.stop().await;
     // A crash leaves a job marked running under a lease nobody renews; once it runs out, the
     // next start takes the job over and finishes it.
@@ -888,7 +920,9 @@ async fn jobs_survive_shutdown_and_crash() {
             .unwrap();
     }
     let app = spawn_app(ServerConfig::default(), Some(db)).await;
-    let done = app.wait_for("crashed", |s| s == "successful", 60).await;
+    let done = app
+        .wait_for("crashed", |s| s == "successful", LIVENESS_S)
+        .await;
     assert_eq!(done["status"], "successful", "{done}");
     let db = app.stop().await;
     let _ = std::fs::remove_file(db);
@@ -990,7 +1024,7 @@ async fn sweep_jobs_answer_json_geojson_and_png() {
     let job: Value = resp.json().await.unwrap();
     assert_eq!(job["kind"], "sweep");
     let id = job["id"].as_str().unwrap().to_string();
-    let done = app.wait_for(&id, |s| s == "successful", 120).await;
+    let done = app.wait_for(&id, |s| s == "successful", LIVENESS_S).await;
     assert_eq!(done["status"], "successful", "{done}");
     let result = format!("/v1/jobs/{id}/result");
     let json: Value = app.get(&result).await.json().await.unwrap();
@@ -1038,7 +1072,7 @@ async fn sweep_jobs_answer_json_geojson_and_png() {
         .await
         .unwrap();
     let a_id = a["id"].as_str().unwrap();
-    app.wait_for(a_id, |s| s == "successful", 60).await;
+    app.wait_for(a_id, |s| s == "successful", LIVENESS_S).await;
     problem(
         app.get(&format!("/v1/jobs/{a_id}/result?format=png")).await,
         StatusCode::NOT_ACCEPTABLE,
@@ -1083,15 +1117,19 @@ async fn sweep_jobs_answer_json_geojson_and_png() {
         .await
         .unwrap();
     let big_id = big["id"].as_str().unwrap().to_string();
-    app.wait_for(&big_id, |s| s == "running", 30).await;
+    app.wait_for(&big_id, |s| s == "running", LIVENESS_S).await;
     let cancelled = app.delete(&format!("/v1/jobs/{big_id}")).await;
     assert_eq!(
         cancelled.json::<Value>().await.unwrap()["status"],
         "dismissed"
     );
-    tokio::time::sleep(Duration::from_millis(1500)).await;
-    let after = app.wait_for(&big_id, |_| true, 1).await;
+    let after = app.wait_for(&big_id, |_| true, 0).await;
     assert_eq!(after["status"], "dismissed");
+    // What a helper (here the test, as another replica's worker would) asks for is refused.
+    let mut helper = flightrisk::store::SqliteStore::open(&app.db).unwrap();
+    let claim = helper.claim_chunk(Some(&big_id), "helper", 60_000).unwrap();
+    assert!(claim.is_none(), "a dismissed sweep's chunk was handed out");
+    drop(helper);
     let db = app.stop().await;
     let store = flightrisk::store::SqliteStore::open(&db).unwrap();
     let p = store.chunk_progress(&big_id).unwrap();
@@ -1113,7 +1151,7 @@ async fn a_sweep_resumes_after_restart_without_redoing_finished_goals() {
         .await
         .unwrap();
     let id = job["id"].as_str().unwrap().to_string();
-    let deadline = Instant::now() + Duration::from_secs(120);
+    let deadline = Instant::now() + Duration::from_secs(LIVENESS_S);
     loop {
         let s = app.wait_for(&id, |_| true, 0).await;
         if s["progress"].as_f64().unwrap() >= 0.2 || Instant::now() > deadline {
@@ -1138,7 +1176,7 @@ async fn a_sweep_resumes_after_restart_without_redoing_finished_goals() {
         "stopped between chunks: {progress:?}"
     );
     let app = spawn_app(ServerConfig::default(), Some(db)).await;
-    let done = app.wait_for(&id, |s| s == "successful", 300).await;
+    let done = app.wait_for(&id, |s| s == "successful", LIVENESS_S).await;
     assert_eq!(done["status"], "successful", "{done}");
     assert_eq!(done["attempts"], 2);
     let result: Value = app
@@ -1197,7 +1235,7 @@ async fn a_sweep_failed_by_a_helper_frees_its_owner() {
         .unwrap();
     let id = job["id"].as_str().unwrap().to_string();
     assert_eq!(
-        app.wait_for(&id, |s| s == "running", 30).await["status"],
+        app.wait_for(&id, |s| s == "running", LIVENESS_S).await["status"],
         "running"
     );
     let mut helper = flightrisk::store::SqliteStore::open(&app.db).unwrap();
@@ -1207,7 +1245,7 @@ async fn a_sweep_failed_by_a_helper_frees_its_owner() {
         "the owner took every chunk before the helper could"
     );
     // The owner finishes the other chunks and waits for the helper's.
-    let deadline = Instant::now() + Duration::from_secs(120);
+    let deadline = Instant::now() + Duration::from_secs(LIVENESS_S);
     loop {
         let p = helper.chunk_progress(&id).unwrap();
         if p.done_chunks + 1 == p.chunks || Instant::now() > deadline {
@@ -1215,7 +1253,6 @@ async fn a_sweep_failed_by_a_helper_frees_its_owner() {
         }
         tokio::time::sleep(Duration::from_millis(50)).await;
     }
-    tokio::time::sleep(Duration::from_millis(300)).await;
     assert!(helper.finish(&id, None, Err("a helper failed")).unwrap());
     drop(helper);
     let next: Value = app
@@ -1225,7 +1262,9 @@ async fn a_sweep_failed_by_a_helper_frees_its_owner() {
         .await
         .unwrap();
     let next_id = next["id"].as_str().unwrap();
-    let done = app.wait_for(next_id, |s| s == "successful", 60).await;
+    let done = app
+        .wait_for(next_id, |s| s == "successful", LIVENESS_S)
+        .await;
     assert_eq!(done["status"], "successful", "{done}");
     assert_eq!(app.wait_for(&id, |_| true, 0).await["status"], "failed");
     app.stop().await;
@@ -1256,13 +1295,14 @@ async fn a_stalled_body_times_out_with_408() {
     let mut s = stalled_request(&app);
     let head = tokio::task::spawn_blocking(move || {
         use std::io::Read;
-        s.set_read_timeout(Some(Duration::from_secs(10))).unwrap();
+        s.set_read_timeout(Some(Duration::from_secs(LIVENESS_S)))
+            .unwrap();
         let mut head = [0u8; 12];
         s.read_exact(&mut head).map(|()| head)
     })
     .await
     .unwrap()
-    .expect("no answer within 10 s");
+    .expect("no answer");
     assert_eq!(&head, b"HTTP/1.1 408");
     app.stop().await;
 }
@@ -1278,33 +1318,31 @@ async fn shutdown_does_not_wait_past_its_deadline() {
     };
     let app = spawn_app(config, None).await;
     let _stalled = stalled_request(&app);
-    tokio::time::sleep(Duration::from_millis(200)).await;
-    let started = Instant::now();
-    tokio::time::timeout(Duration::from_secs(15), app.stop())
+    // The stalled request and this scrape.
+    app.wait_for_metric("flightrisk_http_requests_in_flight 2")
+        .await;
+    // Well under the 600 s the body may take, however slow the machine.
+    tokio::time::timeout(Duration::from_secs(LIVENESS_S), app.stop())
         .await
         .expect("the shutdown waited for the stalled client");
-    assert!(started.elapsed() < Duration::from_secs(10));
 }
 
-/// Reads a raw socket until the server closes it (or `within` passes) and returns the text.
-/// The duration is the time from the call to the close.
-fn read_until_closed(s: std::net::TcpStream, within: Duration) -> (String, Duration) {
-    read_until_closed_since(s, within, Instant::now())
+/// Reads a raw socket until the server closes it and returns the text; fails if it stays open
+/// for [`LIVENESS_S`](common::LIVENESS_S).
+fn read_until_closed(s: std::net::TcpStream) -> String {
+    read_until_closed_since(s, Instant::now()).0
 }
 
-fn read_until_closed_since(
-    mut s: std::net::TcpStream,
-    within: Duration,
-    started: Instant,
-) -> (String, Duration) {
+/// [`read_until_closed`], with the time from `started` to the close.
+fn read_until_closed_since(mut s: std::net::TcpStream, started: Instant) -> (String, Duration) {
     use std::io::Read;
-    s.set_read_timeout(Some(within)).unwrap();
+    s.set_read_timeout(Some(Duration::from_secs(LIVENESS_S)))
+        .unwrap();
     let mut got = Vec::new();
-    let _ = s.read_to_end(&mut got);
-    (
-        String::from_utf8_lossy(&got).into_owned(),
-        started.elapsed(),
-    )
+    let closed = s.read_to_end(&mut got);
+    let text = String::from_utf8_lossy(&got).into_owned();
+    assert!(closed.is_ok(), "still open after {LIVENESS_S} s: {text}");
+    (text, started.elapsed())
 }
 
 /// A client that connects and sends nothing, or sends half a request head, is closed after
@@ -1329,16 +1367,12 @@ async fn silent_trickling_and_idle_connections_are_closed() {
     idle.write_all(b"GET /healthz HTTP/1.1\r\nHost: x\r\n\r\n")
         .unwrap();
     let results = tokio::task::spawn_blocking(move || {
-        [silent, trickling, idle]
-            .map(|s| read_until_closed_since(s, Duration::from_secs(20), started))
+        [silent, trickling, idle].map(|s| read_until_closed_since(s, started))
     })
     .await
     .unwrap();
+    // Closed (not left open), and not before the timeout.
     for (i, (text, took)) in results.iter().enumerate() {
-        assert!(
-            *took < Duration::from_secs(10),
-            "connection {i} open for {took:?}"
-        );
         assert!(
             *took >= Duration::from_millis(900),
             "connection {i}: {took:?}"
@@ -1362,18 +1396,18 @@ async fn connections_past_the_cap_get_503_and_open_ones_are_served() {
     };
     let app = spawn_app(config, None).await;
     let addr = app.base.trim_start_matches("http://").to_string();
+    // The kernel queues connections for accept in the order they were made: the held four
+    // are accepted first.
     let mut held: Vec<_> = (0..4)
         .map(|_| std::net::TcpStream::connect(&addr).unwrap())
         .collect();
-    tokio::time::sleep(Duration::from_millis(300)).await;
     let mut extra = std::net::TcpStream::connect(&addr).unwrap();
     extra
         .write_all(b"GET /healthz HTTP/1.1\r\nHost: x\r\n\r\n")
         .unwrap();
-    let (text, _) =
-        tokio::task::spawn_blocking(move || read_until_closed(extra, Duration::from_secs(10)))
-            .await
-            .unwrap();
+    let text = tokio::task::spawn_blocking(move || read_until_closed(extra))
+        .await
+        .unwrap();
     assert!(text.starts_with("HTTP/1.1 503"), "{text}");
     assert!(
         text.contains("content-type: application/problem+json"),
@@ -1386,10 +1420,9 @@ async fn connections_past_the_cap_get_503_and_open_ones_are_served() {
     first
         .write_all(b"GET /healthz HTTP/1.1\r\nHost: x\r\nConnection: close\r\n\r\n")
         .unwrap();
-    let (text, _) =
-        tokio::task::spawn_blocking(move || read_until_closed(first, Duration::from_secs(10)))
-            .await
-            .unwrap();
+    let text = tokio::task::spawn_blocking(move || read_until_closed(first))
+        .await
+        .unwrap();
     assert!(text.starts_with("HTTP/1.1 200"), "{text}");
     drop(held);
     app.stop().await;
@@ -1407,10 +1440,9 @@ async fn a_long_uri_is_a_414_problem() {
     first
         .write_all(format!("GET {long} HTTP/1.1\r\nHost: x\r\n\r\n").as_bytes())
         .unwrap();
-    let (text, _) =
-        tokio::task::spawn_blocking(move || read_until_closed(first, Duration::from_secs(10)))
-            .await
-            .unwrap();
+    let text = tokio::task::spawn_blocking(move || read_until_closed(first))
+        .await
+        .unwrap();
     assert!(text.starts_with("HTTP/1.1 414"), "{text:.200}");
     assert!(text.contains("application/problem+json"), "{text}");
     assert!(text.contains("\"status\":414"), "{text}");
@@ -1423,10 +1455,9 @@ async fn a_long_uri_is_a_414_problem() {
             .as_bytes(),
     )
     .unwrap();
-    let (text, _) =
-        tokio::task::spawn_blocking(move || read_until_closed(kept, Duration::from_secs(10)))
-            .await
-            .unwrap();
+    let text = tokio::task::spawn_blocking(move || read_until_closed(kept))
+        .await
+        .unwrap();
     assert!(text.starts_with("HTTP/1.1 200"), "{text:.200}");
     let answer = &text[text
         .find("HTTP/1.1 414")

@@ -45,6 +45,8 @@ pub struct AppState {
     pub config: Arc<ServerConfig>,
     /// Permits for synchronous assessments in flight; none left means 429.
     pub sync_slots: Arc<tokio::sync::Semaphore>,
+    /// Requests this process is answering now, for `/metrics`.
+    pub requests_in_flight: Arc<std::sync::atomic::AtomicUsize>,
     /// The loaded model's manifest, for `GET /v1/models`.
     pub model_manifest: Arc<serde_json::Value>,
     pub shutting_down: Arc<AtomicBool>,
@@ -145,7 +147,10 @@ pub fn router(state: AppState, keys: ApiKeys) -> Router {
         .merge(SwaggerUi::new("/docs").config(utoipa_swagger_ui::Config::from("/openapi.json")))
         .merge(api)
         .layer(axum::middleware::from_fn_with_state(keys, auth::require_key))
-        .layer(axum::middleware::from_fn(ops::track))
+        .layer(axum::middleware::from_fn_with_state(
+            state.requests_in_flight.clone(),
+            ops::track,
+        ))
         .layer(axum::middleware::from_fn_with_state(
             state.config.max_uri_bytes,
             limit_uri,
@@ -300,6 +305,7 @@ pub async fn start(
         store,
         runner: runner.clone(),
         sync_slots: Arc::new(tokio::sync::Semaphore::new(config.max_concurrent_sync)),
+        requests_in_flight: Arc::default(),
         config: config.clone(),
         model_manifest: Arc::new(model_manifest),
         shutting_down: Arc::new(AtomicBool::new(false)),

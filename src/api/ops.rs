@@ -9,7 +9,8 @@ use axum::middleware::Next;
 use axum::response::{IntoResponse, Response};
 use metrics_exporter_prometheus::{PrometheusBuilder, PrometheusHandle};
 use serde::{Deserialize, Serialize};
-use std::sync::OnceLock;
+use std::sync::atomic::{AtomicUsize, Ordering};
+use std::sync::{Arc, OnceLock};
 use utoipa::ToSchema;
 
 /// The process-wide Prometheus recorder (a recorder can be installed once per process).
@@ -109,6 +110,9 @@ pub async fn metrics_text(State(state): State<AppState>) -> Result<Response, Api
     metrics::gauge!("flightrisk_job_queue_depth").set(queued as f64);
     let in_use = state.config.max_concurrent_sync - state.sync_slots.available_permits();
     metrics::gauge!("flightrisk_sync_assessments_in_flight").set(in_use as f64);
+    // This scrape is one of them.
+    let requests = state.requests_in_flight.load(Ordering::Relaxed);
+    metrics::gauge!("flightrisk_http_requests_in_flight").set(requests as f64);
     let handle = prometheus();
     handle.run_upkeep();
     Ok((
@@ -121,8 +125,15 @@ pub async fn metrics_text(State(state): State<AppState>) -> Result<Response, Api
         .into_response())
 }
 
-/// Counts and times every request by method, route template and status.
-pub async fn track(req: Request, next: Next) -> Response {
+/// Counts and times every request by method, route template and status, and counts the
+/// requests in flight (from the head's arrival, so a body still being read counts).
+pub async fn track(
+    State(in_flight): State<Arc<AtomicUsize>>,
+    req: Request,
+    next: Next,
+) -> Response {
+    in_flight.fetch_add(1, Ordering::Relaxed);
+    let _done = InFlight(in_flight);
     let route = req
         .extensions()
         .get::<MatchedPath>()
@@ -136,4 +147,14 @@ pub async fn track(req: Request, next: Next) -> Response {
     metrics::histogram!("flightrisk_http_request_seconds", "method" => method, "route" => route)
         .record(started.elapsed().as_secs_f64());
     resp
+}
+
+/// Counts a request out of [`AppState::requests_in_flight`] when it ends, however it ends (a
+/// client that goes away drops the handler).
+struct InFlight(Arc<AtomicUsize>);
+
+impl Drop for InFlight {
+    fn drop(&mut self) {
+        self.0.fetch_sub(1, Ordering::Relaxed);
+    }
 }

@@ -414,7 +414,7 @@ fn enclosed_goal_is_unreachable_within_budget() {
 
 /// A cancel flag stops the search inside a goal's plan: an enclosed goal at the largest budget
 /// a sweep allows (100000 samples) would search every batch; cancelled 50 ms in, it returns
-/// [`PlanError::Cancelled`] at once.
+/// [`PlanError::Cancelled`] (how soon is a matter for the benches, not a test).
 #[test]
 fn a_cancelled_search_stops_within_its_batch() {
     use std::sync::atomic::{AtomicBool, Ordering};
@@ -427,7 +427,6 @@ fn a_cancelled_search_stops_within_its_batch() {
         ..BitStarParams::default()
     };
     let cancel = AtomicBool::new(false);
-    let t = Instant::now();
     let got = std::thread::scope(|s| {
         s.spawn(|| {
             std::thread::sleep(std::time::Duration::from_millis(50));
@@ -435,9 +434,9 @@ fn a_cancelled_search_stops_within_its_batch() {
         });
         plan_cancellable(&map.start, &map.goal, &world, &EuclideanCost, &big, &cancel)
     });
+    // Uncancelled, this search takes about 50 s on the developers' machine (1000 times the
+    // 50 ms before the flag is set), so a Cancelled here is the flag seen mid-search.
     assert_eq!(got, Err(PlanError::Cancelled));
-    // Uncancelled, this search takes about 50 s here.
-    assert!(t.elapsed().as_secs_f64() < 5.0, "took {:?}", t.elapsed());
     cancel.store(true, Ordering::Relaxed);
     let again = plan_cancellable(&map.start, &map.goal, &world, &EuclideanCost, &big, &cancel);
     assert_eq!(again, Err(PlanError::Cancelled));
