@@ -95,27 +95,27 @@ mod tests {
         let dir = std::env::temp_dir().join(format!("flightrisk-step-{}", std::process::id()));
         std::fs::create_dir_all(&dir).unwrap();
         let d = dir.clone();
-        let pid = std::thread::spawn(move || {
+        let mut child = std::thread::spawn(move || {
             let mut cmd = Command::new("sleep");
             cmd.arg("600").current_dir(&d);
-            let child = spawn_step(&mut cmd).unwrap();
             // The thread ends without waiting: the death signal kills the step.
-            child.id()
+            spawn_step(&mut cmd).unwrap()
         })
         .join()
         .unwrap();
         let deadline = std::time::Instant::now() + std::time::Duration::from_secs(60);
-        while alive(pid) {
+        let status = loop {
+            if let Some(status) = child.try_wait().unwrap() {
+                break status;
+            }
             assert!(
                 std::time::Instant::now() < deadline,
                 "the step outlived its thread"
             );
             std::thread::sleep(std::time::Duration::from_millis(20));
-        }
-        // SAFETY: reaps this process's own child (its zombie).
-        unsafe {
-            libc::waitpid(pid as libc::pid_t, std::ptr::null_mut(), 0);
-        }
+        };
+        use std::os::unix::process::ExitStatusExt;
+        assert_eq!(status.signal(), Some(libc::SIGKILL));
         assert!(processes_under(&dir).is_empty());
         std::fs::remove_dir_all(&dir).unwrap();
     }
