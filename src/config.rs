@@ -58,8 +58,10 @@ pub struct ServeArgs {
     /// /v1/assessment-jobs. Default 20000.
     #[arg(long, env = "FLIGHTRISK_SYNC_MAX_RUNS")]
     pub sync_max_runs: Option<usize>,
-    /// Simulated flight time (runs x route duration) a synchronous request may ask for, hours.
-    /// Default 500 (Case 1 with 1000 runs is 22 h).
+    /// Simulated flight time (runs x route duration, what-if evaluations included) a
+    /// synchronous request may ask for, hours. Default 1000 (Case 1 with 1000 runs is 22 h; the
+    /// delivery example's budget with both margins 592 h). What the computing would take is
+    /// estimated too, at the cost measured here, and must fit half the request timeout.
     #[arg(long, env = "FLIGHTRISK_SYNC_MAX_FLIGHT_HOURS")]
     pub sync_max_flight_hours: Option<f64>,
     /// Simulated flight time (runs x route duration) one assessment job may ask for, hours.
@@ -205,7 +207,7 @@ impl Default for ServerConfig {
             max_waypoints: 1000,
             max_runs_per_route: 100_000,
             sync_max_runs: 20_000,
-            sync_max_flight_hours: 500.0,
+            sync_max_flight_hours: 1000.0,
             job_max_flight_hours: 50_000.0,
             max_run_hours: 4.0,
             max_concurrent_sync: 4,

@@ -554,7 +554,8 @@ async fn every_kind_of_bad_input_gets_a_problem_naming_the_field() {
         .await;
         assert_eq!(p["errors"][0]["field"], field, "{p}");
     }
-    // The searches count in the budget: 100 runs, and 7 + 7 evaluations of them.
+    // The searches count in the budget: 100 runs, and at most 9 + 9 evaluations of them
+    // (bisection's 7 and 2 secant steps each).
     let mut searches = with_limits(rule, json!({"payload_kg": {}, "wind_speed_mps": {}}), None);
     searches["routes"][0]["runs"] = json!(100);
     let p = problem(
@@ -562,7 +563,7 @@ async fn every_kind_of_bad_input_gets_a_problem_naming_the_field() {
         StatusCode::UNPROCESSABLE_ENTITY,
     )
     .await;
-    assert!(p["detail"].as_str().unwrap().contains("1500 runs"), "{p}");
+    assert!(p["detail"].as_str().unwrap().contains("1900 runs"), "{p}");
     // An adaptive count is budgeted at its maximum, however early it would stop.
     let mut adaptive = request(10, 1);
     adaptive["routes"][0]["runs"] = json!({"target_cvar_halfwidth": 10.0, "max": 2000, "min": 10});
@@ -680,12 +681,41 @@ async fn api_keys_guard_everything_but_probes_and_docs() {
     app.stop().await;
 }
 
+/// A synchronous request whose estimate (its budget of simulated flight at the cost measured on
+/// this server) would not finish in time is refused before any work, pointing to the jobs; the
+/// same body as a job is accepted.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_request_that_cannot_finish_in_time_is_sent_to_the_jobs() {
+    // A timeout no computing fits: every estimate exceeds it.
+    let config = ServerConfig {
+        request_timeout_s: 1e-9,
+        ..Default::default()
+    };
+    let app = spawn_app(config, None).await;
+    let p = problem(
+        app.post("/v1/assessments", &request(10, 1)).await,
+        StatusCode::UNPROCESSABLE_ENTITY,
+    )
+    .await;
+    let detail = p["detail"].as_str().unwrap();
+    assert!(
+        detail.contains("per simulated flight-second, measured here")
+            && detail.contains("/v1/assessment-jobs"),
+        "{p}"
+    );
+    let job = app.post("/v1/assessment-jobs", &request(10, 1)).await;
+    assert_eq!(job.status(), StatusCode::ACCEPTED);
+    app.stop().await;
+}
+
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn saturation_answers_429_with_retry_after() {
+    // Budgets and a timeout the endless request fits: it is admitted, and holds its slot.
     let config = ServerConfig {
         max_concurrent_sync: 1,
         sync_max_runs: 1_000_000,
         sync_max_flight_hours: 1e9,
+        request_timeout_s: 1e9,
         max_queued_jobs: 1,
         ..Default::default()
     };
@@ -1786,10 +1816,11 @@ async fn the_delivery_mission_example_gets_a_verdict_and_its_margins() {
         body["routes"][0]["mission"]["content"], plan,
         "the request carries the plan file"
     );
-    // 15 Monte Carlos of 300 runs: several seconds in a release build, more in a debug build on
-    // a busy 2-core machine; this checks the answer, not the latency.
+    // Several Monte Carlos of 300 runs: seconds in a release build, more in a debug build on a
+    // busy machine (and more again in its estimate, which counts every evaluation the budget
+    // allows); this checks the answer, not the latency.
     let config = ServerConfig {
-        request_timeout_s: 600.0,
+        request_timeout_s: 1e6,
         ..ServerConfig::default()
     };
     let app = spawn_app(config, None).await;
@@ -1803,7 +1834,8 @@ async fn the_delivery_mission_example_gets_a_verdict_and_its_margins() {
         assert_eq!(m["end"], "found", "{m}");
         let v = m["value"].as_f64().unwrap();
         assert!(v > from && v < within, "{margin}: {m}");
-        assert_eq!(m["evaluations"], 7, "{m}");
+        // Bisection flies 7 for each of these ranges; the secant closes in sooner.
+        assert!(m["evaluations"].as_u64().unwrap() < 7, "{m}");
     }
     app.stop().await;
 }

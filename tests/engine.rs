@@ -506,6 +506,20 @@ fn with_limits(runs: u64, limits: serde_json::Value) -> AssessmentRequest {
     req
 }
 
+/// The verdict of `req` (limits dropped) with `set` putting `x` into its route.
+fn go_at(
+    req: &AssessmentRequest,
+    ctx: &AssessContext,
+    x: f64,
+    set: &impl Fn(&mut flightrisk::assess::dto::RouteRequest, f64),
+) -> bool {
+    let mut at = req.clone();
+    at.routes[0].limits = None;
+    set(&mut at.routes[0], x);
+    let out = assess(&at, ctx, &|_, _| {}).unwrap();
+    out.routes[0].decision.as_ref().unwrap().verdict == flightrisk::assess::dto::VerdictDto::Go
+}
+
 /// Where the verdict changes from `go` to not `go` on a grid over `range` at `step`: the last
 /// `go` value before each change, `set` putting a value into the request.
 fn changes_on_grid(
@@ -515,18 +529,11 @@ fn changes_on_grid(
     step: f64,
     set: impl Fn(&mut flightrisk::assess::dto::RouteRequest, f64),
 ) -> Vec<f64> {
-    let go = |x: f64| {
-        let mut at = req.clone();
-        at.routes[0].limits = None;
-        set(&mut at.routes[0], x);
-        let out = assess(&at, ctx, &|_, _| {}).unwrap();
-        out.routes[0].decision.as_ref().unwrap().verdict == flightrisk::assess::dto::VerdictDto::Go
-    };
     let grid: Vec<f64> = (0..)
         .map(|k| range[0] + k as f64 * step)
         .take_while(|x| *x <= range[1])
         .collect();
-    let verdicts: Vec<bool> = grid.iter().map(|&x| go(x)).collect();
+    let verdicts: Vec<bool> = grid.iter().map(|&x| go_at(req, ctx, x, &set)).collect();
     assert!(verdicts[0], "not go as requested");
     (1..grid.len())
         .filter(|&k| verdicts[k - 1] && !verdicts[k])
@@ -534,12 +541,14 @@ fn changes_on_grid(
         .collect()
 }
 
-/// The heaviest payload and the highest mean wind at which the route stays `go`, by
-/// bisection, agree with brute-force scans of their ranges at the tolerance's step (the same
-/// seed, so the same runs): the bisection's answer lies within the tolerance of a change of
-/// verdict on the scan. The payload's verdict changes once; the wind's, with only 32 runs
-/// (a tail of 1.6 runs), changes back and forth near its margin, and the answer is one of
-/// those changes (as documented).
+/// The heaviest payload and the highest mean wind at which the route stays `go`, by the
+/// what-if search, agree with brute-force scans of their ranges at the tolerance's step (the
+/// same seed, so the same runs). Both ends of each answer's bracket are evaluated again as
+/// requests of their own: `go` at the answer, not `go` at most a tolerance above it. The
+/// payload's verdict changes once on the scan, and the answer lies within the tolerance of that
+/// change. The wind's, with only 32 runs (a tail of 1.6 runs), changes back and forth near its
+/// margin (as documented), also between the scan's points: the answer is a change inside the
+/// band where the scan's verdicts mix, from its first change to a step past its last.
 #[test]
 fn the_margins_agree_with_a_brute_force_scan() {
     let ctx = uniform_context();
@@ -553,31 +562,53 @@ fn the_margins_agree_with_a_brute_force_scan() {
     let wind = limits.wind_speed_mps.unwrap();
     assert_eq!(payload.range[0], 0.25);
     assert_eq!(wind.range, [5.0, 20.0]);
-    let payload_changes = changes_on_grid(&req, &ctx, payload.range, payload.tolerance, |r, kg| {
-        r.payload_kg = kg
-    });
-    assert_eq!(payload_changes.len(), 1, "{payload_changes:?}");
-    let wind_changes = changes_on_grid(&req, &ctx, wind.range, wind.tolerance, |r, mps| {
+    let set_payload = |r: &mut flightrisk::assess::dto::RouteRequest, kg: f64| r.payload_kg = kg;
+    let set_wind = |r: &mut flightrisk::assess::dto::RouteRequest, mps: f64| {
         r.wind.speed_mps.as_mut().unwrap().mean = mps
-    });
-    for (found, changes) in [(payload, payload_changes), (wind, wind_changes)] {
-        assert_eq!(
-            found.end,
-            flightrisk::assess::dto::LimitEndDto::Found,
-            "{found:?}"
-        );
-        assert!(found.bracket[1] - found.bracket[0] <= found.tolerance);
-        let value = found.value.unwrap();
-        eprintln!(
-            "bisection {value:.3}, scan's changes {changes:?}, tolerance {}",
-            found.tolerance
-        );
-        assert!(
-            changes.iter().any(|c| (value - c).abs() < found.tolerance),
-            "bisection {value}, scan's changes {changes:?} (step {})",
-            found.tolerance
-        );
-    }
+    };
+    let payload_changes =
+        changes_on_grid(&req, &ctx, payload.range, payload.tolerance, set_payload);
+    assert_eq!(payload_changes.len(), 1, "{payload_changes:?}");
+    let wind_changes = changes_on_grid(&req, &ctx, wind.range, wind.tolerance, set_wind);
+    assert!(
+        wind_changes.len() > 1,
+        "the wind's verdict changes once: {wind_changes:?}"
+    );
+    let bracketed =
+        |found: &flightrisk::assess::dto::LimitReport,
+         set: &dyn Fn(&mut flightrisk::assess::dto::RouteRequest, f64)| {
+            assert_eq!(
+                found.end,
+                flightrisk::assess::dto::LimitEndDto::Found,
+                "{found:?}"
+            );
+            let [lo, hi] = found.bracket;
+            assert!(hi - lo <= found.tolerance, "{found:?}");
+            assert_eq!(found.value, Some(lo));
+            assert!(
+                go_at(&req, &ctx, lo, &set),
+                "not go at the answer: {found:?}"
+            );
+            assert!(
+                !go_at(&req, &ctx, hi, &set),
+                "go above the answer: {found:?}"
+            );
+            eprintln!("search {lo:.3} in {} evaluations", found.evaluations);
+            lo
+        };
+    let value = bracketed(&payload, &set_payload);
+    assert!(
+        (value - payload_changes[0]).abs() < payload.tolerance,
+        "search {value}, scan's change {payload_changes:?} (step {})",
+        payload.tolerance
+    );
+    let value = bracketed(&wind, &set_wind);
+    let (first, last) = (wind_changes[0], wind_changes[wind_changes.len() - 1]);
+    assert!(
+        first - wind.tolerance < value && value < last + 2.0 * wind.tolerance,
+        "search {value}, scan's changes {wind_changes:?} (step {})",
+        wind.tolerance
+    );
     // The search is reproducible: the same request, the same margins.
     let again = assess(&req, &ctx, &|_, _| {}).unwrap();
     let repeated = again.routes[0].limits.unwrap();
@@ -585,6 +616,36 @@ fn the_margins_agree_with_a_brute_force_scan() {
         (repeated.payload_kg, repeated.wind_speed_mps),
         (Some(payload), Some(wind))
     );
+}
+
+/// A what-if evaluation flies the validated route with its payload or wind changed: the same
+/// runs, bit for bit, as validating a request that asks for that payload or wind.
+#[test]
+fn a_what_if_evaluation_is_the_request_it_stands_for() {
+    let ctx = uniform_context();
+    let req = example("dispatch-decision.json", 16);
+    let valid = flightrisk::assess::validate_request(&req, &ctx).unwrap();
+    let fly = |v: &flightrisk::assess::ValidRoute| {
+        let cancel = std::sync::atomic::AtomicBool::new(false);
+        flightrisk::assess::run_route(v, &ctx, &|_| {}, &cancel)
+            .unwrap()
+            .risks
+    };
+    let revalidated = |edit: &dyn Fn(&mut flightrisk::assess::dto::RouteRequest)| {
+        let mut r = req.clone();
+        edit(&mut r.routes[0]);
+        flightrisk::assess::validate_request(&r, &ctx)
+            .unwrap()
+            .remove(0)
+    };
+    let heavier = revalidated(&|r| r.payload_kg = 1.3);
+    assert_eq!(fly(&valid[0].with_payload_kg(1.3)), fly(&heavier));
+    let windier = revalidated(&|r| r.wind.speed_mps.as_mut().unwrap().mean = 11.5);
+    assert_eq!(
+        fly(&valid[0].with_mean_wind_speed_mps(11.5).unwrap()),
+        fly(&windier)
+    );
+    assert_ne!(fly(&heavier), fly(&valid[0]), "the payload changed nothing");
 }
 
 /// A waypoint's `speed_mps` sets the cruise speed from it on: the out-and-back flown at 10 m/s

@@ -15,11 +15,17 @@ use axum::response::Response;
 use std::sync::Arc;
 use std::sync::atomic::AtomicBool;
 
+/// The share of the request timeout a synchronous request's estimated computing may take: the
+/// rest is room for a busier moment than the one measured.
+const SYNC_SHARE_OF_TIMEOUT: f64 = 0.5;
+
 /// Assess routes now.
 ///
 /// For requests within the synchronous budget (`sync_max_runs` runs and `sync_max_flight_hours`
-/// of simulated flight in total); larger ones get 422 with a pointer to `/v1/assessment-jobs`. When all synchronous slots are busy the answer is
-/// 429 with `Retry-After`.
+/// of simulated flight in total, what-if evaluations included) whose estimated computing here
+/// (that flight at the cost per simulated flight-second this server measures) fits in half the
+/// request timeout; others get 422 with a pointer to `/v1/assessment-jobs`. When all
+/// synchronous slots are busy the answer is 429 with `Retry-After`.
 #[utoipa::path(
     post,
     path = "/v1/assessments",
@@ -64,6 +70,20 @@ pub async fn create_assessment(
             ),
         });
     }
+    // What it would take here, at the cost per simulated flight-second measured on this
+    // server: a request that cannot finish in time is sent to the jobs now, not after timing out.
+    let cost = state.engine.flight_cost.get();
+    let estimate_s = flight_hours * 3600.0 * cost;
+    let allowed_s = SYNC_SHARE_OF_TIMEOUT * state.config.request_timeout_s;
+    if estimate_s > allowed_s {
+        return Err(ApiError::TooLargeForSync {
+            detail: format!(
+                "about {estimate_s:.0} s of computing on this server ({:.2} us per simulated flight-second, measured here, for {flight_hours:.1} h of simulated flight in the budget), more than {allowed_s:.0} s of the {} s request timeout",
+                cost * 1e6,
+                state.config.request_timeout_s
+            ),
+        });
+    }
     let _slot = state.sync_slots.clone().try_acquire_owned().map_err(|_| {
         ApiError::TooManyRequests {
             retry_after_s: 1,
@@ -89,6 +109,10 @@ pub async fn create_assessment(
         .map_err(|_| ApiError::Timeout {
             seconds: state.config.request_timeout_s,
         })??;
+    state.engine.flight_cost.observe(
+        started.elapsed().as_secs_f64(),
+        crate::assess::flight_seconds_flown(&out),
+    );
     metrics::counter!("flightrisk_mc_runs_total").increment(runs as u64);
     metrics::histogram!("flightrisk_assessment_seconds", "mode" => "sync")
         .record(started.elapsed().as_secs_f64());

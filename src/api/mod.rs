@@ -255,6 +255,8 @@ pub enum StartError {
     Store(#[from] crate::store::StoreError),
     #[error("thread pool: {0}")]
     Pool(#[from] rayon::ThreadPoolBuildError),
+    #[error("calibrating the engine: {0}")]
+    Calibration(crate::error::UseCaseError),
     #[error("cannot listen on {bind}: {source}")]
     Bind {
         bind: std::net::SocketAddr,
@@ -273,6 +275,7 @@ pub async fn start(
     let store = JobStore::open(&config.db, config.pool()).await?;
     tracing::info!(db = %config.db, backend = store.backend_name(), "job store open");
     let engine = Engine::new(ctx, config.threads)?;
+    engine.calibrate().await.map_err(StartError::Calibration)?;
     let site_builds = crate::jobs::SiteBuilds {
         max_concurrent: config.max_concurrent_site_builds,
         cases_per_build: config.site_build_cases,

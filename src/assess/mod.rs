@@ -13,7 +13,7 @@ pub use validate::{
 
 use crate::energy::EnergyModel;
 pub use crate::error::UseCaseError;
-use crate::risk::{Decision, DecisionRule, Verdict};
+use crate::risk::{Decision, DecisionRule, RiskProfile, Verdict};
 use crate::risk::{EnergySummary, Histogram, RiskSummary, summarise_risk};
 use crate::sim::{MonteCarloError, MonteCarloResult, chunk_runs, run_monte_carlo_range};
 use crate::site::SiteCatalog;
@@ -56,6 +56,25 @@ pub fn simulated_flight_hours(routes: &[ValidRoute]) -> f64 {
         .map(|v| v.budget_runs() as f64 * v.scenario.nominal_duration_s())
         .sum::<f64>()
         / 3600.0
+}
+
+/// Simulated flight-seconds an assessment flew: every route's runs times their mean flight
+/// time, once for the route and once per what-if evaluation (whose flights last about as long).
+pub fn flight_seconds_flown(out: &AssessmentResponse) -> f64 {
+    out.routes
+        .iter()
+        .map(|r| {
+            let evaluations: u64 = r.limits.map_or(0, |l| {
+                [l.payload_kg, l.wind_speed_mps]
+                    .iter()
+                    .flatten()
+                    .map(|s| s.evaluations)
+                    .sum()
+            });
+            let mean_s = r.flight_time_s.as_ref().map_or(0.0, |t| t.mean);
+            r.runs as f64 * mean_s * (1 + evaluations) as f64
+        })
+        .sum()
 }
 
 /// What an assessment needs besides the request: loaded once, shared.
@@ -236,7 +255,7 @@ pub fn assess_validated(
     let total: usize = routes.iter().map(ValidRoute::budget_runs).sum();
     let mut done_before = 0;
     let mut out = Vec::with_capacity(routes.len());
-    for (index, (v, r)) in routes.iter().zip(&req.routes).enumerate() {
+    for (v, r) in routes.iter().zip(&req.routes) {
         let outcome = run_route(v, ctx, &|d| progress(done_before + d, total), cancel)?;
         let decision = r
             .decision
@@ -244,13 +263,12 @@ pub fn assess_validated(
             .map(|d| decision_of(d, v, &outcome))
             .transpose()?;
         let limits = match (&v.what_if, &decision) {
-            (Some(plan), Some((rule, made))) => {
+            (Some(_), Some((rule, _))) => {
                 let after = done_before + v.runs.get();
-                let at = RouteAt { r, index, rule };
                 Some(what_if_report(
-                    &at,
-                    plan,
-                    made.verdict == Verdict::Go,
+                    v,
+                    rule,
+                    &outcome,
                     ctx,
                     &|d| progress(after + d, total),
                     cancel,
@@ -314,36 +332,39 @@ fn decision_report(rule: &DecisionRule, made: Decision) -> DecisionReport {
     }
 }
 
-/// A route request, its place in the request (for validation's field names) and its rule.
-struct RouteAt<'a> {
-    r: &'a RouteRequest,
-    index: usize,
-    rule: &'a DecisionRule,
+/// The what-if search's view of an evaluation: `rule`'s verdict on the runs, and its margin:
+/// the risk limit less the CVaR's upper 95 % bound (what decides `go`), both as the energies
+/// whose risk they are (about linear in payload and wind, where the risk is exponential), kJ.
+fn probe_of(rule: &DecisionRule, profile: &RiskProfile, outcome: &RouteOutcome) -> what_if::Probe {
+    what_if::Probe {
+        go: verdict_on(rule, outcome).verdict == Verdict::Go,
+        margin: profile.energy_at_risk_kj(rule.risk_limit)
+            - profile.energy_at_risk_kj(outcome.risk.interval.cvar_high),
+    }
 }
 
-/// Searches the margins of `plan`; `go_as_requested` is the route's own verdict.
-/// `progress(done_runs)` counts each evaluation's whole budget.
+/// Searches the margins of `plan` for the validated route `v`, whose own evaluation is
+/// `outcome`: each evaluation flies `v` with its payload or wind changed, nothing validated
+/// again. `progress(done_runs)` counts each evaluation's whole budget.
 fn what_if_report(
-    at: &RouteAt<'_>,
-    plan: &what_if::WhatIfPlan,
-    go_as_requested: bool,
+    v: &ValidRoute,
+    rule: &DecisionRule,
+    outcome: &RouteOutcome,
     ctx: &AssessContext,
     progress: &(dyn Fn(usize) + Sync),
     cancel: &AtomicBool,
 ) -> Result<LimitsReport, UseCaseError> {
     let started = std::time::Instant::now();
+    let plan = v.what_if.unwrap_or_default();
+    let as_requested = probe_of(rule, &v.profile, outcome);
     let mut flown = 0;
-    let mut search = |s: &what_if::Search, set: fn(&mut RouteRequest, f64)| {
-        let found = what_if::bisect(s, go_as_requested, |x| {
-            let mut varied = at.r.clone();
-            varied.limits = None;
-            set(&mut varied, x);
-            let v = validate_route(&varied, at.index, &ctx.sites, &ctx.limits, ctx.model.info())
-                .map_err(UseCaseError::Invalid)?;
+    let mut search = |s: &what_if::Search, at: &dyn Fn(f64) -> Result<ValidRoute, UseCaseError>| {
+        let found = what_if::find_limit(s, as_requested, |x| {
+            let varied = at(x)?;
             let before = flown;
-            let outcome = run_route(&v, ctx, &|d| progress(before + d), cancel)?;
-            flown += v.runs.get();
-            Ok::<_, UseCaseError>(verdict_on(at.rule, &outcome).verdict == Verdict::Go)
+            let outcome = run_route(&varied, ctx, &|d| progress(before + d), cancel)?;
+            flown += varied.runs.get();
+            Ok::<_, UseCaseError>(probe_of(rule, &varied.profile, &outcome))
         })?;
         Ok::<_, UseCaseError>(LimitReport {
             value: found.value,
@@ -356,23 +377,22 @@ fn what_if_report(
     };
     let payload_kg = plan
         .payload_kg
-        .map(|s| search(&s, |r, kg| r.payload_kg = kg))
+        .map(|s| search(&s, &|kg| Ok(v.with_payload_kg(kg))))
         .transpose()?;
     let wind_speed_mps = plan
         .wind_speed_mps
-        .map(|s| search(&s, with_mean_wind_speed))
+        .map(|s| {
+            search(&s, &|mps| {
+                v.with_mean_wind_speed_mps(mps)
+                    .map_err(|e| UseCaseError::invalid("limits.wind_speed_mps", e.to_string()))
+            })
+        })
         .transpose()?;
     Ok(LimitsReport {
         payload_kg,
         wind_speed_mps,
         wall_ms: started.elapsed().as_secs_f64() * 1e3,
     })
-}
-
-/// The route's single wind with its mean speed at `mps` (its spread and direction kept).
-fn with_mean_wind_speed(r: &mut RouteRequest, mps: f64) {
-    let std = r.wind.speed_mps.map_or(0.0, |s| s.std);
-    r.wind.speed_mps = Some(dto::NormalDto { mean: mps, std });
 }
 
 /// One route's response.

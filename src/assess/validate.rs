@@ -33,6 +33,24 @@ pub struct ValidRoute {
 }
 
 impl ValidRoute {
+    /// The route with another payload, for a what-if search (whose range validation kept within
+    /// what the vehicle lifts): everything else as validated, nothing validated again.
+    pub fn with_payload_kg(&self, kg: f64) -> Self {
+        let mut v = self.clone();
+        v.scenario.payload_kg = kg;
+        v.what_if = None;
+        v
+    }
+
+    /// The route with its single wind's mean inlet speed at `mps` (direction and spread kept),
+    /// for a what-if search.
+    pub fn with_mean_wind_speed_mps(&self, mps: f64) -> Result<Self, InletError> {
+        let mut v = self.clone();
+        v.scenario.wind.inlet = self.scenario.wind.inlet.with_speed_mean_mps(mps)?;
+        v.what_if = None;
+        Ok(v)
+    }
+
     /// Most runs the route flies: its run budget times its Monte Carlos (its own and every
     /// what-if evaluation). What budgets are checked against.
     pub fn budget_runs(&self) -> usize {

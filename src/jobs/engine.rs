@@ -9,7 +9,7 @@
 use crate::assess::dto::{AssessmentRequest, AssessmentResponse};
 use crate::assess::{AssessContext, UseCaseError, ValidRoute, assess_validated};
 use std::sync::Arc;
-use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 
 /// Progress callback: `(done_runs, total_runs)`, called from rayon threads.
 pub type Progress = Arc<dyn Fn(usize, usize) + Send + Sync>;
@@ -20,6 +20,47 @@ pub struct Engine {
     pub ctx: Arc<AssessContext>,
     interactive: Arc<rayon::ThreadPool>,
     batch: Arc<rayon::ThreadPool>,
+    /// What a simulated flight-second costs the synchronous lane here.
+    pub flight_cost: Arc<FlightCost>,
+}
+
+/// What a simulated flight-second costs this server's synchronous lane, in wall seconds: a
+/// moving average over the recent synchronous assessments (so it follows the machine and its
+/// load), seeded by [`Engine::calibrate`]. What a synchronous request is estimated by before it
+/// is admitted.
+#[derive(Debug, Default)]
+pub struct FlightCost {
+    /// f64 bits; 0 until measured.
+    wall_s_per_flight_s: AtomicU64,
+}
+
+impl FlightCost {
+    /// Weight of the newest measurement in the moving average.
+    const WEIGHT: f64 = 0.25;
+
+    /// Wall seconds per simulated flight-second; 0 before the first measurement.
+    pub fn get(&self) -> f64 {
+        f64::from_bits(self.wall_s_per_flight_s.load(Ordering::Relaxed))
+    }
+
+    /// Takes in one assessment that flew `flight_s` simulated seconds in `wall_s`.
+    pub fn observe(&self, wall_s: f64, flight_s: f64) {
+        if !(flight_s > 0.0 && wall_s.is_finite() && wall_s >= 0.0) {
+            return;
+        }
+        let seen = wall_s / flight_s;
+        let _ =
+            self.wall_s_per_flight_s
+                .fetch_update(Ordering::Relaxed, Ordering::Relaxed, |bits| {
+                    let old = f64::from_bits(bits);
+                    let new = if old > 0.0 {
+                        old + Self::WEIGHT * (seen - old)
+                    } else {
+                        seen
+                    };
+                    Some(new.to_bits())
+                });
+    }
 }
 
 /// Which pool a computation runs on.
@@ -59,7 +100,45 @@ impl Engine {
             ctx: Arc::new(ctx),
             interactive: pool("mc")?,
             batch: pool("job")?,
+            flight_cost: Arc::default(),
         })
+    }
+
+    /// Seeds [`Self::flight_cost`] with one small assessment on the synchronous lane (16 runs of
+    /// a 200 m out-and-back in a uniform wind): what the first request is estimated by.
+    pub async fn calibrate(&self) -> Result<(), UseCaseError> {
+        let req: AssessmentRequest = serde_json::from_value(serde_json::json!({"routes": [{
+            "waypoints": [
+                {"east_m": 0.0, "north_m": 0.0, "alt_m": 0.0},
+                {"east_m": 0.0, "north_m": 0.0, "alt_m": 20.0},
+                {"east_m": 200.0, "north_m": 0.0, "alt_m": 20.0},
+                {"east_m": 0.0, "north_m": 0.0, "alt_m": 20.0},
+                {"east_m": 0.0, "north_m": 0.0, "alt_m": 0.0}
+            ],
+            "wind": {"direction_from_deg": {"mean": 270.0, "std": 20.0},
+                     "speed_mps": {"mean": 4.0, "std": 1.0}},
+            "runs": 16, "seed": 1
+        }]}))
+        .map_err(UseCaseError::stored("calibration request"))?;
+        let routes = crate::assess::validate_request(&req, &self.ctx)?;
+        let started = std::time::Instant::now();
+        let out = self
+            .assess(
+                Lane::Interactive,
+                Arc::new(req),
+                routes,
+                Arc::new(|_, _| {}),
+                Arc::new(AtomicBool::new(false)),
+            )
+            .await?;
+        let wall_s = started.elapsed().as_secs_f64();
+        self.flight_cost
+            .observe(wall_s, crate::assess::flight_seconds_flown(&out));
+        tracing::info!(
+            us_per_flight_s = self.flight_cost.get() * 1e6,
+            "synchronous lane calibrated"
+        );
+        Ok(())
     }
 
     /// Threads per pool.

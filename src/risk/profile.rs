@@ -99,12 +99,31 @@ impl RiskProfile {
     pub fn max_risk(&self) -> f64 {
         (self.gamma_kj / self.lambda_kj).exp_m1()
     }
+
+    /// The energy whose risk is `risk`, kJ: the inverse of [`Self::risk`] where it rises (from
+    /// about zero risk up to [`Self::max_risk`] at `battery - lambda`). A risk-limit margin
+    /// taken in it is about linear in payload and wind, where the risk itself is exponential.
+    pub fn energy_at_risk_kj(&self, risk: f64) -> f64 {
+        let r = risk.max(1e-12).min(self.max_risk());
+        self.battery_kj - self.gamma_kj / r.ln_1p()
+    }
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
     use approx::assert_relative_eq;
+
+    #[test]
+    fn energy_at_risk_inverts_the_risk() {
+        let p = RiskProfile::new(120.0, 10.0, Some(15.0)).unwrap();
+        for e in [0.0, 40.0, 95.0, 109.9] {
+            assert_relative_eq!(p.energy_at_risk_kj(p.risk(e)), e, epsilon = 1e-9);
+        }
+        // Past the reserve the risk saturates: its energy is battery - lambda.
+        assert_relative_eq!(p.energy_at_risk_kj(p.risk(115.0)), 110.0, epsilon = 1e-9);
+        assert!(p.energy_at_risk_kj(0.0).is_finite());
+    }
 
     #[test]
     fn default_gamma_gives_unit_risk_at_reserve() {

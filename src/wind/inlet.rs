@@ -151,6 +151,26 @@ impl InletDistribution {
         })
     }
 
+    /// This single-component distribution with its speed mean at `mps` (direction and spreads
+    /// kept); a mixture has no one mean to move.
+    pub fn with_speed_mean_mps(&self, mps: f64) -> Result<Self, InletError> {
+        let [c] = self.components.as_slice() else {
+            return Err(InletError::BadMixture(
+                "a mixture has no single speed mean to change".into(),
+            ));
+        };
+        let moved = InletNormal::new(
+            c.direction_mean_deg,
+            c.direction_std_deg,
+            mps,
+            c.speed_std_mps,
+        )?;
+        Ok(Self {
+            components: vec![moved],
+            cumulative: vec![1.0],
+        })
+    }
+
     /// A fixed inlet (zero spread).
     pub fn fixed(direction_from_deg: f64, speed_mps: f64) -> Result<Self, InletError> {
         Self::new(direction_from_deg, 0.0, speed_mps, 0.0)
