@@ -24,6 +24,9 @@ pub struct SiteBuilds {
     pub work_dir: PathBuf,
 }
 
+/// How old a job's case folder without a lock must be to count as a dead server's.
+const LOCKLESS_GRACE: std::time::Duration = std::time::Duration::from_secs(60);
+
 /// What an attempt's lock file says: the server process that runs it.
 #[derive(serde::Serialize, serde::Deserialize)]
 struct AttemptLock {
@@ -66,8 +69,9 @@ impl SiteBuilds {
     }
 
     /// Cleans up after servers that died mid-build (SIGKILL, OOM): every attempt whose lock
-    /// names a process that is gone, and every job folder without a lock (left by a version
-    /// before the locks), loses the solvers still working in it and is deleted. Attempts of
+    /// names a process that is gone, and every job folder without a lock older than
+    /// [`LOCKLESS_GRACE`] (left by a version before the locks), loses the solvers still working
+    /// in it and is deleted. Attempts of
     /// live servers, this one included, are left alone. Returns the folders deleted.
     pub fn clean_stale(&self) -> usize {
         let Ok(jobs) = std::fs::read_dir(&self.work_dir) else {
@@ -85,8 +89,15 @@ impl SiteBuilds {
                 .filter(|p| p.extension().is_some_and(|x| x == "lock"))
                 .collect();
             if locks.is_empty() {
-                crate::cfd::process::kill_processes_under(&job_dir);
-                cleaned += usize::from(std::fs::remove_dir_all(&job_dir).is_ok());
+                // A live server writes its lock right after creating the folder: only an old
+                // folder without one is a dead server's.
+                let old = std::fs::metadata(&job_dir)
+                    .and_then(|m| m.modified())
+                    .is_ok_and(|t| t.elapsed().is_ok_and(|age| age > LOCKLESS_GRACE));
+                if old {
+                    crate::cfd::process::kill_processes_under(&job_dir);
+                    cleaned += usize::from(std::fs::remove_dir_all(&job_dir).is_ok());
+                }
                 continue;
             }
             for lock in locks {
