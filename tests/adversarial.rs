@@ -5,7 +5,7 @@
 
 mod common;
 
-use common::{LIVENESS_S, solvers_under};
+use common::{LIVENESS_S, wait_for_solvers};
 use flightrisk::store::postgres::{execute_once, url_with_schema};
 use serde_json::{Value, json};
 use std::path::{Path, PathBuf};
@@ -370,19 +370,6 @@ async fn sigkill_during_a_job_and_a_sweep_loses_nothing() {
         without_timing(cli_sweep(&data, &sweep_body, "sigkill-sweep.json"))
     );
     let _ = std::fs::remove_file(db);
-}
-
-/// Waits until OpenFOAM processes work under `dir` (`running`) or none do.
-async fn wait_for_solvers(dir: &Path, running: bool, what: &str) {
-    let deadline = Instant::now() + Duration::from_secs(LIVENESS_S);
-    while solvers_under(dir).is_empty() == running {
-        assert!(
-            Instant::now() < deadline,
-            "{what}: {:?}",
-            solvers_under(dir)
-        );
-        tokio::time::sleep(Duration::from_millis(50)).await;
-    }
 }
 
 /// SIGKILL of a server mid site-build takes its solver with it (the solver once ran on as an

@@ -5,7 +5,7 @@
 
 mod common;
 
-use common::{LIVENESS_S, openfoam, solvers_under};
+use common::{LIVENESS_S, openfoam, wait_for_solvers};
 use flightrisk::api;
 use flightrisk::assess::AssessContext;
 use flightrisk::config::ServerConfig;
@@ -115,19 +115,6 @@ fn error_fields(p: &Value) -> Vec<String> {
         .iter()
         .map(|e| e["field"].as_str().unwrap().to_string())
         .collect()
-}
-
-/// Waits until OpenFOAM processes run under `dir` (`running`) or none do, within `secs`.
-async fn wait_for_solvers(dir: &Path, running: bool, secs: u64, what: &str) {
-    let deadline = Instant::now() + Duration::from_secs(secs);
-    while solvers_under(dir).is_empty() == running {
-        assert!(
-            Instant::now() < deadline,
-            "{what}: {:?}",
-            solvers_under(dir)
-        );
-        tokio::time::sleep(Duration::from_millis(50)).await;
-    }
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
@@ -377,13 +364,7 @@ async fn builds_wait_for_their_slot_and_a_cancel_kills_the_solver() {
     );
     let work = std::env::temp_dir().join("flightrisk-site-builds").join(a);
     // Running, with a solver process in its case folder.
-    wait_for_solvers(
-        &work,
-        true,
-        LIVENESS_S,
-        "no OpenFOAM process for the first build",
-    )
-    .await;
+    wait_for_solvers(&work, true, "no OpenFOAM process for the first build").await;
     assert_eq!(app.status(a).await["status"], "running");
     // One build slot: the second waits, while the general worker still runs other jobs.
     let job: Value = app
@@ -415,17 +396,17 @@ async fn builds_wait_for_their_slot_and_a_cancel_kills_the_solver() {
         .await
         .unwrap();
     assert!(resp.status().is_success(), "{}", resp.status());
-    wait_for_solvers(&work, false, LIVENESS_S, "solver still running").await;
+    wait_for_solvers(&work, false, "solver still running").await;
     assert_eq!(app.status(a).await["status"], "dismissed");
     // The second takes the slot; cancel it too once its solver runs.
     let work_b = std::env::temp_dir().join("flightrisk-site-builds").join(b);
-    wait_for_solvers(&work_b, true, LIVENESS_S, "the second build did not start").await;
+    wait_for_solvers(&work_b, true, "the second build did not start").await;
     app.client
         .delete(format!("{}/v1/jobs/{b}", app.base))
         .send()
         .await
         .unwrap();
-    wait_for_solvers(&work_b, false, LIVENESS_S, "second solver still running").await;
+    wait_for_solvers(&work_b, false, "second solver still running").await;
     // The build threads clean up after the kill.
     let clean_by = Instant::now() + Duration::from_secs(LIVENESS_S);
     while work.exists() || work_b.exists() {

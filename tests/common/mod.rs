@@ -49,6 +49,20 @@ pub fn solvers_under(dir: &Path) -> Vec<(u32, String)> {
         .collect()
 }
 
+/// Waits until OpenFOAM processes work under `dir` (`running`) or none do; fails after
+/// [`LIVENESS_S`].
+pub async fn wait_for_solvers(dir: &Path, running: bool, what: &str) {
+    let deadline = std::time::Instant::now() + std::time::Duration::from_secs(LIVENESS_S);
+    while solvers_under(dir).is_empty() == running {
+        assert!(
+            std::time::Instant::now() < deadline,
+            "{what}: {:?}",
+            solvers_under(dir)
+        );
+        tokio::time::sleep(std::time::Duration::from_millis(50)).await;
+    }
+}
+
 /// Whether OpenFOAM is here; says it skipped otherwise, and fails under `CI=true`.
 pub fn openfoam() -> bool {
     if flightrisk::cfd::openfoam::available() {
