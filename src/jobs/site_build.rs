@@ -70,7 +70,7 @@ impl SiteBuilds {
 
     /// Cleans up after servers that died mid-build (SIGKILL, OOM): every attempt whose lock
     /// names a process that is gone, and every job folder without a lock older than
-    /// [`LOCKLESS_GRACE`] (left by a version before the locks), loses the solvers still working
+    /// a minute (left by a version before the locks), loses the solvers still working
     /// in it and is deleted. Attempts of
     /// live servers, this one included, are left alone. Returns the folders deleted.
     pub fn clean_stale(&self) -> usize {
