@@ -104,8 +104,9 @@ impl Engine {
         })
     }
 
-    /// Seeds [`Self::flight_cost`] with one small assessment on the synchronous lane (16 runs of
-    /// a 200 m out-and-back in a uniform wind): what the first request is estimated by.
+    /// Seeds [`Self::flight_cost`] with one small assessment on the synchronous lane (64 runs of
+    /// a 200 m out-and-back in a uniform wind, enough to fill the pool: 16 measured 35 % dearer
+    /// per flight-second here): what the first request is estimated by.
     pub async fn calibrate(&self) -> Result<(), UseCaseError> {
         let req: AssessmentRequest = serde_json::from_value(serde_json::json!({"routes": [{
             "waypoints": [
@@ -117,7 +118,7 @@ impl Engine {
             ],
             "wind": {"direction_from_deg": {"mean": 270.0, "std": 20.0},
                      "speed_mps": {"mean": 4.0, "std": 1.0}},
-            "runs": 16, "seed": 1
+            "runs": 64, "seed": 1
         }]}))
         .map_err(UseCaseError::stored("calibration request"))?;
         let routes = crate::assess::validate_request(&req, &self.ctx)?;
