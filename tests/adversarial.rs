@@ -117,6 +117,17 @@ impl Server {
         resp.json().await.unwrap()
     }
 
+    /// Dismisses a job; the answer's status.
+    async fn delete_job(&self, id: &str) -> u16 {
+        self.client
+            .delete(format!("{}/v1/jobs/{id}", self.base))
+            .send()
+            .await
+            .unwrap()
+            .status()
+            .as_u16()
+    }
+
     /// Polls a job until `done` holds for its status (or `within_s` passes).
     async fn wait_for(&self, id: &str, done: impl Fn(&Value) -> bool, within_s: u64) -> Value {
         let deadline = Instant::now() + Duration::from_secs(within_s);
@@ -426,13 +437,7 @@ async fn a_killed_server_leaves_no_solver_running() {
     .await;
     let status = server.get(&format!("/v1/jobs/{id}")).await;
     assert_eq!(status["attempts"], 2, "{status}");
-    let dismissed = server
-        .client
-        .delete(format!("{}/v1/jobs/{id}", server.base))
-        .send()
-        .await
-        .unwrap();
-    assert_eq!(dismissed.status(), 200);
+    assert_eq!(server.delete_job(&id).await, 200);
     wait_for_solvers(&cases, false, "the dismissed build's solver").await;
     drop(server);
     let _ = std::fs::remove_dir_all(&tmp);
@@ -683,13 +688,7 @@ async fn assessment_jobs_spread_over_replicas_survive_a_kill() {
         running(&seen_elsewhere),
         "progress on another replica: {seen_elsewhere}"
     );
-    let cancelled = replicas[other]
-        .client
-        .delete(format!("{}/v1/jobs/{long_id}", replicas[other].base))
-        .send()
-        .await
-        .unwrap();
-    assert_eq!(cancelled.status(), 200);
+    assert_eq!(replicas[other].delete_job(&long_id).await, 200);
     let deadline = Instant::now() + Duration::from_secs(LIVENESS_S);
     while !replicas[holder].log().contains("job dismissed") {
         assert!(
