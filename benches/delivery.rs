@@ -63,24 +63,62 @@ fn main() {
         ("payload_kg", limits.payload_kg, plan.payload_kg),
         ("wind_speed_mps", limits.wind_speed_mps, plan.wind_speed_mps),
     ];
-    let (mut flown, mut bisection) = (0, 0);
+    let (mut flown, mut bisection, mut scouted) = (0, 0, 0.0);
     for (name, found, search) in searches {
         let (Some(found), Some(search)) = (found, search) else {
             continue;
         };
         flown += found.evaluations;
         bisection += search.bisection_evaluations() as u64;
+        scouted += found.scout_evaluations as f64 * found.scout_runs as f64 / r.runs as f64;
         println!(
-            "  {name:15} {:?} at {:?} | {} Monte Carlos (bisection: {})",
+            "  {name:15} {:?} at {:?} | {} Monte Carlos and {} scouts of {} runs (bisection: {})",
             found.end,
             found.value,
             found.evaluations,
+            found.scout_evaluations,
+            found.scout_runs,
             search.bisection_evaluations()
         );
     }
     println!(
-        "route + decision + both limits | wall median {full_s:.3} s = {:.2} x the route alone; the limits {:.2} x ({flown} Monte Carlos; bisection {bisection})",
+        "route + decision + both limits | wall median {full_s:.3} s = {:.2} x the route alone; the limits {:.2} x ({flown} Monte Carlos and scouts worth {scouted:.2} of them; bisection {bisection})",
         full_s / route_s,
         (full_s - route_s) / route_s
+    );
+    // One seed is one draw of the margins' noise: the searches' cost over a few more.
+    let seeds = 12..=15;
+    let ratios: Vec<(f64, f64)> = seeds
+        .clone()
+        .map(|seed| {
+            let with_seed = |r: &AssessmentRequest| {
+                let mut r = r.clone();
+                r.routes[0].seed = seed;
+                r
+            };
+            let (route_s, _) = median_wall(&with_seed(&route_only), &ctx, 1);
+            let (full_s, answer) = median_wall(&with_seed(&full), &ctx, 1);
+            let limits = answer.routes[0].limits.unwrap();
+            let searches = [limits.payload_kg, limits.wind_speed_mps];
+            let equivalents: f64 = searches
+                .iter()
+                .flatten()
+                .map(|l| {
+                    l.evaluations as f64
+                        + l.scout_evaluations as f64 * l.scout_runs as f64 / r.runs as f64
+                })
+                .sum();
+            (full_s / route_s, equivalents)
+        })
+        .collect();
+    let show = |f: fn(&(f64, f64)) -> f64| {
+        let values: Vec<String> = ratios.iter().map(|r| format!("{:.2}", f(r))).collect();
+        let mean = ratios.iter().map(f).sum::<f64>() / ratios.len() as f64;
+        format!("{} (mean {mean:.2})", values.join(", "))
+    };
+    println!(
+        "seeds {seeds:?}: route + both limits {} x the route alone; the limits flew {} Monte Carlos' worth of runs",
+        show(|r| r.0),
+        show(|r| r.1)
     );
 }

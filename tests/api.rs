@@ -1834,8 +1834,11 @@ async fn the_delivery_mission_example_gets_a_verdict_and_its_margins() {
         assert_eq!(m["end"], "found", "{m}");
         let v = m["value"].as_f64().unwrap();
         assert!(v > from && v < within, "{margin}: {m}");
-        // Bisection flies 7 for each of these ranges; the secant closes in sooner.
+        // Bisection flies 7 for each of these ranges; scouts of 64 of the 300 runs aim the
+        // full evaluations, and the secant closes in sooner.
         assert!(m["evaluations"].as_u64().unwrap() < 7, "{m}");
+        assert_eq!(m["scout_runs"], 64, "{m}");
+        assert!(m["scout_evaluations"].as_u64().unwrap() > 0, "{m}");
     }
     app.stop().await;
 }

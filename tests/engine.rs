@@ -648,6 +648,60 @@ fn a_what_if_evaluation_is_the_request_it_stands_for() {
     assert_ne!(fly(&heavier), fly(&valid[0]), "the payload changed nothing");
 }
 
+/// Scouts fly the first runs of an evaluation: a scout of the dispatch example at 128 runs
+/// (32 runs, a quarter) is, bit for bit, the first 32 runs of the full evaluation. The limits
+/// it aims still rest on full verdicts: each answer's bracket ends, assessed again as requests
+/// of their own, are `go` at the answer and not `go` above it.
+#[test]
+fn scouts_are_the_first_runs_and_decide_nothing() {
+    let ctx = uniform_context();
+    let req = with_limits(
+        128,
+        serde_json::json!({"payload_kg": {"tolerance": 0.05}, "wind_speed_mps": {"tolerance": 0.25}}),
+    );
+    let valid = flightrisk::assess::validate_request(&req, &ctx).unwrap();
+    let scout = valid[0]
+        .scout_runs()
+        .expect("128 runs of a short route are scouted");
+    assert_eq!(scout.get(), 32);
+    let cancel = std::sync::atomic::AtomicBool::new(false);
+    let fly = |v: &flightrisk::assess::ValidRoute| {
+        flightrisk::assess::run_route(v, &ctx, &|_| {}, &cancel).unwrap()
+    };
+    let heavier = valid[0].with_payload_kg(1.3);
+    let full = fly(&heavier);
+    let scouted = fly(&heavier.with_runs(scout));
+    assert_eq!(scouted.risks, full.risks[..32]);
+    assert_eq!(scouted.mc.runs, full.mc.runs[..32]);
+    let limits = assess(&req, &ctx, &|_, _| {}).unwrap().routes[0]
+        .limits
+        .unwrap();
+    type Set = fn(&mut flightrisk::assess::dto::RouteRequest, f64);
+    let set_payload: Set = |r, kg| r.payload_kg = kg;
+    let set_wind: Set = |r, mps| r.wind.speed_mps.as_mut().unwrap().mean = mps;
+    let searches = [
+        (limits.payload_kg.unwrap(), set_payload),
+        (limits.wind_speed_mps.unwrap(), set_wind),
+    ];
+    for (found, set) in searches {
+        assert_eq!(
+            (found.scout_runs, found.end),
+            (32, flightrisk::assess::dto::LimitEndDto::Found)
+        );
+        assert!(found.scout_evaluations > 0, "{found:?}");
+        let [lo, hi] = found.bracket;
+        assert!(hi - lo <= found.tolerance, "{found:?}");
+        assert!(
+            go_at(&req, &ctx, lo, &set),
+            "not go at the answer: {found:?}"
+        );
+        assert!(
+            !go_at(&req, &ctx, hi, &set),
+            "go above the answer: {found:?}"
+        );
+    }
+}
+
 /// A waypoint's `speed_mps` sets the cruise speed from it on: the out-and-back flown at 10 m/s
 /// out and 5 m/s back takes the time between all-10 and all-5, and about the mean of the two
 /// (each leg is half the distance); a bad speed names its waypoint.

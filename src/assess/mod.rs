@@ -13,7 +13,7 @@ pub use validate::{
 
 use crate::energy::EnergyModel;
 pub use crate::error::UseCaseError;
-use crate::risk::{Decision, DecisionRule, RiskProfile, Verdict};
+use crate::risk::{Decision, DecisionRule, RiskLevel, RiskProfile, Verdict};
 use crate::risk::{EnergySummary, Histogram, RiskSummary, summarise_risk};
 use crate::sim::{MonteCarloError, MonteCarloResult, chunk_runs, run_monte_carlo_range};
 use crate::site::SiteCatalog;
@@ -161,6 +161,19 @@ pub struct RouteOutcome {
 }
 
 impl RouteOutcome {
+    /// The outcome of the first `runs` runs alone, summarised at `level`.
+    pub fn prefix(&self, runs: usize, level: RiskLevel) -> Result<Self, UseCaseError> {
+        let risks = self.risks[..runs].to_vec();
+        Ok(Self {
+            mc: MonteCarloResult {
+                runs: self.mc.runs[..runs].to_vec(),
+                ..MonteCarloResult::default()
+            },
+            risk: summarise_risk(&risks, level)?,
+            risks,
+        })
+    }
+
     /// Failed runs by reason.
     pub fn failures(&self) -> BTreeMap<String, u64> {
         let mut failures = BTreeMap::new();
@@ -357,21 +370,39 @@ fn what_if_report(
     let started = std::time::Instant::now();
     let plan = v.what_if.unwrap_or_default();
     let as_requested = probe_of(rule, &v.profile, outcome);
+    // Scouts fly the first runs of each evaluation; the request's own scout is the prefix of
+    // its outcome (an adaptive route may have stopped before it).
+    let scouting = v
+        .scout_runs()
+        .filter(|n| n.get() <= outcome.mc.runs.len())
+        .map(|n| {
+            Ok::<_, UseCaseError>((
+                n,
+                probe_of(rule, &v.profile, &outcome.prefix(n.get(), v.level)?),
+            ))
+        })
+        .transpose()?;
     let mut flown = 0;
     let mut search = |s: &what_if::Search, at: &dyn Fn(f64) -> Result<ValidRoute, UseCaseError>| {
-        let found = what_if::find_limit(s, as_requested, |x| {
-            let varied = at(x)?;
-            let before = flown;
-            let outcome = run_route(&varied, ctx, &|d| progress(before + d), cancel)?;
-            flown += varied.runs.get();
-            Ok::<_, UseCaseError>(probe_of(rule, &varied.profile, &outcome))
-        })?;
+        let found =
+            what_if::find_limit(s, as_requested, scouting.map(|(_, p)| p), |x, fidelity| {
+                let varied = match (fidelity, scouting) {
+                    (what_if::Fidelity::Scout, Some((runs, _))) => at(x)?.with_runs(runs),
+                    _ => at(x)?,
+                };
+                let before = flown;
+                let outcome = run_route(&varied, ctx, &|d| progress(before + d), cancel)?;
+                flown += varied.runs.get();
+                Ok::<_, UseCaseError>(probe_of(rule, &varied.profile, &outcome))
+            })?;
         Ok::<_, UseCaseError>(LimitReport {
             value: found.value,
             bracket: [found.bracket.0, found.bracket.1],
             range: [s.from, s.to],
             tolerance: s.tolerance,
             evaluations: found.evaluations as u64,
+            scout_evaluations: found.scouts as u64,
+            scout_runs: scouting.map_or(0, |(n, _)| n.get() as u64),
             end: found.end.into(),
         })
     };

@@ -13,6 +13,7 @@ use crate::math::{GeoOrigin, Vec3};
 use crate::risk::{RiskLevel, RiskProfile};
 use crate::sim::{
     PredictionError, Route, RouteError, RunCount, Scenario, SimParams, TurbulenceSpec, WindSpec,
+    chunk_runs,
 };
 use crate::site::SiteCatalog;
 use crate::wind::{InletDistribution, InletError, InletNormal, MAX_MIXTURE_COMPONENTS};
@@ -51,11 +52,36 @@ impl ValidRoute {
         Ok(v)
     }
 
+    /// The runs a what-if scout flies: the largest whole number of chunks within a quarter of
+    /// the route's runs (a prefix of chunks is bit for bit the full evaluation's first runs),
+    /// `None` when not even one chunk fits: a scout would then save too little to pay for
+    /// itself.
+    pub fn scout_runs(&self) -> Option<RunCount> {
+        let chunk = chunk_runs(self.scenario.nominal_duration_s());
+        let runs = self.runs.get() / 4 / chunk * chunk;
+        RunCount::new(runs as u64).ok()
+    }
+
+    /// The route flown with `runs` runs and no adaptive target (a what-if scout).
+    pub fn with_runs(&self, runs: RunCount) -> Self {
+        let mut v = self.clone();
+        v.runs = runs;
+        v.target = None;
+        v.what_if = None;
+        v
+    }
+
     /// Most runs the route flies: its run budget times its Monte Carlos (its own and every
-    /// what-if evaluation). What budgets are checked against.
+    /// what-if evaluation), and the scouts' runs. What budgets are checked against.
     pub fn budget_runs(&self) -> usize {
-        let evaluations = self.what_if.map_or(0, |w| w.max_evaluations());
-        self.runs.get().saturating_mul(1 + evaluations)
+        let Some(plan) = self.what_if else {
+            return self.runs.get();
+        };
+        let scouts = self.scout_runs().map_or(0, |n| n.get() * plan.max_scouts());
+        self.runs
+            .get()
+            .saturating_mul(1 + plan.max_evaluations())
+            .saturating_add(scouts)
     }
 }
 

@@ -216,8 +216,17 @@ pub struct LimitReport {
     pub range: [f64; 2],
     /// Width of the bracket asked for.
     pub tolerance: f64,
-    /// Monte Carlos flown for this search (each with the route's runs and seed).
+    /// Full Monte Carlos flown for this search (each with the route's runs and seed): both
+    /// ends of the bracket are among them.
     pub evaluations: u64,
+    /// Scout Monte Carlos that aimed the full ones: each flies the first `scout_runs` runs (the
+    /// same random numbers), a quarter of the route's at most, and decides nothing.
+    #[serde(default)]
+    pub scout_evaluations: u64,
+    /// Runs of each scout; 0 when the route has too few runs to scout (less than four chunks
+    /// of 32 runs on routes up to 7.5 minutes).
+    #[serde(default)]
+    pub scout_runs: u64,
     pub end: LimitEndDto,
 }
 
