@@ -13,7 +13,7 @@ pub fn delivery_mission_request() -> serde_json::Value {
         .expect("examples/delivery-mission.json is JSON")
 }
 
-/// The uniform-wind example's response: the golden of `tests/golden.rs` (`FLIGHTRISK_BLESS=1 cargo test --test golden`).
+/// The uniform-wind example's response: the golden of `tests/it/golden.rs` (`FLIGHTRISK_BLESS=1 cargo test --test it golden::`).
 pub fn example_response() -> serde_json::Value {
     serde_json::from_str(include_str!("../../examples/uniform-wind.response.json"))
         .expect("examples/uniform-wind.response.json is JSON")

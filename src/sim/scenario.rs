@@ -30,7 +30,7 @@ pub struct WindSpec {
 pub struct SimParams {
     /// Integration step, s. Default 0.1, half the attitude time constant: the attitude lag is
     /// integrated exactly, and Case 1's energy differs from a 0.025 s step by about 0.1 %
-    /// (`tests/engine.rs`, step convergence), far inside the energy model's own error.
+    /// (`tests/it/engine.rs`, step convergence), far inside the energy model's own error.
     pub dt_s: f64,
     /// Period of recorded samples, s; must be a whole multiple of `dt_s`. Set to the energy
     /// model's sample period.

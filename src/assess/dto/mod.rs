@@ -862,7 +862,7 @@ impl From<&EnergySummary> for DistributionDto {
 
 /// Schemas written by hand where the derive cannot say what validation accepts: the ranges of
 /// the normals, which differ by what they describe, and the two forms of a waypoint. A test
-/// (`tests/api.rs`) checks every bound of the request schema against the validation.
+/// (`tests/it/api.rs`) checks every bound of the request schema against the validation.
 pub(crate) mod schemas {
     use utoipa::openapi::schema::{
         AdditionalProperties, ArrayBuilder, KnownFormat, ObjectBuilder, OneOfBuilder, Schema,

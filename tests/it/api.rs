@@ -1,7 +1,7 @@
 //! The HTTP service end to end: a real server on a loopback port, a real HTTP client, a fresh
 //! SQLite file per test. Routes fly in uniform wind unless a test needs the hawkins site.
 
-mod common;
+use crate::common;
 
 use common::LIVENESS_S;
 
@@ -490,7 +490,7 @@ async fn every_kind_of_bad_input_gets_a_problem_naming_the_field() {
         .unwrap()
         .remove("waypoints");
     gimbal["routes"][0]["mission"] = json!({"format": "qgc-plan", "content":
-        serde_json::from_str::<Value>(include_str!("data/missions/mavsdk-qgroundcontrol-sample.plan")).unwrap()});
+        serde_json::from_str::<Value>(include_str!("../data/missions/mavsdk-qgroundcontrol-sample.plan")).unwrap()});
     let p = problem(
         app.post("/v1/assessments", &gimbal).await,
         StatusCode::UNPROCESSABLE_ENTITY,
@@ -1520,7 +1520,8 @@ fn the_documented_ranges_are_what_validation_accepts() {
         );
     }
     let (ctx, _) = context(&ServerConfig::default());
-    let base: Value = serde_json::from_str(include_str!("../examples/uniform-wind.json")).unwrap();
+    let base: Value =
+        serde_json::from_str(include_str!("../../examples/uniform-wind.json")).unwrap();
     for (pointer, value) in &bounds {
         let mut req = base.clone();
         req["routes"][0]["runs"] = json!(10);
@@ -1784,7 +1785,7 @@ async fn a_decision_block_gets_a_verdict() {
 async fn the_dispatch_example_gets_a_verdict() {
     let app = spawn_app(ServerConfig::default(), None).await;
     let body: Value =
-        serde_json::from_str(include_str!("../examples/dispatch-decision.json")).unwrap();
+        serde_json::from_str(include_str!("../../examples/dispatch-decision.json")).unwrap();
     let out: Value = app
         .post("/v1/assessments", &body)
         .await
@@ -1810,8 +1811,8 @@ async fn the_dispatch_example_gets_a_verdict() {
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn the_delivery_mission_example_gets_a_verdict_and_its_margins() {
     let body: Value =
-        serde_json::from_str(include_str!("../examples/delivery-mission.json")).unwrap();
-    let plan: Value = serde_json::from_str(include_str!("../examples/delivery.plan")).unwrap();
+        serde_json::from_str(include_str!("../../examples/delivery-mission.json")).unwrap();
+    let plan: Value = serde_json::from_str(include_str!("../../examples/delivery.plan")).unwrap();
     assert_eq!(
         body["routes"][0]["mission"]["content"], plan,
         "the request carries the plan file"

@@ -2,7 +2,7 @@
 //! a handful of held-out test flights replayed with the shipped profile and model, whose energy
 //! bias must stay within +-3 %.
 
-mod common;
+use crate::common;
 
 use flightrisk::energy::FeatureRow;
 use flightrisk::replay::run::{FlightSet, Setting, WindMode, load_case, replay};

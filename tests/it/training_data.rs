@@ -1,7 +1,7 @@
 //! The training-data readers on the real files: the raw release format yields the processed
 //! columns with the physical meanings the simulator reproduces.
 
-mod common;
+use crate::common;
 
 use flightrisk::train::{data, raw, resample};
 

@@ -1,5 +1,5 @@
 //! Shared test helpers: where the shared data lives, and skipping when it is absent.
-// Each test binary compiles this module and uses a part of it.
+// Each test module uses a part of it.
 #![allow(dead_code)]
 
 pub mod still_air;

@@ -1,7 +1,7 @@
 //! The hawkins importer against the raw arrays: at probe points our ENU field reproduces the
 //! map's speed and direction after the documented frame conversion.
 
-mod common;
+use crate::common;
 
 use flightrisk::math::Vec3;
 use flightrisk::wind::hawkins::read_hawkins;

@@ -3,7 +3,7 @@
 //! a sweep, two processes on one job store. The in-process API tests cover the rest (poison
 //! inputs, slow clients, budgets).
 
-mod common;
+use crate::common;
 
 use common::{LIVENESS_S, wait_for_solvers};
 use flightrisk::store::postgres::{execute_once, url_with_schema};

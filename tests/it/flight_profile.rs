@@ -2,8 +2,7 @@
 //! turn in place at a corner, the descent rate by height, ground speed held in head and tail
 //! winds (dji-waypoint) against airspeed held (airspeed-hold).
 
-#[path = "common/still_air.rs"]
-mod still_air;
+use crate::common::still_air;
 
 use flightrisk::sim::{FlightOutcome, SimParams, simulate_flight};
 use flightrisk::vehicle::{FlightProfile, VehicleParams, calibration};

@@ -1,5 +1,5 @@
 //! A scenario in a uniform steady wind, no turbulence, on straight legs between `points` (ENU m).
-// Compiled into every test binary that declares `mod common`; only some fly scenarios.
+// Only some test modules fly scenarios.
 #![allow(dead_code)]
 
 use flightrisk::math::Vec3;

@@ -3,10 +3,10 @@
 //! must match exactly; numbers from the deterministic Liu model within 1e-12 relative, numbers
 //! through the TCN (tract picks its kernels by CPU) within 1e-5 relative.
 //!
-//! Regenerate after an intended change: `FLIGHTRISK_BLESS=1 cargo test --test golden`, then
+//! Regenerate after an intended change: `FLIGHTRISK_BLESS=1 cargo test --test it golden::`, then
 //! `cargo run -- openapi > openapi/flightrisk.json` (the uniform-wind response is its example).
 
-mod common;
+use crate::common;
 
 use flightrisk::assess::{AssessContext, Limits, assess, dto::AssessmentRequest};
 use flightrisk::site::SiteCatalog;

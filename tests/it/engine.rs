@@ -1,6 +1,6 @@
 //! End-to-end tests of the Monte Carlo engine on the shipped model and the real hawkins field.
 
-mod common;
+use crate::common;
 
 use flightrisk::assess::dto::{
     AdaptiveRunsDto, AssessmentRequest, NormalDto, RunsDto, WindComponentDto, WindDto,

@@ -3,7 +3,7 @@
 //! cancel that kills the running OpenFOAM solver. The builds need OpenFOAM (Debian's
 //! `openfoam`): without it the build tests say they skipped, and fail under `CI=true`.
 
-mod common;
+use crate::common;
 
 use common::{LIVENESS_S, openfoam, wait_for_solvers};
 use flightrisk::api;
