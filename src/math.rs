@@ -110,7 +110,7 @@ pub struct GeoOrigin {
 const WGS84_A_M: f64 = 6_378_137.0;
 const WGS84_F: f64 = 1.0 / 298.257_223_563;
 
-fn geodetic_to_ecef(lat_deg: f64, lon_deg: f64, h_m: f64) -> Vec3 {
+pub(crate) fn geodetic_to_ecef(lat_deg: f64, lon_deg: f64, h_m: f64) -> Vec3 {
     let e2 = WGS84_F * (2.0 - WGS84_F);
     let (slat, clat) = lat_deg.to_radians().sin_cos();
     let (slon, clon) = lon_deg.to_radians().sin_cos();
@@ -122,7 +122,7 @@ fn geodetic_to_ecef(lat_deg: f64, lon_deg: f64, h_m: f64) -> Vec3 {
     )
 }
 
-fn ecef_to_geodetic(p: &Vec3) -> (f64, f64, f64) {
+pub(crate) fn ecef_to_geodetic(p: &Vec3) -> (f64, f64, f64) {
     let e2 = WGS84_F * (2.0 - WGS84_F);
     let lon = p.y.atan2(p.x);
     let r = horizontal_norm(p.x, p.y);

@@ -157,16 +157,46 @@ pub fn site_buildings(
     Ok((kept, origin, report))
 }
 
-/// The centre of the buildings' extent, at height 0.
+/// The centre of the buildings' extent, at height 0. An extent whose longitudes span more than
+/// half the globe is taken across the antimeridian instead (west longitudes unwrapped past 180),
+/// so that an area around 180 degrees is centred there and not on the other side of the Earth;
+/// where that spans more than half the globe too (an area around a pole), the centre is the
+/// corners' mean in Earth-centred coordinates, brought to the ellipsoid.
 fn centre_of(raw: &[RawBuilding]) -> GeoOrigin {
-    let (mut lo, mut hi) = ((f64::MAX, f64::MAX), (f64::MIN, f64::MIN));
-    for &(lon, lat) in raw.iter().flat_map(|b| &b.outer) {
-        lo = (lo.0.min(lon), lo.1.min(lat));
-        hi = (hi.0.max(lon), hi.1.max(lat));
+    let corners = || raw.iter().flat_map(|b| &b.outer);
+    let extent = |lon_of: &dyn Fn(f64) -> f64| {
+        let (mut lo, mut hi) = ((f64::MAX, f64::MAX), (f64::MIN, f64::MIN));
+        for &(lon, lat) in corners() {
+            let lon = lon_of(lon);
+            lo = (lo.0.min(lon), lo.1.min(lat));
+            hi = (hi.0.max(lon), hi.1.max(lat));
+        }
+        (lo, hi)
+    };
+    let (mut lo, mut hi) = extent(&|lon| lon);
+    let mut lon_deg = 0.5 * (lo.0 + hi.0);
+    if hi.0 - lo.0 > 180.0 {
+        (lo, hi) = extent(&|lon| if lon < 0.0 { lon + 360.0 } else { lon });
+        lon_deg = 0.5 * (lo.0 + hi.0);
+        if lon_deg > 180.0 {
+            lon_deg -= 360.0;
+        }
+    }
+    if hi.0 - lo.0 > 180.0 {
+        let sum: crate::math::Vec3 = corners()
+            .map(|&(lon, lat)| crate::math::geodetic_to_ecef(lat, lon, 0.0))
+            .sum();
+        let n = corners().count() as f64;
+        let (lat_deg, lon_deg, _) = crate::math::ecef_to_geodetic(&(sum / n));
+        return GeoOrigin {
+            lat_deg,
+            lon_deg,
+            height_m: 0.0,
+        };
     }
     GeoOrigin {
         lat_deg: 0.5 * (lo.1 + hi.1),
-        lon_deg: 0.5 * (lo.0 + hi.0),
+        lon_deg,
         height_m: 0.0,
     }
 }

@@ -219,6 +219,48 @@ fn bad_geometry_and_coordinates_are_refused_by_building() {
     assert!(e.detail.contains("no buildings left"), "{e}");
 }
 
+/// An area across the antimeridian (Taveuni, Fiji: one building at 179.9990 E, one at
+/// 179.9995 W) is centred on 180 degrees, where its buildings are, and its footprints lie within
+/// 200 m of the origin, not in the Gulf of Guinea half the Earth away; one beside the North
+/// Pole, whose corners span every longitude, is within 100 m of its origin too.
+#[test]
+fn areas_across_the_antimeridian_and_at_a_pole_are_centred_on_their_buildings() {
+    let across = squares(&[
+        (179.9990, -16.8, 0.0004, json!({})),
+        (-179.9995, -16.8, 0.0004, json!({})),
+    ]);
+    let (buildings, origin, _) =
+        site_buildings(&read_geojson(&across).unwrap(), &rules(4.0)).unwrap();
+    assert!(origin.lon_deg.abs() > 179.999, "{origin:?}");
+    assert!((origin.lat_deg + 16.7998).abs() < 1e-9, "{origin:?}");
+    assert_eq!(buildings.len(), 2);
+    let farthest = |buildings: &[flightrisk::geometry::Prism]| {
+        buildings
+            .iter()
+            .flat_map(|b| &b.footprint_m)
+            .map(|p| p[0].hypot(p[1]))
+            .fold(0.0, f64::max)
+    };
+    assert!(farthest(&buildings) < 200.0, "{} m", farthest(&buildings));
+    let ring = json!([
+        [0.0, 89.9995],
+        [90.0, 89.9995],
+        [180.0, 89.9995],
+        [-90.0, 89.9995],
+        [0.0, 89.9995]
+    ]);
+    let polar = json!({"type": "FeatureCollection", "features": [{"type": "Feature", "properties": {},
+        "geometry": {"type": "Polygon", "coordinates": [ring]}}]});
+    let (buildings, origin, _) =
+        site_buildings(&read_geojson(&polar.to_string()).unwrap(), &rules(4.0)).unwrap();
+    assert_eq!(buildings.len(), 1, "{origin:?}");
+    assert!(
+        farthest(&buildings) < 100.0,
+        "{} m from {origin:?}",
+        farthest(&buildings)
+    );
+}
+
 #[test]
 fn osm_rings_split_over_ways_are_joined_and_missing_nodes_refused() {
     let osm = r#"<?xml version="1.0"?><osm version="0.6">
