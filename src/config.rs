@@ -79,9 +79,14 @@ pub struct ServeArgs {
     /// (10000 goals at 200 runs; 1000 city goals at 200 runs take about 2 min on 2 cores).
     #[arg(long, env = "FLIGHTRISK_SWEEP_MAX_RUNS")]
     pub sweep_max_runs: Option<usize>,
-    /// Jobs waiting to run; more get 429. Default 100.
+    /// Assessment jobs waiting to run, and sweeps waiting, each kind in a queue of its own; more
+    /// get 429. Default 100.
     #[arg(long, env = "FLIGHTRISK_MAX_QUEUED_JOBS")]
     pub max_queued_jobs: Option<usize>,
+    /// Site builds waiting to run, in a queue of their own (they never hold up assessments or
+    /// sweeps); more get 429. Default 10.
+    #[arg(long, env = "FLIGHTRISK_MAX_QUEUED_SITE_BUILDS")]
+    pub max_queued_site_builds: Option<usize>,
     /// Jobs run at once. Default 1.
     #[arg(long, env = "FLIGHTRISK_JOB_WORKERS")]
     pub job_workers: Option<usize>,
@@ -178,6 +183,7 @@ pub struct ServerConfig {
     pub max_concurrent_sync: usize,
     pub sweep_max_runs: usize,
     pub max_queued_jobs: usize,
+    pub max_queued_site_builds: usize,
     pub job_workers: usize,
     pub max_concurrent_site_builds: usize,
     pub site_build_cases: usize,
@@ -213,6 +219,7 @@ impl Default for ServerConfig {
             max_concurrent_sync: 4,
             sweep_max_runs: 2_000_000,
             max_queued_jobs: 100,
+            max_queued_site_builds: 10,
             job_workers: 1,
             max_concurrent_site_builds: 1,
             site_build_cases: 1,
@@ -323,6 +330,7 @@ impl ServerConfig {
             max_concurrent_sync: pick!(max_concurrent_sync),
             sweep_max_runs: pick!(sweep_max_runs),
             max_queued_jobs: pick!(max_queued_jobs),
+            max_queued_site_builds: pick!(max_queued_site_builds),
             job_workers: pick!(job_workers),
             max_concurrent_site_builds: pick!(max_concurrent_site_builds),
             site_build_cases: pick!(site_build_cases),
@@ -351,6 +359,7 @@ impl ServerConfig {
             ("max_concurrent_sync", self.max_concurrent_sync),
             ("sweep_max_runs", self.sweep_max_runs),
             ("max_queued_jobs", self.max_queued_jobs),
+            ("max_queued_site_builds", self.max_queued_site_builds),
             ("job_workers", self.job_workers),
             ("max_site_cells", self.max_site_cells),
             ("site_build_cases", self.site_build_cases),
@@ -577,6 +586,10 @@ mod tests {
             ("max-concurrent-sync", d.max_concurrent_sync.to_string()),
             ("sweep-max-runs", d.sweep_max_runs.to_string()),
             ("max-queued-jobs", d.max_queued_jobs.to_string()),
+            (
+                "max-queued-site-builds",
+                d.max_queued_site_builds.to_string(),
+            ),
             ("job-workers", d.job_workers.to_string()),
             (
                 "max-concurrent-site-builds",

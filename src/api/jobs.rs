@@ -218,7 +218,10 @@ pub(super) async fn enqueue<T: Serialize>(
     };
     let body = serde_json::to_string(req).map_err(|e| ApiError::Internal(e.to_string()))?;
     let id = uuid::Uuid::new_v4().simple().to_string();
-    let max_queued = state.config.max_queued_jobs;
+    let max_queued = match kind {
+        JobKind::SiteBuild => state.config.max_queued_site_builds,
+        JobKind::Assessment | JobKind::Sweep => state.config.max_queued_jobs,
+    };
     let outcome = state
         .store
         .insert(NewJob {
@@ -234,7 +237,7 @@ pub(super) async fn enqueue<T: Serialize>(
         Insert::QueueFull { waiting } => {
             return Err(ApiError::TooManyRequests {
                 retry_after_s: 5,
-                detail: format!("{waiting} jobs are waiting; retry later"),
+                detail: format!("{waiting} {kind} jobs are waiting; retry later"),
             });
         }
         Insert::KeyConflict => return Err(ApiError::IdempotencyMismatch),

@@ -99,15 +99,17 @@ pub async fn readyz(State(state): State<AppState>) -> Result<axum::Json<Health>,
     security(("bearer" = []), ())
 )]
 pub async fn metrics_text(State(state): State<AppState>) -> Result<Response, ApiError> {
-    let counts = state.store.count_by_status().await?;
-    for (status, n) in &counts {
-        metrics::gauge!("flightrisk_jobs", "state" => status.as_str()).set(*n as f64);
+    let counts = state.store.count_by_kind_and_status().await?;
+    for &status in crate::store::JobStatus::ALL {
+        let n: usize = counts.iter().filter(|c| c.1 == status).map(|c| c.2).sum();
+        metrics::gauge!("flightrisk_jobs", "state" => status.as_str()).set(n as f64);
     }
-    let queued = counts
-        .iter()
-        .find(|(s, _)| *s == crate::store::JobStatus::Accepted)
-        .map_or(0, |(_, n)| *n);
-    metrics::gauge!("flightrisk_job_queue_depth").set(queued as f64);
+    // Each kind waits in a queue of its own (`max_queued_jobs`, `max_queued_site_builds`).
+    for (kind, status, n) in &counts {
+        if *status == crate::store::JobStatus::Accepted {
+            metrics::gauge!("flightrisk_job_queue_depth", "kind" => kind.as_str()).set(*n as f64);
+        }
+    }
     let in_use = state.config.max_concurrent_sync - state.sync_slots.available_permits();
     metrics::gauge!("flightrisk_sync_assessments_in_flight").set(in_use as f64);
     // This scrape is one of them.

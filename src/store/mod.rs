@@ -70,7 +70,7 @@ pub struct NewJob {
     /// The request body, JSON.
     pub request: String,
     pub idempotency_key: Option<String>,
-    /// Refused ([`Insert::QueueFull`]) when this many jobs already wait.
+    /// Refused ([`Insert::QueueFull`]) when this many jobs of its kind already wait.
     pub max_waiting: usize,
     /// The items of each chunk, if the job is split (a sweep's goals).
     pub chunks: Vec<Range<usize>>,
@@ -361,15 +361,20 @@ impl JobStore {
     }
 
     /// Number of jobs in each status, every status listed (0 where none).
-    pub async fn count_by_status(&self) -> Result<Vec<(JobStatus, usize)>, StoreError> {
-        let found = on_backend!(self, |s| s.count_by_status())?;
-        Ok(JobStatus::ALL
+    /// Jobs of every kind in every status, zeros included.
+    pub async fn count_by_kind_and_status(
+        &self,
+    ) -> Result<Vec<(JobKind, JobStatus, usize)>, StoreError> {
+        let found = on_backend!(self, |s| s.count_by_kind_and_status())?;
+        Ok(JobKind::ALL
             .iter()
-            .map(|&s| {
-                (
-                    s,
-                    found.iter().find(|(f, _)| *f == s).map_or(0, |(_, n)| *n),
-                )
+            .flat_map(|&k| JobStatus::ALL.iter().map(move |&s| (k, s)))
+            .map(|(k, s)| {
+                let n = found
+                    .iter()
+                    .find(|(fk, fs, _)| (*fk, *fs) == (k, s))
+                    .map_or(0, |f| f.2);
+                (k, s, n)
             })
             .collect())
     }

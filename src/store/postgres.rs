@@ -230,7 +230,8 @@ impl PgStore {
         Ok(self.pool.get().await?)
     }
 
-    /// Stores a new accepted job with its chunks unless `max_waiting` jobs already wait, or
+    /// Stores a new accepted job with its chunks unless `max_waiting` jobs of its kind already
+    /// wait, or
     /// resolves its idempotency key.
     pub async fn insert_chunked(
         &self,
@@ -260,8 +261,8 @@ impl PgStore {
         }
         let waiting = count(
             &tx.query_one(
-                "SELECT COUNT(*) FROM jobs WHERE status = $1",
-                &[&JobStatus::Accepted],
+                "SELECT COUNT(*) FROM jobs WHERE status = $1 AND kind = $2",
+                &[&JobStatus::Accepted, &kind],
             )
             .await?,
             0,
@@ -687,13 +688,24 @@ impl PgStore {
     }
 
     /// Number of jobs in each status that has any.
-    pub async fn count_by_status(&self) -> Result<Vec<(JobStatus, usize)>, StoreError> {
+    pub async fn count_by_kind_and_status(
+        &self,
+    ) -> Result<Vec<(JobKind, JobStatus, usize)>, StoreError> {
         let conn = self.conn().await?;
         let rows = conn
-            .query("SELECT status, COUNT(*) FROM jobs GROUP BY status", &[])
+            .query(
+                "SELECT kind, status, COUNT(*) FROM jobs GROUP BY kind, status",
+                &[],
+            )
             .await?;
         rows.iter()
-            .map(|r| Ok((r.try_get::<_, JobStatus>(0)?, count(r, 1)?)))
+            .map(|r| {
+                Ok((
+                    r.try_get::<_, JobKind>(0)?,
+                    r.try_get::<_, JobStatus>(1)?,
+                    count(r, 2)?,
+                ))
+            })
             .collect()
     }
 }

@@ -9,7 +9,7 @@ use super::model::{
 };
 use super::{LOST_ERROR, MAX_LOST_ATTEMPTS, StoreError, now_ms, sha256_hex};
 use rusqlite::types::{FromSql, FromSqlError, FromSqlResult, ToSql, ToSqlOutput, ValueRef};
-use rusqlite::{Connection, OptionalExtension, named_params};
+use rusqlite::{Connection, OptionalExtension, named_params, params};
 use std::ops::Range;
 use std::path::Path;
 use std::time::Duration;
@@ -98,7 +98,7 @@ impl SqliteStore {
         Ok(Self { conn })
     }
 
-    /// Stores a new accepted job unless `max_waiting` jobs already wait, or resolves its
+    /// Stores a new accepted job unless `max_waiting` jobs of its kind already wait, or resolves its
     /// idempotency key (a retry finds its job even when the queue is full).
     pub fn insert(
         &mut self,
@@ -142,8 +142,8 @@ impl SqliteStore {
             }
         }
         let waiting: i64 = tx.query_row(
-            "SELECT COUNT(*) FROM jobs WHERE status = ?1",
-            [JobStatus::Accepted],
+            "SELECT COUNT(*) FROM jobs WHERE status = ?1 AND kind = ?2",
+            params![JobStatus::Accepted, kind],
             |r| r.get(0),
         )?;
         if waiting as usize >= max_waiting {
@@ -539,13 +539,17 @@ impl SqliteStore {
     }
 
     /// Number of jobs in each status that has any.
-    pub fn count_by_status(&self) -> Result<Vec<(JobStatus, usize)>, StoreError> {
+    pub fn count_by_kind_and_status(&self) -> Result<Vec<(JobKind, JobStatus, usize)>, StoreError> {
         let mut stmt = self
             .conn
-            .prepare("SELECT status, COUNT(*) FROM jobs GROUP BY status")?;
+            .prepare("SELECT kind, status, COUNT(*) FROM jobs GROUP BY kind, status")?;
         let counts = stmt
             .query_map([], |r| {
-                Ok((r.get::<_, JobStatus>(0)?, r.get::<_, i64>(1)? as usize))
+                Ok((
+                    r.get::<_, JobKind>(0)?,
+                    r.get::<_, JobStatus>(1)?,
+                    r.get::<_, i64>(2)? as usize,
+                ))
             })?
             .collect::<Result<Vec<_>, _>>()?;
         Ok(counts)

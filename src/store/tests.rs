@@ -385,6 +385,50 @@ mod behaviour {
         assert_eq!(s.get("a").await.unwrap().unwrap().lease_owner, None);
     }
 
+    /// Each kind waits in a queue of its own: site builds that fill theirs (here 2) refuse the
+    /// next build, while an assessment job with the same limit is still taken, and so is a
+    /// sweep; a build that starts frees its place.
+    pub async fn each_kind_waits_in_a_queue_of_its_own(db: TestDb) {
+        let s = db.open().await;
+        let with_limit = |id: &str, kind| NewJob {
+            max_waiting: 2,
+            ..job(id, kind, "{}")
+        };
+        for id in ["b1", "b2"] {
+            let created = s.insert(with_limit(id, JobKind::SiteBuild)).await.unwrap();
+            assert!(matches!(created, Insert::Created(_)), "{created:?}");
+        }
+        assert_eq!(
+            s.insert(with_limit("b3", JobKind::SiteBuild))
+                .await
+                .unwrap(),
+            Insert::QueueFull { waiting: 2 }
+        );
+        for (id, kind) in [("a1", JobKind::Assessment), ("s1", JobKind::Sweep)] {
+            let created = s.insert(with_limit(id, kind)).await.unwrap();
+            assert!(matches!(created, Insert::Created(_)), "{kind}: {created:?}");
+        }
+        let counts = s.count_by_kind_and_status().await.unwrap();
+        assert!(
+            counts.contains(&(JobKind::SiteBuild, JobStatus::Accepted, 2)),
+            "{counts:?}"
+        );
+        assert!(
+            counts.contains(&(JobKind::Assessment, JobStatus::Accepted, 1)),
+            "{counts:?}"
+        );
+        let claimed = s
+            .claim_next_of("w1", LEASE, KindFilter::Only(JobKind::SiteBuild))
+            .await
+            .unwrap();
+        assert!(claimed.is_some());
+        let created = s
+            .insert(with_limit("b3", JobKind::SiteBuild))
+            .await
+            .unwrap();
+        assert!(matches!(created, Insert::Created(_)), "{created:?}");
+    }
+
     pub async fn a_dismissed_running_job_stays_dismissed(db: TestDb) {
         let s = db.open().await;
         s.insert(job("a", JobKind::Assessment, "{}")).await.unwrap();
@@ -416,9 +460,13 @@ mod behaviour {
             s.get("a").await.unwrap().unwrap().status,
             JobStatus::Dismissed
         );
-        let counts = s.count_by_status().await.unwrap();
-        assert!(counts.contains(&(JobStatus::Dismissed, 1)), "{counts:?}");
-        assert_eq!(counts.len(), JobStatus::ALL.len());
+        let counts = s.count_by_kind_and_status().await.unwrap();
+        let kind_of_a = s.get("a").await.unwrap().unwrap().kind;
+        assert!(
+            counts.contains(&(kind_of_a, JobStatus::Dismissed, 1)),
+            "{counts:?}"
+        );
+        assert_eq!(counts.len(), JobKind::ALL.len() * JobStatus::ALL.len());
         s.insert(job("c", JobKind::Sweep, "{}")).await.unwrap();
         let ids = async |kind, status| {
             let (jobs, total) = s.list(kind, status, 10, 0).await.unwrap();
@@ -515,6 +563,7 @@ on_every_backend!(
     two_writers_lose_no_submission_and_keep_the_capacity,
     chunks_are_leased_once_taken_over_after_expiry_and_kept,
     a_dismissed_running_job_stays_dismissed,
+    each_kind_waits_in_a_queue_of_its_own,
     a_finished_job_keeps_who_did_its_chunks,
     claims_take_only_the_kinds_asked_for,
     concurrent_first_opens_all_succeed,

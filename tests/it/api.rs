@@ -758,7 +758,8 @@ async fn saturation_answers_429_with_retry_after() {
     let third = app.post("/v1/assessment-jobs", &request(10, 1)).await;
     assert!(third.headers().contains_key("retry-after"));
     problem(third, StatusCode::TOO_MANY_REQUESTS).await;
-    app.wait_for_metric("flightrisk_job_queue_depth 1").await;
+    app.wait_for_metric("flightrisk_job_queue_depth{kind=\"assessment\"} 1")
+        .await;
     let metrics = app.get("/metrics").await.text().await.unwrap();
     assert!(metrics.contains("flightrisk_http_requests_total"));
     let second: Value = second.json().await.unwrap();
