@@ -409,8 +409,8 @@ impl JobRunner {
 }
 
 /// Job metrics: how long each run of a job took and how it ended, by kind and outcome
-/// (`successful`, `failed_invalid`, `failed_engine`, `cancelled`, `finished_elsewhere`), and the
-/// attempt it was on.
+/// (`successful`, `failed_invalid`, `failed_engine`, `cancelled`, `finished_elsewhere`; the
+/// store counts `failed_crash_loop`), and the attempt it was on.
 fn record_outcome(job: &JobRecord, outcome: &Result<String, UseCaseError>, seconds: f64) {
     let ended = match outcome {
         Ok(_) => "successful",

@@ -62,6 +62,24 @@ pub fn now_ms() -> i64 {
         .map_or(0, |d| d.as_millis() as i64)
 }
 
+/// Jobs failed by the crash-loop guard (their worker vanished under each of them
+/// [`MAX_LOST_ATTEMPTS`] times): logged, and counted with every other terminal job in
+/// `flightrisk_job_outcomes_total` (outcome `failed_crash_loop`), since no worker runs them to
+/// an end of their own.
+fn record_crash_loop_failures(kinds: &[JobKind]) {
+    if kinds.is_empty() {
+        return;
+    }
+    tracing::error!(
+        jobs = kinds.len(),
+        "jobs failed: their worker vanished under each of them {MAX_LOST_ATTEMPTS} times"
+    );
+    for kind in kinds {
+        metrics::counter!("flightrisk_job_outcomes_total", "kind" => kind.as_str(), "outcome" => "failed_crash_loop")
+            .increment(1);
+    }
+}
+
 /// A job to store.
 #[derive(Debug, Clone)]
 pub struct NewJob {

@@ -353,15 +353,16 @@ impl PgStore {
     ) -> Result<Option<JobRecord>, StoreError> {
         let mut conn = self.conn().await?;
         let tx = conn.transaction().await?;
-        let gave_up = tx
-            .execute(
+        let gave_up: Vec<JobKind> = tx
+            .query(
                 &format!(
                     "UPDATE jobs SET status = $1, finished_at_ms = {NOW_MS}, error = $2,
                             lease_owner = NULL
                      WHERE id IN (SELECT id FROM jobs
                                   WHERE status = $3 AND lease_until_ms < {NOW_MS}
                                     AND lost_attempts + 1 >= $4
-                                  FOR UPDATE SKIP LOCKED)"
+                                  FOR UPDATE SKIP LOCKED)
+                     RETURNING kind"
                 ),
                 &[
                     &JobStatus::Failed,
@@ -370,13 +371,10 @@ impl PgStore {
                     &MAX_LOST_ATTEMPTS,
                 ],
             )
-            .await?;
-        if gave_up > 0 {
-            tracing::error!(
-                jobs = gave_up,
-                "jobs failed: their worker vanished under each of them {MAX_LOST_ATTEMPTS} times"
-            );
-        }
+            .await?
+            .iter()
+            .map(|r| r.try_get::<_, JobKind>(0))
+            .collect::<Result<_, _>>()?;
         let row = tx
             .query_opt(
                 &format!(
@@ -405,6 +403,7 @@ impl PgStore {
             .await?;
         let job = row.as_ref().map(row_to_job).transpose()?;
         tx.commit().await?;
+        super::record_crash_loop_failures(&gave_up);
         Ok(job)
     }
 

@@ -238,22 +238,22 @@ impl SqliteStore {
         let tx = self
             .conn
             .transaction_with_behavior(rusqlite::TransactionBehavior::Immediate)?;
-        let gave_up = tx.execute(
-            "UPDATE jobs SET status = :failed, finished_at_ms = :now, error = :error,
-                    lease_owner = NULL
-             WHERE status = :running AND lease_until_ms < :now
-               AND lost_attempts + 1 >= :max_lost",
-            named_params! {
-                ":failed": JobStatus::Failed, ":running": JobStatus::Running, ":now": now,
-                ":error": LOST_ERROR, ":max_lost": MAX_LOST_ATTEMPTS,
-            },
-        )?;
-        if gave_up > 0 {
-            tracing::error!(
-                jobs = gave_up,
-                "jobs failed: their worker vanished under each of them {MAX_LOST_ATTEMPTS} times"
-            );
-        }
+        let gave_up = tx
+            .prepare(
+                "UPDATE jobs SET status = :failed, finished_at_ms = :now, error = :error,
+                        lease_owner = NULL
+                 WHERE status = :running AND lease_until_ms < :now
+                   AND lost_attempts + 1 >= :max_lost
+                 RETURNING kind",
+            )?
+            .query_map(
+                named_params! {
+                    ":failed": JobStatus::Failed, ":running": JobStatus::Running, ":now": now,
+                    ":error": LOST_ERROR, ":max_lost": MAX_LOST_ATTEMPTS,
+                },
+                |r| r.get::<_, JobKind>(0),
+            )?
+            .collect::<Result<Vec<_>, _>>()?;
         let job = tx
             .query_row(
                 &format!(
@@ -278,6 +278,7 @@ impl SqliteStore {
             )
             .optional()?;
         tx.commit()?;
+        super::record_crash_loop_failures(&gave_up);
         Ok(job)
     }
 

@@ -1844,3 +1844,40 @@ async fn the_delivery_mission_example_gets_a_verdict_and_its_margins() {
     }
     app.stop().await;
 }
+
+/// A job failed by the crash-loop guard (its worker vanished under it three times: here three
+/// claims whose leases ran out at once, as a killed replica's would) is counted with every
+/// other terminal job: `flightrisk_job_outcomes_total` has it as `failed_crash_loop`, and the
+/// job says why it failed.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_job_failed_by_the_crash_loop_guard_is_counted() {
+    use flightrisk::store::{Insert, JobKind, JobStore, MAX_LOST_ATTEMPTS, NewJob};
+    let db = temp_db("crash-loop");
+    let store = JobStore::open_sqlite(&db).unwrap();
+    let inserted = store
+        .insert(NewJob {
+            id: "crashloop".into(),
+            kind: JobKind::Assessment,
+            request: "{}".into(),
+            idempotency_key: None,
+            max_waiting: 10,
+            chunks: Vec::new(),
+        })
+        .await
+        .unwrap();
+    assert!(matches!(inserted, Insert::Created(_)), "{inserted:?}");
+    for _ in 0..MAX_LOST_ATTEMPTS {
+        assert!(store.claim_next("vanished", -1000).await.unwrap().is_some());
+    }
+    drop(store);
+    let app = spawn_app(ServerConfig::default(), Some(db)).await;
+    app.wait_for_metric(
+        "flightrisk_job_outcomes_total{kind=\"assessment\",outcome=\"failed_crash_loop\"} 1",
+    )
+    .await;
+    let job: Value = app.get("/v1/jobs/crashloop").await.json().await.unwrap();
+    assert_eq!(job["status"], "failed", "{job}");
+    let why = job["error"]["detail"].as_str().unwrap();
+    assert!(why.contains("stopped unexpectedly"), "{job}");
+    app.stop().await;
+}
