@@ -1,8 +1,10 @@
 //! The accept loop. `axum::serve` cannot bound a connection's life, so this one serves hyper's
 //! HTTP/1 connections itself, with:
-//! - a header-read timeout that is also the keep-alive idle limit (hyper starts it whenever it
-//!   waits for a request head, from the connection's first byte to each next request), so a
-//!   client that connects and sends nothing, or trickles its headers, is closed;
+//! - a header-read timeout that is also the keep-alive idle limit, one deadline over a whole
+//!   request head: the first head is read here, from the accept, and hyper's own timer covers
+//!   each next one from the previous response; a client that connects and sends nothing, or
+//!   trickles its head, is closed at the deadline (not at twice it, as when the first request
+//!   line and the headers had a deadline each);
 //! - a cap on open connections: past it a new connection gets a 503 problem and is closed, so
 //!   idle clients cannot take every file descriptor and leave `/healthz` unanswerable;
 //! - a request-line limit answered with a 414 problem (hyper's own 414 has no body);
@@ -105,7 +107,7 @@ async fn stopped(stop: &mut watch::Receiver<bool>) {
     let _ = stop.wait_for(|s| *s).await;
 }
 
-/// One connection: its first request line checked here, then hyper.
+/// One connection: its first request head read and its request line checked here, then hyper.
 async fn connection(
     mut stream: TcpStream,
     app: Router,
@@ -113,8 +115,8 @@ async fn connection(
     mut stop: watch::Receiver<bool>,
 ) {
     let first_line = tokio::select! {
-        line = read_request_line(&mut stream, &limits) => line,
-        // Nothing asked yet: a shutdown closes the connection instead of waiting for it.
+        line = read_first_head(&mut stream, &limits) => line,
+        // No complete request yet: a shutdown closes the connection instead of waiting for it.
         () = stopped(&mut stop) => return,
     };
     let head = match first_line {
@@ -153,17 +155,23 @@ async fn connection(
     }
 }
 
-/// Why a connection's first request line was not handed to hyper.
+/// Why a connection's first request head was not handed to hyper.
 enum FirstLine {
-    /// Longer than the URI limit allows.
+    /// A request line longer than the URI limit allows.
     TooLong,
-    /// Closed, failed or silent past the header-read timeout.
+    /// Closed, failed, silent past the header-read timeout, or a head past hyper's buffer.
     Gone,
 }
 
-/// Reads until the first request line is complete (RFC 9112 §2.2 lets empty lines precede it)
-/// and returns everything read; the bytes go to hyper unchanged.
-async fn read_request_line(
+/// Largest request head read here: hyper's default read buffer limit, beyond which it would
+/// refuse the head too.
+const MAX_HEAD_BYTES: usize = 8192 + 4096 * 100;
+
+/// Reads the first request head (RFC 9112 §2.2 lets empty lines precede it) within the
+/// header-read timeout from the accept, checking the request line's length as soon as it is
+/// complete, and returns everything read; the bytes go to hyper unchanged, which finds the
+/// head complete and starts no timer of its own for it.
+async fn read_first_head(
     stream: &mut TcpStream,
     limits: &ConnectionLimits,
 ) -> Result<Vec<u8>, FirstLine> {
@@ -172,29 +180,46 @@ async fn read_request_line(
     let max_line = limits.max_uri_bytes.saturating_add(64);
     let mut head = Vec::with_capacity(1024);
     let mut chunk = [0u8; 4096];
+    let mut line_checked = false;
     loop {
         let n = match tokio::time::timeout_at(until, stream.read(&mut chunk)).await {
             Ok(Ok(n)) if n > 0 => n,
             _ => return Err(FirstLine::Gone),
         };
+        let before = head.len();
         head.extend_from_slice(&chunk[..n]);
         let start = head
             .iter()
             .position(|&b| b != b'\r' && b != b'\n')
             .unwrap_or(head.len());
-        let line = &head[start..];
-        match line.iter().position(|&b| b == b'\n') {
-            Some(end) => {
-                return if uri_len(&line[..end]) > limits.max_uri_bytes {
-                    Err(FirstLine::TooLong)
-                } else {
-                    Ok(head)
-                };
+        let request = &head[start..];
+        // Only the new bytes and the three before them can complete the head.
+        let fresh = &request[before
+            .saturating_sub(3)
+            .saturating_sub(start)
+            .min(request.len())..];
+        if !line_checked {
+            match request.iter().position(|&b| b == b'\n') {
+                Some(end) if uri_len(&request[..end]) > limits.max_uri_bytes => {
+                    return Err(FirstLine::TooLong);
+                }
+                Some(_) => line_checked = true,
+                None if request.len() > max_line => return Err(FirstLine::TooLong),
+                None => continue,
             }
-            None if line.len() > max_line => return Err(FirstLine::TooLong),
-            None => {}
+        }
+        if head_complete(fresh) {
+            return Ok(head);
+        }
+        if head.len() > MAX_HEAD_BYTES {
+            return Err(FirstLine::Gone);
         }
     }
+}
+
+/// Whether `bytes` (of a head, after its leading empty lines) hold the empty line that ends it.
+fn head_complete(bytes: &[u8]) -> bool {
+    bytes.windows(4).any(|w| w == b"\r\n\r\n") || bytes.windows(2).any(|w| w == b"\n\n")
 }
 
 /// Length of the request target in `METHOD SP target SP version`.

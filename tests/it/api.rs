@@ -1415,6 +1415,61 @@ async fn silent_trickling_and_idle_connections_are_closed() {
     app.stop().await;
 }
 
+/// One deadline covers a whole request head from the accept: a head trickled from its first
+/// byte (the request line over 90 % of header_read_timeout_s, then its headers over another
+/// 80 %) is closed unanswered, where a deadline for the request line and a fresh one for the
+/// headers answered it (a 30 s timeout closed such a head after 52 s). A client slowed by a
+/// loaded machine only sends its head later, so the order holds on any machine.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_head_trickled_from_its_first_byte_gets_one_deadline() {
+    use std::io::{Read, Write};
+    let timeout_s = 3.0;
+    let config = ServerConfig {
+        header_read_timeout_s: timeout_s,
+        ..Default::default()
+    };
+    let app = spawn_app(config, None).await;
+    let addr = app.base.trim_start_matches("http://").to_string();
+    let got = tokio::task::spawn_blocking(move || {
+        let mut s = std::net::TcpStream::connect(&addr).unwrap();
+        let line = b"GET /healthz HTTP/1.1\r\n";
+        let headers = [
+            "Host: x\r\n",
+            "X-Trickle: 1\r\n",
+            "X-Trickle: 2\r\n",
+            "\r\n",
+        ];
+        let byte_gap = Duration::from_secs_f64(0.9 * timeout_s / line.len() as f64);
+        let header_gap = Duration::from_secs_f64(0.8 * timeout_s / headers.len() as f64);
+        let sent = line
+            .chunks(1)
+            .map(|b| (b, byte_gap))
+            .chain(headers.iter().map(|h| (h.as_bytes(), header_gap)))
+            .all(|(bytes, gap)| {
+                std::thread::sleep(gap);
+                s.write_all(bytes).is_ok()
+            });
+        s.set_read_timeout(Some(Duration::from_secs(LIVENESS_S)))
+            .unwrap();
+        let mut got = Vec::new();
+        let read = s.read_to_end(&mut got);
+        let reset = read
+            .as_ref()
+            .is_err_and(|e| e.kind() == std::io::ErrorKind::ConnectionReset);
+        assert!(read.is_ok() || reset, "still open: {read:?}");
+        (sent, String::from_utf8_lossy(&got).into_owned())
+    })
+    .await
+    .unwrap();
+    assert!(
+        !got.1.contains("HTTP/1.1 200"),
+        "answered (head sent in full: {}): {}",
+        got.0,
+        got.1
+    );
+    app.stop().await;
+}
+
 /// Past max_connections a new connection is answered 503 problem+json with Retry-After and
 /// closed, while the connections already open keep being served (before: 300 idle
 /// connections at a 256-descriptor limit left /healthz unanswerable).
