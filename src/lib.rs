@@ -48,6 +48,7 @@ pub mod jobs;
 pub mod json_number;
 pub mod math;
 pub mod mission;
+pub mod plain_words;
 pub mod plan;
 pub mod plotting;
 pub mod replay;

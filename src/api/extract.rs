@@ -49,13 +49,11 @@ where
             });
         }
         let de = &mut serde_json::Deserializer::from_slice(&bytes);
-        let value = serde_path_to_error::deserialize(&mut *de).map_err(|e| {
-            let path = e.path().to_string();
-            ApiError::MalformedBody {
-                field: if path == "." { String::new() } else { path },
-                detail: for_people(&e.into_inner().to_string()),
-            }
-        })?;
+        let value =
+            serde_path_to_error::deserialize(&mut *de).map_err(|e| ApiError::MalformedBody {
+                field: crate::plain_words::field_path(e.path()),
+                detail: crate::plain_words::for_people(&e.into_inner().to_string()),
+            })?;
         // Strict JSON: nothing but whitespace after the object (`{...}garbage` used to run).
         de.end().map_err(|e| ApiError::MalformedBody {
             field: String::new(),
@@ -65,62 +63,6 @@ where
     }
 }
 
-/// A serde message without Rust's vocabulary: `expected u64` becomes `expected a whole number
-/// >= 0`, `expected struct BatteryDto` becomes `expected an object`.
-fn for_people(message: &str) -> String {
-    const WORDS: [(&str, &str); 9] = [
-        ("expected u64", "expected a whole number >= 0"),
-        ("expected u32", "expected a whole number >= 0"),
-        ("expected usize", "expected a whole number >= 0"),
-        ("expected i64", "expected a whole number"),
-        ("expected i32", "expected a whole number"),
-        ("expected f64", "expected a number"),
-        ("expected f32", "expected a number"),
-        ("expected a sequence", "expected an array"),
-        ("expected a map", "expected an object"),
-    ];
-    let mut out = message.to_string();
-    for (rust, people) in WORDS {
-        out = out.replace(rust, people);
-    }
-    for (kind, people) in [
-        ("struct ", "an object"),
-        ("enum ", "one of the documented values"),
-    ] {
-        while let Some(at) = out.find(&format!("expected {kind}")) {
-            let name_start = at + "expected ".len() + kind.len();
-            let name_end = out[name_start..]
-                .find(|c: char| !(c.is_alphanumeric() || c == '_'))
-                .map_or(out.len(), |n| name_start + n);
-            out.replace_range(at..name_end, &format!("expected {people}"));
-        }
-    }
-    out
-}
-
 /// The configured body limit, carried in request extensions for error messages.
 #[derive(Debug, Clone, Copy)]
 pub struct BodyLimit(pub usize);
-
-#[cfg(test)]
-mod tests {
-    use super::for_people;
-
-    /// Found by fuzzing: 23 of 236 bad-input answers named Rust types.
-    #[test]
-    fn parse_errors_name_no_rust_types() {
-        assert_eq!(
-            for_people("invalid type: string \"many\", expected u64 at line 1 column 20"),
-            "invalid type: string \"many\", expected a whole number >= 0 at line 1 column 20"
-        );
-        assert_eq!(
-            for_people("invalid type: integer `5`, expected struct BatteryDto"),
-            "invalid type: integer `5`, expected an object"
-        );
-        assert_eq!(
-            for_people("invalid type: map, expected enum FlightProfileDto at line 3"),
-            "invalid type: map, expected one of the documented values at line 3"
-        );
-        assert_eq!(for_people("expected f64"), "expected a number");
-    }
-}

@@ -7,6 +7,7 @@
 //! number sets it for the whole route).
 
 use super::{MissionError, MissionSource, MissionWaypoint, Source};
+use crate::plain_words::for_people;
 use geojson::{GeoJson, GeometryValue, JsonObject};
 use serde::Deserialize;
 use serde_json::Value;
@@ -16,7 +17,7 @@ pub fn parse(source: MissionSource<'_>) -> Result<Vec<MissionWaypoint>, MissionE
         MissionSource::Text(t) => t.parse::<GeoJson>(),
         MissionSource::Json(v) => GeoJson::deserialize(v).map_err(geojson::Error::from),
     }
-    .map_err(|e| MissionError::whole(format!("not GeoJSON: {e}")))?;
+    .map_err(|e| MissionError::whole(format!("not GeoJSON: {}", for_people(&e.to_string()))))?;
     let (geometry, properties) = match g {
         GeoJson::Geometry(g) => (Some(g), None),
         GeoJson::Feature(f) => (f.geometry, f.properties),

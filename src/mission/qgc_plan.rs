@@ -5,6 +5,7 @@
 
 use super::mavlink::{Home, MissionItem, route_of_items};
 use super::{MissionError, MissionSource, MissionWaypoint};
+use crate::plain_words::for_people;
 use serde::Deserialize;
 use serde_json::Value;
 
@@ -35,7 +36,12 @@ pub fn parse(source: MissionSource<'_>) -> Result<Vec<MissionWaypoint>, MissionE
         MissionSource::Text(t) => serde_json::from_str(t),
         MissionSource::Json(v) => PlanFile::deserialize(v),
     }
-    .map_err(|e| MissionError::whole(format!("not a QGroundControl plan: {e}")))?;
+    .map_err(|e| {
+        MissionError::whole(format!(
+            "not a QGroundControl plan: {}",
+            for_people(&e.to_string())
+        ))
+    })?;
     if plan.file_type != "Plan" {
         return Err(MissionError::whole(format!(
             "fileType is '{}', not 'Plan'",
@@ -106,7 +112,7 @@ fn simple_item(index: usize, v: &Value) -> Result<MissionItem, MissionError> {
     }
     let s = Simple::deserialize(v).map_err(|e| MissionError {
         at: at(),
-        detail: format!("not a mission item: {e}"),
+        detail: format!("not a mission item: {}", for_people(&e.to_string())),
     })?;
     if s.params.len() != 7 {
         return Err(MissionError {

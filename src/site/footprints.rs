@@ -18,6 +18,7 @@
 use crate::geometry::Prism;
 use crate::geometry::planar::point_in_polygon;
 use crate::math::GeoOrigin;
+use crate::plain_words::for_people;
 use i_overlay::core::fill_rule::FillRule;
 use i_overlay::core::overlay_rule::OverlayRule;
 use i_overlay::float::single::SingleFloatOverlay;
@@ -406,8 +407,8 @@ fn ring_of(id: &str, points: Vec<(f64, f64)>) -> Result<(Vec<(f64, f64)>, bool),
 /// MultiPolygons (one building per polygon), heights from `height`, `height_m` or
 /// `building:levels` properties.
 pub fn read_geojson(text: &str) -> Result<Vec<RawBuilding>, FootprintError> {
-    let value: serde_json::Value =
-        serde_json::from_str(text).map_err(|e| refuse("", format!("not JSON: {e}")))?;
+    let value: serde_json::Value = serde_json::from_str(text)
+        .map_err(|e| refuse("", format!("not JSON: {}", for_people(&e.to_string()))))?;
     if let Some(crs) = value.get("crs") {
         let name = crs["properties"]["name"].as_str().unwrap_or("");
         if !(name.contains("CRS84") || name.ends_with("4326")) {
@@ -420,7 +421,7 @@ pub fn read_geojson(text: &str) -> Result<Vec<RawBuilding>, FootprintError> {
         }
     }
     let features: Vec<geojson::Feature> = match geojson::GeoJson::from_reader(text.as_bytes())
-        .map_err(|e| refuse("", format!("not GeoJSON: {e}")))?
+        .map_err(|e| refuse("", format!("not GeoJSON: {}", for_people(&e.to_string()))))?
     {
         geojson::GeoJson::FeatureCollection(c) => c.features,
         geojson::GeoJson::Feature(f) => vec![f],

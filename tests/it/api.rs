@@ -276,6 +276,12 @@ async fn every_kind_of_bad_input_gets_a_problem_naming_the_field() {
             StatusCode::BAD_REQUEST,
             "routes[0].runs",
         ),
+        // An empty key is named in brackets, not left as a trailing dot.
+        (
+            with("routes.0.", json!(1)),
+            StatusCode::BAD_REQUEST,
+            "routes[0][\"\"]",
+        ),
         (
             with(
                 "routes.0.runs",

@@ -282,9 +282,21 @@ fn unsupported_items_are_refused_by_index_and_command() {
             json!({"fileType": "GeoFence", "mission": {"version": 2, "items": [], "plannedHomePosition": [40, -80, 0]}}),
             "fileType is 'GeoFence'",
         ),
+        // Shapes serde refuses, in plain words: no Rust type names.
+        (
+            json!({"fileType": "Plan", "mission": [2, []]}),
+            "expected an object",
+        ),
+        (
+            json!({"fileType": "Plan", "mission": {"version": 2, "items": [{"type": "SimpleItem", "command": 70000, "frame": 3, "params": [0, 0, 0, 0, 40, -80, 30]}], "plannedHomePosition": [40, -80, 0]}}),
+            "expected a whole number from 0 to 65535",
+        ),
     ] {
-        let e = parse_plan(&bad).unwrap_err();
-        assert!(e.to_string().contains(says), "{bad}: {e}");
+        let e = parse_plan(&bad).unwrap_err().to_string();
+        assert!(e.contains(says), "{bad}: {e}");
+        for rust in ["struct ", "u16", "u8", "u32", "f64", "PlanFile"] {
+            assert!(!e.contains(rust), "{bad}: {e}");
+        }
     }
     for (text, says) in [
         ("QGC WPL 100\n", "not 'QGC WPL 110'"),
