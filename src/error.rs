@@ -15,7 +15,15 @@ pub struct FieldError {
 
 impl std::fmt::Display for FieldError {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        write!(f, "{}: {}", self.field, self.detail)
+        write!(f, "{}: {}", self.field, self.readable_detail())
+    }
+}
+
+impl FieldError {
+    /// The detail as people read it: an absurd number given (1e308) is not written out in
+    /// full.
+    pub fn readable_detail(&self) -> String {
+        crate::plain_words::short_numbers(&self.detail)
     }
 }
 

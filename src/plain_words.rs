@@ -65,9 +65,52 @@ pub fn field_path(path: &serde_path_to_error::Path) -> String {
     out
 }
 
+/// `text` with every number longer than 21 digits (what Rust prints for an f64 beyond 1e21 or
+/// below 1e-7: 1e308 as 309 digits) in `%g`-like form (`1e308`); shorter numbers, any integer
+/// a `u64` holds among them, stay as written.
+pub fn short_numbers(text: &str) -> String {
+    let bytes = text.as_bytes();
+    let mut out = String::with_capacity(text.len());
+    let mut i = 0;
+    while i < bytes.len() {
+        let start = i;
+        while i < bytes.len() && (bytes[i].is_ascii_digit() || bytes[i] == b'.') {
+            i += 1;
+        }
+        if i == start {
+            let c = text[i..].chars().next().expect("inside the text");
+            out.push(c);
+            i += c.len_utf8();
+            continue;
+        }
+        let token = &text[start..i];
+        let digits = token.bytes().filter(u8::is_ascii_digit).count();
+        match token.parse::<f64>() {
+            Ok(x) if digits > 21 => out.push_str(&format!("{x:e}")),
+            _ => out.push_str(token),
+        }
+    }
+    out
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// 1e308 and 1e-300 as Rust prints them (309 and 302 digits) come out short; a seed a
+    /// `u64` holds, a decimal and the words around them stay as written.
+    #[test]
+    fn long_numbers_are_written_short() {
+        let huge = format!("cruise airspeed {} m/s must be in (0, 30]", 1e308);
+        assert_eq!(
+            short_numbers(&huge),
+            "cruise airspeed 1e308 m/s must be in (0, 30]"
+        );
+        let tiny = format!("-{} kg", 1e-300);
+        assert_eq!(short_numbers(&tiny), "-1e-300 kg");
+        let kept = "seed 18446744073709551615, 0.25 m/s, routes[0]";
+        assert_eq!(short_numbers(kept), kept);
+    }
 
     /// Found by fuzzing: 23 of 236 bad-input answers named Rust types.
     #[test]

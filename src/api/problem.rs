@@ -187,7 +187,7 @@ impl ApiError {
                 errs.iter()
                     .map(|e| ProblemField {
                         field: e.field.clone(),
-                        detail: e.detail.clone(),
+                        detail: e.readable_detail(),
                     })
                     .collect(),
             ),

@@ -276,6 +276,12 @@ async fn every_kind_of_bad_input_gets_a_problem_naming_the_field() {
             StatusCode::BAD_REQUEST,
             "routes[0].runs",
         ),
+        // An absurd number is named in %g form (1e300), not in 301 digits.
+        (
+            with("routes.0.cruise_airspeed_mps", json!(1e300)),
+            StatusCode::UNPROCESSABLE_ENTITY,
+            "routes[0].cruise_airspeed_mps",
+        ),
         // An empty key is named in brackets, not left as a trailing dot.
         (
             with("routes.0.", json!(1)),
@@ -435,6 +441,15 @@ async fn every_kind_of_bad_input_gets_a_problem_naming_the_field() {
                 .iter()
                 .any(|rust| text.contains(rust)),
             "{body}: the answer names Rust types: {p}"
+        );
+        let longest_number = text
+            .split(|c: char| !c.is_ascii_digit())
+            .map(str::len)
+            .max()
+            .unwrap_or(0);
+        assert!(
+            longest_number <= 21,
+            "{body}: a number written out in full: {p}"
         );
     }
     // One run longer than max_run_hours (4 h of hovers; a run's samples are kept until
