@@ -31,32 +31,21 @@ fn temp_db(tag: &str) -> PathBuf {
     ))
 }
 
+/// The shipped sites and, where it is there, the shared data's.
+fn sites() -> SiteCatalog {
+    let windfields = Path::new(env!("CARGO_MANIFEST_DIR")).join("windfields");
+    SiteCatalog::load(&common::data_path(), &windfields).unwrap()
+}
+
+/// The shipped model on [`sites`].
 fn context(config: &ServerConfig) -> (AssessContext, Value) {
-    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
-    let data = std::env::var_os("FLIGHTRISK_DATA_DIR")
-        .map(PathBuf::from)
-        .unwrap_or_else(|| root.join("../shared/data"));
-    let manifest = root.join("models/s-tcn.json");
-    let ctx = AssessContext {
-        sites: Arc::new(SiteCatalog::load(&data, &root.join("windfields")).unwrap()),
-        model: flightrisk::energy::load_model(&manifest).unwrap(),
-        limits: config.limits(),
-    };
-    let m = serde_json::from_str(&std::fs::read_to_string(manifest).unwrap()).unwrap();
-    (ctx, m)
+    common::shipped_context(config, sites())
 }
 
 /// Starts a server on an ephemeral loopback port; `db` reuses a database (restart tests).
 async fn spawn_app(config: ServerConfig, db: Option<PathBuf>) -> App {
     let db = db.unwrap_or_else(|| temp_db("app"));
-    let config = ServerConfig {
-        bind: "127.0.0.1:0".parse().unwrap(),
-        db: flightrisk::store::StoreLocation::Sqlite(db.clone()),
-        threads: Some(2),
-        ..config
-    };
-    let (ctx, manifest) = context(&config);
-    let server = api::start(config, ctx, manifest).await.unwrap();
+    let server = common::start_server(config, &db, sites()).await;
     App {
         base: format!("http://{}", server.addr),
         client: reqwest::Client::new(),

@@ -7,13 +7,11 @@ use crate::common;
 
 use common::{LIVENESS_S, openfoam, wait_for_solvers};
 use flightrisk::api;
-use flightrisk::assess::AssessContext;
 use flightrisk::config::ServerConfig;
 use flightrisk::site::SiteCatalog;
 use reqwest::StatusCode;
 use serde_json::{Value, json};
 use std::path::{Path, PathBuf};
-use std::sync::Arc;
 use std::time::{Duration, Instant};
 
 struct App {
@@ -38,21 +36,8 @@ async fn spawn_app(config: ServerConfig, tag: &str) -> App {
     let dir = temp_dir(tag);
     let windfields = dir.join("windfields");
     std::fs::create_dir_all(&windfields).unwrap();
-    let config = ServerConfig {
-        bind: "127.0.0.1:0".parse().unwrap(),
-        db: flightrisk::store::StoreLocation::Sqlite(dir.join("jobs.sqlite")),
-        threads: Some(2),
-        ..config
-    };
-    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
-    let manifest = root.join("models/s-tcn.json");
-    let ctx = AssessContext {
-        sites: Arc::new(SiteCatalog::load(&dir.join("no-data"), &windfields).unwrap()),
-        model: flightrisk::energy::load_model(&manifest).unwrap(),
-        limits: config.limits(),
-    };
-    let m = serde_json::from_str(&std::fs::read_to_string(manifest).unwrap()).unwrap();
-    let server = api::start(config, ctx, m).await.unwrap();
+    let sites = SiteCatalog::load(&dir.join("no-data"), &windfields).unwrap();
+    let server = common::start_server(config, &dir.join("jobs.sqlite"), sites).await;
     App {
         base: format!("http://{}", server.addr),
         client: reqwest::Client::new(),

@@ -1,15 +1,48 @@
-//! Shared test helpers: where the shared data lives, and skipping when it is absent.
+//! Shared test helpers: where the shared data lives, skipping when it is absent, and the
+//! in-process server every API test starts.
 // Each test module uses a part of it.
 #![allow(dead_code)]
 
 pub mod still_air;
 
+use flightrisk::api;
+use flightrisk::assess::AssessContext;
+use flightrisk::config::ServerConfig;
+use flightrisk::site::SiteCatalog;
+use serde_json::Value;
 use std::path::{Path, PathBuf};
+use std::sync::Arc;
 
 /// The bound on a wait for a state that small work reaches (a job claimed, a slot freed, a
 /// solver gone): long enough for a debug build on one loaded core, so that only a hang fails
 /// it. Tests bound waits, never assert how fast something was.
 pub const LIVENESS_S: u64 = 300;
+
+/// The shipped s-TCN with `sites`, under `config`'s limits, and the model's manifest: the
+/// context every in-process server test runs on.
+pub fn shipped_context(config: &ServerConfig, sites: SiteCatalog) -> (AssessContext, Value) {
+    let manifest = Path::new(env!("CARGO_MANIFEST_DIR")).join("models/s-tcn.json");
+    let ctx = AssessContext {
+        sites: Arc::new(sites),
+        model: flightrisk::energy::load_model(&manifest).unwrap(),
+        limits: config.limits(),
+    };
+    let m = serde_json::from_str(&std::fs::read_to_string(manifest).unwrap()).unwrap();
+    (ctx, m)
+}
+
+/// A real server on an ephemeral loopback port with two threads, `sites` and its jobs in the
+/// SQLite file `db`.
+pub async fn start_server(config: ServerConfig, db: &Path, sites: SiteCatalog) -> api::Server {
+    let config = ServerConfig {
+        bind: "127.0.0.1:0".parse().unwrap(),
+        db: flightrisk::store::StoreLocation::Sqlite(db.to_path_buf()),
+        threads: Some(2),
+        ..config
+    };
+    let (ctx, manifest) = shipped_context(&config, sites);
+    api::start(config, ctx, manifest).await.unwrap()
+}
 
 /// Where the shared data folder is, present or not: for tests that use it when it is there and
 /// need only the shipped sites and models otherwise.
