@@ -277,9 +277,9 @@ fn scout_model<E>(
 /// has no point on the other side above `lo`.
 fn crossing(lo: (f64, f64), model: &[(f64, f64)]) -> Option<f64> {
     let above = model.iter().filter(|p| p.0 > lo.0);
-    let below = above.clone().position(|p| p.1 < 0.0)?;
-    let hi = above.clone().nth(below)?;
-    let near = above.take(below).last().copied().unwrap_or(lo);
+    let first_short = above.clone().position(|p| p.1 < 0.0)?;
+    let hi = above.clone().nth(first_short)?;
+    let near = above.take(first_short).last().copied().unwrap_or(lo);
     let near = (near.0, near.1.max(0.0));
     Some(near.0 + near.1 * (hi.0 - near.0) / (near.1 - hi.1))
 }
