@@ -216,14 +216,14 @@ impl SiteBuildRequest {
         let area = self
             .area
             .map(|a| [a.south_deg, a.west_deg, a.north_deg, a.east_deg]);
-        if let Some([s, w, n, e]) = area {
-            if !(crate::math::is_wgs84(s, w) && crate::math::is_wgs84(n, e) && s < n && w < e) {
-                bad(
-                    "area",
-                    "needs -90 <= south_deg < north_deg <= 90 and -180 <= west_deg < east_deg <= 180"
-                        .into(),
-                );
-            }
+        if let Some([s, w, n, e]) = area
+            && !(crate::math::is_wgs84(s, w) && crate::math::is_wgs84(n, e) && s < n && w < e)
+        {
+            bad(
+                "area",
+                "needs -90 <= south_deg < north_deg <= 90 and -180 <= west_deg < east_deg <= 180"
+                    .into(),
+            );
         }
         let text = match (&self.buildings.content, self.buildings.format) {
             (serde_json::Value::String(t), _) => Some(t.clone()),

@@ -1,7 +1,8 @@
 //! The shipped examples' answers, held to committed goldens (`tests/golden/`): a refactoring
 //! that changes a number fails here. Wall-clock timings are left out. Integers and strings
-//! must match exactly; numbers from the deterministic Liu model within 1e-12 relative, numbers
-//! through the TCN (tract picks its kernels by CPU) within 1e-5 relative.
+//! must match exactly and numbers within [`REL`]: the simulation is plain f64 arithmetic and
+//! every TCN kernel (AVX-512, AVX2, portable) gives the same bits, so the answers are the same
+//! on every CPU; the margin covers only a C library whose `sin` or `exp` rounds differently.
 //!
 //! Regenerate after an intended change: `FLIGHTRISK_BLESS=1 cargo test --test it golden::`, then
 //! `cargo run -- openapi > openapi/flightrisk.json` (the uniform-wind response is its example).
@@ -27,9 +28,12 @@ fn context(data: &Path, model: &str) -> AssessContext {
     }
 }
 
+/// Relative tolerance of every number, for every model.
+const REL: f64 = 1e-12;
+
 /// A result with every wall-clock measurement taken out, and the model's `runtime` (the
-/// kernel set this CPU picked: `native-avx512`, `native-avx2-fma`, ...), which the numbers'
-/// tolerance covers.
+/// kernel set this CPU picked: `native-avx512`, `native-avx2-fma`, ...), which gives the same
+/// numbers on each.
 fn without_timing(v: &mut Value) {
     match v {
         Value::Object(map) => {
@@ -119,7 +123,7 @@ fn case1_with_the_s_tcn_matches_its_golden() {
     let case1 = check(
         "hawkins-case1.s-tcn",
         assess_example(&ctx, "hawkins-case1.json"),
-        1e-5,
+        REL,
     );
     let r = &case1["routes"][0];
     let mean_kj = r["energy_kj"]["mean"].as_f64().unwrap();
@@ -138,10 +142,10 @@ fn the_uniform_wind_example_matches_its_golden() {
     // Its response is the OpenAPI document's example: it is the golden.
     let response = root().join("examples/uniform-wind.response.json");
     let got = assess_example(&ctx, "uniform-wind.json");
-    check_file("uniform-wind", &response, got, 1e-5, true);
+    check_file("uniform-wind", &response, got, REL, true);
 }
 
-/// The same Case 1 with the Liu 2017 model: plain f64 arithmetic, so nearly exact.
+/// The same Case 1 with the Liu 2017 model.
 #[test]
 fn case1_with_liu_matches_its_golden() {
     let Some(data) = common::data_dir() else {
@@ -151,7 +155,7 @@ fn case1_with_liu_matches_its_golden() {
     check(
         "hawkins-case1.liu",
         assess_example(&ctx, "hawkins-case1.json"),
-        1e-12,
+        REL,
     );
 }
 
@@ -161,5 +165,5 @@ fn the_campus_sweep_matches_its_golden() {
     let ctx = context(&common::data_path(), "s-tcn.json");
     let req: SweepRequest = serde_json::from_str(&example("campus-sweep.json")).unwrap();
     let got = serde_json::to_value(run_sweep(&req, &ctx, &|_, _| {}).unwrap()).unwrap();
-    check("campus-sweep.s-tcn", got, 1e-5);
+    check("campus-sweep.s-tcn", got, REL);
 }

@@ -1,22 +1,25 @@
 //! A direct TCN forward pass for the shapes this crate ships (kernel 2, 16 to 64 channels),
 //! where tract spends as long on im2col and per-op overhead as on arithmetic.
 //!
-//! Each convolution is computed in place of an im2col + GEMM: for a tile of [`TILE_STEPS`] time
-//! steps and [`LANES`] output channels, the accumulators stay in registers while the inputs of
-//! both taps (`t` and `t - dilation`) are broadcast against one packed weight row. Activations
-//! are `[time][channel]` with [`LANES`]-padded rows and zero rows in front, so the causal
-//! history before the first step needs no branch. The same code is compiled three times (AVX-512,
-//! AVX2 + FMA, portable) and the widest the CPU supports is picked once at construction, so a
-//! model gives the same numbers for the life of a process on one machine. It is checked against
-//! [`super::TcnWeights::forward`] in tests and against tract on every load.
+//! Each convolution is computed in place of an im2col + GEMM: for a register tile of a few time
+//! steps by one or two [`LANES`]-wide groups of output channels, the accumulators stay in
+//! registers while the inputs of both taps (`t` and `t - dilation`) are broadcast against packed
+//! weight rows. Activations are `[time][channel]` with [`LANES`]-padded rows and zero rows in
+//! front, so the causal history before the first step needs no branch. The same code is
+//! compiled three times (AVX-512, AVX2 + FMA, portable), with a tile shape for each register
+//! file, and the widest the CPU supports is picked once at construction. All three compute every
+//! output by the same chain of fused multiply-adds, so they give bit-identical results: a job
+//! taken over by a replica on another CPU, or a sweep whose chunks ran on several machines,
+//! gives the numbers one machine would. Checked against [`super::TcnWeights::forward`] and
+//! across kernels in tests, and against tract on every load.
 
 use super::TcnWeights;
 use crate::energy::FeatureSequence;
 
 /// Output channels per register tile (one AVX-512 register of f32).
 pub const LANES: usize = 16;
-/// Time steps per register tile.
-pub const TILE_STEPS: usize = 4;
+/// Most time steps in one register tile; activations are padded to a multiple of it.
+pub const MAX_TILE_STEPS: usize = 8;
 
 /// The instruction set a [`NativeTcn`] runs with.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -206,7 +209,7 @@ impl NativeTcn {
             return Vec::new();
         }
         let norm = &self.weights.norm;
-        let rows = self.history + t_len.next_multiple_of(TILE_STEPS);
+        let rows = self.history + t_len.next_multiple_of(MAX_TILE_STEPS);
         let new = |channels: usize| Activations {
             data: vec![0.0; rows * row_width(channels)],
             width: row_width(channels),
@@ -283,14 +286,18 @@ impl NativeTcn {
             #[cfg(target_arch = "x86_64")]
             // SAFETY: `with_isa` keeps Avx2Fma only where the CPU reports avx2 and fma.
             Isa::Avx2Fma => unsafe { conv_avx2(c, bias, x, out, h, t_len) },
-            _ => conv_tiles::<false>(c, bias, x, out, h, t_len),
+            _ => conv_tiles(c, bias, x, out, h, t_len),
         }
     }
 }
 
+/// AVX-512 in explicit intrinsics: the tiles below hold 8 zmm accumulators, which LLVM's
+/// vectoriser does not keep in registers when written as arrays.
+///
+/// SAFETY: the CPU must have avx512f.
 #[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx512f,avx2,fma")]
-fn conv_avx512(
+#[target_feature(enable = "avx512f")]
+unsafe fn conv_avx512(
     c: &PackedConv,
     b: &[f32],
     x: &Activations,
@@ -298,7 +305,16 @@ fn conv_avx512(
     h: usize,
     t: usize,
 ) {
-    conv_tiles::<true>(c, b, x, out, h, t)
+    // Rows of two or more registers: 4 steps by 2 registers; else 8 steps by 1. Either way
+    // every broadcast input and every weight load feeds several independent FMAs.
+    // SAFETY: avx512f, as this function requires.
+    unsafe {
+        if out.width.is_multiple_of(2 * LANES) {
+            avx512::conv_tiles::<4, 2>(c, b, x, out, h, t)
+        } else {
+            avx512::conv_tiles::<8, 1>(c, b, x, out, h, t)
+        }
+    }
 }
 
 #[cfg(target_arch = "x86_64")]
@@ -311,13 +327,26 @@ fn conv_avx2(
     h: usize,
     t: usize,
 ) {
-    conv_tiles::<true>(c, b, x, out, h, t)
+    conv_tiles(c, b, x, out, h, t)
 }
 
-/// `out[t] = act(b + sum_k W_k x[t - (taps - 1 - k) d])` for `t < t_len`, tile by tile.
-/// `FMA` selects fused multiply-add (only where the CPU has it; otherwise it is a libm call).
+/// `relu(v)` as `v > 0 ? v : +0`, the same bits as `_mm512_max_ps(v, 0)` for every input
+/// (NaN and -0 included), which `f32::max` does not promise.
 #[inline(always)]
-fn conv_tiles<const FMA: bool>(
+fn relu(v: f32) -> f32 {
+    if v > 0.0 { v } else { 0.0 }
+}
+
+/// `out[t] = act(b + sum_k W_k x[t - (taps - 1 - k) d])` for `t < t_len`, in register tiles of
+/// [`PORTABLE_TILE_STEPS`] time steps by [`LANES`] output channels.
+///
+/// Every output is the same chain of fused multiply-adds in every kernel, whatever its tile
+/// shape: bias first, then tap by tap (oldest first) and input by input, each
+/// `acc = fma(x, w, acc)` rounded once. That is why all kernels give bit-identical results;
+/// without hardware FMA (only x86-64 CPUs older than AVX2) `f32::mul_add` is the C library's
+/// exact software `fmaf`: slower, the same numbers.
+#[inline(always)]
+fn conv_tiles(
     c: &PackedConv,
     bias: &[f32],
     x: &Activations,
@@ -325,14 +354,15 @@ fn conv_tiles<const FMA: bool>(
     history: usize,
     t_len: usize,
 ) {
+    const STEPS: usize = PORTABLE_TILE_STEPS;
     let width = out.width;
-    for t0 in (0..t_len).step_by(TILE_STEPS) {
+    for t0 in (0..t_len).step_by(STEPS) {
         for lane0 in (0..width).step_by(LANES) {
             let bias: &[f32; LANES] = bias[lane0..lane0 + LANES].try_into().expect("tile");
-            let mut acc = [*bias; TILE_STEPS];
+            let mut acc = [*bias; STEPS];
             for k in 0..c.taps {
                 let back = (c.taps - 1 - k) * c.dilation;
-                let xs: [&[f32]; TILE_STEPS] =
+                let xs: [&[f32]; STEPS] =
                     std::array::from_fn(|r| &x.row(history + t0 + r - back)[..c.inputs]);
                 let wk = &c.w[k * c.inputs * width..(k + 1) * c.inputs * width];
                 for (i, wrow) in wk.chunks_exact(width).enumerate() {
@@ -340,11 +370,7 @@ fn conv_tiles<const FMA: bool>(
                     for (a, xr) in acc.iter_mut().zip(&xs) {
                         let v = xr[i];
                         for (al, &wl) in a.iter_mut().zip(w) {
-                            *al = if FMA {
-                                v.mul_add(wl, *al)
-                            } else {
-                                v * wl + *al
-                            };
+                            *al = v.mul_add(wl, *al);
                         }
                     }
                 }
@@ -354,7 +380,7 @@ fn conv_tiles<const FMA: bool>(
                 let dst = &mut out.data[at..at + LANES];
                 if c.relu {
                     for (d, &v) in dst.iter_mut().zip(a) {
-                        *d = v.max(0.0);
+                        *d = relu(v);
                     }
                 } else {
                     dst.copy_from_slice(a);
@@ -362,10 +388,90 @@ fn conv_tiles<const FMA: bool>(
             }
         }
     }
-    // The last tile's spill-over past the sequence end cannot reach valid outputs (causality);
-    // zeroing it keeps the buffers' contents defined.
-    let end = (history + t_len) * width;
+    clear_spill_over(out, history, t_len);
+}
+
+/// Time steps per register tile of the portable and AVX2 kernels.
+const PORTABLE_TILE_STEPS: usize = 4;
+
+/// Zeroes the rows past the sequence end that the last tile wrote: they cannot reach valid
+/// outputs (causality), and zeroing keeps the buffers' contents defined.
+fn clear_spill_over(out: &mut Activations, history: usize, t_len: usize) {
+    let end = (history + t_len) * out.width;
     out.data[end..].fill(0.0);
+}
+
+#[cfg(target_arch = "x86_64")]
+mod avx512 {
+    use super::{Activations, LANES, MAX_TILE_STEPS, PackedConv, clear_spill_over};
+    use std::arch::x86_64::*;
+
+    /// [`super::conv_tiles`] in tiles of `STEPS` time steps by `GROUPS` zmm registers of
+    /// output channels, with the same chain of fused multiply-adds per output.
+    ///
+    /// SAFETY: the CPU must have avx512f. Every pointer below stays inside its buffer by the
+    /// asserts at the top: rows are padded to [`MAX_TILE_STEPS`], a multiple of `STEPS`, and a
+    /// tile's channels `lane0 .. lane0 + GROUPS x LANES` lie inside the row width.
+    #[target_feature(enable = "avx512f")]
+    pub(super) unsafe fn conv_tiles<const STEPS: usize, const GROUPS: usize>(
+        c: &PackedConv,
+        bias: &[f32],
+        x: &Activations,
+        out: &mut Activations,
+        history: usize,
+        t_len: usize,
+    ) {
+        let width = out.width;
+        let span = GROUPS * LANES;
+        let rows = history + t_len.next_multiple_of(MAX_TILE_STEPS);
+        assert!(MAX_TILE_STEPS.is_multiple_of(STEPS) && width.is_multiple_of(span));
+        assert!(bias.len() == width);
+        assert!(out.data.len() >= rows * width && x.data.len() >= rows * x.width);
+        assert!(c.inputs <= x.width && c.w.len() == c.taps * c.inputs * width);
+        assert!(c.reach() <= history);
+        let zero = _mm512_setzero_ps();
+        for t0 in (0..t_len).step_by(STEPS) {
+            for lane0 in (0..width).step_by(span) {
+                // SAFETY: all offsets are in bounds by the asserts above.
+                unsafe {
+                    let mut acc = [[zero; GROUPS]; STEPS];
+                    for g in 0..GROUPS {
+                        let b = _mm512_loadu_ps(bias.as_ptr().add(lane0 + g * LANES));
+                        for a in acc.iter_mut() {
+                            a[g] = b;
+                        }
+                    }
+                    for k in 0..c.taps {
+                        let back = (c.taps - 1 - k) * c.dilation;
+                        let xs: [*const f32; STEPS] = std::array::from_fn(|r| {
+                            x.data.as_ptr().add((history + t0 + r - back) * x.width)
+                        });
+                        let wk = c.w.as_ptr().add(k * c.inputs * width + lane0);
+                        for i in 0..c.inputs {
+                            let w: [__m512; GROUPS] = std::array::from_fn(|g| {
+                                _mm512_loadu_ps(wk.add(i * width + g * LANES))
+                            });
+                            for (a, xr) in acc.iter_mut().zip(&xs) {
+                                let v = _mm512_set1_ps(*xr.add(i));
+                                for (ag, wg) in a.iter_mut().zip(&w) {
+                                    *ag = _mm512_fmadd_ps(v, *wg, *ag);
+                                }
+                            }
+                        }
+                    }
+                    for (r, a) in acc.iter().enumerate() {
+                        for (g, &ag) in a.iter().enumerate() {
+                            let at = (history + t0 + r) * width + lane0 + g * LANES;
+                            // max(v, +0) is v > 0 ? v : +0, NaN and -0 included, as relu().
+                            let v = if c.relu { _mm512_max_ps(ag, zero) } else { ag };
+                            _mm512_storeu_ps(out.data.as_mut_ptr().add(at), v);
+                        }
+                    }
+                }
+            }
+        }
+        clear_spill_over(out, history, t_len);
+    }
 }
 
 #[cfg(test)]
@@ -392,6 +498,43 @@ mod tests {
                             net.isa()
                         );
                     }
+                }
+            }
+        }
+    }
+
+    /// Every kernel this CPU runs gives the same bits as the portable one, on the shipped s-TCN
+    /// and on random networks of one, two and four register groups of channels, for lengths
+    /// that do and do not fill the last tile.
+    #[test]
+    fn every_kernel_gives_the_same_bits() {
+        let shipped = std::fs::read(concat!(env!("CARGO_MANIFEST_DIR"), "/models/s-tcn.onnx"))
+            .expect("the shipped s-TCN");
+        let shipped = crate::energy::tcn::weights_from_onnx(&shipped).expect("our layout");
+        let nets = [
+            shipped,
+            random_tcn(16, 1),
+            random_tcn(32, 2),
+            random_tcn(64, 3),
+        ];
+        for w in &nets {
+            let reference = NativeTcn::with_isa(w, Isa::Portable);
+            for isa in [Isa::Avx2Fma, Isa::Avx512]
+                .into_iter()
+                .filter(|i| i.is_supported())
+            {
+                let net = NativeTcn::with_isa(w, isa);
+                assert_eq!(net.isa(), isa);
+                for len in [1, 5, 8, 13, 600] {
+                    let seq = random_sequence(len, 7 + len as u64);
+                    let (got, want) = (net.forward(&seq), reference.forward(&seq));
+                    let bits = |v: &[f32]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+                    assert_eq!(
+                        bits(&got),
+                        bits(&want),
+                        "{} channels, {isa:?}, {len} steps",
+                        w.channels()
+                    );
                 }
             }
         }
