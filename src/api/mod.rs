@@ -45,6 +45,9 @@ pub struct AppState {
     pub config: Arc<ServerConfig>,
     /// Permits for synchronous assessments in flight; none left means 429.
     pub sync_slots: Arc<tokio::sync::Semaphore>,
+    /// Permits for checking `POST /v1/sites` bodies ([`sites::SITE_CHECK_SLOTS`]), so that
+    /// buildings files never hold more cores than that.
+    pub site_checks: Arc<tokio::sync::Semaphore>,
     /// Requests this process is answering now, for `/metrics`.
     pub requests_in_flight: Arc<std::sync::atomic::AtomicUsize>,
     /// The loaded model's manifest, for `GET /v1/models`.
@@ -308,6 +311,7 @@ pub async fn start(
         store,
         runner: runner.clone(),
         sync_slots: Arc::new(tokio::sync::Semaphore::new(config.max_concurrent_sync)),
+        site_checks: Arc::new(tokio::sync::Semaphore::new(sites::SITE_CHECK_SLOTS)),
         requests_in_flight: Arc::default(),
         config: config.clone(),
         model_manifest: Arc::new(model_manifest),

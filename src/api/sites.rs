@@ -317,6 +317,32 @@ pub async fn get_wind_map(
 
 /// Build a site from the operator's buildings.
 ///
+/// Buildings files checked at once. Each check is bounded (the footprint limits make it
+/// O(n log n) in at most 200,000 corners, about a second of one core), and one at a time keeps
+/// the other cores for assessments whatever a key holder sends.
+pub const SITE_CHECK_SLOTS: usize = 1;
+/// How long a `POST /v1/sites` waits for a check slot before it is answered 429.
+pub const SITE_CHECK_WAIT: std::time::Duration = std::time::Duration::from_secs(10);
+/// `Retry-After` of that 429, s.
+const SITE_CHECK_RETRY_AFTER_S: u64 = 5;
+
+/// A slot to check a site request in, waiting at most `wait`; a 429 beyond it.
+async fn site_check_permit(
+    slots: &Arc<tokio::sync::Semaphore>,
+    wait: std::time::Duration,
+) -> Result<tokio::sync::OwnedSemaphorePermit, ApiError> {
+    match tokio::time::timeout(wait, slots.clone().acquire_owned()).await {
+        Ok(Ok(permit)) => Ok(permit),
+        _ => Err(ApiError::TooManyRequests {
+            retry_after_s: SITE_CHECK_RETRY_AFTER_S,
+            detail: format!(
+                "other site requests have been checked here for {} s; retry in {SITE_CHECK_RETRY_AFTER_S} s",
+                wait.as_secs()
+            ),
+        }),
+    }
+}
+
 /// The buildings (GeoJSON footprints or an OpenStreetMap extract, WGS84) are read, repaired
 /// and checked first, and the mesh's cells estimated: a request that cannot be built, or whose
 /// estimate exceeds this server's `max_site_cells`, is a 422 naming the field, and never a job.
@@ -339,7 +365,7 @@ pub async fn get_wind_map(
         JsonBodyProblems,
         Unauthorized,
         (status = 422, description = "Invalid request, a name in use, more cells than `max_site_cells`, or Idempotency-Key reused with another body", body = Problem, content_type = "application/problem+json"),
-        (status = 429, description = "Queue full; retry later", body = Problem, content_type = "application/problem+json"),
+        (status = 429, description = "Queue full, or other site requests held the check slot for 10 s; retry after `Retry-After`", body = Problem, content_type = "application/problem+json"),
         (status = 503, description = "This server builds no sites (no OpenFOAM, or `max_concurrent_site_builds` 0)", body = Problem, content_type = "application/problem+json"),
     ),
     security(("bearer" = []), ())
@@ -350,7 +376,10 @@ pub async fn create_site(
     ApiJson(req): ApiJson<SiteBuildRequest>,
 ) -> Result<Response, ApiError> {
     let max_cells = state.config.max_site_cells;
+    let permit = site_check_permit(&state.site_checks, SITE_CHECK_WAIT).await?;
     let (req, checked) = super::off_runtime(&state, req, move |r, ctx| {
+        // Held until the check ends, even if the client has gone.
+        let _permit = permit;
         let spec = r.spec()?;
         if ctx.sites.contains(&spec.name) {
             return Err(vec![FieldError {
@@ -388,4 +417,29 @@ pub async fn create_site(
         ));
     }
     enqueue(&state, &headers, JobKind::SiteBuild, &req, Vec::new()).await
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// With the one slot held, a site request waits its budget and gets a 429 with
+    /// `Retry-After`; once the slot is free it gets it at once. (Paused clock: no real wait.)
+    #[tokio::test(start_paused = true)]
+    async fn a_busy_check_slot_is_a_429_after_the_wait() {
+        let slots = Arc::new(tokio::sync::Semaphore::new(SITE_CHECK_SLOTS));
+        let held = slots.clone().acquire_owned().await.unwrap();
+        let started = tokio::time::Instant::now();
+        let err = site_check_permit(&slots, SITE_CHECK_WAIT)
+            .await
+            .unwrap_err();
+        assert_eq!(started.elapsed(), SITE_CHECK_WAIT);
+        let resp = axum::response::IntoResponse::into_response(err);
+        assert_eq!(resp.status(), axum::http::StatusCode::TOO_MANY_REQUESTS);
+        assert_eq!(resp.headers()[axum::http::header::RETRY_AFTER], "5");
+        drop(held);
+        let started = tokio::time::Instant::now();
+        let _permit = site_check_permit(&slots, SITE_CHECK_WAIT).await.unwrap();
+        assert_eq!(started.elapsed(), std::time::Duration::ZERO);
+    }
 }

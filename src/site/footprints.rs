@@ -13,15 +13,20 @@
 //! area's edge is cut at it, one wholly outside is dropped; a footprint smaller than the mesh
 //! resolves (its shorter side below `min_size_m`) is dropped. Refused: a self-intersecting
 //! ring, coordinates that are not WGS84 degrees (projected coordinates, a GeoJSON `crs` other
-//! than WGS84), a file with no buildings left.
+//! than WGS84), a file with no buildings left, and a file beyond [`MAX_BUILDINGS`],
+//! [`MAX_RING_CORNERS`] or [`MAX_TOTAL_CORNERS`], before any geometry is done.
 
 use crate::geometry::Prism;
-use crate::geometry::planar::point_in_polygon;
+use crate::geometry::planar::{
+    edge_aligned_rectangle_short_side_m, first_self_crossing, interior_point, point_in_polygon,
+};
 use crate::math::GeoOrigin;
 use crate::plain_words::for_people;
 use i_overlay::core::fill_rule::FillRule;
 use i_overlay::core::overlay_rule::OverlayRule;
 use i_overlay::float::single::SingleFloatOverlay;
+use rstar::primitives::{GeomWithData, Rectangle};
+use rstar::{AABB, RTree};
 use std::collections::HashMap;
 
 /// Height of a storey when only `building:levels` is given, m.
@@ -30,6 +35,13 @@ pub const STOREY_M: f64 = 3.0;
 pub const DEFAULT_HEIGHT_M: f64 = 9.0;
 /// Tallest height believed, m; above it a height counts as a mistake.
 pub const MAX_HEIGHT_M: f64 = 400.0;
+/// Most corners of one footprint (its outer ring). Real outlines have tens, the largest a few
+/// hundred; more is a traced or generated outline no mesh of metres resolves.
+pub const MAX_RING_CORNERS: usize = 5_000;
+/// Most buildings (polygons) in one file: a few square kilometres of dense city.
+pub const MAX_BUILDINGS: usize = 20_000;
+/// Most corners of all footprints of one file together.
+pub const MAX_TOTAL_CORNERS: usize = 200_000;
 
 /// One building as read: an outer ring of `(lon, lat)` degrees and its height tags.
 #[derive(Debug, Clone, PartialEq)]
@@ -103,6 +115,7 @@ pub fn site_buildings(
     if raw.is_empty() {
         return Err(refuse("", "no buildings in the file"));
     }
+    check_limits(raw)?;
     let mut report = ImportReport {
         read: raw.len(),
         ..ImportReport::default()
@@ -135,7 +148,8 @@ pub fn site_buildings(
     let kept: Vec<Prism> = merged
         .into_iter()
         .filter(|p| {
-            let big_enough = shorter_side_m(&p.footprint_m) >= rules.min_size_m;
+            let big_enough =
+                edge_aligned_rectangle_short_side_m(&p.footprint_m) >= rules.min_size_m;
             report.dropped_too_small += usize::from(!big_enough);
             big_enough
         })
@@ -202,40 +216,51 @@ fn centre_of(raw: &[RawBuilding]) -> GeoOrigin {
     }
 }
 
+/// Refuses a file beyond [`MAX_BUILDINGS`], [`MAX_RING_CORNERS`] or [`MAX_TOTAL_CORNERS`]
+/// before any geometry is done: what follows costs O(n log n) in the corners, bounded by these.
+fn check_limits(raw: &[RawBuilding]) -> Result<(), FootprintError> {
+    if raw.len() > MAX_BUILDINGS {
+        return Err(refuse(
+            "",
+            format!(
+                "{} buildings; a site takes at most {MAX_BUILDINGS}: cut the file to the site's area",
+                raw.len()
+            ),
+        ));
+    }
+    if let Some(b) = raw.iter().find(|b| b.outer.len() > MAX_RING_CORNERS) {
+        return Err(refuse(
+            &b.id,
+            format!(
+                "{} corners; a footprint has at most {MAX_RING_CORNERS}: simplify the outline",
+                b.outer.len()
+            ),
+        ));
+    }
+    let total: usize = raw.iter().map(|b| b.outer.len()).sum();
+    if total > MAX_TOTAL_CORNERS {
+        return Err(refuse(
+            "",
+            format!(
+                "{total} footprint corners in all; a site takes at most {MAX_TOTAL_CORNERS}: simplify the outlines or cut the file to the site's area"
+            ),
+        ));
+    }
+    Ok(())
+}
+
 /// Refuses a ring with fewer than three corners or whose edges cross.
 fn check_ring(id: &str, ring: &[[f64; 2]]) -> Result<(), FootprintError> {
     if ring.len() < 3 {
         return Err(refuse(id, "a footprint needs at least three corners"));
     }
-    let n = ring.len();
-    for i in 0..n {
-        for j in i + 2..n {
-            if i == 0 && j == n - 1 {
-                continue; // neighbours through the closing edge
-            }
-            let (a, b) = (ring[i], ring[(i + 1) % n]);
-            let (c, d) = (ring[j], ring[(j + 1) % n]);
-            if proper_cross(a, b, c, d) {
-                return Err(refuse(
-                    id,
-                    format!(
-                        "the ring crosses itself (edge {i} and edge {j}); fix the footprint's outline"
-                    ),
-                ));
-            }
-        }
+    match first_self_crossing(ring) {
+        Some((i, j)) => Err(refuse(
+            id,
+            format!("the ring crosses itself (edge {i} and edge {j}); fix the footprint's outline"),
+        )),
+        None => Ok(()),
     }
-    Ok(())
-}
-
-/// Whether the segments cross at a point inside both (not merely touching at an end).
-fn proper_cross(a: [f64; 2], b: [f64; 2], c: [f64; 2], d: [f64; 2]) -> bool {
-    let cross = |o: [f64; 2], p: [f64; 2], q: [f64; 2]| {
-        (p[0] - o[0]) * (q[1] - o[1]) - (p[1] - o[1]) * (q[0] - o[0])
-    };
-    let (o1, o2) = (cross(a, b, c), cross(a, b, d));
-    let (o3, o4) = (cross(c, d, a), cross(c, d, b));
-    o1 * o2 < 0.0 && o3 * o4 < 0.0
 }
 
 /// The building's height, m, counting how it was found.
@@ -316,9 +341,22 @@ fn merge(pieces: &[Prism]) -> Vec<Prism> {
         .into_iter()
         .filter_map(|shape| shape.into_iter().next())
         .collect();
+    // The first outer holding each piece's interior point, found among those whose box
+    // holds it (an R-tree), not by testing every outer.
+    let boxes = outers
+        .iter()
+        .enumerate()
+        .map(|(k, o)| GeomWithData::new(Rectangle::from_aabb(AABB::from_points(o)), k))
+        .collect();
+    let tree = RTree::bulk_load(boxes);
     for p in pieces {
         let probe = interior_point(&p.footprint_m);
-        if let Some(k) = outers.iter().position(|o| point_in_polygon(probe, o)) {
+        let holder = tree
+            .locate_all_at_point(&probe)
+            .map(|e| e.data)
+            .filter(|&k| point_in_polygon(probe, &outers[k]))
+            .min();
+        if let Some(k) = holder {
             let h = heights.entry(k).or_insert(0.0);
             *h = h.max(p.height_m);
         }
@@ -331,54 +369,6 @@ fn merge(pieces: &[Prism]) -> Vec<Prism> {
             height_m: heights.get(&k).copied().unwrap_or(DEFAULT_HEIGHT_M),
         })
         .collect()
-}
-
-/// A point inside a simple polygon: the middle of the first diagonal-ish chord that lies in
-/// it, else the vertex centroid.
-fn interior_point(ring: &[[f64; 2]]) -> [f64; 2] {
-    let n = ring.len();
-    let centroid = [
-        ring.iter().map(|p| p[0]).sum::<f64>() / n as f64,
-        ring.iter().map(|p| p[1]).sum::<f64>() / n as f64,
-    ];
-    if point_in_polygon(centroid, ring) {
-        return centroid;
-    }
-    (0..n)
-        .flat_map(|i| (i + 2..n).map(move |j| (i, j)))
-        .map(|(i, j)| {
-            [
-                0.5 * (ring[i][0] + ring[j][0]),
-                0.5 * (ring[i][1] + ring[j][1]),
-            ]
-        })
-        .find(|m| point_in_polygon(*m, ring))
-        .unwrap_or(centroid)
-}
-
-/// The shorter side of the footprint's minimum-area bounding rectangle over its edge
-/// directions, m: what the mesh must resolve.
-fn shorter_side_m(ring: &[[f64; 2]]) -> f64 {
-    let n = ring.len();
-    (0..n)
-        .filter_map(|i| {
-            let (a, b) = (ring[i], ring[(i + 1) % n]);
-            let (dx, dy) = (b[0] - a[0], b[1] - a[1]);
-            let len = dx.hypot(dy);
-            (len > 1e-9).then(|| (dx / len, dy / len))
-        })
-        .map(|(ux, uy)| {
-            let (mut lo, mut hi) = ([f64::MAX; 2], [f64::MIN; 2]);
-            for p in ring {
-                let (u, v) = (p[0] * ux + p[1] * uy, -p[0] * uy + p[1] * ux);
-                lo = [lo[0].min(u), lo[1].min(v)];
-                hi = [hi[0].max(u), hi[1].max(v)];
-            }
-            let (w, d) = (hi[0] - lo[0], hi[1] - lo[1]);
-            (w * d, w.min(d))
-        })
-        .min_by(|a, b| a.0.total_cmp(&b.0))
-        .map_or(0.0, |(_, side)| side)
 }
 
 /// A ring of `(lon, lat)`, closed or not: the points without the repeated first, and whether

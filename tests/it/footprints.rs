@@ -2,7 +2,8 @@
 //! and every kind of bad geometry, each repaired as documented or refused with its message.
 
 use flightrisk::site::footprints::{
-    DEFAULT_HEIGHT_M, ImportRules, STOREY_M, read_geojson, read_osm, site_buildings,
+    DEFAULT_HEIGHT_M, ImportRules, MAX_BUILDINGS, MAX_RING_CORNERS, MAX_TOTAL_CORNERS, RawBuilding,
+    STOREY_M, read_geojson, read_osm, site_buildings,
 };
 use serde_json::json;
 use std::path::Path;
@@ -217,6 +218,71 @@ fn bad_geometry_and_coordinates_are_refused_by_building() {
     let tiny = squares(&[(24.94, 60.16, 0.00001, json!({}))]);
     let e = site_buildings(&read_geojson(&tiny).unwrap(), &rules(4.0)).unwrap_err();
     assert!(e.detail.contains("no buildings left"), "{e}");
+}
+
+/// A building named `id` whose outline is a circle of `corners` corners and `radius_deg`
+/// around (24.94 E, 60.16 N).
+fn circle(id: &str, corners: usize, radius_deg: f64) -> RawBuilding {
+    RawBuilding {
+        id: id.into(),
+        outer: (0..corners)
+            .map(|k| {
+                let a = std::f64::consts::TAU * k as f64 / corners as f64;
+                (24.94 + radius_deg * a.cos(), 60.16 + radius_deg * a.sin())
+            })
+            .collect(),
+        holes: 0,
+        unclosed: false,
+        height: None,
+        levels: None,
+    }
+}
+
+/// Files beyond the limits are refused by count before any geometry, naming the building
+/// where one is to blame; a footprint at the corner limit is imported.
+#[test]
+fn files_beyond_the_limits_are_refused_before_any_geometry() {
+    let at_limit = circle("way 1", MAX_RING_CORNERS, 0.001);
+    let (kept, _, _) = site_buildings(&[at_limit], &rules(4.0)).unwrap();
+    assert_eq!(kept.len(), 1);
+    assert!(
+        kept[0].footprint_m.len() >= 100,
+        "the outline is kept, not simplified"
+    );
+
+    let over = [
+        circle("way 1", 4, 0.001),
+        circle("way 2", MAX_RING_CORNERS + 1, 0.001),
+    ];
+    let e = site_buildings(&over, &rules(4.0)).unwrap_err();
+    assert_eq!(e.at, "way 2");
+    assert!(
+        e.detail
+            .contains(&format!("{} corners", MAX_RING_CORNERS + 1))
+            && e.detail.contains(&format!("at most {MAX_RING_CORNERS}")),
+        "{e}"
+    );
+
+    let many: Vec<RawBuilding> = (0..=MAX_BUILDINGS)
+        .map(|k| circle(&format!("feature {k}"), 4, 0.0001))
+        .collect();
+    let e = site_buildings(&many, &rules(4.0)).unwrap_err();
+    assert_eq!(e.at, "");
+    assert!(
+        e.detail.contains(&format!("at most {MAX_BUILDINGS}")),
+        "{e}"
+    );
+
+    let rings = MAX_TOTAL_CORNERS / MAX_RING_CORNERS + 1;
+    let heavy: Vec<RawBuilding> = (0..rings)
+        .map(|k| circle(&format!("feature {k}"), MAX_RING_CORNERS, 0.001))
+        .collect();
+    let e = site_buildings(&heavy, &rules(4.0)).unwrap_err();
+    assert!(
+        e.detail.contains("corners in all")
+            && e.detail.contains(&format!("at most {MAX_TOTAL_CORNERS}")),
+        "{e}"
+    );
 }
 
 /// An area across the antimeridian (Taveuni, Fiji: one building at 179.9990 E, one at

@@ -292,6 +292,31 @@ async fn site_build_limits_and_bad_requests_are_422s_naming_the_field() {
             .contains("no buildings"),
         "{p}"
     );
+    // A footprint beyond the corner limit is refused by count, naming the feature.
+    let corners = flightrisk::site::footprints::MAX_RING_CORNERS + 1;
+    let ring: Vec<[f64; 2]> = (0..=corners)
+        .map(|k| {
+            let a = std::f64::consts::TAU * (k % corners) as f64 / corners as f64;
+            [24.94 + 0.001 * a.cos(), 60.16 + 0.001 * a.sin()]
+        })
+        .collect();
+    let traced = json!({"type": "FeatureCollection", "features": [{"type": "Feature",
+        "properties": {}, "geometry": {"type": "Polygon", "coordinates": [ring]}}]});
+    let p = problem(
+        app.post(
+            "/v1/sites",
+            &json!({"name": "x", "buildings": {"format": "geojson", "content": traced}}),
+        )
+        .await,
+        StatusCode::UNPROCESSABLE_ENTITY,
+    )
+    .await;
+    assert_eq!(error_fields(&p), ["buildings.content"]);
+    let detail = p["errors"][0]["detail"].as_str().unwrap();
+    assert!(
+        detail.contains("feature 0") && detail.contains(&format!("{corners} corners")),
+        "{detail}"
+    );
     let p = problem(
         app.post(
             "/v1/sites",
