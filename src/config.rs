@@ -113,8 +113,9 @@ pub struct ServeArgs {
     /// response (so also how long an idle keep-alive connection stays open). Default 30.
     #[arg(long, env = "FLIGHTRISK_HEADER_READ_TIMEOUT_S")]
     pub header_read_timeout_s: Option<f64>,
-    /// Connections served at once; past it a new connection gets 503 and is closed. Keep it
-    /// below the process's file-descriptor limit (`ulimit -n`). Default 512.
+    /// Connections served at once; past it a new connection gets 503 and is closed (8 probe
+    /// slots still answer /healthz and /readyz). The open-file limit must allow it plus 200:
+    /// raised up to the hard limit at start, else start-up fails. Default 512.
     #[arg(long, env = "FLIGHTRISK_MAX_CONNECTIONS")]
     pub max_connections: Option<usize>,
     /// Longest request URI, bytes; longer gets 414. Default 8192.

@@ -6,7 +6,10 @@
 //!   trickles its head, is closed at the deadline (not at twice it, as when the first request
 //!   line and the headers had a deadline each);
 //! - a cap on open connections: past it a new connection gets a 503 problem and is closed, so
-//!   idle clients cannot take every file descriptor and leave `/healthz` unanswerable;
+//!   idle clients cannot take every file descriptor; [`PROBE_SLOTS`] more are still read, and
+//!   served when their request is a health probe, so `/healthz` and `/readyz` answer under a
+//!   connection flood (an orchestrator would otherwise restart a healthy replica); the cap and
+//!   its slots are checked against `RLIMIT_NOFILE` at start-up ([`ensure_descriptors`]);
 //! - a request-line limit answered with a 414 problem (hyper's own 414 has no body);
 //! - a shutdown that stops accepting, lets open connections finish their requests, and abandons
 //!   them at the deadline.
@@ -38,6 +41,81 @@ pub struct ConnectionLimits {
 
 /// Connections being answered with a 503 at once, past the cap; more are dropped unanswered.
 const MAX_REJECTING: usize = 64;
+/// Connections past the cap whose first request is still read: a health probe (`GET` or
+/// `HEAD` of `/healthz` or `/readyz`) is served on it, anything else gets the cap's 503.
+pub const PROBE_SLOTS: usize = 8;
+/// File descriptors kept for what is not a connection: the listener, the job store and its
+/// pool, model, site and log files, solver pipes.
+pub const RESERVED_DESCRIPTORS: u64 = 128;
+
+/// File descriptors a server with `max_connections` may hold at once.
+pub fn descriptors_needed(max_connections: usize) -> u64 {
+    (max_connections + PROBE_SLOTS + MAX_REJECTING) as u64 + RESERVED_DESCRIPTORS
+}
+
+/// This process may not open the descriptors its connection cap needs.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[error(
+    "--max-connections {max_connections} needs {needed} file descriptors ({max_connections} connections, {PROBE_SLOTS} probe slots, {MAX_REJECTING} refusals being answered, {RESERVED_DESCRIPTORS} for the store and files), and this process may open {limit}: raise the limit (ulimit -n, systemd LimitNOFILE, compose ulimits) or lower --max-connections"
+)]
+pub struct DescriptorError {
+    pub max_connections: usize,
+    pub needed: u64,
+    pub limit: u64,
+}
+
+/// The soft `RLIMIT_NOFILE` to set for `needed` descriptors, given the current soft and hard
+/// limits: `None` when the soft one suffices, `Some(needed)` when the hard one allows raising
+/// it, the hard limit as the error when nothing does.
+fn soft_limit_for(needed: u64, soft: u64, hard: u64) -> Result<Option<u64>, u64> {
+    if soft >= needed {
+        Ok(None)
+    } else if hard >= needed {
+        Ok(Some(needed))
+    } else {
+        Err(hard)
+    }
+}
+
+/// Makes sure this process may hold the descriptors `max_connections` needs, raising the soft
+/// limit towards the hard one where that is enough (as most servers do; the default soft limit
+/// is often 1024), so the cap holds before the kernel refuses an `accept`.
+pub fn ensure_descriptors(max_connections: usize) -> Result<(), DescriptorError> {
+    let needed = descriptors_needed(max_connections);
+    let mut lim = libc::rlimit {
+        rlim_cur: 0,
+        rlim_max: 0,
+    };
+    // SAFETY: getrlimit writes the struct it is given, which lives for the call.
+    if unsafe { libc::getrlimit(libc::RLIMIT_NOFILE, &mut lim) } != 0 {
+        tracing::warn!("cannot read RLIMIT_NOFILE; the connection cap is not checked against it");
+        return Ok(());
+    }
+    let error = |limit| DescriptorError {
+        max_connections,
+        needed,
+        limit,
+    };
+    match soft_limit_for(needed, lim.rlim_cur, lim.rlim_max).map_err(error)? {
+        None => Ok(()),
+        Some(soft) => {
+            let raised = libc::rlimit {
+                rlim_cur: soft,
+                rlim_max: lim.rlim_max,
+            };
+            // SAFETY: setrlimit reads the struct it is given, which lives for the call.
+            if unsafe { libc::setrlimit(libc::RLIMIT_NOFILE, &raised) } != 0 {
+                return Err(error(lim.rlim_cur));
+            }
+            tracing::info!(
+                from = lim.rlim_cur,
+                to = soft,
+                "raised the open-file limit for the connection cap"
+            );
+            Ok(())
+        }
+    }
+}
 /// How long a rejected connection is drained after its answer, so the client reads the answer
 /// instead of a reset.
 const REJECT_DRAIN: Duration = Duration::from_millis(500);
@@ -53,6 +131,7 @@ pub async fn serve(
 ) {
     let limits = Arc::new(limits);
     let mut open = JoinSet::new();
+    let mut probing = JoinSet::new();
     let mut rejecting = JoinSet::new();
     loop {
         let accepted = tokio::select! {
@@ -60,6 +139,7 @@ pub async fn serve(
             () = stopped(&mut stop) => break,
         };
         while open.try_join_next().is_some() {}
+        while probing.try_join_next().is_some() {}
         while rejecting.try_join_next().is_some() {}
         let stream = match accepted {
             Ok((stream, _)) => stream,
@@ -72,19 +152,22 @@ pub async fn serve(
             }
         };
         let _ = stream.set_nodelay(true);
-        if open.len() >= limits.max_connections {
+        let admit = if open.len() < limits.max_connections {
+            Admit::Any
+        } else if probing.len() < PROBE_SLOTS {
+            Admit::ProbesOnly
+        } else {
             metrics::counter!("flightrisk_connections_rejected_total").increment(1);
             if rejecting.len() < MAX_REJECTING {
                 rejecting.spawn(reject(stream, limits.max_connections));
             }
             continue;
-        }
-        open.spawn(connection(
-            stream,
-            app.clone(),
-            limits.clone(),
-            stop.clone(),
-        ));
+        };
+        let served = connection(stream, app.clone(), limits.clone(), stop.clone(), admit);
+        match admit {
+            Admit::Any => open.spawn(served),
+            Admit::ProbesOnly => probing.spawn(served),
+        };
     }
     drop(listener);
     let drained = tokio::time::timeout(deadline, async {
@@ -99,6 +182,7 @@ pub async fn serve(
         );
         open.abort_all();
     }
+    probing.abort_all();
     rejecting.abort_all();
 }
 
@@ -107,12 +191,22 @@ async fn stopped(stop: &mut watch::Receiver<bool>) {
     let _ = stop.wait_for(|s| *s).await;
 }
 
+/// Which requests a connection is served for.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Admit {
+    /// Within the cap: every request.
+    Any,
+    /// On a probe slot past the cap: one health probe, else the cap's 503.
+    ProbesOnly,
+}
+
 /// One connection: its first request head read and its request line checked here, then hyper.
 async fn connection(
     mut stream: TcpStream,
     app: Router,
     limits: Arc<ConnectionLimits>,
     mut stop: watch::Receiver<bool>,
+    admit: Admit,
 ) {
     let first_line = tokio::select! {
         line = read_first_head(&mut stream, &limits) => line,
@@ -130,6 +224,11 @@ async fn connection(
         }
         Err(FirstLine::Gone) => return,
     };
+    if admit == Admit::ProbesOnly && !is_health_probe(&head) {
+        metrics::counter!("flightrisk_connections_rejected_total").increment(1);
+        refuse_past_the_cap(&mut stream, limits.max_connections).await;
+        return;
+    }
     let io = hyper_util::rt::TokioIo::new(Prefixed {
         head,
         at: 0,
@@ -139,7 +238,9 @@ async fn connection(
     let mut builder = hyper::server::conn::http1::Builder::new();
     builder
         .timer(hyper_util::rt::TokioTimer::new())
-        .header_read_timeout(limits.header_read_timeout);
+        .header_read_timeout(limits.header_read_timeout)
+        // A probe slot serves its one probe and is free again.
+        .keep_alive(admit == Admit::Any);
     let conn = builder.serve_connection(io, service);
     tokio::pin!(conn);
     let served = tokio::select! {
@@ -229,10 +330,29 @@ fn uri_len(line: &[u8]) -> usize {
     parts.next().map_or(0, <[u8]>::len)
 }
 
+/// Whether the head's request is a health probe: `GET` or `HEAD` of `/healthz` or `/readyz`
+/// (a query string allowed), after the empty lines RFC 9112 lets precede it.
+fn is_health_probe(head: &[u8]) -> bool {
+    let start = head
+        .iter()
+        .position(|&b| b != b'\r' && b != b'\n')
+        .unwrap_or(head.len());
+    let line = head[start..].split(|&b| b == b'\n').next().unwrap_or(&[]);
+    let mut parts = line.split(|&b| b == b' ');
+    let (method, target) = (parts.next().unwrap_or(&[]), parts.next().unwrap_or(&[]));
+    let path = target.split(|&b| b == b'?').next().unwrap_or(&[]);
+    matches!(method, b"GET" | b"HEAD") && matches!(path, b"/healthz" | b"/readyz")
+}
+
 /// Answers a connection past the cap and closes it.
 async fn reject(mut stream: TcpStream, max_connections: usize) {
+    refuse_past_the_cap(&mut stream, max_connections).await;
+}
+
+/// The cap's 503, then a short drain so that the client reads it instead of a reset.
+async fn refuse_past_the_cap(stream: &mut TcpStream, max_connections: usize) {
     let answer = ApiError::TooManyConnections { max_connections };
-    if write_answer(&mut stream, answer).await.is_ok() {
+    if write_answer(stream, answer).await.is_ok() {
         let mut sink = [0u8; 4096];
         let _ = tokio::time::timeout(REJECT_DRAIN, async {
             while matches!(stream.read(&mut sink).await, Ok(n) if n > 0) {}
@@ -338,6 +458,51 @@ mod tests {
     fn the_uri_is_the_middle_of_the_request_line() {
         assert_eq!(uri_len(b"GET /v1/jobs?limit=5 HTTP/1.1\r"), 16);
         assert_eq!(uri_len(b"GET"), 0);
+    }
+
+    #[test]
+    fn health_probes_are_get_or_head_of_healthz_or_readyz() {
+        for probe in [
+            &b"GET /healthz HTTP/1.1\r\nHost: x\r\n\r\n"[..],
+            b"\r\nHEAD /readyz?verbose=1 HTTP/1.1\r\n\r\n",
+        ] {
+            assert!(is_health_probe(probe), "{}", String::from_utf8_lossy(probe));
+        }
+        for other in [
+            &b"GET /v1/models HTTP/1.1\r\n\r\n"[..],
+            b"POST /healthz HTTP/1.1\r\n\r\n",
+            b"GET /healthzz HTTP/1.1\r\n\r\n",
+            b"GET",
+            b"",
+        ] {
+            assert!(
+                !is_health_probe(other),
+                "{}",
+                String::from_utf8_lossy(other)
+            );
+        }
+    }
+
+    /// The soft limit is kept when it suffices, raised to what is needed when the hard limit
+    /// allows, and the hard limit is the error otherwise; the default cap needs 712.
+    #[test]
+    fn the_descriptor_limit_is_kept_raised_or_refused() {
+        let needed = descriptors_needed(512);
+        assert_eq!(needed, 512 + 8 + 64 + 128);
+        assert_eq!(soft_limit_for(needed, 1024, 4096), Ok(None));
+        assert_eq!(soft_limit_for(needed, 256, 4096), Ok(Some(needed)));
+        assert_eq!(soft_limit_for(needed, 256, u64::MAX), Ok(Some(needed)));
+        assert_eq!(soft_limit_for(needed, 256, 512), Err(512));
+        let message = DescriptorError {
+            max_connections: 512,
+            needed,
+            limit: 512,
+        }
+        .to_string();
+        assert!(
+            message.contains("needs 712 file descriptors") && message.contains("may open 512"),
+            "{message}"
+        );
     }
 
     #[tokio::test]

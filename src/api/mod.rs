@@ -6,7 +6,7 @@ mod auth;
 mod examples;
 mod extract;
 mod jobs;
-mod listener;
+pub mod listener;
 mod models;
 pub mod openapi;
 mod ops;
@@ -45,7 +45,7 @@ pub struct AppState {
     pub config: Arc<ServerConfig>,
     /// Permits for synchronous assessments in flight; none left means 429.
     pub sync_slots: Arc<tokio::sync::Semaphore>,
-    /// Permits for checking `POST /v1/sites` bodies ([`sites::SITE_CHECK_SLOTS`]), so that
+    /// Permits for checking `POST /v1/sites` bodies (`sites::SITE_CHECK_SLOTS`), so that
     /// buildings files never hold more cores than that.
     pub site_checks: Arc<tokio::sync::Semaphore>,
     /// Requests this process is answering now, for `/metrics`.
@@ -265,6 +265,8 @@ pub enum StartError {
         bind: std::net::SocketAddr,
         source: std::io::Error,
     },
+    #[error(transparent)]
+    Descriptors(#[from] listener::DescriptorError),
 }
 
 /// Binds, starts the job workers and serves. The model and sites in `ctx` are loaded already.
@@ -274,6 +276,7 @@ pub async fn start(
     model_manifest: serde_json::Value,
 ) -> Result<Server, StartError> {
     let _ = prometheus();
+    listener::ensure_descriptors(config.max_connections)?;
     let config = Arc::new(config);
     let store = JobStore::open(&config.db, config.pool()).await?;
     tracing::info!(db = %config.db, backend = store.backend_name(), "job store open");

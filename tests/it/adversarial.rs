@@ -860,3 +860,35 @@ async fn readiness_follows_postgres_and_recovers() {
         .await;
     assert_eq!(done["status"], "successful", "{done}");
 }
+
+/// A connection cap the process's open-file limit cannot hold is refused at start-up, naming
+/// what it needs and the limit, instead of failing `accept`s under load (512 connections, the
+/// default, with `ulimit -n 256`).
+#[test]
+fn a_connection_cap_beyond_the_open_file_limit_is_refused_at_start_up() {
+    let db = temp_path("descriptors.sqlite");
+    let out = Command::new("bash")
+        .args(["-c", r#"ulimit -n 256 && exec "$0" "$@""#])
+        .arg(env!("CARGO_BIN_EXE_flightrisk"))
+        .arg("--data-dir")
+        .arg(common::data_path())
+        .args([
+            "serve",
+            "--bind",
+            "127.0.0.1:0",
+            "--max-connections",
+            "512",
+            "--db",
+        ])
+        .arg(&db)
+        .output()
+        .unwrap();
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(!out.status.success(), "{stderr}");
+    assert!(
+        stderr.contains("--max-connections 512 needs 712 file descriptors")
+            && stderr.contains("may open 256"),
+        "{stderr}"
+    );
+    let _ = std::fs::remove_file(db);
+}

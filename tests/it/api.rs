@@ -1482,7 +1482,8 @@ async fn a_head_trickled_from_its_first_byte_gets_one_deadline() {
 
 /// Past max_connections a new connection is answered 503 problem+json with Retry-After and
 /// closed, while the connections already open keep being served (before: 300 idle
-/// connections at a 256-descriptor limit left /healthz unanswerable).
+/// connections at a 256-descriptor limit left /healthz unanswerable). Health probes still get
+/// their answer on one of the probe slots past the cap, until those are taken too.
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn connections_past_the_cap_get_503_and_open_ones_are_served() {
     use std::io::Write;
@@ -1492,16 +1493,17 @@ async fn connections_past_the_cap_get_503_and_open_ones_are_served() {
     };
     let app = spawn_app(config, None).await;
     let addr = app.base.trim_start_matches("http://").to_string();
+    let send = |request: &'static [u8]| {
+        let mut s = std::net::TcpStream::connect(&addr).unwrap();
+        s.write_all(request).unwrap();
+        tokio::task::spawn_blocking(move || read_until_closed(s))
+    };
     // The kernel queues connections for accept in the order they were made: the held four
     // are accepted first.
     let mut held: Vec<_> = (0..4)
         .map(|_| std::net::TcpStream::connect(&addr).unwrap())
         .collect();
-    let mut extra = std::net::TcpStream::connect(&addr).unwrap();
-    extra
-        .write_all(b"GET /healthz HTTP/1.1\r\nHost: x\r\n\r\n")
-        .unwrap();
-    let text = tokio::task::spawn_blocking(move || read_until_closed(extra))
+    let text = send(b"GET /v1/models HTTP/1.1\r\nHost: x\r\n\r\n")
         .await
         .unwrap();
     assert!(text.starts_with("HTTP/1.1 503"), "{text}");
@@ -1511,6 +1513,19 @@ async fn connections_past_the_cap_get_503_and_open_ones_are_served() {
     );
     assert!(text.contains("retry-after: 1"), "{text}");
     assert!(text.contains("too-many-connections"), "{text}");
+    // A liveness probe past the cap is answered, and its connection closed after it.
+    let text = send(b"GET /healthz HTTP/1.1\r\nHost: x\r\n\r\n")
+        .await
+        .unwrap();
+    assert!(text.starts_with("HTTP/1.1 200"), "{text}");
+    // With every probe slot taken by silent clients, a probe gets the cap's 503 at once.
+    let silent: Vec<_> = (0..flightrisk::api::listener::PROBE_SLOTS)
+        .map(|_| std::net::TcpStream::connect(&addr).unwrap())
+        .collect();
+    let text = send(b"GET /readyz HTTP/1.1\r\nHost: x\r\n\r\n")
+        .await
+        .unwrap();
+    assert!(text.starts_with("HTTP/1.1 503"), "{text}");
     // A held connection is still answered.
     let mut first = held.remove(0);
     first
@@ -1520,7 +1535,7 @@ async fn connections_past_the_cap_get_503_and_open_ones_are_served() {
         .await
         .unwrap();
     assert!(text.starts_with("HTTP/1.1 200"), "{text}");
-    drop(held);
+    drop((held, silent));
     app.stop().await;
 }
 
