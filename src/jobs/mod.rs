@@ -29,6 +29,11 @@ use tokio::sync::{Notify, watch};
 const PROGRESS_PERIOD: Duration = Duration::from_millis(500);
 /// How often workers look for work when nobody notifies them (jobs from another replica).
 const POLL_PERIOD: Duration = Duration::from_secs(1);
+/// First wait before a store write that failed transiently is tried again; it doubles up to
+/// [`STORE_RETRY_MAX`].
+const STORE_RETRY_FIRST: Duration = Duration::from_millis(100);
+/// Longest wait between tries of a store write.
+const STORE_RETRY_MAX: Duration = Duration::from_secs(5);
 
 /// Why a job failed, as stored and shown in its status.
 #[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
@@ -213,9 +218,10 @@ impl JobRunner {
             JobKind::Sweep => self.execute_sweep(&job, &live).await,
             JobKind::SiteBuild => self.execute_site_build(&job, &live).await,
         };
-        self.untrack(&job.id);
         record_outcome(&job, &outcome, started.elapsed().as_secs_f64());
         let id = job.id.clone();
+        // Still tracked while the outcome is written: the lease keeper renews the lease while
+        // the write waits out a store outage, so nobody takes the job over and runs it again.
         let write = match outcome {
             Ok(result) => {
                 tracing::info!(
@@ -227,6 +233,15 @@ impl JobRunner {
             Err(UseCaseError::Cancelled) if self.stopping() => {
                 tracing::info!("job interrupted by shutdown; queued again");
                 self.store.requeue(&id, &self.owner).await
+            }
+            Err(UseCaseError::Store(e)) => {
+                // The store failed under the job, not the job: it runs again (a sweep keeps
+                // its finished chunks), and it is not a lost attempt.
+                tracing::warn!(error = %e, "the job store failed while the job ran; queued again");
+                self.until_stored("the job's return to the queue", || {
+                    self.store.requeue(&id, &self.owner)
+                })
+                .await
             }
             Err(UseCaseError::Cancelled) => {
                 tracing::info!("job dismissed");
@@ -244,14 +259,48 @@ impl JobRunner {
         if let Err(e) = write {
             tracing::error!(error = %e, "cannot record the job's outcome");
         }
+        self.untrack(&job.id);
     }
 
-    /// Stores the outcome of a job this process holds.
+    /// Stores the outcome of a job this process holds, waiting out a store outage.
     async fn record(&self, id: &str, outcome: Result<String, String>) -> Result<(), StoreError> {
-        if !self.store.finish(id, Some(&self.owner), outcome).await? {
+        let finished = self
+            .until_stored("the job's outcome", || {
+                self.store.finish(id, Some(&self.owner), outcome.clone())
+            })
+            .await?;
+        if !finished {
             tracing::info!("outcome not stored: the job was dismissed or taken over meanwhile");
         }
         Ok(())
+    }
+
+    /// Runs the store operation `op` until it succeeds or fails for good. A busy or unreachable
+    /// store (a failover, a restart, a network cut) is waited out with backoff, the caller's
+    /// result kept in memory meanwhile; a shutdown ends the waiting after one more try.
+    async fn until_stored<T, Fut>(
+        &self,
+        what: &str,
+        mut op: impl FnMut() -> Fut,
+    ) -> Result<T, StoreError>
+    where
+        Fut: std::future::Future<Output = Result<T, StoreError>>,
+    {
+        let mut wait = STORE_RETRY_FIRST;
+        let mut stop = self.stop.subscribe();
+        loop {
+            match op().await {
+                Err(StoreError::Busy(e)) if !self.stopping() => {
+                    tracing::warn!(what, error = %e, retry_in_s = wait.as_secs_f64(), "cannot store yet; retrying");
+                    tokio::select! {
+                        () = tokio::time::sleep(wait) => {}
+                        _ = stop.changed() => {}
+                    }
+                    wait = (wait * 2).min(STORE_RETRY_MAX);
+                }
+                other => return other,
+            }
+        }
     }
 
     /// Registers a job running in this process, for cancellation and live progress. A job
@@ -417,6 +466,7 @@ fn record_outcome(job: &JobRecord, outcome: &Result<String, UseCaseError>, secon
         Err(UseCaseError::Invalid(_)) => "failed_invalid",
         Err(UseCaseError::Cancelled) => "cancelled",
         Err(UseCaseError::FinishedElsewhere) => "finished_elsewhere",
+        Err(UseCaseError::Store(_)) => "requeued_store_error",
         Err(_) => "failed_engine",
     };
     let kind = job.kind.as_str();

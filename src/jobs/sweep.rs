@@ -122,6 +122,11 @@ impl JobRunner {
         self.untrack(&key);
         match outcome {
             Ok(()) | Err(UseCaseError::Cancelled | UseCaseError::FinishedElsewhere) => {}
+            // The store failed, not the sweep: the chunk's lease runs out and a worker takes
+            // it again once the store is back.
+            Err(UseCaseError::Store(e)) => {
+                tracing::warn!(job_id = %job_id, chunk, error = %e, "the job store failed under a chunk; left to its lease");
+            }
             Err(e) => {
                 // Goals are seeded and the plan is the job's: what failed here fails for every
                 // worker, so the job fails instead of its chunk going round again.
@@ -179,8 +184,10 @@ impl JobRunner {
         let runs: u64 = goals.iter().map(|g| g.runs).sum();
         let json = serde_json::to_string(&goals).map_err(UseCaseError::stored("chunk"))?;
         let stored = self
-            .store
-            .complete_chunk(&claim.job_id, claim.chunk, &self.owner, json)
+            .until_stored("a sweep chunk", || {
+                self.store
+                    .complete_chunk(&claim.job_id, claim.chunk, &self.owner, json.clone())
+            })
             .await?;
         if !stored {
             // Its lease ran out while it ran and another worker finished it first.

@@ -861,6 +861,56 @@ async fn readiness_follows_postgres_and_recovers() {
     assert_eq!(done["status"], "successful", "{done}");
 }
 
+/// A job whose outcome is due while PostgreSQL is unreachable: the outcome waits in memory,
+/// the write is retried with backoff, and once the store is back the job succeeds on its first
+/// attempt, computed once (before: the outcome was dropped and the job computed again, its
+/// lost lease counted towards the crash-loop limit).
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn an_outcome_due_during_a_store_outage_is_kept_and_written_once() {
+    let Some(schema) = PgSchema::new("outage_outcome").await else {
+        return;
+    };
+    let data = common::data_path();
+    let relay = Relay::start(schema.server_addr()).await;
+    let url = schema.url_via(Some(relay.port));
+    let server = Server::start_on(&data, url.as_ref(), &["--db-timeout-s", "1"]).await;
+    let job: Value = server
+        .post("/v1/assessment-jobs", &hover_route(20.0, 1500, 3))
+        .await
+        .json()
+        .await
+        .unwrap();
+    let id = job["id"].as_str().unwrap().to_string();
+    let running = server.wait_for(&id, |j| j["status"] == "running", 60).await;
+    assert_eq!(running["status"], "running", "{running}");
+    relay.cut();
+    let deadline = Instant::now() + Duration::from_secs(LIVENESS_S);
+    while !server.log().contains("job successful") {
+        assert!(
+            Instant::now() < deadline,
+            "the job did not finish computing"
+        );
+        tokio::time::sleep(Duration::from_millis(100)).await;
+    }
+    // The outcome's write fails while the store is gone, and is tried again.
+    let deadline = Instant::now() + Duration::from_secs(LIVENESS_S);
+    while server.log().matches("cannot store yet; retrying").count() < 2 {
+        assert!(Instant::now() < deadline, "no retries: {}", server.log());
+        tokio::time::sleep(Duration::from_millis(100)).await;
+    }
+    relay.restore();
+    let done = server
+        .wait_for(&id, |j| j["status"] == "successful", 60)
+        .await;
+    assert_eq!(done["status"], "successful", "{done}");
+    assert_eq!(done["attempts"], 1, "{done}");
+    assert_eq!(
+        server.log().matches("job successful").count(),
+        1,
+        "computed once"
+    );
+}
+
 /// A connection cap the process's open-file limit cannot hold is refused at start-up, naming
 /// what it needs and the limit, instead of failing `accept`s under load (512 connections, the
 /// default, with `ulimit -n 256`).
