@@ -234,9 +234,11 @@ impl JobRunner {
                 tracing::info!("job interrupted by shutdown; queued again");
                 self.store.requeue(&id, &self.owner).await
             }
-            Err(UseCaseError::Store(e)) => {
-                // The store failed under the job, not the job: it runs again (a sweep keeps
-                // its finished chunks), and it is not a lost attempt.
+            Err(UseCaseError::Store(StoreError::Busy(e))) => {
+                // The store was busy or unreachable under the job, which did nothing wrong: it
+                // runs again (a sweep keeps its finished chunks), and it is not a lost attempt.
+                // (A store that fails for good, `StoreError::Failed`, fails the job below
+                // instead of queueing it round and round.)
                 tracing::warn!(error = %e, "the job store failed while the job ran; queued again");
                 self.until_stored("the job's return to the queue", || {
                     self.store.requeue(&id, &self.owner)
@@ -466,7 +468,7 @@ fn record_outcome(job: &JobRecord, outcome: &Result<String, UseCaseError>, secon
         Err(UseCaseError::Invalid(_)) => "failed_invalid",
         Err(UseCaseError::Cancelled) => "cancelled",
         Err(UseCaseError::FinishedElsewhere) => "finished_elsewhere",
-        Err(UseCaseError::Store(_)) => "requeued_store_error",
+        Err(UseCaseError::Store(StoreError::Busy(_))) => "requeued_store_busy",
         Err(_) => "failed_engine",
     };
     let kind = job.kind.as_str();

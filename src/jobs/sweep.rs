@@ -122,9 +122,9 @@ impl JobRunner {
         self.untrack(&key);
         match outcome {
             Ok(()) | Err(UseCaseError::Cancelled | UseCaseError::FinishedElsewhere) => {}
-            // The store failed, not the sweep: the chunk's lease runs out and a worker takes
-            // it again once the store is back.
-            Err(UseCaseError::Store(e)) => {
+            // The store was busy or unreachable, the sweep is fine: the chunk's lease runs out
+            // and a worker takes it again once the store is back.
+            Err(UseCaseError::Store(e @ crate::store::StoreError::Busy(_))) => {
                 tracing::warn!(job_id = %job_id, chunk, error = %e, "the job store failed under a chunk; left to its lease");
             }
             Err(e) => {
