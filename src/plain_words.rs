@@ -45,24 +45,24 @@ pub fn field_path(path: &serde_path_to_error::Path) -> String {
     for segment in path.iter() {
         match segment {
             Segment::Seq { index } => out.push_str(&format!("[{index}]")),
-            Segment::Map { key } | Segment::Enum { variant: key } => {
-                let plain = !key.is_empty()
-                    && key
-                        .chars()
-                        .all(|c| c.is_ascii_alphanumeric() || c == '_' || c == '-');
-                if plain {
-                    if !out.is_empty() {
-                        out.push('.');
-                    }
-                    out.push_str(key);
-                } else {
-                    out.push_str(&format!("[{}]", serde_json::Value::from(key.as_str())));
-                }
-            }
+            Segment::Map { key } | Segment::Enum { variant: key } => out = join_key(&out, key),
             Segment::Unknown => out.push_str("[?]"),
         }
     }
     out
+}
+
+/// `path` followed by the object key `key`, as [`field_path`] writes it.
+pub fn join_key(path: &str, key: &str) -> String {
+    let plain = !key.is_empty()
+        && key
+            .chars()
+            .all(|c| c.is_ascii_alphanumeric() || c == '_' || c == '-');
+    match (plain, path.is_empty()) {
+        (true, true) => key.to_string(),
+        (true, false) => format!("{path}.{key}"),
+        (false, _) => format!("{path}[{}]", serde_json::Value::from(key)),
+    }
 }
 
 /// `text` with every number longer than 21 digits (what Rust prints for an f64 beyond 1e21 or

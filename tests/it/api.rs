@@ -611,6 +611,32 @@ async fn every_kind_of_bad_input_gets_a_problem_naming_the_field() {
             .unwrap();
         problem(resp, StatusCode::BAD_REQUEST).await;
     }
+    // Nested structs as arrays, which serde's derive reads field by field in declaration order
+    // (a waypoint as [east, north, lat, lon, alt, hover], a decision as [risk_limit]), are
+    // refused naming the field, not flown.
+    let mut positional = request(10, 1);
+    positional["routes"][0]["waypoints"][1] = json!([0.0, 0.0, null, null, 30.0, 5.0]);
+    let p = problem(
+        app.post("/v1/assessments", &positional).await,
+        StatusCode::BAD_REQUEST,
+    )
+    .await;
+    assert_eq!(p["errors"][0]["field"], "routes[0].waypoints[1]", "{p}");
+    assert!(
+        p["errors"][0]["detail"]
+            .as_str()
+            .unwrap()
+            .contains("not an array"),
+        "{p}"
+    );
+    let mut positional = request(10, 1);
+    positional["routes"][0]["decision"] = json!([0.5]);
+    let p = problem(
+        app.post("/v1/assessments", &positional).await,
+        StatusCode::BAD_REQUEST,
+    )
+    .await;
+    assert_eq!(p["errors"][0]["field"], "routes[0].decision", "{p}");
     let resp = app
         .client
         .post(format!("{}/v1/assessments", app.base))
