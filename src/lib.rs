@@ -57,6 +57,7 @@ pub mod sim;
 pub mod site;
 pub mod site_build;
 pub mod store;
+pub mod strict_json;
 pub mod sweep;
 pub mod telemetry;
 pub mod train;

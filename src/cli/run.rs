@@ -73,9 +73,8 @@ fn assess_request(args: &AssessArgs) -> Result<AssessmentRequest> {
         .map(|path| mission_of(path, args.mission_format))
         .transpose()?;
     let mut req: AssessmentRequest = match (&args.request, &mission) {
-        (Some(path), _) => {
-            serde_json::from_str(&read_input(path)?).context("parsing the request")?
-        }
+        (Some(path), _) => crate::strict_json::parse(read_input(path)?.as_bytes())
+            .with_context(|| format!("reading the request {}", path.display()))?,
         (None, Some(m)) => serde_json::from_value(serde_json::json!({"routes": [{"mission": m}]}))
             .context("a request of defaults")?,
         (None, None) => bail!("give a request file, a mission file, or both"),
@@ -160,7 +159,8 @@ pub fn assess(paths: &Paths, args: &AssessArgs) -> Result<()> {
 /// `flightrisk sweep`: the result JSON, the PNG map and, on geo-referenced sites, GeoJSON.
 pub fn sweep(paths: &Paths, args: &SweepArgs) -> Result<()> {
     let req: crate::sweep::SweepRequest =
-        serde_json::from_str(&read_input(&args.request)?).context("parsing the sweep request")?;
+        crate::strict_json::parse(read_input(&args.request)?.as_bytes())
+            .with_context(|| format!("reading the sweep request {}", args.request.display()))?;
     let ctx = paths.context(Limits::default())?;
     let bar = progress_bar(req.goals as u64);
     let progress = |done: usize, total: usize| {

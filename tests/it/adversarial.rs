@@ -942,3 +942,28 @@ fn a_connection_cap_beyond_the_open_file_limit_is_refused_at_start_up() {
     );
     let _ = std::fs::remove_file(db);
 }
+
+/// The command line reads a request as strictly as the service: a waypoint given as an array
+/// is refused naming it, not flown with its fields taken in order.
+#[test]
+fn the_command_line_refuses_positional_structs_naming_the_field() {
+    let example = Path::new(env!("CARGO_MANIFEST_DIR")).join("examples/uniform-wind.json");
+    let mut req: Value = serde_json::from_str(&std::fs::read_to_string(example).unwrap()).unwrap();
+    req["routes"][0]["waypoints"][1] = json!([0.0, 0.0, null, null, 30.0, 5.0]);
+    let file = temp_path("positional.json");
+    std::fs::write(&file, req.to_string()).unwrap();
+    let out = Command::new(env!("CARGO_BIN_EXE_flightrisk"))
+        .arg("--data-dir")
+        .arg(common::data_path())
+        .arg("assess")
+        .arg(&file)
+        .output()
+        .unwrap();
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(!out.status.success(), "{stderr}");
+    assert!(
+        stderr.contains("routes[0].waypoints[1]: an object with named fields is expected here"),
+        "{stderr}"
+    );
+    let _ = std::fs::remove_file(file);
+}
