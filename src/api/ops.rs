@@ -7,7 +7,7 @@ use axum::extract::{MatchedPath, Request, State};
 use axum::http::{HeaderValue, header};
 use axum::middleware::Next;
 use axum::response::{IntoResponse, Response};
-use metrics_exporter_prometheus::{PrometheusBuilder, PrometheusHandle};
+use metrics_exporter_prometheus::{Matcher, PrometheusBuilder, PrometheusHandle};
 use serde::{Deserialize, Serialize};
 use std::sync::atomic::{AtomicUsize, Ordering};
 use std::sync::{Arc, OnceLock};
@@ -23,13 +23,68 @@ pub fn prometheus() -> &'static PrometheusHandle {
                 300.0,
             ])
             .expect("static buckets")
+            // A job runs for up to hours (a site build takes half an hour): buckets to 4 h.
+            .set_buckets_for_metric(
+                Matcher::Full("flightrisk_job_seconds".into()),
+                &[
+                    0.1, 0.5, 1.0, 5.0, 10.0, 30.0, 60.0, 120.0, 300.0, 600.0, 1200.0, 1800.0,
+                    3600.0, 7200.0, 14400.0,
+                ],
+            )
+            .expect("static buckets")
             .build_recorder();
         let handle = recorder.handle();
         if metrics::set_global_recorder(recorder).is_err() {
             tracing::warn!("a metrics recorder was already installed; /metrics will be empty");
         }
+        describe_metrics();
         handle
     })
+}
+
+/// Every metric's `# HELP` text, which Prometheus tooling (`promtool check metrics`) requires.
+fn describe_metrics() {
+    use metrics::{describe_counter, describe_gauge, describe_histogram};
+    describe_counter!(
+        "flightrisk_http_requests_total",
+        "HTTP requests answered, by method, route and status"
+    );
+    describe_histogram!(
+        "flightrisk_http_request_seconds",
+        "Time to answer an HTTP request, s, by method and route"
+    );
+    describe_gauge!(
+        "flightrisk_http_requests_in_flight",
+        "HTTP requests being answered now"
+    );
+    describe_counter!(
+        "flightrisk_connections_rejected_total",
+        "Connections refused past the connection cap"
+    );
+    describe_gauge!(
+        "flightrisk_sync_assessments_in_flight",
+        "Synchronous assessments running now"
+    );
+    describe_histogram!(
+        "flightrisk_assessment_seconds",
+        "Wall time of an assessment, s"
+    );
+    describe_counter!("flightrisk_mc_runs_total", "Monte Carlo runs simulated");
+    describe_counter!("flightrisk_sweep_goals_total", "Sweep goals assessed");
+    describe_gauge!("flightrisk_jobs", "Jobs in the store, by status");
+    describe_gauge!("flightrisk_job_queue_depth", "Jobs waiting to run, by kind");
+    describe_counter!(
+        "flightrisk_job_outcomes_total",
+        "Jobs ended, by kind and outcome (successful, failed_invalid, failed_engine, failed_crash_loop, dismissed, requeued_shutdown, requeued_store_busy, finished_elsewhere)"
+    );
+    describe_histogram!(
+        "flightrisk_job_seconds",
+        "Wall time of a job's attempt, s, by kind and outcome"
+    );
+    describe_histogram!(
+        "flightrisk_job_attempt",
+        "The attempt a job ended on, by kind"
+    );
 }
 
 /// Liveness and readiness body.

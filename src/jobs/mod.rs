@@ -218,7 +218,12 @@ impl JobRunner {
             JobKind::Sweep => self.execute_sweep(&job, &live).await,
             JobKind::SiteBuild => self.execute_site_build(&job, &live).await,
         };
-        record_outcome(&job, &outcome, started.elapsed().as_secs_f64());
+        record_outcome(
+            &job,
+            &outcome,
+            self.stopping(),
+            started.elapsed().as_secs_f64(),
+        );
         let id = job.id.clone();
         // Still tracked while the outcome is written: the lease keeper renews the lease while
         // the write waits out a store outage, so nobody takes the job over and runs it again.
@@ -462,11 +467,18 @@ impl JobRunner {
 /// Job metrics: how long each run of a job took and how it ended, by kind and outcome
 /// (`successful`, `failed_invalid`, `failed_engine`, `cancelled`, `finished_elsewhere`; the
 /// store counts `failed_crash_loop`), and the attempt it was on.
-fn record_outcome(job: &JobRecord, outcome: &Result<String, UseCaseError>, seconds: f64) {
+fn record_outcome(
+    job: &JobRecord,
+    outcome: &Result<String, UseCaseError>,
+    stopping: bool,
+    seconds: f64,
+) {
     let ended = match outcome {
         Ok(_) => "successful",
         Err(UseCaseError::Invalid(_)) => "failed_invalid",
-        Err(UseCaseError::Cancelled) => "cancelled",
+        // The API's word: a client's DELETE dismisses a job (OGC API - Processes).
+        Err(UseCaseError::Cancelled) if stopping => "requeued_shutdown",
+        Err(UseCaseError::Cancelled) => "dismissed",
         Err(UseCaseError::FinishedElsewhere) => "finished_elsewhere",
         Err(UseCaseError::Store(StoreError::Busy(_))) => "requeued_store_busy",
         Err(_) => "failed_engine",

@@ -929,6 +929,26 @@ async fn job_lifecycle_idempotency_cancel_and_paging() {
     ] {
         assert!(metrics.contains(series), "{series} missing from /metrics");
     }
+    // Every family has its HELP text (promtool requires it), and job durations have buckets
+    // for hour-long jobs.
+    let families: Vec<&str> = metrics
+        .lines()
+        .filter_map(|l| l.strip_prefix("# TYPE "))
+        .filter_map(|l| l.split(' ').next())
+        .collect();
+    assert!(families.len() >= 5, "{metrics}");
+    for family in families {
+        assert!(
+            metrics.contains(&format!("# HELP {family} ")),
+            "{family} has no HELP"
+        );
+    }
+    assert!(
+        metrics.contains(
+            "flightrisk_job_seconds_bucket{kind=\"assessment\",outcome=\"successful\",le=\"3600\"}"
+        ),
+        "{metrics}"
+    );
     app.stop().await;
 }
 
