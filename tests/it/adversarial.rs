@@ -697,8 +697,10 @@ async fn assessment_jobs_spread_over_replicas_survive_a_kill() {
         );
         tokio::time::sleep(Duration::from_millis(100)).await;
     }
-    // Nine jobs, three to each replica.
-    let bodies: Vec<Value> = (0..9).map(|i| hover_route(60.0, 80, i)).collect();
+    // Nine jobs, three to each replica, each long enough (400 runs) to be caught running: with
+    // the AVX-512 kernel's intrinsics the test build's inference got several times faster, and
+    // jobs of 80 runs ended before their first progress write, so the kill found none held.
+    let bodies: Vec<Value> = (0..9).map(|i| hover_route(60.0, 400, i)).collect();
     let mut ids = Vec::new();
     for (i, body) in bodies.iter().enumerate() {
         let job: Value = replicas[i % 3]
