@@ -159,7 +159,9 @@ pub async fn serve(
         } else {
             metrics::counter!("flightrisk_connections_rejected_total").increment(1);
             if rejecting.len() < MAX_REJECTING {
-                rejecting.spawn(reject(stream, limits.max_connections));
+                let max = limits.max_connections;
+                let mut stream = stream;
+                rejecting.spawn(async move { refuse_past_the_cap(&mut stream, max).await });
             }
             continue;
         };
@@ -344,12 +346,8 @@ fn is_health_probe(head: &[u8]) -> bool {
     matches!(method, b"GET" | b"HEAD") && matches!(path, b"/healthz" | b"/readyz")
 }
 
-/// Answers a connection past the cap and closes it.
-async fn reject(mut stream: TcpStream, max_connections: usize) {
-    refuse_past_the_cap(&mut stream, max_connections).await;
-}
-
-/// The cap's 503, then a short drain so that the client reads it instead of a reset.
+/// The cap's 503, then a short drain so that the client reads it instead of a reset; the
+/// connection closes when the caller drops it.
 async fn refuse_past_the_cap(stream: &mut TcpStream, max_connections: usize) {
     let answer = ApiError::TooManyConnections { max_connections };
     if write_answer(stream, answer).await.is_ok() {
