@@ -15,12 +15,15 @@ use crate::energy::EnergyModel;
 pub use crate::error::UseCaseError;
 use crate::risk::{Decision, DecisionRule, RiskLevel, RiskProfile, Verdict};
 use crate::risk::{EnergySummary, Histogram, RiskSummary, summarise_risk};
-use crate::sim::{MonteCarloError, MonteCarloResult, chunk_runs, run_monte_carlo_range};
+use crate::sim::{
+    MonteCarloError, MonteCarloResult, RunOutcome, chunk_runs, ground_wait_energy_kj,
+    run_monte_carlo_range,
+};
 use crate::site::SiteCatalog;
 use dto::{
     AdaptiveRunsReport, AssessmentRequest, AssessmentResponse, DecisionDto, DecisionReport,
-    LandingChargeDto, LimitReport, LimitsReport, ModelRef, RiskReport, RouteAssessment,
-    RouteRequest, Timing,
+    LandingChargeDto, LandingReport, LimitReport, LimitsReport, MeanP05, MeanP95, ModelRef,
+    RiskReport, RouteAssessment, RouteRequest, SegmentReport, Timing,
 };
 use std::collections::BTreeMap;
 use std::sync::Arc;
@@ -53,7 +56,7 @@ impl Default for Limits {
 pub fn simulated_flight_hours(routes: &[ValidRoute]) -> f64 {
     routes
         .iter()
-        .map(|v| v.budget_runs() as f64 * v.scenario.nominal_duration_s())
+        .map(|v| v.budget_runs() as f64 * v.scenario.nominal_airborne_s())
         .sum::<f64>()
         / 3600.0
 }
@@ -220,7 +223,7 @@ pub fn run_route(
     progress: &(dyn Fn(usize) + Sync),
     cancel: &AtomicBool,
 ) -> Result<RouteOutcome, UseCaseError> {
-    let chunk = chunk_runs(v.scenario.nominal_duration_s());
+    let chunk = chunk_runs(v.scenario.nominal_airborne_s());
     let mut end = v.target.as_ref().map_or(v.runs.get(), |t| {
         adaptive::first_batch_end(t, v.runs, chunk)
     });
@@ -503,6 +506,8 @@ fn route_assessment(
             histogram: (&Histogram::new(&outcome.risks, bins)).into(),
         },
         route_length_m: v.scenario.route.length_m(),
+        segments: segment_reports(v, &outcome.mc),
+        landings: landing_reports(v, &outcome.mc),
         warnings,
         timing: Timing {
             wall_ms: mc.wall.as_secs_f64() * 1e3,
@@ -510,4 +515,94 @@ fn route_assessment(
             inference_cpu_ms: mc.inference_cpu.as_secs_f64() * 1e3,
         },
     })
+}
+
+/// The route's segments with their energies over the completed runs; empty for a route of one
+/// segment.
+fn segment_reports(v: &ValidRoute, mc: &MonteCarloResult) -> Vec<SegmentReport> {
+    let plan = v.scenario.route.segments(v.scenario.payload_kg);
+    if plan.len() < 2 {
+        return Vec::new();
+    }
+    let completed: Vec<&[f64]> = mc
+        .runs
+        .iter()
+        .filter(|r| r.energy_kj.is_some())
+        .map(|r| &r.segment_energies_kj[..])
+        .collect();
+    if completed.is_empty() {
+        return Vec::new();
+    }
+    plan.iter()
+        .enumerate()
+        .map(|(i, s)| SegmentReport {
+            sortie: s.sortie as u64,
+            from_waypoint: s.from_waypoint as u64,
+            to_waypoint: s.to_waypoint as u64,
+            payload_kg: s.payload_kg,
+            energy_kj: mean_p95(completed.iter().map(|e| e[i]).collect()),
+        })
+        .collect()
+}
+
+/// The battery at each landing on the way, over the completed runs.
+fn landing_reports(v: &ValidRoute, mc: &MonteCarloResult) -> Vec<LandingReport> {
+    let route = &v.scenario.route;
+    let plan = route.segments(v.scenario.payload_kg);
+    let battery_kj = v.profile.battery_kj();
+    let completed: Vec<&RunOutcome> = mc.runs.iter().filter(|r| r.energy_kj.is_some()).collect();
+    if completed.is_empty() {
+        return Vec::new();
+    }
+    let mut waited_kj = 0.0;
+    route
+        .ground_stops()
+        .iter()
+        .enumerate()
+        .map(|(k, stop)| {
+            // Energy up to landing k: the segments of sorties 0..=k and the waits before it.
+            let upto = plan.iter().take_while(|s| s.sortie <= k).count();
+            let used: Vec<f64> = completed
+                .iter()
+                .map(|r| r.segment_energies_kj[..upto].iter().sum::<f64>() + waited_kj)
+                .collect();
+            let wait_kj = ground_wait_energy_kj(stop.wait_s);
+            waited_kj += wait_kj;
+            let left: Vec<f64> = used.iter().map(|e| battery_kj - e).collect();
+            LandingReport {
+                waypoint: stop.waypoint as u64,
+                energy_used_kj: mean_p95(used),
+                battery_left_kj: MeanP05 {
+                    mean: mean(&left),
+                    p05: quantile(left, 0.05),
+                },
+                ground_wait_s: stop.wait_s,
+                ground_wait_energy_kj: wait_kj,
+            }
+        })
+        .collect()
+}
+
+fn mean(x: &[f64]) -> f64 {
+    if x.is_empty() {
+        f64::NAN
+    } else {
+        x.iter().sum::<f64>() / x.len() as f64
+    }
+}
+
+/// The `p` quantile (NaN for no samples).
+fn quantile(mut x: Vec<f64>, p: f64) -> f64 {
+    if x.is_empty() {
+        return f64::NAN;
+    }
+    x.sort_by(f64::total_cmp);
+    crate::risk::quantile_sorted(&x, p)
+}
+
+fn mean_p95(x: Vec<f64>) -> MeanP95 {
+    MeanP95 {
+        mean: mean(&x),
+        p95: quantile(x, 0.95),
+    }
 }

@@ -12,8 +12,8 @@ pub use crate::error::FieldError;
 use crate::math::{GeoOrigin, Vec3};
 use crate::risk::{RiskLevel, RiskProfile};
 use crate::sim::{
-    PredictionError, Route, RouteError, RunCount, Scenario, SimParams, TurbulenceSpec, WindSpec,
-    chunk_runs,
+    GroundStop, PayloadChange, PredictionError, Route, RouteError, RunCount, Scenario, SimParams,
+    TurbulenceSpec, WindSpec, chunk_runs,
 };
 use crate::site::SiteCatalog;
 use crate::wind::{InletDistribution, InletError, InletNormal, MAX_MIXTURE_COMPONENTS};
@@ -57,7 +57,7 @@ impl ValidRoute {
     /// `None` when not even one chunk fits: a scout would then save too little to pay for
     /// itself.
     pub fn scout_runs(&self) -> Option<RunCount> {
-        let chunk = chunk_runs(self.scenario.nominal_duration_s());
+        let chunk = chunk_runs(self.scenario.nominal_airborne_s());
         let runs = self.runs.get() / 4 / chunk * chunk;
         RunCount::new(runs as u64).ok()
     }
@@ -348,6 +348,7 @@ pub fn validate_route(
         (Ok((route, _)), Ok(settings), Ok(()), Ok(what_if)) => {
             let mut v = settings.with_route(route, r.seed);
             v.what_if = what_if;
+            liftable(&v, &at)?;
             within_duration(v, &at, limits)
         }
         (geometry, settings, decision, what_if) => {
@@ -464,6 +465,28 @@ fn search(
     })
 }
 
+/// Refuses a route whose vehicle cannot lift a payload set at a waypoint (the route's own
+/// `payload_kg` is checked with the vehicle).
+fn liftable(v: &ValidRoute, at: &str) -> Result<(), Vec<FieldError>> {
+    let s = &v.scenario;
+    let Some(heaviest) = s
+        .route
+        .payload_changes()
+        .iter()
+        .filter(|c| c.payload_kg > s.payload_kg)
+        .max_by(|a, b| a.payload_kg.total_cmp(&b.payload_kg))
+    else {
+        return Ok(());
+    };
+    s.vehicle.validate(heaviest.payload_kg).map_err(|e| {
+        vec![err(
+            at,
+            &format!("waypoints[{}].payload_kg", heaviest.waypoint),
+            e,
+        )]
+    })
+}
+
 /// Refuses a route whose one run would last longer than the limit (its samples are kept until
 /// inference, so this bounds a run's memory).
 pub fn within_duration(
@@ -471,7 +494,7 @@ pub fn within_duration(
     at: &str,
     limits: &Limits,
 ) -> Result<ValidRoute, Vec<FieldError>> {
-    let s = v.scenario.nominal_duration_s();
+    let s = v.scenario.nominal_airborne_s();
     if s <= limits.max_run_duration_s {
         Ok(v)
     } else {
@@ -479,7 +502,7 @@ pub fn within_duration(
             at,
             "waypoints",
             format!(
-                "one flight of this route lasts {:.1} h at its commanded speeds and hovers; at most {:.1} h are accepted",
+                "one flight of this route is in the air for {:.1} h at its commanded speeds and hovers; at most {:.1} h are accepted",
                 s / 3600.0,
                 limits.max_run_duration_s / 3600.0
             ),
@@ -507,7 +530,7 @@ fn route_geometry(
     let (waypoints, sources) = match (&r.mission, r.waypoints.is_empty()) {
         (None, _) => (std::borrow::Cow::Borrowed(&r.waypoints[..]), None),
         (Some(m), true) => {
-            let (w, s) = mission_waypoints(m, at)?;
+            let (w, s) = mission_waypoints(m, r.payload_kg, at)?;
             (std::borrow::Cow::Owned(w), Some(s))
         }
         (Some(_), false) => {
@@ -538,6 +561,7 @@ fn route_geometry(
     } else {
         Route::with_leg_speeds(points, hover, leg_speeds(&waypoints, r.cruise_airspeed_mps))
     }
+    .and_then(|route| route.with_stops(ground_stops(&waypoints), payload_changes(&waypoints)))
     .map_err(|e| located(route_error(at, e)))?;
     if let Some(s) = &site {
         route
@@ -547,11 +571,24 @@ fn route_geometry(
     Ok((route, site))
 }
 
-/// A mission's route as waypoints, with where in the file each came from.
+/// A mission's route as waypoints, with where in the file each came from; `payload_kg` is
+/// carried from the start, and each release drops the mission's `release_kg` of it, or all.
 fn mission_waypoints(
     m: &super::dto::MissionDto,
+    payload_kg: f64,
     at: &str,
 ) -> Result<(Vec<WaypointDto>, Vec<crate::mission::Source>), FieldError> {
+    if let Some(kg) = m
+        .release_kg
+        .filter(|kg| !(kg.is_finite() && *kg > 0.0 && *kg <= 50.0))
+    {
+        return Err(err(
+            at,
+            "mission.release_kg",
+            format!("{kg} kg must be in (0, 50]"),
+        ));
+    }
+    let mut carried_kg = payload_kg;
     let points = m.route().map_err(|e| {
         let field = if e.at.is_empty() {
             "mission".to_string()
@@ -570,6 +607,11 @@ fn mission_waypoints(
             alt_m: p.alt_m,
             hover_s: p.hover_s,
             speed_mps: p.speed_mps,
+            payload_kg: p.release.then(|| {
+                carried_kg = m.release_kg.map_or(0.0, |kg| (carried_kg - kg).max(0.0));
+                carried_kg
+            }),
+            ground_wait_s: p.ground_wait_s,
         })
         .collect();
     Ok((waypoints, points.iter().map(|p| p.from).collect()))
@@ -596,6 +638,32 @@ fn in_mission(e: FieldError, at: &str, sources: &[crate::mission::Source]) -> Fi
             detail: e.detail,
         },
     }
+}
+
+/// The landings on the way: waypoints with a `ground_wait_s`.
+fn ground_stops(ws: &[WaypointDto]) -> Vec<GroundStop> {
+    ws.iter()
+        .enumerate()
+        .filter_map(|(waypoint, w)| {
+            Some(GroundStop {
+                waypoint,
+                wait_s: w.ground_wait_s?,
+            })
+        })
+        .collect()
+}
+
+/// The payload changes: waypoints with a `payload_kg`.
+fn payload_changes(ws: &[WaypointDto]) -> Vec<PayloadChange> {
+    ws.iter()
+        .enumerate()
+        .filter_map(|(waypoint, w)| {
+            Some(PayloadChange {
+                waypoint,
+                payload_kg: w.payload_kg?,
+            })
+        })
+        .collect()
 }
 
 /// Cruise speed of each leg: a waypoint's `speed_mps` holds from it on, `cruise_mps` before
@@ -642,6 +710,12 @@ fn route_error(at: &str, e: RouteError) -> FieldError {
         RouteError::BadLegSpeed { index, .. } => format!("waypoints[{index}].speed_mps"),
         RouteError::BadAirspeed { .. } => "cruise_airspeed_mps".to_string(),
         RouteError::ThroughBuilding { index, .. } => format!("waypoints[{}]", index + 1),
+        RouteError::LandingInTheAir { index, .. } => format!("waypoints[{index}].alt_m"),
+        RouteError::HoverOnTheGround { index, .. } => format!("waypoints[{index}].hover_s"),
+        RouteError::LandingAtAnEnd { index } | RouteError::BadGroundWait { index, .. } => {
+            format!("waypoints[{index}].ground_wait_s")
+        }
+        RouteError::BadPayload { index, .. } => format!("waypoints[{index}].payload_kg"),
     };
     err(at, &field, &e)
 }

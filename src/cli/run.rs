@@ -106,6 +106,7 @@ fn mission_of(path: &Path, format: Option<MissionFormatArg>) -> Result<MissionDt
     Ok(MissionDto {
         format,
         content: serde_json::Value::String(read_input(path)?),
+        release_kg: None,
     })
 }
 

@@ -83,6 +83,8 @@ pub fn parse(source: MissionSource<'_>) -> Result<Vec<MissionWaypoint>, MissionE
                 alt_m: height_m - base,
                 hover_s: hover[k].unwrap_or(0.0),
                 speed_mps: speed[k],
+                ground_wait_s: None,
+                release: false,
                 from: Source::Coordinate(k),
             })
         })

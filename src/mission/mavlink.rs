@@ -9,8 +9,22 @@
 //! - `NAV_LOITER_TIME` (19): a waypoint hovering `param1` s.
 //! - `NAV_DELAY` (93): a hover of `param1` s where the vehicle is.
 //! - `NAV_LAND` (21): to its position (or where the vehicle is) at the current altitude, then
-//!   down to the ground; the mission ends there.
+//!   down to the ground. Where more items follow, the vehicle waits there on the ground (a
+//!   delivery's drop-off) until it takes off again: a `NAV_DELAY` on the ground is the wait
+//!   (costed with the motors off); a `NAV_TAKEOFF` climbs as at the start; a waypoint without
+//!   a take-off first climbs vertically to its altitude, then flies to it (PX4's package
+//!   delivery missions land, release and continue so); other items before the take-off are
+//!   refused.
 //! - `NAV_RETURN_TO_LAUNCH` (20): home at the current altitude, then down; the mission ends.
+//! - `NAV_PAYLOAD_PLACE` (94): to its position at the current altitude, down to
+//!   [`PAYLOAD_PLACE_HEIGHT_M`] above home, the payload released there, and back up to the
+//!   altitude it came at (ArduCopter's payload place; the descent ends when the parcel touches
+//!   the ground, which on our flat sites is at home's height).
+//! - `DO_GRIPPER` (211) with `param2` 0 (release) and `DO_WINCH` (42600): the payload is
+//!   released where the vehicle is (by the mission's `release_kg`, or all of it), from the end
+//!   of that point's hold. A gripper's grab (`param2` 1) before any release closes on the
+//!   payload carried from the start and changes nothing; after a release it is refused: the
+//!   mass picked up is not in the file (give it as a waypoint's `payload_kg`).
 //! - `DO_CHANGE_SPEED` (178): the cruise speed from the current waypoint on (air or ground
 //!   speed, as the flight profile flies; a negative speed keeps the current one).
 //!
@@ -49,7 +63,14 @@ const NAV_RETURN_TO_LAUNCH: u16 = 20;
 const NAV_LAND: u16 = 21;
 const NAV_TAKEOFF: u16 = 22;
 const NAV_DELAY: u16 = 93;
+const NAV_PAYLOAD_PLACE: u16 = 94;
 const DO_CHANGE_SPEED: u16 = 178;
+const DO_GRIPPER: u16 = 211;
+const DO_WINCH: u16 = 42600;
+
+/// Where a payload place's descent ends, m above home: the parcel (hanging about a metre
+/// below the vehicle's centre) touches the ground.
+pub const PAYLOAD_PLACE_HEIGHT_M: f64 = 1.0;
 
 /// The MAVLink name of a command, for messages.
 pub fn command_name(command: u16) -> &'static str {
@@ -90,6 +111,7 @@ pub fn command_name(command: u16) -> &'static str {
         2001 => "IMAGE_STOP_CAPTURE",
         2500 => "VIDEO_START_CAPTURE",
         2501 => "VIDEO_STOP_CAPTURE",
+        42600 => "DO_WINCH",
         _ => "unknown",
     }
 }
@@ -123,10 +145,14 @@ pub fn route_of_items(
             alt_m: 0.0,
             hover_s: 0.0,
             speed_mps: default_speed_mps,
+            ground_wait_s: None,
+            release: false,
             from: Source::Home,
         }],
         home,
         item: 0,
+        landed: None,
+        released: false,
     };
     let mut ended: Option<&MissionItem> = None;
     for item in items {
@@ -134,7 +160,7 @@ pub fn route_of_items(
             return Err(item_error(
                 item,
                 format!(
-                    "follows the mission's end at item {} ({}); nothing after a landing is flown",
+                    "follows the mission's end at item {} ({}); nothing after a return to launch is flown",
                     end.index,
                     command_name(end.command)
                 ),
@@ -145,6 +171,10 @@ pub fn route_of_items(
             ended = Some(item);
         }
     }
+    // A landing that nothing flies from is the mission's end, not a stop on the way.
+    if let Some(last) = route.points.last_mut() {
+        last.ground_wait_s = None;
+    }
     Ok(route.points)
 }
 
@@ -154,6 +184,10 @@ struct Route {
     home: Home,
     /// Index of the item being applied.
     item: usize,
+    /// The landing item the vehicle is on the ground after, until a take-off.
+    landed: Option<(usize, u16)>,
+    /// Whether a release came before.
+    released: bool,
 }
 
 impl Route {
@@ -168,8 +202,18 @@ impl Route {
             alt_m,
             hover_s,
             speed_mps: None,
+            ground_wait_s: None,
+            release: false,
             from: Source::Item(self.item),
         });
+    }
+
+    fn release(&mut self) {
+        self.released = true;
+        self.points
+            .last_mut()
+            .expect("the route starts at home")
+            .release = true;
     }
 
     fn hover(&mut self, s: f64) {
@@ -181,6 +225,54 @@ impl Route {
 
     /// Applies one item; `true` when the mission ends with it.
     fn apply(&mut self, item: &MissionItem) -> Result<bool, MissionError> {
+        if let Some((index, command)) = self.landed {
+            return self.apply_on_the_ground(item, index, command);
+        }
+        self.apply_in_the_air(item)
+    }
+
+    /// An item after a landing: a wait, a release, a speed change, or the take-off.
+    fn apply_on_the_ground(
+        &mut self,
+        item: &MissionItem,
+        landing: usize,
+        command: u16,
+    ) -> Result<bool, MissionError> {
+        match item.command {
+            NAV_TAKEOFF => {
+                self.landed = None;
+                self.apply_in_the_air(item)
+            }
+            NAV_DELAY => {
+                let s = delay_s(item)?;
+                let wait = self
+                    .points
+                    .last_mut()
+                    .expect("the route starts at home")
+                    .ground_wait_s
+                    .get_or_insert(0.0);
+                *wait += s;
+                Ok(false)
+            }
+            NAV_WAYPOINT | NAV_LOITER_TIME => {
+                let (.., alt) = self.position(item)?;
+                let here = self.here();
+                self.landed = None;
+                self.go_to(here.lat_deg, here.lon_deg, alt, 0.0);
+                self.apply_in_the_air(item)
+            }
+            DO_GRIPPER | DO_WINCH | DO_CHANGE_SPEED => self.apply_in_the_air(item),
+            _ => Err(item_error(
+                item,
+                format!(
+                    "follows the landing at item {landing} ({}) without a take-off: after a landing only a NAV_DELAY (the wait on the ground), a release, a NAV_TAKEOFF or a waypoint can come",
+                    command_name(command)
+                ),
+            )),
+        }
+    }
+
+    fn apply_in_the_air(&mut self, item: &MissionItem) -> Result<bool, MissionError> {
         let p = item.params;
         match item.command {
             NAV_TAKEOFF => {
@@ -197,13 +289,7 @@ impl Route {
                 self.go_to(lat, lon, alt, hold);
             }
             NAV_DELAY => {
-                if p[0] < 0.0 {
-                    return Err(item_error(
-                        item,
-                        "a delay until a time of day is not modelled; give the delay in seconds (param1)",
-                    ));
-                }
-                let s = duration(item, p[0])?;
+                let s = delay_s(item)?;
                 self.hover(s);
             }
             NAV_LAND => {
@@ -213,8 +299,36 @@ impl Route {
                     self.go_to(lat, lon, here.alt_m, 0.0);
                 }
                 self.go_to(lat, lon, 0.0, 0.0);
-                return Ok(true);
+                self.points.last_mut().expect("pushed above").ground_wait_s = Some(0.0);
+                self.landed = Some((item.index, item.command));
             }
+            NAV_PAYLOAD_PLACE => {
+                let (lat, lon, _) = self.position(item)?;
+                let here = self.here();
+                if (lat, lon) != (here.lat_deg, here.lon_deg) {
+                    self.go_to(lat, lon, here.alt_m, 0.0);
+                }
+                self.go_to(lat, lon, PAYLOAD_PLACE_HEIGHT_M.min(here.alt_m), 0.0);
+                self.release();
+                self.go_to(lat, lon, here.alt_m, 0.0);
+            }
+            DO_GRIPPER => match p[1] {
+                0.0 => self.release(),
+                1.0 if !self.released => {} // closes on the payload carried
+                1.0 => {
+                    return Err(item_error(
+                        item,
+                        "grabs a payload (param2 = 1) after a release, and the file does not give its mass; give it as a waypoint's payload_kg",
+                    ));
+                }
+                a => {
+                    return Err(item_error(
+                        item,
+                        format!("action (param2) {a} is not 0 (release) or 1 (grab)"),
+                    ));
+                }
+            },
+            DO_WINCH => self.release(),
             NAV_RETURN_TO_LAUNCH => {
                 let (home, here) = (self.home, self.here());
                 self.go_to(home.lat_deg, home.lon_deg, here.alt_m, 0.0);
@@ -294,6 +408,17 @@ impl Route {
             )),
         }
     }
+}
+
+/// A `NAV_DELAY`'s seconds (`param1`).
+fn delay_s(item: &MissionItem) -> Result<f64, MissionError> {
+    if item.params[0] < 0.0 {
+        return Err(item_error(
+            item,
+            "a delay until a time of day is not modelled; give the delay in seconds (param1)",
+        ));
+    }
+    duration(item, item.params[0])
 }
 
 /// A hold or delay time, s.

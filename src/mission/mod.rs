@@ -21,6 +21,12 @@ pub struct MissionWaypoint {
     pub hover_s: f64,
     /// Cruise speed from here on, m/s; `None` keeps the current one.
     pub speed_mps: Option<f64>,
+    /// A landing on the way: the vehicle lands here (at 0 m) and waits this long on the ground
+    /// before it takes off again, s.
+    pub ground_wait_s: Option<f64>,
+    /// The payload is released here (a gripper opened, a winch's parcel let go, a payload
+    /// placed): by the mission's `release_kg`, or all of it.
+    pub release: bool,
     /// What in the file this point comes from (`items[3]`, `coordinates[2]`, `home`), for
     /// errors found later (a leg through a building, a point outside the site).
     pub from: Source,

@@ -40,11 +40,29 @@ impl FailureKind {
 #[derive(Debug, Clone, PartialEq)]
 pub struct FlightOutcome {
     pub inlet: InletCondition,
-    /// Samples at the scenario's sample period (kept for failed runs too, up to the failure).
+    /// Samples at the scenario's sample period, every sortie's one after the other (kept for
+    /// failed runs too, up to the failure).
     pub samples: Vec<FlightSample>,
+    /// The stretches of `samples` flown with one payload within one sortie, in order: what
+    /// the energy model sees and the per-segment energies report. A failed run's list ends
+    /// with the segment it failed in.
+    pub segments: Vec<Segment>,
     pub failure: Option<FailureKind>,
-    /// Flight time until completion or failure, s.
+    /// Time from the first take-off until completion or failure, waits on the ground
+    /// included, s.
     pub flight_time_s: f64,
+}
+
+/// Where a planned segment ([`crate::sim::PlannedSegment`], same index) lies in a flight's
+/// samples.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Segment {
+    /// Its samples; consecutive segments of one sortie share their boundary sample, so
+    /// trapezoid energies over segments add up to the sortie's.
+    pub samples: std::ops::Range<usize>,
+    /// Where its sortie's samples start (the energy model reads a sortie from its start).
+    pub sortie_start: usize,
+    pub payload_kg: f64,
 }
 
 /// Flies the scenario once with randomness from `rng`: inlet, turbulence and dynamics noise.
@@ -79,43 +97,102 @@ fn fly<R: Rng + ?Sized>(
     inlet: InletCondition,
     rng: &mut R,
 ) -> FlightOutcome {
+    let nominal_s = scn.nominal_airborne_s();
+    let mut out = FlightOutcome {
+        inlet,
+        samples: Vec::with_capacity((nominal_s / scn.sim.sample_period_s) as usize + 64),
+        segments: Vec::new(),
+        failure: None,
+        flight_time_s: 0.0,
+    };
+    let stops = scn.route.ground_stops();
+    let plan = scn.route.segments(scn.payload_kg);
+    for (k, waypoints) in scn.route.sorties().into_iter().enumerate() {
+        let segments: Vec<_> = plan.iter().filter(|s| s.sortie == k).copied().collect();
+        out.failure = fly_sortie(scn, waypoints, &segments, steady, turbulence, rng, &mut out);
+        if out.failure.is_some() {
+            break;
+        }
+        if let Some(stop) = stops.get(k) {
+            out.flight_time_s += stop.wait_s;
+        }
+    }
+    out
+}
+
+/// Flies a sortie (its `waypoints` of the route, its planned `segments`) from rest at its first
+/// point, appending its samples and segments to `out` and its time to `out.flight_time_s`; its
+/// failure, if any.
+fn fly_sortie<R: Rng + ?Sized>(
+    scn: &Scenario,
+    waypoints: std::ops::RangeInclusive<usize>,
+    segments: &[crate::sim::PlannedSegment],
+    steady: &SteadyWind<'_>,
+    turbulence: &mut DrydenTurbulence,
+    rng: &mut R,
+    out: &mut FlightOutcome,
+) -> Option<FailureKind> {
     let sim = &scn.sim;
     let substeps = ((sim.sample_period_s / sim.dt_s).round() as usize).max(1);
     let dt = sim.sample_period_s / substeps as f64;
-    let mass = scn.total_mass_kg();
     let rho = scn.density_kgpm3;
     let route = &scn.route;
+    let first = *waypoints.start();
+    let legs = first..*waypoints.end();
     let mut guidance = Guidance::new(
-        route.points_m(),
-        route.hover_s(),
-        route.leg_speeds_mps(),
+        &route.points_m()[waypoints.clone()],
+        &route.hover_s()[waypoints.clone()],
+        &route.leg_speeds_mps()[legs.clone()],
         scn.controller,
         &scn.vehicle,
     );
+    let mut mass = scn.vehicle.mass_kg + segments[0].payload_kg;
     let mut state = VehicleState::at_rest(
-        route.points_m()[0],
+        route.points_m()[first],
         guidance.initial_yaw_rad(),
         mass * crate::math::GRAVITY_MPS2,
     );
     let mut dynamics = Dynamics::new(&scn.vehicle, mass, rho, dt);
-    let nominal_s = scn.nominal_duration_s();
+    let nominal_s = scn.sortie_nominal_duration_s(waypoints.clone());
     let timeout_s = sim.timeout_factor * nominal_s + sim.timeout_margin_s;
-    let mut samples = Vec::with_capacity((nominal_s / sim.sample_period_s) as usize + 64);
     let noise_std = scn.vehicle.accel_noise_std_mps2;
+    let sortie_start = out.samples.len();
+    let t0 = out.flight_time_s;
+    out.segments.push(Segment {
+        samples: sortie_start..sortie_start,
+        sortie_start,
+        payload_kg: segments[0].payload_kg,
+    });
+    let mut next = segments[1..].iter().peekable();
     let mut t = 0.0;
     let failure = loop {
         let w_steady = steady.velocity_at(&state.p_m);
         let airspeed = (state.v_mps - w_steady).norm();
         let gust = turbulence.step(sim.sample_period_s, state.p_m.z, airspeed, &w_steady, rng);
-        samples.push(FlightSample {
-            t_s: t,
+        out.samples.push(FlightSample {
+            t_s: t0 + t,
             p_m: state.p_m,
             v_mps: state.v_mps,
             v_air_mps: state.v_mps - (w_steady + gust),
             attitude: state.attitude,
         });
-        if guidance.state() == GuidanceState::Done {
-            break None;
+        let at = out.samples.len();
+        out.segments.last_mut().expect("pushed above").samples.end = at;
+        let leg = match guidance.state() {
+            GuidanceState::Done => break None,
+            GuidanceState::Leg(i) => first + i,
+            GuidanceState::Hover { waypoint, .. } => first + waypoint.saturating_sub(1),
+        };
+        // A payload set at a waypoint passed holds from here (one segment per change, even
+        // where a step passed several).
+        while let Some(s) = next.next_if(|s| s.from_waypoint <= leg) {
+            mass = scn.vehicle.mass_kg + s.payload_kg;
+            dynamics.set_total_mass_kg(mass);
+            out.segments.push(Segment {
+                samples: at - 1..at,
+                sortie_start,
+                payload_kg: s.payload_kg,
+            });
         }
         let noise =
             Vec3::from_fn(|_, _| noise_std * Distribution::<f64>::sample(&StandardNormal, rng));
@@ -144,10 +221,6 @@ fn fly<R: Rng + ?Sized>(
             break Some(super::FailureKind::Timeout);
         }
     };
-    FlightOutcome {
-        inlet,
-        samples,
-        failure,
-        flight_time_s: t,
-    }
+    out.flight_time_s = t0 + t;
+    failure
 }

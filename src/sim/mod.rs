@@ -7,14 +7,15 @@ mod prediction_error;
 mod route;
 mod scenario;
 
-pub use flight::{FailureKind, FlightOutcome, simulate_flight};
+pub use flight::{FailureKind, FlightOutcome, Segment, simulate_flight};
 pub use monte_carlo::{
-    CHUNK_FLIGHT_S, CHUNK_RUNS, MonteCarloError, MonteCarloResult, RunCount, RunCountError,
-    RunOutcome, chunk_runs, run_monte_carlo, run_monte_carlo_range, run_rng,
+    CHUNK_FLIGHT_S, CHUNK_RUNS, MOTORS_OFF_POWER_W, MonteCarloError, MonteCarloResult, RunCount,
+    RunCountError, RunOutcome, chunk_runs, ground_wait_energy_kj, run_monte_carlo,
+    run_monte_carlo_range, run_rng,
 };
 pub use prediction_error::{
     ModelSpread, PREDICTION_ERROR_FILE, PredictionError, PredictionErrorFit,
     committed as committed_prediction_error,
 };
-pub use route::{Route, RouteError};
+pub use route::{GroundStop, MAX_GROUND_WAIT_S, PayloadChange, PlannedSegment, Route, RouteError};
 pub use scenario::{Scenario, SimParams, TurbulenceSpec, WindSpec};

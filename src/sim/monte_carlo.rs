@@ -9,7 +9,7 @@
 //! simulated flight-hour with the features and the model's activations), so a chunk holds at
 //! most [`CHUNK_FLIGHT_S`] of nominal flight: 32 short runs, or one long one.
 
-use super::{FailureKind, Scenario, simulate_flight};
+use super::{FailureKind, FlightOutcome, Scenario, simulate_flight};
 use crate::energy::{EnergyError, EnergyModel, FeatureSequence, energy_kj, features_from_samples};
 use crate::wind::InletCondition;
 use rand::SeedableRng;
@@ -68,7 +68,21 @@ pub struct RunOutcome {
     pub flight_time_s: f64,
     /// Energy of a completed run, kJ; `None` for failed runs.
     pub energy_kj: Option<f64>,
+    /// A completed run's energy by segment (the flight's [`super::Segment`]s, in order), kJ;
+    /// empty for failed runs. With the waits on the ground ([`ground_wait_energy_kj`]) they add
+    /// up to `energy_kj`.
+    pub segment_energies_kj: Vec<f64>,
     pub failure: Option<FailureKind>,
+}
+
+/// What the battery gives while the vehicle waits on the ground with its motors off (the
+/// avionics and the radio link), W: the median of the 263 rows after the motors stopped on the
+/// Matrice 100 flight `raw-sample/6.csv` (1.97 W; checked by a test on that file).
+pub const MOTORS_OFF_POWER_W: f64 = 2.0;
+
+/// Energy of a wait on the ground of `wait_s`, motors off, kJ.
+pub fn ground_wait_energy_kj(wait_s: f64) -> f64 {
+    wait_s * MOTORS_OFF_POWER_W / 1000.0
 }
 
 /// All runs plus where the time went.
@@ -151,7 +165,7 @@ pub fn run_monte_carlo_range(
     cancel: &AtomicBool,
 ) -> Result<MonteCarloResult, MonteCarloError> {
     let start = Instant::now();
-    let size = chunk_runs(scn.nominal_duration_s());
+    let size = chunk_runs(scn.nominal_airborne_s());
     let done = std::sync::atomic::AtomicUsize::new(0);
     let (first, end) = (range.start, range.end.max(range.start));
     let chunks: Vec<ChunkResult> = (first / size..end.div_ceil(size))
@@ -200,29 +214,19 @@ fn run_chunk(
             (flight, factor)
         })
         .unzip();
-    let completed: Vec<FeatureSequence> = flights
-        .iter()
-        .filter(|f| f.failure.is_none())
-        .map(|f| {
-            features_from_samples(
-                &f.samples,
-                scn.density_kgpm3,
-                scn.payload_kg,
-                &scn.anemometer,
-            )
-        })
-        .collect();
+    let completed: Vec<&FlightOutcome> = flights.iter().filter(|f| f.failure.is_none()).collect();
+    let batch = energy_batch(scn, &completed);
     let t1 = Instant::now();
-    let powers = if completed.is_empty() {
+    let powers = if batch.is_empty() {
         Vec::new()
     } else {
-        model.predict_power_w(&completed)?
+        model.predict_power_w(&batch)?
     };
     let t2 = Instant::now();
-    if powers.len() != completed.len()
+    if powers.len() != batch.len()
         || powers
             .iter()
-            .zip(&completed)
+            .zip(&batch)
             .any(|(p, f)| p.len() != f.rows.len())
     {
         return Err(EnergyError::Inference {
@@ -231,19 +235,37 @@ fn run_chunk(
         });
     }
     let dt = scn.sim.sample_period_s;
-    let mut energies = powers.iter().map(|p| energy_kj(p, dt));
+    let ground_kj: f64 = scn
+        .route
+        .ground_stops()
+        .iter()
+        .map(|g| ground_wait_energy_kj(g.wait_s))
+        .sum();
+    let mut powers = powers.iter();
     let runs = flights
         .iter()
         .zip(factors)
-        .map(|(f, k)| RunOutcome {
-            inlet: f.inlet,
-            flight_time_s: f.flight_time_s,
-            energy_kj: if f.failure.is_none() {
-                energies.next().map(|e| e * k)
+        .map(|(f, k)| {
+            let segment_energies_kj: Vec<f64> = if f.failure.is_none() {
+                f.segments
+                    .iter()
+                    .map(|seg| {
+                        let p = powers.next().expect("one sequence per segment");
+                        let rows = seg.samples.start - seg.sortie_start..p.len();
+                        energy_kj(&p[rows], dt) * k
+                    })
+                    .collect()
             } else {
-                None
-            },
-            failure: f.failure,
+                Vec::new()
+            };
+            RunOutcome {
+                inlet: f.inlet,
+                flight_time_s: f.flight_time_s,
+                energy_kj: (f.failure.is_none())
+                    .then(|| segment_energies_kj.iter().sum::<f64>() + ground_kj),
+                segment_energies_kj,
+                failure: f.failure,
+            }
         })
         .collect();
     Ok(ChunkResult {
@@ -251,6 +273,28 @@ fn run_chunk(
         simulation: t1 - t0,
         inference: t2 - t1,
     })
+}
+
+/// The sequences the energy model evaluates for `flights`: one per segment, each its sortie's
+/// samples from the sortie's start to the segment's end, with the segment's payload. The
+/// models read the payload pointwise in time (the TCNs in their dense layer after the causal
+/// convolutions, Liu in each row's power), so a segment's rows get exactly the power of a
+/// sortie whose payload changed at the segment's start, and its sortie's earlier rows give the
+/// causal history.
+fn energy_batch(scn: &Scenario, flights: &[&FlightOutcome]) -> Vec<FeatureSequence> {
+    flights
+        .iter()
+        .flat_map(|f| {
+            f.segments.iter().map(|seg| {
+                features_from_samples(
+                    &f.samples[seg.sortie_start..seg.samples.end],
+                    scn.density_kgpm3,
+                    seg.payload_kg,
+                    &scn.anemometer,
+                )
+            })
+        })
+        .collect()
 }
 
 #[cfg(test)]

@@ -4,13 +4,50 @@ use crate::site::Site;
 /// A planned route: straight legs between waypoints (ENU m, z above the site's ground datum),
 /// an optional hover at each waypoint, each leg flown at its cruise speed (ground or air speed,
 /// as the flight profile flies).
+///
+/// A delivery is one route: it may land at waypoints on the way ([`GroundStop`]s: down to the
+/// ground, motors off for a while, take off again) and change its payload at waypoints
+/// ([`PayloadChange`]s). The landings cut it into sorties, each flown from rest on the ground
+/// or at its first point, as the energy models' training flights were.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Route {
     points_m: Vec<Vec3>,
     hover_s: Vec<f64>,
     /// One per leg.
     leg_speeds_mps: Vec<f64>,
+    /// By waypoint, ascending.
+    payload_changes: Vec<PayloadChange>,
+    /// By waypoint, ascending; never the first or the last.
+    ground_stops: Vec<GroundStop>,
 }
+
+/// The payload from a waypoint on: it holds from the end of the waypoint's hover (a winch
+/// lowers its parcel during the hover; an autopilot runs a gripper's release after the hold).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PayloadChange {
+    pub waypoint: usize,
+    pub payload_kg: f64,
+}
+
+/// A landing at an interior waypoint on the ground (z = 0): the vehicle descends onto it, waits
+/// `wait_s` with its motors off, and takes off again for the rest of the route.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct GroundStop {
+    pub waypoint: usize,
+    pub wait_s: f64,
+}
+
+/// A stretch of a route flown with one payload within one sortie.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PlannedSegment {
+    pub sortie: usize,
+    pub from_waypoint: usize,
+    pub to_waypoint: usize,
+    pub payload_kg: f64,
+}
+
+/// Longest wait on the ground, s.
+pub const MAX_GROUND_WAIT_S: f64 = 86_400.0;
 
 /// Why a route was refused; indices refer to waypoints.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -31,6 +68,22 @@ pub enum RouteError {
     TooLong { length_m: f64, max_m: f64 },
     #[error("waypoint {index} lies outside the wind field of site '{site}'")]
     OutsideSite { index: usize, site: String },
+    #[error(
+        "waypoint {index} is a landing, but its altitude is {z_m} m: a landing is on the ground (0 m)"
+    )]
+    LandingInTheAir { index: usize, z_m: f64 },
+    #[error(
+        "waypoint {index} is a landing and hovers {hover_s} s: time on the ground is its wait, not a hover"
+    )]
+    HoverOnTheGround { index: usize, hover_s: f64 },
+    #[error("waypoint {index}: a landing must lie between the first and the last waypoint")]
+    LandingAtAnEnd { index: usize },
+    #[error(
+        "waypoint {index} waits {wait_s} s on the ground; it must be finite, >= 0 and <= 86400"
+    )]
+    BadGroundWait { index: usize, wait_s: f64 },
+    #[error("waypoint {index} payload {payload_kg} kg must be in [0, 50]")]
+    BadPayload { index: usize, payload_kg: f64 },
     #[error("leg {index} -> {next} passes through building {building} of site '{site}'", next = index + 1)]
     ThroughBuilding {
         index: usize,
@@ -98,6 +151,8 @@ impl Route {
             points_m,
             hover_s,
             leg_speeds_mps,
+            payload_changes: Vec::new(),
+            ground_stops: Vec::new(),
         };
         let length_m = route.length_m();
         if length_m > MAX_ROUTE_LENGTH_M {
@@ -107,6 +162,135 @@ impl Route {
             });
         }
         Ok(route)
+    }
+
+    /// The route with landings and payload changes at waypoints (each list by waypoint,
+    /// ascending, one entry per waypoint at most).
+    pub fn with_stops(
+        mut self,
+        ground_stops: Vec<GroundStop>,
+        payload_changes: Vec<PayloadChange>,
+    ) -> Result<Self, RouteError> {
+        let last = self.points_m.len() - 1;
+        for g in &ground_stops {
+            let index = g.waypoint;
+            assert!(index <= last, "a ground stop at a waypoint of the route");
+            if index == 0 || index == last {
+                return Err(RouteError::LandingAtAnEnd { index });
+            }
+            let z_m = self.points_m[index].z;
+            if z_m != 0.0 {
+                return Err(RouteError::LandingInTheAir { index, z_m });
+            }
+            let hover_s = self.hover_s[index];
+            if hover_s != 0.0 {
+                return Err(RouteError::HoverOnTheGround { index, hover_s });
+            }
+            if !(g.wait_s.is_finite() && (0.0..=MAX_GROUND_WAIT_S).contains(&g.wait_s)) {
+                return Err(RouteError::BadGroundWait {
+                    index,
+                    wait_s: g.wait_s,
+                });
+            }
+        }
+        for c in &payload_changes {
+            assert!(
+                c.waypoint <= last,
+                "a payload change at a waypoint of the route"
+            );
+            if !(c.payload_kg.is_finite() && (0.0..=50.0).contains(&c.payload_kg)) {
+                return Err(RouteError::BadPayload {
+                    index: c.waypoint,
+                    payload_kg: c.payload_kg,
+                });
+            }
+        }
+        let ascending = |w: &[usize]| w.windows(2).all(|p| p[0] < p[1]);
+        assert!(
+            ascending(&ground_stops.iter().map(|g| g.waypoint).collect::<Vec<_>>())
+                && ascending(
+                    &payload_changes
+                        .iter()
+                        .map(|c| c.waypoint)
+                        .collect::<Vec<_>>()
+                ),
+            "stops and payload changes by waypoint, ascending"
+        );
+        self.ground_stops = ground_stops;
+        self.payload_changes = payload_changes;
+        Ok(self)
+    }
+
+    /// Landings on the way, by waypoint.
+    pub fn ground_stops(&self) -> &[GroundStop] {
+        &self.ground_stops
+    }
+
+    /// Payload changes, by waypoint.
+    pub fn payload_changes(&self) -> &[PayloadChange] {
+        &self.payload_changes
+    }
+
+    /// The sorties: waypoint index ranges from a take-off (or the start) to a landing (or the
+    /// end), each sharing its landing waypoint with the next sortie's start.
+    pub fn sorties(&self) -> Vec<std::ops::RangeInclusive<usize>> {
+        let mut starts = vec![0];
+        starts.extend(self.ground_stops.iter().map(|g| g.waypoint));
+        let mut ends: Vec<usize> = self.ground_stops.iter().map(|g| g.waypoint).collect();
+        ends.push(self.points_m.len() - 1);
+        starts.into_iter().zip(ends).map(|(a, b)| a..=b).collect()
+    }
+
+    /// The route's segments in order, `initial_kg` carried from the start: a new one at every
+    /// take-off and wherever the payload changes on the way.
+    pub fn segments(&self, initial_kg: f64) -> Vec<PlannedSegment> {
+        let mut out: Vec<PlannedSegment> = Vec::new();
+        for (sortie, w) in self.sorties().into_iter().enumerate() {
+            let (from, to) = (*w.start(), *w.end());
+            let mut payload_kg = self.payload_on_leg_kg(initial_kg, from);
+            out.push(PlannedSegment {
+                sortie,
+                from_waypoint: from,
+                to_waypoint: to,
+                payload_kg,
+            });
+            for c in &self.payload_changes {
+                if from < c.waypoint && c.waypoint < to && c.payload_kg != payload_kg {
+                    out.last_mut().expect("pushed above").to_waypoint = c.waypoint;
+                    payload_kg = c.payload_kg;
+                    out.push(PlannedSegment {
+                        sortie,
+                        from_waypoint: c.waypoint,
+                        to_waypoint: to,
+                        payload_kg,
+                    });
+                }
+            }
+        }
+        out
+    }
+
+    /// The payload on leg `leg` (from waypoint `leg`), kg: the last change at or before it,
+    /// `initial_kg` before any.
+    pub fn payload_on_leg_kg(&self, initial_kg: f64, leg: usize) -> f64 {
+        self.payload_changes
+            .iter()
+            .take_while(|c| c.waypoint <= leg)
+            .last()
+            .map_or(initial_kg, |c| c.payload_kg)
+    }
+
+    /// Heaviest payload carried anywhere on the route, kg.
+    pub fn heaviest_payload_kg(&self, initial_kg: f64) -> f64 {
+        self.payload_changes
+            .iter()
+            .map(|c| c.payload_kg)
+            .fold(initial_kg, f64::max)
+    }
+
+    /// Total time on the ground at the landings on the way, s.
+    pub fn total_ground_wait_s(&self) -> f64 {
+        self.ground_stops.iter().map(|g| g.wait_s).sum()
     }
 
     /// Checks the route against a site: every waypoint inside the field, no leg through a building.

@@ -74,21 +74,36 @@ pub struct Scenario {
 }
 
 impl Scenario {
-    /// Total mass, kg.
+    /// Total mass at take-off, kg.
     pub fn total_mass_kg(&self) -> f64 {
         self.vehicle.mass_kg + self.payload_kg
     }
 
+    /// Heaviest total mass anywhere on the route, kg (what the vehicle must lift).
+    pub fn heaviest_total_mass_kg(&self) -> f64 {
+        self.vehicle.mass_kg + self.route.heaviest_payload_kg(self.payload_kg)
+    }
+
     /// Duration of the route flown at its still-air commanded speeds
-    /// ([`crate::vehicle::leg_speed_mps`]), hovers included, s.
+    /// ([`crate::vehicle::leg_speed_mps`]), hovers and waits on the ground included, s.
     pub fn nominal_duration_s(&self) -> f64 {
-        let legs: f64 = self
-            .route
-            .points_m()
+        self.nominal_airborne_s() + self.route.total_ground_wait_s()
+    }
+
+    /// [`Self::nominal_duration_s`] without the waits on the ground: what a run records
+    /// samples for, s.
+    pub fn nominal_airborne_s(&self) -> f64 {
+        self.sortie_nominal_duration_s(0..=self.route.points_m().len() - 1)
+    }
+
+    /// Nominal duration of the route's waypoints `waypoints` (a sortie), hovers included, s.
+    pub fn sortie_nominal_duration_s(&self, waypoints: std::ops::RangeInclusive<usize>) -> f64 {
+        let (a, b) = (*waypoints.start(), *waypoints.end());
+        let legs: f64 = self.route.points_m()[a..=b]
             .windows(2)
-            .zip(self.route.leg_speeds_mps())
+            .zip(&self.route.leg_speeds_mps()[a..b])
             .map(|(w, &v)| self.controller.still_air_leg_time_s(&w[0], &w[1], v))
             .sum();
-        legs + self.route.total_hover_s()
+        legs + self.route.hover_s()[a..=b].iter().sum::<f64>()
     }
 }

@@ -134,6 +134,11 @@ impl<'a> Dynamics<'a> {
         }
     }
 
+    /// The mass from the next step on (a parcel dropped), kg.
+    pub fn set_total_mass_kg(&mut self, total_mass_kg: f64) {
+        self.total_mass_kg = total_mass_kg;
+    }
+
     /// One step. `wind_mps` is the total wind at the vehicle, `noise_mps2` one draw of d.
     pub fn step(
         &mut self,

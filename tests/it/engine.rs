@@ -352,6 +352,8 @@ fn wgs84_route_is_converted_to_local_metres() {
         alt_m: alt,
         hover_s: 0.0,
         speed_mps: None,
+        payload_kg: None,
+        ground_wait_s: None,
     };
     req.routes[0].waypoints = vec![
         wp(40.44, 0.0),

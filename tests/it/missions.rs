@@ -179,6 +179,146 @@ fn frames_and_landings_become_heights_above_home() {
     );
 }
 
+/// (height above home, landing's wait, release) of each route point.
+fn stops(route: &[MissionWaypoint]) -> Vec<(f64, Option<f64>, bool)> {
+    route
+        .iter()
+        .map(|p| (p.alt_m, p.ground_wait_s, p.release))
+        .collect()
+}
+
+/// PX4's package delivery test plan: a waypoint at 5 m, a landing, the gripper's release, and
+/// a waypoint at 10 m without a take-off. The landing is a stop on the way (wait 0) where the
+/// parcel is released; the vehicle climbs from it vertically to 10 m, then flies on.
+#[test]
+fn px4s_delivery_plan_lands_releases_and_flies_on() {
+    let r = route("px4-triangle-gripper-package-delivery.plan");
+    let (land_lat, land_lon) = (47.39775272773859, 8.545153480649049);
+    assert_eq!(
+        stops(&r),
+        vec![
+            (0.0, None, false),
+            (5.0, None, false),
+            (5.0, None, false),
+            (0.0, Some(0.0), true),
+            (10.0, None, false),
+            (10.0, None, false),
+        ]
+    );
+    for p in &r[2..=4] {
+        assert_eq!((p.lat_deg, p.lon_deg), (land_lat, land_lon));
+    }
+    assert_eq!(
+        (r[5].lat_deg, r[5].lon_deg),
+        (47.39757902988248, 8.545586262687607)
+    );
+    assert_eq!(r[3].from, Source::Item(1));
+    assert_eq!(r[4].from, Source::Item(3));
+}
+
+/// ArduCopter's payload place (NAV_PAYLOAD_PLACE): to the place at the altitude it came at, down
+/// to a metre above home, the release there, back up, on to the landing.
+#[test]
+fn ardupilots_payload_place_descends_releases_and_climbs_back() {
+    let r = route("ardupilot-payload-place.txt");
+    assert_eq!(
+        stops(&r),
+        vec![
+            (0.0, None, false),
+            (20.0, None, false),
+            (20.0, None, false),
+            (20.0, None, false),
+            (20.0, None, false),
+            (1.0, None, true),
+            (20.0, None, false),
+            (20.0, None, false),
+            (20.0, None, false),
+            (0.0, None, false),
+        ]
+    );
+    for p in &r[4..=6] {
+        assert_eq!((p.lat_deg, p.lon_deg), (-35.363106, 149.165436));
+    }
+    // ArduPilot's gripper test: take-off to 5 m, a grab (closing on the payload carried), a
+    // release, and the final landing (a landing nothing follows is the end, not a stop).
+    let g = route("ardupilot-gripper-mission.txt");
+    assert_eq!(
+        stops(&g),
+        vec![(0.0, None, false), (5.0, None, true), (0.0, None, false)]
+    );
+}
+
+/// On the ground after a landing: a delay is the wait, a take-off climbs, other flying items
+/// are refused naming the landing; a grab after a release has no mass to carry.
+#[test]
+fn a_landing_on_the_way_waits_and_takes_off_again() {
+    let take_off = json!([22, 3, [0, 0, 0, null, 0, 0, 25]]);
+    let p = plan(json!([
+        take_off,
+        [16, 3, [0, 0, 0, null, 40.001, -80.0, 25]],
+        [21, 3, [0, 0, 0, null, 0, 0, 0]],
+        [93, 2, [30, -1, -1, -1, 0, 0, 0]],
+        [211, 2, [1, 0, 0, 0, 0, 0, 0]],
+        [93, 2, [15, -1, -1, -1, 0, 0, 0]],
+        [22, 3, [0, 0, 0, null, 0, 0, 30]],
+        [20, 2, [0, 0, 0, 0, 0, 0, 0]]
+    ]));
+    let r = parse_plan(&p).unwrap();
+    assert_eq!(
+        stops(&r),
+        vec![
+            (0.0, None, false),
+            (25.0, None, false),
+            (25.0, None, false),
+            (0.0, Some(45.0), true),
+            (30.0, None, false),
+            (30.0, None, false),
+            (0.0, None, false),
+        ]
+    );
+    for (item, says) in [
+        (json!([19, 3, [5, 0, 0, 0, 40.002, -80.0, 10]]), None),
+        (
+            json!([20, 2, [0, 0, 0, 0, 0, 0, 0]]),
+            Some("follows the landing at item 2 (NAV_LAND) without a take-off"),
+        ),
+        (
+            json!([201, 2, [0, 0, 0, 0, 0, 0, 0]]),
+            Some("follows the landing at item 2"),
+        ),
+    ] {
+        let p = plan(json!([
+            take_off,
+            [16, 3, [0, 0, 0, null, 40.001, -80.0, 25]],
+            [21, 3, [0, 0, 0, null, 0, 0, 0]],
+            item
+        ]));
+        match (parse_plan(&p), says) {
+            (Ok(r), None) => {
+                // Up from the landing to the item's 10 m, then to it.
+                assert_eq!((r[4].lat_deg, r[4].alt_m), (40.001, 10.0), "{item}");
+                assert_eq!(
+                    (r[5].lat_deg, r[5].alt_m, r[5].hover_s),
+                    (40.002, 10.0, 5.0)
+                );
+            }
+            (Err(e), Some(says)) => {
+                assert_eq!(e.at, "items[3]", "{item}: {e}");
+                assert!(e.detail.contains(says), "{item}: {e}");
+            }
+            (r, _) => panic!("{item}: {r:?}"),
+        }
+    }
+    let regrab = plan(json!([
+        take_off,
+        [211, 2, [1, 0, 0, 0, 0, 0, 0]],
+        [211, 2, [1, 1, 0, 0, 0, 0, 0]]
+    ]));
+    let e = parse_plan(&regrab).unwrap_err();
+    assert_eq!(e.at, "items[2]");
+    assert!(e.detail.contains("after a release"), "{e}");
+}
+
 /// Every kind of item the route cannot say is refused naming its index and command (or what
 /// is wrong with the file).
 #[test]
@@ -453,6 +593,7 @@ fn a_real_mission_is_assessed_and_a_refused_one_names_its_item() {
     wrong.routes[0].mission = Some(MissionDto {
         format: MissionFormatDto::QgcPlan,
         content: json!(file("ardupilot-nav-delay.txt")),
+        release_kg: None,
     });
     let Err(UseCaseError::Invalid(errors)) = assess(&wrong, &ctx, &|_, _| {}) else {
         panic!("a WPL file read as a plan was accepted");

@@ -110,6 +110,11 @@ pub struct MissionDto {
     /// The file's content as a string; for `qgc-plan` and `geojson` also the JSON itself.
     #[schema(schema_with = schemas::mission_content)]
     pub content: serde_json::Value,
+    /// What each release in the mission (`DO_GRIPPER` release, `DO_WINCH`,
+    /// `NAV_PAYLOAD_PLACE`) drops, kg; default the whole payload carried.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[schema(exclusive_minimum = 0.0, maximum = 50.0)]
+    pub release_kg: Option<f64>,
 }
 
 /// A mission file's format.
@@ -415,6 +420,19 @@ pub struct WaypointDto {
     /// mission's speed change); before the first, the route's `cruise_airspeed_mps`.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub speed_mps: Option<f64>,
+    /// Payload from this waypoint on, kg, until a later waypoint sets another (a parcel
+    /// dropped or picked up); before the first, the route's `payload_kg`. It holds from the
+    /// end of the waypoint's hover (a winch lowers its parcel while hovering), or from the
+    /// take-off after a landing here.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[schema(minimum = 0.0, maximum = 50.0)]
+    pub payload_kg: Option<f64>,
+    /// Land here and wait this long on the ground with the motors off, s, then take off for the
+    /// rest of the route (a delivery's drop-off). The waypoint must be on the ground (`alt_m`
+    /// 0), hover 0, and lie between the first and the last waypoint.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[schema(minimum = 0.0, maximum = 86400.0)]
+    pub ground_wait_s: Option<f64>,
 }
 
 /// The battery, in one of two forms: the usable energy itself (`usable_energy_kj`), or as
@@ -656,8 +674,58 @@ pub struct RouteAssessment {
     pub limits: Option<LimitsReport>,
     /// Route length, m.
     pub route_length_m: f64,
+    /// The route's energy by segment, for a route that lands on the way or changes its
+    /// payload (absent otherwise): a segment is flown with one payload from a take-off, the
+    /// start or a payload change to the next landing, change or the end. Over the completed
+    /// runs; the segments' energies and the waits on the ground add up to `energy_kj`.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub segments: Vec<SegmentReport>,
+    /// The battery at each landing on the way (waypoints with `ground_wait_s`), over the
+    /// completed runs.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub landings: Vec<LandingReport>,
     pub warnings: Vec<String>,
     pub timing: Timing,
+}
+
+/// One segment of a route: its waypoints, payload and energy.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
+pub struct SegmentReport {
+    /// Which flight between landings it belongs to, 0 first.
+    pub sortie: u64,
+    pub from_waypoint: u64,
+    pub to_waypoint: u64,
+    pub payload_kg: f64,
+    /// Mean and 95th percentile of its energy, kJ.
+    pub energy_kj: MeanP95,
+}
+
+/// The battery at a landing on the way, before the wait on the ground.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
+pub struct LandingReport {
+    pub waypoint: u64,
+    /// Energy used from the start to this landing, kJ.
+    pub energy_used_kj: MeanP95,
+    /// Usable battery energy left on touching down, kJ: its mean and its 5th percentile (the
+    /// low side a dispatcher plans with).
+    pub battery_left_kj: MeanP05,
+    /// The wait here with the motors off, s, and what it costs, kJ.
+    pub ground_wait_s: f64,
+    pub ground_wait_energy_kj: f64,
+}
+
+/// Mean and 95th percentile.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, ToSchema)]
+pub struct MeanP95 {
+    pub mean: f64,
+    pub p95: f64,
+}
+
+/// Mean and 5th percentile.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, ToSchema)]
+pub struct MeanP05 {
+    pub mean: f64,
+    pub p05: f64,
 }
 
 /// How an adaptive run count ended.
