@@ -468,6 +468,76 @@ mod tests {
         );
     }
 
+    /// A drop-off landing at waypoint 3 and a payload lowered mid-air at waypoint 5: two
+    /// sorties, three segments; a change to the payload already carried starts none.
+    #[test]
+    fn landings_cut_sorties_and_payload_changes_cut_segments() {
+        let pts = vec![
+            p(0.0, 0.0, 0.0),
+            p(0.0, 0.0, 30.0),
+            p(100.0, 0.0, 30.0),
+            p(100.0, 0.0, 0.0),
+            p(100.0, 0.0, 30.0),
+            p(50.0, 0.0, 30.0),
+            p(0.0, 0.0, 0.0),
+        ];
+        let route = Route::new(pts, vec![0.0; 7], 8.0)
+            .unwrap()
+            .with_stops(
+                vec![GroundStop {
+                    waypoint: 3,
+                    wait_s: 30.0,
+                }],
+                vec![
+                    PayloadChange {
+                        waypoint: 3,
+                        payload_kg: 0.25,
+                    },
+                    PayloadChange {
+                        waypoint: 4,
+                        payload_kg: 0.25,
+                    },
+                    PayloadChange {
+                        waypoint: 5,
+                        payload_kg: 0.0,
+                    },
+                ],
+            )
+            .unwrap();
+        assert_eq!(route.sorties(), vec![0..=3, 3..=6]);
+        let seg = |sortie, from_waypoint, to_waypoint, payload_kg| PlannedSegment {
+            sortie,
+            from_waypoint,
+            to_waypoint,
+            payload_kg,
+        };
+        assert_eq!(
+            route.segments(0.5),
+            vec![seg(0, 0, 3, 0.5), seg(1, 3, 5, 0.25), seg(1, 5, 6, 0.0)]
+        );
+        assert_eq!(route.heaviest_payload_kg(0.5), 0.5);
+        assert_eq!(route.payload_on_leg_kg(0.5, 2), 0.5);
+        assert_eq!(route.payload_on_leg_kg(0.5, 4), 0.25);
+        assert_eq!(route.total_ground_wait_s(), 30.0);
+        let stop = |waypoint, wait_s| GroundStop { waypoint, wait_s };
+        let base = || {
+            Route::new(
+                vec![p(0.0, 0.0, 0.0), p(0.0, 0.0, 30.0), p(9.0, 0.0, 0.0)],
+                vec![0.0, 0.0, 0.0],
+                8.0,
+            )
+            .unwrap()
+        };
+        assert!(matches!(
+            base().with_stops(vec![stop(1, 5.0)], vec![]),
+            Err(RouteError::LandingInTheAir { index: 1, .. })
+        ));
+        assert_eq!(
+            base().with_stops(vec![stop(2, 5.0)], vec![]),
+            Err(RouteError::LandingAtAnEnd { index: 2 })
+        );
+    }
+
     #[test]
     fn length_and_hover() {
         let r = Route::new(

@@ -5,6 +5,7 @@ mod common;
 
 mod adversarial;
 mod api;
+mod deliveries;
 mod engine;
 mod flight_profile;
 mod footprints;

@@ -1,0 +1,327 @@
+//! Deliveries as they are flown: a route that lands on the way, waits, drops its parcel and
+//! flies back, assessed on the shipped s-TCN.
+
+use crate::common;
+
+use flightrisk::assess::dto::{AssessmentRequest, RouteAssessment};
+use flightrisk::assess::{AssessContext, assess};
+use flightrisk::config::ServerConfig;
+use flightrisk::error::UseCaseError;
+use flightrisk::site::SiteCatalog;
+use serde_json::{Value, json};
+
+fn context() -> AssessContext {
+    common::shipped_context(&ServerConfig::default(), SiteCatalog::default()).0
+}
+
+const RUNS: u64 = 200;
+
+/// Out 800 m east at 30 m, down onto the drop-off, a minute there, and back: `stop` the drop-off
+/// waypoint's extra fields, `payload_kg` carried from the start.
+fn out_and_back(payload_kg: f64, stop: Value) -> Value {
+    let mut drop_off = json!({"east_m": 800, "north_m": 0, "alt_m": 0});
+    drop_off
+        .as_object_mut()
+        .unwrap()
+        .extend(stop.as_object().unwrap().clone());
+    route(
+        payload_kg,
+        json!([
+            {"east_m": 0, "north_m": 0, "alt_m": 0},
+            {"east_m": 0, "north_m": 0, "alt_m": 30},
+            {"east_m": 800, "north_m": 0, "alt_m": 30},
+            drop_off,
+            {"east_m": 800, "north_m": 0, "alt_m": 30},
+            {"east_m": 0, "north_m": 0, "alt_m": 30},
+            {"east_m": 0, "north_m": 0, "alt_m": 0}
+        ]),
+    )
+}
+
+fn route(payload_kg: f64, waypoints: Value) -> Value {
+    json!({
+        "waypoints": waypoints,
+        "payload_kg": payload_kg,
+        "wind": {"direction_from_deg": {"mean": 270, "std": 10}, "speed_mps": {"mean": 4, "std": 1}},
+        "runs": RUNS,
+        "seed": 7
+    })
+}
+
+fn run(routes: Vec<Value>) -> Vec<RouteAssessment> {
+    let req: AssessmentRequest = serde_json::from_value(json!({ "routes": routes })).unwrap();
+    assess(&req, &context(), &|_, _| {}).unwrap().routes
+}
+
+fn mean_kj(r: &RouteAssessment) -> f64 {
+    r.energy_kj.as_ref().unwrap().mean
+}
+
+/// Standard error of the mean energy, kJ.
+fn se_kj(r: &RouteAssessment) -> f64 {
+    r.energy_kj.as_ref().unwrap().std / (r.completed_runs as f64).sqrt()
+}
+
+/// A delivery that drops its parcel at the landing costs more than flying empty and less than
+/// carrying the parcel back; its segments and its wait add up to its energy; and it costs what
+/// its two sorties cost flown as routes of their own with the same seed, within their
+/// intervals.
+#[test]
+fn a_drop_off_costs_between_empty_and_full_and_its_sorties_add_up() {
+    let wait = 60.0;
+    let out = run(vec![
+        out_and_back(0.5, json!({"ground_wait_s": wait, "payload_kg": 0.0})),
+        out_and_back(0.5, json!({"ground_wait_s": wait})),
+        out_and_back(0.0, json!({"ground_wait_s": wait})),
+        route(
+            0.5,
+            json!([
+                {"east_m": 0, "north_m": 0, "alt_m": 0},
+                {"east_m": 0, "north_m": 0, "alt_m": 30},
+                {"east_m": 800, "north_m": 0, "alt_m": 30},
+                {"east_m": 800, "north_m": 0, "alt_m": 0}
+            ]),
+        ),
+        route(
+            0.0,
+            json!([
+                {"east_m": 800, "north_m": 0, "alt_m": 0},
+                {"east_m": 800, "north_m": 0, "alt_m": 30},
+                {"east_m": 0, "north_m": 0, "alt_m": 30},
+                {"east_m": 0, "north_m": 0, "alt_m": 0}
+            ]),
+        ),
+    ]);
+    let [drop, full, empty, there, back] = &out[..] else {
+        panic!("five routes")
+    };
+    for r in &out {
+        assert_eq!(r.failed_runs, 0, "{:?}", r.failures);
+    }
+    // Strictly between, by more than four standard errors on either side.
+    let apart = |a: &RouteAssessment, b: &RouteAssessment| {
+        (mean_kj(b) - mean_kj(a)) / se_kj(a).hypot(se_kj(b))
+    };
+    assert!(
+        apart(empty, drop) > 4.0,
+        "{} {}",
+        mean_kj(empty),
+        mean_kj(drop)
+    );
+    assert!(
+        apart(drop, full) > 4.0,
+        "{} {}",
+        mean_kj(drop),
+        mean_kj(full)
+    );
+    // Two sorties, one payload each: the parcel out, nothing back.
+    let wait_kj = wait * flightrisk::sim::MOTORS_OFF_POWER_W / 1000.0;
+    let payloads: Vec<(u64, u64, u64, f64)> = drop
+        .segments
+        .iter()
+        .map(|s| (s.sortie, s.from_waypoint, s.to_waypoint, s.payload_kg))
+        .collect();
+    assert_eq!(payloads, vec![(0, 0, 3, 0.5), (1, 3, 6, 0.0)]);
+    for r in [drop, full, empty] {
+        let sum: f64 = r.segments.iter().map(|s| s.energy_kj.mean).sum::<f64>() + wait_kj;
+        assert!(
+            (sum / mean_kj(r) - 1.0).abs() < 1e-12,
+            "{sum} {}",
+            mean_kj(r)
+        );
+    }
+    // The battery at the drop-off: what the first sortie used, taken from the usable energy.
+    let landing = &drop.landings[..];
+    assert_eq!(landing.len(), 1);
+    assert_eq!((landing[0].waypoint, landing[0].ground_wait_s), (3, wait));
+    assert_eq!(landing[0].ground_wait_energy_kj, wait_kj);
+    let used = drop.segments[0].energy_kj.mean;
+    assert!((landing[0].energy_used_kj.mean - used).abs() < 1e-9);
+    assert!(
+        (landing[0].battery_left_kj.mean - (drop.risk.battery_kj - used)).abs() < 1e-9,
+        "{:?}",
+        landing[0]
+    );
+    assert!(landing[0].battery_left_kj.p05 < landing[0].battery_left_kj.mean);
+    // Its sorties flown alone (same seed: run i draws the same wind and noise).
+    let alone = mean_kj(there) + mean_kj(back) + wait_kj;
+    let within = 3.0 * se_kj(there).hypot(se_kj(back)).hypot(se_kj(drop));
+    assert!(
+        (alone - mean_kj(drop)).abs() < within,
+        "alone {alone} kJ, together {} kJ (3 se {within})",
+        mean_kj(drop)
+    );
+    // A route without landings or payload changes reports no segments.
+    assert!(there.segments.is_empty() && there.landings.is_empty());
+}
+
+/// A parcel lowered mid-air (a payload change without a landing) splits the sortie: the
+/// flight is one, its segments two, and the energy lies between carrying it all the way and
+/// never carrying it.
+#[test]
+fn a_parcel_lowered_in_a_hover_changes_the_payload_mid_air() {
+    let winch = |payload_kg: f64, stop: Value| {
+        let mut w = json!({"east_m": 800, "north_m": 0, "alt_m": 30, "hover_s": 20});
+        w.as_object_mut()
+            .unwrap()
+            .extend(stop.as_object().unwrap().clone());
+        route(
+            payload_kg,
+            json!([
+                {"east_m": 0, "north_m": 0, "alt_m": 0},
+                {"east_m": 0, "north_m": 0, "alt_m": 30},
+                w,
+                {"east_m": 0, "north_m": 0, "alt_m": 30},
+                {"east_m": 0, "north_m": 0, "alt_m": 0}
+            ]),
+        )
+    };
+    let out = run(vec![
+        winch(0.5, json!({"payload_kg": 0.0})),
+        winch(0.5, json!({})),
+        winch(0.0, json!({})),
+    ]);
+    let [drop, full, empty] = &out[..] else {
+        panic!("three routes")
+    };
+    let segments: Vec<(u64, u64, u64, f64)> = drop
+        .segments
+        .iter()
+        .map(|s| (s.sortie, s.from_waypoint, s.to_waypoint, s.payload_kg))
+        .collect();
+    assert_eq!(segments, vec![(0, 0, 2, 0.5), (0, 2, 4, 0.0)]);
+    assert!(drop.landings.is_empty() && full.segments.is_empty());
+    assert!(mean_kj(empty) < mean_kj(drop) && mean_kj(drop) < mean_kj(full));
+    let sum: f64 = drop.segments.iter().map(|s| s.energy_kj.mean).sum();
+    assert!((sum / mean_kj(drop) - 1.0).abs() < 1e-12);
+}
+
+/// A landing or payload that cannot be flown is refused naming the waypoint's field.
+#[test]
+fn landings_and_payloads_that_cannot_be_flown_name_their_field() {
+    let wp = |alt: f64, extra: Value| {
+        let mut w = json!({"east_m": 100, "north_m": 0, "alt_m": alt});
+        w.as_object_mut()
+            .unwrap()
+            .extend(extra.as_object().unwrap().clone());
+        w
+    };
+    let cases = [
+        (
+            wp(30.0, json!({"ground_wait_s": 10})),
+            "routes[0].waypoints[2].alt_m",
+            "on the ground",
+        ),
+        (
+            wp(0.0, json!({"ground_wait_s": 10, "hover_s": 5})),
+            "routes[0].waypoints[2].hover_s",
+            "time on the ground is its wait",
+        ),
+        (
+            wp(0.0, json!({"ground_wait_s": -1})),
+            "routes[0].waypoints[2].ground_wait_s",
+            "-1 s",
+        ),
+        (
+            wp(30.0, json!({"payload_kg": -0.5})),
+            "routes[0].waypoints[2].payload_kg",
+            "[0, 50]",
+        ),
+        (
+            wp(30.0, json!({"payload_kg": 30})),
+            "routes[0].waypoints[2].payload_kg",
+            "",
+        ),
+    ];
+    for (bad, field, says) in cases {
+        let r = route(
+            0.0,
+            json!([
+                {"east_m": 0, "north_m": 0, "alt_m": 0},
+                {"east_m": 0, "north_m": 0, "alt_m": 30},
+                bad,
+                {"east_m": 100, "north_m": 0, "alt_m": 30},
+                {"east_m": 0, "north_m": 0, "alt_m": 0}
+            ]),
+        );
+        let req: AssessmentRequest = serde_json::from_value(json!({ "routes": [r] })).unwrap();
+        let Err(UseCaseError::Invalid(errors)) = assess(&req, &context(), &|_, _| {}) else {
+            panic!("{bad} was accepted");
+        };
+        assert_eq!(errors[0].field, field, "{bad}: {errors:?}");
+        assert!(errors[0].detail.contains(says), "{bad}: {errors:?}");
+    }
+    // A landing at the route's first or last waypoint is not a stop on the way.
+    let r = route(
+        0.0,
+        json!([
+            {"east_m": 0, "north_m": 0, "alt_m": 0, "ground_wait_s": 5},
+            {"east_m": 0, "north_m": 0, "alt_m": 30}
+        ]),
+    );
+    let req: AssessmentRequest = serde_json::from_value(json!({ "routes": [r] })).unwrap();
+    let Err(UseCaseError::Invalid(errors)) = assess(&req, &context(), &|_, _| {}) else {
+        panic!("a landing at the start was accepted");
+    };
+    assert_eq!(errors[0].field, "routes[0].waypoints[0].ground_wait_s");
+}
+
+/// PX4's package delivery plan, assessed with a 0.5 kg parcel: two sorties, the parcel out and
+/// nothing back (or what a `release_kg` of 0.2 leaves), and the battery at the drop-off.
+#[test]
+fn px4s_delivery_plan_is_assessed_as_two_sorties() {
+    let content = std::fs::read_to_string(
+        std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+            .join("tests/data/missions/px4-triangle-gripper-package-delivery.plan"),
+    )
+    .unwrap();
+    let mission = |release: Option<f64>| {
+        let mut m = json!({"format": "qgc-plan", "content": content});
+        if let Some(kg) = release {
+            m["release_kg"] = json!(kg);
+        }
+        json!({"mission": m, "payload_kg": 0.5, "runs": 16, "seed": 3})
+    };
+    let out = run(vec![mission(None), mission(Some(0.2))]);
+    for (r, back_kg) in out.iter().zip([0.0, 0.3]) {
+        let p: Vec<(u64, f64)> = r
+            .segments
+            .iter()
+            .map(|s| (s.sortie, s.payload_kg))
+            .collect();
+        assert_eq!(p, vec![(0, 0.5), (1, back_kg)], "{:?}", r.segments);
+        assert_eq!(r.landings.len(), 1);
+        assert_eq!(r.landings[0].waypoint, 3);
+    }
+    assert!(mean_kj(&out[0]) < mean_kj(&out[1]));
+}
+
+/// The ground power while waiting with the motors off is what the Matrice 100 drew after its
+/// motors stopped on the raw flight 6: the median of the rows after the last one above 50 W,
+/// less the first ten (the motors spinning down).
+#[test]
+fn the_motors_off_power_is_the_one_measured_after_landing() {
+    let Some(data) = common::data_dir() else {
+        return;
+    };
+    let text = std::fs::read_to_string(data.join("m100-energy/raw-sample/6.csv")).unwrap();
+    let mut lines = text.lines();
+    let header: Vec<&str> = lines.next().unwrap().split(',').collect();
+    let col = |name: &str| header.iter().position(|h| *h == name).unwrap();
+    let (v, i) = (col("battery_voltage"), col("battery_current"));
+    let power: Vec<f64> = lines
+        .map(|l| {
+            let f: Vec<f64> = l.split(',').map(|x| x.parse().unwrap()).collect();
+            f[v] * f[i]
+        })
+        .collect();
+    let last_motor = power.iter().rposition(|p| *p > 50.0).unwrap();
+    let mut after = power[last_motor + 10..].to_vec();
+    assert!(after.len() > 100, "{} rows after landing", after.len());
+    after.sort_by(f64::total_cmp);
+    let median = after[after.len() / 2];
+    assert!(
+        (median - flightrisk::sim::MOTORS_OFF_POWER_W).abs() < 0.1,
+        "median {median} W after landing"
+    );
+}
