@@ -72,6 +72,10 @@ pub struct ServeArgs {
     /// a run keeps its samples until inference, so this bounds its memory. Default 4.
     #[arg(long, env = "FLIGHTRISK_MAX_RUN_HOURS")]
     pub max_run_hours: Option<f64>,
+    /// Lowest height above home at which a mission's legs with a horizontal part may fly, m
+    /// (take-offs and landings are vertical); lower legs are refused naming the item. Default 3.
+    #[arg(long, env = "FLIGHTRISK_MIN_LEG_HEIGHT_M")]
+    pub min_leg_height_m: Option<f64>,
     /// Synchronous assessments computed at once; more get 429. Default 4.
     #[arg(long, env = "FLIGHTRISK_MAX_CONCURRENT_SYNC")]
     pub max_concurrent_sync: Option<usize>,
@@ -181,6 +185,7 @@ pub struct ServerConfig {
     pub sync_max_flight_hours: f64,
     pub job_max_flight_hours: f64,
     pub max_run_hours: f64,
+    pub min_leg_height_m: f64,
     pub max_concurrent_sync: usize,
     pub sweep_max_runs: usize,
     pub max_queued_jobs: usize,
@@ -217,6 +222,7 @@ impl Default for ServerConfig {
             sync_max_flight_hours: 1000.0,
             job_max_flight_hours: 50_000.0,
             max_run_hours: 4.0,
+            min_leg_height_m: 3.0,
             max_concurrent_sync: 4,
             sweep_max_runs: 2_000_000,
             max_queued_jobs: 100,
@@ -328,6 +334,7 @@ impl ServerConfig {
             sync_max_flight_hours: pick!(sync_max_flight_hours),
             job_max_flight_hours: pick!(job_max_flight_hours),
             max_run_hours: pick!(max_run_hours),
+            min_leg_height_m: pick!(min_leg_height_m),
             max_concurrent_sync: pick!(max_concurrent_sync),
             sweep_max_runs: pick!(sweep_max_runs),
             max_queued_jobs: pick!(max_queued_jobs),
@@ -395,6 +402,13 @@ impl ServerConfig {
                 });
             }
         }
+        let h = self.min_leg_height_m;
+        if !(h.is_finite() && (0.0..=1000.0).contains(&h)) {
+            return Err(ConfigError::Invalid {
+                field: "min_leg_height_m",
+                detail: format!("{h} must be a height in [0, 1000] m"),
+            });
+        }
         // A day at most: beyond it a synchronous request is a job, and 1e20 s is no Duration.
         let seconds = [
             ("request_timeout_s", self.request_timeout_s),
@@ -438,6 +452,7 @@ impl ServerConfig {
             max_waypoints: self.max_waypoints,
             max_runs_per_route: self.max_runs_per_route,
             max_run_duration_s: self.max_run_hours * 3600.0,
+            min_leg_height_m: self.min_leg_height_m,
         }
     }
 
@@ -584,6 +599,7 @@ mod tests {
             ("sync-max-flight-hours", d.sync_max_flight_hours.to_string()),
             ("job-max-flight-hours", d.job_max_flight_hours.to_string()),
             ("max-run-hours", d.max_run_hours.to_string()),
+            ("min-leg-height-m", d.min_leg_height_m.to_string()),
             ("max-concurrent-sync", d.max_concurrent_sync.to_string()),
             ("sweep-max-runs", d.sweep_max_runs.to_string()),
             ("max-queued-jobs", d.max_queued_jobs.to_string()),

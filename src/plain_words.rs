@@ -93,6 +93,16 @@ pub fn short_numbers(text: &str) -> String {
     out
 }
 
+/// `text` cut to its first 60 characters (an ellipsis marking the cut), for quoting a line of
+/// a user's file back in a message.
+pub fn short_quote(text: &str) -> String {
+    const MAX_CHARS: usize = 60;
+    match text.char_indices().nth(MAX_CHARS) {
+        Some((cut, _)) => format!("{}...", &text[..cut]),
+        None => text.to_string(),
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -38,6 +38,8 @@ pub struct Limits {
     /// Longest nominal duration of one run, s: a run keeps its samples until inference, so
     /// this bounds the memory of one run.
     pub max_run_duration_s: f64,
+    /// Lowest height above home of a mission's legs with a horizontal part, m.
+    pub min_leg_height_m: f64,
 }
 
 impl Default for Limits {
@@ -47,6 +49,7 @@ impl Default for Limits {
             max_waypoints: 1000,
             max_runs_per_route: 100_000,
             max_run_duration_s: 4.0 * 3600.0,
+            min_leg_height_m: 3.0,
         }
     }
 }

@@ -542,8 +542,25 @@ fn route_geometry(
         Some(s) => in_mission(e, at, s),
         None => e,
     };
-    if waypoints.len() > limits.max_waypoints {
-        return Err(located(err(
+    if let Some(s) = &sources {
+        // A mission counts its items, not the points its take-offs and landings add.
+        let items = s
+            .iter()
+            .filter_map(|s| s.index())
+            .max()
+            .map_or(0, |i| i + 1);
+        if items > limits.max_waypoints {
+            return Err(err(
+                at,
+                "mission",
+                format!(
+                    "{items} items; at most {} are accepted",
+                    limits.max_waypoints
+                ),
+            ));
+        }
+    } else if waypoints.len() > limits.max_waypoints {
+        return Err(err(
             at,
             "waypoints",
             format!(
@@ -551,10 +568,13 @@ fn route_geometry(
                 waypoints.len(),
                 limits.max_waypoints
             ),
-        )));
+        ));
     }
     let origin = site.as_ref().and_then(|s| s.geo_origin);
     let points = waypoints_to_enu(&waypoints, origin, site.is_some(), at).map_err(located)?;
+    if sources.is_some() {
+        low_leg(&points, limits.min_leg_height_m, at).map_err(located)?;
+    }
     let hover: Vec<f64> = waypoints.iter().map(|w| w.hover_s).collect();
     let route = if waypoints.iter().all(|w| w.speed_mps.is_none()) {
         Route::new(points, hover, r.cruise_airspeed_mps)
@@ -569,6 +589,26 @@ fn route_geometry(
             .map_err(|e| located(route_error(at, e)))?;
     }
     Ok((route, site))
+}
+
+/// Refuses the first leg with a horizontal part (over 1 m) flown below `min_m` above home at
+/// either end: a mission's legs along the ground (an altitude left at 0) are an error in the
+/// file, not a flight. Take-offs and landings are vertical legs.
+fn low_leg(points: &[Vec3], min_m: f64, at: &str) -> Result<(), FieldError> {
+    for (i, w) in points.windows(2).enumerate() {
+        let horizontal_m = crate::math::horizontal_norm(w[1].x - w[0].x, w[1].y - w[0].y);
+        let low_m = w[0].z.min(w[1].z);
+        if horizontal_m > 1.0 && low_m < min_m {
+            return Err(err(
+                at,
+                &format!("waypoints[{}].alt_m", i + 1),
+                format!(
+                    "the leg to it flies {horizontal_m:.0} m across at {low_m:.1} m above home; a mission's legs fly at least {min_m} m high (the server's min_leg_height_m), except take-offs and landings, which are vertical"
+                ),
+            ));
+        }
+    }
+    Ok(())
 }
 
 /// A mission's route as waypoints, with where in the file each came from; `payload_kg` is

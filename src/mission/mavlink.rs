@@ -13,8 +13,8 @@
 //!   delivery's drop-off) until it takes off again: a `NAV_DELAY` on the ground is the wait
 //!   (costed with the motors off); a `NAV_TAKEOFF` climbs as at the start; a waypoint without
 //!   a take-off first climbs vertically to its altitude, then flies to it (PX4's package
-//!   delivery missions land, release and continue so); other items before the take-off are
-//!   refused.
+//!   delivery missions land, release and continue so; a mission whose first item is a
+//!   waypoint takes off so from home too); other items before the take-off are refused.
 //! - `NAV_RETURN_TO_LAUNCH` (20): home at the current altitude, then down; the mission ends.
 //! - `NAV_PAYLOAD_PLACE` (94): to its position at the current altitude, down to
 //!   [`PAYLOAD_PLACE_HEIGHT_M`] above home, the payload released there, and back up to the
@@ -28,7 +28,8 @@
 //! - `DO_CHANGE_SPEED` (178): the cruise speed from the current waypoint on (air or ground
 //!   speed, as the flight profile flies; a negative speed keeps the current one).
 //!
-//! Latitude and longitude both 0 mean "where the vehicle is", as ArduPilot reads them.
+//! Latitude and longitude both 0 mean "where the vehicle is", as ArduPilot reads them; a null
+//! or NaN one, a null hold time and an AMSL altitude below home are refused naming the item.
 //! Altitude frames: relative to home (3, 6) as given; AMSL (0, 5) minus home's AMSL altitude
 //! (home is on the ground); above terrain (10, 11) as relative, since our sites' ground is flat
 //! at the datum (a real terrain model would be needed otherwise). Everything else, camera and
@@ -153,6 +154,7 @@ pub fn route_of_items(
         item: 0,
         landed: None,
         released: false,
+        before_take_off: true,
     };
     let mut ended: Option<&MissionItem> = None;
     for item in items {
@@ -188,6 +190,8 @@ struct Route {
     landed: Option<(usize, u16)>,
     /// Whether a release came before.
     released: bool,
+    /// Whether the vehicle is still on the ground at home, before its first take-off.
+    before_take_off: bool,
 }
 
 impl Route {
@@ -228,7 +232,25 @@ impl Route {
         if let Some((index, command)) = self.landed {
             return self.apply_on_the_ground(item, index, command);
         }
+        if self.before_take_off && matches!(item.command, NAV_WAYPOINT | NAV_LOITER_TIME) {
+            self.climb_to_item(item)?;
+        }
+        if !matches!(
+            item.command,
+            NAV_DELAY | DO_CHANGE_SPEED | DO_GRIPPER | DO_WINCH
+        ) {
+            self.before_take_off = false;
+        }
         self.apply_in_the_air(item)
+    }
+
+    /// A vertical climb from where the vehicle is on the ground to `item`'s altitude: a
+    /// waypoint flown from the ground without a take-off (PX4 climbs so).
+    fn climb_to_item(&mut self, item: &MissionItem) -> Result<(), MissionError> {
+        let (.., alt) = self.position(item)?;
+        let here = self.here();
+        self.go_to(here.lat_deg, here.lon_deg, alt, 0.0);
+        Ok(())
     }
 
     /// An item after a landing: a wait, a release, a speed change, or the take-off.
@@ -255,10 +277,8 @@ impl Route {
                 Ok(false)
             }
             NAV_WAYPOINT | NAV_LOITER_TIME => {
-                let (.., alt) = self.position(item)?;
-                let here = self.here();
                 self.landed = None;
-                self.go_to(here.lat_deg, here.lon_deg, alt, 0.0);
+                self.climb_to_item(item)?;
                 self.apply_in_the_air(item)
             }
             DO_GRIPPER | DO_WINCH | DO_CHANGE_SPEED => self.apply_in_the_air(item),
@@ -394,13 +414,24 @@ impl Route {
         if !alt_m.is_finite() {
             return Err(item_error(item, "has no altitude (param7)"));
         }
+        if alt_m < 0.0 && matches!(item.frame, 0 | 5) {
+            return Err(item_error(
+                item,
+                format!(
+                    "altitude (param7) {alt} m is above mean sea level (frame {}), {:.1} m below home's {} m: the route would fly under the ground",
+                    item.frame, -alt_m, self.home.amsl_m
+                ),
+            ));
+        }
         let here = self.here();
         // Integer frames (5, 6, 11) carry degrees x 1e7 on the wire, but .plan and WPL files
         // write degrees in every frame.
         match (lat, lon) {
-            (la, lo) if (la == 0.0 && lo == 0.0) || (la.is_nan() && lo.is_nan()) => {
-                Ok((here.lat_deg, here.lon_deg, alt_m))
-            }
+            (la, lo) if la.is_nan() || lo.is_nan() => Err(item_error(
+                item,
+                "has no latitude or longitude (param5, param6 null or NaN); give 0, 0 for where the vehicle is",
+            )),
+            (la, lo) if la == 0.0 && lo == 0.0 => Ok((here.lat_deg, here.lon_deg, alt_m)),
             (la, lo) if crate::math::is_wgs84(la, lo) => Ok((la, lo, alt_m)),
             (la, lo) => Err(item_error(
                 item,
@@ -424,7 +455,10 @@ fn delay_s(item: &MissionItem) -> Result<f64, MissionError> {
 /// A hold or delay time, s.
 fn duration(item: &MissionItem, s: f64) -> Result<f64, MissionError> {
     if s.is_nan() {
-        return Ok(0.0);
+        return Err(item_error(
+            item,
+            "has no hold time (param1 null or NaN); give 0 for none",
+        ));
     }
     if (0.0..=3600.0).contains(&s) {
         Ok(s)

@@ -43,6 +43,16 @@ pub enum Source {
     Coordinate(usize),
 }
 
+impl Source {
+    /// The item's or position's index in the file; `None` for home.
+    pub fn index(&self) -> Option<usize> {
+        match self {
+            Self::Home => None,
+            Self::Item(i) | Self::Coordinate(i) => Some(*i),
+        }
+    }
+}
+
 impl std::fmt::Display for Source {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         match self {

@@ -61,6 +61,12 @@ pub fn parse(source: MissionSource<'_>) -> Result<Vec<MissionWaypoint>, MissionE
         )));
     }
     let home = match m.planned_home_position[..] {
+        [Some(lat_deg), Some(lon_deg), _] if lat_deg == 0.0 && lon_deg == 0.0 => {
+            return Err(MissionError {
+                at: "plannedHomePosition".into(),
+                detail: "is latitude 0, longitude 0 (null island): the plan has no home; set it in the ground station".into(),
+            });
+        }
         [Some(lat_deg), Some(lon_deg), amsl] => Home {
             lat_deg,
             lon_deg,

@@ -1,6 +1,7 @@
 //! The MAVLink waypoint text format, `QGC WPL 110`: a header line, then one item per line
 //! (`seq current frame command p1 p2 p3 p4 lat lon alt autocontinue`, tab or space
 //! separated). Item 0 is home (its altitude AMSL), as ArduPilot and Mission Planner write it.
+//! Lines starting with `#` are comments, as ArduPilot, pymavlink and MAVSDK read them.
 
 use super::mavlink::{Home, MissionItem, route_of_items};
 use super::{MissionError, MissionWaypoint};
@@ -8,12 +9,21 @@ use super::{MissionError, MissionWaypoint};
 const HEADER: &str = "QGC WPL 110";
 
 pub fn parse(text: &str) -> Result<Vec<MissionWaypoint>, MissionError> {
-    let mut lines = text.lines().filter(|l| !l.trim().is_empty());
-    match lines.next().map(str::trim) {
+    let mut lines = text
+        .lines()
+        .map(str::trim)
+        .filter(|l| !l.is_empty() && !l.starts_with('#'));
+    match lines.next() {
         Some(HEADER) => {}
-        other => {
+        Some(other) => {
             return Err(MissionError::whole(format!(
-                "the first line is {other:?}, not '{HEADER}'"
+                "the first line is '{}', not '{HEADER}'",
+                crate::plain_words::short_quote(other)
+            )));
+        }
+        None => {
+            return Err(MissionError::whole(format!(
+                "the file is empty; a mission starts with the line '{HEADER}'"
             )));
         }
     }
@@ -59,20 +69,26 @@ fn item(index: usize, line: &str) -> Result<MissionItem, MissionError> {
         })
     };
     let whole = |k: usize, what: &str| {
-        fields[k].parse::<u16>().map_err(|_| MissionError {
+        fields[k].parse::<u32>().map_err(|_| MissionError {
             at: at(),
             detail: format!("{what} '{}' is not a whole number", fields[k]),
         })
     };
     let seq = whole(0, "sequence number")?;
-    if usize::from(seq) != index {
+    if seq as usize != index {
         return Err(MissionError {
             at: at(),
             detail: format!("sequence number {seq} out of order (expected {index})"),
         });
     }
     let frame = whole(2, "frame")?;
-    let command = whole(3, "command")?;
+    let command = u16::try_from(whole(3, "command")?).map_err(|_| MissionError {
+        at: at(),
+        detail: format!(
+            "command {} is not a MAVLink command (at most 65535)",
+            fields[3]
+        ),
+    })?;
     let mut params = [0.0; 7];
     for (k, p) in params.iter_mut().enumerate() {
         *p = number(4 + k, &format!("param{}", k + 1))?;

@@ -291,7 +291,7 @@ fn px4s_delivery_plan_is_assessed_as_two_sorties() {
             .collect();
         assert_eq!(p, vec![(0, 0.5), (1, back_kg)], "{:?}", r.segments);
         assert_eq!(r.landings.len(), 1);
-        assert_eq!(r.landings[0].waypoint, 3);
+        assert_eq!(r.landings[0].waypoint, 4);
     }
     assert!(mean_kj(&out[0]) < mean_kj(&out[1]));
 }

@@ -188,11 +188,13 @@ fn stops(route: &[MissionWaypoint]) -> Vec<(f64, Option<f64>, bool)> {
 }
 
 /// PX4's package delivery test plan: a waypoint at 5 m, a landing, the gripper's release, and
-/// a waypoint at 10 m without a take-off. The landing is a stop on the way (wait 0) where the
+/// a waypoint at 10 m without a take-off. From home on the ground the first waypoint is a
+/// vertical climb to its 5 m, then the leg; the landing is a stop on the way (wait 0) where the
 /// parcel is released; the vehicle climbs from it vertically to 10 m, then flies on.
 #[test]
 fn px4s_delivery_plan_lands_releases_and_flies_on() {
     let r = route("px4-triangle-gripper-package-delivery.plan");
+    let home = (47.398538996176875, 8.54554255);
     let (land_lat, land_lon) = (47.39775272773859, 8.545153480649049);
     assert_eq!(
         stops(&r),
@@ -200,20 +202,22 @@ fn px4s_delivery_plan_lands_releases_and_flies_on() {
             (0.0, None, false),
             (5.0, None, false),
             (5.0, None, false),
+            (5.0, None, false),
             (0.0, Some(0.0), true),
             (10.0, None, false),
             (10.0, None, false),
         ]
     );
-    for p in &r[2..=4] {
+    assert_eq!((r[1].lat_deg, r[1].lon_deg), home);
+    for p in &r[3..=5] {
         assert_eq!((p.lat_deg, p.lon_deg), (land_lat, land_lon));
     }
     assert_eq!(
-        (r[5].lat_deg, r[5].lon_deg),
+        (r[6].lat_deg, r[6].lon_deg),
         (47.39757902988248, 8.545586262687607)
     );
-    assert_eq!(r[3].from, Source::Item(1));
-    assert_eq!(r[4].from, Source::Item(3));
+    assert_eq!(r[4].from, Source::Item(1));
+    assert_eq!(r[5].from, Source::Item(3));
 }
 
 /// ArduCopter's payload place (NAV_PAYLOAD_PLACE): to the place at the altitude it came at, down
@@ -389,6 +393,19 @@ fn unsupported_items_are_refused_by_index_and_command() {
             json!({"type": "ComplexItem", "complexItemType": "survey", "polygon": []}),
             "complex item 'survey' is not supported",
         ),
+        // No silent "current position", no silent 0 s, no silent flight under the ground.
+        (
+            json!([16, 3, [0, 0, 0, null, null, null, 30]]),
+            "has no latitude or longitude (param5, param6 null or NaN)",
+        ),
+        (
+            json!([16, 3, [null, 0, 0, null, 40.001, -80.0, 30]]),
+            "has no hold time (param1 null or NaN)",
+        ),
+        (
+            json!([16, 0, [0, 0, 0, null, 40.001, -80.0, 250]]),
+            "above mean sea level (frame 0), 50.0 m below home's 300 m",
+        ),
     ];
     for (item, says) in cases {
         let p = plan(json!([take_off, item]));
@@ -439,7 +456,15 @@ fn unsupported_items_are_refused_by_index_and_command() {
         }
     }
     for (text, says) in [
-        ("QGC WPL 100\n", "not 'QGC WPL 110'"),
+        (
+            "QGC WPL 100\n",
+            "the first line is 'QGC WPL 100', not 'QGC WPL 110'",
+        ),
+        ("\n\n", "the file is empty"),
+        (
+            "QGC WPL 110\n0\t1\t0\t16\t0\t0\t0\t0\t40\t-80\t300\t1\n1\t0\t3\t16\t0\t0\t0\t0\tnan\tnan\t30\t1\n",
+            "items[1]: command 16 (NAV_WAYPOINT) has no latitude or longitude",
+        ),
         ("QGC WPL 110\n0\t1\t0\t16\t0\t0\t0\n", "has 7 fields"),
         (
             "QGC WPL 110\n0\t1\t0\t16\t0\t0\t0\t0\t40\t-80\t300\t1\n2\t0\t3\t16\t0\t0\t0\t0\t40\t-80\t30\t1\n",
@@ -452,7 +477,83 @@ fn unsupported_items_are_refused_by_index_and_command() {
     ] {
         let e = parse(MissionFormat::QgcWpl, MissionSource::Text(text)).unwrap_err();
         assert!(e.to_string().contains(says), "{text:?}: {e}");
+        assert!(!e.to_string().contains("Some("), "{text:?}: {e}");
     }
+    let null_island = json!({"fileType": "Plan", "mission": {"version": 2, "items": [],
+        "plannedHomePosition": [0, 0, 0]}});
+    let e = parse_plan(&null_island).unwrap_err();
+    assert_eq!(e.at, "plannedHomePosition");
+    assert!(e.detail.contains("null island"), "{e}");
+}
+
+/// A WPL line starting with `#` is a comment, as ArduPilot, pymavlink and MAVSDK read it: the
+/// real NAV_DELAY mission with comments around and between its items parses to the same route.
+#[test]
+fn wpl_comment_lines_are_skipped() {
+    let plain = file("ardupilot-nav-delay.txt");
+    let mut lines: Vec<&str> = plain.lines().collect();
+    lines.insert(2, "# a comment between items");
+    lines.insert(1, "#comment right after the header");
+    let commented = format!("# written by hand\n{}\n", lines.join("\n"));
+    let with = parse(MissionFormat::QgcWpl, MissionSource::Text(&commented)).unwrap();
+    assert_eq!(points(&with), points(&route("ardupilot-nav-delay.txt")));
+}
+
+/// A mission's point limit counts its items, whatever points its take-offs and landings add;
+/// a file beyond 65,535 items meets that limit, not a number parse; a leg left at 0 m above
+/// home is refused naming its item.
+#[test]
+fn a_mission_is_limited_by_its_items_and_its_legs_fly_above_the_ground() {
+    let wpl = |waypoints: usize| {
+        let mut t = String::from("QGC WPL 110\n0\t1\t0\t16\t0\t0\t0\t0\t40\t-80\t300\t1\n");
+        t.push_str("1\t0\t3\t22\t0\t0\t0\t0\t0\t0\t20\t1\n");
+        for k in 0..waypoints {
+            let lat = 40.0 + 1e-5 * (k % 2) as f64;
+            t.push_str(&format!(
+                "{}\t0\t3\t16\t0\t0\t0\t0\t{lat}\t-80\t20\t1\n",
+                k + 2
+            ));
+        }
+        t.push_str(&format!(
+            "{}\t0\t3\t20\t0\t0\t0\t0\t0\t0\t0\t1\n",
+            waypoints + 2
+        ));
+        t
+    };
+    let validate = |content: String| {
+        let req: AssessmentRequest = serde_json::from_value(json!({"routes": [{
+            "mission": {"format": "qgc-wpl", "content": content}, "runs": 1
+        }]}))
+        .unwrap();
+        let ctx = context();
+        flightrisk::assess::validate_route(
+            &req.routes[0],
+            0,
+            &ctx.sites,
+            &ctx.limits,
+            ctx.model.info(),
+        )
+    };
+    // 997 waypoints, a take-off, a return and home: 1000 items, 1001 route points.
+    assert!(validate(wpl(997)).is_ok());
+    let errors = validate(wpl(998)).unwrap_err();
+    assert_eq!(errors[0].field, "routes[0].mission");
+    assert_eq!(errors[0].detail, "1001 items; at most 1000 are accepted");
+    let errors = validate(wpl(65_540)).unwrap_err();
+    assert_eq!(errors[0].detail, "65543 items; at most 1000 are accepted");
+    // A waypoint at 0 m after the take-off: the leg to it runs along the ground.
+    let low = "QGC WPL 110\n0\t1\t0\t16\t0\t0\t0\t0\t40\t-80\t300\t1\n\
+               1\t0\t3\t22\t0\t0\t0\t0\t0\t0\t20\t1\n\
+               2\t0\t3\t16\t0\t0\t0\t0\t40.0002\t-80\t0\t1\n\
+               3\t0\t3\t21\t0\t0\t0\t0\t0\t0\t0\t1\n";
+    let errors = validate(low.to_string()).unwrap_err();
+    assert_eq!(errors[0].field, "routes[0].mission.items[2]", "{errors:?}");
+    assert!(
+        errors[0]
+            .detail
+            .contains("flies 22 m across at 0.0 m above home"),
+        "{errors:?}"
+    );
 }
 
 /// GeoJSON: a Feature's LineString with heights, per-position speeds and hovers, AMSL heights
