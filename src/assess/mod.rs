@@ -444,7 +444,8 @@ fn route_assessment(
 ) -> Result<RouteAssessment, UseCaseError> {
     let mc = &outcome.mc;
     let summary = &outcome.risk;
-    let mut warnings: Vec<String> = summary.warning.iter().cloned().collect();
+    let mut warnings: Vec<String> = v.warnings.clone();
+    warnings.extend(summary.warning.iter().cloned());
     let failed = outcome.failed_runs();
     if failed > 0 {
         warnings.push(format!(

@@ -31,6 +31,8 @@ pub struct ValidRoute {
     pub level: RiskLevel,
     /// Margins to search after the route's own assessment.
     pub what_if: Option<WhatIfPlan>,
+    /// What validation accepted but the answer should say (a mission's items flown through).
+    pub warnings: Vec<String>,
 }
 
 impl ValidRoute {
@@ -164,6 +166,7 @@ impl FlightSettings {
             profile: self.risk,
             level: self.level,
             what_if: None,
+            warnings: Vec::new(),
         }
     }
 
@@ -330,7 +333,7 @@ pub fn validate_route(
 ) -> Result<ValidRoute, Vec<FieldError>> {
     let at = format!("routes[{index}]");
     let geometry = route_geometry(r, &at, sites, limits);
-    let site = geometry.as_ref().ok().and_then(|(_, site)| site.clone());
+    let site = geometry.as_ref().ok().and_then(|g| g.site.clone());
     let settings = validate_settings(FlightSettingsDto::of_route(r), &at, site, limits, model);
     // The decision's ranges depend on the battery: checked once the settings are valid.
     let decision = match (&settings, &r.decision) {
@@ -345,9 +348,10 @@ pub fn validate_route(
         Err(_) => Ok(None),
     };
     match (geometry, settings, decision, what_if) {
-        (Ok((route, _)), Ok(settings), Ok(()), Ok(what_if)) => {
-            let mut v = settings.with_route(route, r.seed);
+        (Ok(geometry), Ok(settings), Ok(()), Ok(what_if)) => {
+            let mut v = settings.with_route(geometry.route, r.seed);
             v.what_if = what_if;
+            v.warnings = geometry.warnings;
             liftable(&v, &at)?;
             within_duration(v, &at, limits)
         }
@@ -466,7 +470,7 @@ fn search(
 }
 
 /// Refuses a route whose vehicle cannot lift a payload set at a waypoint (the route's own
-/// `payload_kg` is checked with the vehicle).
+/// `payload_kg` is checked with the vehicle, and named the same way: the vehicle's field).
 fn liftable(v: &ValidRoute, at: &str) -> Result<(), Vec<FieldError>> {
     let s = &v.scenario;
     let Some(heaviest) = s
@@ -478,11 +482,15 @@ fn liftable(v: &ValidRoute, at: &str) -> Result<(), Vec<FieldError>> {
     else {
         return Ok(());
     };
+    // Named as the route's own payload is: the vehicle's limit, with the waypoint that asks.
     s.vehicle.validate(heaviest.payload_kg).map_err(|e| {
         vec![err(
             at,
-            &format!("waypoints[{}].payload_kg", heaviest.waypoint),
-            e,
+            &format!("vehicle.{}", e.field),
+            format!(
+                "with the {} kg payload of waypoints[{}].payload_kg: {e}",
+                heaviest.payload_kg, heaviest.waypoint
+            ),
         )]
     })
 }
@@ -510,13 +518,20 @@ pub fn within_duration(
     }
 }
 
+/// A route's geometry, validated: the route, its site, and warnings for the answer.
+struct RouteGeometry {
+    route: Route,
+    site: Option<std::sync::Arc<crate::site::Site>>,
+    warnings: Vec<String>,
+}
+
 /// The route in the site's frame, checked against the site's bounds and buildings.
 fn route_geometry(
     r: &RouteRequest,
     at: &str,
     sites: &SiteCatalog,
     limits: &Limits,
-) -> Result<(Route, Option<std::sync::Arc<crate::site::Site>>), FieldError> {
+) -> Result<RouteGeometry, FieldError> {
     let site = match &r.site {
         Some(name) => Some(sites.get(name).ok_or_else(|| {
             err(
@@ -527,11 +542,19 @@ fn route_geometry(
         })?),
         None => None,
     };
-    let (waypoints, sources) = match (&r.mission, r.waypoints.is_empty()) {
-        (None, _) => (std::borrow::Cow::Borrowed(&r.waypoints[..]), None),
+    let (waypoints, sources, warnings) = match (&r.mission, r.waypoints.is_empty()) {
+        (None, _) => (
+            std::borrow::Cow::Borrowed(&r.waypoints[..]),
+            None,
+            Vec::new(),
+        ),
         (Some(m), true) => {
-            let (w, s) = mission_waypoints(m, r.payload_kg, at)?;
-            (std::borrow::Cow::Owned(w), Some(s))
+            let m = mission_waypoints(m, r.payload_kg, at)?;
+            (
+                std::borrow::Cow::Owned(m.waypoints),
+                Some(m.sources),
+                m.notes,
+            )
         }
         (Some(_), false) => {
             return Err(err(at, "mission", "give waypoints or a mission, not both"));
@@ -588,7 +611,11 @@ fn route_geometry(
             .check_site(s)
             .map_err(|e| located(route_error(at, e)))?;
     }
-    Ok((route, site))
+    Ok(RouteGeometry {
+        route,
+        site,
+        warnings,
+    })
 }
 
 /// Refuses the first leg with a horizontal part (over 1 m) flown below `min_m` above home at
@@ -611,13 +638,22 @@ fn low_leg(points: &[Vec3], min_m: f64, at: &str) -> Result<(), FieldError> {
     Ok(())
 }
 
+/// A mission as a route's waypoints.
+struct MissionRoute {
+    waypoints: Vec<WaypointDto>,
+    /// Where in the file each waypoint came from.
+    sources: Vec<crate::mission::Source>,
+    /// Its items flown through, as warnings.
+    notes: Vec<String>,
+}
+
 /// A mission's route as waypoints, with where in the file each came from; `payload_kg` is
 /// carried from the start, and each release drops the mission's `release_kg` of it, or all.
 fn mission_waypoints(
     m: &super::dto::MissionDto,
     payload_kg: f64,
     at: &str,
-) -> Result<(Vec<WaypointDto>, Vec<crate::mission::Source>), FieldError> {
+) -> Result<MissionRoute, FieldError> {
     if let Some(kg) = m
         .release_kg
         .filter(|kg| !(kg.is_finite() && *kg > 0.0 && *kg <= 50.0))
@@ -629,7 +665,7 @@ fn mission_waypoints(
         ));
     }
     let mut carried_kg = payload_kg;
-    let points = m.route().map_err(|e| {
+    let mission = m.route().map_err(|e| {
         let field = if e.at.is_empty() {
             "mission".to_string()
         } else {
@@ -637,6 +673,7 @@ fn mission_waypoints(
         };
         err(at, &field, e.detail)
     })?;
+    let points = &mission.waypoints;
     let waypoints = points
         .iter()
         .map(|p| WaypointDto {
@@ -654,7 +691,16 @@ fn mission_waypoints(
             ground_wait_s: p.ground_wait_s,
         })
         .collect();
-    Ok((waypoints, points.iter().map(|p| p.from).collect()))
+    let notes = mission
+        .notes
+        .iter()
+        .map(|n| format!("mission.{n}"))
+        .collect();
+    Ok(MissionRoute {
+        waypoints,
+        sources: points.iter().map(|p| p.from).collect(),
+        notes,
+    })
 }
 
 /// `e`, found at route point `i` of a mission (`{at}.waypoints[i]...`), moved to the item

@@ -30,13 +30,20 @@
 //!
 //! Latitude and longitude both 0 mean "where the vehicle is", as ArduPilot reads them; a null
 //! or NaN one, a null hold time and an AMSL altitude below home are refused naming the item.
+//! - `NAV_LOITER_TURNS` (18): its turns of its radius around its position, as straight legs
+//!   30 degrees of arc apart; `NAV_LOITER_TO_ALT` (31): to its position, then up or down to
+//!   its altitude.
+//! - Items that change nothing the energy model sees are flown through, each named in a
+//!   warning: regions of interest, camera, gimbal, servo and relay items, and `CONDITION_YAW`
+//!   (an autopilot turns while it flies on; the route keeps its headings).
+//!
 //! Altitude frames: relative to home (3, 6) as given; AMSL (0, 5) minus home's AMSL altitude
 //! (home is on the ground); above terrain (10, 11) as relative, since our sites' ground is flat
 //! at the datum (a real terrain model would be needed otherwise). Everything else, camera and
-//! gimbal items, jumps, conditions, unbounded loiters and other frames included, is refused
-//! naming the item: it would change the flight in a way the route cannot say.
+//! jumps, conditions other than the heading, unbounded loiters, splines and other frames, is
+//! refused naming the item: it would change the flight in a way the route cannot say.
 
-use super::{MissionError, MissionWaypoint, Source};
+use super::{Mission, MissionError, MissionWaypoint, Source};
 
 /// One mission item: its index in the file's list (for error messages), command, frame and
 /// seven parameters (`NaN` where the file has `null`).
@@ -65,6 +72,8 @@ const NAV_LAND: u16 = 21;
 const NAV_TAKEOFF: u16 = 22;
 const NAV_DELAY: u16 = 93;
 const NAV_PAYLOAD_PLACE: u16 = 94;
+const NAV_LOITER_TO_ALT: u16 = 31;
+const CONDITION_YAW: u16 = 115;
 const DO_CHANGE_SPEED: u16 = 178;
 const DO_GRIPPER: u16 = 211;
 const DO_WINCH: u16 = 42600;
@@ -121,16 +130,37 @@ pub fn command_name(command: u16) -> &'static str {
 fn refusal(command: u16) -> &'static str {
     match command {
         NAV_LOITER_UNLIM => "an unbounded loiter has no end to assess",
-        NAV_LOITER_TURNS | 31 => "loiter circles are not expanded into a route",
         82 => "spline paths are not modelled (give straight-leg waypoints)",
-        112..=115 => "conditions are not modelled (the route would not say when it moves on)",
+        112..=114 => "conditions are not modelled (the route would not say when it moves on)",
         177 | 189 => "jumps are not followed (the route would not say how often it repeats)",
-        195 | 197 | 201 | 203 | 205 | 206 | 530 | 2000 | 2001 | 2500 | 2501 => {
-            "camera and gimbal control is not modelled (it can change the flight: stops for photos, survey triggering); remove it to assess the flight path alone"
-        }
         _ => "this command is not modelled",
     }
 }
+
+/// What an item that changes nothing the energy model sees is, for the warning that it was
+/// flown through; `None` for the items that change the flight.
+fn flown_through(command: u16) -> Option<&'static str> {
+    match command {
+        195 | 197 | 201 => Some(
+            "a region of interest points the camera (and the heading, which the route does not follow)",
+        ),
+        203 | 206 | 530 | 2000 | 2001 | 2500 | 2501 | 2003 | 2004 => Some("camera control"),
+        205 | 1000 | 1001 => Some("gimbal control"),
+        183 | 184 => Some("a servo"),
+        181 | 182 => Some("a relay"),
+        CONDITION_YAW => Some(
+            "a heading change, which an autopilot makes while it flies on (the route keeps its headings)",
+        ),
+        _ => None,
+    }
+}
+
+/// Points per full turn of a loiter circle: 30 degrees apart, a turn the route flies through
+/// (sharper than [`crate::vehicle`]'s 45 degrees would stop at each).
+const LOITER_POINTS_PER_TURN: usize = 12;
+
+/// Most turns of one `NAV_LOITER_TURNS` item.
+const MAX_LOITER_TURNS: f64 = 100.0;
 
 /// Builds the route of `items` flown from `home`, `default_speed_mps` from the start (a
 /// file's own speed setting, if any).
@@ -138,7 +168,7 @@ pub fn route_of_items(
     items: &[MissionItem],
     home: Home,
     default_speed_mps: Option<f64>,
-) -> Result<Vec<MissionWaypoint>, MissionError> {
+) -> Result<Mission, MissionError> {
     let mut route = Route {
         points: vec![MissionWaypoint {
             lat_deg: home.lat_deg,
@@ -155,6 +185,7 @@ pub fn route_of_items(
         landed: None,
         released: false,
         before_take_off: true,
+        notes: Vec::new(),
     };
     let mut ended: Option<&MissionItem> = None;
     for item in items {
@@ -177,7 +208,10 @@ pub fn route_of_items(
     if let Some(last) = route.points.last_mut() {
         last.ground_wait_s = None;
     }
-    Ok(route.points)
+    Ok(Mission {
+        waypoints: route.points,
+        notes: route.notes,
+    })
 }
 
 /// The route so far.
@@ -192,6 +226,8 @@ struct Route {
     released: bool,
     /// Whether the vehicle is still on the ground at home, before its first take-off.
     before_take_off: bool,
+    /// The items flown through, in words.
+    notes: Vec<String>,
 }
 
 impl Route {
@@ -349,6 +385,23 @@ impl Route {
                 }
             },
             DO_WINCH => self.release(),
+            NAV_LOITER_TURNS => self.loiter_turns(item)?,
+            NAV_LOITER_TO_ALT => {
+                let (lat, lon, alt) = self.position(item)?;
+                let here = self.here();
+                if (lat, lon) != (here.lat_deg, here.lon_deg) {
+                    self.go_to(lat, lon, here.alt_m, 0.0);
+                }
+                self.go_to(lat, lon, alt, 0.0);
+            }
+            c if flown_through(c).is_some() => {
+                self.notes.push(format!(
+                    "items[{}]: command {c} ({}) flown through: {} changes nothing the energy model sees",
+                    item.index,
+                    command_name(c),
+                    flown_through(c).unwrap_or_default()
+                ));
+            }
             NAV_RETURN_TO_LAUNCH => {
                 let (home, here) = (self.home, self.here());
                 self.go_to(home.lat_deg, home.lon_deg, here.alt_m, 0.0);
@@ -364,6 +417,54 @@ impl Route {
             }
         }
         Ok(false)
+    }
+
+    /// `NAV_LOITER_TURNS`: `param1` turns of radius `param3` (m; negative counter-clockwise,
+    /// as ArduCopter reads it) around its position at its altitude, entered at the circle's
+    /// point nearest to where the vehicle is, flown as [`LOITER_POINTS_PER_TURN`] straight
+    /// legs per turn.
+    fn loiter_turns(&mut self, item: &MissionItem) -> Result<(), MissionError> {
+        let [turns, _, radius_m, ..] = item.params;
+        if !(turns.is_finite() && turns > 0.0 && turns <= MAX_LOITER_TURNS) {
+            return Err(item_error(
+                item,
+                format!("turns (param1) {turns} must be in (0, {MAX_LOITER_TURNS}]"),
+            ));
+        }
+        if !(radius_m.is_finite() && radius_m.abs() >= 1.0 && radius_m.abs() <= 10_000.0) {
+            return Err(item_error(
+                item,
+                format!("radius (param3) {radius_m} m must be between 1 and 10000 m either way"),
+            ));
+        }
+        let (lat, lon, alt) = self.position(item)?;
+        let here = self.here();
+        // A local tangent plane at the centre: east and north metres per degree.
+        let m_per_deg_lat = 111_320.0;
+        let m_per_deg_lon = m_per_deg_lat * lat.to_radians().cos().max(1e-6);
+        let (de, dn) = (
+            (here.lon_deg - lon) * m_per_deg_lon,
+            (here.lat_deg - lat) * m_per_deg_lat,
+        );
+        let start = if de.hypot(dn) < 1e-6 {
+            0.0
+        } else {
+            dn.atan2(de)
+        };
+        let sign = if radius_m < 0.0 { 1.0 } else { -1.0 }; // clockwise: decreasing angle
+        let steps = (turns * LOITER_POINTS_PER_TURN as f64).ceil() as usize;
+        let point = |k: usize| {
+            let a = start + sign * std::f64::consts::TAU * turns * k as f64 / steps as f64;
+            (
+                lat + radius_m.abs() * a.sin() / m_per_deg_lat,
+                lon + radius_m.abs() * a.cos() / m_per_deg_lon,
+            )
+        };
+        for k in 0..=steps {
+            let (la, lo) = point(k);
+            self.go_to(la, lo, alt, 0.0);
+        }
+        Ok(())
     }
 
     fn change_speed(&mut self, item: &MissionItem) -> Result<(), MissionError> {

@@ -10,6 +10,14 @@ pub mod mavlink;
 mod qgc_plan;
 mod wpl;
 
+/// A mission's route, and the items it flew through without a change (for warnings).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Mission {
+    pub waypoints: Vec<MissionWaypoint>,
+    /// One line per item flown through, naming it.
+    pub notes: Vec<String>,
+}
+
 /// A waypoint of a mission's route.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct MissionWaypoint {
@@ -112,16 +120,16 @@ impl MissionError {
 }
 
 /// The route of a mission, starting at home on the ground.
-pub fn parse(
-    format: MissionFormat,
-    source: MissionSource<'_>,
-) -> Result<Vec<MissionWaypoint>, MissionError> {
+pub fn parse(format: MissionFormat, source: MissionSource<'_>) -> Result<Mission, MissionError> {
     match (format, source) {
         (MissionFormat::QgcPlan, s) => qgc_plan::parse(s),
         (MissionFormat::QgcWpl, MissionSource::Text(t)) => wpl::parse(t),
         (MissionFormat::QgcWpl, MissionSource::Json(_)) => Err(MissionError::whole(
             "a QGC WPL 110 mission is text: give the file's content as a string",
         )),
-        (MissionFormat::GeoJson, s) => geojson_line::parse(s),
+        (MissionFormat::GeoJson, s) => Ok(Mission {
+            waypoints: geojson_line::parse(s)?,
+            notes: Vec::new(),
+        }),
     }
 }

@@ -4,7 +4,7 @@
 //! (file version 1, mission version 2).
 
 use super::mavlink::{Home, MissionItem, route_of_items};
-use super::{MissionError, MissionSource, MissionWaypoint};
+use super::{Mission, MissionError, MissionSource};
 use crate::plain_words::for_people;
 use serde::Deserialize;
 use serde_json::Value;
@@ -13,12 +13,12 @@ use serde_json::Value;
 #[serde(rename_all = "camelCase")]
 struct PlanFile {
     file_type: String,
-    mission: Mission,
+    mission: PlanMission,
 }
 
 #[derive(Deserialize)]
 #[serde(rename_all = "camelCase")]
-struct Mission {
+struct PlanMission {
     version: u32,
     items: Vec<Value>,
     planned_home_position: Vec<Option<f64>>,
@@ -31,7 +31,7 @@ struct Mission {
 /// MAV_TYPE values of multirotors (quad, coaxial, hexa, octo, tri, dodeca, deca).
 const MULTIROTORS: [u32; 7] = [2, 3, 13, 14, 15, 29, 44];
 
-pub fn parse(source: MissionSource<'_>) -> Result<Vec<MissionWaypoint>, MissionError> {
+pub fn parse(source: MissionSource<'_>) -> Result<Mission, MissionError> {
     let plan: PlanFile = match source {
         MissionSource::Text(t) => serde_json::from_str(t),
         MissionSource::Json(v) => PlanFile::deserialize(v),
@@ -79,30 +79,45 @@ pub fn parse(source: MissionSource<'_>) -> Result<Vec<MissionWaypoint>, MissionE
             });
         }
     };
-    let items = m
-        .items
-        .iter()
-        .enumerate()
-        .map(|(index, v)| simple_item(index, v))
-        .collect::<Result<Vec<_>, _>>()?;
+    let mut items = Vec::with_capacity(m.items.len());
+    for (index, v) in m.items.iter().enumerate() {
+        match v["type"].as_str() {
+            Some("ComplexItem") => {
+                for inner in expanded_items(index, v)? {
+                    items.push(simple_item(index, inner)?);
+                }
+            }
+            _ => items.push(simple_item(index, v)?),
+        }
+    }
     route_of_items(&items, home, m.hover_speed.filter(|v| *v > 0.0))
 }
 
-/// A `SimpleItem` as a MAVLink item; a `ComplexItem` (survey, corridor or structure scan) is
-/// refused by name: its transects are the ground station's to generate.
+/// The simple items a `ComplexItem` (survey, corridor scan, structure scan) carries as QGC
+/// wrote them: `TransectStyleComplexItem.Items` (surveys and corridor scans) or `Items`
+/// (structure scans). The ground station generated them; a pattern without them is refused by
+/// name (generating transects is the ground station's work).
+fn expanded_items(index: usize, v: &Value) -> Result<&[Value], MissionError> {
+    let kind = v["complexItemType"].as_str().unwrap_or("unknown");
+    let items = v["TransectStyleComplexItem"]["Items"]
+        .as_array()
+        .or_else(|| v["Items"].as_array());
+    match items {
+        Some(items) if !items.is_empty() => Ok(items),
+        _ => Err(MissionError {
+            at: format!("items[{index}]"),
+            detail: format!(
+                "complex item '{kind}' carries no expanded items (TransectStyleComplexItem.Items): patterns are not generated here; save the plan from QGroundControl, which writes them, or give them as simple items"
+            ),
+        }),
+    }
+}
+
+/// A `SimpleItem` as a MAVLink item (also the items inside a complex item, which name it).
 fn simple_item(index: usize, v: &Value) -> Result<MissionItem, MissionError> {
     let at = || format!("items[{index}]");
     match v["type"].as_str() {
         Some("SimpleItem") => {}
-        Some("ComplexItem") => {
-            return Err(MissionError {
-                at: at(),
-                detail: format!(
-                    "complex item '{}' is not supported: patterns are not expanded into a route (export the mission with its waypoints, or give them as simple items)",
-                    v["complexItemType"].as_str().unwrap_or("unknown")
-                ),
-            });
-        }
         other => {
             return Err(MissionError {
                 at: at(),

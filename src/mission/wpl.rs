@@ -4,11 +4,11 @@
 //! Lines starting with `#` are comments, as ArduPilot, pymavlink and MAVSDK read them.
 
 use super::mavlink::{Home, MissionItem, route_of_items};
-use super::{MissionError, MissionWaypoint};
+use super::{Mission, MissionError};
 
 const HEADER: &str = "QGC WPL 110";
 
-pub fn parse(text: &str) -> Result<Vec<MissionWaypoint>, MissionError> {
+pub fn parse(text: &str) -> Result<Mission, MissionError> {
     let mut lines = text
         .lines()
         .map(str::trim)

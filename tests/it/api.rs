@@ -493,25 +493,31 @@ async fn every_kind_of_bad_input_gets_a_problem_naming_the_field() {
             .unwrap()
             .contains("/v1/assessment-jobs")
     );
-    // A mission with an item the route cannot say: the item and its command.
+    // A mission with an item the route cannot say (a jump): the item and its command.
     let mut gimbal = request(10, 1);
     gimbal["routes"][0]
         .as_object_mut()
         .unwrap()
         .remove("waypoints");
-    gimbal["routes"][0]["mission"] = json!({"format": "qgc-plan", "content":
-        serde_json::from_str::<Value>(include_str!("../data/missions/mavsdk-qgroundcontrol-sample.plan")).unwrap()});
+    gimbal["routes"][0]["mission"] = json!({"format": "qgc-wpl", "content":
+        include_str!("../data/missions/ardupilot-nav-delay.txt").replacen("\t93\t", "\t177\t", 1)});
     let p = problem(
         app.post("/v1/assessments", &gimbal).await,
         StatusCode::UNPROCESSABLE_ENTITY,
     )
     .await;
-    assert_eq!(p["errors"][0]["field"], "routes[0].mission.items[2]", "{p}");
+    assert!(
+        p["errors"][0]["field"]
+            .as_str()
+            .unwrap()
+            .starts_with("routes[0].mission.items["),
+        "{p}"
+    );
     assert!(
         p["errors"][0]["detail"]
             .as_str()
             .unwrap()
-            .contains("DO_MOUNT_CONTROL"),
+            .contains("DO_JUMP"),
         "{p}"
     );
     // What-if limits: each bad form names its field.
@@ -1669,6 +1675,28 @@ fn the_documented_ranges_are_what_validation_accepts() {
             req["routes"][0]["vehicle"]["mass_kg"] = json!(1e-12);
             req["routes"][0]["payload_kg"] = json!(0.0);
         }
+        let mut pointer = pointer.clone();
+        if pointer.ends_with("/ground_wait_s") {
+            // A landing on the way: an interior waypoint on the ground.
+            req["routes"][0]["waypoints"] = json!([
+                {"east_m": 0, "north_m": 0, "alt_m": 0},
+                {"east_m": 0, "north_m": 0, "alt_m": 30},
+                {"east_m": 100, "north_m": 0, "alt_m": 0},
+                {"east_m": 100, "north_m": 0, "alt_m": 30},
+                {"east_m": 0, "north_m": 0, "alt_m": 0}
+            ]);
+            pointer = pointer.replace("/waypoints/0/", "/waypoints/2/");
+        }
+        if pointer.contains("/mission/") {
+            // A mission instead of the waypoints.
+            req["routes"][0]
+                .as_object_mut()
+                .unwrap()
+                .remove("waypoints");
+            req["routes"][0]["mission"] = json!({"format": "qgc-wpl", "content":
+                "QGC WPL 110\n0\t1\t0\t16\t0\t0\t0\t0\t40\t-80\t300\t1\n1\t0\t3\t22\t0\t0\t0\t0\t0\t0\t20\t1\n2\t0\t3\t21\t0\t0\t0\t0\t40.001\t-80\t0\t1\n"});
+        }
+        let pointer = &pointer;
         set_pointer(&mut req, pointer, json!(value));
         let field = pointer
             .replacen("/routes/0/", "routes[0].", 1)

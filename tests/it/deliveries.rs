@@ -229,8 +229,8 @@ fn landings_and_payloads_that_cannot_be_flown_name_their_field() {
         ),
         (
             wp(30.0, json!({"payload_kg": 30})),
-            "routes[0].waypoints[2].payload_kg",
-            "",
+            "routes[0].vehicle.max_thrust_n",
+            "with the 30 kg payload of waypoints[2].payload_kg",
         ),
     ];
     for (bad, field, says) in cases {

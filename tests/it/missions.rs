@@ -21,12 +21,17 @@ fn file(name: &str) -> String {
 
 fn route(name: &str) -> Vec<MissionWaypoint> {
     let format = MissionFormat::from_extension(Path::new(name)).unwrap();
-    parse(format, MissionSource::Text(&file(name))).unwrap_or_else(|e| panic!("{name}: {e}"))
+    parse(format, MissionSource::Text(&file(name)))
+        .unwrap_or_else(|e| panic!("{name}: {e}"))
+        .waypoints
 }
 
-fn refusal(name: &str) -> flightrisk::mission::MissionError {
+/// The warnings of a mission's items flown through.
+fn notes(name: &str) -> Vec<String> {
     let format = MissionFormat::from_extension(Path::new(name)).unwrap();
-    parse(format, MissionSource::Text(&file(name))).expect_err(name)
+    parse(format, MissionSource::Text(&file(name)))
+        .unwrap()
+        .notes
 }
 
 /// (lat, lon, height above home, hover s, speed from here m/s) of each route point.
@@ -101,31 +106,104 @@ fn ardupilot_nav_delay_hovers_at_the_waypoint() {
     );
 }
 
-/// Real files with items the route cannot say are refused at the first such item, by index
-/// and command, never with the item dropped.
+/// Real files with camera, gimbal, region-of-interest and heading items fly their routes, each
+/// such item named in a warning, never dropped in silence.
 #[test]
-fn real_missions_with_unsupported_items_name_the_item_and_command() {
-    for (name, at, says) in [
+fn real_missions_fly_through_items_that_change_no_energy_and_name_them() {
+    for (name, first) in [
         (
             "mavsdk-qgroundcontrol-sample.plan",
-            "items[2]",
-            "command 205 (DO_MOUNT_CONTROL) is not supported: camera and gimbal",
-        ),
-        (
-            "qgc-ardupilot-sitl-arducopter.plan",
-            "items[4]",
-            "command 201 (DO_SET_ROI) is not supported",
+            "items[2]: command 205 (DO_MOUNT_CONTROL) flown through: gimbal control",
         ),
         (
             "ardupilot-chiai.txt",
-            "items[3]",
-            "command 115 (CONDITION_YAW) is not supported: conditions",
+            "items[3]: command 115 (CONDITION_YAW) flown through: a heading change",
         ),
     ] {
-        let e = refusal(name);
-        assert_eq!(e.at, at, "{name}: {e}");
-        assert!(e.detail.contains(says), "{name}: {e}");
+        let n = notes(name);
+        assert!(n[0].starts_with(first), "{name}: {n:?}");
+        assert!(route(name).len() > 3, "{name}");
     }
+    assert_eq!(
+        notes("mavsdk-qgroundcontrol-sample.plan").len(),
+        3,
+        "205, 2000, 2001"
+    );
+    // ArduPilot's SITL plan flies its region of interest (items[4]) through, but its next
+    // waypoint has no altitude: refused there, naming it.
+    let e = parse(
+        MissionFormat::QgcPlan,
+        MissionSource::Text(&file("qgc-ardupilot-sitl-arducopter.plan")),
+    )
+    .unwrap_err();
+    assert_eq!(e.at, "items[5]", "{e}");
+    assert!(e.detail.contains("has no altitude (param7)"), "{e}");
+}
+
+/// NAV_LOITER_TURNS: its turns as straight legs 30 degrees of arc apart on its radius around
+/// its position (entered nearest to where the vehicle is, clockwise for a positive radius);
+/// NAV_LOITER_TO_ALT: there, then to its altitude; a survey's expanded items are flown.
+#[test]
+fn loiters_and_surveys_become_legs() {
+    let take_off = json!([22, 3, [0, 0, 0, null, 0, 0, 25]]);
+    let r = parse_plan(&plan(json!([
+        take_off,
+        [18, 3, [2, 0, 50, 0, 40.001, -80.0, 30]],
+        [31, 3, [0, 0, 0, 0, 40.002, -80.0, 60]]
+    ])))
+    .unwrap();
+    let circle = &r[2..2 + 25];
+    let (m_lat, m_lon) = (111_320.0, 111_320.0 * 40.001f64.to_radians().cos());
+    let mut swept = 0.0;
+    let mut last: Option<f64> = None;
+    for p in circle {
+        let (e, n) = ((p.lon_deg + 80.0) * m_lon, (p.lat_deg - 40.001) * m_lat);
+        assert!((e.hypot(n) - 50.0).abs() < 1e-6, "{p:?} off the circle");
+        assert_eq!(p.alt_m, 30.0);
+        let a = n.atan2(e);
+        if let Some(b) = last {
+            let d = (a - b + std::f64::consts::PI).rem_euclid(std::f64::consts::TAU)
+                - std::f64::consts::PI;
+            assert!(
+                (d + 30f64.to_radians()).abs() < 1e-9,
+                "{d} rad: clockwise, 30 deg"
+            );
+            swept += d;
+        }
+        last = Some(a);
+    }
+    assert!(
+        (swept + 4.0 * std::f64::consts::PI).abs() < 1e-9,
+        "two turns"
+    );
+    // Entered at the point nearest home, due south of the centre.
+    assert!((circle[0].lat_deg - (40.001 - 50.0 / m_lat)).abs() < 1e-9);
+    let tail: Vec<(f64, f64)> = r[27..].iter().map(|p| (p.lat_deg, p.alt_m)).collect();
+    assert_eq!(tail, vec![(40.002, 25.0 + 5.0), (40.002, 60.0)]);
+    // A survey as QGroundControl saves it: its transects' simple items in
+    // TransectStyleComplexItem.Items.
+    let wp = |lat: f64| {
+        json!({"type": "SimpleItem", "command": 16, "frame": 3,
+        "params": [0, 0, 0, null, lat, -80.0, 40], "autoContinue": true, "doJumpId": 2})
+    };
+    let survey = json!({"type": "ComplexItem", "complexItemType": "survey", "version": 5,
+        "polygon": [[40.0, -80.0], [40.001, -80.0], [40.001, -80.001]],
+        "TransectStyleComplexItem": {"Items": [wp(40.0005), wp(40.0007),
+            {"type": "SimpleItem", "command": 206, "frame": 2, "params": [25, 0, 1, 0, 0, 0, 0],
+             "autoContinue": true, "doJumpId": 3}]}});
+    let m = parse(
+        MissionFormat::QgcPlan,
+        MissionSource::Json(&plan(json!([take_off, survey]))),
+    )
+    .unwrap();
+    let lats: Vec<f64> = m.waypoints[2..].iter().map(|p| p.lat_deg).collect();
+    assert_eq!(lats, vec![40.0005, 40.0007]);
+    assert!(m.waypoints[2..].iter().all(|p| p.from == Source::Item(1)));
+    assert!(
+        m.notes[0].starts_with("items[1]: command 206 (DO_SET_CAM_TRIGG_DIST) flown through"),
+        "{:?}",
+        m.notes
+    );
 }
 
 /// A plan of the given items (MAVLink `[command, frame, params]`) from a home at 300 m AMSL.
@@ -151,7 +229,7 @@ fn plan(items: serde_json::Value) -> serde_json::Value {
 fn parse_plan(
     p: &serde_json::Value,
 ) -> Result<Vec<MissionWaypoint>, flightrisk::mission::MissionError> {
-    parse(MissionFormat::QgcPlan, MissionSource::Json(p))
+    parse(MissionFormat::QgcPlan, MissionSource::Json(p)).map(|m| m.waypoints)
 }
 
 /// Frames: AMSL heights lose home's altitude, terrain heights count above the flat ground,
@@ -350,14 +428,6 @@ fn unsupported_items_are_refused_by_index_and_command() {
             "command 112 (CONDITION_DELAY)",
         ),
         (
-            json!([2000, 2, [0, 0, 1, 0, 0, 0, 0]]),
-            "command 2000 (IMAGE_START_CAPTURE)",
-        ),
-        (
-            json!([206, 2, [25, 0, 1, 0, 0, 0, 0]]),
-            "command 206 (DO_SET_CAM_TRIGG_DIST)",
-        ),
-        (
             json!([4242, 2, [0, 0, 0, 0, 0, 0, 0]]),
             "command 4242 (unknown)",
         ),
@@ -391,7 +461,7 @@ fn unsupported_items_are_refused_by_index_and_command() {
         ),
         (
             json!({"type": "ComplexItem", "complexItemType": "survey", "polygon": []}),
-            "complex item 'survey' is not supported",
+            "complex item 'survey' carries no expanded items",
         ),
         // No silent "current position", no silent 0 s, no silent flight under the ground.
         (
@@ -495,7 +565,9 @@ fn wpl_comment_lines_are_skipped() {
     lines.insert(2, "# a comment between items");
     lines.insert(1, "#comment right after the header");
     let commented = format!("# written by hand\n{}\n", lines.join("\n"));
-    let with = parse(MissionFormat::QgcWpl, MissionSource::Text(&commented)).unwrap();
+    let with = parse(MissionFormat::QgcWpl, MissionSource::Text(&commented))
+        .unwrap()
+        .waypoints;
     assert_eq!(points(&with), points(&route("ardupilot-nav-delay.txt")));
 }
 
@@ -565,7 +637,9 @@ fn a_geojson_line_is_a_route() {
             [-80.0, 40.0, 250.0], [-80.0, 40.0, 280.0], [-80.0, 40.002, 280.0], [-80.0, 40.002, 250.0]]},
         "properties": {"altitude_reference": "amsl", "speed_mps": [null, 8.0, null, null],
                        "hover_s": [0, 0, 15, 0]}});
-    let r = parse(MissionFormat::GeoJson, MissionSource::Json(&line)).unwrap();
+    let r = parse(MissionFormat::GeoJson, MissionSource::Json(&line))
+        .unwrap()
+        .waypoints;
     assert_eq!(
         points(&r),
         vec![
@@ -578,7 +652,9 @@ fn a_geojson_line_is_a_route() {
     assert_eq!(r[3].from, Source::Coordinate(3));
     let text = line.to_string();
     assert_eq!(
-        parse(MissionFormat::GeoJson, MissionSource::Text(&text)).unwrap(),
+        parse(MissionFormat::GeoJson, MissionSource::Text(&text))
+            .unwrap()
+            .waypoints,
         r
     );
     for (bad, at, says) in [
@@ -674,15 +750,35 @@ fn a_real_mission_is_assessed_and_a_refused_one_names_its_item() {
         "{t} s for {} m",
         r.route_length_m
     );
-    let bad = request("qgc-plan", "mavsdk-qgroundcontrol-sample.plan");
-    let Err(UseCaseError::Invalid(errors)) = assess(&bad, &ctx, &|_, _| {}) else {
-        panic!("a mission with a gimbal item was accepted");
-    };
-    assert_eq!(errors[0].field, "routes[0].mission.items[2]", "{errors:?}");
+    // MAVSDK's sample flies its gimbal items through, and the answer says so.
+    let gimbal = assess(
+        &request("qgc-plan", "mavsdk-qgroundcontrol-sample.plan"),
+        &ctx,
+        &|_, _| {},
+    )
+    .unwrap();
+    let w = &gimbal.routes[0].warnings;
     assert!(
-        errors[0].detail.contains("205 (DO_MOUNT_CONTROL)"),
+        w.iter().any(
+            |w| w.starts_with("mission.items[2]: command 205 (DO_MOUNT_CONTROL) flown through")
+        ),
+        "{w:?}"
+    );
+    // A jump is refused, naming the item.
+    let mut bad = request("qgc-wpl", "ardupilot-nav-delay.txt");
+    bad.routes[0].mission = Some(MissionDto {
+        format: MissionFormatDto::QgcWpl,
+        content: json!(file("ardupilot-nav-delay.txt").replacen("\t93\t", "\t177\t", 1)),
+        release_kg: None,
+    });
+    let Err(UseCaseError::Invalid(errors)) = assess(&bad, &ctx, &|_, _| {}) else {
+        panic!("a mission with a jump was accepted");
+    };
+    assert!(
+        errors[0].field.starts_with("routes[0].mission.items["),
         "{errors:?}"
     );
+    assert!(errors[0].detail.contains("177 (DO_JUMP)"), "{errors:?}");
     // A mission and waypoints together, or a format that is not its content.
     let mut both = request("qgc-wpl", "ardupilot-nav-delay.txt");
     both.routes[0].waypoints = request_waypoints();

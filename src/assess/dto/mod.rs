@@ -153,9 +153,7 @@ impl From<crate::mission::MissionFormat> for MissionFormatDto {
 
 impl MissionDto {
     /// The mission's route points.
-    pub fn route(
-        &self,
-    ) -> Result<Vec<crate::mission::MissionWaypoint>, crate::mission::MissionError> {
+    pub fn route(&self) -> Result<crate::mission::Mission, crate::mission::MissionError> {
         let source = match &self.content {
             serde_json::Value::String(text) => crate::mission::MissionSource::Text(text),
             json => crate::mission::MissionSource::Json(json),
