@@ -282,6 +282,8 @@ pub fn assess_validated(
             .map(|d| decision_of(d, v, &outcome))
             .transpose()?;
         let limits = match (&v.what_if, &decision) {
+            // A route that leaves its geofence is no_go at any payload or wind.
+            (Some(_), Some(_)) if v.geofence_breach.is_some() => None,
             (Some(_), Some((rule, _))) => {
                 let after = done_before + v.runs.get();
                 Some(what_if_report(
@@ -320,7 +322,11 @@ fn decision_of(
     let rule = d
         .rule(v.profile.battery_kj(), v.profile.lambda_kj())
         .map_err(|(field, detail)| UseCaseError::invalid(field, detail))?;
-    let made = verdict_on(&rule, outcome);
+    let mut made = verdict_on(&rule, outcome);
+    if let Some(breach) = &v.geofence_breach {
+        made.verdict = Verdict::NoGo;
+        made.reason = format!("{breach}; besides, {}", made.reason);
+    }
     Ok((rule, made))
 }
 

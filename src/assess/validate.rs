@@ -33,6 +33,8 @@ pub struct ValidRoute {
     pub what_if: Option<WhatIfPlan>,
     /// What validation accepted but the answer should say (a mission's items flown through).
     pub warnings: Vec<String>,
+    /// Where a mission's planned path leaves its geofence, in words: the decision is `no_go`.
+    pub geofence_breach: Option<String>,
 }
 
 impl ValidRoute {
@@ -167,6 +169,7 @@ impl FlightSettings {
             level: self.level,
             what_if: None,
             warnings: Vec::new(),
+            geofence_breach: None,
         }
     }
 
@@ -349,9 +352,14 @@ pub fn validate_route(
     };
     match (geometry, settings, decision, what_if) {
         (Ok(geometry), Ok(settings), Ok(()), Ok(what_if)) => {
+            if let (Some(b), None) = (&geometry.breach, &r.decision) {
+                // No verdict to give: the breach is the answer.
+                return Err(vec![err(&at, &format!("mission.{}", b.zone), b)]);
+            }
             let mut v = settings.with_route(geometry.route, r.seed);
             v.what_if = what_if;
             v.warnings = geometry.warnings;
+            v.geofence_breach = geometry.breach.map(|b| b.to_string());
             liftable(&v, &at)?;
             within_duration(v, &at, limits)
         }
@@ -523,6 +531,7 @@ struct RouteGeometry {
     route: Route,
     site: Option<std::sync::Arc<crate::site::Site>>,
     warnings: Vec<String>,
+    breach: Option<crate::mission::geofence::Breach>,
 }
 
 /// The route in the site's frame, checked against the site's bounds and buildings.
@@ -542,11 +551,12 @@ fn route_geometry(
         })?),
         None => None,
     };
-    let (waypoints, sources, warnings) = match (&r.mission, r.waypoints.is_empty()) {
+    let (waypoints, sources, warnings, breach) = match (&r.mission, r.waypoints.is_empty()) {
         (None, _) => (
             std::borrow::Cow::Borrowed(&r.waypoints[..]),
             None,
             Vec::new(),
+            None,
         ),
         (Some(m), true) => {
             let m = mission_waypoints(m, r.payload_kg, at)?;
@@ -554,6 +564,7 @@ fn route_geometry(
                 std::borrow::Cow::Owned(m.waypoints),
                 Some(m.sources),
                 m.notes,
+                m.breach,
             )
         }
         (Some(_), false) => {
@@ -615,6 +626,7 @@ fn route_geometry(
         route,
         site,
         warnings,
+        breach,
     })
 }
 
@@ -645,6 +657,8 @@ struct MissionRoute {
     sources: Vec<crate::mission::Source>,
     /// Its items flown through, as warnings.
     notes: Vec<String>,
+    /// Where its planned path first leaves its geofence.
+    breach: Option<crate::mission::geofence::Breach>,
 }
 
 /// A mission's route as waypoints, with where in the file each came from; `payload_kg` is
@@ -700,6 +714,7 @@ fn mission_waypoints(
         waypoints,
         sources: points.iter().map(|p| p.from).collect(),
         notes,
+        breach: mission.geofence.first_breach(points),
     })
 }
 

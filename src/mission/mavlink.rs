@@ -216,6 +216,8 @@ pub fn route_of_items(
     Ok(Mission {
         waypoints: route.points,
         notes: route.notes,
+        geofence: super::geofence::Geofence::default(),
+        rally_points: Vec::new(),
     })
 }
 

@@ -5,6 +5,7 @@
 //! ground); [`MissionWaypoint`]s start at home. Anything a format can say that the route
 //! cannot is refused with the item it came from, never dropped.
 
+pub mod geofence;
 mod geojson_line;
 pub mod mavlink;
 mod qgc_plan;
@@ -16,6 +17,10 @@ pub struct Mission {
     pub waypoints: Vec<MissionWaypoint>,
     /// One line per item flown through, naming it.
     pub notes: Vec<String>,
+    /// A `.plan`'s geofence (empty for other formats).
+    pub geofence: geofence::Geofence,
+    /// A `.plan`'s rally points.
+    pub rally_points: Vec<geofence::RallyPoint>,
 }
 
 /// A waypoint of a mission's route.
@@ -130,6 +135,8 @@ pub fn parse(format: MissionFormat, source: MissionSource<'_>) -> Result<Mission
         (MissionFormat::GeoJson, s) => Ok(Mission {
             waypoints: geojson_line::parse(s)?,
             notes: Vec::new(),
+            geofence: geofence::Geofence::default(),
+            rally_points: Vec::new(),
         }),
     }
 }

@@ -1,7 +1,7 @@
 //! QGroundControl `.plan` files: JSON with `mission.items` (MAVLink items as `SimpleItem`s,
 //! patterns as `ComplexItem`s), `mission.plannedHomePosition` `[lat, lon, AMSL m]` and the
-//! multirotor cruise speed `mission.hoverSpeed`. Format: QGroundControl's "Plan File Format"
-//! (file version 1, mission version 2).
+//! multirotor cruise speed `mission.hoverSpeed`, its `geoFence` and `rallyPoints`. Format:
+//! QGroundControl's "Plan File Format" (file version 1, mission version 2).
 
 use super::mavlink::{Home, MissionItem, route_of_items};
 use super::{Mission, MissionError, MissionSource};
@@ -14,6 +14,10 @@ use serde_json::Value;
 struct PlanFile {
     file_type: String,
     mission: PlanMission,
+    #[serde(default)]
+    geo_fence: Option<Value>,
+    #[serde(default)]
+    rally_points: Option<Value>,
 }
 
 #[derive(Deserialize)]
@@ -90,7 +94,13 @@ pub fn parse(source: MissionSource<'_>) -> Result<Mission, MissionError> {
             _ => items.push(simple_item(index, v)?),
         }
     }
-    route_of_items(&items, home, m.hover_speed.filter(|v| *v > 0.0))
+    let geofence = super::geofence::Geofence::from_plan(plan.geo_fence.as_ref())?;
+    let rally_points = super::geofence::rally_points(plan.rally_points.as_ref())?;
+    Ok(Mission {
+        geofence,
+        rally_points,
+        ..route_of_items(&items, home, m.hover_speed.filter(|v| *v > 0.0))?
+    })
 }
 
 /// The simple items a `ComplexItem` (survey, corridor scan, structure scan) carries as QGC

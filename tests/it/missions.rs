@@ -809,3 +809,88 @@ fn request_waypoints() -> Vec<flightrisk::assess::dto::WaypointDto> {
     ]))
     .unwrap()
 }
+
+/// PX4's geofence test plan (an exclusion polygon and circle inside an inclusion polygon):
+/// its waypoints skirt the polygon, but its return to launch cuts through the exclusion
+/// circle. Without a decision that is a 422 naming the zone; with one, `no_go` saying where.
+#[test]
+fn a_geofence_breach_is_caught_on_px4s_geofence_mission() {
+    let name = "px4-multicopter-mission-geofence-avoid.plan";
+    let m = parse(MissionFormat::QgcPlan, MissionSource::Text(&file(name))).unwrap();
+    assert_eq!(m.geofence.zones.len(), 3);
+    let b = m.geofence.first_breach(&m.waypoints).expect("a breach");
+    assert_eq!(b.zone, "geoFence.circles[0]");
+    assert!(b.into_exclusion);
+    assert_eq!(b.leg_to, Source::Item(4), "the return to launch");
+    // On the circle's edge, where the return leg enters it (111 m from its centre).
+    let (m_lat, m_lon) = (111_200.0, 111_200.0 * 47.3953f64.to_radians().cos());
+    let r =
+        ((b.lat_deg - 47.395306422855064) * m_lat).hypot((b.lon_deg - 8.54286777893347) * m_lon);
+    assert!((r - 111.05).abs() < 2.0, "{r} m from the centre");
+    let ctx = context();
+    let mut request: AssessmentRequest = serde_json::from_value(json!({"routes": [{
+        "mission": {"format": "qgc-plan", "content": file(name)}, "runs": 8, "seed": 1
+    }]}))
+    .unwrap();
+    let Err(UseCaseError::Invalid(errors)) = assess(&request, &ctx, &|_, _| {}) else {
+        panic!("a route through its own exclusion zone was accepted");
+    };
+    assert_eq!(
+        errors[0].field, "routes[0].mission.geoFence.circles[0]",
+        "{errors:?}"
+    );
+    assert!(
+        errors[0]
+            .detail
+            .contains("enters the exclusion zone geoFence.circles[0]")
+            && errors[0].detail.contains("on the leg to items[4]"),
+        "{errors:?}"
+    );
+    request.routes[0].decision = serde_json::from_value(json!({"risk_limit": 0.9})).unwrap();
+    request.routes[0].limits = serde_json::from_value(json!({"payload_kg": {}})).unwrap();
+    let out = assess(&request, &ctx, &|_, _| {}).unwrap();
+    let d = out.routes[0].decision.as_ref().unwrap();
+    assert_eq!(serde_json::to_value(d.verdict).unwrap(), json!("no_go"));
+    assert!(
+        d.reason
+            .starts_with("the planned path enters the exclusion zone"),
+        "{}",
+        d.reason
+    );
+    assert!(out.routes[0].limits.is_none(), "no margin to search");
+    // Without the circle, the same leg clips the exclusion polygon's south-east corner
+    // (47.39677, 8.54425); without both, the path stays inside the inclusion polygon.
+    let mut plan: serde_json::Value = serde_json::from_str(&file(name)).unwrap();
+    plan["geoFence"]["circles"] = json!([]);
+    let m = parse(MissionFormat::QgcPlan, MissionSource::Json(&plan)).unwrap();
+    let b = m
+        .geofence
+        .first_breach(&m.waypoints)
+        .expect("the polygon's corner");
+    assert_eq!(
+        (b.zone.as_str(), b.leg_to),
+        ("geoFence.polygons[0]", Source::Item(4))
+    );
+    plan["geoFence"]["polygons"]
+        .as_array_mut()
+        .unwrap()
+        .remove(0);
+    let m = parse(MissionFormat::QgcPlan, MissionSource::Json(&plan)).unwrap();
+    assert_eq!(m.geofence.first_breach(&m.waypoints), None);
+    // Shrink the inclusion polygon to a corner: the path leaves it.
+    plan["geoFence"]["polygons"][0]["polygon"] = json!([
+        [47.3977, 8.5450],
+        [47.3980, 8.5450],
+        [47.3980, 8.5460],
+        [47.3977, 8.5460]
+    ]);
+    let m = parse(MissionFormat::QgcPlan, MissionSource::Json(&plan)).unwrap();
+    let b = m
+        .geofence
+        .first_breach(&m.waypoints)
+        .expect("leaves the inclusion zone");
+    assert!(
+        !b.into_exclusion && b.zone == "geoFence.polygons[0]",
+        "{b:?}"
+    );
+}
