@@ -21,9 +21,9 @@ use crate::sim::{
 };
 use crate::site::SiteCatalog;
 use dto::{
-    AdaptiveRunsReport, AssessmentRequest, AssessmentResponse, DecisionDto, DecisionReport,
-    LandingChargeDto, LandingReport, LimitReport, LimitsReport, MeanP05, MeanP95, ModelRef,
-    RiskReport, RouteAssessment, RouteRequest, SegmentReport, Timing,
+    AdaptiveRunsReport, AssessmentRequest, AssessmentResponse, ContingencyReport, DecisionDto,
+    DecisionReport, LandingChargeDto, LandingReport, LimitReport, LimitsReport, MeanP05, MeanP95,
+    ModelRef, RiskReport, RouteAssessment, RouteRequest, SegmentReport, Timing,
 };
 use std::collections::BTreeMap;
 use std::sync::Arc;
@@ -297,17 +297,24 @@ pub fn assess_validated(
             }
             _ => None,
         };
+        let contingency = match &v.contingency {
+            Some(c) => {
+                let after = done_before + v.budget_runs() - v.runs.get();
+                Some(contingency_report(
+                    v,
+                    c,
+                    ctx,
+                    &|d| progress(after + d, total),
+                    cancel,
+                )?)
+            }
+            None => None,
+        };
         done_before += v.budget_runs();
         let made = decision.map(|(rule, made)| decision_report(&rule, made));
-        out.push(route_assessment(
-            r,
-            v,
-            &outcome,
-            made,
-            limits,
-            ctx,
-            req.histogram_bins,
-        )?);
+        let mut report = route_assessment(r, v, &outcome, made, limits, ctx, req.histogram_bins)?;
+        report.contingency = contingency;
+        out.push(report);
     }
     Ok(AssessmentResponse { routes: out })
 }
@@ -518,6 +525,7 @@ fn route_assessment(
         route_length_m: v.scenario.route.length_m(),
         segments: segment_reports(v, &outcome.mc),
         landings: landing_reports(v, &outcome.mc),
+        contingency: None,
         warnings,
         timing: Timing {
             wall_ms: mc.wall.as_secs_f64() * 1e3,
@@ -615,4 +623,30 @@ fn mean_p95(x: Vec<f64>) -> MeanP95 {
         mean: mean(&x),
         p95: quantile(x, 0.95),
     }
+}
+
+/// Flies the contingency flight with the route's settings, seed and run count.
+fn contingency_report(
+    v: &ValidRoute,
+    c: &validate::Contingency,
+    ctx: &AssessContext,
+    progress: &(dyn Fn(usize) + Sync),
+    cancel: &AtomicBool,
+) -> Result<ContingencyReport, UseCaseError> {
+    let mut flight = v.with_runs(v.runs);
+    flight.scenario.route = c.route.clone();
+    flight.scenario.payload_kg = v.scenario.route.heaviest_payload_kg(v.scenario.payload_kg);
+    flight.contingency = None;
+    let outcome = run_route(&flight, ctx, progress, cancel)?;
+    let energies = outcome.mc.completed_energies_kj();
+    Ok(ContingencyReport {
+        from: c.from.to_string(),
+        rally_index: c.rally_index as u64,
+        rally_lat_deg: c.rally.lat_deg,
+        rally_lon_deg: c.rally.lon_deg,
+        rally_alt_m: c.rally.alt_m,
+        distance_m: c.distance_m,
+        completed_runs: energies.len() as u64,
+        energy_kj: (!energies.is_empty()).then(|| mean_p95(energies)),
+    })
 }

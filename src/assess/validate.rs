@@ -35,6 +35,23 @@ pub struct ValidRoute {
     pub warnings: Vec<String>,
     /// Where a mission's planned path leaves its geofence, in words: the decision is `no_go`.
     pub geofence_breach: Option<String>,
+    /// The flight from the route's farthest point to the nearest rally point of its mission.
+    pub contingency: Option<Contingency>,
+}
+
+/// The contingency figure dispatchers ask for: the flight from the route's point farthest from
+/// home to the nearest rally point (at that point's height, then down), flown with the
+/// route's settings.
+#[derive(Debug, Clone)]
+pub struct Contingency {
+    pub route: Route,
+    /// Where in the mission the farthest point comes from (`items[3]`).
+    pub from: crate::mission::Source,
+    /// Index of the rally point in the plan's `rallyPoints.points`, and the point.
+    pub rally_index: usize,
+    pub rally: crate::mission::geofence::RallyPoint,
+    /// Horizontal distance flown, m.
+    pub distance_m: f64,
 }
 
 impl ValidRoute {
@@ -78,14 +95,21 @@ impl ValidRoute {
     /// Most runs the route flies: its run budget times its Monte Carlos (its own and every
     /// what-if evaluation), and the scouts' runs. What budgets are checked against.
     pub fn budget_runs(&self) -> usize {
+        // A contingency flight is one more Monte Carlo of the route's runs.
+        let contingency = if self.contingency.is_some() {
+            self.runs.get()
+        } else {
+            0
+        };
         let Some(plan) = self.what_if else {
-            return self.runs.get();
+            return self.runs.get() + contingency;
         };
         let scouts = self.scout_runs().map_or(0, |n| n.get() * plan.max_scouts());
         self.runs
             .get()
             .saturating_mul(1 + plan.max_evaluations())
             .saturating_add(scouts)
+            .saturating_add(contingency)
     }
 }
 
@@ -170,6 +194,7 @@ impl FlightSettings {
             what_if: None,
             warnings: Vec::new(),
             geofence_breach: None,
+            contingency: None,
         }
     }
 
@@ -360,6 +385,7 @@ pub fn validate_route(
             v.what_if = what_if;
             v.warnings = geometry.warnings;
             v.geofence_breach = geometry.breach.map(|b| b.to_string());
+            v.contingency = geometry.contingency;
             liftable(&v, &at)?;
             within_duration(v, &at, limits)
         }
@@ -532,6 +558,7 @@ struct RouteGeometry {
     site: Option<std::sync::Arc<crate::site::Site>>,
     warnings: Vec<String>,
     breach: Option<crate::mission::geofence::Breach>,
+    contingency: Option<Contingency>,
 }
 
 /// The route in the site's frame, checked against the site's bounds and buildings.
@@ -551,26 +578,29 @@ fn route_geometry(
         })?),
         None => None,
     };
-    let (waypoints, sources, warnings, breach) = match (&r.mission, r.waypoints.is_empty()) {
-        (None, _) => (
-            std::borrow::Cow::Borrowed(&r.waypoints[..]),
-            None,
-            Vec::new(),
-            None,
-        ),
-        (Some(m), true) => {
-            let m = mission_waypoints(m, r.payload_kg, at)?;
-            (
-                std::borrow::Cow::Owned(m.waypoints),
-                Some(m.sources),
-                m.notes,
-                m.breach,
-            )
-        }
-        (Some(_), false) => {
-            return Err(err(at, "mission", "give waypoints or a mission, not both"));
-        }
-    };
+    let (waypoints, sources, mut warnings, breach, rally) =
+        match (&r.mission, r.waypoints.is_empty()) {
+            (None, _) => (
+                std::borrow::Cow::Borrowed(&r.waypoints[..]),
+                None,
+                Vec::new(),
+                None,
+                Vec::new(),
+            ),
+            (Some(m), true) => {
+                let m = mission_waypoints(m, r.payload_kg, at)?;
+                (
+                    std::borrow::Cow::Owned(m.waypoints),
+                    Some(m.sources),
+                    m.notes,
+                    m.breach,
+                    m.rally_points,
+                )
+            }
+            (Some(_), false) => {
+                return Err(err(at, "mission", "give waypoints or a mission, not both"));
+            }
+        };
     // A mission's errors name the item a route point came from, not the point.
     let located = |e: FieldError| match &sources {
         Some(s) => in_mission(e, at, s),
@@ -622,11 +652,32 @@ fn route_geometry(
             .check_site(s)
             .map_err(|e| located(route_error(at, e)))?;
     }
+    let contingency = match (&sources, rally.is_empty()) {
+        (Some(sources), false) => {
+            let c = contingency(
+                &waypoints,
+                sources,
+                &rally,
+                &route,
+                origin,
+                site.as_deref(),
+                r,
+            );
+            if c.is_none() {
+                warnings.push(
+                    "mission.rallyPoints: no contingency figure: the flight from the route's farthest point to its nearest rally point cannot be flown here (off the site, or through a building)".into(),
+                );
+            }
+            c
+        }
+        _ => None,
+    };
     Ok(RouteGeometry {
         route,
         site,
         warnings,
         breach,
+        contingency,
     })
 }
 
@@ -650,6 +701,57 @@ fn low_leg(points: &[Vec3], min_m: f64, at: &str) -> Result<(), FieldError> {
     Ok(())
 }
 
+/// The flight from the route point farthest from home (horizontally) to the nearest rally
+/// point, at that point's height and then down; `None` where it cannot be flown (off the
+/// site, through a building).
+fn contingency(
+    waypoints: &[WaypointDto],
+    sources: &[crate::mission::Source],
+    rally: &[crate::mission::geofence::RallyPoint],
+    route: &Route,
+    origin: Option<GeoOrigin>,
+    site: Option<&crate::site::Site>,
+    r: &RouteRequest,
+) -> Option<Contingency> {
+    let points = route.points_m();
+    let home = points[0];
+    let flat = |a: &Vec3, b: &Vec3| crate::math::horizontal_norm(a.x - b.x, a.y - b.y);
+    let (far, from) = points
+        .iter()
+        .zip(sources)
+        .max_by(|a, b| flat(a.0, &home).total_cmp(&flat(b.0, &home)))?;
+    // The rally points in the route's frame: converted beside home, as the route was.
+    let mut dtos = vec![waypoints[0].clone()];
+    dtos.extend(rally.iter().map(|p| WaypointDto {
+        lat_deg: Some(p.lat_deg),
+        lon_deg: Some(p.lon_deg),
+        alt_m: 0.0,
+        ..waypoints[0].clone()
+    }));
+    let enu = waypoints_to_enu(&dtos, origin, site.is_some(), "").ok()?;
+    let (rally_index, at) = enu[1..]
+        .iter()
+        .enumerate()
+        .min_by(|a, b| flat(a.1, far).total_cmp(&flat(b.1, far)))?;
+    let above = Vec3::new(at.x, at.y, far.z);
+    let route = Route::new(
+        vec![*far, above, Vec3::new(at.x, at.y, 0.0)],
+        vec![0.0; 3],
+        r.cruise_airspeed_mps,
+    )
+    .ok()?;
+    if let Some(s) = site {
+        route.check_site(s).ok()?;
+    }
+    Some(Contingency {
+        route,
+        from: *from,
+        rally_index,
+        rally: rally[rally_index],
+        distance_m: flat(far, at),
+    })
+}
+
 /// A mission as a route's waypoints.
 struct MissionRoute {
     waypoints: Vec<WaypointDto>,
@@ -659,6 +761,7 @@ struct MissionRoute {
     notes: Vec<String>,
     /// Where its planned path first leaves its geofence.
     breach: Option<crate::mission::geofence::Breach>,
+    rally_points: Vec<crate::mission::geofence::RallyPoint>,
 }
 
 /// A mission's route as waypoints, with where in the file each came from; `payload_kg` is
@@ -715,6 +818,7 @@ fn mission_waypoints(
         sources: points.iter().map(|p| p.from).collect(),
         notes,
         breach: mission.geofence.first_breach(points),
+        rally_points: mission.rally_points.clone(),
     })
 }
 

@@ -894,3 +894,35 @@ fn a_geofence_breach_is_caught_on_px4s_geofence_mission() {
         "{b:?}"
     );
 }
+
+/// A plan's rally points give the contingency figure: the energy from the route's farthest
+/// point to the nearest rally point, flown with the route's settings.
+#[test]
+fn rally_points_give_the_energy_to_the_nearest_from_the_farthest_point() {
+    let mut p = plan(json!([
+        [22, 3, [0, 0, 0, null, 0, 0, 25]],
+        [16, 3, [0, 0, 0, null, 40.0018, -80.0, 25]],
+        [20, 2, [0, 0, 0, 0, 0, 0, 0]]
+    ]));
+    // 118 m east of the far point, and one farther away.
+    p["rallyPoints"] = json!({"points": [[40.0018, -79.9986, 25], [40.0, -79.99, 25]], "version": 2});
+    let req: AssessmentRequest = serde_json::from_value(json!({"routes": [{
+        "mission": {"format": "qgc-plan", "content": p}, "runs": 32, "seed": 2
+    }]}))
+    .unwrap();
+    let out = assess(&req, &context(), &|_, _| {}).unwrap();
+    let r = &out.routes[0];
+    let c = r.contingency.as_ref().expect("a contingency figure");
+    assert_eq!((c.from.as_str(), c.rally_index), ("items[1]", 0));
+    let east_m = 0.0014 * 111_320.0 * 40.0018f64.to_radians().cos();
+    assert!((c.distance_m - east_m).abs() < 1.0, "{} m", c.distance_m);
+    let e = c.energy_kj.unwrap();
+    assert_eq!(c.completed_runs, 32);
+    assert!(e.mean > 0.0 && e.p95 >= e.mean, "{e:?}");
+    // Shorter than the route (200 m out and back at 25 m): it costs less.
+    assert!(e.mean < r.energy_kj.as_ref().unwrap().mean, "{e:?}");
+    // A rally point off the globe is refused naming it.
+    p["rallyPoints"]["points"][1] = json!([140.0, -80.0, 25]);
+    let e = parse(MissionFormat::QgcPlan, MissionSource::Json(&p)).unwrap_err();
+    assert_eq!(e.at, "rallyPoints.points[1]", "{e}");
+}

@@ -682,8 +682,31 @@ pub struct RouteAssessment {
     /// completed runs.
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub landings: Vec<LandingReport>,
+    /// For a `.plan` with rally points: the energy from the route's point farthest from home
+    /// to the nearest rally point (at that point's height, then down), flown with the route's
+    /// settings and seed: the contingency figure.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub contingency: Option<ContingencyReport>,
     pub warnings: Vec<String>,
     pub timing: Timing,
+}
+
+/// The flight to the nearest rally point from the route's farthest point.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
+pub struct ContingencyReport {
+    /// Where in the mission the farthest point comes from (`items[3]`).
+    pub from: String,
+    /// The rally point: its index in `rallyPoints.points`, position and height (as the plan
+    /// gives it).
+    pub rally_index: u64,
+    pub rally_lat_deg: f64,
+    pub rally_lon_deg: f64,
+    pub rally_alt_m: f64,
+    /// Horizontal distance to it, m.
+    pub distance_m: f64,
+    /// Its energy over the completed runs, kJ; absent when every run failed.
+    pub energy_kj: Option<MeanP95>,
+    pub completed_runs: u64,
 }
 
 /// One segment of a route: its waypoints, payload and energy.
