@@ -905,7 +905,8 @@ fn rally_points_give_the_energy_to_the_nearest_from_the_farthest_point() {
         [20, 2, [0, 0, 0, 0, 0, 0, 0]]
     ]));
     // 118 m east of the far point, and one farther away.
-    p["rallyPoints"] = json!({"points": [[40.0018, -79.9986, 25], [40.0, -79.99, 25]], "version": 2});
+    p["rallyPoints"] =
+        json!({"points": [[40.0018, -79.9986, 25], [40.0, -79.99, 25]], "version": 2});
     let req: AssessmentRequest = serde_json::from_value(json!({"routes": [{
         "mission": {"format": "qgc-plan", "content": p}, "runs": 32, "seed": 2
     }]}))
