@@ -28,6 +28,10 @@
 //! - `DO_CHANGE_SPEED` (178): the cruise speed from the current waypoint on (air or ground
 //!   speed, as the flight profile flies; a negative speed keeps the current one).
 //!
+//! ArduPilot missions ([`Autopilot::ArduPilot`]: WPL files, plans with `firmwareType` 3) are
+//! read as ArduCopter flies them: altitude 0 is the current altitude, and a take-off climbs
+//! where the vehicle is.
+//!
 //! Latitude and longitude both 0 mean "where the vehicle is", as ArduPilot reads them; a null
 //! or NaN one, a null hold time and an AMSL altitude below home are refused naming the item.
 //! - `NAV_LOITER_TURNS` (18): its turns of its radius around its position, as straight legs
@@ -53,6 +57,32 @@ pub struct MissionItem {
     pub command: u16,
     pub frame: u8,
     pub params: [f64; 7],
+}
+
+/// Whose reading of the items applies.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Autopilot {
+    /// ArduCopter: a QGC plan with `firmwareType` 3, and every WPL file (ArduPilot's format).
+    /// A waypoint's or loiter's altitude 0 is the current altitude, and `NAV_TAKEOFF` climbs
+    /// where the vehicle is (its position is ignored): ArduCopter's `ModeAuto::loc_from_cmd`
+    /// ("use current altitude if not provided") and `do_takeoff` ("target altitude above
+    /// current position") in `ArduCopter/mode_auto.cpp`.
+    ArduPilot,
+    /// PX4 (`firmwareType` 12): altitudes as given; a take-off with a position flies there.
+    Px4,
+    /// Any other firmware: as PX4.
+    Other,
+}
+
+impl Autopilot {
+    /// The autopilot a QGC plan's `firmwareType` (MAV_AUTOPILOT) names.
+    pub fn of_firmware_type(t: Option<u32>) -> Self {
+        match t {
+            Some(3) => Self::ArduPilot,
+            Some(12) => Self::Px4,
+            _ => Self::Other,
+        }
+    }
 }
 
 /// Home: where the route starts, on the ground; `amsl_m` for AMSL frames.
@@ -173,6 +203,7 @@ pub fn route_of_items(
     items: &[MissionItem],
     home: Home,
     default_speed_mps: Option<f64>,
+    autopilot: Autopilot,
 ) -> Result<Mission, MissionError> {
     let mut route = Route {
         points: vec![MissionWaypoint {
@@ -186,6 +217,7 @@ pub fn route_of_items(
             from: Source::Home,
         }],
         home,
+        autopilot,
         item: 0,
         landed: None,
         released: false,
@@ -225,6 +257,7 @@ pub fn route_of_items(
 struct Route {
     points: Vec<MissionWaypoint>,
     home: Home,
+    autopilot: Autopilot,
     /// Index of the item being applied.
     item: usize,
     /// The landing item the vehicle is on the ground after, until a take-off.
@@ -342,7 +375,8 @@ impl Route {
                 let (lat, lon, alt) = self.position(item)?;
                 let here = self.here();
                 self.go_to(here.lat_deg, here.lon_deg, alt, 0.0);
-                if (lat, lon) != (here.lat_deg, here.lon_deg) {
+                let in_place = self.autopilot == Autopilot::ArduPilot;
+                if !in_place && (lat, lon) != (here.lat_deg, here.lon_deg) {
                     self.go_to(lat, lon, alt, 0.0);
                 }
             }
@@ -507,6 +541,21 @@ impl Route {
     /// Latitude, longitude and height above home of a positional item.
     fn position(&self, item: &MissionItem) -> Result<(f64, f64, f64), MissionError> {
         let [.., lat, lon, alt] = item.params;
+        // ArduCopter: a waypoint's (or loiter's, or payload place's) altitude 0 is the
+        // current one.
+        let current = self.autopilot == Autopilot::ArduPilot
+            && alt == 0.0
+            && !matches!(item.command, NAV_TAKEOFF | NAV_LAND);
+        let alt = if current {
+            self.here().alt_m
+                + if matches!(item.frame, 0 | 5) {
+                    self.home.amsl_m
+                } else {
+                    0.0
+                }
+        } else {
+            alt
+        };
         let alt_m = match item.frame {
             3 | 6 | 10 | 11 => alt,
             0 | 5 => alt - self.home.amsl_m,

@@ -3,7 +3,7 @@
 //! multirotor cruise speed `mission.hoverSpeed`, its `geoFence` and `rallyPoints`. Format:
 //! QGroundControl's "Plan File Format" (file version 1, mission version 2).
 
-use super::mavlink::{Home, MissionItem, route_of_items};
+use super::mavlink::{Autopilot, Home, MissionItem, route_of_items};
 use super::{Mission, MissionError, MissionSource};
 use crate::plain_words::for_people;
 use serde::Deserialize;
@@ -30,6 +30,8 @@ struct PlanMission {
     hover_speed: Option<f64>,
     #[serde(default)]
     vehicle_type: Option<u32>,
+    #[serde(default)]
+    firmware_type: Option<u32>,
 }
 
 /// MAV_TYPE values of multirotors (quad, coaxial, hexa, octo, tri, dodeca, deca).
@@ -99,7 +101,12 @@ pub fn parse(source: MissionSource<'_>) -> Result<Mission, MissionError> {
     Ok(Mission {
         geofence,
         rally_points,
-        ..route_of_items(&items, home, m.hover_speed.filter(|v| *v > 0.0))?
+        ..route_of_items(
+            &items,
+            home,
+            m.hover_speed.filter(|v| *v > 0.0),
+            Autopilot::of_firmware_type(m.firmware_type),
+        )?
     })
 }
 

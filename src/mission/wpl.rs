@@ -3,7 +3,7 @@
 //! separated). Item 0 is home (its altitude AMSL), as ArduPilot and Mission Planner write it.
 //! Lines starting with `#` are comments, as ArduPilot, pymavlink and MAVSDK read them.
 
-use super::mavlink::{Home, MissionItem, route_of_items};
+use super::mavlink::{Autopilot, Home, MissionItem, route_of_items};
 use super::{Mission, MissionError};
 
 const HEADER: &str = "QGC WPL 110";
@@ -46,7 +46,7 @@ pub fn parse(text: &str) -> Result<Mission, MissionError> {
         lon_deg,
         amsl_m,
     };
-    route_of_items(rest, home, None)
+    route_of_items(rest, home, None, Autopilot::ArduPilot)
 }
 
 /// Line `index` (after the header) as a mission item; its sequence number must be `index`.

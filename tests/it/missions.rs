@@ -87,8 +87,8 @@ fn ardupilot_speed_changes_hold_from_their_waypoint() {
     assert_eq!(r[7].from, Source::Item(10));
 }
 
-/// ArduPilot's NAV_DELAY test: a take-off with its own position climbs over home and flies
-/// there, a waypoint, the 60 s delay hovers at it, then home.
+/// ArduPilot's NAV_DELAY test: the take-off climbs over home (ArduCopter ignores a take-off's
+/// position), a waypoint, the 60 s delay hovers at it, then home.
 #[test]
 fn ardupilot_nav_delay_hovers_at_the_waypoint() {
     let r = route("ardupilot-nav-delay.txt");
@@ -98,7 +98,6 @@ fn ardupilot_nav_delay_hovers_at_the_waypoint() {
         vec![
             (home.0, home.1, 0.0, 0.0, None),
             (home.0, home.1, 20.0, 0.0, None),
-            (-35.362968, 149.165146, 20.0, 0.0, None),
             (-35.362881, 149.165222, 20.0, 60.0, None),
             (home.0, home.1, 20.0, 0.0, None),
             (home.0, home.1, 0.0, 0.0, None),
@@ -298,8 +297,9 @@ fn px4s_delivery_plan_lands_releases_and_flies_on() {
     assert_eq!(r[5].from, Source::Item(3));
 }
 
-/// ArduCopter's payload place (NAV_PAYLOAD_PLACE): to the place at the altitude it came at, down
-/// to a metre above home, the release there, back up, on to the landing.
+/// ArduCopter's payload place (NAV_PAYLOAD_PLACE): the take-off climbs over home, a waypoint,
+/// then to the place at the altitude it came at, down to a metre above home, the release
+/// there, back up, on to the landing.
 #[test]
 fn ardupilots_payload_place_descends_releases_and_climbs_back() {
     let r = route("ardupilot-payload-place.txt");
@@ -310,7 +310,6 @@ fn ardupilots_payload_place_descends_releases_and_climbs_back() {
             (20.0, None, false),
             (20.0, None, false),
             (20.0, None, false),
-            (20.0, None, false),
             (1.0, None, true),
             (20.0, None, false),
             (20.0, None, false),
@@ -318,7 +317,7 @@ fn ardupilots_payload_place_descends_releases_and_climbs_back() {
             (0.0, None, false),
         ]
     );
-    for p in &r[4..=6] {
+    for p in &r[3..=5] {
         assert_eq!((p.lat_deg, p.lon_deg), (-35.363106, 149.165436));
     }
     // ArduPilot's gripper test: take-off to 5 m, a grab (closing on the payload carried), a
@@ -613,19 +612,65 @@ fn a_mission_is_limited_by_its_items_and_its_legs_fly_above_the_ground() {
     assert_eq!(errors[0].detail, "1001 items; at most 1000 are accepted");
     let errors = validate(wpl(65_540)).unwrap_err();
     assert_eq!(errors[0].detail, "65543 items; at most 1000 are accepted");
-    // A waypoint at 0 m after the take-off: the leg to it runs along the ground.
-    let low = "QGC WPL 110\n0\t1\t0\t16\t0\t0\t0\t0\t40\t-80\t300\t1\n\
-               1\t0\t3\t22\t0\t0\t0\t0\t0\t0\t20\t1\n\
-               2\t0\t3\t16\t0\t0\t0\t0\t40.0002\t-80\t0\t1\n\
-               3\t0\t3\t21\t0\t0\t0\t0\t0\t0\t0\t1\n";
-    let errors = validate(low.to_string()).unwrap_err();
+    // A waypoint at 1 m after the take-off: the leg to it runs along the ground.
+    let low = |alt: &str| {
+        format!(
+            "QGC WPL 110\n0\t1\t0\t16\t0\t0\t0\t0\t40\t-80\t300\t1\n\
+             1\t0\t3\t22\t0\t0\t0\t0\t0\t0\t20\t1\n\
+             2\t0\t3\t16\t0\t0\t0\t0\t40.0002\t-80\t{alt}\t1\n\
+             3\t0\t3\t21\t0\t0\t0\t0\t0\t0\t0\t1\n"
+        )
+    };
+    let errors = validate(low("1")).unwrap_err();
     assert_eq!(errors[0].field, "routes[0].mission.items[2]", "{errors:?}");
     assert!(
         errors[0]
             .detail
-            .contains("flies 22 m across at 0.0 m above home"),
+            .contains("flies 22 m across at 1.0 m above home"),
         "{errors:?}"
     );
+    // At 0 m ArduCopter holds the current altitude: the leg flies at the take-off's 20 m.
+    let v = validate(low("0")).unwrap();
+    let z: Vec<f64> = v.scenario.route.points_m().iter().map(|p| p.z).collect();
+    assert_eq!(z, vec![0.0, 20.0, 20.0, 0.0]);
+}
+
+/// ArduCopter's reading (a WPL file, or a plan with `firmwareType` 3): altitude 0 is the
+/// current altitude (`ModeAuto::loc_from_cmd`), in a relative and in an AMSL frame, and a
+/// take-off climbs in place (`do_takeoff`); PX4's plan (`firmwareType` 12) flies altitudes as
+/// given and a take-off to its position.
+#[test]
+fn ardupilot_reads_altitude_0_as_the_current_one_and_takes_off_in_place() {
+    let items = |firmware: u32| {
+        let mut p = plan(json!([
+            [22, 3, [0, 0, 0, null, 40.0005, -80.0, 25]],
+            [16, 3, [0, 0, 0, null, 40.001, -80.0, 0]],
+            [16, 0, [0, 0, 0, null, 40.002, -80.0, 0]],
+            [16, 3, [0, 0, 0, null, 40.003, -80.0, 40]]
+        ]));
+        p["mission"]["firmwareType"] = json!(firmware);
+        parse_plan(&p)
+    };
+    let ardupilot: Vec<(f64, f64)> = items(3)
+        .unwrap()
+        .iter()
+        .map(|p| (p.lat_deg, p.alt_m))
+        .collect();
+    assert_eq!(
+        ardupilot,
+        vec![
+            (40.0, 0.0),
+            (40.0, 25.0),
+            (40.001, 25.0),
+            (40.002, 25.0),
+            (40.003, 40.0)
+        ]
+    );
+    // PX4 reads the same plan literally: an AMSL altitude of 0 lies under home's 300 m, refused
+    // naming the item.
+    let e = items(12).unwrap_err();
+    assert_eq!(e.at, "items[2]", "{e}");
+    assert!(e.detail.contains("below home's 300 m"), "{e}");
 }
 
 /// GeoJSON: a Feature's LineString with heights, per-position speeds and hovers, AMSL heights
