@@ -21,9 +21,9 @@ use crate::sim::{
 };
 use crate::site::SiteCatalog;
 use dto::{
-    AdaptiveRunsReport, AssessmentRequest, AssessmentResponse, ContingencyReport, DecisionDto,
-    DecisionReport, LandingChargeDto, LandingReport, LimitReport, LimitsReport, MeanP05, MeanP95,
-    ModelRef, RiskReport, RouteAssessment, RouteRequest, SegmentReport, Timing,
+    AdaptiveRunsReport, AssessmentRequest, AssessmentResponse, CandidateReport, ContingencyReport,
+    DecisionDto, DecisionReport, LandingChargeDto, LandingReport, LimitReport, LimitsReport,
+    MeanP05, MeanP95, ModelRef, RiskReport, RouteAssessment, RouteRequest, SegmentReport, Timing,
 };
 use std::collections::BTreeMap;
 use std::sync::Arc;
@@ -297,9 +297,12 @@ pub fn assess_validated(
             }
             _ => None,
         };
+        // After the route and its margins: the contingency flight, then the candidates'.
+        let candidates_runs = v.candidate_payloads().len() * v.runs.get();
+        let candidates_at = done_before + v.budget_runs() - candidates_runs;
         let contingency = match &v.contingency {
             Some(c) => {
-                let after = done_before + v.budget_runs() - v.runs.get();
+                let after = candidates_at - v.runs.get();
                 Some(contingency_report(
                     v,
                     c,
@@ -314,6 +317,14 @@ pub fn assess_validated(
         let made = decision.map(|(rule, made)| decision_report(&rule, made));
         let mut report = route_assessment(r, v, &outcome, made, limits, ctx, req.histogram_bins)?;
         report.contingency = contingency;
+        report.candidates = candidate_reports(
+            v,
+            r.decision.as_ref(),
+            &outcome,
+            ctx,
+            &|d| progress(candidates_at + d, total),
+            cancel,
+        )?;
         out.push(report);
     }
     Ok(AssessmentResponse { routes: out })
@@ -526,6 +537,7 @@ fn route_assessment(
         segments: segment_reports(v, &outcome.mc),
         landings: landing_reports(v, &outcome.mc),
         contingency: None,
+        candidates: Vec::new(),
         warnings,
         timing: Timing {
             wall_ms: mc.wall.as_secs_f64() * 1e3,
@@ -649,4 +661,80 @@ fn contingency_report(
         completed_runs: energies.len() as u64,
         energy_kj: (!energies.is_empty()).then(|| mean_p95(energies)),
     })
+}
+
+/// A fleet query's answers: each candidate's risk (and verdict) over the route's own runs
+/// where it carries the route's payload, or over one Monte Carlo per other payload (same seed
+/// and runs), shared by the candidates carrying it.
+fn candidate_reports(
+    v: &ValidRoute,
+    decision: Option<&DecisionDto>,
+    outcome: &RouteOutcome,
+    ctx: &AssessContext,
+    progress: &(dyn Fn(usize) + Sync),
+    cancel: &AtomicBool,
+) -> Result<Vec<CandidateReport>, UseCaseError> {
+    let mut flown: Vec<(f64, MonteCarloResult)> = Vec::new();
+    for (k, payload_kg) in v.candidate_payloads().into_iter().enumerate() {
+        let mut other = v.with_payload_kg(payload_kg);
+        other.contingency = None;
+        other.candidates = Vec::new();
+        let done = k * v.runs.get();
+        let o = run_route(&other, ctx, &|d| progress(done + d), cancel)?;
+        flown.push((payload_kg, o.mc));
+    }
+    v.candidates
+        .iter()
+        .map(|c| {
+            let shared = c.payload_kg == v.scenario.payload_kg;
+            let mc = if shared {
+                &outcome.mc
+            } else {
+                &flown
+                    .iter()
+                    .find(|(p, _)| *p == c.payload_kg)
+                    .expect("flown above")
+                    .1
+            };
+            let energies: Vec<Option<f64>> = mc.runs.iter().map(|r| r.energy_kj).collect();
+            let risks: Vec<f64> = energies
+                .iter()
+                .map(|e| e.map_or(c.profile.max_risk(), |e| c.profile.risk(e)))
+                .collect();
+            let summary = summarise_risk(&risks, v.level)?;
+            let i = &summary.interval;
+            let decision = match decision {
+                Some(d) => {
+                    let rule = d
+                        .rule(c.profile.battery_kj(), c.profile.lambda_kj())
+                        .map_err(|(field, detail)| UseCaseError::invalid(field, detail))?;
+                    let mut made = crate::risk::decide(
+                        &rule,
+                        &energies,
+                        summary.cvar,
+                        (i.cvar_low, i.cvar_high),
+                    );
+                    if let Some(breach) = &v.geofence_breach {
+                        made.verdict = Verdict::NoGo;
+                        made.reason = format!("{breach}; besides, {}", made.reason);
+                    }
+                    Some(decision_report(&rule, made))
+                }
+                None => None,
+            };
+            let completed = mc.completed_energies_kj();
+            Ok(CandidateReport {
+                id: c.id.clone(),
+                payload_kg: c.payload_kg,
+                battery_kj: c.profile.battery_kj(),
+                shares_route_flights: shared,
+                energy_kj_mean: (!completed.is_empty()).then(|| mean(&completed)),
+                risk_mean: summary.mean,
+                var: summary.var,
+                cvar: summary.cvar,
+                cvar_ci95: [i.cvar_low, i.cvar_high],
+                decision,
+            })
+        })
+        .collect()
 }

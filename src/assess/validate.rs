@@ -37,7 +37,20 @@ pub struct ValidRoute {
     pub geofence_breach: Option<String>,
     /// The flight from the route's farthest point to the nearest rally point of its mission.
     pub contingency: Option<Contingency>,
+    /// A fleet query's candidates.
+    pub candidates: Vec<Candidate>,
 }
+
+/// A fleet query's candidate, validated: its risk profile (its battery) and payload.
+#[derive(Debug, Clone)]
+pub struct Candidate {
+    pub id: String,
+    pub profile: RiskProfile,
+    pub payload_kg: f64,
+}
+
+/// Most candidates of one fleet query.
+pub const MAX_CANDIDATES: usize = 50;
 
 /// The contingency figure dispatchers ask for: the flight from the route's point farthest from
 /// home to the nearest rally point (at that point's height, then down), flown with the
@@ -73,6 +86,18 @@ impl ValidRoute {
         Ok(v)
     }
 
+    /// The candidates' payloads other than the route's, each once, in request order: the
+    /// Monte Carlos a fleet query flies besides the route's.
+    pub fn candidate_payloads(&self) -> Vec<f64> {
+        let mut out: Vec<f64> = Vec::new();
+        for c in &self.candidates {
+            if c.payload_kg != self.scenario.payload_kg && !out.contains(&c.payload_kg) {
+                out.push(c.payload_kg);
+            }
+        }
+        out
+    }
+
     /// The runs a what-if scout flies: the largest whole number of chunks within a quarter of
     /// the route's runs (a prefix of chunks is bit for bit the full evaluation's first runs),
     /// `None` when not even one chunk fits: a scout would then save too little to pay for
@@ -95,12 +120,11 @@ impl ValidRoute {
     /// Most runs the route flies: its run budget times its Monte Carlos (its own and every
     /// what-if evaluation), and the scouts' runs. What budgets are checked against.
     pub fn budget_runs(&self) -> usize {
-        // A contingency flight is one more Monte Carlo of the route's runs.
-        let contingency = if self.contingency.is_some() {
-            self.runs.get()
-        } else {
-            0
-        };
+        // A contingency flight is one more Monte Carlo of the route's runs, and so is each
+        // candidate payload other than the route's.
+        let contingency = (usize::from(self.contingency.is_some())
+            + self.candidate_payloads().len())
+            * self.runs.get();
         let Some(plan) = self.what_if else {
             return self.runs.get() + contingency;
         };
@@ -195,6 +219,7 @@ impl FlightSettings {
             warnings: Vec::new(),
             geofence_breach: None,
             contingency: None,
+            candidates: Vec::new(),
         }
     }
 
@@ -386,6 +411,7 @@ pub fn validate_route(
             v.warnings = geometry.warnings;
             v.geofence_breach = geometry.breach.map(|b| b.to_string());
             v.contingency = geometry.contingency;
+            v.candidates = candidates(r, &at, &v)?;
             liftable(&v, &at)?;
             within_duration(v, &at, limits)
         }
@@ -501,6 +527,70 @@ fn search(
         to,
         tolerance,
     })
+}
+
+/// A fleet query's candidates, each checked: its battery (with the route's risk settings), its
+/// decision's reserve against it, its payload against the vehicle.
+fn candidates(
+    r: &RouteRequest,
+    at: &str,
+    v: &ValidRoute,
+) -> Result<Vec<Candidate>, Vec<FieldError>> {
+    if r.candidates.len() > MAX_CANDIDATES {
+        return Err(vec![err(
+            at,
+            "candidates",
+            format!(
+                "{} candidates; at most {MAX_CANDIDATES} are accepted",
+                r.candidates.len()
+            ),
+        )]);
+    }
+    let mut out = Vec::with_capacity(r.candidates.len());
+    let mut errors = Vec::new();
+    for (i, c) in r.candidates.iter().enumerate() {
+        let here = format!("{at}.candidates[{i}]");
+        let payload_kg = c.payload_kg.unwrap_or(v.scenario.payload_kg);
+        let checked = c
+            .battery
+            .usable_kj()
+            .map_err(|(field, detail)| err(&here, field, detail))
+            .and_then(|kj| r.risk.profile(kj).map_err(|e| err(&here, "battery", e)))
+            .and_then(|profile| match &r.decision {
+                Some(d) => d
+                    .rule(profile.battery_kj(), profile.lambda_kj())
+                    .map(|_| profile)
+                    .map_err(|(field, detail)| err(&here, field, detail)),
+                None => Ok(profile),
+            })
+            .and_then(|profile| {
+                if !(payload_kg.is_finite() && (0.0..=50.0).contains(&payload_kg)) {
+                    return Err(err(
+                        &here,
+                        "payload_kg",
+                        format!("{payload_kg} kg must be in [0, 50]"),
+                    ));
+                }
+                v.scenario
+                    .vehicle
+                    .validate(payload_kg)
+                    .map(|()| profile)
+                    .map_err(|e| err(&here, "payload_kg", e))
+            });
+        match checked {
+            Ok(profile) => out.push(Candidate {
+                id: c.id.clone(),
+                profile,
+                payload_kg,
+            }),
+            Err(e) => errors.push(e),
+        }
+    }
+    if errors.is_empty() {
+        Ok(out)
+    } else {
+        Err(errors)
+    }
 }
 
 /// Refuses a route whose vehicle cannot lift a payload set at a waypoint (the route's own

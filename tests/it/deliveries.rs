@@ -325,3 +325,72 @@ fn the_motors_off_power_is_the_one_measured_after_landing() {
         "median {median} W after landing"
     );
 }
+
+/// A fleet query: five packs on one delivery share its simulated flights (the energy is the
+/// same, the risk is recomputed with each battery), so a pack equal to the route's own answers
+/// exactly the route's risk, a bigger pack less, a smaller one more; a candidate with another
+/// payload flies a Monte Carlo of its own, the same as that payload's route with the seed.
+#[test]
+fn a_fleet_query_shares_the_flights_and_answers_each_pack() {
+    let pack = |id: &str, soc: f64| json!({"id": id, "battery": {"capacity_wh": 129.96, "state_of_charge": soc}});
+    let mut delivery = out_and_back(0.5, json!({"ground_wait_s": 30, "payload_kg": 0.0}));
+    delivery["battery"] = json!({"capacity_wh": 129.96, "state_of_charge": 0.8});
+    delivery["decision"] = json!({"risk_limit": 0.5, "reserve_share": 0.25});
+    delivery["candidates"] = json!([
+        pack("same", 0.8),
+        pack("full", 1.0),
+        pack("half", 0.5),
+        pack("low", 0.3),
+        pack("nearly-empty", 0.12),
+        {"id": "heavier", "battery": {"capacity_wh": 129.96, "state_of_charge": 0.8}, "payload_kg": 0.75}
+    ]);
+    let mut heavier = delivery.clone();
+    heavier["payload_kg"] = json!(0.75);
+    heavier.as_object_mut().unwrap().remove("candidates");
+    let out = run(vec![delivery, heavier]);
+    let (r, h) = (&out[0], &out[1]);
+    let c = &r.candidates;
+    assert_eq!(c.len(), 6);
+    let ids: Vec<&str> = c.iter().map(|c| c.id.as_str()).collect();
+    assert_eq!(
+        ids,
+        ["same", "full", "half", "low", "nearly-empty", "heavier"]
+    );
+    for k in &c[..5] {
+        assert!(k.shares_route_flights, "{}", k.id);
+        assert!((k.energy_kj_mean.unwrap() / mean_kj(r) - 1.0).abs() < 1e-12);
+    }
+    // The route's own pack: the route's risk, bit for bit.
+    assert_eq!((c[0].cvar, c[0].cvar_ci95), (r.risk.cvar, r.risk.cvar_ci95));
+    assert_eq!(c[0].decision, r.decision);
+    // More charge, less risk.
+    assert!(c[1].cvar < c[0].cvar && c[0].cvar < c[2].cvar && c[2].cvar < c[3].cvar);
+    let verdict = |k: &flightrisk::assess::dto::CandidateReport| {
+        serde_json::to_value(k.decision.as_ref().unwrap().verdict).unwrap()
+    };
+    assert_eq!(verdict(&c[1]), json!("go"));
+    assert_eq!(verdict(&c[4]), json!("no_go"), "{:?}", c[4]);
+    // Another payload: its own Monte Carlo, the same runs as that route's.
+    assert!(!c[5].shares_route_flights);
+    assert!((c[5].energy_kj_mean.unwrap() / mean_kj(h) - 1.0).abs() < 1e-12);
+    assert_eq!(c[5].cvar, h.risk.cvar);
+    // Bad candidates name their field.
+    let mut bad = out_and_back(0.5, json!({"ground_wait_s": 30}));
+    bad["candidates"] = json!([
+        {"id": "a", "battery": {"capacity_wh": -1, "state_of_charge": 0.5}},
+        {"id": "b", "payload_kg": 60}
+    ]);
+    let req: AssessmentRequest = serde_json::from_value(json!({ "routes": [bad] })).unwrap();
+    let Err(UseCaseError::Invalid(errors)) = assess(&req, &context(), &|_, _| {}) else {
+        panic!("bad candidates were accepted");
+    };
+    let fields: Vec<&str> = errors.iter().map(|e| e.field.as_str()).collect();
+    assert_eq!(
+        fields,
+        [
+            "routes[0].candidates[0].battery.capacity_wh",
+            "routes[0].candidates[1].payload_kg"
+        ],
+        "{errors:?}"
+    );
+}

@@ -85,6 +85,12 @@ pub struct RouteRequest {
     /// Seed of all randomness; the same seed gives the same answer. Default 0.
     #[serde(default, deserialize_with = "whole_number")]
     pub seed: u64,
+    /// A fleet query: candidate packs (or payloads) for this route, each answered with its own
+    /// risk and verdict. Candidates that carry the route's payload share the route's simulated
+    /// flights (their energy is the same; only the risk is recomputed); each other payload
+    /// flies one Monte Carlo of its own. At most 50.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub candidates: Vec<CandidateDto>,
     /// Ask for a go / no-go verdict on this route.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub decision: Option<DecisionDto>,
@@ -433,6 +439,40 @@ pub struct WaypointDto {
     pub ground_wait_s: Option<f64>,
 }
 
+/// A candidate of a fleet query: a pack (its battery) and what it carries.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
+#[serde(deny_unknown_fields)]
+pub struct CandidateDto {
+    pub id: String,
+    /// Its battery; a candidate without one gets the default (369.36 kJ usable).
+    #[serde(default)]
+    pub battery: BatteryDto,
+    /// Payload it carries, kg; default the route's `payload_kg`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[schema(minimum = 0.0, maximum = 50.0)]
+    pub payload_kg: Option<f64>,
+}
+
+/// A candidate's answer.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
+pub struct CandidateReport {
+    pub id: String,
+    pub payload_kg: f64,
+    /// Usable battery energy b, kJ.
+    pub battery_kj: f64,
+    /// Whether its flights are the route's own (same payload): only the risk was recomputed.
+    pub shares_route_flights: bool,
+    /// Mean energy of its completed runs, kJ (the route's, when shared).
+    pub energy_kj_mean: Option<f64>,
+    pub risk_mean: f64,
+    pub var: f64,
+    pub cvar: f64,
+    pub cvar_ci95: [f64; 2],
+    /// The verdict, when the route asked for one (`decision`), with this pack's battery.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub decision: Option<DecisionReport>,
+}
+
 /// The battery, in one of two forms: the usable energy itself (`usable_energy_kj`), or as
 /// operators give it, the pack's capacity with its state of charge at take-off (and optionally
 /// the share of the charge that may be used; the landing reserve is the risk profile's
@@ -687,6 +727,9 @@ pub struct RouteAssessment {
     /// settings and seed: the contingency figure.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub contingency: Option<ContingencyReport>,
+    /// The fleet query's answers, one per candidate in request order.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub candidates: Vec<CandidateReport>,
     pub warnings: Vec<String>,
     pub timing: Timing,
 }
