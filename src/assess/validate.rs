@@ -571,11 +571,18 @@ fn candidates(
                         format!("{payload_kg} kg must be in [0, 50]"),
                     ));
                 }
+                // Named as the route's own payload is: the vehicle's limit, saying who asks.
                 v.scenario
                     .vehicle
                     .validate(payload_kg)
                     .map(|()| profile)
-                    .map_err(|e| err(&here, "payload_kg", e))
+                    .map_err(|e| {
+                        err(
+                            at,
+                            &format!("vehicle.{}", e.field),
+                            format!("with the {payload_kg} kg payload of candidates[{i}]: {e}"),
+                        )
+                    })
             });
         match checked {
             Ok(profile) => out.push(Candidate {

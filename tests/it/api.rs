@@ -1687,6 +1687,11 @@ fn the_documented_ranges_are_what_validation_accepts() {
             ]);
             pointer = pointer.replace("/waypoints/0/", "/waypoints/2/");
         }
+        if pointer.contains("/candidates/") {
+            // One candidate, its battery in the capacity form, complete.
+            req["routes"][0]["candidates"] = json!([{"id": "c",
+                "battery": {"capacity_wh": 100.0, "state_of_charge": 0.9}}]);
+        }
         if pointer.contains("/mission/") {
             // A mission instead of the waypoints.
             req["routes"][0]
