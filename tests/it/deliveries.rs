@@ -394,3 +394,40 @@ fn a_fleet_query_shares_the_flights_and_answers_each_pack() {
         "{errors:?}"
     );
 }
+
+/// The README's dispatcher path: `examples/fleet-dispatch.json` (the drop-off plan, five
+/// packs) answers two sorties, the battery at the drop-off, and a verdict per pack ordered by
+/// charge. Fewer runs than the README's 300; the shape and the ordering do not depend on them.
+#[test]
+fn the_fleet_dispatch_example_answers_per_pack() {
+    let text = std::fs::read_to_string(
+        std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("examples/fleet-dispatch.json"),
+    )
+    .unwrap();
+    let mut req: AssessmentRequest = serde_json::from_str(&text).unwrap();
+    req.routes[0].runs = flightrisk::assess::dto::RunsDto::Fixed(64);
+    let out = assess(&req, &context(), &|_, _| {}).unwrap();
+    let r = &out.routes[0];
+    assert_eq!(r.failed_runs, 0, "{:?}", r.failures);
+    let seg: Vec<(u64, f64)> = r
+        .segments
+        .iter()
+        .map(|s| (s.sortie, s.payload_kg))
+        .collect();
+    assert_eq!(seg, vec![(0, 0.5), (1, 0.0)]);
+    assert_eq!(r.landings.len(), 1);
+    assert_eq!(r.landings[0].ground_wait_s, 30.0);
+    let c = &r.candidates;
+    assert_eq!(c.len(), 5);
+    assert!(c.iter().all(|c| c.shares_route_flights));
+    for w in c.windows(2) {
+        assert!(
+            w[0].battery_kj > w[1].battery_kj && w[0].cvar <= w[1].cvar,
+            "{w:?}"
+        );
+    }
+    let verdict = |k: &flightrisk::assess::dto::CandidateReport| {
+        serde_json::to_value(k.decision.as_ref().unwrap().verdict).unwrap()
+    };
+    assert_eq!(verdict(&c[4]), json!("no_go"));
+}
