@@ -420,9 +420,11 @@ fn the_fleet_dispatch_example_answers_per_pack() {
     let c = &r.candidates;
     assert_eq!(c.len(), 5);
     assert!(c.iter().all(|c| c.shares_route_flights));
+    // Less charge, no less risk (packs past the reserve all sit at the maximum risk,
+    // exp(ln 2) - 1 for each: 1 give or take a rounding).
     for w in c.windows(2) {
         assert!(
-            w[0].battery_kj > w[1].battery_kj && w[0].cvar <= w[1].cvar,
+            w[0].battery_kj > w[1].battery_kj && w[0].cvar <= w[1].cvar + 1e-12,
             "{w:?}"
         );
     }
