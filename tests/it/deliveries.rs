@@ -19,11 +19,7 @@ const RUNS: u64 = 200;
 /// Out 800 m east at 30 m, down onto the drop-off, a minute there, and back: `stop` the drop-off
 /// waypoint's extra fields, `payload_kg` carried from the start.
 fn out_and_back(payload_kg: f64, stop: Value) -> Value {
-    let mut drop_off = json!({"east_m": 800, "north_m": 0, "alt_m": 0});
-    drop_off
-        .as_object_mut()
-        .unwrap()
-        .extend(stop.as_object().unwrap().clone());
+    let drop_off = with(json!({"east_m": 800, "north_m": 0, "alt_m": 0}), stop);
     route(
         payload_kg,
         json!([
@@ -36,6 +32,14 @@ fn out_and_back(payload_kg: f64, stop: Value) -> Value {
             {"east_m": 0, "north_m": 0, "alt_m": 0}
         ]),
     )
+}
+
+/// The waypoint `w` with the fields of `extra` added.
+fn with(mut w: Value, extra: Value) -> Value {
+    w.as_object_mut()
+        .unwrap()
+        .extend(extra.as_object().unwrap().clone());
+    w
 }
 
 fn route(payload_kg: f64, waypoints: Value) -> Value {
@@ -161,10 +165,10 @@ fn a_drop_off_costs_between_empty_and_full_and_its_sorties_add_up() {
 #[test]
 fn a_parcel_lowered_in_a_hover_changes_the_payload_mid_air() {
     let winch = |payload_kg: f64, stop: Value| {
-        let mut w = json!({"east_m": 800, "north_m": 0, "alt_m": 30, "hover_s": 20});
-        w.as_object_mut()
-            .unwrap()
-            .extend(stop.as_object().unwrap().clone());
+        let w = with(
+            json!({"east_m": 800, "north_m": 0, "alt_m": 30, "hover_s": 20}),
+            stop,
+        );
         route(
             payload_kg,
             json!([
@@ -199,13 +203,8 @@ fn a_parcel_lowered_in_a_hover_changes_the_payload_mid_air() {
 /// A landing or payload that cannot be flown is refused naming the waypoint's field.
 #[test]
 fn landings_and_payloads_that_cannot_be_flown_name_their_field() {
-    let wp = |alt: f64, extra: Value| {
-        let mut w = json!({"east_m": 100, "north_m": 0, "alt_m": alt});
-        w.as_object_mut()
-            .unwrap()
-            .extend(extra.as_object().unwrap().clone());
-        w
-    };
+    let wp =
+        |alt: f64, extra: Value| with(json!({"east_m": 100, "north_m": 0, "alt_m": alt}), extra);
     let cases = [
         (
             wp(30.0, json!({"ground_wait_s": 10})),
