@@ -2040,3 +2040,55 @@ async fn a_job_failed_by_the_crash_loop_guard_is_counted() {
     assert!(why.contains("stopped unexpectedly"), "{job}");
     app.stop().await;
 }
+
+/// A fleet query works as a job: the job's result carries each candidate's answer (a candidate
+/// with another payload flying its own runs), the same as the synchronous endpoint's (seeded
+/// runs).
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_fleet_query_runs_as_a_job() {
+    let app = spawn_app(ServerConfig::default(), None).await;
+    let mut body = request(32, 4);
+    body["routes"][0]["decision"] = json!({"risk_limit": 0.5});
+    body["routes"][0]["candidates"] = json!([
+        {"id": "big", "battery": {"usable_energy_kj": 400.0}},
+        {"id": "small", "battery": {"usable_energy_kj": 30.0}},
+        {"id": "heavier", "battery": {"usable_energy_kj": 400.0}, "payload_kg": 0.5}
+    ]);
+    let job = app.post("/v1/assessment-jobs", &body).await;
+    assert_eq!(job.status(), StatusCode::ACCEPTED);
+    let id = job.json::<Value>().await.unwrap()["id"]
+        .as_str()
+        .unwrap()
+        .to_string();
+    let done = app.wait_for(&id, |s| s == "successful", LIVENESS_S).await;
+    assert_eq!(done["status"], "successful", "{done}");
+    assert_eq!(done["progress"], 1.0);
+    let from_job: Value = app
+        .get(&format!("/v1/jobs/{id}/result"))
+        .await
+        .json()
+        .await
+        .unwrap();
+    let c = &from_job["routes"][0]["candidates"];
+    let ids: Vec<&str> = c
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|c| c["id"].as_str().unwrap())
+        .collect();
+    assert_eq!(ids, ["big", "small", "heavier"]);
+    assert_eq!(c[0]["decision"]["verdict"], "go", "{c}");
+    assert_eq!(c[1]["decision"]["verdict"], "no_go", "{c}");
+    assert_eq!(c[2]["shares_route_flights"], false);
+    let direct: Value = app
+        .post("/v1/assessments", &body)
+        .await
+        .json()
+        .await
+        .unwrap();
+    assert_eq!(
+        from_job["routes"][0]["candidates"],
+        direct["routes"][0]["candidates"]
+    );
+    app.stop().await;
+}
