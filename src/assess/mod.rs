@@ -78,7 +78,20 @@ pub fn flight_seconds_flown(out: &AssessmentResponse) -> f64 {
                     .sum()
             });
             let mean_s = r.flight_time_s.as_ref().map_or(0.0, |t| t.mean);
-            r.runs as f64 * mean_s * (1 + evaluations) as f64
+            // A fleet query flies one more Monte Carlo per other payload (about as long), and a
+            // contingency flight its own.
+            let mut payloads: Vec<f64> = Vec::new();
+            for c in r.candidates.iter().filter(|c| !c.shares_route_flights) {
+                if !payloads.contains(&c.payload_kg) {
+                    payloads.push(c.payload_kg);
+                }
+            }
+            let contingency_s = r
+                .contingency
+                .as_ref()
+                .map_or(0.0, |c| r.runs as f64 * c.flight_time_s_mean.unwrap_or(0.0));
+            r.runs as f64 * mean_s * (1 + evaluations + payloads.len() as u64) as f64
+                + contingency_s
         })
         .sum()
 }
@@ -651,7 +664,9 @@ fn contingency_report(
     flight.contingency = None;
     let outcome = run_route(&flight, ctx, progress, cancel)?;
     let energies = outcome.mc.completed_energies_kj();
+    let times = outcome.mc.completed_flight_times_s();
     Ok(ContingencyReport {
+        flight_time_s_mean: (!times.is_empty()).then(|| mean(&times)),
         from: c.from.to_string(),
         rally_index: c.rally_index as u64,
         rally_lat_deg: c.rally.lat_deg,

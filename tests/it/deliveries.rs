@@ -369,6 +369,14 @@ fn a_fleet_query_shares_the_flights_and_answers_each_pack() {
     };
     assert_eq!(verdict(&c[1]), json!("go"));
     assert_eq!(verdict(&c[4]), json!("no_go"), "{:?}", c[4]);
+    // What the request flew, for the server's cost per flight-second: the route's runs and the
+    // heavier candidate's, about as long.
+    let flown =
+        flightrisk::assess::flight_seconds_flown(&flightrisk::assess::dto::AssessmentResponse {
+            routes: vec![r.clone()],
+        });
+    let route_s = RUNS as f64 * r.flight_time_s.as_ref().unwrap().mean;
+    assert!((flown / (2.0 * route_s) - 1.0).abs() < 1e-12, "{flown} s");
     // Another payload: its own Monte Carlo, the same runs as that route's.
     assert!(!c[5].shares_route_flights);
     assert!((c[5].energy_kj_mean.unwrap() / mean_kj(h) - 1.0).abs() < 1e-12);

@@ -749,6 +749,8 @@ pub struct ContingencyReport {
     pub distance_m: f64,
     /// Its energy over the completed runs, kJ; absent when every run failed.
     pub energy_kj: Option<MeanP95>,
+    /// Its mean flight time over the completed runs, s.
+    pub flight_time_s_mean: Option<f64>,
     pub completed_runs: u64,
 }
 
