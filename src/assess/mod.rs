@@ -353,12 +353,17 @@ fn decision_of(
     let rule = d
         .rule(v.profile.battery_kj(), v.profile.lambda_kj())
         .map_err(|(field, detail)| UseCaseError::invalid(field, detail))?;
-    let mut made = verdict_on(&rule, outcome);
+    let made = with_geofence(v, verdict_on(&rule, outcome));
+    Ok((rule, made))
+}
+
+/// `made`, overruled to `no_go` where the route's planned path leaves its geofence.
+fn with_geofence(v: &ValidRoute, mut made: Decision) -> Decision {
     if let Some(breach) = &v.geofence_breach {
         made.verdict = Verdict::NoGo;
         made.reason = format!("{breach}; besides, {}", made.reason);
     }
-    Ok((rule, made))
+    made
 }
 
 /// `rule`'s verdict on a route's runs.
@@ -723,16 +728,15 @@ fn candidate_reports(
                     let rule = d
                         .rule(c.profile.battery_kj(), c.profile.lambda_kj())
                         .map_err(|(field, detail)| UseCaseError::invalid(field, detail))?;
-                    let mut made = crate::risk::decide(
-                        &rule,
-                        &energies,
-                        summary.cvar,
-                        (i.cvar_low, i.cvar_high),
+                    let made = with_geofence(
+                        v,
+                        crate::risk::decide(
+                            &rule,
+                            &energies,
+                            summary.cvar,
+                            (i.cvar_low, i.cvar_high),
+                        ),
                     );
-                    if let Some(breach) = &v.geofence_breach {
-                        made.verdict = Verdict::NoGo;
-                        made.reason = format!("{breach}; besides, {}", made.reason);
-                    }
                     Some(decision_report(&rule, made))
                 }
                 None => None,
