@@ -133,6 +133,15 @@ pub struct ServeArgs {
     /// renews every third of this); another worker or replica then takes it over. Default 30.
     #[arg(long, env = "FLIGHTRISK_LEASE_S")]
     pub lease_s: Option<f64>,
+    /// URL prefixes a job's `callback_url` may lie under, comma-separated (a list in the file),
+    /// e.g. `http://dispatch.internal:8000/hooks/`; plain HTTP only. Default: none (a
+    /// `callback_url` is refused).
+    #[arg(long, env = "FLIGHTRISK_WEBHOOK_ALLOW", value_parser = List::parse)]
+    pub webhook_allow: Option<List>,
+    /// File holding the secret webhooks are signed with (HMAC-SHA256 over the body, at least
+    /// 32 bytes; replicas share it). Needed with `webhook_allow`.
+    #[arg(long, env = "FLIGHTRISK_WEBHOOK_SECRET_FILE")]
+    pub webhook_secret_file: Option<PathBuf>,
     /// Seconds a finished job and its result are kept. Default 604800 (7 days).
     #[arg(long, env = "FLIGHTRISK_JOB_RETENTION_S")]
     pub job_retention_s: Option<u64>,
@@ -202,6 +211,8 @@ pub struct ServerConfig {
     pub shutdown_deadline_s: f64,
     pub lease_s: f64,
     pub job_retention_s: u64,
+    /// Where job webhooks may go, and their signing secret.
+    pub webhooks: crate::jobs::Webhooks,
     pub threads: Option<usize>,
 }
 
@@ -239,6 +250,7 @@ impl Default for ServerConfig {
             shutdown_deadline_s: 30.0,
             lease_s: 30.0,
             job_retention_s: 7 * 24 * 3600,
+            webhooks: crate::jobs::Webhooks::default(),
             threads: None,
         }
     }
@@ -280,6 +292,35 @@ fn read_keys_file(path: &Path) -> Result<Vec<String>, ConfigError> {
         .filter(|l| !l.is_empty() && !l.starts_with('#'))
         .map(String::from)
         .collect())
+}
+
+/// The webhook settings from the allow-list and the secret's file.
+fn webhooks(
+    allow: Option<List>,
+    secret_file: Option<PathBuf>,
+) -> Result<crate::jobs::Webhooks, ConfigError> {
+    let secret = match secret_file {
+        Some(path) => {
+            let text = std::fs::read_to_string(&path).map_err(|source| ConfigError::Read {
+                path: path.display().to_string(),
+                source,
+            })?;
+            Some(
+                crate::jobs::WebhookSecret::from_file_text(&text).map_err(|detail| {
+                    ConfigError::Invalid {
+                        field: "webhook_secret_file",
+                        detail: format!("{}: {detail}", path.display()),
+                    }
+                })?,
+            )
+        }
+        None => None,
+    };
+    let allow = allow.map(|l| l.0).unwrap_or_default();
+    crate::jobs::Webhooks::new(&allow, secret).map_err(|detail| ConfigError::Invalid {
+        field: "webhook_allow",
+        detail,
+    })
 }
 
 /// Longest accepted `request_timeout_s`, `body_timeout_s`, `header_read_timeout_s`,
@@ -351,6 +392,7 @@ impl ServerConfig {
             shutdown_deadline_s: pick!(shutdown_deadline_s),
             lease_s: pick!(lease_s),
             job_retention_s: pick!(job_retention_s),
+            webhooks: webhooks(given!(webhook_allow), given!(webhook_secret_file))?,
             threads: given!(threads),
         };
         c.validate()?;

@@ -49,6 +49,12 @@ pub async fn create_assessment(
     State(state): State<AppState>,
     ApiJson(req): ApiJson<AssessmentRequest>,
 ) -> Result<axum::Json<AssessmentResponse>, ApiError> {
+    if req.callback_url.is_some() {
+        return Err(ApiError::Invalid(vec![FieldError {
+            field: "callback_url".into(),
+            detail: "only a job calls back; this endpoint answers at once (POST the body to /v1/assessment-jobs for a webhook)".into(),
+        }]));
+    }
     let (req, valid) = super::off_runtime(&state, req, validate_request).await?;
     let valid = valid?;
     let runs: usize = valid.iter().map(|v| v.budget_runs()).sum();
@@ -161,5 +167,14 @@ pub async fn create_assessment_job(
         }])
         .into());
     }
-    enqueue(&state, &headers, JobKind::Assessment, &req, Vec::new()).await
+    let callback = req.callback_url.clone();
+    enqueue(
+        &state,
+        &headers,
+        JobKind::Assessment,
+        &req,
+        callback.as_deref(),
+        Vec::new(),
+    )
+    .await
 }

@@ -5,7 +5,7 @@ use super::problem::shared::Unauthorized;
 use super::problem::{ApiError, Problem};
 use crate::assess::dto::AssessmentResponse;
 use crate::jobs::JobError;
-use crate::store::{Insert, JobKind, JobRecord, JobStatus, NewJob};
+use crate::store::{CallbackRecord, CallbackStatus, Insert, JobKind, JobRecord, JobStatus, NewJob};
 use axum::extract::rejection::PathRejection;
 use axum::extract::{Path, Query, State};
 use axum::http::{HeaderMap, HeaderValue, StatusCode, header};
@@ -84,7 +84,95 @@ pub struct JobStatusDto {
     /// Why it failed, when it did.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub error: Option<JobErrorDto>,
+    /// The job's webhook, when it was given a `callback_url`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub callback: Option<CallbackDto>,
     pub links: JobLinks,
+}
+
+/// How a job's webhook stands: `pending` until a POST is answered with a 2xx (tried once the
+/// job is final, then with backoff: 5 s, tripling, at most 1 h apart, 12 attempts),
+/// `delivered`, or `failed` (given up; `last_error` says why).
+#[derive(Debug, Clone, Serialize, Deserialize, ToSchema)]
+pub struct CallbackDto {
+    pub url: String,
+    pub status: CallbackState,
+    /// POSTs made so far.
+    pub attempts: i64,
+    /// RFC 3339, UTC.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub last_attempt_at: Option<String>,
+    /// What went wrong with the last attempt (`HTTP 503`, `cannot connect ...`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub last_error: Option<String>,
+    /// When the next attempt is due, while pending after a failed one.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub next_attempt_at: Option<String>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub delivered_at: Option<String>,
+}
+
+// The wire form of the store's `CallbackStatus`.
+/// Where a webhook's delivery stands.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, ToSchema)]
+#[serde(rename_all = "snake_case")]
+#[schema(as = CallbackStatus)]
+pub enum CallbackState {
+    Pending,
+    Delivered,
+    Failed,
+}
+
+impl From<&CallbackRecord> for CallbackDto {
+    fn from(c: &CallbackRecord) -> Self {
+        let status = match c.status {
+            CallbackStatus::Pending => CallbackState::Pending,
+            CallbackStatus::Delivered => CallbackState::Delivered,
+            CallbackStatus::Failed => CallbackState::Failed,
+        };
+        let retrying = c.status == CallbackStatus::Pending && c.attempts > 0;
+        Self {
+            url: c.url.clone(),
+            status,
+            attempts: c.attempts,
+            last_attempt_at: c.last_attempt_at_ms.map(rfc3339),
+            last_error: c.last_error.clone(),
+            next_attempt_at: retrying.then(|| rfc3339(c.next_attempt_at_ms)),
+            delivered_at: c.delivered_at_ms.map(rfc3339),
+        }
+    }
+}
+
+/// The body of a job's webhook, POSTed once the job is final. Headers: `Flightrisk-Event:
+/// job.finished`; `Flightrisk-Delivery`, the job's id, the same on every attempt (deduplicate
+/// on it: delivery is at least once); `Flightrisk-Signature-256: sha256=` and the hex
+/// HMAC-SHA256 of the body's bytes under the server's webhook secret.
+#[derive(Debug, Clone, Serialize, Deserialize, ToSchema)]
+#[schema(example = json!({
+    "event": "job.finished",
+    "job": {
+        "id": "6f1c0d1e8a0b4c6e9d2f3a4b5c6d7e8f", "kind": "assessment", "status": "successful",
+        "progress": 1.0, "created_at": "2026-12-13T16:00:00.000Z",
+        "started_at": "2026-12-13T16:00:00.120Z", "finished_at": "2026-12-13T16:00:00.480Z",
+        "attempts": 1,
+        "links": {"self": "/v1/jobs/6f1c0d1e8a0b4c6e9d2f3a4b5c6d7e8f",
+                  "result": "/v1/jobs/6f1c0d1e8a0b4c6e9d2f3a4b5c6d7e8f/result"}
+    }
+}))]
+pub struct WebhookEvent {
+    /// `job.finished`.
+    pub event: String,
+    /// The job's status as `GET /v1/jobs/{id}` gives it (without `callback`).
+    pub job: JobStatusDto,
+}
+
+/// Writes a finished job's webhook body.
+pub fn webhook_body(job: &JobRecord) -> String {
+    let event = WebhookEvent {
+        event: "job.finished".into(),
+        job: stored_status(job, job.progress, None),
+    };
+    serde_json::to_string(&event).unwrap_or_default()
 }
 
 /// Related resources.
@@ -170,12 +258,29 @@ fn rfc3339(ms: i64) -> String {
     humantime::format_rfc3339_millis(t).to_string()
 }
 
-/// The status body of a stored job (live progress where it runs in this process).
-pub fn job_status(state: &AppState, job: &JobRecord) -> JobStatusDto {
+/// The status body of a stored job (live progress where it runs in this process) with its
+/// webhook.
+pub fn job_status(
+    state: &AppState,
+    job: &JobRecord,
+    callback: Option<&CallbackRecord>,
+) -> JobStatusDto {
     let progress = match job.status {
         JobStatus::Running => state.runner.live_progress(&job.id).unwrap_or(job.progress),
-        JobStatus::Successful => 1.0,
         _ => job.progress,
+    };
+    stored_status(job, progress, callback)
+}
+
+fn stored_status(
+    job: &JobRecord,
+    progress: f64,
+    callback: Option<&CallbackRecord>,
+) -> JobStatusDto {
+    let progress = if job.status == JobStatus::Successful {
+        1.0
+    } else {
+        progress
     };
     JobStatusDto {
         id: job.id.clone(),
@@ -187,6 +292,7 @@ pub fn job_status(state: &AppState, job: &JobRecord) -> JobStatusDto {
         finished_at: job.finished_at_ms.map(rfc3339),
         attempts: job.attempts,
         error: job.error.as_deref().map(public_error),
+        callback: callback.map(CallbackDto::from),
         links: JobLinks {
             self_: format!("/v1/jobs/{}", job.id),
             result: format!("/v1/jobs/{}/result", job.id),
@@ -194,15 +300,25 @@ pub fn job_status(state: &AppState, job: &JobRecord) -> JobStatusDto {
     }
 }
 
-/// Stores a validated request as a job of `kind` (with its chunks) and answers 202 with
-/// `Location`, or, for a retry with the same `Idempotency-Key` and body, 200 with the first job.
+/// Stores a validated request as a job of `kind` (with its chunks and its webhook) and answers
+/// 202 with `Location`, or, for a retry with the same `Idempotency-Key` and body, 200 with the
+/// first job.
 pub(super) async fn enqueue<T: Serialize>(
     state: &AppState,
     headers: &HeaderMap,
     kind: JobKind,
     req: &T,
+    callback_url: Option<&str>,
     chunks: Vec<std::ops::Range<usize>>,
 ) -> Result<Response, ApiError> {
+    if let Some(url) = callback_url {
+        state.config.webhooks.check(url).map_err(|detail| {
+            ApiError::Invalid(vec![crate::assess::FieldError {
+                field: "callback_url".into(),
+                detail,
+            }])
+        })?;
+    }
     let key = match headers.get("idempotency-key") {
         Some(v) => Some(
             v.to_str()
@@ -231,6 +347,7 @@ pub(super) async fn enqueue<T: Serialize>(
             idempotency_key: key,
             max_waiting: max_queued,
             chunks,
+            callback_url: callback_url.map(str::to_owned),
         })
         .await?;
     let (job, status) = match outcome {
@@ -249,11 +366,18 @@ pub(super) async fn enqueue<T: Serialize>(
         }
     };
     let location = format!("/v1/jobs/{}", job.id);
-    let mut resp = (status, axum::Json(job_status(state, &job))).into_response();
+    let callback = callback_of(state, &job.id).await?;
+    let body = job_status(state, &job, callback.as_ref());
+    let mut resp = (status, axum::Json(body)).into_response();
     if let Ok(v) = HeaderValue::from_str(&location) {
         resp.headers_mut().insert(header::LOCATION, v);
     }
     Ok(resp)
+}
+
+/// The webhook of job `id`, if it has one.
+async fn callback_of(state: &AppState, id: &str) -> Result<Option<CallbackRecord>, ApiError> {
+    Ok(state.store.callbacks(vec![id.to_owned()]).await?.pop())
 }
 
 async fn load(state: &AppState, id: String) -> Result<JobRecord, ApiError> {
@@ -283,7 +407,8 @@ pub async fn get_job(
 ) -> Result<axum::Json<JobStatusDto>, ApiError> {
     let id = job_id(id)?;
     let job = load(&state, id).await?;
-    Ok(axum::Json(job_status(&state, &job)))
+    let callback = callback_of(&state, &job.id).await?;
+    Ok(axum::Json(job_status(&state, &job, callback.as_ref())))
 }
 
 /// The body of a successful job: what `POST /v1/assessments` returns for an assessment job,
@@ -518,13 +643,15 @@ pub async fn delete_job(
         .await?
         .ok_or_else(|| ApiError::NotFound(format!("no job '{id}'")))?;
     state.runner.cancel(&id);
+    state.runner.webhook_due();
     if after.status != JobStatus::Dismissed {
         return Err(ApiError::Conflict(format!(
             "job {id} finished as {} before it could be cancelled",
             after.status.as_str()
         )));
     }
-    Ok(axum::Json(job_status(&state, &after)))
+    let callback = callback_of(&state, &id).await?;
+    Ok(axum::Json(job_status(&state, &after, callback.as_ref())))
 }
 
 /// Jobs, newest first, optionally of one kind or in one state.
@@ -581,8 +708,16 @@ pub async fn list_jobs(
             offset + jobs.len()
         )
     });
+    let callbacks = state
+        .store
+        .callbacks(jobs.iter().map(|j| j.id.clone()).collect())
+        .await?;
+    let callback = |id: &str| callbacks.iter().find(|c| c.job_id == id);
     Ok(axum::Json(JobList {
-        jobs: jobs.iter().map(|j| job_status(&state, j)).collect(),
+        jobs: jobs
+            .iter()
+            .map(|j| job_status(&state, j, callback(&j.id)))
+            .collect(),
         total,
         limit,
         offset,

@@ -301,6 +301,10 @@ pub async fn start(
     let workers = runner.spawn_workers(config.job_workers);
     let leases = runner.spawn_lease_keeper();
     let retention = runner.spawn_retention(config.job_retention_s);
+    let webhooks = runner.spawn_webhooks(
+        Arc::new(config.webhooks.clone()),
+        Arc::new(jobs::webhook_body),
+    );
     let keys = ApiKeys::new(&config.api_keys);
     let bind = config.effective_bind();
     if !keys.is_enabled() {
@@ -345,6 +349,9 @@ pub async fn start(
         runner.shutdown(workers).await;
         retention.abort();
         leases.abort();
+        if let Some(w) = webhooks {
+            w.abort();
+        }
         Ok(())
     });
     Ok(Server {

@@ -14,8 +14,9 @@ use utoipa::openapi::security::{Http, HttpAuthScheme, SecurityScheme};
         license(name = "MIT", identifier = "MIT")
     ),
     servers((url = "http://127.0.0.1:8080", description = "`flightrisk serve` on its default address")),
-    // The query parameters' enums, which no body references.
-    components(schemas(super::jobs::JobKindDto, super::jobs::ResultFormat)),
+    // The query parameters' enums, which no body references, and the webhook's body, which
+    // only the operations' `callbacks` (added in `document`) reference.
+    components(schemas(super::jobs::JobKindDto, super::jobs::ResultFormat, super::jobs::WebhookEvent)),
     modifiers(&BearerAuth),
     tags(
         (name = "assessments", description = "Synchronous risk assessment of routes"),
@@ -47,7 +48,39 @@ pub fn document() -> serde_json::Value {
     let mut doc = serde_json::to_value(super::routes().into_openapi())
         .expect("the OpenAPI document serialises");
     unwrap_single_one_of(&mut doc);
+    add_webhook_callbacks(&mut doc);
     doc
+}
+
+/// The POSTs that create jobs (each takes a `callback_url`), and what the server POSTs there.
+const JOB_CREATING: [&str; 3] = ["/v1/assessment-jobs", "/v1/sweeps", "/v1/sites"];
+
+/// Each job-creating operation's `callbacks`: the webhook POSTed to the request's
+/// `callback_url` once the job is final (utoipa derives no callbacks).
+fn add_webhook_callbacks(doc: &mut serde_json::Value) {
+    let header = |name: &str, description: &str| {
+        serde_json::json!({"name": name, "in": "header", "required": true,
+                           "description": description, "schema": {"type": "string"}})
+    };
+    let webhook = serde_json::json!({
+        "{$request.body#/callback_url}": {"post": {
+            "summary": "The job is final (successful, failed or dismissed)",
+            "description": "POSTed once the job is final; retried with backoff (5 s, tripling, at most 1 h apart, 12 attempts) until answered with a 2xx. Delivery is at least once: deduplicate on `Flightrisk-Delivery`. Verify `Flightrisk-Signature-256` against the raw body before trusting it. Redirects are not followed.",
+            "parameters": [
+                header("Flightrisk-Event", "`job.finished`"),
+                header("Flightrisk-Delivery", "The job's id; the same on every attempt"),
+                header("Flightrisk-Signature-256", "`sha256=` and the hex HMAC-SHA256 of the body's bytes under the server's webhook secret"),
+            ],
+            "requestBody": {"required": true, "content": {"application/json": {
+                "schema": {"$ref": "#/components/schemas/WebhookEvent"}}}},
+            "responses": {"2XX": {"description": "Delivered; any other answer is retried"}}
+        }}
+    });
+    for path in JOB_CREATING {
+        if let Some(op) = doc.pointer_mut(&format!("/paths/{}/post", path.replace('/', "~1"))) {
+            op["callbacks"] = serde_json::json!({ "jobFinished": webhook.clone() });
+        }
+    }
 }
 
 fn unwrap_single_one_of(v: &mut serde_json::Value) {

@@ -416,7 +416,16 @@ pub async fn create_site(
                 .into(),
         ));
     }
-    enqueue(&state, &headers, JobKind::SiteBuild, &req, Vec::new()).await
+    let callback = req.callback_url.as_deref();
+    enqueue(
+        &state,
+        &headers,
+        JobKind::SiteBuild,
+        &req,
+        callback,
+        Vec::new(),
+    )
+    .await
 }
 
 #[cfg(test)]

@@ -54,5 +54,14 @@ pub async fn create_sweep(
             ),
         }]));
     }
-    enqueue(&state, &headers, JobKind::Sweep, &req, chunk_ranges(goals)).await
+    let callback = req.callback_url.as_deref();
+    enqueue(
+        &state,
+        &headers,
+        JobKind::Sweep,
+        &req,
+        callback,
+        chunk_ranges(goals),
+    )
+    .await
 }

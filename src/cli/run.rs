@@ -79,6 +79,7 @@ fn assess_request(args: &AssessArgs) -> Result<AssessmentRequest> {
             .context("a request of defaults")?,
         (None, None) => bail!("give a request file, a mission file, or both"),
     };
+    ignore_callback(req.callback_url.take());
     for r in &mut req.routes {
         if let Some(m) = &mission {
             r.waypoints.clear();
@@ -88,6 +89,14 @@ fn assess_request(args: &AssessArgs) -> Result<AssessmentRequest> {
         r.seed = args.seed.unwrap_or(r.seed);
     }
     Ok(req)
+}
+
+/// A job body's `callback_url` read here: the command line answers at once, so nothing calls
+/// back; said, not refused (a job's body runs here as it is).
+fn ignore_callback(url: Option<String>) {
+    if let Some(url) = url {
+        eprintln!("callback_url {url} ignored: the command line prints the answer itself");
+    }
 }
 
 /// A mission file as a request's mission, its format from `format` or its extension.
@@ -159,9 +168,10 @@ pub fn assess(paths: &Paths, args: &AssessArgs) -> Result<()> {
 
 /// `flightrisk sweep`: the result JSON, the PNG map and, on geo-referenced sites, GeoJSON.
 pub fn sweep(paths: &Paths, args: &SweepArgs) -> Result<()> {
-    let req: crate::sweep::SweepRequest =
+    let mut req: crate::sweep::SweepRequest =
         crate::strict_json::parse(read_input(&args.request)?.as_bytes())
             .with_context(|| format!("reading the sweep request {}", args.request.display()))?;
+    ignore_callback(req.callback_url.take());
     let ctx = paths.context(Limits::default())?;
     let bar = progress_bar(req.goals as u64);
     let progress = |done: usize, total: usize| {

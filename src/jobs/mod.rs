@@ -11,10 +11,12 @@
 mod engine;
 mod site_build;
 mod sweep;
+mod webhooks;
 
 pub use engine::{CancelOnDrop, Engine, Lane, Progress};
 pub use site_build::SiteBuilds;
 pub use sweep::chunk_ranges;
+pub use webhooks::{HttpUrl, RenderWebhook, WebhookSecret, Webhooks};
 
 use crate::assess::dto::AssessmentRequest;
 use crate::error::UseCaseError;
@@ -75,6 +77,8 @@ pub struct JobRunner {
     /// Wake a general worker, and a site-build worker.
     notify: Notify,
     notify_builds: Notify,
+    /// Wake the webhook deliverer.
+    notify_webhooks: Notify,
     live: Mutex<HashMap<String, Live>>,
     /// The last [`sweep::PLANS_KEPT`] sweeps' plans, by job id.
     sweep_plans: Mutex<Vec<(String, Arc<sweep::LoadedSweep>)>>,
@@ -100,6 +104,7 @@ impl JobRunner {
             engine,
             notify: Notify::new(),
             notify_builds: Notify::new(),
+            notify_webhooks: Notify::new(),
             live: Mutex::new(HashMap::new()),
             sweep_plans: Mutex::new(Vec::new()),
             site_builds,
@@ -267,6 +272,7 @@ impl JobRunner {
             tracing::error!(error = %e, "cannot record the job's outcome");
         }
         self.untrack(&job.id);
+        self.webhook_due();
     }
 
     /// Stores the outcome of a job this process holds, waiting out a store outage.

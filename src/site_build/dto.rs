@@ -43,6 +43,12 @@ pub struct SiteBuildRequest {
     /// gate): to try the path, not to fly on. Default false.
     #[serde(default)]
     pub tiny: bool,
+    /// Where to POST this job's status once it is final (successful, failed or dismissed),
+    /// signed with the server's secret (`Flightrisk-Signature-256`); it must lie under one of
+    /// the server's `webhook_allow` prefixes (plain `http://`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[schema(max_length = 2048, format = "uri")]
+    pub callback_url: Option<String>,
 }
 
 fn default_directions() -> usize {

@@ -18,7 +18,8 @@ pub mod postgres;
 pub mod sqlite;
 
 pub use model::{
-    ChunkClaim, ChunkProgress, ChunkStatus, Insert, JobKind, JobRecord, JobStatus, KindFilter,
+    CallbackAttempt, CallbackRecord, CallbackStatus, ChunkClaim, ChunkProgress, ChunkStatus,
+    Insert, JobKind, JobRecord, JobStatus, KindFilter,
 };
 pub use postgres::{PgStore, PoolSettings};
 pub use sqlite::SqliteStore;
@@ -92,6 +93,8 @@ pub struct NewJob {
     pub max_waiting: usize,
     /// The items of each chunk, if the job is split (a sweep's goals).
     pub chunks: Vec<Range<usize>>,
+    /// Where to POST the job's webhook once it is final.
+    pub callback_url: Option<String>,
 }
 
 /// Where the jobs live: `--db` is a file path (SQLite) or a `postgres://` URL.
@@ -216,16 +219,9 @@ impl JobStore {
         }
     }
 
-    /// Stores a new accepted job with its chunks, or resolves its idempotency key.
+    /// Stores a new accepted job with its chunks and webhook, or resolves its idempotency key.
     pub async fn insert(&self, job: NewJob) -> Result<Insert, StoreError> {
-        on_backend!(self, |s| s.insert_chunked(
-            &job.id,
-            job.kind,
-            &job.request,
-            job.idempotency_key.as_deref(),
-            job.max_waiting,
-            &job.chunks
-        ))
+        on_backend!(self, |s| s.insert(&job))
     }
 
     pub async fn get(&self, id: &str) -> Result<Option<JobRecord>, StoreError> {
@@ -378,7 +374,33 @@ impl JobStore {
         on_backend!(self, |s| s.chunk_done_by(&job_id))
     }
 
-    /// Number of jobs in each status, every status listed (0 where none).
+    /// The webhooks of the jobs `ids` (those that have one).
+    pub async fn callbacks(&self, ids: Vec<String>) -> Result<Vec<CallbackRecord>, StoreError> {
+        on_backend!(self, |s| s.callbacks(&ids))
+    }
+
+    /// Claims the webhook due soonest for `owner` (see [`SqliteStore::claim_callback`]).
+    pub async fn claim_callback(
+        &self,
+        owner: &str,
+        lease_ms: i64,
+    ) -> Result<Option<(CallbackRecord, JobRecord)>, StoreError> {
+        let owner = owner.to_owned();
+        on_backend!(self, |s| s.claim_callback(&owner, lease_ms))
+    }
+
+    /// Records `owner`'s attempt at job `job_id`'s webhook; false when another holds it now.
+    pub async fn record_callback_attempt(
+        &self,
+        job_id: &str,
+        owner: &str,
+        attempt: CallbackAttempt,
+    ) -> Result<bool, StoreError> {
+        let (job_id, owner) = (job_id.to_owned(), owner.to_owned());
+        on_backend!(self, |s| s
+            .record_callback_attempt(&job_id, &owner, &attempt))
+    }
+
     /// Jobs of every kind in every status, zeros included.
     pub async fn count_by_kind_and_status(
         &self,

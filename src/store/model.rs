@@ -169,6 +169,50 @@ impl Insert {
     }
 }
 
+/// Where a job's webhook (its `callback_url`) stands.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum CallbackStatus {
+    /// Not delivered yet: due once the job is final, then after each failed attempt's backoff.
+    Pending,
+    /// A POST was answered with a 2xx.
+    Delivered,
+    /// Given up: every attempt failed, or the URL is no longer allowed.
+    Failed,
+}
+
+stored_names!(CallbackStatus { Pending => "pending", Delivered => "delivered", Failed => "failed" });
+
+/// One job's webhook: where it goes and how its delivery went.
+#[derive(Debug, Clone, PartialEq)]
+pub struct CallbackRecord {
+    pub job_id: String,
+    pub url: String,
+    pub status: CallbackStatus,
+    /// POSTs tried and answered (or failed) so far; one cut short by a crash is not counted.
+    pub attempts: i64,
+    /// When the next attempt is due (once the job is final), ms since the epoch.
+    pub next_attempt_at_ms: i64,
+    pub last_attempt_at_ms: Option<i64>,
+    /// What went wrong with the last attempt (`HTTP 503`, `connection refused`).
+    pub last_error: Option<String>,
+    pub delivered_at_ms: Option<i64>,
+}
+
+/// How one delivery attempt ended, as the store records it.
+#[derive(Debug, Clone, PartialEq)]
+pub enum CallbackAttempt {
+    Delivered,
+    /// Failed; tried again `retry_in_ms` from now.
+    Retry {
+        error: String,
+        retry_in_ms: i64,
+    },
+    /// Failed for good.
+    GiveUp {
+        error: String,
+    },
+}
+
 /// A chunk a worker holds.
 #[derive(Debug, Clone, PartialEq)]
 pub struct ChunkClaim {
@@ -211,6 +255,7 @@ mod tests {
         round_trips!(JobKind);
         round_trips!(JobStatus);
         round_trips!(ChunkStatus);
+        round_trips!(CallbackStatus);
         assert_eq!(JobStatus::ALL.len(), 5);
         assert!(JobStatus::FINAL.iter().all(|s| s.is_final()));
         assert!(!JobStatus::Running.is_final() && !JobStatus::Accepted.is_final());

@@ -15,12 +15,12 @@
 //! Times are taken from the database's clock, so leases mean the same on every replica
 //! whatever their clocks say.
 
+use super::model::{CallbackAttempt, CallbackRecord, CallbackStatus};
 use super::model::{
     ChunkClaim, ChunkProgress, ChunkStatus, Insert, JobKind, JobRecord, JobStatus, KindFilter,
 };
-use super::{LOST_ERROR, MAX_LOST_ATTEMPTS, StoreError, sha256_hex};
+use super::{LOST_ERROR, MAX_LOST_ATTEMPTS, NewJob, StoreError, sha256_hex};
 use deadpool_postgres::{Manager, ManagerConfig, Pool, RecyclingMethod, Runtime};
-use std::ops::Range;
 use std::time::Duration;
 use tokio_postgres::types::{FromSql, IsNull, ToSql, Type, to_sql_checked};
 use tokio_postgres::{NoTls, Row};
@@ -81,7 +81,7 @@ macro_rules! pg_by_stored_name {
     )+};
 }
 
-pg_by_stored_name!(JobKind, JobStatus, ChunkStatus);
+pg_by_stored_name!(JobKind, JobStatus, ChunkStatus, CallbackStatus);
 
 impl From<tokio_postgres::Error> for StoreError {
     /// Lost connections, a server shutting down, timeouts and serialisation conflicts are
@@ -142,6 +142,22 @@ fn row_to_job(r: &Row) -> Result<JobRecord, StoreError> {
         error: r.try_get(11)?,
         attempts: r.try_get(12)?,
         lease_owner: r.try_get(13)?,
+    })
+}
+
+const CALLBACK_COLUMNS: &str = "job_id, url, status, attempts, next_attempt_at_ms, \
+                                last_attempt_at_ms, last_error, delivered_at_ms";
+
+fn row_to_callback(r: &Row) -> Result<CallbackRecord, StoreError> {
+    Ok(CallbackRecord {
+        job_id: r.try_get(0)?,
+        url: r.try_get(1)?,
+        status: r.try_get(2)?,
+        attempts: r.try_get(3)?,
+        next_attempt_at_ms: r.try_get(4)?,
+        last_attempt_at_ms: r.try_get(5)?,
+        last_error: r.try_get(6)?,
+        delivered_at_ms: r.try_get(7)?,
     })
 }
 
@@ -230,18 +246,20 @@ impl PgStore {
         Ok(self.pool.get().await?)
     }
 
-    /// Stores a new accepted job with its chunks unless `max_waiting` jobs of its kind already
-    /// wait, or
-    /// resolves its idempotency key.
-    pub async fn insert_chunked(
-        &self,
-        id: &str,
-        kind: JobKind,
-        request: &str,
-        idempotency_key: Option<&str>,
-        max_waiting: usize,
-        chunks: &[Range<usize>],
-    ) -> Result<Insert, StoreError> {
+    /// As [`SqliteStore::insert`](super::SqliteStore::insert): the job, its chunks and its
+    /// webhook in one transaction.
+    pub async fn insert(&self, job: &NewJob) -> Result<Insert, StoreError> {
+        let NewJob {
+            id,
+            kind,
+            request,
+            idempotency_key,
+            max_waiting,
+            chunks,
+            callback_url,
+        } = job;
+        let (kind, max_waiting, idempotency_key) =
+            (*kind, *max_waiting, idempotency_key.as_deref());
         let sha = sha256_hex(request.as_bytes());
         let mut conn = self.conn().await?;
         let tx = conn.transaction().await?;
@@ -297,6 +315,13 @@ impl PgStore {
                  FROM UNNEST($2::bigint[], $3::bigint[])
                       WITH ORDINALITY AS c (item_start, item_end, ord)",
                 &[&id, &starts, &ends, &ChunkStatus::Pending],
+            )
+            .await?;
+        }
+        if let Some(url) = callback_url {
+            tx.execute(
+                "INSERT INTO job_callbacks (job_id, url, status) VALUES ($1, $2, $3)",
+                &[&id, &url, &CallbackStatus::Pending],
             )
             .await?;
         }
@@ -514,7 +539,8 @@ impl PgStore {
         Ok(())
     }
 
-    /// Deletes final jobs that finished before `cutoff_ms` (their chunks go with them).
+    /// Deletes final jobs that finished before `cutoff_ms` (their chunks and webhooks go with
+    /// them).
     pub async fn purge_finished_before(&self, cutoff_ms: i64) -> Result<usize, StoreError> {
         let conn = self.conn().await?;
         let [successful, failed, dismissed] = JobStatus::FINAL;
@@ -524,6 +550,105 @@ impl PgStore {
                 &[&successful, &failed, &dismissed, &cutoff_ms],
             )
             .await? as usize)
+    }
+
+    /// The webhooks of the jobs `ids` (those that have one).
+    pub async fn callbacks(&self, ids: &[String]) -> Result<Vec<CallbackRecord>, StoreError> {
+        let conn = self.conn().await?;
+        let rows = conn
+            .query(
+                &format!("SELECT {CALLBACK_COLUMNS} FROM job_callbacks WHERE job_id = ANY($1)"),
+                &[&ids],
+            )
+            .await?;
+        rows.iter().map(row_to_callback).collect()
+    }
+
+    /// As [`SqliteStore::claim_callback`](super::SqliteStore::claim_callback), the row picked
+    /// with `SKIP LOCKED`.
+    pub async fn claim_callback(
+        &self,
+        owner: &str,
+        lease_ms: i64,
+    ) -> Result<Option<(CallbackRecord, JobRecord)>, StoreError> {
+        let mut conn = self.conn().await?;
+        let tx = conn.transaction().await?;
+        let [successful, failed, dismissed] = JobStatus::FINAL;
+        let claimed = tx
+            .query_opt(
+                &format!(
+                    "UPDATE job_callbacks SET lease_owner = $1, lease_until_ms = {NOW_MS} + $2
+                     WHERE job_id = (
+                        SELECT c.job_id FROM job_callbacks c JOIN jobs j ON j.id = c.job_id
+                        WHERE c.status = $3 AND c.next_attempt_at_ms <= {NOW_MS}
+                          AND (c.lease_until_ms IS NULL OR c.lease_until_ms < {NOW_MS})
+                          AND j.status IN ($4, $5, $6)
+                        ORDER BY c.next_attempt_at_ms, c.job_id LIMIT 1
+                        FOR UPDATE OF c SKIP LOCKED)
+                     RETURNING {CALLBACK_COLUMNS}"
+                ),
+                &[
+                    &owner,
+                    &lease_ms,
+                    &CallbackStatus::Pending,
+                    &successful,
+                    &failed,
+                    &dismissed,
+                ],
+            )
+            .await?;
+        let Some(row) = claimed else {
+            return Ok(None);
+        };
+        let callback = row_to_callback(&row)?;
+        let job = tx
+            .query_one(
+                &format!("SELECT {COLUMNS} FROM jobs WHERE id = $1"),
+                &[&callback.job_id],
+            )
+            .await?;
+        let job = row_to_job(&job)?;
+        tx.commit().await?;
+        Ok(Some((callback, job)))
+    }
+
+    /// As [`SqliteStore::record_callback_attempt`](super::SqliteStore::record_callback_attempt).
+    pub async fn record_callback_attempt(
+        &self,
+        job_id: &str,
+        owner: &str,
+        attempt: &CallbackAttempt,
+    ) -> Result<bool, StoreError> {
+        let (status, error, retry_in_ms, delivered) = match attempt {
+            CallbackAttempt::Delivered => (CallbackStatus::Delivered, None, 0i64, true),
+            CallbackAttempt::Retry { error, retry_in_ms } => {
+                (CallbackStatus::Pending, Some(error), *retry_in_ms, false)
+            }
+            CallbackAttempt::GiveUp { error } => (CallbackStatus::Failed, Some(error), 0, false),
+        };
+        let conn = self.conn().await?;
+        Ok(conn
+            .execute(
+                &format!(
+                    "UPDATE job_callbacks SET status = $3, attempts = attempts + 1,
+                            last_attempt_at_ms = {NOW_MS}, last_error = $4,
+                            next_attempt_at_ms = {NOW_MS} + $5,
+                            delivered_at_ms = CASE WHEN $6 THEN {NOW_MS} END,
+                            lease_owner = NULL, lease_until_ms = NULL
+                     WHERE job_id = $1 AND lease_owner = $2 AND status = $7"
+                ),
+                &[
+                    &job_id,
+                    &owner,
+                    &status,
+                    &error,
+                    &retry_in_ms,
+                    &delivered,
+                    &CallbackStatus::Pending,
+                ],
+            )
+            .await?
+            == 1)
     }
 
     pub async fn claim_chunk(

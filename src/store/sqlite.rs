@@ -4,13 +4,13 @@
 //! Claiming a job is one `UPDATE ... RETURNING` on the oldest accepted row; SQLite serialises
 //! writers, so two workers never claim the same job or chunk.
 
+use super::model::{CallbackAttempt, CallbackRecord, CallbackStatus};
 use super::model::{
     ChunkClaim, ChunkProgress, ChunkStatus, Insert, JobKind, JobRecord, JobStatus, KindFilter,
 };
-use super::{LOST_ERROR, MAX_LOST_ATTEMPTS, StoreError, now_ms, sha256_hex};
+use super::{LOST_ERROR, MAX_LOST_ATTEMPTS, NewJob, StoreError, now_ms, sha256_hex};
 use rusqlite::types::{FromSql, FromSqlError, FromSqlResult, ToSql, ToSqlOutput, ValueRef};
 use rusqlite::{Connection, OptionalExtension, named_params, params};
-use std::ops::Range;
 use std::path::Path;
 use std::time::Duration;
 
@@ -42,7 +42,7 @@ macro_rules! sql_by_stored_name {
     )+};
 }
 
-sql_by_stored_name!(JobKind, JobStatus, ChunkStatus);
+sql_by_stored_name!(JobKind, JobStatus, ChunkStatus, CallbackStatus);
 
 impl From<rusqlite::Error> for StoreError {
     fn from(e: rusqlite::Error) -> Self {
@@ -77,6 +77,22 @@ fn row_to_job(r: &rusqlite::Row<'_>) -> rusqlite::Result<JobRecord> {
     })
 }
 
+const CALLBACK_COLUMNS: &str = "job_id, url, status, attempts, next_attempt_at_ms, \
+                                last_attempt_at_ms, last_error, delivered_at_ms";
+
+fn row_to_callback(r: &rusqlite::Row<'_>) -> rusqlite::Result<CallbackRecord> {
+    Ok(CallbackRecord {
+        job_id: r.get(0)?,
+        url: r.get(1)?,
+        status: r.get(2)?,
+        attempts: r.get(3)?,
+        next_attempt_at_ms: r.get(4)?,
+        last_attempt_at_ms: r.get(5)?,
+        last_error: r.get(6)?,
+        delivered_at_ms: r.get(7)?,
+    })
+}
+
 /// The synchronous SQLite store.
 pub struct SqliteStore {
     conn: Connection,
@@ -98,30 +114,21 @@ impl SqliteStore {
         Ok(Self { conn })
     }
 
-    /// Stores a new accepted job unless `max_waiting` jobs of its kind already wait, or resolves its
+    /// Stores a new accepted job with its chunks (each a range of items) and its webhook, in one
+    /// transaction, unless `max_waiting` jobs of its kind already wait; or resolves its
     /// idempotency key (a retry finds its job even when the queue is full).
-    pub fn insert(
-        &mut self,
-        id: &str,
-        kind: JobKind,
-        request: &str,
-        idempotency_key: Option<&str>,
-        max_waiting: usize,
-    ) -> Result<Insert, StoreError> {
-        self.insert_chunked(id, kind, request, idempotency_key, max_waiting, &[])
-    }
-
-    /// [`SqliteStore::insert`] with the job's chunks, each a range of items, stored with it in
-    /// one transaction.
-    pub fn insert_chunked(
-        &mut self,
-        id: &str,
-        kind: JobKind,
-        request: &str,
-        idempotency_key: Option<&str>,
-        max_waiting: usize,
-        chunks: &[Range<usize>],
-    ) -> Result<Insert, StoreError> {
+    pub fn insert(&mut self, job: &NewJob) -> Result<Insert, StoreError> {
+        let NewJob {
+            id,
+            kind,
+            request,
+            idempotency_key,
+            max_waiting,
+            chunks,
+            callback_url,
+        } = job;
+        let (kind, max_waiting, idempotency_key) =
+            (*kind, *max_waiting, idempotency_key.as_deref());
         let sha = sha256_hex(request.as_bytes());
         // IMMEDIATE: the write lock is taken (waiting up to the busy timeout) before the reads
         // it depends on. A deferred transaction upgrading its read lock gets SQLITE_BUSY at
@@ -171,6 +178,12 @@ impl SqliteStore {
                     ":end": r.end as i64, ":pending": ChunkStatus::Pending,
                 })?;
             }
+        }
+        if let Some(url) = callback_url {
+            tx.execute(
+                "INSERT INTO job_callbacks (job_id, url, status) VALUES (?1, ?2, ?3)",
+                params![id, url, CallbackStatus::Pending],
+            )?;
         }
         let job = tx.query_row(
             &format!("SELECT {COLUMNS} FROM jobs WHERE id = ?1"),
@@ -370,7 +383,7 @@ impl SqliteStore {
         Ok(())
     }
 
-    /// Deletes final jobs that finished before `cutoff_ms`, with their chunks.
+    /// Deletes final jobs that finished before `cutoff_ms`, with their chunks and webhooks.
     pub fn purge_finished_before(&self, cutoff_ms: i64) -> Result<usize, StoreError> {
         const EXPIRED: &str =
             "status IN (:successful, :failed, :dismissed) AND finished_at_ms < :cutoff";
@@ -380,12 +393,14 @@ impl SqliteStore {
             ":cutoff": cutoff_ms,
         };
         let tx = self.conn.unchecked_transaction()?;
-        tx.execute(
-            &format!(
-                "DELETE FROM job_chunks WHERE job_id IN (SELECT id FROM jobs WHERE {EXPIRED})"
-            ),
-            params,
-        )?;
+        for table in ["job_chunks", "job_callbacks"] {
+            tx.execute(
+                &format!(
+                    "DELETE FROM {table} WHERE job_id IN (SELECT id FROM jobs WHERE {EXPIRED})"
+                ),
+                params,
+            )?;
+        }
         let n = tx.execute(&format!("DELETE FROM jobs WHERE {EXPIRED}"), params)?;
         tx.commit()?;
         Ok(n)
@@ -534,6 +549,98 @@ impl SqliteStore {
     }
 
     /// Whether the database answers (readiness).
+    /// The webhooks of the jobs `ids` (those that have one).
+    pub fn callbacks(&self, ids: &[String]) -> Result<Vec<CallbackRecord>, StoreError> {
+        let mut stmt = self.conn.prepare_cached(&format!(
+            "SELECT {CALLBACK_COLUMNS} FROM job_callbacks WHERE job_id = ?1"
+        ))?;
+        let mut found = Vec::new();
+        for id in ids {
+            if let Some(c) = stmt.query_row([id], row_to_callback).optional()? {
+                found.push(c);
+            }
+        }
+        Ok(found)
+    }
+
+    /// Claims the webhook due soonest, of a final job, for `owner` until `lease_ms` from now:
+    /// pending, its next attempt due, and nobody making an attempt (or whoever was, vanished).
+    /// The webhook with its job, as the job is now.
+    pub fn claim_callback(
+        &mut self,
+        owner: &str,
+        lease_ms: i64,
+    ) -> Result<Option<(CallbackRecord, JobRecord)>, StoreError> {
+        let now = now_ms();
+        let tx = self
+            .conn
+            .transaction_with_behavior(rusqlite::TransactionBehavior::Immediate)?;
+        let [successful, failed, dismissed] = JobStatus::FINAL;
+        let claimed = tx
+            .query_row(
+                &format!(
+                    "UPDATE job_callbacks SET lease_owner = :owner, lease_until_ms = :until
+                     WHERE job_id = (
+                        SELECT c.job_id FROM job_callbacks c JOIN jobs j ON j.id = c.job_id
+                        WHERE c.status = :pending AND c.next_attempt_at_ms <= :now
+                          AND (c.lease_until_ms IS NULL OR c.lease_until_ms < :now)
+                          AND j.status IN (:successful, :failed, :dismissed)
+                        ORDER BY c.next_attempt_at_ms, c.job_id LIMIT 1)
+                     RETURNING {CALLBACK_COLUMNS}"
+                ),
+                named_params! {
+                    ":owner": owner, ":until": now + lease_ms, ":now": now,
+                    ":pending": CallbackStatus::Pending, ":successful": successful,
+                    ":failed": failed, ":dismissed": dismissed,
+                },
+                row_to_callback,
+            )
+            .optional()?;
+        let Some(callback) = claimed else {
+            return Ok(None);
+        };
+        let job = tx.query_row(
+            &format!("SELECT {COLUMNS} FROM jobs WHERE id = ?1"),
+            [&callback.job_id],
+            row_to_job,
+        )?;
+        tx.commit()?;
+        Ok(Some((callback, job)))
+    }
+
+    /// Records how `owner`'s attempt at a webhook ended and frees it; false (nothing written)
+    /// when `owner` no longer holds it (its lease ran out and another process took it).
+    pub fn record_callback_attempt(
+        &self,
+        job_id: &str,
+        owner: &str,
+        attempt: &CallbackAttempt,
+    ) -> Result<bool, StoreError> {
+        let now = now_ms();
+        let (status, error, next, delivered) = match attempt {
+            CallbackAttempt::Delivered => (CallbackStatus::Delivered, None, now, Some(now)),
+            CallbackAttempt::Retry { error, retry_in_ms } => (
+                CallbackStatus::Pending,
+                Some(error),
+                now + retry_in_ms,
+                None,
+            ),
+            CallbackAttempt::GiveUp { error } => (CallbackStatus::Failed, Some(error), now, None),
+        };
+        Ok(self.conn.execute(
+            "UPDATE job_callbacks SET status = :status, attempts = attempts + 1,
+                    last_attempt_at_ms = :now, last_error = :error,
+                    next_attempt_at_ms = :next, delivered_at_ms = :delivered,
+                    lease_owner = NULL, lease_until_ms = NULL
+             WHERE job_id = :id AND lease_owner = :owner AND status = :pending",
+            named_params! {
+                ":id": job_id, ":owner": owner, ":status": status, ":now": now,
+                ":error": error, ":next": next, ":delivered": delivered,
+                ":pending": CallbackStatus::Pending,
+            },
+        )? == 1)
+    }
+
     pub fn ping(&self) -> Result<(), StoreError> {
         self.conn.query_row("SELECT 1", [], |_| Ok(()))?;
         Ok(())

@@ -105,6 +105,7 @@ fn job(id: &str, kind: JobKind, request: &str) -> NewJob {
         idempotency_key: None,
         max_waiting: 10,
         chunks: Vec::new(),
+        callback_url: None,
     }
 }
 
@@ -517,6 +518,113 @@ mod behaviour {
 
     /// Processes starting together on a new database each run the migrations; all of them
     /// open it.
+    /// A webhook is due only once its job is final; it is claimed by one process at a time,
+    /// retried after its backoff, taken over when its claimant vanished, recorded once, and
+    /// deleted with its job.
+    pub async fn webhooks_wait_for_the_job_and_are_delivered_once(db: TestDb) {
+        let s = db.open().await;
+        let hooked = |id: &str| NewJob {
+            callback_url: Some(format!("http://127.0.0.1:9/{id}")),
+            ..job(id, JobKind::Assessment, "{}")
+        };
+        s.insert(hooked("a")).await.unwrap();
+        s.insert(hooked("b")).await.unwrap();
+        s.insert(job("plain", JobKind::Assessment, "{}"))
+            .await
+            .unwrap();
+        let all = ["a", "b", "plain"].map(String::from).to_vec();
+        let pending = s.callbacks(all.clone()).await.unwrap();
+        assert_eq!(pending.len(), 2, "{pending:?}");
+        assert!(
+            pending
+                .iter()
+                .all(|c| c.status == CallbackStatus::Pending && c.attempts == 0)
+        );
+        assert!(
+            s.claim_callback("w1", LEASE).await.unwrap().is_none(),
+            "nothing is due before a job is final"
+        );
+        let a = s.claim_next("w1", LEASE).await.unwrap().unwrap();
+        s.finish(&a.id, Some("w1"), Ok("{}".into())).await.unwrap();
+        s.dismiss("b").await.unwrap();
+        let (first, job_a) = s.claim_callback("w1", LEASE).await.unwrap().unwrap();
+        assert_eq!(
+            (first.job_id.as_str(), job_a.status),
+            ("a", JobStatus::Successful)
+        );
+        assert_eq!(first.url, "http://127.0.0.1:9/a");
+        // a is held by w1; b (dismissed) is the only other one due.
+        let (second, job_b) = s.claim_callback("w2", GONE).await.unwrap().unwrap();
+        assert_eq!(
+            (second.job_id.as_str(), job_b.status),
+            ("b", JobStatus::Dismissed)
+        );
+        // w2 vanished mid-attempt: b is taken over, and w2's late record is refused.
+        let (again, _) = s.claim_callback("w3", LEASE).await.unwrap().unwrap();
+        assert_eq!(again.job_id, "b");
+        assert!(
+            !s.record_callback_attempt("b", "w2", CallbackAttempt::Delivered)
+                .await
+                .unwrap()
+        );
+        let retry = CallbackAttempt::Retry {
+            error: "HTTP 503".into(),
+            retry_in_ms: 60_000,
+        };
+        assert!(s.record_callback_attempt("b", "w3", retry).await.unwrap());
+        assert!(
+            s.record_callback_attempt("a", "w1", CallbackAttempt::Delivered)
+                .await
+                .unwrap()
+        );
+        assert!(
+            s.claim_callback("w1", LEASE).await.unwrap().is_none(),
+            "a is delivered, b waits out its backoff"
+        );
+        let mut now = s.callbacks(all).await.unwrap();
+        now.sort_by(|x, y| x.job_id.cmp(&y.job_id));
+        let (a, b) = (&now[0], &now[1]);
+        assert_eq!((a.status, a.attempts), (CallbackStatus::Delivered, 1));
+        assert!(a.delivered_at_ms.is_some() && a.last_error.is_none());
+        assert_eq!((b.status, b.attempts), (CallbackStatus::Pending, 1));
+        assert_eq!(b.last_error.as_deref(), Some("HTTP 503"));
+        assert!(b.next_attempt_at_ms >= b.last_attempt_at_ms.unwrap() + 60_000);
+        assert!(
+            !s.record_callback_attempt("a", "w1", CallbackAttempt::Delivered)
+                .await
+                .unwrap(),
+            "a delivered webhook is recorded once"
+        );
+        assert_eq!(s.purge_finished_before(now_ms() + 1).await.unwrap(), 2);
+        assert!(
+            s.callbacks(vec!["a".into(), "b".into()])
+                .await
+                .unwrap()
+                .is_empty()
+        );
+    }
+
+    /// A webhook given up on stays failed with its reason.
+    pub async fn a_webhook_given_up_on_stays_failed(db: TestDb) {
+        let s = db.open().await;
+        s.insert(NewJob {
+            callback_url: Some("http://127.0.0.1:9/x".into()),
+            ..job("x", JobKind::Sweep, "{}")
+        })
+        .await
+        .unwrap();
+        s.dismiss("x").await.unwrap();
+        s.claim_callback("w1", LEASE).await.unwrap().unwrap();
+        let give_up = CallbackAttempt::GiveUp {
+            error: "not allowed".into(),
+        };
+        assert!(s.record_callback_attempt("x", "w1", give_up).await.unwrap());
+        assert!(s.claim_callback("w1", LEASE).await.unwrap().is_none());
+        let c = &s.callbacks(vec!["x".into()]).await.unwrap()[0];
+        assert_eq!((c.status, c.attempts), (CallbackStatus::Failed, 1));
+        assert_eq!(c.last_error.as_deref(), Some("not allowed"));
+    }
+
     pub async fn concurrent_first_opens_all_succeed(db: TestDb) {
         let db = std::sync::Arc::new(db);
         let opens: Vec<_> = (0..4)
@@ -567,6 +675,8 @@ on_every_backend!(
     a_finished_job_keeps_who_did_its_chunks,
     claims_take_only_the_kinds_asked_for,
     concurrent_first_opens_all_succeed,
+    webhooks_wait_for_the_job_and_are_delivered_once,
+    a_webhook_given_up_on_stays_failed,
 );
 
 #[test]

@@ -82,6 +82,12 @@ pub struct SweepRequest {
     #[serde(default, skip_serializing_if = "Option::is_none")]
     #[schema(exclusive_minimum = 0.0)]
     pub map_cell_m: Option<f64>,
+    /// Where to POST this job's status once it is final (successful, failed or dismissed),
+    /// signed with the server's secret (`Flightrisk-Signature-256`); it must lie under one of
+    /// the server's `webhook_allow` prefixes (plain `http://`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[schema(max_length = 2048, format = "uri")]
+    pub callback_url: Option<String>,
 }
 
 /// A point on the site: local ENU metres, or WGS84 on a geo-referenced site.

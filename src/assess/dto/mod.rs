@@ -25,6 +25,13 @@ pub struct AssessmentRequest {
     #[serde(default = "default_bins", deserialize_with = "whole_number")]
     #[schema(minimum = 1, maximum = 1000)]
     pub histogram_bins: usize,
+    /// Where to POST this job's status once it is final (successful, failed or dismissed),
+    /// signed with the server's secret (`Flightrisk-Signature-256`); it must lie under one of
+    /// the server's `webhook_allow` prefixes (plain `http://`). Jobs only
+    /// (`POST /v1/assessment-jobs`): `POST /v1/assessments` answers at once and refuses it.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[schema(max_length = 2048, format = "uri")]
+    pub callback_url: Option<String>,
 }
 
 fn default_bins() -> usize {
