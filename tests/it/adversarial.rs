@@ -383,6 +383,72 @@ async fn sigkill_during_a_job_and_a_sweep_loses_nothing() {
     let _ = std::fs::remove_file(db);
 }
 
+/// A webhook due when its server is SIGKILLed is delivered by the next one: the job ends, the
+/// first POST finds no receiver (recorded, retry due in 5 s), the server is killed before any
+/// POST is answered, the receiver comes up, and the restarted server on the same store POSTs
+/// it, signed, once.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_webhook_due_when_the_server_is_killed_is_delivered_after_restart() {
+    use common::webhook_receiver::{Receiver, SECRET, signed_by};
+    let data = common::data_path();
+    let db = temp_path("webhook.sqlite");
+    let secret = temp_path("webhook-secret");
+    std::fs::write(&secret, format!("{SECRET}\n")).unwrap();
+    // Nothing listens here until after the kill.
+    let port = free_port();
+    let allow = format!("http://127.0.0.1:{port}/hooks");
+    let flags = [
+        "--webhook-allow",
+        allow.as_str(),
+        "--webhook-secret-file",
+        secret.to_str().unwrap(),
+    ];
+    let server = Server::start(&data, &db, &flags).await;
+    let mut body = hover_route(1.0, 16, 3);
+    body["callback_url"] = json!(format!("{allow}/order-7"));
+    let job: Value = server
+        .post("/v1/assessment-jobs", &body)
+        .await
+        .json()
+        .await
+        .unwrap();
+    let id = job["id"].as_str().unwrap().to_string();
+    let tried = |j: &Value| j["callback"]["attempts"].as_i64() >= Some(1);
+    let seen = server.wait_for(&id, tried, LIVENESS_S).await;
+    assert!(tried(&seen), "{seen}");
+    assert_eq!(seen["status"], "successful");
+    assert_eq!(seen["callback"]["status"], "pending", "{seen}");
+    let error = seen["callback"]["last_error"].as_str().unwrap();
+    assert!(error.contains("cannot connect"), "{error}");
+    assert!(seen["callback"]["next_attempt_at"].is_string(), "{seen}");
+    server.sigkill();
+
+    let receiver = Receiver::start_on(port, &[204]).await;
+    let server = Server::start(&data, &db, &flags).await;
+    let delivered = |j: &Value| j["callback"]["status"] == "delivered";
+    let done = server.wait_for(&id, delivered, LIVENESS_S).await;
+    assert!(delivered(&done), "{done}");
+    assert_eq!(done["callback"]["attempts"], 2, "{done}");
+    let posts = receiver.received();
+    assert_eq!(posts.len(), 1, "{posts:?}");
+    assert_eq!(posts[0].target, "/hooks/order-7");
+    assert_eq!(posts[0].header("flightrisk-delivery"), id);
+    assert!(signed_by(
+        SECRET,
+        &posts[0].body,
+        posts[0].header("flightrisk-signature-256")
+    ));
+    assert_eq!(posts[0].json()["job"]["status"], "successful");
+    assert!(
+        server.log().contains("webhook delivered"),
+        "{}",
+        server.log()
+    );
+    drop(server);
+    let _ = std::fs::remove_file(db);
+    let _ = std::fs::remove_file(secret);
+}
+
 /// SIGKILL of a server mid site-build takes its solver with it (the solver once ran on as an
 /// orphan, beside the next attempt's, in the same case folder). The next server deletes the
 /// dead attempt's folder and runs its own attempt in a folder of its own.

@@ -15,7 +15,7 @@ use std::path::{Path, PathBuf};
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 
-struct App {
+pub(crate) struct App {
     base: String,
     client: reqwest::Client,
     server: api::Server,
@@ -43,7 +43,7 @@ fn context(config: &ServerConfig) -> (AssessContext, Value) {
 }
 
 /// Starts a server on an ephemeral loopback port; `db` reuses a database (restart tests).
-async fn spawn_app(config: ServerConfig, db: Option<PathBuf>) -> App {
+pub(crate) async fn spawn_app(config: ServerConfig, db: Option<PathBuf>) -> App {
     let db = db.unwrap_or_else(|| temp_db("app"));
     let server = common::start_server(config, &db, sites()).await;
     App {
@@ -55,7 +55,7 @@ async fn spawn_app(config: ServerConfig, db: Option<PathBuf>) -> App {
 }
 
 impl App {
-    async fn post(&self, path: &str, body: &Value) -> reqwest::Response {
+    pub(crate) async fn post(&self, path: &str, body: &Value) -> reqwest::Response {
         self.client
             .post(format!("{}{path}", self.base))
             .json(body)
@@ -74,7 +74,7 @@ impl App {
             .unwrap()
     }
 
-    async fn get(&self, path: &str) -> reqwest::Response {
+    pub(crate) async fn get(&self, path: &str) -> reqwest::Response {
         self.client
             .get(format!("{}{path}", self.base))
             .send()
@@ -82,7 +82,7 @@ impl App {
             .unwrap()
     }
 
-    async fn delete(&self, path: &str) -> reqwest::Response {
+    pub(crate) async fn delete(&self, path: &str) -> reqwest::Response {
         self.client
             .delete(format!("{}{path}", self.base))
             .send()
@@ -91,13 +91,18 @@ impl App {
     }
 
     /// Polls a job until `done(status)` or the deadline.
-    async fn wait_for(&self, id: &str, done: impl Fn(&str) -> bool, secs: u64) -> Value {
+    pub(crate) async fn wait_for(&self, id: &str, done: impl Fn(&str) -> bool, secs: u64) -> Value {
         self.wait_for_job(id, |j| done(j["status"].as_str().unwrap()), secs)
             .await
     }
 
     /// Polls a job until `done(its status document)` or the deadline.
-    async fn wait_for_job(&self, id: &str, done: impl Fn(&Value) -> bool, secs: u64) -> Value {
+    pub(crate) async fn wait_for_job(
+        &self,
+        id: &str,
+        done: impl Fn(&Value) -> bool,
+        secs: u64,
+    ) -> Value {
         let deadline = Instant::now() + Duration::from_secs(secs);
         loop {
             let s: Value = self
@@ -130,14 +135,14 @@ impl App {
         }
     }
 
-    async fn stop(self) -> PathBuf {
+    pub(crate) async fn stop(self) -> PathBuf {
         self.server.stop().await.unwrap();
         self.db
     }
 }
 
 /// A short out-and-back in a uniform wind; `runs` sets the cost.
-fn request(runs: u64, seed: u64) -> Value {
+pub(crate) fn request(runs: u64, seed: u64) -> Value {
     json!({
         "routes": [{
             "id": "test",
@@ -159,7 +164,7 @@ fn request(runs: u64, seed: u64) -> Value {
 /// A request long enough to be caught running (several seconds of Monte Carlo).
 /// Work that outlasts any test on any machine (100,000 runs of a 3 km out-and-back): it is
 /// cancelled or interrupted, never awaited, so a check on it holds however fast the machine.
-fn endless_request() -> Value {
+pub(crate) fn endless_request() -> Value {
     let mut r = request(100_000, 3);
     r["routes"][0]["waypoints"][2]["east_m"] = json!(1500.0);
     r
@@ -172,7 +177,7 @@ fn without_timing(mut v: Value) -> Value {
     v
 }
 
-async fn problem(resp: reqwest::Response, status: StatusCode) -> Value {
+pub(crate) async fn problem(resp: reqwest::Response, status: StatusCode) -> Value {
     assert_eq!(resp.status(), status);
     assert_eq!(
         resp.headers()["content-type"],
@@ -999,13 +1004,15 @@ async fn jobs_survive_shutdown_and_crash() {
         let mut store = flightrisk::store::SqliteStore::open(&db).unwrap();
         let request = serde_json::to_string(&request(32, 9)).unwrap();
         store
-            .insert(
-                "crashed",
-                flightrisk::store::JobKind::Assessment,
-                &request,
-                None,
-                10,
-            )
+            .insert(&flightrisk::store::NewJob {
+                id: "crashed".into(),
+                kind: flightrisk::store::JobKind::Assessment,
+                request,
+                idempotency_key: None,
+                max_waiting: 10,
+                chunks: Vec::new(),
+                callback_url: None,
+            })
             .unwrap();
         store
             .claim_next("vanished", -1, flightrisk::store::KindFilter::Any)
@@ -2021,6 +2028,7 @@ async fn a_job_failed_by_the_crash_loop_guard_is_counted() {
             idempotency_key: None,
             max_waiting: 10,
             chunks: Vec::new(),
+            callback_url: None,
         })
         .await
         .unwrap();

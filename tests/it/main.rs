@@ -16,4 +16,5 @@ mod replay;
 mod sites_api;
 mod sweep;
 mod training_data;
+mod webhooks;
 mod windfields;

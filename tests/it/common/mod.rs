@@ -4,6 +4,7 @@
 #![allow(dead_code)]
 
 pub mod still_air;
+pub mod webhook_receiver;
 
 use flightrisk::api;
 use flightrisk::assess::AssessContext;
