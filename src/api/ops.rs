@@ -85,6 +85,10 @@ fn describe_metrics() {
         "flightrisk_job_attempt",
         "The attempt a job ended on, by kind"
     );
+    describe_counter!(
+        "flightrisk_webhook_attempts_total",
+        "Job webhook POSTs, by outcome (delivered, retry, failed: given up)"
+    );
 }
 
 /// Liveness and readiness body.
