@@ -813,9 +813,11 @@ fn contingency(
     let points = route.points_m();
     let home = points[0];
     let flat = |a: &Vec3, b: &Vec3| crate::math::horizontal_norm(a.x - b.x, a.y - b.y);
+    // The first of equally far points (a return's climb in place ties with where it began).
     let (far, from) = points
         .iter()
         .zip(sources)
+        .rev()
         .max_by(|a, b| flat(a.0, &home).total_cmp(&flat(b.0, &home)))?;
     // The rally points in the route's frame: converted beside home, as the route was.
     let mut dtos = vec![waypoints[0].clone()];

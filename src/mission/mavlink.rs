@@ -15,7 +15,10 @@
 //!   a take-off first climbs vertically to its altitude, then flies to it (PX4's package
 //!   delivery missions land, release and continue so; a mission whose first item is a
 //!   waypoint takes off so from home too); other items before the take-off are refused.
-//! - `NAV_RETURN_TO_LAUNCH` (20): home at the current altitude, then down; the mission ends.
+//! - `NAV_RETURN_TO_LAUNCH` (20): the autopilot's return mode at its default parameters
+//!   ([`Autopilot::return_altitude_m`]): up in place to the return altitude where lower (PX4
+//!   60 m, 30 m to 60 m near home; ArduCopter 15 m, less within 5 m of home), home at it,
+//!   ArduCopter's 5 s loiter there, down; the mission ends.
 //! - `NAV_PAYLOAD_PLACE` (94): to its position at the current altitude, down to
 //!   [`PAYLOAD_PLACE_HEIGHT_M`] above home, the payload released there, and back up to the
 //!   altitude it came at (ArduCopter's payload place; the descent ends when the parcel touches
@@ -75,6 +78,36 @@ pub enum Autopilot {
 }
 
 impl Autopilot {
+    /// The altitude above home a return to launch flies home at, from `alt_m` at `distance_m`
+    /// (horizontal) from home, with the autopilot's default parameters; never below `alt_m`
+    /// (neither autopilot descends before it returns).
+    /// - ArduCopter (`RTL_ALT` 15 m, `RTL_CLIMB_MIN` 0, `RTL_CONE_SLOPE` 3, at least 2 m;
+    ///   ardupilot.org/copter/docs/rtl-mode.html): up to 15 m, limited near home to 3 times
+    ///   the distance.
+    /// - PX4 (`RTL_TYPE` 0, `RTL_RETURN_ALT` 60 m, `RTL_DESCEND_ALT` 30 m, `RTL_CONE_ANG`
+    ///   45 degrees; docs.px4.io, Return Mode (Multicopter)): up to 60 m, limited near home by
+    ///   the cone to the distance itself, but at least 30 m. Other firmware: as PX4.
+    pub fn return_altitude_m(self, alt_m: f64, distance_m: f64) -> f64 {
+        let minimum = match self {
+            Self::ArduPilot => (3.0 * distance_m).clamp(2.0, 15.0),
+            Self::Px4 | Self::Other => {
+                let cone_m = distance_m / 45f64.to_radians().tan();
+                cone_m.clamp(30.0, 60.0)
+            }
+        };
+        alt_m.max(minimum)
+    }
+
+    /// How long a return to launch hovers above home before it lands: ArduCopter's
+    /// `RTL_LOIT_TIME` (5 s), PX4's `RTL_LAND_DELAY` (0 s) after its descent, which the
+    /// route's descent flies through.
+    pub fn return_loiter_s(self) -> f64 {
+        match self {
+            Self::ArduPilot => 5.0,
+            Self::Px4 | Self::Other => 0.0,
+        }
+    }
+
     /// The autopilot a QGC plan's `firmwareType` (MAV_AUTOPILOT) names.
     pub fn of_firmware_type(t: Option<u32>) -> Self {
         match t {
@@ -444,9 +477,7 @@ impl Route {
                 ));
             }
             NAV_RETURN_TO_LAUNCH => {
-                let (home, here) = (self.home, self.here());
-                self.go_to(home.lat_deg, home.lon_deg, here.alt_m, 0.0);
-                self.go_to(home.lat_deg, home.lon_deg, 0.0, 0.0);
+                self.return_to_launch();
                 return Ok(true);
             }
             DO_CHANGE_SPEED => self.change_speed(item)?,
@@ -458,6 +489,27 @@ impl Route {
             }
         }
         Ok(false)
+    }
+
+    /// `NAV_RETURN_TO_LAUNCH` as the autopilot's return mode flies it at its default
+    /// parameters ([`Autopilot::return_altitude_m`]): up in place to the return altitude if
+    /// lower, home at that altitude, ArduCopter's loiter there, then down to the ground.
+    fn return_to_launch(&mut self) {
+        let (home, here) = (self.home, self.here());
+        let origin = crate::math::GeoOrigin {
+            lat_deg: home.lat_deg,
+            lon_deg: home.lon_deg,
+            height_m: 0.0,
+        };
+        let offset = origin.to_enu(here.lat_deg, here.lon_deg, 0.0);
+        let distance_m = crate::math::horizontal_norm(offset.x, offset.y);
+        let alt_m = self.autopilot.return_altitude_m(here.alt_m, distance_m);
+        if alt_m > here.alt_m {
+            self.go_to(here.lat_deg, here.lon_deg, alt_m, 0.0);
+        }
+        let loiter_s = self.autopilot.return_loiter_s();
+        self.go_to(home.lat_deg, home.lon_deg, alt_m, loiter_s);
+        self.go_to(home.lat_deg, home.lon_deg, 0.0, 0.0);
     }
 
     /// `NAV_LOITER_TURNS`: `param1` turns of radius `param3` (m; negative counter-clockwise,

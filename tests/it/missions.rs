@@ -65,7 +65,8 @@ fn the_qgc_square_plan_is_its_four_corners_at_20_m() {
 
 /// ArduPilot's DO_CHANGE_SPEED test: each speed change holds from the waypoint before it (air
 /// speed 4, then ground speeds 15, 10, 16 m/s), and return-to-launch comes home at the current
-/// 20 m and lands. Heights are relative to home (frame 3).
+/// 20 m (above ArduCopter's 15 m RTL_ALT), loiters 5 s over home and lands. Heights are relative
+/// to home (frame 3).
 #[test]
 fn ardupilot_speed_changes_hold_from_their_waypoint() {
     let r = route("ardupilot-do-change-speed.txt");
@@ -79,7 +80,7 @@ fn ardupilot_speed_changes_hold_from_their_waypoint() {
             (-35.360174, 149.167908, 14.0, 0.0, Some(10.0)),
             (-35.363296, 149.169244, 18.0, 0.0, Some(16.0)),
             (-35.364115, 149.165747, 20.0, 0.0, None),
-            (home.0, home.1, 20.0, 0.0, None),
+            (home.0, home.1, 20.0, 5.0, None),
             (home.0, home.1, 0.0, 0.0, None),
         ]
     );
@@ -99,7 +100,8 @@ fn ardupilot_nav_delay_hovers_at_the_waypoint() {
             (home.0, home.1, 0.0, 0.0, None),
             (home.0, home.1, 20.0, 0.0, None),
             (-35.362881, 149.165222, 20.0, 60.0, None),
-            (home.0, home.1, 20.0, 0.0, None),
+            // ArduCopter's return: at 20 m (above RTL_ALT's 15), 5 s over home (RTL_LOIT_TIME).
+            (home.0, home.1, 20.0, 5.0, None),
             (home.0, home.1, 0.0, 0.0, None),
         ]
     );
@@ -353,7 +355,10 @@ fn a_landing_on_the_way_waits_and_takes_off_again() {
             (25.0, None, false),
             (0.0, Some(45.0), true),
             (30.0, None, false),
-            (30.0, None, false),
+            // PX4's return: up to 60 m in place (111 m from home, outside its 45 degree
+            // cone), home at 60 m, down.
+            (60.0, None, false),
+            (60.0, None, false),
             (0.0, None, false),
         ]
     );
@@ -971,4 +976,108 @@ fn rally_points_give_the_energy_to_the_nearest_from_the_farthest_point() {
     p["rallyPoints"]["points"][1] = json!([140.0, -80.0, 25]);
     let e = parse(MissionFormat::QgcPlan, MissionSource::Json(&p)).unwrap_err();
     assert_eq!(e.at, "rallyPoints.points[1]", "{e}");
+}
+
+/// A return to launch flies each autopilot's return mode at its default parameters: PX4 climbs
+/// in place to 60 m (30 m to 60 m near home, its 45 degree cone), ArduCopter to 15 m (less
+/// within 5 m of home: 3 times the distance, at least 2 m) and loiters 5 s over home; neither
+/// descends before it returns.
+#[test]
+fn a_return_to_launch_flies_each_autopilots_return_altitude() {
+    // (firmwareType, the last waypoint's offset north in degrees and height) -> the heights
+    // of the return: (in place, over home, hover over home s).
+    let home = flightrisk::math::GeoOrigin {
+        lat_deg: 40.0,
+        lon_deg: -80.0,
+        height_m: 0.0,
+    };
+    let cone_m = 3.0 * home.to_enu(40.00001, -80.0, 0.0).y;
+    let cases = [
+        (12, 0.001, 25.0, (Some(60.0), 60.0, 0.0)),
+        (12, 0.001, 80.0, (None, 80.0, 0.0)),
+        // 11 m from home: PX4's cone allows 11 m, at least its 30 m descent altitude.
+        (12, 0.0001, 20.0, (Some(30.0), 30.0, 0.0)),
+        (3, 0.001, 25.0, (None, 25.0, 5.0)),
+        (3, 0.001, 10.0, (Some(15.0), 15.0, 5.0)),
+        // 1.1 m from home: ArduCopter's cone limits the climb to 3.3 m.
+        (3, 0.00001, 3.0, (Some(cone_m), cone_m, 5.0)),
+    ];
+    for (firmware, north_deg, alt_m, (climb, over_home, hover_s)) in cases {
+        let mut p = plan(json!([
+            [22, 3, [0, 0, 0, null, 0, 0, alt_m]],
+            [16, 3, [0, 0, 0, null, 40.0 + north_deg, -80.0, alt_m]],
+            [20, 2, [0, 0, 0, 0, 0, 0, 0]]
+        ]));
+        p["mission"]["firmwareType"] = json!(firmware);
+        let r = parse_plan(&p).unwrap();
+        let tail: Vec<(f64, f64, f64, f64)> = r
+            .iter()
+            .skip(3)
+            .map(|w| (w.lat_deg, w.lon_deg, w.alt_m, w.hover_s))
+            .collect();
+        let mut expected = Vec::new();
+        if let Some(h) = climb {
+            expected.push((40.0 + north_deg, -80.0, h, 0.0));
+        }
+        expected.push((40.0, -80.0, over_home, hover_s));
+        expected.push((40.0, -80.0, 0.0, 0.0));
+        assert_eq!(
+            tail.len(),
+            expected.len(),
+            "{firmware} {north_deg} {alt_m}: {tail:?}"
+        );
+        for (got, want) in tail.iter().zip(&expected) {
+            assert_eq!((got.0, got.1, got.3), (want.0, want.1, want.3), "{tail:?}");
+            assert!(
+                (got.2 - want.2).abs() < 0.01,
+                "{firmware}: {tail:?} against {expected:?}"
+            );
+        }
+        assert!(r.iter().skip(3).all(|w| w.from == Source::Item(2)));
+    }
+}
+
+/// ArduPilot's PAUSE_CONTINUE autotest mission, whose waypoints 2, 3 and 8 are at altitude 0:
+/// ArduCopter holds the current altitude there (20 m), so the route is 762.3 m (computed
+/// independently from the file with local WGS84 radii: take-off in place, 0 as the current
+/// altitude, 0, 0 as the current position, the return at 20 m, above its 15 m RTL_ALT), not a
+/// flight along the ground.
+#[test]
+fn ardupilots_altitude_0_mission_holds_the_current_altitude() {
+    let r = route("ardupilot-pause-continue.txt");
+    let at = |item: usize| r.iter().find(|w| w.from == Source::Item(item)).unwrap();
+    assert_eq!(at(1).alt_m, 20.0, "the take-off");
+    for item in [2, 3, 8] {
+        assert_eq!(at(item).alt_m, 20.0, "item {item}: {:?}", at(item));
+    }
+    assert_eq!(at(4).alt_m, 40.0);
+    assert_eq!(
+        (at(8).lat_deg, at(8).lon_deg),
+        (-35.364652, 149.163995),
+        "0, 0 is where the vehicle is"
+    );
+    let origin = flightrisk::math::GeoOrigin {
+        lat_deg: r[0].lat_deg,
+        lon_deg: r[0].lon_deg,
+        height_m: 0.0,
+    };
+    let enu: Vec<_> = r
+        .iter()
+        .map(|w| {
+            origin.to_enu(w.lat_deg, w.lon_deg, 0.0)
+                + flightrisk::math::Vec3::new(0.0, 0.0, w.alt_m)
+        })
+        .collect();
+    let length_m: f64 = enu.windows(2).map(|p| (p[1] - p[0]).norm()).sum();
+    assert!((length_m - 762.3).abs() < 1.0, "{length_m} m");
+    let last = r.last().unwrap();
+    assert_eq!(
+        (last.lat_deg, last.lon_deg, last.alt_m),
+        (-35.363262, 149.165237, 0.0)
+    );
+    assert_eq!(
+        r[r.len() - 2].hover_s,
+        5.0,
+        "ArduCopter's RTL_LOIT_TIME over home"
+    );
 }
