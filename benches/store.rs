@@ -62,6 +62,7 @@ async fn jobs_per_s(store: &JobStore, workers: usize, jobs: usize, tag: &str) ->
                         idempotency_key: Some(format!("{tag}-{w}-{i}")),
                         max_waiting: 1_000_000,
                         chunks: Vec::new(),
+                        callback_url: None,
                     };
                     store.insert(job).await.unwrap();
                     // Any accepted job, not necessarily this one: workers compete.
