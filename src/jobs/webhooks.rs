@@ -275,7 +275,7 @@ fn judge(outcome: Result<u16, String>, attempts_before: i64) -> CallbackAttempt 
 }
 
 impl JobRunner {
-    /// Delivers due webhooks until shutdown, up to [`IN_FLIGHT`] at once; `render` writes each
+    /// Delivers due webhooks until shutdown, up to 8 at once; `render` writes each
     /// one's body. Nothing runs where `webhooks` is disabled (another replica may deliver).
     pub fn spawn_webhooks(
         self: &Arc<Self>,
