@@ -73,7 +73,13 @@ fn add_webhook_callbacks(doc: &mut serde_json::Value) {
             ],
             "requestBody": {"required": true, "content": {"application/json": {
                 "schema": {"$ref": "#/components/schemas/WebhookEvent"}}}},
-            "responses": {"2XX": {"description": "Delivered; any other answer is retried"}}
+            "responses": {
+                "2XX": {"description": "Delivered"},
+                "4XX": {"description": "Not delivered: retried, as every answer but a 2xx is"},
+                "5XX": {"description": "Not delivered: retried"}
+            },
+            // The receiver authenticates the sender by the signature, not by a scheme of ours.
+            "security": []
         }}
     });
     for path in JOB_CREATING {
