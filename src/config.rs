@@ -60,7 +60,7 @@ pub struct ServeArgs {
     pub sync_max_runs: Option<usize>,
     /// Simulated flight time (runs x route duration, what-if evaluations included) a
     /// synchronous request may ask for, hours. Default 1000 (Case 1 with 1000 runs is 22 h; the
-    /// delivery example's budget with both margins 640 h). What the computing would take is
+    /// delivery example's budget with both margins 576 h). What the computing would take is
     /// estimated too, at the cost measured here, and must fit half the request timeout.
     #[arg(long, env = "FLIGHTRISK_SYNC_MAX_FLIGHT_HOURS")]
     pub sync_max_flight_hours: Option<f64>,

@@ -13,7 +13,7 @@ pub use validate::{
 
 use crate::energy::EnergyModel;
 pub use crate::error::UseCaseError;
-use crate::risk::{Decision, DecisionRule, RiskLevel, RiskProfile, Verdict};
+use crate::risk::{Decision, DecisionRule, RiskLevel, Verdict};
 use crate::risk::{EnergySummary, Histogram, RiskSummary, summarise_risk};
 use crate::sim::{
     MonteCarloError, MonteCarloResult, RunOutcome, chunk_runs, ground_wait_energy_kj,
@@ -354,7 +354,26 @@ fn decision_of(
         .rule(v.profile.battery_kj(), v.profile.lambda_kj())
         .map_err(|(field, detail)| UseCaseError::invalid(field, detail))?;
     let made = with_geofence(v, verdict_on(&rule, outcome));
-    Ok((rule, made))
+    let notes: Vec<&str> = v
+        .extrapolations
+        .iter()
+        .map(|e| e.warning.as_str())
+        .collect();
+    Ok((rule, within_envelope(&notes, made)))
+}
+
+/// `made`, at best `uncertain` where the flight lies outside its energy model's envelope
+/// (`notes`, its warnings): a `go` may rest only on what the model was fitted on.
+fn within_envelope(notes: &[&str], mut made: Decision) -> Decision {
+    if made.verdict == Verdict::Go && !notes.is_empty() {
+        made.verdict = Verdict::Uncertain;
+        made.reason = format!(
+            "{}; uncertain all the same: {}",
+            made.reason,
+            notes.join("; ")
+        );
+    }
+    made
 }
 
 /// `made`, overruled to `no_go` where the route's planned path leaves its geofence.
@@ -396,9 +415,11 @@ fn decision_report(rule: &DecisionRule, made: Decision) -> DecisionReport {
 /// The what-if search's view of an evaluation: `rule`'s verdict on the runs, and its margin:
 /// the risk limit less the CVaR's upper 95 % bound (what decides `go`), both as the energies
 /// whose risk they are (about linear in payload and wind, where the risk is exponential), kJ.
-fn probe_of(rule: &DecisionRule, profile: &RiskProfile, outcome: &RouteOutcome) -> what_if::Probe {
+/// `go` only inside the energy model's envelope, as with the route's own decision.
+fn probe_of(rule: &DecisionRule, v: &ValidRoute, outcome: &RouteOutcome) -> what_if::Probe {
+    let profile = &v.profile;
     what_if::Probe {
-        go: verdict_on(rule, outcome).verdict == Verdict::Go,
+        go: verdict_on(rule, outcome).verdict == Verdict::Go && v.extrapolations.is_empty(),
         margin: profile.energy_at_risk_kj(rule.risk_limit)
             - profile.energy_at_risk_kj(outcome.risk.interval.cvar_high),
     }
@@ -417,18 +438,13 @@ fn what_if_report(
 ) -> Result<LimitsReport, UseCaseError> {
     let started = std::time::Instant::now();
     let plan = v.what_if.unwrap_or_default();
-    let as_requested = probe_of(rule, &v.profile, outcome);
+    let as_requested = probe_of(rule, v, outcome);
     // Scouts fly the first runs of each evaluation; the request's own scout is the prefix of
     // its outcome (an adaptive route may have stopped before it).
     let scouting = v
         .scout_runs()
         .filter(|n| n.get() <= outcome.mc.runs.len())
-        .map(|n| {
-            Ok::<_, UseCaseError>((
-                n,
-                probe_of(rule, &v.profile, &outcome.prefix(n.get(), v.level)?),
-            ))
-        })
+        .map(|n| Ok::<_, UseCaseError>((n, probe_of(rule, v, &outcome.prefix(n.get(), v.level)?))))
         .transpose()?;
     let mut flown = 0;
     let mut search = |s: &what_if::Search, at: &dyn Fn(f64) -> Result<ValidRoute, UseCaseError>| {
@@ -441,7 +457,7 @@ fn what_if_report(
                 let before = flown;
                 let outcome = run_route(&varied, ctx, &|d| progress(before + d), cancel)?;
                 flown += varied.runs.get();
-                Ok::<_, UseCaseError>(probe_of(rule, &varied.profile, &outcome))
+                Ok::<_, UseCaseError>(probe_of(rule, &varied, &outcome))
             })?;
         Ok::<_, UseCaseError>(LimitReport {
             value: found.value,
@@ -487,6 +503,7 @@ fn route_assessment(
     let mc = &outcome.mc;
     let summary = &outcome.risk;
     let mut warnings: Vec<String> = v.warnings.clone();
+    warnings.extend(v.extrapolations.iter().map(|e| e.warning.clone()));
     warnings.extend(summary.warning.iter().cloned());
     let failed = outcome.failed_runs();
     if failed > 0 {
@@ -737,6 +754,15 @@ fn candidate_reports(
                             (i.cvar_low, i.cvar_high),
                         ),
                     );
+                    // The route's notes but its payload's, which the candidate's own replaces.
+                    let notes: Vec<&str> = v
+                        .extrapolations
+                        .iter()
+                        .filter(|e| !e.of_route_payload)
+                        .map(|e| e.warning.as_str())
+                        .chain(c.extrapolation.as_deref())
+                        .collect();
+                    let made = within_envelope(&notes, made);
                     Some(decision_report(&rule, made))
                 }
                 None => None,

@@ -16,6 +16,7 @@ use crate::sim::{
     TurbulenceSpec, WindSpec, chunk_runs,
 };
 use crate::site::SiteCatalog;
+use crate::vehicle::envelope::Fit;
 use crate::wind::{InletDistribution, InletError, InletNormal, MAX_MIXTURE_COMPONENTS};
 
 /// A route request turned into what the engine runs.
@@ -39,6 +40,33 @@ pub struct ValidRoute {
     pub contingency: Option<Contingency>,
     /// A fleet query's candidates.
     pub candidates: Vec<Candidate>,
+    /// Where the route flies outside its energy model's envelope, within the extrapolation
+    /// band: each is a warning, and the decision is at best `uncertain`.
+    pub extrapolations: Vec<Extrapolation>,
+}
+
+/// A value outside the energy model's envelope but within its extrapolation band
+/// ([`crate::vehicle::envelope`]).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Extrapolation {
+    /// Whether it is the route's own `payload_kg`, which a payload search or a candidate's own
+    /// payload replaces.
+    pub of_route_payload: bool,
+    /// The warning, naming the field (relative to the route).
+    pub warning: String,
+}
+
+impl Extrapolation {
+    /// The route's payload `kg`, if it lies in the band.
+    fn of_payload(kg: f64) -> Option<Self> {
+        match crate::vehicle::envelope::M100.payload(kg) {
+            Fit::Extrapolated(w) => Some(Self {
+                of_route_payload: true,
+                warning: format!("payload_kg: {w}"),
+            }),
+            _ => None,
+        }
+    }
 }
 
 /// A fleet query's candidate, validated: its risk profile (its battery) and payload.
@@ -47,6 +75,8 @@ pub struct Candidate {
     pub id: String,
     pub profile: RiskProfile,
     pub payload_kg: f64,
+    /// Its payload's warning where it lies in the envelope's extrapolation band.
+    pub extrapolation: Option<String>,
 }
 
 /// Most candidates of one fleet query.
@@ -74,6 +104,8 @@ impl ValidRoute {
         let mut v = self.clone();
         v.scenario.payload_kg = kg;
         v.what_if = None;
+        v.extrapolations.retain(|e| !e.of_route_payload);
+        v.extrapolations.extend(Extrapolation::of_payload(kg));
         v
     }
 
@@ -193,6 +225,7 @@ pub struct FlightSettings {
     target: Option<CvarTarget>,
     risk: RiskProfile,
     level: RiskLevel,
+    extrapolations: Vec<Extrapolation>,
 }
 
 impl FlightSettings {
@@ -220,7 +253,16 @@ impl FlightSettings {
             geofence_breach: None,
             contingency: None,
             candidates: Vec::new(),
+            extrapolations: self.extrapolations.clone(),
         }
+    }
+
+    /// The settings' warnings where they lie outside the energy model's envelope.
+    pub fn extrapolation_warnings(&self) -> Vec<String> {
+        self.extrapolations
+            .iter()
+            .map(|e| e.warning.clone())
+            .collect()
     }
 
     /// The risk profile (for what an unassessed goal counts as).
@@ -281,7 +323,7 @@ pub fn validate_settings(
     let flight_profile = crate::vehicle::FlightProfile::from(f.profile);
     match (vehicle, density, inlet, turbulence, profile, level, runs) {
         (
-            Ok(vehicle),
+            Ok((vehicle, extrapolations)),
             Ok(density_kgpm3),
             Ok(inlet),
             Ok(turbulence),
@@ -307,6 +349,7 @@ pub fn validate_settings(
             target,
             risk,
             level,
+            extrapolations,
         }),
         (vehicle, density, inlet, turbulence, profile, level, runs) => Err([
             vehicle.err(),
@@ -412,6 +455,7 @@ pub fn validate_route(
             v.geofence_breach = geometry.breach.map(|b| b.to_string());
             v.contingency = geometry.contingency;
             v.candidates = candidates(r, &at, &v)?;
+            waypoint_payloads_in_envelope(&mut v, &at)?;
             liftable(&v, &at)?;
             within_duration(v, &at, limits)
         }
@@ -453,7 +497,11 @@ fn what_if_plan(
             "ask for payload_kg, wind_speed_mps or both".into(),
         ));
     }
-    let heaviest = settings.vehicle.max_payload_kg().min(50.0);
+    // Within what the energy model answers for, as well as what the airframe lifts.
+    let heaviest = settings
+        .vehicle
+        .max_payload_kg()
+        .min(crate::vehicle::envelope::M100.payload_band_kg);
     let payload_kg = limits
         .payload_kg
         .map(|p| {
@@ -571,6 +619,9 @@ fn candidates(
                         format!("{payload_kg} kg must be in [0, 50]"),
                     ));
                 }
+                if let Fit::Beyond(why) = crate::vehicle::envelope::M100.payload(payload_kg) {
+                    return Err(err(&here, "payload_kg", why));
+                }
                 // Named as the route's own payload is: the vehicle's limit, saying who asks.
                 v.scenario
                     .vehicle
@@ -589,6 +640,7 @@ fn candidates(
                 id: c.id.clone(),
                 profile,
                 payload_kg,
+                extrapolation: Extrapolation::of_payload(payload_kg).map(|e| e.warning),
             }),
             Err(e) => errors.push(e),
         }
@@ -984,11 +1036,14 @@ fn leg_speeds(ws: &[WaypointDto], cruise_mps: f64) -> Vec<f64> {
 }
 
 /// Vehicle parameters, with the payload they must lift.
+/// The vehicle with its payload, checked: the payload and the airframe's mass against the
+/// energy model's envelope first (beyond its band is refused; within it, the warnings), then
+/// what the airframe can lift.
 fn vehicle_params(
     v: &VehicleDto,
     payload_kg: f64,
     at: &str,
-) -> Result<crate::vehicle::VehicleParams, FieldError> {
+) -> Result<(crate::vehicle::VehicleParams, Vec<Extrapolation>), FieldError> {
     if !(payload_kg.is_finite() && (0.0..=50.0).contains(&payload_kg)) {
         return Err(err(
             at,
@@ -996,11 +1051,48 @@ fn vehicle_params(
             format!("{payload_kg} kg must be in [0, 50]"),
         ));
     }
+    let envelope = crate::vehicle::envelope::M100;
+    let mut extrapolations = Vec::new();
+    for (field, fit, of_route_payload) in [
+        ("vehicle.mass_kg", envelope.mass(v.mass_kg), false),
+        ("payload_kg", envelope.payload(payload_kg), true),
+    ] {
+        match fit {
+            Fit::Inside => {}
+            Fit::Extrapolated(w) => extrapolations.push(Extrapolation {
+                of_route_payload,
+                warning: format!("{field}: {w}"),
+            }),
+            Fit::Beyond(why) => return Err(err(at, field, why)),
+        }
+    }
     let vehicle = crate::vehicle::VehicleParams::from(*v);
     vehicle
         .validate(payload_kg)
         .map_err(|e| err(at, &format!("vehicle.{}", e.field), &e))?;
-    Ok(vehicle)
+    Ok((vehicle, extrapolations))
+}
+
+/// The payloads set at waypoints against the energy model's envelope: beyond its band refused
+/// naming the waypoint, within it a warning on the route.
+fn waypoint_payloads_in_envelope(v: &mut ValidRoute, at: &str) -> Result<(), Vec<FieldError>> {
+    let mut errors = Vec::new();
+    for c in v.scenario.route.payload_changes() {
+        let field = format!("waypoints[{}].payload_kg", c.waypoint);
+        match crate::vehicle::envelope::M100.payload(c.payload_kg) {
+            Fit::Inside => {}
+            Fit::Extrapolated(w) => v.extrapolations.push(Extrapolation {
+                of_route_payload: false,
+                warning: format!("{field}: {w}"),
+            }),
+            Fit::Beyond(why) => errors.push(err(at, &field, why)),
+        }
+    }
+    if errors.is_empty() {
+        Ok(())
+    } else {
+        Err(errors)
+    }
 }
 
 fn route_error(at: &str, e: RouteError) -> FieldError {

@@ -175,6 +175,7 @@ pub fn assemble(
     });
     SweepResult {
         site: req.site.clone(),
+        warnings: plan.settings.extrapolation_warnings(),
         takeoff_m: plan.takeoff_m,
         takeoff_wgs84,
         radius_m: req.radius_m,

@@ -49,9 +49,10 @@ pub struct SweepRequest {
     pub profile: FlightProfileDto,
     #[serde(default)]
     pub vehicle: VehicleDto,
-    /// Payload, kg. Default 0.
+    /// Payload, kg. Default 0. Up to 1.0 kg, past the 0.5 kg the Matrice 100's energy models
+    /// were trained on, with a warning; more is refused.
     #[serde(default)]
-    #[schema(minimum = 0.0, maximum = 50.0)]
+    #[schema(minimum = 0.0, maximum = 1.0)]
     pub payload_kg: f64,
     /// Air density, kg/m^3. Default 1.225.
     #[serde(default = "crate::assess::dto::default_density")]
@@ -347,6 +348,10 @@ pub struct SweepTiming {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
 pub struct SweepResult {
     pub site: String,
+    /// What the answer should carry besides its figures: settings outside the energy model's
+    /// envelope (its extrapolation band).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub warnings: Vec<String>,
     /// Take-off, ENU m.
     pub takeoff_m: [f64; 2],
     /// Take-off `[lat_deg, lon_deg]` on a geo-referenced site.

@@ -4,6 +4,7 @@
 pub mod calibration;
 mod controller;
 mod dynamics;
+pub mod envelope;
 mod params;
 mod profile;
 

@@ -575,8 +575,9 @@ async fn every_kind_of_bad_input_gets_a_problem_naming_the_field() {
         .await;
         assert_eq!(p["errors"][0]["field"], field, "{p}");
     }
-    // The searches count in the budget: 100 runs, and at most 9 + 9 evaluations of them
-    // (bisection's 7 and 2 secant steps each).
+    // The searches count in the budget: 100 runs, and at most 8 + 9 evaluations of them
+    // (bisection's steps over the payload's 1 kg range, the energy model's band, and over the
+    // wind's, and 2 secant steps each).
     let mut searches = with_limits(rule, json!({"payload_kg": {}, "wind_speed_mps": {}}), None);
     searches["routes"][0]["runs"] = json!(100);
     let p = problem(
@@ -584,7 +585,7 @@ async fn every_kind_of_bad_input_gets_a_problem_naming_the_field() {
         StatusCode::UNPROCESSABLE_ENTITY,
     )
     .await;
-    assert!(p["detail"].as_str().unwrap().contains("1900 runs"), "{p}");
+    assert!(p["detail"].as_str().unwrap().contains("1800 runs"), "{p}");
     // An adaptive count is budgeted at its maximum, however early it would stop.
     let mut adaptive = request(10, 1);
     adaptive["routes"][0]["runs"] = json!({"target_cvar_halfwidth": 10.0, "max": 2000, "min": 10});
@@ -1973,8 +1974,9 @@ async fn the_dispatch_example_gets_a_verdict() {
 }
 
 /// The dispatcher's mission example (`examples/delivery-mission.json`: `examples/delivery.plan`
-/// inline, a decision and both margins) is answered synchronously: go, with both margins found
-/// inside their ranges (README: payload 0.81 kg, wind 10.6 m/s).
+/// inline, a decision and both margins) is answered synchronously: go, with both margins found:
+/// the payload at its own 0.5 kg, the heaviest the energy model was trained on (past it a
+/// verdict is at best uncertain), the wind inside its range (README: 5.8 m/s).
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn the_delivery_mission_example_gets_a_verdict_and_its_margins() {
     let body: Value =
@@ -1997,11 +1999,18 @@ async fn the_delivery_mission_example_gets_a_verdict_and_its_margins() {
     let out: Value = resp.json().await.unwrap();
     let route = &out["routes"][0];
     assert_eq!(route["decision"]["verdict"], "go", "{}", route["decision"]);
-    for (margin, from, within) in [("payload_kg", 0.5, 1.2), ("wind_speed_mps", 5.0, 15.0)] {
+    let payload = &route["limits"]["payload_kg"];
+    assert_eq!(payload["value"], 0.5, "{payload}");
+    assert_eq!(
+        payload["range"],
+        json!([0.5, 1.0]),
+        "up to the envelope's band: {payload}"
+    );
+    for (margin, from, within) in [("payload_kg", 0.5, 1.0), ("wind_speed_mps", 5.0, 15.0)] {
         let m = &route["limits"][margin];
         assert_eq!(m["end"], "found", "{m}");
         let v = m["value"].as_f64().unwrap();
-        assert!(v > from && v < within, "{margin}: {m}");
+        assert!(v >= from && v < within, "{margin}: {m}");
         // Bisection flies 7 for each of these ranges; scouts of 64 of the 300 runs aim the
         // full evaluations, and the secant closes in sooner.
         assert!(m["evaluations"].as_u64().unwrap() < 7, "{m}");

@@ -228,8 +228,8 @@ fn landings_and_payloads_that_cannot_be_flown_name_their_field() {
         ),
         (
             wp(30.0, json!({"payload_kg": 30})),
-            "routes[0].vehicle.max_thrust_n",
-            "with the 30 kg payload of waypoints[2].payload_kg",
+            "routes[0].waypoints[2].payload_kg",
+            "beyond what the Matrice 100 energy model answers for",
         ),
     ];
     for (bad, field, says) in cases {
@@ -263,6 +263,24 @@ fn landings_and_payloads_that_cannot_be_flown_name_their_field() {
         panic!("a landing at the start was accepted");
     };
     assert_eq!(errors[0].field, "routes[0].waypoints[0].ground_wait_s");
+    // A payload picked up on the way that the airframe cannot lift names the vehicle's thrust
+    // and the waypoint (1 kg is within the energy model's band; 50 N lifts the airframe alone).
+    let mut r = out_and_back(0.0, json!({"ground_wait_s": 30, "payload_kg": 1.0}));
+    r["vehicle"] = json!({"max_thrust_n": 50.0});
+    let req: AssessmentRequest = serde_json::from_value(json!({ "routes": [r] })).unwrap();
+    let Err(UseCaseError::Invalid(errors)) = assess(&req, &context(), &|_, _| {}) else {
+        panic!("an unliftable pick-up was accepted");
+    };
+    assert_eq!(
+        errors[0].field, "routes[0].vehicle.max_thrust_n",
+        "{errors:?}"
+    );
+    assert!(
+        errors[0]
+            .detail
+            .contains("with the 1 kg payload of waypoints[3].payload_kg"),
+        "{errors:?}"
+    );
 }
 
 /// PX4's package delivery plan, assessed with a 0.5 kg parcel: two sorties, the parcel out and

@@ -640,8 +640,8 @@ fn a_what_if_evaluation_is_the_request_it_stands_for() {
             .unwrap()
             .remove(0)
     };
-    let heavier = revalidated(&|r| r.payload_kg = 1.3);
-    assert_eq!(fly(&valid[0].with_payload_kg(1.3)), fly(&heavier));
+    let heavier = revalidated(&|r| r.payload_kg = 0.9);
+    assert_eq!(fly(&valid[0].with_payload_kg(0.9)), fly(&heavier));
     let windier = revalidated(&|r| r.wind.speed_mps.as_mut().unwrap().mean = 11.5);
     assert_eq!(
         fly(&valid[0].with_mean_wind_speed_mps(11.5).unwrap()),
@@ -738,4 +738,92 @@ fn a_speed_change_at_a_waypoint_holds_from_it_on() {
         errors[0].field, "routes[0].waypoints[2].speed_mps",
         "{errors:?}"
     );
+}
+
+/// The integrator table: the energy models do not see the airframe's mass, so a mass
+/// far from the Matrice 100's 3.71 kg is refused naming `vehicle.mass_kg` (it used to come out
+/// cheaper the heavier it was); within 0.5 kg it is answered with a warning and a decision no
+/// better than `uncertain`. A payload of 1.0 kg (twice the heaviest trained) is answered so too,
+/// 5 kg is refused, and the payload margin is never `go` past the trained 0.5 kg.
+#[test]
+fn the_vehicle_envelope_refuses_warns_and_caps_the_verdict() {
+    use flightrisk::error::UseCaseError;
+    let ctx = uniform_context();
+    let with = |edit: &dyn Fn(&mut serde_json::Value)| {
+        let mut req = serde_json::to_value(example("uniform-wind.json", 32)).unwrap();
+        // A generous limit: inside the envelope this route is a clear `go`.
+        req["routes"][0]["decision"] = serde_json::json!({"risk_limit": 0.99});
+        edit(&mut req["routes"][0]);
+        let req: AssessmentRequest = serde_json::from_value(req).unwrap();
+        assess(&req, &ctx, &|_, _| {})
+    };
+    let refused = |edit: &dyn Fn(&mut serde_json::Value)| match with(edit) {
+        Err(UseCaseError::Invalid(errors)) => errors[0].clone(),
+        other => panic!(
+            "accepted: {:?}",
+            other.map(|o| o.routes[0].warnings.clone())
+        ),
+    };
+    for kg in [2.0, 6.0, 10.0] {
+        let e = refused(&|r| r["vehicle"] = serde_json::json!({"mass_kg": kg}));
+        assert_eq!(e.field, "routes[0].vehicle.mass_kg", "{e:?}");
+        assert!(
+            e.detail.contains("does not see the airframe's mass"),
+            "{e:?}"
+        );
+    }
+    let e = refused(&|r| r["payload_kg"] = serde_json::json!(5.0));
+    assert_eq!(e.field, "routes[0].payload_kg", "{e:?}");
+    assert!(e.detail.contains("extrapolated up to 1 kg"), "{e:?}");
+
+    let verdict = |r: &flightrisk::assess::dto::RouteAssessment| {
+        serde_json::to_value(r.decision.as_ref().unwrap().verdict).unwrap()
+    };
+    let inside = with(&|_| {}).unwrap();
+    assert_eq!(verdict(&inside.routes[0]), "go");
+    let enveloped = |w: &String| w.starts_with("payload_kg") || w.starts_with("vehicle.mass_kg");
+    assert!(
+        !inside.routes[0].warnings.iter().any(enveloped),
+        "{:?}",
+        inside.routes[0].warnings
+    );
+    for (edit, field) in [
+        (
+            &(|r: &mut serde_json::Value| r["payload_kg"] = serde_json::json!(1.0))
+                as &dyn Fn(&mut serde_json::Value),
+            "payload_kg",
+        ),
+        (
+            &|r: &mut serde_json::Value| r["vehicle"] = serde_json::json!({"mass_kg": 4.0}),
+            "vehicle.mass_kg",
+        ),
+    ] {
+        let out = with(edit).unwrap();
+        let r = &out.routes[0];
+        assert_eq!(verdict(r), "uncertain", "{:?}", r.decision);
+        assert!(
+            r.warnings
+                .iter()
+                .any(|w| w.starts_with(&format!("{field}: "))),
+            "{field}: {:?}",
+            r.warnings
+        );
+        let reason = &r.decision.as_ref().unwrap().reason;
+        assert!(reason.contains("uncertain all the same"), "{reason}");
+    }
+    // The payload margin stops at the trained 0.5 kg however clear the route is.
+    let out = with(&|r| {
+        r["limits"] = serde_json::json!({"payload_kg": {"tolerance": 0.05}});
+    })
+    .unwrap();
+    let m = out.routes[0]
+        .limits
+        .as_ref()
+        .unwrap()
+        .payload_kg
+        .as_ref()
+        .unwrap();
+    let value = m.value.expect("go as requested");
+    assert!(value <= 0.5 && value > 0.4, "{m:?}");
+    assert_eq!(m.range[1], 1.0, "searched up to the band: {m:?}");
 }

@@ -70,9 +70,11 @@ pub struct RouteRequest {
     /// Vehicle parameters; omitted fields take Matrice 100 defaults.
     #[serde(default)]
     pub vehicle: VehicleDto,
-    /// Payload, kg. Default 0.
+    /// Payload, kg. Default 0. The Matrice 100's energy models were trained on 0 to 0.5 kg; up
+    /// to 1.0 kg the answer carries a warning and its decision is at best `uncertain`; more is
+    /// refused.
     #[serde(default)]
-    #[schema(minimum = 0.0, maximum = 50.0)]
+    #[schema(minimum = 0.0, maximum = 1.0)]
     pub payload_kg: f64,
     /// Air density, kg/m^3. Default 1.225 (ISA sea level).
     #[serde(default = "default_density")]
@@ -181,7 +183,9 @@ impl MissionDto {
 #[schema(example = json!({"payload_kg": {"tolerance": 0.05}, "wind_speed_mps": {"max": 15.0}}))]
 pub struct LimitsDto {
     /// The heaviest payload, kg, from the route's own `payload_kg` up to `max` (default: the
-    /// heaviest the vehicle can lift, thrust 1.2 x weight). Default tolerance 0.05 kg.
+    /// heaviest the vehicle can lift, thrust 1.2 x weight, or the energy model's 1.0 kg band,
+    /// whichever is less; a payload past the 0.5 kg it was trained on is never `go`). Default
+    /// tolerance 0.05 kg.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub payload_kg: Option<LimitSearchDto>,
     /// The highest mean inlet wind speed, m/s, with the route's wind direction distribution
@@ -436,7 +440,7 @@ pub struct WaypointDto {
     /// end of the waypoint's hover (a winch lowers its parcel while hovering), or from the
     /// take-off after a landing here.
     #[serde(default, skip_serializing_if = "Option::is_none")]
-    #[schema(minimum = 0.0, maximum = 50.0)]
+    #[schema(minimum = 0.0, maximum = 1.0)]
     pub payload_kg: Option<f64>,
     /// Land here and wait this long on the ground with the motors off, s, then take off for the
     /// rest of the route (a delivery's drop-off). The waypoint must be on the ground (`alt_m`
@@ -456,7 +460,7 @@ pub struct CandidateDto {
     pub battery: BatteryDto,
     /// Payload it carries, kg; default the route's `payload_kg`.
     #[serde(default, skip_serializing_if = "Option::is_none")]
-    #[schema(minimum = 0.0, maximum = 50.0)]
+    #[schema(minimum = 0.0, maximum = 1.0)]
     pub payload_kg: Option<f64>,
 }
 
@@ -872,8 +876,10 @@ pub struct Timing {
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, ToSchema)]
 #[serde(default, deny_unknown_fields)]
 pub struct VehicleDto {
-    /// Mass with battery, without payload, kg. Default 3.71 (Matrice 100).
-    #[schema(exclusive_minimum = 0.0, maximum = 100.0)]
+    /// Mass with battery, without payload, kg. Default 3.71 (Matrice 100). The energy models
+    /// do not see it (they were fitted on the one airframe): within 0.5 kg of 3.71 the answer
+    /// carries a warning and its decision is at best `uncertain`; farther is refused.
+    #[schema(minimum = 3.21, maximum = 4.21)]
     pub mass_kg: f64,
     /// Maximum tilt of the thrust vector from vertical, degrees. Default 35.
     #[schema(exclusive_minimum = 5.0, exclusive_maximum = 80.0)]
