@@ -242,3 +242,41 @@ fn example_sweeps_plan() {
         assert_eq!(plan.goals.len(), goals, "{name}");
     }
 }
+
+/// A sweep's settings meet the vehicle envelope as a route's do: a payload past the trained
+/// 0.5 kg is answered with the warning in the result, one beyond the 1.0 kg band and an
+/// airframe far from the Matrice 100's mass are refused naming the field.
+#[test]
+fn a_sweep_outside_the_vehicle_envelope_warns_or_is_refused() {
+    let ctx = ctx();
+    let out = run_sweep(
+        &request(serde_json::json!({"payload_kg": 0.8, "goals": 2, "runs_per_goal": 8})),
+        &ctx,
+        &|_, _| {},
+    )
+    .unwrap();
+    assert_eq!(out.warnings.len(), 1, "{:?}", out.warnings);
+    assert!(
+        out.warnings[0].starts_with("payload_kg: 0.8 kg is 0.30 kg above"),
+        "{:?}",
+        out.warnings
+    );
+    let inside = run_sweep(
+        &request(serde_json::json!({"goals": 2, "runs_per_goal": 8})),
+        &ctx,
+        &|_, _| {},
+    )
+    .unwrap();
+    assert!(inside.warnings.is_empty(), "{:?}", inside.warnings);
+    assert_eq!(
+        invalid_fields(&request(serde_json::json!({"payload_kg": 2.0})), &ctx),
+        ["payload_kg"]
+    );
+    assert_eq!(
+        invalid_fields(
+            &request(serde_json::json!({"vehicle": {"mass_kg": 6.0}})),
+            &ctx
+        ),
+        ["vehicle.mass_kg"]
+    );
+}
