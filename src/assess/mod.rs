@@ -22,8 +22,9 @@ use crate::sim::{
 use crate::site::SiteCatalog;
 use dto::{
     AdaptiveRunsReport, AssessmentRequest, AssessmentResponse, CandidateReport, ContingencyReport,
-    DecisionDto, DecisionReport, LandingChargeDto, LandingReport, LimitReport, LimitsReport,
-    MeanP05, MeanP95, ModelRef, RiskReport, RouteAssessment, RouteRequest, SegmentReport, Timing,
+    DecisionDto, DecisionReport, LandingChargeDto, LandingReport, LimitEndDto, LimitReport,
+    LimitsReport, MeanP05, MeanP95, ModelRef, RiskReport, RouteAssessment, RouteRequest,
+    SegmentReport, Timing,
 };
 use std::collections::BTreeMap;
 use std::sync::Arc;
@@ -470,9 +471,41 @@ fn what_if_report(
             end: found.end.into(),
         })
     };
+    // Past the payloads the energy model was trained on every verdict is at best uncertain:
+    // the search flies only up to that edge, and a route already at it flies nothing.
+    let edge_kg = crate::vehicle::envelope::M100.payload_kg.1;
     let payload_kg = plan
         .payload_kg
-        .map(|s| search(&s, &|kg| Ok(v.with_payload_kg(kg))))
+        .map(|s| {
+            if s.to <= edge_kg {
+                return search(&s, &|kg| Ok(v.with_payload_kg(kg)));
+            }
+            if s.from >= edge_kg {
+                return Ok(LimitReport {
+                    value: as_requested.go.then_some(s.from),
+                    bracket: [s.from, (s.from + 0.5 * s.tolerance).min(s.to)],
+                    range: [s.from, s.to],
+                    tolerance: s.tolerance,
+                    evaluations: 0,
+                    scout_evaluations: 0,
+                    scout_runs: 0,
+                    end: if as_requested.go {
+                        LimitEndDto::Found
+                    } else {
+                        LimitEndDto::NotGoAsRequested
+                    },
+                });
+            }
+            let within = what_if::Search { to: edge_kg, ..s };
+            let mut found = search(&within, &|kg| Ok(v.with_payload_kg(kg)))?;
+            found.range = [s.from, s.to];
+            if found.end == LimitEndDto::GoAtSearchMax {
+                // `go` at the edge, not `go` past it (half a tolerance past it, say).
+                found.end = LimitEndDto::Found;
+                found.bracket = [edge_kg, (edge_kg + 0.5 * s.tolerance).min(s.to)];
+            }
+            Ok(found)
+        })
         .transpose()?;
     let wind_speed_mps = plan
         .wind_speed_mps

@@ -1999,18 +1999,22 @@ async fn the_delivery_mission_example_gets_a_verdict_and_its_margins() {
     let out: Value = resp.json().await.unwrap();
     let route = &out["routes"][0];
     assert_eq!(route["decision"]["verdict"], "go", "{}", route["decision"]);
+    // At the envelope's edge already: nothing is flown for the payload.
     let payload = &route["limits"]["payload_kg"];
     assert_eq!(payload["value"], 0.5, "{payload}");
+    assert_eq!(payload["end"], "found", "{payload}");
     assert_eq!(
         payload["range"],
         json!([0.5, 1.0]),
         "up to the envelope's band: {payload}"
     );
-    for (margin, from, within) in [("payload_kg", 0.5, 1.0), ("wind_speed_mps", 5.0, 15.0)] {
+    assert_eq!(payload["evaluations"], 0, "{payload}");
+    assert_eq!(payload["scout_evaluations"], 0, "{payload}");
+    for (margin, from, within) in [("wind_speed_mps", 5.0, 15.0)] {
         let m = &route["limits"][margin];
         assert_eq!(m["end"], "found", "{m}");
         let v = m["value"].as_f64().unwrap();
-        assert!(v >= from && v < within, "{margin}: {m}");
+        assert!(v > from && v < within, "{margin}: {m}");
         // Bisection flies 7 for each of these ranges; scouts of 64 of the 300 runs aim the
         // full evaluations, and the secant closes in sooner.
         assert!(m["evaluations"].as_u64().unwrap() < 7, "{m}");
