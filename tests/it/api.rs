@@ -2010,17 +2010,15 @@ async fn the_delivery_mission_example_gets_a_verdict_and_its_margins() {
     );
     assert_eq!(payload["evaluations"], 0, "{payload}");
     assert_eq!(payload["scout_evaluations"], 0, "{payload}");
-    for (margin, from, within) in [("wind_speed_mps", 5.0, 15.0)] {
-        let m = &route["limits"][margin];
-        assert_eq!(m["end"], "found", "{m}");
-        let v = m["value"].as_f64().unwrap();
-        assert!(v > from && v < within, "{margin}: {m}");
-        // Bisection flies 7 for each of these ranges; scouts of 64 of the 300 runs aim the
-        // full evaluations, and the secant closes in sooner.
-        assert!(m["evaluations"].as_u64().unwrap() < 7, "{m}");
-        assert_eq!(m["scout_runs"], 64, "{m}");
-        assert!(m["scout_evaluations"].as_u64().unwrap() > 0, "{m}");
-    }
+    let wind = &route["limits"]["wind_speed_mps"];
+    assert_eq!(wind["end"], "found", "{wind}");
+    let v = wind["value"].as_f64().unwrap();
+    assert!(v > 5.0 && v < 15.0, "{wind}");
+    // Bisection flies 7 for this range; scouts of 64 of the 300 runs aim the full evaluations,
+    // and the secant closes in sooner.
+    assert!(wind["evaluations"].as_u64().unwrap() < 7, "{wind}");
+    assert_eq!(wind["scout_runs"], 64, "{wind}");
+    assert!(wind["scout_evaluations"].as_u64().unwrap() > 0, "{wind}");
     app.stop().await;
 }
 
