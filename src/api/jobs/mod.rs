@@ -1,0 +1,291 @@
+//! `/v1/jobs`: status, result, cancel, list. The wire types are in [`dto`]; storing a new job,
+//! which every job-creating endpoint ends in, in [`queue`].
+
+mod dto;
+mod queue;
+
+pub use dto::*;
+pub(in crate::api) use queue::enqueue;
+
+use super::AppState;
+use super::problem::shared::Unauthorized;
+use super::problem::{ApiError, Problem};
+use crate::store::{CallbackRecord, JobKind, JobRecord, JobStatus};
+use axum::extract::rejection::PathRejection;
+use axum::extract::{Path, Query, State};
+use axum::http::{HeaderMap, HeaderValue, header};
+use axum::response::{IntoResponse, Response};
+
+/// The status body of a stored job (live progress where it runs in this process) with its
+/// webhook.
+pub fn job_status(
+    state: &AppState,
+    job: &JobRecord,
+    callback: Option<&CallbackRecord>,
+) -> JobStatusDto {
+    let progress = match job.status {
+        JobStatus::Running => state.runner.live_progress(&job.id).unwrap_or(job.progress),
+        _ => job.progress,
+    };
+    stored_status(job, progress, callback)
+}
+
+/// The webhook of job `id`, if it has one.
+async fn callback_of(state: &AppState, id: &str) -> Result<Option<CallbackRecord>, ApiError> {
+    Ok(state.store.callbacks(vec![id.to_owned()]).await?.pop())
+}
+
+async fn load(state: &AppState, id: String) -> Result<JobRecord, ApiError> {
+    state
+        .store
+        .get(&id)
+        .await?
+        .ok_or_else(|| ApiError::NotFound(format!("no job '{id}'")))
+}
+
+/// A job's status.
+#[utoipa::path(
+    get,
+    path = "/v1/jobs/{id}",
+    tag = "jobs",
+    params(("id" = String, Path, description = "Job id")),
+    responses(
+        (status = 200, body = JobStatusDto),
+        Unauthorized,
+        (status = 404, body = Problem, content_type = "application/problem+json"),
+    ),
+    security(("bearer" = []), ())
+)]
+pub async fn get_job(
+    State(state): State<AppState>,
+    id: Result<Path<String>, PathRejection>,
+) -> Result<axum::Json<JobStatusDto>, ApiError> {
+    let id = job_id(id)?;
+    let job = load(&state, id).await?;
+    let callback = callback_of(&state, &job.id).await?;
+    Ok(axum::Json(job_status(&state, &job, callback.as_ref())))
+}
+
+/// A finished job's result.
+///
+/// JSON for every job; a sweep's also as GeoJSON (goal points and the contour of the area
+/// within the risk limit, WGS84; geo-referenced sites) or as a PNG heatmap, chosen by
+/// `?format=` or the `Accept` header.
+#[utoipa::path(
+    get,
+    path = "/v1/jobs/{id}/result",
+    tag = "jobs",
+    params(("id" = String, Path, description = "Job id"), ResultQuery),
+    responses(
+        (status = 200, description = "The result", content(
+            (JobResult = "application/json", example = json!(super::examples::example_response())),
+            (GeoJson = "application/geo+json"),
+            (PngImage = "image/png"),
+        )),
+        (status = 400, description = "Unreadable query", body = Problem, content_type = "application/problem+json"),
+        Unauthorized,
+        (status = 404, body = Problem, content_type = "application/problem+json"),
+        (status = 406, description = "This job's result has no such representation", body = Problem, content_type = "application/problem+json"),
+        (status = 409, description = "Not successful (yet)", body = Problem, content_type = "application/problem+json"),
+    ),
+    security(("bearer" = []), ())
+)]
+pub async fn get_job_result(
+    State(state): State<AppState>,
+    id: Result<Path<String>, PathRejection>,
+    query: Result<Query<ResultQuery>, axum::extract::rejection::QueryRejection>,
+    headers: HeaderMap,
+) -> Result<Response, ApiError> {
+    let id = job_id(id)?;
+    let Query(query) = query.map_err(|e| ApiError::MalformedBody {
+        field: "format".into(),
+        detail: e.body_text(),
+    })?;
+    let format = query.format.unwrap_or_else(|| {
+        ResultFormat::from_accept(headers.get(header::ACCEPT).and_then(|v| v.to_str().ok()))
+    });
+    let job = load(&state, id).await?;
+    let result = match (job.status, job.result) {
+        (JobStatus::Successful, Some(result)) => result,
+        (status, _) => {
+            return Err(ApiError::Conflict(format!(
+                "job {} is {}; a result exists only for successful jobs{}",
+                job.id,
+                status.as_str(),
+                job.error
+                    .as_deref()
+                    .map(|e| format!(" ({})", public_error(e).detail))
+                    .unwrap_or_default()
+            )));
+        }
+    };
+    let body = match (format, job.kind) {
+        (ResultFormat::Json, _) => result.into_bytes(),
+        (_, JobKind::Sweep) => render_sweep(&state, result, format).await?,
+        (_, kind) => {
+            return Err(ApiError::NotAcceptable(format!(
+                "{kind} results are JSON only; GeoJSON and PNG exist for sweeps"
+            )));
+        }
+    };
+    Ok((
+        [(
+            header::CONTENT_TYPE,
+            HeaderValue::from_static(format.media_type()),
+        )],
+        body,
+    )
+        .into_response())
+}
+
+/// A stored sweep result as GeoJSON or PNG, rendered off the async runtime.
+async fn render_sweep(
+    state: &AppState,
+    result: String,
+    format: ResultFormat,
+) -> Result<Vec<u8>, ApiError> {
+    let sites = state.engine.ctx.sites.clone();
+    tokio::task::spawn_blocking(move || {
+        let r: crate::sweep::SweepResult = serde_json::from_str(&result)
+            .map_err(|e| ApiError::Internal(format!("stored sweep result unreadable: {e}")))?;
+        let site = sites.get(&r.site).ok_or_else(|| {
+            ApiError::NotAcceptable(format!("site '{}' is no longer loaded", r.site))
+        })?;
+        match format {
+            ResultFormat::Geojson => {
+                let origin = site.geo_origin.ok_or_else(|| {
+                    ApiError::NotAcceptable(format!(
+                        "site '{}' has no geo reference, so no GeoJSON; use json or png",
+                        r.site
+                    ))
+                })?;
+                serde_json::to_vec(&crate::sweep::sweep_geojson(&r, &origin))
+                    .map_err(|e| ApiError::Internal(e.to_string()))
+            }
+            _ => crate::sweep::sweep_png(&r, &site).map_err(|e| ApiError::Internal(e.to_string())),
+        }
+    })
+    .await
+    .map_err(|e| ApiError::Internal(format!("render task: {e}")))?
+}
+
+/// Cancel (dismiss) an accepted or running job.
+#[utoipa::path(
+    delete,
+    path = "/v1/jobs/{id}",
+    tag = "jobs",
+    params(("id" = String, Path, description = "Job id")),
+    responses(
+        (status = 200, description = "The job, now dismissed", body = JobStatusDto),
+        Unauthorized,
+        (status = 404, body = Problem, content_type = "application/problem+json"),
+        (status = 409, description = "Already finished", body = Problem, content_type = "application/problem+json"),
+    ),
+    security(("bearer" = []), ())
+)]
+pub async fn delete_job(
+    State(state): State<AppState>,
+    id: Result<Path<String>, PathRejection>,
+) -> Result<axum::Json<JobStatusDto>, ApiError> {
+    let id = job_id(id)?;
+    let before = load(&state, id.clone()).await?;
+    if before.status.is_final() {
+        return Err(ApiError::Conflict(format!(
+            "job {id} is already {}",
+            before.status.as_str()
+        )));
+    }
+    let after = state
+        .store
+        .dismiss(&id)
+        .await?
+        .ok_or_else(|| ApiError::NotFound(format!("no job '{id}'")))?;
+    state.runner.cancel(&id);
+    state.runner.webhook_due();
+    if after.status != JobStatus::Dismissed {
+        return Err(ApiError::Conflict(format!(
+            "job {id} finished as {} before it could be cancelled",
+            after.status.as_str()
+        )));
+    }
+    let callback = callback_of(&state, &id).await?;
+    Ok(axum::Json(job_status(&state, &after, callback.as_ref())))
+}
+
+/// Jobs, newest first, optionally of one kind or in one state.
+#[utoipa::path(
+    get,
+    path = "/v1/jobs",
+    tag = "jobs",
+    params(Paging),
+    responses(
+        (status = 200, body = JobList),
+        (status = 400, description = "Unreadable query", body = Problem, content_type = "application/problem+json"),
+        Unauthorized,
+        (status = 422, description = "limit or offset out of range", body = Problem, content_type = "application/problem+json"),
+    ),
+    security(("bearer" = []), ())
+)]
+pub async fn list_jobs(
+    State(state): State<AppState>,
+    paging: Result<Query<Paging>, axum::extract::rejection::QueryRejection>,
+) -> Result<axum::Json<JobList>, ApiError> {
+    let Query(paging) = paging.map_err(|e| ApiError::MalformedBody {
+        field: "query".into(),
+        detail: e.body_text(),
+    })?;
+    let limit = paging.limit.unwrap_or(20);
+    if !(1..=100).contains(&limit) {
+        return Err(ApiError::Invalid(vec![crate::assess::FieldError {
+            field: "limit".into(),
+            detail: format!("{limit} must be in [1, 100]"),
+        }]));
+    }
+    let offset = paging.offset.unwrap_or(0);
+    if offset > 1_000_000_000 {
+        return Err(ApiError::Invalid(vec![crate::assess::FieldError {
+            field: "offset".into(),
+            detail: format!("{offset} must be at most 1000000000"),
+        }]));
+    }
+    let (kind, status) = (
+        paging.kind.map(JobKind::from),
+        paging.status.map(JobStatus::from),
+    );
+    let (jobs, total) = state.store.list(kind, status, limit, offset).await?;
+    let filters: String = [
+        kind.map(|k| format!("&kind={}", k.as_str())),
+        status.map(|s| format!("&status={}", s.as_str())),
+    ]
+    .into_iter()
+    .flatten()
+    .collect();
+    let next = (offset + jobs.len() < total).then(|| {
+        format!(
+            "/v1/jobs?limit={limit}&offset={}{filters}",
+            offset + jobs.len()
+        )
+    });
+    let callbacks = state
+        .store
+        .callbacks(jobs.iter().map(|j| j.id.clone()).collect())
+        .await?;
+    let callback = |id: &str| callbacks.iter().find(|c| c.job_id == id);
+    Ok(axum::Json(JobList {
+        jobs: jobs
+            .iter()
+            .map(|j| job_status(&state, j, callback(&j.id)))
+            .collect(),
+        total,
+        limit,
+        offset,
+        next,
+    }))
+}
+
+/// The `{id}` of a job path; a path that does not decode (`/v1/jobs/%ff`) is a problem+json
+/// 404 like any unknown job, not axum's plain-text rejection.
+fn job_id(path: Result<Path<String>, PathRejection>) -> Result<String, ApiError> {
+    path.map(|Path(id)| id)
+        .map_err(|_| ApiError::NotFound("no such job (the id does not decode)".into()))
+}
