@@ -142,22 +142,24 @@ impl From<&CallbackRecord> for CallbackDto {
 /// on it: delivery is at least once); `Flightrisk-Signature-256: sha256=` and the hex
 /// HMAC-SHA256 of the body's bytes under the server's webhook secret.
 #[derive(Debug, Clone, Serialize, Deserialize, ToSchema)]
-#[schema(example = json!({
-    "event": "job.finished",
-    "job": {
+#[schema(example = json!({"event": "job.finished", "job": finished_job_example()}))]
+pub struct WebhookEvent {
+    /// `job.finished`.
+    pub event: String,
+    /// The job's status as `GET /v1/jobs/{id}` gives it (without `callback`).
+    pub job: JobStatusDto,
+}
+
+/// A successful job's status, the examples of the list and the webhook body.
+fn finished_job_example() -> serde_json::Value {
+    serde_json::json!({
         "id": "6f1c0d1e8a0b4c6e9d2f3a4b5c6d7e8f", "kind": "assessment", "status": "successful",
         "progress": 1.0, "created_at": "2026-12-13T16:00:00.000Z",
         "started_at": "2026-12-13T16:00:00.120Z", "finished_at": "2026-12-13T16:00:00.480Z",
         "attempts": 1,
         "links": {"self": "/v1/jobs/6f1c0d1e8a0b4c6e9d2f3a4b5c6d7e8f",
                   "result": "/v1/jobs/6f1c0d1e8a0b4c6e9d2f3a4b5c6d7e8f/result"}
-    }
-}))]
-pub struct WebhookEvent {
-    /// `job.finished`.
-    pub event: String,
-    /// The job's status as `GET /v1/jobs/{id}` gives it (without `callback`).
-    pub job: JobStatusDto,
+    })
 }
 
 /// Writes a finished job's webhook body.
@@ -180,14 +182,7 @@ pub struct JobLinks {
 /// A page of jobs, newest first.
 #[derive(Debug, Clone, Serialize, Deserialize, ToSchema)]
 #[schema(example = json!({
-    "jobs": [{
-        "id": "6f1c0d1e8a0b4c6e9d2f3a4b5c6d7e8f", "kind": "assessment", "status": "successful",
-        "progress": 1.0, "created_at": "2026-12-13T16:00:00.000Z",
-        "started_at": "2026-12-13T16:00:00.120Z", "finished_at": "2026-12-13T16:00:00.480Z",
-        "attempts": 1,
-        "links": {"self": "/v1/jobs/6f1c0d1e8a0b4c6e9d2f3a4b5c6d7e8f",
-                  "result": "/v1/jobs/6f1c0d1e8a0b4c6e9d2f3a4b5c6d7e8f/result"}
-    }],
+    "jobs": [finished_job_example()],
     "total": 21, "limit": 1, "offset": 0, "next": "/v1/jobs?limit=1&offset=1"
 }))]
 pub struct JobList {

@@ -62,8 +62,16 @@ pub async fn get_job(
 ) -> Result<axum::Json<JobStatusDto>, ApiError> {
     let id = job_id(id)?;
     let job = load(&state, id).await?;
-    let callback = callback_of(&state, &job.id).await?;
-    Ok(axum::Json(job_status(&state, &job, callback.as_ref())))
+    status_with_callback(&state, &job).await
+}
+
+/// The status body of `job` with its webhook, read from the store.
+async fn status_with_callback(
+    state: &AppState,
+    job: &JobRecord,
+) -> Result<axum::Json<JobStatusDto>, ApiError> {
+    let callback = callback_of(state, &job.id).await?;
+    Ok(axum::Json(job_status(state, job, callback.as_ref())))
 }
 
 /// A finished job's result.
@@ -208,8 +216,7 @@ pub async fn delete_job(
             after.status.as_str()
         )));
     }
-    let callback = callback_of(&state, &id).await?;
-    Ok(axum::Json(job_status(&state, &after, callback.as_ref())))
+    status_with_callback(&state, &after).await
 }
 
 /// Jobs, newest first, optionally of one kind or in one state.

@@ -2,7 +2,7 @@
 
 use super::super::AppState;
 use super::super::problem::ApiError;
-use super::{callback_of, job_status};
+use super::status_with_callback;
 use crate::store::{Insert, JobKind, NewJob};
 use axum::http::{HeaderMap, HeaderValue, StatusCode, header};
 use axum::response::{IntoResponse, Response};
@@ -74,9 +74,8 @@ pub(in crate::api) async fn enqueue<T: Serialize>(
         }
     };
     let location = format!("/v1/jobs/{}", job.id);
-    let callback = callback_of(state, &job.id).await?;
-    let body = job_status(state, &job, callback.as_ref());
-    let mut resp = (status, axum::Json(body)).into_response();
+    let body = status_with_callback(state, &job).await?;
+    let mut resp = (status, body).into_response();
     if let Ok(v) = HeaderValue::from_str(&location) {
         resp.headers_mut().insert(header::LOCATION, v);
     }
