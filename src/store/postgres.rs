@@ -249,17 +249,8 @@ impl PgStore {
     /// As [`SqliteStore::insert`](super::SqliteStore::insert): the job, its chunks and its
     /// webhook in one transaction.
     pub async fn insert(&self, job: &NewJob) -> Result<Insert, StoreError> {
-        let NewJob {
-            id,
-            kind,
-            request,
-            idempotency_key,
-            max_waiting,
-            chunks,
-            callback_url,
-        } = job;
-        let (kind, max_waiting, idempotency_key) =
-            (*kind, *max_waiting, idempotency_key.as_deref());
+        let (id, kind, request) = (&job.id, job.kind, &job.request);
+        let (idempotency_key, max_waiting) = (job.idempotency_key.as_deref(), job.max_waiting);
         let sha = sha256_hex(request.as_bytes());
         let mut conn = self.conn().await?;
         let tx = conn.transaction().await?;
@@ -306,9 +297,9 @@ impl PgStore {
                 ],
             )
             .await?;
-        if !chunks.is_empty() {
-            let starts: Vec<i64> = chunks.iter().map(|r| r.start as i64).collect();
-            let ends: Vec<i64> = chunks.iter().map(|r| r.end as i64).collect();
+        if !job.chunks.is_empty() {
+            let starts: Vec<i64> = job.chunks.iter().map(|r| r.start as i64).collect();
+            let ends: Vec<i64> = job.chunks.iter().map(|r| r.end as i64).collect();
             tx.execute(
                 "INSERT INTO job_chunks (job_id, chunk, item_start, item_end, status)
                  SELECT $1, c.ord - 1, c.item_start, c.item_end, $4
@@ -318,7 +309,7 @@ impl PgStore {
             )
             .await?;
         }
-        if let Some(url) = callback_url {
+        if let Some(url) = &job.callback_url {
             tx.execute(
                 "INSERT INTO job_callbacks (job_id, url, status) VALUES ($1, $2, $3)",
                 &[&id, &url, &CallbackStatus::Pending],

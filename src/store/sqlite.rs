@@ -118,17 +118,8 @@ impl SqliteStore {
     /// transaction, unless `max_waiting` jobs of its kind already wait; or resolves its
     /// idempotency key (a retry finds its job even when the queue is full).
     pub fn insert(&mut self, job: &NewJob) -> Result<Insert, StoreError> {
-        let NewJob {
-            id,
-            kind,
-            request,
-            idempotency_key,
-            max_waiting,
-            chunks,
-            callback_url,
-        } = job;
-        let (kind, max_waiting, idempotency_key) =
-            (*kind, *max_waiting, idempotency_key.as_deref());
+        let (id, kind, request) = (&job.id, job.kind, &job.request);
+        let (idempotency_key, max_waiting) = (job.idempotency_key.as_deref(), job.max_waiting);
         let sha = sha256_hex(request.as_bytes());
         // IMMEDIATE: the write lock is taken (waiting up to the busy timeout) before the reads
         // it depends on. A deferred transaction upgrading its read lock gets SQLITE_BUSY at
@@ -172,14 +163,14 @@ impl SqliteStore {
                 "INSERT INTO job_chunks (job_id, chunk, item_start, item_end, status)
                  VALUES (:id, :chunk, :start, :end, :pending)",
             )?;
-            for (k, r) in chunks.iter().enumerate() {
+            for (k, r) in job.chunks.iter().enumerate() {
                 add.execute(named_params! {
                     ":id": id, ":chunk": k as i64, ":start": r.start as i64,
                     ":end": r.end as i64, ":pending": ChunkStatus::Pending,
                 })?;
             }
         }
-        if let Some(url) = callback_url {
+        if let Some(url) = &job.callback_url {
             tx.execute(
                 "INSERT INTO job_callbacks (job_id, url, status) VALUES (?1, ?2, ?3)",
                 params![id, url, CallbackStatus::Pending],
