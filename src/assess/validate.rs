@@ -16,7 +16,7 @@ use crate::sim::{
     TurbulenceSpec, WindSpec, chunk_runs,
 };
 use crate::site::SiteCatalog;
-use crate::vehicle::envelope::Fit;
+use crate::vehicle::envelope::{Culprit, Fit};
 use crate::wind::{InletDistribution, InletError, InletNormal, MAX_MIXTURE_COMPONENTS};
 
 /// A route request turned into what the engine runs.
@@ -57,15 +57,24 @@ pub struct Extrapolation {
 }
 
 impl Extrapolation {
-    /// The route's payload `kg`, if it lies in the band.
-    fn of_payload(kg: f64) -> Option<Self> {
-        match crate::vehicle::envelope::M100.payload(kg) {
-            Fit::Extrapolated(w) => Some(Self {
+    /// The airframe `airframe_kg` carrying the route's payload `kg`, if its total lies in the
+    /// band: named after the mass that took it there.
+    fn of_load(airframe_kg: f64, kg: f64) -> Option<Self> {
+        match crate::vehicle::envelope::M100.load(airframe_kg, kg) {
+            (Fit::Extrapolated(w), culprit) => Some(Self {
                 of_route_payload: true,
-                warning: format!("payload_kg: {w}"),
+                warning: format!("{}: {w}", load_field(culprit)),
             }),
             _ => None,
         }
+    }
+}
+
+/// The route's field a [`Culprit`] names.
+fn load_field(culprit: Culprit) -> &'static str {
+    match culprit {
+        Culprit::Payload => "payload_kg",
+        Culprit::Airframe => "vehicle.mass_kg",
     }
 }
 
@@ -105,7 +114,8 @@ impl ValidRoute {
         v.scenario.payload_kg = kg;
         v.what_if = None;
         v.extrapolations.retain(|e| !e.of_route_payload);
-        v.extrapolations.extend(Extrapolation::of_payload(kg));
+        v.extrapolations
+            .extend(Extrapolation::of_load(v.scenario.vehicle.mass_kg, kg));
         v
     }
 
@@ -238,6 +248,7 @@ impl FlightSettings {
                 controller: self.profile.controller(),
                 anemometer: self.profile.anemometer(),
                 payload_kg: self.payload_kg,
+                mass_scaling: crate::energy::MassScaling::m100(),
                 density_kgpm3: self.density_kgpm3,
                 wind: self.wind.clone(),
                 prediction_error: self.prediction_error,
@@ -501,7 +512,7 @@ fn what_if_plan(
     let heaviest = settings
         .vehicle
         .max_payload_kg()
-        .min(crate::vehicle::envelope::M100.payload_band_kg);
+        .min(crate::vehicle::envelope::M100.heaviest_answered_payload_kg(settings.vehicle.mass_kg));
     let payload_kg = limits
         .payload_kg
         .map(|p| {
@@ -619,7 +630,10 @@ fn candidates(
                         format!("{payload_kg} kg must be in [0, 50]"),
                     ));
                 }
-                if let Fit::Beyond(why) = crate::vehicle::envelope::M100.payload(payload_kg) {
+                let airframe_kg = v.scenario.vehicle.mass_kg;
+                if let (Fit::Beyond(why), _) =
+                    crate::vehicle::envelope::M100.load(airframe_kg, payload_kg)
+                {
                     return Err(err(&here, "payload_kg", why));
                 }
                 // Named as the route's own payload is: the vehicle's limit, saying who asks.
@@ -640,7 +654,8 @@ fn candidates(
                 id: c.id.clone(),
                 profile,
                 payload_kg,
-                extrapolation: Extrapolation::of_payload(payload_kg).map(|e| e.warning),
+                extrapolation: Extrapolation::of_load(v.scenario.vehicle.mass_kg, payload_kg)
+                    .map(|e| e.warning),
             }),
             Err(e) => errors.push(e),
         }
@@ -1035,10 +1050,9 @@ fn leg_speeds(ws: &[WaypointDto], cruise_mps: f64) -> Vec<f64> {
         .collect()
 }
 
-/// Vehicle parameters, with the payload they must lift.
-/// The vehicle with its payload, checked: the payload and the airframe's mass against the
-/// energy model's envelope first (beyond its band is refused; within it, the warnings), then
-/// what the airframe can lift.
+/// The vehicle with its payload, checked: their total mass against the energy model's envelope
+/// first (beyond its band refused naming the mass that took it there; within it, the warning),
+/// then what the airframe can lift.
 fn vehicle_params(
     v: &VehicleDto,
     payload_kg: f64,
@@ -1051,20 +1065,14 @@ fn vehicle_params(
             format!("{payload_kg} kg must be in [0, 50]"),
         ));
     }
-    let envelope = crate::vehicle::envelope::M100;
     let mut extrapolations = Vec::new();
-    for (field, fit, of_route_payload) in [
-        ("vehicle.mass_kg", envelope.mass(v.mass_kg), false),
-        ("payload_kg", envelope.payload(payload_kg), true),
-    ] {
-        match fit {
-            Fit::Inside => {}
-            Fit::Extrapolated(w) => extrapolations.push(Extrapolation {
-                of_route_payload,
-                warning: format!("{field}: {w}"),
-            }),
-            Fit::Beyond(why) => return Err(err(at, field, why)),
-        }
+    match crate::vehicle::envelope::M100.load(v.mass_kg, payload_kg) {
+        (Fit::Inside, _) => {}
+        (Fit::Extrapolated(w), culprit) => extrapolations.push(Extrapolation {
+            of_route_payload: true,
+            warning: format!("{}: {w}", load_field(culprit)),
+        }),
+        (Fit::Beyond(why), culprit) => return Err(err(at, load_field(culprit), why)),
     }
     let vehicle = crate::vehicle::VehicleParams::from(*v);
     vehicle
@@ -1079,13 +1087,13 @@ fn waypoint_payloads_in_envelope(v: &mut ValidRoute, at: &str) -> Result<(), Vec
     let mut errors = Vec::new();
     for c in v.scenario.route.payload_changes() {
         let field = format!("waypoints[{}].payload_kg", c.waypoint);
-        match crate::vehicle::envelope::M100.payload(c.payload_kg) {
-            Fit::Inside => {}
-            Fit::Extrapolated(w) => v.extrapolations.push(Extrapolation {
+        match crate::vehicle::envelope::M100.load(v.scenario.vehicle.mass_kg, c.payload_kg) {
+            (Fit::Inside, _) => {}
+            (Fit::Extrapolated(w), _) => v.extrapolations.push(Extrapolation {
                 of_route_payload: false,
                 warning: format!("{field}: {w}"),
             }),
-            Fit::Beyond(why) => errors.push(err(at, &field, why)),
+            (Fit::Beyond(why), _) => errors.push(err(at, &field, why)),
         }
     }
     if errors.is_empty() {

@@ -28,6 +28,24 @@ pub enum ModelCommand {
         #[arg(long)]
         font: Option<PathBuf>,
     },
+    /// The cross-payload hold-out: train an s-TCN and a Liu fit on the 0 and 250 g training and
+    /// validation flights, score every way of answering for the 500 g test and random-route
+    /// flights beside the shipped s-TCN, and write the table (models/PAYLOAD-HOLDOUT.md).
+    #[cfg(feature = "train")]
+    PayloadHoldout {
+        #[arg(long, default_value = "models/split.json")]
+        split: PathBuf,
+        /// The shipped s-TCN's manifest, the reference.
+        #[arg(long, default_value = "models/s-tcn.json")]
+        shipped: PathBuf,
+        #[arg(long, default_value = "models/PAYLOAD-HOLDOUT.md")]
+        out: PathBuf,
+        #[arg(long, default_value_t = 42)]
+        seed: u64,
+        /// Cap on epochs (early stopping usually ends sooner).
+        #[arg(long, default_value_t = 120)]
+        max_epochs: usize,
+    },
     /// Train the s-TCN and b-TCN on the split and export them to ONNX, train the LSTM baselines,
     /// evaluate everything beside the Liu model, and write models/REPORT.md, per-flight.csv and
     /// the plots.
@@ -163,6 +181,14 @@ pub(super) fn run(paths: &Paths, cmd: ModelCommand) -> Result<()> {
         #[cfg(feature = "train")]
         ModelCommand::Train(args) => train(paths, &args),
         #[cfg(feature = "train")]
+        ModelCommand::PayloadHoldout {
+            split,
+            shipped,
+            out,
+            seed,
+            max_epochs,
+        } => payload_holdout(paths, &split, &shipped, &out, seed, max_epochs),
+        #[cfg(feature = "train")]
         ModelCommand::Report {
             split,
             models_dir,
@@ -272,6 +298,49 @@ fn train(paths: &Paths, args: &TrainArgs) -> Result<()> {
         "flightrisk model train",
     )?;
     eprintln!("wrote {}", args.models_dir.join("REPORT.md").display());
+    Ok(())
+}
+
+#[cfg(feature = "train")]
+fn payload_holdout(
+    paths: &Paths,
+    split: &Path,
+    shipped: &Path,
+    out: &Path,
+    seed: u64,
+    max_epochs: usize,
+) -> Result<()> {
+    use crate::train::{payload_holdout, pipeline, tcn::TcnConfig};
+    let sets = pipeline::load_sets(&paths.m100_dir(), &read_split(split)?)?;
+    let model = crate::energy::load_model(shipped)?;
+    let shipped_power = |f: &crate::train::data::Flight| -> anyhow::Result<Vec<f64>> {
+        let seq = crate::energy::FeatureSequence {
+            rows: f.rows.clone(),
+            density_kgpm3: f.density_kgpm3 as f32,
+            payload_kg: f.payload_kg as f32,
+        };
+        let p = model.predict_power_w(std::slice::from_ref(&seq))?;
+        Ok(p[0].iter().map(|&v| v as f64).collect())
+    };
+    let cfg = TcnConfig {
+        seed,
+        max_epochs,
+        ..TcnConfig::default()
+    };
+    let holdout = payload_holdout::run(&sets, &cfg, &shipped_power, &mut |r| {
+        eprintln!(
+            "hold-out s-tcn epoch {:3}  train loss {:.4}  validation MAPE {:.2} %  {:.1} s",
+            r.epoch, r.train_loss, r.validation_mape_percent, r.seconds
+        )
+    })?;
+    let command = format!(
+        "flightrisk model payload-holdout --split {} --shipped {} --out {} --seed {seed} --max-epochs {max_epochs}",
+        split.display(),
+        shipped.display(),
+        out.display()
+    );
+    std::fs::write(out, payload_holdout::markdown(&holdout, &command))?;
+    eprintln!("wrote {}", out.display());
     Ok(())
 }
 

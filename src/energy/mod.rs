@@ -6,10 +6,12 @@
 
 mod features;
 mod liu;
+mod mass;
 pub mod tcn;
 
 pub use features::{FeatureRow, FeatureSequence, FlightSample, features_from_samples};
 pub use liu::{LiuModel, LiuParams, LiuSample, fit_liu};
+pub use mass::MassScaling;
 
 /// Failure to evaluate a model.
 #[derive(Debug, thiserror::Error)]

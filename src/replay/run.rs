@@ -165,6 +165,7 @@ pub fn scenario(
             s.profile.anemometer()
         },
         payload_kg: case.log.flight.payload_kg,
+        mass_scaling: crate::energy::MassScaling::m100(),
         density_kgpm3: case.log.flight.density_kgpm3,
         wind: WindSpec {
             site: None,

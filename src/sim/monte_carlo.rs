@@ -217,7 +217,7 @@ fn run_chunk(
     let completed: Vec<&FlightOutcome> = flights.iter().filter(|f| f.failure.is_none()).collect();
     let batch = energy_batch(scn, &completed);
     let t1 = Instant::now();
-    let powers = if batch.is_empty() {
+    let mut powers = if batch.is_empty() {
         Vec::new()
     } else {
         model.predict_power_w(&batch)?
@@ -233,6 +233,14 @@ fn run_chunk(
             model: model.info().name.clone(),
             reason: "output shape does not match the input batch".into(),
         });
+    }
+    let totals_kg = completed.iter().flat_map(|f| {
+        f.segments
+            .iter()
+            .map(|seg| scn.vehicle.mass_kg + seg.payload_kg)
+    });
+    for ((p, seq), total_kg) in powers.iter_mut().zip(&batch).zip(totals_kg) {
+        scn.mass_scaling.scale_power(seq, total_kg, p);
     }
     let dt = scn.sim.sample_period_s;
     let ground_kj: f64 = scn
@@ -276,7 +284,8 @@ fn run_chunk(
 }
 
 /// The sequences the energy model evaluates for `flights`: one per segment, each its sortie's
-/// samples from the sortie's start to the segment's end, with the segment's payload. The
+/// samples from the sortie's start to the segment's end, with the segment's total mass put as
+/// the model's payload ([`crate::energy::MassScaling`]). The
 /// models read the payload pointwise in time (the TCNs in their dense layer after the causal
 /// convolutions, Liu in each row's power), so a segment's rows get exactly the power of a
 /// sortie whose payload changed at the segment's start, and its sortie's earlier rows give the
@@ -289,7 +298,8 @@ fn energy_batch(scn: &Scenario, flights: &[&FlightOutcome]) -> Vec<FeatureSequen
                 features_from_samples(
                     &f.samples[seg.sortie_start..seg.samples.end],
                     scn.density_kgpm3,
-                    seg.payload_kg,
+                    scn.mass_scaling
+                        .model_payload_kg(scn.vehicle.mass_kg + seg.payload_kg),
                     &scn.anemometer,
                 )
             })

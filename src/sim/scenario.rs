@@ -65,6 +65,8 @@ pub struct Scenario {
     pub anemometer: AnemometerModel,
     /// Payload mass, kg.
     pub payload_kg: f64,
+    /// How the energy model, fitted on one airframe, answers for this one's total mass.
+    pub mass_scaling: crate::energy::MassScaling,
     /// Air density, kg/m^3 (drag, and the energy model's static feature).
     pub density_kgpm3: f64,
     pub wind: WindSpec,

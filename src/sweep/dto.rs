@@ -49,8 +49,9 @@ pub struct SweepRequest {
     pub profile: FlightProfileDto,
     #[serde(default)]
     pub vehicle: VehicleDto,
-    /// Payload, kg. Default 0. Up to 1.0 kg, past the 0.5 kg the Matrice 100's energy models
-    /// were trained on, with a warning; more is refused.
+    /// Payload, kg. Default 0. With the airframe, a total mass past the 3.71 to 4.21 kg the
+    /// Matrice 100's energy models were trained on gets a warning, up to 4.71 kg (a 1.0 kg
+    /// payload on the default airframe); more is refused.
     #[serde(default)]
     #[schema(minimum = 0.0, maximum = 1.0)]
     pub payload_kg: f64,

@@ -29,7 +29,7 @@ pub fn mape_percent(predicted_w: &[f64], measured_w: &[f64]) -> f64 {
 }
 
 /// Trapezoid energy of a uniformly sampled power series, J.
-fn energy_j(p: &[f64], dt_s: f64) -> f64 {
+pub fn energy_j(p: &[f64], dt_s: f64) -> f64 {
     if p.len() < 2 {
         return 0.0;
     }

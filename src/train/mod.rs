@@ -6,6 +6,8 @@ pub mod data;
 pub mod lstm;
 pub mod metrics;
 #[cfg(feature = "train")]
+pub mod payload_holdout;
+#[cfg(feature = "train")]
 pub mod pipeline;
 pub mod plots;
 pub mod raw;

@@ -1678,6 +1678,10 @@ fn the_documented_ranges_are_what_validation_accepts() {
             // The capacity form, complete, instead of the example's energy.
             req["routes"][0]["battery"] = json!({"capacity_wh": 100.0, "state_of_charge": 0.9});
         }
+        if pointer.ends_with("vehicle/mass_kg") {
+            // The airframe's bounds are the envelope's totals: without the example's payload.
+            req["routes"][0]["payload_kg"] = json!(0.0);
+        }
         if pointer.ends_with("max_thrust_n") {
             // The thrust lifts 1.2 x the weight: give it the lightest vehicle, no payload.
             req["routes"][0]["vehicle"]["mass_kg"] = json!(1e-12);

@@ -740,11 +740,12 @@ fn a_speed_change_at_a_waypoint_holds_from_it_on() {
     );
 }
 
-/// The integrator table: the energy models do not see the airframe's mass, so a mass
-/// far from the Matrice 100's 3.71 kg is refused naming `vehicle.mass_kg` (it used to come out
-/// cheaper the heavier it was); within 0.5 kg it is answered with a warning and a decision no
-/// better than `uncertain`. A payload of 1.0 kg (twice the heaviest trained) is answered so too,
-/// 5 kg is refused, and the payload margin is never `go` past the trained 0.5 kg.
+/// The integrator table: the energy models answer in total mass, so an airframe far
+/// from the Matrice 100's 3.71 kg (2, 6, 10 kg) is refused naming `vehicle.mass_kg` (it used to
+/// come out cheaper the heavier it was); a 3.9 kg airframe with the route's 0.25 kg is the
+/// fitted one carrying 0.44 kg and is answered as it stands, one past the trained totals with a warning and a decision no
+/// better than `uncertain`. A payload of 1.0 kg (twice the heaviest trained) is answered so
+/// too, 5 kg is refused, and the payload margin is never `go` past the trained total.
 #[test]
 fn the_vehicle_envelope_refuses_warns_and_caps_the_verdict() {
     use flightrisk::error::UseCaseError;
@@ -767,26 +768,31 @@ fn the_vehicle_envelope_refuses_warns_and_caps_the_verdict() {
     for kg in [2.0, 6.0, 10.0] {
         let e = refused(&|r| r["vehicle"] = serde_json::json!({"mass_kg": kg}));
         assert_eq!(e.field, "routes[0].vehicle.mass_kg", "{e:?}");
-        assert!(
-            e.detail.contains("does not see the airframe's mass"),
-            "{e:?}"
-        );
+        assert!(e.detail.contains("from 3.21 to 4.71 kg"), "{e:?}");
     }
     let e = refused(&|r| r["payload_kg"] = serde_json::json!(5.0));
     assert_eq!(e.field, "routes[0].payload_kg", "{e:?}");
-    assert!(e.detail.contains("extrapolated up to 1 kg"), "{e:?}");
+    assert!(
+        e.detail.contains("trained on 3.71 to 4.21 kg in total"),
+        "{e:?}"
+    );
 
     let verdict = |r: &flightrisk::assess::dto::RouteAssessment| {
         serde_json::to_value(r.decision.as_ref().unwrap().verdict).unwrap()
     };
-    let inside = with(&|_| {}).unwrap();
-    assert_eq!(verdict(&inside.routes[0]), "go");
     let enveloped = |w: &String| w.starts_with("payload_kg") || w.starts_with("vehicle.mass_kg");
-    assert!(
-        !inside.routes[0].warnings.iter().any(enveloped),
-        "{:?}",
-        inside.routes[0].warnings
-    );
+    for edit in [
+        &(|_: &mut serde_json::Value| {}) as &dyn Fn(&mut serde_json::Value),
+        &|r: &mut serde_json::Value| r["vehicle"] = serde_json::json!({"mass_kg": 3.9}),
+    ] {
+        let inside = with(edit).unwrap();
+        assert_eq!(verdict(&inside.routes[0]), "go");
+        assert!(
+            !inside.routes[0].warnings.iter().any(enveloped),
+            "{:?}",
+            inside.routes[0].warnings
+        );
+    }
     for (edit, field) in [
         (
             &(|r: &mut serde_json::Value| r["payload_kg"] = serde_json::json!(1.0))
@@ -794,7 +800,7 @@ fn the_vehicle_envelope_refuses_warns_and_caps_the_verdict() {
             "payload_kg",
         ),
         (
-            &|r: &mut serde_json::Value| r["vehicle"] = serde_json::json!({"mass_kg": 4.0}),
+            &|r: &mut serde_json::Value| r["vehicle"] = serde_json::json!({"mass_kg": 4.4}),
             "vehicle.mass_kg",
         ),
     ] {
@@ -826,4 +832,34 @@ fn the_vehicle_envelope_refuses_warns_and_caps_the_verdict() {
     let value = m.value.expect("go as requested");
     assert!(value <= 0.5 && value > 0.4, "{m:?}");
     assert_eq!(m.range[1], 1.0, "searched up to the band: {m:?}");
+}
+
+/// Energy rises with the airframe's mass at a fixed route, wind and seed, on both sides of the
+/// trained totals (3.71 to 4.21 kg) and across them: the models answer in total mass.
+#[test]
+fn energy_rises_with_the_airframes_mass() {
+    let ctx = uniform_context();
+    let energy_kj = |mass_kg: f64| {
+        let mut req = serde_json::to_value(example("uniform-wind.json", 32)).unwrap();
+        req["routes"][0]["vehicle"] = serde_json::json!({"mass_kg": mass_kg});
+        req["routes"][0]["payload_kg"] = serde_json::json!(0.0);
+        let req: AssessmentRequest = serde_json::from_value(req).unwrap();
+        let out = assess(&req, &ctx, &|_, _| {}).unwrap();
+        out.routes[0].energy_kj.as_ref().unwrap().mean
+    };
+    let masses = [3.25, 3.5, 3.71, 3.85, 4.0, 4.21, 4.4, 4.7];
+    let energies: Vec<f64> = masses.iter().map(|&m| energy_kj(m)).collect();
+    for (m, e) in masses.windows(2).zip(energies.windows(2)) {
+        assert!(
+            e[1] > e[0],
+            "{} kg: {} kJ, {} kg: {} kJ",
+            m[0],
+            e[0],
+            m[1],
+            e[1]
+        );
+    }
+    // About as steep as the trained payloads make it: 0.5 kg more is 10 to 25 % more energy.
+    let ratio = energies[5] / energies[2];
+    assert!((1.10..1.25).contains(&ratio), "{energies:?}");
 }

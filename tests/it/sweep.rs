@@ -257,7 +257,7 @@ fn a_sweep_outside_the_vehicle_envelope_warns_or_is_refused() {
     .unwrap();
     assert_eq!(out.warnings.len(), 1, "{:?}", out.warnings);
     assert!(
-        out.warnings[0].starts_with("payload_kg: 0.8 kg is 0.30 kg above"),
+        out.warnings[0].starts_with("payload_kg: a total mass of 4.51 kg (3.71 kg airframe, 0.8 kg payload) is 0.30 kg above"),
         "{:?}",
         out.warnings
     );

@@ -70,9 +70,10 @@ pub struct RouteRequest {
     /// Vehicle parameters; omitted fields take Matrice 100 defaults.
     #[serde(default)]
     pub vehicle: VehicleDto,
-    /// Payload, kg. Default 0. The Matrice 100's energy models were trained on 0 to 0.5 kg; up
-    /// to 1.0 kg the answer carries a warning and its decision is at best `uncertain`; more is
-    /// refused.
+    /// Payload, kg. Default 0. The energy models answer for the total mass, airframe and payload:
+    /// the Matrice 100's were trained on 3.71 to 4.21 kg (its airframe with 0 to 0.5 kg); from
+    /// 3.21 to 4.71 kg (up to 1.0 kg on the default airframe) the answer carries a warning and
+    /// its decision is at best `uncertain`; beyond, it is refused.
     #[serde(default)]
     #[schema(minimum = 0.0, maximum = 1.0)]
     pub payload_kg: f64,
@@ -183,9 +184,9 @@ impl MissionDto {
 #[schema(example = json!({"payload_kg": {"tolerance": 0.05}, "wind_speed_mps": {"max": 15.0}}))]
 pub struct LimitsDto {
     /// The heaviest payload, kg, from the route's own `payload_kg` up to `max` (default: the
-    /// heaviest the vehicle can lift, thrust 1.2 x weight, or the energy model's 1.0 kg band,
-    /// whichever is less; a payload past the 0.5 kg it was trained on is never `go`). Default
-    /// tolerance 0.05 kg.
+    /// heaviest the vehicle can lift, thrust 1.2 x weight, or the energy model's band, a total
+    /// of 4.71 kg, whichever is less; a total past the 4.21 kg it was trained on is never `go`).
+    /// Default tolerance 0.05 kg.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub payload_kg: Option<LimitSearchDto>,
     /// The highest mean inlet wind speed, m/s, with the route's wind direction distribution
@@ -877,9 +878,10 @@ pub struct Timing {
 #[serde(default, deny_unknown_fields)]
 pub struct VehicleDto {
     /// Mass with battery, without payload, kg. Default 3.71 (Matrice 100). The energy models
-    /// do not see it (they were fitted on the one airframe): within 0.5 kg of 3.71 the answer
-    /// carries a warning and its decision is at best `uncertain`; farther is refused.
-    #[schema(minimum = 3.21, maximum = 4.21)]
+    /// answer for the total with the payload (as `payload_kg` says): a heavier airframe is the
+    /// fitted one carrying the difference, and outside the trained totals the power is scaled
+    /// by the Liu model's physics, with a warning.
+    #[schema(minimum = 3.21, maximum = 4.71)]
     pub mass_kg: f64,
     /// Maximum tilt of the thrust vector from vertical, degrees. Default 35.
     #[schema(exclusive_minimum = 5.0, exclusive_maximum = 80.0)]

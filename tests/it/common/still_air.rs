@@ -26,6 +26,7 @@ pub fn scenario(
         controller: profile.controller(),
         anemometer: profile.anemometer(),
         payload_kg: 0.0,
+        mass_scaling: flightrisk::energy::MassScaling::m100(),
         density_kgpm3: 1.2,
         wind: WindSpec {
             site: None,
