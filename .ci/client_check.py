@@ -10,7 +10,15 @@ from pathlib import Path
 
 from flightrisk_client import Client
 from flightrisk_client.api.assessments import create_assessment
-from flightrisk_client.api.catalog import create_site, get_site, get_wind_map, list_models, list_sites
+from flightrisk_client.api.catalog import (
+    create_site,
+    get_site,
+    get_vehicle,
+    get_wind_map,
+    list_models,
+    list_sites,
+    list_vehicles,
+)
 from flightrisk_client.api.jobs import (
     create_assessment_job,
     delete_job,
@@ -43,6 +51,10 @@ sites = call("list_sites", list_sites, 200)
 assert any(s.name == "campus" for s in sites), sites
 models = call("list_models", list_models, 200)
 assert models, models
+vehicles = call("list_vehicles", list_vehicles, 200)
+assert [v.name for v in vehicles] == ["m100"], vehicles
+m100 = call("get_vehicle", get_vehicle, 200, name="m100")
+assert m100.envelope.payload_kg == [0.0, 0.5] and m100.energy_models[0].name == "s-tcn", m100
 
 request = json.loads((root / "examples/uniform-wind.json").read_text())
 request["routes"][0]["runs"] = 20

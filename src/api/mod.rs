@@ -13,6 +13,7 @@ mod ops;
 pub mod problem;
 mod sites;
 mod sweeps;
+mod vehicles;
 
 pub use auth::ApiKeys;
 pub use ops::prometheus;
@@ -123,6 +124,8 @@ pub fn routes() -> utoipa_axum::router::OpenApiRouter<AppState> {
         .routes(routes!(sites::get_site))
         .routes(routes!(sites::get_wind_map))
         .routes(routes!(models::list_models))
+        .routes(routes!(vehicles::list_vehicles))
+        .routes(routes!(vehicles::get_vehicle))
         .routes(routes!(ops::healthz))
         .routes(routes!(ops::readyz))
         .routes(routes!(ops::metrics_text))

@@ -22,7 +22,7 @@ use utoipa::openapi::security::{Http, HttpAuthScheme, SecurityScheme};
         (name = "assessments", description = "Synchronous risk assessment of routes"),
         (name = "sweeps", description = "Coverage sweeps: CVaR maps of what a take-off point can reach and return from"),
         (name = "jobs", description = "Durable background jobs for large requests"),
-        (name = "catalog", description = "Sites and energy models"),
+        (name = "catalog", description = "Sites, vehicles and energy models"),
         (name = "operations", description = "Health, readiness and metrics"),
     )
 )]

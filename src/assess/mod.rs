@@ -474,7 +474,7 @@ fn what_if_report(
     // Past the total masses the energy model was trained on every verdict is at best uncertain:
     // the search flies only up to that edge, and a route already at it flies nothing.
     let edge_kg =
-        crate::vehicle::envelope::M100.heaviest_trained_payload_kg(v.scenario.vehicle.mass_kg);
+        crate::vehicle::envelope::m100().heaviest_trained_payload_kg(v.scenario.vehicle.mass_kg);
     let payload_kg = plan
         .payload_kg
         .map(|s| {

@@ -60,7 +60,7 @@ impl Extrapolation {
     /// The airframe `airframe_kg` carrying the route's payload `kg`, if its total lies in the
     /// band: named after the mass that took it there.
     fn of_load(airframe_kg: f64, kg: f64) -> Option<Self> {
-        match crate::vehicle::envelope::M100.load(airframe_kg, kg) {
+        match crate::vehicle::envelope::m100().load(airframe_kg, kg) {
             (Fit::Extrapolated(w), culprit) => Some(Self {
                 of_route_payload: true,
                 warning: format!("{}: {w}", load_field(culprit)),
@@ -509,10 +509,9 @@ fn what_if_plan(
         ));
     }
     // Within what the energy model answers for, as well as what the airframe lifts.
-    let heaviest = settings
-        .vehicle
-        .max_payload_kg()
-        .min(crate::vehicle::envelope::M100.heaviest_answered_payload_kg(settings.vehicle.mass_kg));
+    let heaviest = settings.vehicle.max_payload_kg().min(
+        crate::vehicle::envelope::m100().heaviest_answered_payload_kg(settings.vehicle.mass_kg),
+    );
     let payload_kg = limits
         .payload_kg
         .map(|p| {
@@ -632,7 +631,7 @@ fn candidates(
                 }
                 let airframe_kg = v.scenario.vehicle.mass_kg;
                 if let (Fit::Beyond(why), _) =
-                    crate::vehicle::envelope::M100.load(airframe_kg, payload_kg)
+                    crate::vehicle::envelope::m100().load(airframe_kg, payload_kg)
                 {
                     return Err(err(&here, "payload_kg", why));
                 }
@@ -1065,8 +1064,23 @@ fn vehicle_params(
             format!("{payload_kg} kg must be in [0, 50]"),
         ));
     }
+    if crate::vehicle::registry::find(&v.name).is_none() {
+        let known: Vec<&str> = crate::vehicle::registry::builtin()
+            .iter()
+            .map(|m| m.name.as_str())
+            .collect();
+        return Err(err(
+            at,
+            "vehicle.name",
+            format!(
+                "no vehicle '{}': the service has figures for {} (GET /v1/vehicles)",
+                v.name.escape_debug(),
+                known.join(", ")
+            ),
+        ));
+    }
     let mut extrapolations = Vec::new();
-    match crate::vehicle::envelope::M100.load(v.mass_kg, payload_kg) {
+    match crate::vehicle::envelope::m100().load(v.mass_kg, payload_kg) {
         (Fit::Inside, _) => {}
         (Fit::Extrapolated(w), culprit) => extrapolations.push(Extrapolation {
             of_route_payload: true,
@@ -1074,7 +1088,7 @@ fn vehicle_params(
         }),
         (Fit::Beyond(why), culprit) => return Err(err(at, load_field(culprit), why)),
     }
-    let vehicle = crate::vehicle::VehicleParams::from(*v);
+    let vehicle = crate::vehicle::VehicleParams::from(v);
     vehicle
         .validate(payload_kg)
         .map_err(|e| err(at, &format!("vehicle.{}", e.field), &e))?;
@@ -1087,7 +1101,7 @@ fn waypoint_payloads_in_envelope(v: &mut ValidRoute, at: &str) -> Result<(), Vec
     let mut errors = Vec::new();
     for c in v.scenario.route.payload_changes() {
         let field = format!("waypoints[{}].payload_kg", c.waypoint);
-        match crate::vehicle::envelope::M100.load(v.scenario.vehicle.mass_kg, c.payload_kg) {
+        match crate::vehicle::envelope::m100().load(v.scenario.vehicle.mass_kg, c.payload_kg) {
             (Fit::Inside, _) => {}
             (Fit::Extrapolated(w), _) => v.extrapolations.push(Extrapolation {
                 of_route_payload: false,

@@ -4,9 +4,11 @@
 
 mod model;
 mod run;
+mod vehicle;
 mod windfield;
 
 pub use model::{Arch, ModelCommand};
+pub use vehicle::VehicleCommand;
 pub use windfield::{ImportCommand, WindfieldCommand, parse_direction_file, parse_geo_origin};
 
 use crate::assess::{AssessContext, Limits};
@@ -92,6 +94,9 @@ pub enum Command {
     /// Energy-model tooling.
     #[command(subcommand)]
     Model(ModelCommand),
+    /// Vehicle manifests.
+    #[command(subcommand)]
+    Vehicle(VehicleCommand),
     /// Replay the real Matrice 100 flights through the engine, compare predicted with measured
     /// energy and flight time, and write models/VALIDATION.md and models/replay-routes.json.
     Validate(model::ValidateArgs),
@@ -120,6 +125,7 @@ pub fn run(cli: Cli) -> Result<()> {
         }
         Command::Windfield(cmd) => windfield::run(paths, cmd),
         Command::Model(cmd) => model::run(paths, cmd),
+        Command::Vehicle(cmd) => vehicle::run(paths, cmd),
         Command::Validate(args) => model::validate(paths, &args),
     }
 }

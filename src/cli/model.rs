@@ -155,7 +155,7 @@ pub struct ValidateArgs {
     pub ideal_anemometer: bool,
 }
 
-fn read_split(path: &Path) -> Result<split::Split> {
+pub(super) fn read_split(path: &Path) -> Result<split::Split> {
     let text =
         std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
     serde_json::from_str(&text).with_context(|| format!("parsing {}", path.display()))

@@ -41,7 +41,7 @@ impl MassScaling {
         static M100: std::sync::OnceLock<MassScaling> = std::sync::OnceLock::new();
         *M100.get_or_init(|| {
             let liu: Manifest = serde_json::from_str(LIU_JSON).expect("models/liu.json is valid");
-            let e = crate::vehicle::envelope::M100;
+            let e = crate::vehicle::envelope::m100();
             MassScaling {
                 fitted_airframe_kg: e.mass_kg,
                 trained_payload_kg: e.payload_kg,

@@ -4,9 +4,12 @@
 //! plus the payload, trusted between the totals the training flights flew (the fitted airframe
 //! with its lightest and heaviest payload) and scaled by physics outside them. Inside, the
 //! answer stands; within the extrapolation band it carries a warning naming the field and the
-//! amount, and its decision is at best `uncertain`; beyond the band it is refused.
+//! amount, and its decision is at best `uncertain`; beyond the band it is refused. Leg speeds
+//! and the mean wind are checked the same way against what the flights flew and met.
 
-/// The envelope of one vehicle's energy model.
+use super::registry::VehicleManifest;
+
+/// The envelope of one vehicle's energy model: its manifest's (`vehicles/NAME/vehicle.json`).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Envelope {
     /// The vehicle the figures are of, for messages.
@@ -17,17 +20,32 @@ pub struct Envelope {
     pub mass_kg: f64,
     /// Total masses answered at all (with a warning outside the trained ones), kg.
     pub total_band_kg: (f64, f64),
+    /// Fastest commanded leg speed flown, and answered at all, m/s.
+    pub speed_mps: (f64, f64),
+    /// Strongest mean wind met, and answered at all, m/s.
+    pub wind_mps: (f64, f64),
 }
 
-/// The Matrice 100's: payloads 0, 0.25 and 0.5 kg on its 3.71 kg airframe in the flights
-/// (`m100-energy` README), so totals 3.71 to 4.21 kg; a band of as much again above (a 1.0 kg
-/// payload) and below.
-pub const M100: Envelope = Envelope {
-    vehicle: "Matrice 100",
-    payload_kg: (0.0, 0.5),
-    mass_kg: 3.71,
-    total_band_kg: (3.21, 4.71),
-};
+impl Envelope {
+    /// The envelope of a vehicle's manifest.
+    pub fn of(v: &'static VehicleManifest) -> Self {
+        let e = &v.envelope;
+        Self {
+            vehicle: &v.title,
+            payload_kg: (e.payload_kg[0], e.payload_kg[1]),
+            mass_kg: e.airframe_mass_kg,
+            total_band_kg: (e.total_mass_band_kg[0], e.total_mass_band_kg[1]),
+            speed_mps: (e.commanded_speed_mps[1], e.commanded_speed_band_mps),
+            wind_mps: (e.wind_speed_mps[1], e.wind_speed_band_mps),
+        }
+    }
+}
+
+/// The Matrice 100's.
+pub fn m100() -> &'static Envelope {
+    static M100: std::sync::OnceLock<Envelope> = std::sync::OnceLock::new();
+    M100.get_or_init(|| Envelope::of(super::registry::m100()))
+}
 
 /// Where a value lies against the envelope.
 #[derive(Debug, Clone, PartialEq)]
@@ -119,6 +137,54 @@ impl Envelope {
     }
 }
 
+impl Envelope {
+    /// A commanded leg speed, m/s.
+    pub fn speed(&self, mps: f64) -> Fit {
+        self.above(
+            "leg speed",
+            "m/s",
+            "fastest commanded speed its flights flew",
+            mps,
+            self.speed_mps,
+        )
+    }
+
+    /// A mean wind speed, m/s.
+    pub fn wind(&self, mps: f64) -> Fit {
+        self.above(
+            "mean wind",
+            "m/s",
+            "strongest mean wind its flights met",
+            mps,
+            self.wind_mps,
+        )
+    }
+
+    fn above(
+        &self,
+        what: &str,
+        unit: &str,
+        edge_is: &str,
+        x: f64,
+        (edge, band): (f64, f64),
+    ) -> Fit {
+        if x <= edge {
+            Fit::Inside
+        } else if x <= band {
+            Fit::Extrapolated(format!(
+                "a {what} of {x} {unit} is {:.2} {unit} above the {edge_is} ({edge} {unit}), on which the {} energy model was trained and validated: an extrapolation, so the decision is at best uncertain",
+                x - edge,
+                self.vehicle
+            ))
+        } else {
+            Fit::Beyond(format!(
+                "a {what} of {x} {unit} is beyond what the {} energy model answers for: its flights went up to {edge} {unit}, extrapolated up to {band} {unit}",
+                self.vehicle
+            ))
+        }
+    }
+}
+
 /// `kg` without the float noise of a sum (4.21, not 4.210000000000001).
 fn round_g(kg: f64) -> f64 {
     (kg * 1e6).round() / 1e6
@@ -130,33 +196,42 @@ mod tests {
 
     #[test]
     fn the_m100_envelope_answers_refuses_and_warns_in_total_mass() {
-        let m = M100.mass_kg;
-        assert_eq!(M100.load(m, 0.0), (Fit::Inside, Culprit::Payload));
-        assert_eq!(M100.load(m, 0.5), (Fit::Inside, Culprit::Payload));
+        let e = m100();
+        let m = e.mass_kg;
+        assert_eq!(e.load(m, 0.0), (Fit::Inside, Culprit::Payload));
+        assert_eq!(e.load(m, 0.5), (Fit::Inside, Culprit::Payload));
         // A heavier airframe without payload is the fitted one with a payload.
-        assert_eq!(M100.load(4.0, 0.0).0, Fit::Inside);
-        let (fit, who) = M100.load(m, 1.0);
+        assert_eq!(e.load(4.0, 0.0).0, Fit::Inside);
+        let (fit, who) = e.load(m, 1.0);
         assert!(
             matches!(fit, Fit::Extrapolated(w) if w.contains("0.50 kg above the heaviest") && w.contains("(4.21 kg)"))
         );
         assert_eq!(who, Culprit::Payload);
         assert!(
-            matches!(M100.load(m, 5.0), (Fit::Beyond(w), Culprit::Payload) if w.contains("from 3.21 to 4.71 kg"))
+            matches!(e.load(m, 5.0), (Fit::Beyond(w), Culprit::Payload) if w.contains("from 3.21 to 4.71 kg"))
         );
         assert!(
-            matches!(M100.load(3.3, 0.0), (Fit::Extrapolated(w), Culprit::Airframe) if w.contains("below the lightest"))
+            matches!(e.load(3.3, 0.0), (Fit::Extrapolated(w), Culprit::Airframe) if w.contains("below the lightest"))
         );
         assert!(matches!(
-            M100.load(4.0, 0.5),
+            e.load(4.0, 0.5),
             (Fit::Extrapolated(_), Culprit::Airframe)
         ));
         for kg in [2.0, 6.0, 10.0] {
             assert!(
-                matches!(M100.load(kg, 0.0), (Fit::Beyond(_), Culprit::Airframe)),
+                matches!(e.load(kg, 0.0), (Fit::Beyond(_), Culprit::Airframe)),
                 "{kg}"
             );
         }
-        assert!((M100.heaviest_trained_payload_kg(4.0) - 0.21).abs() < 1e-12);
-        assert!((M100.heaviest_answered_payload_kg(m) - 1.0).abs() < 1e-12);
+        assert!((e.heaviest_trained_payload_kg(4.0) - 0.21).abs() < 1e-12);
+        assert!((e.heaviest_answered_payload_kg(m) - 1.0).abs() < 1e-12);
+        assert_eq!(e.speed(12.0), Fit::Inside);
+        assert!(
+            matches!(e.speed(15.0), Fit::Extrapolated(w) if w.contains("3.00 m/s above") && w.contains("(12 m/s)"))
+        );
+        assert!(matches!(e.speed(18.5), Fit::Beyond(w) if w.contains("up to 18 m/s")));
+        assert_eq!(e.wind(9.0), Fit::Inside);
+        assert!(matches!(e.wind(12.0), Fit::Extrapolated(_)));
+        assert!(matches!(e.wind(15.0), Fit::Beyond(_)));
     }
 }

@@ -7,6 +7,7 @@ mod dynamics;
 pub mod envelope;
 mod params;
 mod profile;
+pub mod registry;
 
 pub use calibration::{AnemometerModel, M100Calibration};
 pub use controller::{ControllerParams, Guidance, GuidanceState, leg_speed_mps};

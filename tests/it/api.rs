@@ -220,6 +220,51 @@ async fn assessment_happy_path_with_request_ids() {
     app.stop().await;
 }
 
+/// The registry lists the Matrice 100 with its envelope and figures; an unknown vehicle is a
+/// 404 there and a 422 naming `vehicle.name` in a route.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn the_vehicle_registry_lists_the_m100_and_routes_name_it() {
+    let app = spawn_app(ServerConfig::default(), None).await;
+    let list: Value = app.get("/v1/vehicles").await.json().await.unwrap();
+    assert_eq!(list.as_array().unwrap().len(), 1, "{list}");
+    let m100: Value = app.get("/v1/vehicles/m100").await.json().await.unwrap();
+    assert_eq!(m100, list[0]);
+    assert_eq!(m100["title"], "DJI Matrice 100");
+    assert_eq!(m100["airframe"]["mass_kg"], 3.71);
+    assert_eq!(m100["envelope"]["payload_kg"], json!([0.0, 0.5]));
+    assert_eq!(m100["envelope"]["commanded_speed_mps"], json!([4.0, 12.0]));
+    assert_eq!(m100["energy_models"][0]["name"], "s-tcn");
+    assert!(
+        m100["energy_models"][0]["metrics"]["test"]["mape_percent"]
+            .as_f64()
+            .unwrap()
+            < 10.0
+    );
+    let missing = app.get("/v1/vehicles/m200").await;
+    assert_eq!(missing.status(), StatusCode::NOT_FOUND);
+    assert_eq!(
+        missing.headers()["content-type"],
+        "application/problem+json"
+    );
+
+    let mut named = request(16, 1);
+    named["routes"][0]["vehicle"] = json!({"name": "m100"});
+    let ok = app.post("/v1/assessments", &named).await;
+    assert_eq!(ok.status(), StatusCode::OK);
+    named["routes"][0]["vehicle"] = json!({"name": "m200"});
+    let resp = app.post("/v1/assessments", &named).await;
+    assert_eq!(resp.status(), StatusCode::UNPROCESSABLE_ENTITY);
+    let problem: Value = resp.json().await.unwrap();
+    let fields: Vec<&str> = problem["errors"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|e| e["field"].as_str().unwrap())
+        .collect();
+    assert_eq!(fields, ["routes[0].vehicle.name"], "{problem}");
+    app.stop().await;
+}
+
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn every_kind_of_bad_input_gets_a_problem_naming_the_field() {
     let config = ServerConfig {

@@ -101,3 +101,37 @@ fn processed_flight_resamples_to_the_model_period() {
     let (a, b) = (e(&f.time_s, &f.power_w), e(&r.time_s, &r.power_w));
     assert!((a - b).abs() / a < 0.005, "{a} J vs {b} J");
 }
+
+/// The committed `vehicles/m100/vehicle.json` is what `flightrisk vehicle manifest` writes from
+/// the data and models/: its envelope is the training and validation flights', not typed in.
+#[test]
+fn the_committed_m100_manifest_is_what_the_command_writes() {
+    let Some(dir) = common::data_dir() else {
+        return;
+    };
+    let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR"));
+    let split: flightrisk::train::split::Split =
+        serde_json::from_str(&std::fs::read_to_string(root.join("models/split.json")).unwrap())
+            .unwrap();
+    let written = flightrisk::train::vehicle_manifest::m100(
+        &dir.join("m100-energy"),
+        &split,
+        "models/split.json",
+        &root.join("models"),
+    )
+    .unwrap();
+    assert_eq!(
+        &written,
+        flightrisk::vehicle::registry::m100(),
+        "vehicles/m100/vehicle.json is stale: run `flightrisk vehicle manifest`"
+    );
+    let e = &written.envelope;
+    assert_eq!(e.flights, 141);
+    assert_eq!(e.commanded_speed_mps, [4.0, 12.0]);
+    assert_eq!(e.commanded_altitude_m, [25.0, 100.0]);
+    assert!(
+        e.wind_speed_mps[1] > 5.0 && e.wind_speed_mps[1] < 15.0,
+        "{e:?}"
+    );
+    assert!(e.flight_duration_s[1] < 300.0, "{e:?}");
+}

@@ -873,10 +873,15 @@ pub struct Timing {
     pub inference_cpu_ms: f64,
 }
 
-/// Vehicle parameters (the wire form of [`VehicleParams`]; the same fields, units and defaults).
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, ToSchema)]
+/// The vehicle: which one (`GET /v1/vehicles` lists them), and its airframe's parameters (the
+/// wire form of [`VehicleParams`]; the same fields, units and defaults, the vehicle's own).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
 #[serde(default, deny_unknown_fields)]
 pub struct VehicleDto {
+    /// The vehicle's name in the registry. Default `m100`, the DJI Matrice 100, the one the
+    /// service has figures for.
+    #[schema(example = "m100", min_length = 1, max_length = 64)]
+    pub name: String,
     /// Mass with battery, without payload, kg. Default 3.71 (Matrice 100). The energy models
     /// answer for the total with the payload (as `payload_kg` says): a heavier airframe is the
     /// fitted one carrying the difference, and outside the trained totals the power is scaled
@@ -919,6 +924,7 @@ impl Default for VehicleDto {
 impl From<VehicleParams> for VehicleDto {
     fn from(p: VehicleParams) -> Self {
         Self {
+            name: crate::vehicle::registry::DEFAULT_VEHICLE.into(),
             mass_kg: p.mass_kg,
             max_tilt_deg: p.max_tilt_deg,
             drag_linear_kgps: p.drag_linear_kgps,
@@ -932,8 +938,8 @@ impl From<VehicleParams> for VehicleDto {
     }
 }
 
-impl From<VehicleDto> for VehicleParams {
-    fn from(d: VehicleDto) -> Self {
+impl From<&VehicleDto> for VehicleParams {
+    fn from(d: &VehicleDto) -> Self {
         Self {
             mass_kg: d.mass_kg,
             max_tilt_deg: d.max_tilt_deg,
