@@ -12,6 +12,10 @@ COPY Cargo.toml Cargo.lock ./
 COPY src ./src
 COPY benches ./benches
 COPY examples ./examples
+# Compiled in: the flight profile, prediction-error and Liu fits (models/) and the vehicle
+# manifests (vehicles/).
+COPY models ./models
+COPY vehicles ./vehicles
 RUN cargo build --release --locked --bin flightrisk
 
 FROM debian:bookworm-slim
@@ -24,6 +28,7 @@ RUN apt-get update \
 WORKDIR /opt/flightrisk
 COPY --from=build /src/target/release/flightrisk /usr/local/bin/flightrisk
 COPY models ./models
+COPY vehicles ./vehicles
 COPY windfields ./windfields
 USER 10001
 ENV FLIGHTRISK_BIND=0.0.0.0:8080 \

@@ -471,17 +471,15 @@ fn what_if_report(
             end: found.end.into(),
         })
     };
-    // Past the total masses the energy model was trained on every verdict is at best uncertain:
-    // the search flies only up to that edge, and a route already at it flies nothing.
-    let edge_kg =
-        crate::vehicle::envelope::m100().heaviest_trained_payload_kg(v.scenario.vehicle.mass_kg);
-    let payload_kg = plan
-        .payload_kg
-        .map(|s| {
-            if s.to <= edge_kg {
-                return search(&s, &|kg| Ok(v.with_payload_kg(kg)));
+    // Past what the energy model was trained on (the total mass, the mean wind) every verdict
+    // is at best uncertain: a search flies only up to that edge, and a route already at it
+    // flies nothing.
+    let mut within_edge =
+        |s: &what_if::Search, edge: f64, at: &dyn Fn(f64) -> Result<ValidRoute, UseCaseError>| {
+            if s.to <= edge {
+                return search(s, at);
             }
-            if s.from >= edge_kg {
+            if s.from >= edge {
                 return Ok(LimitReport {
                     value: as_requested.go.then_some(s.from),
                     bracket: [s.from, (s.from + 0.5 * s.tolerance).min(s.to)],
@@ -497,21 +495,28 @@ fn what_if_report(
                     },
                 });
             }
-            let within = what_if::Search { to: edge_kg, ..s };
-            let mut found = search(&within, &|kg| Ok(v.with_payload_kg(kg)))?;
+            let within = what_if::Search { to: edge, ..*s };
+            let mut found = search(&within, at)?;
             found.range = [s.from, s.to];
             if found.end == LimitEndDto::GoAtSearchMax {
                 // `go` at the edge, not `go` past it (half a tolerance past it, say).
                 found.end = LimitEndDto::Found;
-                found.bracket = [edge_kg, (edge_kg + 0.5 * s.tolerance).min(s.to)];
+                found.bracket = [edge, (edge + 0.5 * s.tolerance).min(s.to)];
             }
             Ok(found)
+        };
+    let envelope = crate::vehicle::envelope::m100();
+    let payload_kg = plan
+        .payload_kg
+        .map(|s| {
+            let edge_kg = envelope.heaviest_trained_payload_kg(v.scenario.vehicle.mass_kg);
+            within_edge(&s, edge_kg, &|kg| Ok(v.with_payload_kg(kg)))
         })
         .transpose()?;
     let wind_speed_mps = plan
         .wind_speed_mps
         .map(|s| {
-            search(&s, &|mps| {
+            within_edge(&s, envelope.wind_mps.0, &|mps| {
                 v.with_mean_wind_speed_mps(mps)
                     .map_err(|e| UseCaseError::invalid("limits.wind_speed_mps", e.to_string()))
             })
@@ -792,7 +797,7 @@ fn candidate_reports(
                     let notes: Vec<&str> = v
                         .extrapolations
                         .iter()
-                        .filter(|e| !e.of_route_payload)
+                        .filter(|e| e.of != validate::Extrapolated::RoutePayload)
                         .map(|e| e.warning.as_str())
                         .chain(c.extrapolation.as_deref())
                         .collect();

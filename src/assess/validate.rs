@@ -49,11 +49,22 @@ pub struct ValidRoute {
 /// ([`crate::vehicle::envelope`]).
 #[derive(Debug, Clone, PartialEq)]
 pub struct Extrapolation {
-    /// Whether it is the route's own `payload_kg`, which a payload search or a candidate's own
-    /// payload replaces.
-    pub of_route_payload: bool,
+    /// What it is of, so that a what-if search or a candidate replacing that value replaces
+    /// its warning too.
+    pub of: Extrapolated,
     /// The warning, naming the field (relative to the route).
     pub warning: String,
+}
+
+/// What an [`Extrapolation`] is of.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Extrapolated {
+    /// The total mass with the route's own `payload_kg`.
+    RoutePayload,
+    /// The route's mean wind.
+    Wind,
+    /// Anything else (a waypoint's payload, a leg's speed).
+    Route,
 }
 
 impl Extrapolation {
@@ -62,8 +73,19 @@ impl Extrapolation {
     fn of_load(airframe_kg: f64, kg: f64) -> Option<Self> {
         match crate::vehicle::envelope::m100().load(airframe_kg, kg) {
             (Fit::Extrapolated(w), culprit) => Some(Self {
-                of_route_payload: true,
+                of: Extrapolated::RoutePayload,
                 warning: format!("{}: {w}", load_field(culprit)),
+            }),
+            _ => None,
+        }
+    }
+
+    /// A mean wind of `mps`, given in `field`, if it lies in the band.
+    fn of_wind(mps: f64, field: &str) -> Option<Self> {
+        match crate::vehicle::envelope::m100().wind(mps) {
+            Fit::Extrapolated(w) => Some(Self {
+                of: Extrapolated::Wind,
+                warning: format!("{field}: {w}"),
             }),
             _ => None,
         }
@@ -113,7 +135,8 @@ impl ValidRoute {
         let mut v = self.clone();
         v.scenario.payload_kg = kg;
         v.what_if = None;
-        v.extrapolations.retain(|e| !e.of_route_payload);
+        v.extrapolations
+            .retain(|e| e.of != Extrapolated::RoutePayload);
         v.extrapolations
             .extend(Extrapolation::of_load(v.scenario.vehicle.mass_kg, kg));
         v
@@ -125,6 +148,9 @@ impl ValidRoute {
         let mut v = self.clone();
         v.scenario.wind.inlet = self.scenario.wind.inlet.with_speed_mean_mps(mps)?;
         v.what_if = None;
+        v.extrapolations.retain(|e| e.of != Extrapolated::Wind);
+        v.extrapolations
+            .extend(Extrapolation::of_wind(mps, "wind.speed_mps.mean"));
         Ok(v)
     }
 
@@ -268,6 +294,22 @@ impl FlightSettings {
         }
     }
 
+    /// A cruise speed `mps` (every leg's, as a sweep flies) against the energy model's
+    /// envelope: within its band a warning on these settings, beyond it why it is refused.
+    pub fn cruise_speed_in_envelope(&mut self, mps: f64) -> Result<(), String> {
+        match crate::vehicle::envelope::m100().speed(mps) {
+            Fit::Inside => Ok(()),
+            Fit::Extrapolated(w) => {
+                self.extrapolations.push(Extrapolation {
+                    of: Extrapolated::Route,
+                    warning: format!("cruise_airspeed_mps: {w}"),
+                });
+                Ok(())
+            }
+            Fit::Beyond(why) => Err(why),
+        }
+    }
+
     /// The settings' warnings where they lie outside the energy model's envelope.
     pub fn extrapolation_warnings(&self) -> Vec<String> {
         self.extrapolations
@@ -301,7 +343,15 @@ pub fn validate_settings(
             format!("{} kg/m^3 must be in [0.5, 1.5]", f.air_density_kgpm3),
         ))
     };
-    let inlet = inlet_distribution(f.wind).map_err(|(field, e)| err(at, &field, e));
+    let inlet = inlet_distribution(f.wind)
+        .and_then(|inlet| match strongest_wind(f.wind) {
+            Some((field, mps)) => match crate::vehicle::envelope::m100().wind(mps) {
+                Fit::Beyond(why) => Err((field, why)),
+                _ => Ok(inlet),
+            },
+            None => Ok(inlet),
+        })
+        .map_err(|(field, e)| err(at, &field, e));
     let turbulence = match (f.wind.turbulence.enabled, f.wind.turbulence.w20_mps) {
         (false, _) => Ok(TurbulenceSpec::Off),
         (true, Some(w)) if !(w.is_finite() && (0.0..=40.0).contains(&w)) => Err(err(
@@ -334,7 +384,7 @@ pub fn validate_settings(
     let flight_profile = crate::vehicle::FlightProfile::from(f.profile);
     match (vehicle, density, inlet, turbulence, profile, level, runs) {
         (
-            Ok((vehicle, extrapolations)),
+            Ok((vehicle, mut extrapolations)),
             Ok(density_kgpm3),
             Ok(inlet),
             Ok(turbulence),
@@ -342,6 +392,12 @@ pub fn validate_settings(
             Ok(level),
             Ok((runs, target)),
         ) => Ok(FlightSettings {
+            extrapolations: {
+                if let Some((field, mps)) = strongest_wind(f.wind) {
+                    extrapolations.extend(Extrapolation::of_wind(mps, &field));
+                }
+                extrapolations
+            },
             vehicle,
             profile: flight_profile,
             payload_kg: f.payload_kg,
@@ -360,7 +416,6 @@ pub fn validate_settings(
             target,
             risk,
             level,
-            extrapolations,
         }),
         (vehicle, density, inlet, turbulence, profile, level, runs) => Err([
             vehicle.err(),
@@ -467,6 +522,7 @@ pub fn validate_route(
             v.contingency = geometry.contingency;
             v.candidates = candidates(r, &at, &v)?;
             waypoint_payloads_in_envelope(&mut v, &at)?;
+            leg_speeds_in_envelope(&mut v, r, &at)?;
             liftable(&v, &at)?;
             within_duration(v, &at, limits)
         }
@@ -537,12 +593,14 @@ fn what_if_plan(
                 ));
             }
             let from = r.wind.speed_mps.map_or(0.0, |s| s.mean);
+            // Within what the energy model answers for.
+            let band_mps = crate::vehicle::envelope::m100().wind_mps.1;
             search(
                 "limits.wind_speed_mps",
                 from,
                 w,
-                DEFAULT_WIND_SEARCH_MAX_MPS,
-                40.0,
+                DEFAULT_WIND_SEARCH_MAX_MPS.min(band_mps),
+                band_mps,
                 0.25,
                 "m/s",
             )
@@ -1083,7 +1141,7 @@ fn vehicle_params(
     match crate::vehicle::envelope::m100().load(v.mass_kg, payload_kg) {
         (Fit::Inside, _) => {}
         (Fit::Extrapolated(w), culprit) => extrapolations.push(Extrapolation {
-            of_route_payload: true,
+            of: Extrapolated::RoutePayload,
             warning: format!("{}: {w}", load_field(culprit)),
         }),
         (Fit::Beyond(why), culprit) => return Err(err(at, load_field(culprit), why)),
@@ -1104,7 +1162,7 @@ fn waypoint_payloads_in_envelope(v: &mut ValidRoute, at: &str) -> Result<(), Vec
         match crate::vehicle::envelope::m100().load(v.scenario.vehicle.mass_kg, c.payload_kg) {
             (Fit::Inside, _) => {}
             (Fit::Extrapolated(w), _) => v.extrapolations.push(Extrapolation {
-                of_route_payload: false,
+                of: Extrapolated::Route,
                 warning: format!("{field}: {w}"),
             }),
             (Fit::Beyond(why), _) => errors.push(err(at, &field, why)),
@@ -1114,6 +1172,46 @@ fn waypoint_payloads_in_envelope(v: &mut ValidRoute, at: &str) -> Result<(), Vec
         Ok(())
     } else {
         Err(errors)
+    }
+}
+
+/// The fastest commanded leg against the energy model's envelope: beyond its band refused,
+/// within it a warning, each naming the field that set the speed (the waypoint's `speed_mps`
+/// it holds from, the route's `cruise_airspeed_mps`, or the mission).
+fn leg_speeds_in_envelope(
+    v: &mut ValidRoute,
+    r: &RouteRequest,
+    at: &str,
+) -> Result<(), Vec<FieldError>> {
+    let speeds = v.scenario.route.leg_speeds_mps();
+    let Some((leg, &fastest)) = speeds
+        .iter()
+        .enumerate()
+        .max_by(|a, b| a.1.total_cmp(b.1).then(b.0.cmp(&a.0)))
+    else {
+        return Ok(());
+    };
+    let field = if r.mission.is_some() {
+        "mission".to_string()
+    } else {
+        r.waypoints
+            .iter()
+            .take(leg + 1)
+            .rposition(|w| w.speed_mps.is_some())
+            .map_or("cruise_airspeed_mps".to_string(), |j| {
+                format!("waypoints[{j}].speed_mps")
+            })
+    };
+    match crate::vehicle::envelope::m100().speed(fastest) {
+        Fit::Inside => Ok(()),
+        Fit::Extrapolated(w) => {
+            v.extrapolations.push(Extrapolation {
+                of: Extrapolated::Route,
+                warning: format!("{field}: {w}"),
+            });
+            Ok(())
+        }
+        Fit::Beyond(why) => Err(vec![err(at, &field, why)]),
     }
 }
 
@@ -1136,6 +1234,26 @@ fn route_error(at: &str, e: RouteError) -> FieldError {
         RouteError::BadPayload { index, .. } => format!("waypoints[{index}].payload_kg"),
     };
     err(at, &field, &e)
+}
+
+/// The strongest mean inlet speed of a wind (its own, or its mixture's strongest component's)
+/// and the field giving it (relative to the route); `None` for a calm wind.
+fn strongest_wind(w: &WindDto) -> Option<(String, f64)> {
+    match &w.mixture {
+        Some(parts) => parts
+            .iter()
+            .enumerate()
+            .map(|(i, p)| {
+                (
+                    format!("wind.mixture[{i}].speed_mps.mean"),
+                    p.speed_mps.mean,
+                )
+            })
+            .reduce(|a, b| if b.1 > a.1 { b } else { a }),
+        None => w
+            .speed_mps
+            .map(|s| ("wind.speed_mps.mean".to_string(), s.mean)),
+    }
 }
 
 /// The inlet distribution of a wind DTO; on error the field (relative to the route) and why.

@@ -42,7 +42,9 @@ pub struct SweepRequest {
     /// Cruise speed, m/s (over the ground with `dji-waypoint`, through the air with
     /// `airspeed-hold`). Default 10.
     #[serde(default = "crate::assess::dto::default_airspeed")]
-    #[schema(exclusive_minimum = 0.0, maximum = 30.0)]
+    /// Past the fastest speed the vehicle's flights flew (12 m/s for the Matrice 100) with a
+    /// warning and a decision at best `uncertain`; past 18 m/s refused.
+    #[schema(exclusive_minimum = 0.0, maximum = 18.0)]
     pub cruise_airspeed_mps: f64,
     /// How the vehicle flies each goal's route. Default `dji-waypoint`.
     #[serde(default)]

@@ -95,7 +95,7 @@ site '{}' from the take-off point (every goal beyond it is outside the site)",
             .validate()
             .and_then(|()| self.mission.validate_sweep_planning(self.goals))
             .map_err(|(f, d)| UseCaseError::invalid(&format!("mission.{f}"), d))?;
-        let settings = validate_settings(
+        let mut settings = validate_settings(
             self.flight_settings(),
             "",
             Some(site.clone()),
@@ -112,6 +112,9 @@ site '{}' from the take-off point (every goal beyond it is outside the site)",
             };
             UseCaseError::Invalid(errors.into_iter().map(field).collect())
         })?;
+        settings
+            .cruise_speed_in_envelope(self.cruise_airspeed_mps)
+            .map_err(|why| UseCaseError::invalid("cruise_airspeed_mps", why))?;
         check_takeoff_column(
             &site,
             takeoff_m,

@@ -83,7 +83,7 @@ pub fn m100(
             "flightrisk vehicle manifest --split {split_file} --out vehicles/m100/vehicle.json"
         ),
         provenance: Provenance {
-            data: "Rodrigues et al. (2021), In-flight positional and energy use data set of a small multirotor, doi:10.1184/R1/12683453".into(),
+            data: "Rodrigues et al. (2021), In-flight positional and energy use data set of a DJI Matrice 100 quadcopter for small package delivery, Scientific Data 8, 155; data doi:10.1184/R1/12683453 (CC BY 4.0)".into(),
             data_sha256,
             split_file: split_file.into(),
             flights: [

@@ -229,7 +229,7 @@ fn landings_and_payloads_that_cannot_be_flown_name_their_field() {
         (
             wp(30.0, json!({"payload_kg": 30})),
             "routes[0].waypoints[2].payload_kg",
-            "beyond what the Matrice 100 energy model answers for",
+            "beyond what the DJI Matrice 100 energy model answers for",
         ),
     ];
     for (bad, field, says) in cases {

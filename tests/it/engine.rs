@@ -158,8 +158,8 @@ fn the_default_step_is_converged_on_case1() {
     assert!((t / t_fine - 1.0).abs() < 0.005, "{t} s against {t_fine} s");
 }
 
-/// A head wind faster than the vehicle can fly (tilt-limited to about 16 m/s of airspeed)
-/// cannot be flown into: every run fails, counts at the maximum risk, and nothing is dropped.
+/// A head wind faster than the vehicle flies cannot be flown into: every run fails, counts at
+/// the maximum risk, and nothing is dropped.
 #[test]
 fn wind_beyond_the_vehicle_fails_runs_at_worst_case_risk() {
     let mut req = example("uniform-wind.json", 8);
@@ -168,10 +168,12 @@ fn wind_beyond_the_vehicle_fails_runs_at_worst_case_risk() {
     // faster through the air up to its tilt limit instead).
     r0.profile = flightrisk::assess::dto::FlightProfileDto::AirspeedHold;
     r0.cruise_airspeed_mps = 5.0;
-    // 30 m/s: drag (about 39 N with the fitted coefficients) beyond what the 35 degree tilt
-    // limit can push against (about 27 N).
+    // 14 m/s (within the envelope's band; past it is refused) on an airframe with a draggy
+    // body (Cd 3 on 0.25 m^2): drag of about 90 N, beyond what the 35 degree tilt limit can
+    // push against (about 27 N), however the controller speeds up through the air.
+    r0.vehicle.drag_coefficient = 3.0;
     r0.wind.speed_mps = Some(NormalDto {
-        mean: 30.0,
+        mean: 14.0,
         std: 0.0,
     });
     r0.wind.direction_from_deg = Some(NormalDto {
@@ -563,7 +565,8 @@ fn the_margins_agree_with_a_brute_force_scan() {
     let payload = limits.payload_kg.unwrap();
     let wind = limits.wind_speed_mps.unwrap();
     assert_eq!(payload.range[0], 0.25);
-    assert_eq!(wind.range, [5.0, 20.0]);
+    // The default top is the envelope's band: the strongest mean wind answered at all.
+    assert_eq!(wind.range, [5.0, 14.42]);
     let set_payload = |r: &mut flightrisk::assess::dto::RouteRequest, kg: f64| r.payload_kg = kg;
     let set_wind = |r: &mut flightrisk::assess::dto::RouteRequest, mps: f64| {
         r.wind.speed_mps.as_mut().unwrap().mean = mps

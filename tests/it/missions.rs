@@ -800,13 +800,24 @@ fn a_real_mission_is_assessed_and_a_refused_one_names_its_item() {
         "{t} s for {} m",
         r.route_length_m
     );
-    // MAVSDK's sample flies its gimbal items through, and the answer says so.
-    let gimbal = assess(
-        &request("qgc-plan", "mavsdk-qgroundcontrol-sample.plan"),
-        &ctx,
-        &|_, _| {},
-    )
-    .unwrap();
+    // MAVSDK's sample commands 25 m/s (its first item, DO_CHANGE_SPEED), past what the
+    // Matrice 100's energy model answers for: refused, naming the mission.
+    let sample = "mavsdk-qgroundcontrol-sample.plan";
+    let Err(UseCaseError::Invalid(errors)) = assess(&request("qgc-plan", sample), &ctx, &|_, _| {})
+    else {
+        panic!("25 m/s was accepted");
+    };
+    assert_eq!(errors[0].field, "routes[0].mission", "{errors:?}");
+    assert!(
+        errors[0].detail.contains("a leg speed of 25 m/s"),
+        "{errors:?}"
+    );
+    // At 10 m/s it flies its gimbal items through, and the answer says so.
+    let mut plan: serde_json::Value = serde_json::from_str(&file(sample)).unwrap();
+    plan["mission"]["items"][0]["params"][1] = json!(10);
+    let mut slower = request("qgc-plan", sample);
+    slower.routes[0].mission.as_mut().unwrap().content = json!(plan.to_string());
+    let gimbal = assess(&slower, &ctx, &|_, _| {}).unwrap();
     let w = &gimbal.routes[0].warnings;
     assert!(
         w.iter().any(

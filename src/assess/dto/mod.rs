@@ -60,7 +60,9 @@ pub struct RouteRequest {
     /// Cruise speed, m/s: over the ground with the `dji-waypoint` profile (as a DJI waypoint
     /// mission's speed setting), through the air with `airspeed-hold`. Default 10.
     #[serde(default = "default_airspeed")]
-    #[schema(exclusive_minimum = 0.0, maximum = 30.0)]
+    /// Past the fastest speed the vehicle's flights flew (12 m/s for the Matrice 100) with a
+    /// warning and a decision at best `uncertain`; past 18 m/s refused.
+    #[schema(exclusive_minimum = 0.0, maximum = 18.0)]
     pub cruise_airspeed_mps: f64,
     /// How the vehicle flies the route: `dji-waypoint` (default: the Matrice 100 in a DJI
     /// waypoint mission, calibrated on real flights) or `airspeed-hold` (the CVaR paper's
@@ -1063,9 +1065,17 @@ pub(crate) mod schemas {
 
     /// A normal distribution of an inlet speed, m/s.
     pub fn speed_normal() -> Schema {
+        let wind = crate::vehicle::envelope::m100().wind_mps;
         normal(
             "A normal distribution of the inlet speed, m/s, truncated at zero.",
-            number("Mean speed, m/s (above 40 no multirotor flies).", 0.0, 40.0),
+            number(
+                &format!(
+                    "Mean speed, m/s. Up to the strongest mean wind the vehicle's flights met ({} m/s for the Matrice 100, GET /v1/vehicles) as it stands; above it, up to {} m/s, with a warning and a decision at best `uncertain`; beyond, refused.",
+                    wind.0, wind.1
+                ),
+                0.0,
+                wind.1,
+            ),
             number(
                 "Standard deviation, m/s. Default 0.",
                 0.0,
@@ -1102,7 +1112,7 @@ pub(crate) mod schemas {
                     "Cruise speed from this waypoint on, m/s, until a later waypoint sets another (a mission's speed change); before the first, the route's `cruise_airspeed_mps`.",
                 ))
                 .exclusive_minimum(Some(0.0))
-                .maximum(Some(30.0)),
+                .maximum(Some(18.0)),
         )
         .into()
     }
