@@ -1132,7 +1132,7 @@ fn vehicle_params(
             "vehicle.name",
             format!(
                 "no vehicle '{}': the service has figures for {} (GET /v1/vehicles)",
-                v.name.escape_debug(),
+                v.name.chars().take(64).collect::<String>().escape_debug(),
                 known.join(", ")
             ),
         ));

@@ -15,6 +15,7 @@ pub mod resample;
 pub mod split;
 #[cfg(feature = "train")]
 pub mod tcn;
+pub mod ulog;
 pub mod vehicle_manifest;
 
 use crate::energy::{LiuModel, LiuParams, LiuSample, ModelInfo, fit_liu};

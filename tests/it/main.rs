@@ -16,5 +16,6 @@ mod replay;
 mod sites_api;
 mod sweep;
 mod training_data;
+mod vehicle_logs;
 mod webhooks;
 mod windfields;
