@@ -702,14 +702,26 @@ async fn three_replicas_share_a_sweep_and_survive_losing_its_owner() {
     let result = replicas[1].get(&format!("/v1/jobs/{id}/result")).await;
     let done_by = store.chunk_done_by(&id).await.unwrap();
     assert_eq!(done_by.len(), 10, "{done_by:?}");
-    let logs: String = replicas
-        .iter()
-        .map(Server::log)
-        .chain([std::fs::read_to_string(Server::log_path(killed_log_port)).unwrap()])
-        .collect();
-    assert!(!logs.contains("chunk was done already"));
-    let stored = logs.matches("chunk stored").count();
-    assert_eq!(stored, done_by.len(), "each chunk stored once");
+    let killed_log = std::fs::read_to_string(Server::log_path(killed_log_port)).unwrap();
+    let stored_by = |log: &str| log.matches("chunk stored").count();
+    let done_by_worker = |is: &dyn Fn(&str) -> bool| done_by.iter().filter(|(_, w)| is(w)).count();
+    for r in &replicas {
+        let log = r.log();
+        assert!(!log.contains("chunk was done already"));
+        assert_eq!(
+            stored_by(&log),
+            done_by_worker(&|w| r.is(w)),
+            "each chunk stored once"
+        );
+    }
+    // The killed replica's log may lack its last line: a SIGKILL between a chunk's commit and
+    // the log line after it.
+    assert!(!killed_log.contains("chunk was done already"));
+    let (logged, stored) = (stored_by(&killed_log), done_by_worker(&|w| w == owner));
+    assert!(
+        logged <= stored && stored <= logged + 1,
+        "the killed replica logged {logged} chunks and stored {stored}"
+    );
     drop(replicas);
     assert_eq!(
         without_timing(result),
