@@ -43,9 +43,15 @@ impl FlightCost {
         f64::from_bits(self.wall_s_per_flight_s.load(Ordering::Relaxed))
     }
 
+    /// Least simulated flight an assessment must have flown to be taken in, s: below it the
+    /// request's fixed cost (parsing, validation, set-up; about 10 ms) swamps the flying, and a
+    /// burst of tiny requests (a fuzzer's, a dashboard's) would make every flight-second look
+    /// thousands of times dearer than it is. The start-up calibration flies about 3800 s.
+    const MIN_FLIGHT_S: f64 = 600.0;
+
     /// Takes in one assessment that flew `flight_s` simulated seconds in `wall_s`.
     pub fn observe(&self, wall_s: f64, flight_s: f64) {
-        if !(flight_s > 0.0 && wall_s.is_finite() && wall_s >= 0.0) {
+        if !(flight_s >= Self::MIN_FLIGHT_S && wall_s.is_finite() && wall_s >= 0.0) {
             return;
         }
         let seen = wall_s / flight_s;
@@ -185,5 +191,26 @@ impl Engine {
         })
         .await
         .unwrap_or_else(|e| Err(UseCaseError::Task(e)))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::FlightCost;
+
+    /// A moving average over assessments big enough to measure flying: tiny ones, all fixed
+    /// cost, leave it as it is.
+    #[test]
+    fn the_flight_cost_follows_real_assessments_and_ignores_tiny_ones() {
+        let cost = FlightCost::default();
+        cost.observe(1.0, 10_000.0);
+        assert_eq!(cost.get(), 1e-4);
+        // 10 ms for half a simulated second: 20 ms per flight-second, were it taken in.
+        for _ in 0..100 {
+            cost.observe(0.01, 0.5);
+        }
+        assert_eq!(cost.get(), 1e-4);
+        cost.observe(3.0, 10_000.0);
+        assert!((cost.get() - (1e-4 + 0.25 * (3e-4 - 1e-4))).abs() < 1e-15);
     }
 }
