@@ -192,8 +192,9 @@ pub struct LimitsDto {
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub payload_kg: Option<LimitSearchDto>,
     /// The highest mean inlet wind speed, m/s, with the route's wind direction distribution
-    /// and speed spread, from its own mean speed up to `max` (default 20, at most 40). Needs
-    /// a single wind, not a mixture. Default tolerance 0.25 m/s.
+    /// and speed spread, from its own mean speed up to `max` (default and at most the vehicle
+    /// envelope's band, 14.42 m/s for the Matrice 100; past the strongest wind its flights met,
+    /// 9.614 m/s, never `go`). Needs a single wind, not a mixture. Default tolerance 0.25 m/s.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub wind_speed_mps: Option<LimitSearchDto>,
 }
@@ -203,7 +204,7 @@ pub struct LimitsDto {
 #[serde(deny_unknown_fields)]
 pub struct LimitSearchDto {
     /// Top of the search range: above the route's own value, at most the heaviest payload
-    /// the vehicle lifts or 40 m/s.
+    /// the vehicle lifts and its envelope answers for, or the envelope's strongest wind.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub max: Option<f64>,
     /// Width of the bracket to reach, at least 0.001.
