@@ -63,7 +63,7 @@ pub enum Extrapolated {
     RoutePayload,
     /// The route's mean wind.
     Wind,
-    /// Anything else (a waypoint's payload, a leg's speed).
+    /// Anything else (a waypoint's payload, a leg's speed, the air density).
     Route,
 }
 
@@ -395,6 +395,14 @@ pub fn validate_settings(
             extrapolations: {
                 if let Some((field, mps)) = strongest_wind(f.wind) {
                     extrapolations.extend(Extrapolation::of_wind(mps, &field));
+                }
+                if let Fit::Extrapolated(w) =
+                    crate::vehicle::envelope::m100().density(density_kgpm3)
+                {
+                    extrapolations.push(Extrapolation {
+                        of: Extrapolated::Route,
+                        warning: format!("air_density_kgpm3: {w}"),
+                    });
                 }
                 extrapolations
             },

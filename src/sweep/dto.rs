@@ -57,7 +57,8 @@ pub struct SweepRequest {
     #[serde(default)]
     #[schema(minimum = 0.0, maximum = 1.0)]
     pub payload_kg: f64,
-    /// Air density, kg/m^3. Default 1.225.
+    /// Air density, kg/m^3. Default 1.225. Outside the 1.164 to 1.254 of the days the Matrice
+    /// 100's flights flew, the result carries a warning.
     #[serde(default = "crate::assess::dto::default_density")]
     #[schema(minimum = 0.5, maximum = 1.5)]
     pub air_density_kgpm3: f64,

@@ -24,6 +24,8 @@ pub struct Envelope {
     pub speed_mps: (f64, f64),
     /// Strongest mean wind met, and answered at all, m/s.
     pub wind_mps: (f64, f64),
+    /// Air densities flown, kg/m^3 (outside: a warning; the API's own range bounds the rest).
+    pub density_kgpm3: (f64, f64),
 }
 
 impl Envelope {
@@ -37,6 +39,7 @@ impl Envelope {
             total_band_kg: (e.total_mass_band_kg[0], e.total_mass_band_kg[1]),
             speed_mps: (e.commanded_speed_mps[1], e.commanded_speed_band_mps),
             wind_mps: (e.wind_speed_mps[1], e.wind_speed_band_mps),
+            density_kgpm3: (e.air_density_kgpm3[0], e.air_density_kgpm3[1]),
         }
     }
 }
@@ -160,6 +163,21 @@ impl Envelope {
         )
     }
 
+    /// An air density, kg/m^3: the models take it as an input, seen only over the flights'
+    /// days, so a density outside them is answered with a warning (never refused here: the
+    /// request's own range check bounds it).
+    pub fn density(&self, kgpm3: f64) -> Fit {
+        let (lo, hi) = self.density_kgpm3;
+        if (lo..=hi).contains(&kgpm3) {
+            Fit::Inside
+        } else {
+            Fit::Extrapolated(format!(
+                "{kgpm3} kg/m^3 lies outside the air densities of the days the {} energy model was trained on ({lo} to {hi} kg/m^3), an input it takes: an extrapolation, so the decision is at best uncertain",
+                self.vehicle
+            ))
+        }
+    }
+
     fn above(
         &self,
         what: &str,
@@ -233,5 +251,7 @@ mod tests {
         assert_eq!(e.wind(9.0), Fit::Inside);
         assert!(matches!(e.wind(12.0), Fit::Extrapolated(_)));
         assert!(matches!(e.wind(15.0), Fit::Beyond(_)));
+        assert_eq!(e.density(1.225), Fit::Inside);
+        assert!(matches!(e.density(1.0), Fit::Extrapolated(w) if w.contains("1.164 to 1.254")));
     }
 }

@@ -806,6 +806,10 @@ fn the_vehicle_envelope_refuses_warns_and_caps_the_verdict() {
             &|r: &mut serde_json::Value| r["vehicle"] = serde_json::json!({"mass_kg": 4.4}),
             "vehicle.mass_kg",
         ),
+        (
+            &|r: &mut serde_json::Value| r["air_density_kgpm3"] = serde_json::json!(1.0),
+            "air_density_kgpm3",
+        ),
     ] {
         let out = with(edit).unwrap();
         let r = &out.routes[0];

@@ -79,7 +79,9 @@ pub struct RouteRequest {
     #[serde(default)]
     #[schema(minimum = 0.0, maximum = 1.0)]
     pub payload_kg: f64,
-    /// Air density, kg/m^3. Default 1.225 (ISA sea level).
+    /// Air density, kg/m^3. Default 1.225 (ISA sea level). Outside the 1.164 to 1.254 of the
+    /// days the Matrice 100's flights flew, the answer carries a warning and its decision is at
+    /// best `uncertain`.
     #[serde(default = "default_density")]
     #[schema(minimum = 0.5, maximum = 1.5)]
     pub air_density_kgpm3: f64,
