@@ -83,11 +83,16 @@ impl Extrapolation {
     /// A mean wind of `mps`, given in `field`, if it lies in the band.
     fn of_wind(mps: f64, field: &str) -> Option<Self> {
         match crate::vehicle::envelope::m100().wind(mps) {
-            Fit::Extrapolated(w) => Some(Self {
-                of: Extrapolated::Wind,
-                warning: format!("{field}: {w}"),
-            }),
+            Fit::Extrapolated(w) => Some(Self::wind(field, &w)),
             _ => None,
+        }
+    }
+
+    /// The wind's warning `w`, given in `field`.
+    fn wind(field: &str, w: &str) -> Self {
+        Self {
+            of: Extrapolated::Wind,
+            warning: format!("{field}: {w}"),
         }
     }
 }
@@ -343,13 +348,16 @@ pub fn validate_settings(
             format!("{} kg/m^3 must be in [0.5, 1.5]", f.air_density_kgpm3),
         ))
     };
+    // The inlet, and its strongest mean wind against the envelope: refused beyond the band,
+    // a warning within it.
     let inlet = inlet_distribution(f.wind)
         .and_then(|inlet| match strongest_wind(f.wind) {
             Some((field, mps)) => match crate::vehicle::envelope::m100().wind(mps) {
                 Fit::Beyond(why) => Err((field, why)),
-                _ => Ok(inlet),
+                Fit::Extrapolated(w) => Ok((inlet, Some(Extrapolation::wind(&field, &w)))),
+                Fit::Inside => Ok((inlet, None)),
             },
-            None => Ok(inlet),
+            None => Ok((inlet, None)),
         })
         .map_err(|(field, e)| err(at, &field, e));
     let turbulence = match (f.wind.turbulence.enabled, f.wind.turbulence.w20_mps) {
@@ -386,16 +394,14 @@ pub fn validate_settings(
         (
             Ok((vehicle, mut extrapolations)),
             Ok(density_kgpm3),
-            Ok(inlet),
+            Ok((inlet, wind_extrapolation)),
             Ok(turbulence),
             Ok(risk),
             Ok(level),
             Ok((runs, target)),
         ) => Ok(FlightSettings {
             extrapolations: {
-                if let Some((field, mps)) = strongest_wind(f.wind) {
-                    extrapolations.extend(Extrapolation::of_wind(mps, &field));
-                }
+                extrapolations.extend(wind_extrapolation);
                 if let Fit::Extrapolated(w) =
                     crate::vehicle::envelope::m100().density(density_kgpm3)
                 {
