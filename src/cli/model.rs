@@ -219,6 +219,9 @@ pub(super) fn validate(paths: &Paths, args: &ValidateArgs) -> Result<()> {
         distribution_runs: args.distribution_runs,
         seed: args.seed,
         ideal_anemometer: args.ideal_anemometer,
+        constants: crate::replay::run::ReplayConstants::committed(),
+        profile_file: crate::vehicle::calibration::CALIBRATION_FILE.into(),
+        spread_file: crate::sim::PREDICTION_ERROR_FILE.into(),
     };
     if args.calibrate {
         let out = Path::new(crate::vehicle::calibration::CALIBRATION_FILE);
@@ -262,6 +265,10 @@ fn train(paths: &Paths, args: &TrainArgs) -> Result<()> {
             &sets,
             &args.models_dir,
             &split_path.display().to_string(),
+            &format!(
+                "flightrisk model train (trains {name} with seed {})",
+                args.seed
+            ),
             &mut |r| {
                 eprintln!(
                     "{name} epoch {:3}  train loss {:.4}  validation MAPE {:.2} %  lr {:.1e}  {:.1} s",

@@ -25,6 +25,49 @@ pub enum VehicleCommand {
         #[arg(long)]
         logs: PathBuf,
     },
+    /// Fit a vehicle package from its own flights (the Matrice 100 CSV layout: flights/<id>.csv
+    /// and flight-sheet.csv): the flight profile, an s-TCN and the Liu baseline, each model's
+    /// prediction-error spread, the replay report on the held-out flights (VALIDATION.md) and
+    /// the manifest (vehicle.json). Flights that cannot be used are named with the reason and
+    /// left out.
+    #[cfg(feature = "train")]
+    Fit(FitArgs),
+}
+
+#[cfg(feature = "train")]
+#[derive(clap::Args, Debug)]
+pub struct FitArgs {
+    /// The flights' folder.
+    #[arg(long)]
+    pub logs: PathBuf,
+    /// The vehicle's name: 1 to 40 lower-case letters, digits and '-'.
+    #[arg(long, value_parser = super::windfield::parse_site_name)]
+    pub name: String,
+    /// Its title in the registry (default: the name).
+    #[arg(long)]
+    pub title: Option<String>,
+    /// The package folder (default: vehicles/NAME).
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+    /// The train/validation/test split by flight id (default: the protocol's split of the
+    /// folder's flights with --seed, written to the package).
+    #[arg(long)]
+    pub split: Option<PathBuf>,
+    /// Seed of the split and of the TCN's training.
+    #[arg(long, default_value_t = 42)]
+    pub seed: u64,
+    /// Cap on the TCN's epochs (early stopping usually ends sooner).
+    #[arg(long, default_value_t = 120)]
+    pub max_epochs: usize,
+    /// Replay runs per flight in calm and estimated wind.
+    #[arg(long, default_value_t = 8)]
+    pub runs: usize,
+    /// Replay runs per flight in the wind distribution.
+    #[arg(long, default_value_t = 100)]
+    pub distribution_runs: usize,
+    /// Seed of the replays.
+    #[arg(long, default_value_t = 7)]
+    pub replay_seed: u64,
 }
 
 pub(super) fn run(paths: &Paths, cmd: VehicleCommand) -> Result<()> {
@@ -45,7 +88,65 @@ pub(super) fn run(paths: &Paths, cmd: VehicleCommand) -> Result<()> {
             Ok(())
         }
         VehicleCommand::CheckLogs { logs } => check_logs(&logs),
+        #[cfg(feature = "train")]
+        VehicleCommand::Fit(args) => fit(&args),
     }
+}
+
+/// `vehicle fit`: the package, and a line per step and refused flight.
+#[cfg(feature = "train")]
+fn fit(args: &FitArgs) -> Result<()> {
+    use crate::train::{split, vehicle_fit};
+    let out = args
+        .out
+        .clone()
+        .unwrap_or_else(|| PathBuf::from("vehicles").join(&args.name));
+    let split = match &args.split {
+        Some(path) => super::model::read_split(path)?,
+        None => split::make_split(&crate::train::data::flight_ids(&args.logs)?, args.seed),
+    };
+    let mut command = format!(
+        "flightrisk vehicle fit --logs {} --name {} --out {}",
+        args.logs.display(),
+        args.name,
+        out.display()
+    );
+    if let Some(path) = &args.split {
+        command += &format!(" --split {}", path.display());
+    }
+    command += &format!(
+        " --seed {} --max-epochs {} --runs {} --distribution-runs {} --replay-seed {}",
+        args.seed, args.max_epochs, args.runs, args.distribution_runs, args.replay_seed
+    );
+    let opts = vehicle_fit::FitOptions {
+        logs_dir: args.logs.clone(),
+        name: args.name.clone(),
+        title: args.title.clone().unwrap_or_else(|| args.name.clone()),
+        out_dir: out.clone(),
+        split,
+        tcn: crate::train::tcn::TcnConfig {
+            seed: args.seed,
+            max_epochs: args.max_epochs,
+            ..Default::default()
+        },
+        runs: args.runs,
+        distribution_runs: args.distribution_runs,
+        replay_seed: args.replay_seed,
+        command,
+    };
+    let outcome = vehicle_fit::fit(&opts, &mut |step| eprintln!("{step}"), &mut |r| {
+        eprintln!(
+            "s-tcn epoch {:3}  train loss {:.4}  validation MAPE {:.2} %  {:.1} s",
+            r.epoch, r.train_loss, r.validation_mape_percent, r.seconds
+        )
+    })?;
+    eprintln!(
+        "wrote {} ({} flights refused); its replay report: {}",
+        out.join(vehicle_fit::MANIFEST_FILE).display(),
+        outcome.refused.len(),
+        outcome.manifest.validation_report
+    );
+    Ok(())
 }
 
 /// One line per file of `dir`, in name order.

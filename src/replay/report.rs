@@ -1,6 +1,6 @@
 //! `flightrisk validate`: the replay protocol end to end, written to `models/VALIDATION.md`.
 
-use super::run::{FlightSet, ReplayCase, Setting, WindMode};
+use super::run::{FlightSet, ReplayCase, ReplayConstants, Setting, WindMode};
 use super::validate::{load_cases, replay_all, summarise, winds};
 use super::wind::WindEstimate;
 use crate::sim::RunCount;
@@ -22,6 +22,12 @@ pub struct ValidateOptions {
     pub seed: u64,
     /// Feed the models the true air-relative velocity instead of the profile's anemometer.
     pub ideal_anemometer: bool,
+    /// The flight profile and prediction error replayed with.
+    pub constants: ReplayConstants,
+    /// Where the report says `constants`' profile and spread are kept
+    /// (`models/flight-profile.json` and `models/prediction-error.json` for the committed ones).
+    pub profile_file: String,
+    pub spread_file: String,
 }
 
 impl ValidateOptions {
@@ -51,34 +57,61 @@ impl ValidateOptions {
 /// writes it to `out` (`models/flight-profile.json`; rebuild to use it).
 pub fn write_calibration(opts: &ValidateOptions, out: &Path) -> anyhow::Result<()> {
     let cases = load_cases(&opts.data_dir, &opts.split)?;
-    let fit: Vec<_> = cases.iter().filter(|c| fitting_case(c)).collect();
-    let cal = super::calibrate::calibrate(&fit, "flightrisk validate --calibrate")?;
+    let cal = fit_profile(&cases, "flightrisk validate --calibrate")?;
     std::fs::write(out, serde_json::to_string_pretty(&cal)? + "\n")?;
     eprintln!(
         "fitted on {} flights -> {} (rebuild to use it)",
-        fit.len(),
+        cal.fitted_on_flights.len(),
         out.display()
     );
     Ok(())
 }
 
+/// The flight profile fitted on the reliable training and validation flights of the triangle
+/// among `cases`; `generated_by` is the command recorded in it.
+pub fn fit_profile(
+    cases: &[ReplayCase],
+    generated_by: &str,
+) -> anyhow::Result<crate::vehicle::calibration::M100Calibration> {
+    let fit: Vec<_> = cases.iter().filter(|c| fitting_case(c)).collect();
+    Ok(super::calibrate::calibrate(&fit, generated_by)?)
+}
+
 /// Fits the prediction error of each model on the same flights as the profile and writes it to
-/// `out` (`models/prediction-error.json`; rebuild to use it). Each flight is replayed with the
-/// dji-waypoint profile in its estimated wind (the residual) and in its wind distribution
-/// without the prediction error (what the simulation already spreads).
+/// `out` (`models/prediction-error.json`; rebuild to use it).
 pub fn write_spread_calibration(opts: &ValidateOptions, out: &Path) -> anyhow::Result<()> {
     let on_disk: crate::vehicle::calibration::M100Calibration = serde_json::from_str(
         &std::fs::read_to_string(crate::vehicle::calibration::CALIBRATION_FILE)?,
     )?;
     anyhow::ensure!(
-        &on_disk == crate::vehicle::calibration::m100(),
+        &on_disk == crate::vehicle::calibration::m100() && on_disk == opts.constants.profile,
         "{} differs from the compiled-in profile: rebuild before fitting the spread",
         crate::vehicle::calibration::CALIBRATION_FILE
     );
     let cases = load_cases(&opts.data_dir, &opts.split)?;
+    let doc = fit_spread(opts, &cases, "flightrisk validate --calibrate-spread")?;
+    std::fs::write(out, serde_json::to_string_pretty(&doc)? + "\n")?;
+    eprintln!(
+        "fitted on {} flights -> {} (rebuild to use it)",
+        doc.fitted_on_flights.len(),
+        out.display()
+    );
+    Ok(())
+}
+
+/// The prediction error of each of `opts.models` on the flights the profile is fitted on, with
+/// `opts.constants`' profile. Each flight is replayed with the dji-waypoint profile in its
+/// estimated wind (the residual) and in its wind distribution without the prediction error
+/// (what the simulation already spreads).
+pub fn fit_spread(
+    opts: &ValidateOptions,
+    cases: &[ReplayCase],
+    generated_by: &str,
+) -> anyhow::Result<crate::sim::PredictionErrorFit> {
+    let k = &opts.constants;
     let (fit, fit_winds): (Vec<&ReplayCase>, Vec<Option<WindEstimate>>) = cases
         .iter()
-        .zip(winds(&cases))
+        .zip(winds(cases, &k.profile.anemometer))
         .filter(|(c, _)| fitting_case(c))
         .unzip();
     let profile = FlightProfile::DjiWaypoint;
@@ -89,7 +122,7 @@ pub fn write_spread_calibration(opts: &ValidateOptions, out: &Path) -> anyhow::R
     let mut models = std::collections::BTreeMap::new();
     for m in &opts.models {
         let model = crate::energy::load_model(m)?;
-        let (res, errs) = replay_all(&fit, &fit_winds, &settings, model.as_ref(), opts.seed);
+        let (res, errs) = replay_all(&fit, &fit_winds, &settings, model.as_ref(), k, opts.seed);
         anyhow::ensure!(errs.is_empty(), "replays failed: {errs:?}");
         let of = |w: WindMode| res.iter().filter(move |r| r.wind == w);
         let residuals: Vec<f64> = of(WindMode::Estimated)
@@ -103,19 +136,12 @@ pub fn write_spread_calibration(opts: &ValidateOptions, out: &Path) -> anyhow::R
         eprintln!("{}: {spread:?}", model.info().name);
         models.insert(model.info().name.clone(), spread);
     }
-    let doc = crate::sim::PredictionErrorFit {
-        generated_by: "flightrisk validate --calibrate-spread".into(),
+    Ok(crate::sim::PredictionErrorFit {
+        generated_by: generated_by.into(),
         profile,
         fitted_on_flights: fit.iter().map(|c| c.sheet.flight).collect(),
         models,
-    };
-    std::fs::write(out, serde_json::to_string_pretty(&doc)? + "\n")?;
-    eprintln!(
-        "fitted on {} flights -> {} (rebuild to use it)",
-        fit.len(),
-        out.display()
-    );
-    Ok(())
+    })
 }
 
 /// The flights constants are fitted on: reliable triangles of the training and validation sets.
@@ -179,10 +205,14 @@ struct Evaluation {
     first_model: Option<std::sync::Arc<dyn crate::energy::EnergyModel>>,
 }
 
-/// Replays every reliable flight with every model in every setting.
-fn evaluate(opts: &ValidateOptions, settings: &[Setting]) -> anyhow::Result<Evaluation> {
-    let cases = load_cases(&opts.data_dir, &opts.split)?;
-    let winds = winds(&cases);
+/// Replays every reliable flight of `cases` with every model in every setting.
+fn evaluate(
+    opts: &ValidateOptions,
+    cases: Vec<ReplayCase>,
+    settings: &[Setting],
+) -> anyhow::Result<Evaluation> {
+    let constants = &opts.constants;
+    let winds = winds(&cases, &constants.profile.anemometer);
     let reliable: Vec<bool> = cases.iter().map(super::validate::reliable).collect();
     let (kept, kept_winds): (Vec<&ReplayCase>, Vec<Option<WindEstimate>>) = cases
         .iter()
@@ -196,7 +226,14 @@ fn evaluate(opts: &ValidateOptions, settings: &[Setting]) -> anyhow::Result<Eval
     for (k, m) in opts.models.iter().enumerate() {
         let model = crate::energy::load_model(m)?;
         let name = model.info().name.clone();
-        let (res, errs) = replay_all(&kept, &kept_winds, settings, model.as_ref(), opts.seed);
+        let (res, errs) = replay_all(
+            &kept,
+            &kept_winds,
+            settings,
+            model.as_ref(),
+            constants,
+            opts.seed,
+        );
         for e in &errs {
             tracing::warn!("{e}");
         }
@@ -276,7 +313,8 @@ fn write_figures(
         let (case, wind) = (&ev.cases[i], ev.winds[i].as_ref());
         let setting = opts.setting(FlightProfile::DjiWaypoint, WindMode::Estimated, false)?;
         let seed = opts.seed.wrapping_add(id as u64);
-        let (t, p) = super::run::simulated_power(case, setting, wind, model.as_ref(), seed)?;
+        let k = &opts.constants;
+        let (t, p) = super::run::simulated_power(case, setting, wind, model.as_ref(), k, seed)?;
         let f = &case.log.flight;
         let title = format!(
             "flight {id} (test): {} m/s, {} m, {} kg; {} on one simulated run",
@@ -321,21 +359,22 @@ fn write_figures(
     Ok(md)
 }
 
-/// How the p05-p95 interval is made and what the committed spread holds (markdown).
-fn coverage_section() -> String {
+/// How the p05-p95 interval is made and what the spread replayed with holds (markdown).
+fn coverage_section(opts: &ValidateOptions) -> String {
     use std::fmt::Write;
-    let fit = crate::sim::committed_prediction_error();
-    let mut md = String::from(
+    let fit = &opts.constants.spread;
+    let mut md = format!(
         "\n## Interval coverage\n\nThe wind estimate's uncertainty and Dryden turbulence alone \
 (rows *distribution, wind only*) spread the simulated energy by about its *simulated spread RMS* \
 below (log standard deviation), far less than the real flights scatter. What they scatter beyond \
 it (the energy model, the battery, the day) is a per-run lognormal factor of mean 1 on the energy, \
-fitted per model by `flightrisk validate --calibrate-spread` on the same training and validation \
+fitted per model by `{}` on the same training and validation \
 flights as the profile: `log_sigma = sqrt(residual_rms^2 - wind_spread_rms^2)`, the residual \
-being ln(measured / predicted) in the estimated wind (`models/prediction-error.json`). Rows \
+being ln(measured / predicted) in the estimated wind (`{}`). Rows \
 *distribution* carry it, as the service does for every dji-waypoint assessment (reported as \
 `model.prediction_error_log_sigma`).\n\n\
 | model | log_sigma | residual RMS | simulated spread RMS | flights |\n|---|---|---|---|---|\n",
+        fit.generated_by, opts.spread_file
     );
     for (name, m) in &fit.models {
         let _ = writeln!(
@@ -387,8 +426,23 @@ fn rows_table(rows: &[Row]) -> String {
 /// Replays every reliable flight with every model and setting and writes `VALIDATION.md` and
 /// `replay-routes.json` into `out_dir`.
 pub fn write_report(opts: &ValidateOptions, out_dir: &Path, command: &str) -> anyhow::Result<()> {
+    write_report_on(
+        opts,
+        load_cases(&opts.data_dir, &opts.split)?,
+        out_dir,
+        command,
+    )
+}
+
+/// [`write_report`] on cases already loaded.
+pub fn write_report_on(
+    opts: &ValidateOptions,
+    cases: Vec<ReplayCase>,
+    out_dir: &Path,
+    command: &str,
+) -> anyhow::Result<()> {
     use std::fmt::Write;
-    let ev = evaluate(opts, &settings(opts, true)?)?;
+    let ev = evaluate(opts, cases, &settings(opts, true)?)?;
     write_routes(
         &out_dir.join("replay-routes.json"),
         &ev.cases,
@@ -410,9 +464,10 @@ rows (`src/replay/reconstruct.rs`: legs from the nose heading and the anemometer
 commanded ground speed x time between the half-level crossings), its commanded speed, payload \
 and air density, and its wind either calm or estimated from its anemometer against the \
 commanded ground velocity (`src/replay/wind.rs`). The flight profile's constants \
-(`models/flight-profile.json`) were fitted by `flightrisk validate --calibrate` on the training \
+(`{}`) were fitted by `{}` on the training \
 and validation flights only; **test** and **random** rows are held out. Train and validation \
-rows are fits, not validations.\n"
+rows are fits, not validations.\n",
+        opts.profile_file, opts.constants.profile.generated_by
     )?;
     writeln!(
         md,
@@ -435,7 +490,7 @@ the service answers; see *Interval coverage*). Routes and wind estimates: \
         "Bias = mean relative error (predicted / measured - 1); MAPE = mean absolute relative error; coverage = share of flights whose measured energy is inside the predicted p05-p95.\n"
     )?;
     md.push_str(&rows_table(&ev.rows));
-    md.push_str(&coverage_section());
+    md.push_str(&coverage_section(opts));
     writeln!(
         md,
         "\n## The energy model alone (recorded features, no simulation)\n"
@@ -574,7 +629,8 @@ fn write_routes(
 
 /// Replays the reliable flights in calm and estimated wind and prints the results table.
 pub fn print_summary(opts: &ValidateOptions) -> anyhow::Result<()> {
-    let ev = evaluate(opts, &settings(opts, false)?)?;
+    let cases = load_cases(&opts.data_dir, &opts.split)?;
+    let ev = evaluate(opts, cases, &settings(opts, false)?)?;
     eprintln!(
         "{} of {} flights replayed",
         ev.reliable.iter().filter(|ok| **ok).count(),

@@ -11,7 +11,7 @@ use crate::sim::{
 };
 use crate::train::data::{DataError, FlightLog, SheetEntry, load_log};
 use crate::train::resample::resample;
-use crate::vehicle::{FlightProfile, VehicleParams};
+use crate::vehicle::FlightProfile;
 use crate::wind::InletDistribution;
 use std::path::Path;
 use std::sync::atomic::AtomicBool;
@@ -111,7 +111,27 @@ impl WindMode {
     }
 }
 
-/// The scenario of a replay in setting `s` for `model`: the recovered route at the commanded
+/// The fitted constants a replay flies with: the flight profile (drag, waypoint behaviour,
+/// anemometer) and the prediction error. The committed ones for `flightrisk validate`; a
+/// vehicle fitted from its own flights (`flightrisk vehicle fit`) replays with its own before
+/// anything is rebuilt.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ReplayConstants {
+    pub profile: crate::vehicle::calibration::M100Calibration,
+    pub spread: crate::sim::PredictionErrorFit,
+}
+
+impl ReplayConstants {
+    /// What models/flight-profile.json and models/prediction-error.json hold (compiled in).
+    pub fn committed() -> Self {
+        Self {
+            profile: crate::vehicle::calibration::m100().clone(),
+            spread: crate::sim::committed_prediction_error().clone(),
+        }
+    }
+}
+
+/// The scenario of a replay in setting `s` for `model` with the constants `k`: the recovered route at the commanded
 /// speed, the flight's payload and density, the wind by `s.wind` (calm when the flight has no
 /// estimate), the profile's anemometer (or the true flow), the model's fitted prediction error
 /// when the setting asks for it.
@@ -120,6 +140,7 @@ pub fn scenario(
     s: &Setting,
     wind: Option<&WindEstimate>,
     model: &crate::energy::ModelInfo,
+    k: &ReplayConstants,
 ) -> Result<Scenario, ReplayError> {
     let route_error = |source| ReplayError::Route {
         flight: case.sheet.flight,
@@ -157,12 +178,12 @@ pub fn scenario(
     };
     Ok(Scenario {
         route,
-        vehicle: VehicleParams::default(),
-        controller: s.profile.controller(),
+        vehicle: k.profile.airframe(),
+        controller: s.profile.controller_with(&k.profile.waypoint),
         anemometer: if s.ideal_anemometer {
             crate::vehicle::AnemometerModel::IDEAL
         } else {
-            s.profile.anemometer()
+            s.profile.anemometer_with(k.profile.anemometer)
         },
         payload_kg: case.log.flight.payload_kg,
         mass_scaling: crate::energy::MassScaling::m100(),
@@ -173,7 +194,7 @@ pub fn scenario(
             turbulence,
         },
         prediction_error: if s.prediction_error {
-            PredictionError::fitted(s.profile, &model.name)
+            PredictionError::of_fit(&k.spread, s.profile, &model.name)
         } else {
             PredictionError::NONE
         },
@@ -248,17 +269,19 @@ pub struct Setting {
     pub ideal_anemometer: bool,
 }
 
-/// Flies `case` `s.runs` times (seeded) and compares with the measurement.
+/// Flies `case` `s.runs` times (seeded) with the constants `k` and compares with the
+/// measurement.
 pub fn replay(
     case: &ReplayCase,
     s: Setting,
     wind: Option<&WindEstimate>,
     model: &dyn EnergyModel,
+    k: &ReplayConstants,
     seed: u64,
 ) -> Result<ReplayResult, ReplayError> {
     let flight = case.sheet.flight;
     let info = model.info();
-    let scn = scenario(case, &s, wind, info)?;
+    let scn = scenario(case, &s, wind, info, k)?;
     let mc = run_monte_carlo(&scn, s.runs, seed, model, &|_| {}, &AtomicBool::new(false))
         .map_err(|source| ReplayError::Engine { flight, source })?;
     let energies = mc.completed_energies_kj();
@@ -308,11 +331,12 @@ pub fn simulated_power(
     s: Setting,
     wind: Option<&WindEstimate>,
     model: &dyn EnergyModel,
+    k: &ReplayConstants,
     seed: u64,
 ) -> Result<(Vec<f64>, Vec<f64>), ReplayError> {
     let flight = case.sheet.flight;
     let dt = model.info().sample_period_s;
-    let scn = scenario(case, &s, wind, model.info())?;
+    let scn = scenario(case, &s, wind, model.info(), k)?;
     let run = crate::sim::simulate_flight(&scn, &mut crate::sim::run_rng(seed, 0));
     if run.failure.is_some() {
         return Err(ReplayError::NoCompletedRun { flight });

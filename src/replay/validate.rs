@@ -4,7 +4,7 @@
 //! flights only).
 
 use super::run::{
-    FlightSet, ReplayCase, ReplayError, ReplayResult, Setting, load_case,
+    FlightSet, ReplayCase, ReplayConstants, ReplayError, ReplayResult, Setting, load_case,
     recorded_features_energy_kj, replay,
 };
 use super::wind::{SensorMatrix, WindEstimate, estimate_wind};
@@ -49,17 +49,22 @@ pub fn reliable(case: &ReplayCase) -> bool {
 
 /// The sensor matrix of the committed calibration.
 pub fn calibrated_sensor() -> SensorMatrix {
-    let a = calibration::m100().anemometer;
+    sensor_of(&calibration::m100().anemometer)
+}
+
+/// The sensor matrix of a fitted anemometer.
+pub fn sensor_of(a: &calibration::AnemometerModel) -> SensorMatrix {
     SensorMatrix::from_gain_bias(a.gain, a.angle_bias_deg)
 }
 
-/// Replays every case in every setting with `model`; flights whose route is not replayable
-/// are returned as errors beside the results.
+/// Replays every case in every setting with `model` and the constants `k`; flights whose
+/// route is not replayable are returned as errors beside the results.
 pub fn replay_all(
     cases: &[&ReplayCase],
     winds: &[Option<WindEstimate>],
     settings: &[Setting],
     model: &dyn EnergyModel,
+    k: &ReplayConstants,
     seed: u64,
 ) -> (Vec<ReplayResult>, Vec<ReplayError>) {
     let jobs: Vec<(usize, Setting)> = (0..cases.len())
@@ -73,6 +78,7 @@ pub fn replay_all(
                 s,
                 winds[i].as_ref(),
                 model,
+                k,
                 seed.wrapping_add(cases[i].sheet.flight as u64),
             )
         })
@@ -137,9 +143,12 @@ pub fn recorded_errors(cases: &[&ReplayCase], model: &dyn EnergyModel) -> Vec<Op
         .collect()
 }
 
-/// Wind estimates of every case with the calibrated sensor.
-pub fn winds(cases: &[ReplayCase]) -> Vec<Option<WindEstimate>> {
-    let sensor = calibrated_sensor();
+/// Wind estimates of every case read through the anemometer `sensor` (the fitted one).
+pub fn winds(
+    cases: &[ReplayCase],
+    sensor: &calibration::AnemometerModel,
+) -> Vec<Option<WindEstimate>> {
+    let sensor = sensor_of(sensor);
     cases
         .iter()
         .map(|c| estimate_wind(&c.route, &sensor))

@@ -31,7 +31,11 @@ impl PredictionError {
     /// The committed fit for `model` (its manifest name) flown with `profile`; [`Self::NONE`]
     /// where none was fitted (the airspeed-hold profile, models added later).
     pub fn fitted(profile: FlightProfile, model: &str) -> Self {
-        let f = committed();
+        Self::of_fit(committed(), profile, model)
+    }
+
+    /// `model`'s spread in `fit` flown with `profile` ([`Self::NONE`] where `fit` has none).
+    pub fn of_fit(f: &PredictionErrorFit, profile: FlightProfile, model: &str) -> Self {
         if f.profile != profile {
             return Self::NONE;
         }
@@ -63,6 +67,18 @@ pub struct PredictionErrorFit {
     pub fitted_on_flights: Vec<u32>,
     /// By energy model name.
     pub models: BTreeMap<String, ModelSpread>,
+}
+
+impl PredictionErrorFit {
+    /// No model's spread yet (replays with it draw no factor): what a spread is fitted from.
+    pub fn empty(profile: FlightProfile) -> Self {
+        Self {
+            generated_by: String::new(),
+            profile,
+            fitted_on_flights: Vec::new(),
+            models: BTreeMap::new(),
+        }
+    }
 }
 
 /// How one model's replays scatter around the real flights.

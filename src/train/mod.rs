@@ -2,6 +2,7 @@
 //! Liu baseline fit, and (feature `train`) the TCN training pipeline.
 
 pub mod data;
+pub mod log_checks;
 #[cfg(feature = "train")]
 pub mod lstm;
 pub mod metrics;
@@ -16,6 +17,8 @@ pub mod split;
 #[cfg(feature = "train")]
 pub mod tcn;
 pub mod ulog;
+#[cfg(feature = "train")]
+pub mod vehicle_fit;
 pub mod vehicle_manifest;
 
 use crate::energy::{LiuModel, LiuParams, LiuSample, ModelInfo, fit_liu};

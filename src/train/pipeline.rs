@@ -210,13 +210,15 @@ fn input_ranges(train: &[&Flight]) -> BTreeMap<String, [f32; 2]> {
     r
 }
 
-/// Trains one TCN, exports and verifies its ONNX file, writes its manifest, and evaluates it.
+/// Trains one TCN, exports and verifies its ONNX file, writes its manifest (recording
+/// `generated_by`), and evaluates it.
 pub fn train_and_ship_tcn(
     name: &str,
     cfg: &TcnConfig,
     sets: &Sets,
     models_dir: &Path,
     split_file: &str,
+    generated_by: &str,
     progress: &mut dyn FnMut(&EpochReport),
 ) -> anyhow::Result<Evaluation> {
     let (train, validation) = (sets.get("train"), sets.get("validation"));
@@ -267,10 +269,7 @@ pub fn train_and_ship_tcn(
         seed: cfg.seed,
         epochs_trained: epochs,
         metrics: eval.means(),
-        generated_by: format!(
-            "flightrisk model train (trains {name} with seed {})",
-            cfg.seed
-        ),
+        generated_by: generated_by.into(),
     };
     std::fs::write(
         models_dir.join(format!("{name}.json")),

@@ -8,6 +8,7 @@
 //! holding until the next). PX4 writes `current_a = -1` where no current is measured, as
 //! simulation (SITL) logs do.
 
+use super::log_checks::{MAX_POWER_GAP_S, MIN_AIRBORNE_S, Refusal};
 use px4_ulog::full_parser::{MultiId, SomeVec};
 use std::collections::HashMap;
 use std::path::Path;
@@ -15,12 +16,6 @@ use std::path::Path;
 /// A current above this is measured, A (below it: PX4's -1 "not measured", or noise on the
 /// bench).
 const MIN_CURRENT_A: f64 = 0.1;
-/// Airborne time a log needs to tell anything about a vehicle's power, s.
-pub const MIN_AIRBORNE_S: f64 = 60.0;
-/// A silence in the battery record longer than this while airborne is a hole in the energy, s
-/// (PX4 logs `battery_status` at 2 to 10 Hz).
-pub const MAX_BATTERY_GAP_S: f64 = 2.0;
-
 /// What a usable log holds.
 #[derive(Debug, Clone, PartialEq)]
 pub struct PowerLog {
@@ -41,23 +36,6 @@ impl PowerLog {
     }
 }
 
-/// Why a log cannot be used.
-#[derive(Debug, Clone, PartialEq, thiserror::Error)]
-pub enum Refusal {
-    #[error("not a readable ULog: {0}")]
-    Unreadable(String),
-    #[error("no battery current: {0}")]
-    NoBatteryCurrent(String),
-    #[error("no flight: {0}")]
-    NoFlight(String),
-    #[error("too short: {airborne_s:.1} s airborne, at least {MIN_AIRBORNE_S} s needed")]
-    TooShort { airborne_s: f64 },
-    #[error(
-        "clock gap: battery_status silent for {gap_s:.2} s at {at_s:.1} s while airborne (at most {MAX_BATTERY_GAP_S} s)"
-    )]
-    ClockGap { gap_s: f64, at_s: f64 },
-}
-
 type Topic = HashMap<String, SomeVec>;
 
 /// Reads the ULog at `path`: its airborne power, or why it has none.
@@ -65,8 +43,8 @@ pub fn read_power_log(path: &Path) -> Result<PowerLog, Refusal> {
     let text = path
         .to_str()
         .ok_or_else(|| Refusal::Unreadable("the path is not UTF-8".into()))?;
-    let parsed =
-        px4_ulog::full_parser::read_file(text).map_err(|e| Refusal::Unreadable(e.to_string()))?;
+    let parsed = px4_ulog::full_parser::read_file(text)
+        .map_err(|e| Refusal::Unreadable(format!("ULog: {e}")))?;
     let instances = |name: &str| -> Vec<&Topic> {
         let mut v: Vec<(&MultiId, &Topic)> = parsed
             .messages
@@ -106,9 +84,13 @@ pub fn read_power_log(path: &Path) -> Result<PowerLog, Refusal> {
     }
     for pack in &packs {
         if let Some((gap_s, at_s)) = pack.largest_gap_within(&airborne)
-            && gap_s > MAX_BATTERY_GAP_S
+            && gap_s > MAX_POWER_GAP_S
         {
-            return Err(Refusal::ClockGap { gap_s, at_s });
+            return Err(Refusal::ClockGap {
+                record: "battery_status",
+                gap_s,
+                at_s,
+            });
         }
     }
     let airborne_energy_kj = packs.iter().map(|p| p.energy_within_kj(&airborne)).sum();

@@ -1,5 +1,6 @@
-//! The Matrice 100's vehicle manifest, from its flights and the files of `models/`: what
-//! `flightrisk vehicle manifest` writes to `vehicles/m100/vehicle.json`.
+//! A vehicle's manifest from its flights and its fitted files: the Matrice 100's from `models/`
+//! (what `flightrisk vehicle manifest` writes to `vehicles/m100/vehicle.json`), and a package's
+//! that `flightrisk vehicle fit` writes.
 
 use super::data::{self, DataError};
 use super::split::Split;
@@ -11,6 +12,9 @@ use crate::vehicle::registry::{
 use std::collections::BTreeMap;
 use std::path::Path;
 
+/// The citation of the Matrice 100 flights.
+pub const M100_DATA: &str = "Rodrigues et al. (2021), In-flight positional and energy use data set of a DJI Matrice 100 quadcopter for small package delivery, Scientific Data 8, 155; data doi:10.1184/R1/12683453 (CC BY 4.0)";
+
 /// The Matrice 100's manifest from the flights in `m100_dir`, the split and the files of
 /// `models_dir`.
 pub fn m100(
@@ -19,6 +23,50 @@ pub fn m100(
     split_file: &str,
     models_dir: &Path,
 ) -> Result<VehicleManifest, DataError> {
+    build(&ManifestSpec {
+        name: DEFAULT_VEHICLE,
+        title: "DJI Matrice 100",
+        generated_by: format!(
+            "flightrisk vehicle manifest --split {split_file} --out vehicles/m100/vehicle.json"
+        ),
+        flights_dir: m100_dir,
+        split,
+        split_file,
+        files_dir: models_dir,
+        files_shown_as: "models",
+        energy_models: &[
+            ("s-tcn", "s-tcn.json"),
+            ("b-tcn", "b-tcn.json"),
+            ("liu2017", "liu.json"),
+        ],
+        airframe: VehicleParams::default(),
+    })
+}
+
+/// What a manifest is built from.
+pub struct ManifestSpec<'a> {
+    pub name: &'a str,
+    pub title: &'a str,
+    pub generated_by: String,
+    /// The flights (the Matrice 100 layout: `flights/`, `flight-sheet.csv`).
+    pub flights_dir: &'a Path,
+    pub split: &'a Split,
+    pub split_file: &'a str,
+    /// Where the fitted files are read from (`flight-profile.json`, `replay-routes.json`,
+    /// `VALIDATION.md` and each energy model's manifest).
+    pub files_dir: &'a Path,
+    /// How the manifest names that folder (`models` for the built-in Matrice 100).
+    pub files_shown_as: &'a str,
+    /// (name, manifest file), the default model first.
+    pub energy_models: &'a [(&'a str, &'a str)],
+    pub airframe: VehicleParams,
+}
+
+/// A manifest: the envelope from the training and validation flights, the figures from the
+/// fitted files.
+pub fn build(spec: &ManifestSpec) -> Result<VehicleManifest, DataError> {
+    let (m100_dir, split, models_dir) = (spec.flights_dir, spec.split, spec.files_dir);
+    let shown = |file: &str| format!("{}/{file}", spec.files_shown_as);
     let fitted: Vec<u32> = [&split.train[..], &split.validation].concat();
     let sheet: BTreeMap<u32, data::SheetEntry> = data::load_sheet(m100_dir)?
         .into_iter()
@@ -56,36 +104,30 @@ pub fn m100(
             ranges.wind.add(w);
         }
     }
-    let airframe = VehicleParams::default();
+    let airframe = spec.airframe;
     let [lo, hi] = ranges.payload.get();
     let span = hi - lo;
     let mut energy_models = Vec::new();
     let mut data_sha256 = String::new();
-    for (name, file) in [
-        ("s-tcn", "s-tcn.json"),
-        ("b-tcn", "b-tcn.json"),
-        ("liu2017", "liu.json"),
-    ] {
+    for &(name, file) in spec.energy_models {
         let m = read_json(file)?;
         if data_sha256.is_empty() {
             data_sha256 = m["data_sha256"].as_str().unwrap_or_default().to_string();
         }
         energy_models.push(EnergyModelRef {
             name: name.into(),
-            manifest: format!("models/{file}"),
+            manifest: shown(file),
             metrics: metrics_of(&m),
         });
     }
     Ok(VehicleManifest {
-        name: DEFAULT_VEHICLE.into(),
-        title: "DJI Matrice 100".into(),
-        generated_by: format!(
-            "flightrisk vehicle manifest --split {split_file} --out vehicles/m100/vehicle.json"
-        ),
+        name: spec.name.into(),
+        title: spec.title.into(),
+        generated_by: spec.generated_by.clone(),
         provenance: Provenance {
-            data: "Rodrigues et al. (2021), In-flight positional and energy use data set of a DJI Matrice 100 quadcopter for small package delivery, Scientific Data 8, 155; data doi:10.1184/R1/12683453 (CC BY 4.0)".into(),
+            data: M100_DATA.into(),
             data_sha256,
-            split_file: split_file.into(),
+            split_file: spec.split_file.into(),
             flights: [
                 ("train", split.train.len()),
                 ("validation", split.validation.len()),
@@ -99,23 +141,22 @@ pub fn m100(
         airframe,
         flight_profile: FileRef {
             name: "dji-waypoint".into(),
-            file: "models/flight-profile.json".into(),
+            file: shown("flight-profile.json"),
         },
         energy_models,
         battery: BatterySpec {
             chemistry: "LiPo, 6 cells (DJI TB47D or TB48D)".into(),
             usable_energy_kj: 369.36,
-            source: "the usable energy of the CVaR paper's Matrice 100 case study (Choudhry et al.)".into(),
+            source:
+                "the usable energy of the CVaR paper's Matrice 100 case study (Choudhry et al.)"
+                    .into(),
         },
         envelope: EnvelopeSpec {
             flights: fitted.len(),
             airframe_mass_kg: airframe.mass_kg,
             payload_kg: [lo, hi],
-            total_mass_band_kg: [
-                airframe.mass_kg + lo - span,
-                airframe.mass_kg + hi + span,
-            ]
-            .map(round_mm),
+            total_mass_band_kg: [airframe.mass_kg + lo - span, airframe.mass_kg + hi + span]
+                .map(round_mm),
             commanded_speed_mps: ranges.speed.get(),
             commanded_speed_band_mps: round_mm(1.5 * ranges.speed.get()[1]),
             commanded_altitude_m: ranges.altitude.get(),
@@ -124,7 +165,7 @@ pub fn m100(
             air_density_kgpm3: ranges.density.get().map(round_mm),
             flight_duration_s: ranges.duration.get().map(round_mm),
         },
-        validation_report: "models/VALIDATION.md".into(),
+        validation_report: shown("VALIDATION.md"),
     })
 }
 

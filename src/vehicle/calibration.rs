@@ -24,6 +24,19 @@ pub struct M100Calibration {
     pub anemometer: AnemometerModel,
 }
 
+impl M100Calibration {
+    /// The airframe with this fit's drag (the rest the Matrice 100's defaults).
+    pub fn airframe(&self) -> super::VehicleParams {
+        let d = self.drag;
+        super::VehicleParams {
+            drag_linear_kgps: d.linear_kgps,
+            drag_coefficient: d.drag_coefficient,
+            drag_area_m2: d.drag_area_m2,
+            ..super::VehicleParams::default()
+        }
+    }
+}
+
 /// Drag on the air-relative velocity `u`: `F = -(linear_kgps + 1/2 rho Cd A |u|) u`. The
 /// linear part is the rotors' (blade flapping and induced drag, proportional to the airspeed);
 /// the quadratic part is the airframe's.

@@ -1,7 +1,7 @@
 //! Named flight profiles: which controller settings and which anemometer a route is flown with.
 
 use super::ControllerParams;
-use super::calibration::{self, AnemometerModel};
+use super::calibration::{self, AnemometerModel, WaypointFit};
 
 /// Named flight profiles: how the autopilot flies a route.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
@@ -29,12 +29,17 @@ impl FlightProfile {
         }
     }
 
-    /// The controller settings of the profile.
+    /// The controller settings of the profile, with the committed fit.
     pub fn controller(self) -> ControllerParams {
+        self.controller_with(&calibration::m100().waypoint)
+    }
+
+    /// The controller settings of the profile with waypoint constants `w` (a vehicle fitted
+    /// from its own flights flies its own; the airspeed-hold profile ignores them).
+    pub fn controller_with(self, w: &WaypointFit) -> ControllerParams {
         match self {
             FlightProfile::AirspeedHold => ControllerParams::default(),
             FlightProfile::DjiWaypoint => {
-                let w = calibration::m100().waypoint;
                 ControllerParams {
                     // The velocity loop needs headroom above the planned braking to follow it.
                     max_horizontal_accel_mps2: w.brake_mps2.max(w.accel_mps2) + 1.0,
@@ -54,11 +59,16 @@ impl FlightProfile {
         }
     }
 
-    /// The anemometer the energy model's features are read through.
+    /// The anemometer the energy model's features are read through, with the committed fit.
     pub fn anemometer(self) -> AnemometerModel {
+        self.anemometer_with(calibration::m100().anemometer)
+    }
+
+    /// The anemometer of the profile when the vehicle's fitted sensor is `fitted`.
+    pub fn anemometer_with(self, fitted: AnemometerModel) -> AnemometerModel {
         match self {
             FlightProfile::AirspeedHold => AnemometerModel::IDEAL,
-            FlightProfile::DjiWaypoint => calibration::m100().anemometer,
+            FlightProfile::DjiWaypoint => fitted,
         }
     }
 }

@@ -5,7 +5,7 @@
 use crate::common;
 
 use flightrisk::energy::FeatureRow;
-use flightrisk::replay::run::{FlightSet, Setting, WindMode, load_case, replay};
+use flightrisk::replay::run::{FlightSet, ReplayConstants, Setting, WindMode, load_case, replay};
 use flightrisk::replay::validate::{calibrated_sensor, reliable};
 use flightrisk::replay::wind::estimate_wind;
 use flightrisk::replay::{ReconstructedRoute, reconstruct};
@@ -91,6 +91,7 @@ fn held_out_test_flights_replay_within_3_percent_energy_bias() {
     let sheet = load_sheet(&dir).unwrap();
     let model = flightrisk::energy::load_model(std::path::Path::new("models/s-tcn.json")).unwrap();
     let sensor = calibrated_sensor();
+    let constants = ReplayConstants::committed();
     let mut errors = Vec::new();
     // The first eight reliable triangle flights of the test set: 4 to 12 m/s, 25 to 100 m.
     for id in &split.test {
@@ -109,7 +110,7 @@ fn held_out_test_flights_replay_within_3_percent_energy_bias() {
             prediction_error: false,
             ideal_anemometer: false,
         };
-        let r = replay(&case, setting, wind.as_ref(), model.as_ref(), 7).unwrap();
+        let r = replay(&case, setting, wind.as_ref(), model.as_ref(), &constants, 7).unwrap();
         errors.push(r.energy_error());
         if errors.len() == 8 {
             break;

@@ -1,7 +1,8 @@
 //! The PX4 log reader on real logs written by others (`tests/data/ulog`): every pyulog sample
 //! is refused with its reason, and a real quadrotor flight gives its airborne energy.
 
-use flightrisk::train::ulog::{Refusal, read_power_log};
+use flightrisk::train::log_checks::Refusal;
+use flightrisk::train::ulog::read_power_log;
 use std::path::PathBuf;
 
 fn log(name: &str) -> PathBuf {
@@ -59,4 +60,50 @@ fn a_real_quadrotor_flight_gives_its_airborne_energy() {
 fn a_file_that_is_not_a_ulog_is_refused() {
     let r = read_power_log(&log("README.md")).expect_err("a README is no log");
     assert!(matches!(r, Refusal::Unreadable(_)), "{r}");
+}
+
+/// The Matrice 100 CSVs pass the same checks: flight 278 (a random-route flight) has a 5.28 s
+/// hole in its rows and is refused; a real training flight passes, and cut to 30 s, without
+/// its power, or without its climb it is refused for that reason.
+#[test]
+fn matrice_100_flights_are_checked_like_any_log() {
+    use flightrisk::train::data::load_log;
+    use flightrisk::train::log_checks::check_m100;
+    let Some(dir) = crate::common::data_dir() else {
+        return;
+    };
+    let dir = dir.join("m100-energy");
+    match check_m100(&load_log(&dir, 278).unwrap()) {
+        Err(Refusal::ClockGap { gap_s, at_s, .. }) => {
+            assert!(
+                (gap_s - 5.28).abs() < 0.01 && (at_s - 88.5).abs() < 0.1,
+                "{gap_s} {at_s}"
+            )
+        }
+        r => panic!("flight 278: {r:?}"),
+    }
+    let log = load_log(&dir, 8).unwrap();
+    check_m100(&log).unwrap();
+    let mut short = log.clone();
+    let keep = short
+        .flight
+        .time_s
+        .iter()
+        .take_while(|t| **t - log.flight.time_s[0] < 30.0)
+        .count();
+    short.flight.time_s.truncate(keep);
+    short.flight.power_w.truncate(keep);
+    short.height_m.truncate(keep);
+    assert!(
+        matches!(check_m100(&short), Err(Refusal::TooShort { airborne_s }) if airborne_s < 30.0)
+    );
+    let mut unpowered = log.clone();
+    unpowered.flight.power_w.iter_mut().for_each(|p| *p = 0.0);
+    assert!(matches!(
+        check_m100(&unpowered),
+        Err(Refusal::NoBatteryCurrent(_))
+    ));
+    let mut grounded = log.clone();
+    grounded.height_m.iter_mut().for_each(|h| *h = h.min(0.5));
+    assert!(matches!(check_m100(&grounded), Err(Refusal::NoFlight(_))));
 }
