@@ -471,8 +471,9 @@ impl JobRunner {
 }
 
 /// Job metrics: how long each run of a job took and how it ended, by kind and outcome
-/// (`successful`, `failed_invalid`, `failed_engine`, `cancelled`, `finished_elsewhere`; the
-/// store counts `failed_crash_loop`), and the attempt it was on.
+/// (`successful`, `failed_invalid`, `failed_engine`, `dismissed`, `finished_elsewhere`,
+/// `requeued_shutdown`, `requeued_store_busy`; the store counts `failed_crash_loop`), and the
+/// attempt it was on.
 fn record_outcome(
     job: &JobRecord,
     outcome: &Result<String, UseCaseError>,
