@@ -13,7 +13,7 @@ use utoipa::openapi::security::{Http, HttpAuthScheme, SecurityScheme};
         description = "Flight energy risk (CVaR) of multirotor routes: Monte Carlo flight simulation in CFD wind fields, a deep energy model trained on real Matrice 100 flights, and CVaR of a battery risk profile. SI units are named in every field.",
         license(name = "MIT", identifier = "MIT")
     ),
-    servers((url = "http://127.0.0.1:8080", description = "`flightrisk serve` on its default address")),
+    servers((url = "/", description = "The server this document was fetched from, behind any proxy, host or port")),
     // The query parameters' enums, which no body references, and the webhook's body, which
     // only the operations' `callbacks` (added in `document`) reference.
     components(schemas(super::jobs::JobKindDto, super::jobs::ResultFormat, super::jobs::WebhookEvent)),

@@ -1355,6 +1355,10 @@ fn committed_openapi_matches_the_code() {
     );
     let doc: Value = serde_json::from_str(generated).unwrap();
     assert!(doc["openapi"].as_str().unwrap().starts_with("3.1"));
+    // Relative: the docs page's "Try it out" calls the origin it was served from, behind any
+    // proxy, host or port.
+    assert_eq!(doc["servers"][0]["url"], "/");
+    assert_eq!(doc["servers"].as_array().unwrap().len(), 1);
     for p in [
         "/v1/assessments",
         "/v1/assessment-jobs",
