@@ -18,9 +18,10 @@ pub enum VehicleCommand {
         #[arg(long, default_value = "vehicles/m100/vehicle.json")]
         out: PathBuf,
     },
-    /// Check a folder of flight logs for fitting a vehicle: each PX4 ULog (.ulg) is usable (its
-    /// airborne time and energy) or refused with the reason (no battery current, no flight, too
-    /// short, clock gaps); other files are named as not read. Fails when no log is usable.
+    /// Check a folder of flight logs for fitting a vehicle: each PX4 ULog (.ulg) and ArduPilot
+    /// DataFlash log (.bin) is usable (its airborne time and energy) or refused with the reason
+    /// (no battery current, no flight, too short, clock gaps); other files are named as not
+    /// read. Fails when no log is usable.
     CheckLogs {
         #[arg(long)]
         logs: PathBuf,
@@ -149,9 +150,11 @@ fn fit(args: &FitArgs) -> Result<()> {
     Ok(())
 }
 
-/// One line per file of `dir`, in name order.
+/// One line per file of `dir`, in name order (a reader that closes the pipe early, as `head`
+/// does, ends the listing, not the process).
 fn check_logs(dir: &std::path::Path) -> Result<()> {
     use anyhow::Context;
+    use std::io::Write;
     let mut files: Vec<PathBuf> = std::fs::read_dir(dir)
         .with_context(|| format!("reading {}", dir.display()))?
         .filter_map(|e| e.ok().map(|e| e.path()))
@@ -159,16 +162,16 @@ fn check_logs(dir: &std::path::Path) -> Result<()> {
         .collect();
     files.sort();
     let mut usable = 0;
+    let mut out = std::io::stdout().lock();
     for f in &files {
         let name = f.file_name().unwrap_or_default().to_string_lossy();
-        if f.extension().is_none_or(|e| e != "ulg") {
-            println!("{name}: not read: only PX4 ULog (.ulg) files are read so far");
-            continue;
-        }
-        match crate::train::ulog::read_power_log(f) {
-            Ok(log) => {
+        let line = match check_log(f) {
+            None => format!(
+                "{name}: not read: only PX4 ULog (.ulg) and ArduPilot DataFlash (.bin) logs are read"
+            ),
+            Some(Ok(log)) => {
                 usable += 1;
-                println!(
+                format!(
                     "{name}: usable: {:.1} s airborne, {:.2} kJ, mean {:.0} W, {} pack(s){}",
                     log.airborne_s,
                     log.airborne_energy_kj,
@@ -179,11 +182,27 @@ fn check_logs(dir: &std::path::Path) -> Result<()> {
                     } else {
                         ", the file truncated"
                     }
-                );
+                )
             }
-            Err(why) => println!("{name}: refused: {why}"),
+            Some(Err(why)) => format!("{name}: refused: {why}"),
+        };
+        match writeln!(out, "{line}") {
+            Err(e) if e.kind() == std::io::ErrorKind::BrokenPipe => return Ok(()),
+            r => r?,
         }
     }
     anyhow::ensure!(usable > 0, "no usable log in {}", dir.display());
     Ok(())
+}
+
+/// The log at `path` read by its format's reader (by extension); `None` for other files.
+fn check_log(
+    path: &std::path::Path,
+) -> Option<Result<crate::train::log_checks::PowerLog, crate::train::log_checks::Refusal>> {
+    let ext = path.extension()?.to_string_lossy().to_ascii_lowercase();
+    match ext.as_str() {
+        "ulg" => Some(crate::train::ulog::read_power_log(path)),
+        "bin" => Some(crate::train::dataflash::read_power_log(path)),
+        _ => None,
+    }
 }

@@ -2,6 +2,7 @@
 //! Liu baseline fit, and (feature `train`) the TCN training pipeline.
 
 pub mod data;
+pub mod dataflash;
 pub mod log_checks;
 #[cfg(feature = "train")]
 pub mod lstm;

@@ -8,33 +8,10 @@
 //! holding until the next). PX4 writes `current_a = -1` where no current is measured, as
 //! simulation (SITL) logs do.
 
-use super::log_checks::{MAX_POWER_GAP_S, MIN_AIRBORNE_S, Refusal};
+use super::log_checks::{MIN_CURRENT_A, PowerLog, PowerRecord, Refusal, airborne_power};
 use px4_ulog::full_parser::{MultiId, SomeVec};
 use std::collections::HashMap;
 use std::path::Path;
-
-/// A current above this is measured, A (below it: PX4's -1 "not measured", or noise on the
-/// bench).
-const MIN_CURRENT_A: f64 = 0.1;
-/// What a usable log holds.
-#[derive(Debug, Clone, PartialEq)]
-pub struct PowerLog {
-    /// Time airborne, s.
-    pub airborne_s: f64,
-    /// Electrical energy drawn while airborne, every measuring pack summed, kJ.
-    pub airborne_energy_kj: f64,
-    /// Packs that measure a current.
-    pub packs: usize,
-    /// Whether the file ended cleanly (a truncated log keeps what it held).
-    pub complete: bool,
-}
-
-impl PowerLog {
-    /// Mean electrical power while airborne, W.
-    pub fn mean_power_w(&self) -> f64 {
-        1e3 * self.airborne_energy_kj / self.airborne_s
-    }
-}
 
 type Topic = HashMap<String, SomeVec>;
 
@@ -60,7 +37,7 @@ pub fn read_power_log(path: &Path) -> Result<PowerLog, Refusal> {
             "the log has no battery_status topic".into(),
         ));
     }
-    let packs: Vec<Pack> = batteries.iter().filter_map(|t| Pack::of(t)).collect();
+    let packs: Vec<PowerRecord> = batteries.iter().filter_map(|t| pack(t)).collect();
     if packs.is_empty() {
         return Err(Refusal::NoBatteryCurrent(format!(
             "battery_status.current_a is never above {MIN_CURRENT_A} A (-1 means not measured, as in simulation logs)"
@@ -73,92 +50,21 @@ pub fn read_power_log(path: &Path) -> Result<PowerLog, Refusal> {
         ));
     };
     let airborne = airborne_intervals_s(land);
-    let airborne_s: f64 = airborne.iter().map(|(a, b)| b - a).sum();
-    if airborne_s == 0.0 {
-        return Err(Refusal::NoFlight(
-            "vehicle_land_detected.landed holds throughout".into(),
-        ));
-    }
-    if airborne_s < MIN_AIRBORNE_S {
-        return Err(Refusal::TooShort { airborne_s });
-    }
-    for pack in &packs {
-        if let Some((gap_s, at_s)) = pack.largest_gap_within(&airborne)
-            && gap_s > MAX_POWER_GAP_S
-        {
-            return Err(Refusal::ClockGap {
-                record: "battery_status",
-                gap_s,
-                at_s,
-            });
-        }
-    }
-    let airborne_energy_kj = packs.iter().map(|p| p.energy_within_kj(&airborne)).sum();
-    Ok(PowerLog {
-        airborne_s,
-        airborne_energy_kj,
-        packs: packs.len(),
-        complete: !parsed.completeness.is_incomplete(),
-    })
+    airborne_power(
+        &packs,
+        &airborne,
+        "battery_status",
+        !parsed.completeness.is_incomplete(),
+    )
 }
 
-/// One pack's power samples: time s, power W.
-struct Pack {
-    t_s: Vec<f64>,
-    power_w: Vec<f64>,
-}
-
-impl Pack {
-    /// The pack of a `battery_status` instance, if it measures a current.
-    fn of(t: &Topic) -> Option<Self> {
-        let (ts, v, i) = (
-            timestamps_s(t)?,
-            floats(t.get("voltage_v")?)?,
-            floats(t.get("current_a")?)?,
-        );
-        if !i.iter().any(|&a| a > MIN_CURRENT_A) {
-            return None;
-        }
-        let power_w = v.iter().zip(&i).map(|(v, i)| v * i.max(0.0)).collect();
-        Some(Self { t_s: ts, power_w })
-    }
-
-    /// The largest interval between samples that overlaps an airborne interval, and where it
-    /// starts, s (counting the silence from the take-off to the first sample, and from the
-    /// last to the landing).
-    fn largest_gap_within(&self, airborne: &[(f64, f64)]) -> Option<(f64, f64)> {
-        airborne
-            .iter()
-            .flat_map(|&(a, b)| {
-                let inside: Vec<f64> = self
-                    .t_s
-                    .iter()
-                    .copied()
-                    .filter(|t| (a..=b).contains(t))
-                    .collect();
-                let edges = std::iter::once(a).chain(inside).chain(std::iter::once(b));
-                edges
-                    .collect::<Vec<_>>()
-                    .windows(2)
-                    .map(|w| (w[1] - w[0], w[0]))
-                    .collect::<Vec<_>>()
-            })
-            .max_by(|x, y| x.0.total_cmp(&y.0))
-    }
-
-    /// Energy over the airborne intervals, kJ: each sample's power holds until the next.
-    fn energy_within_kj(&self, airborne: &[(f64, f64)]) -> f64 {
-        let mut j = 0.0;
-        for k in 0..self.t_s.len().saturating_sub(1) {
-            let (t0, t1) = (self.t_s[k], self.t_s[k + 1]);
-            let overlap: f64 = airborne
-                .iter()
-                .map(|&(a, b)| (t1.min(b) - t0.max(a)).max(0.0))
-                .sum();
-            j += self.power_w[k] * overlap;
-        }
-        j / 1e3
-    }
+/// The power record of a `battery_status` instance, if it measures a current.
+fn pack(t: &Topic) -> Option<PowerRecord> {
+    PowerRecord::measured(
+        timestamps_s(t)?,
+        &floats(t.get("voltage_v")?)?,
+        &floats(t.get("current_a")?)?,
+    )
 }
 
 /// The intervals with `landed` false, s: each sample holds until the next (the last until the
@@ -203,12 +109,10 @@ fn floats(v: &SomeVec) -> Option<Vec<f64>> {
 mod tests {
     use super::*;
 
-    /// Landed, airborne from 1 s to 4 s, landed: one interval. The battery's samples at 0, 2,
-    /// 2.5 and 5 s leave the flight's longest silence from the last sample inside it (2.5 s) to
-    /// the landing: 1.5 s. The energy holds each sample's power over the airborne part of its
-    /// interval.
+    /// Landed, airborne from 1 s to 4 s, landed: one interval, each sample holding until the
+    /// next.
     #[test]
-    fn airborne_time_gaps_and_energy_hold_each_sample() {
+    fn airborne_intervals_hold_each_landed_sample() {
         let land: Topic = [
             (
                 "timestamp".to_string(),
@@ -221,15 +125,6 @@ mod tests {
         ]
         .into_iter()
         .collect();
-        let airborne = airborne_intervals_s(&land);
-        assert_eq!(airborne, vec![(1.0, 4.0)]);
-        let pack = Pack {
-            t_s: vec![0.0, 2.0, 2.5, 5.0],
-            power_w: vec![100.0, 200.0, 300.0, 400.0],
-        };
-        assert_eq!(pack.largest_gap_within(&airborne), Some((1.5, 2.5)));
-        // 100 W over 1-2 s, 200 W over 2-2.5 s, 300 W over 2.5-4 s.
-        let j = 100.0 + 200.0 * 0.5 + 300.0 * 1.5;
-        assert!((pack.energy_within_kj(&airborne) - j / 1e3).abs() < 1e-12);
+        assert_eq!(airborne_intervals_s(&land), vec![(1.0, 4.0)]);
     }
 }

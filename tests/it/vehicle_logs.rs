@@ -107,3 +107,32 @@ fn matrice_100_flights_are_checked_like_any_log() {
     grounded.height_m.iter_mut().for_each(|h| *h = h.min(0.5));
     assert!(matches!(check_m100(&grounded), Err(Refusal::NoFlight(_))));
 }
+
+fn dataflash(name: &str) -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+        .join("tests/data/dataflash")
+        .join(name)
+}
+
+/// Real ArduPilot logs (`tests/data/dataflash`), each refused with its own reason: a current
+/// sensor wired backwards, a vehicle on the ground, a log begun in the air.
+#[test]
+fn ardupilot_logs_are_read_and_refused_with_their_reason() {
+    use flightrisk::train::dataflash;
+    let refusal = |name: &str| dataflash::read_power_log(&dataflash(name)).expect_err(name);
+    for name in ["ardusub-small.BIN", "copter-on-ground-80k.bin"] {
+        let r = refusal(name);
+        assert!(
+            matches!(&r, Refusal::NoBatteryCurrent(why) if why.contains("BAT.Curr is never above 0.1 A")),
+            "{name}: {r}"
+        );
+    }
+    let r = refusal("copter-mid-flight.bin");
+    assert!(
+        matches!(&r, Refusal::NoFlight(why) if why.contains("NOT_LANDED")),
+        "copter-mid-flight.bin: {r}"
+    );
+    // A ULog is not a DataFlash log: unreadable, not a crash.
+    let r = dataflash::read_power_log(&log("quadrotor_local.ulg")).expect_err("a ULog");
+    assert!(matches!(r, Refusal::Unreadable(_)), "{r}");
+}
