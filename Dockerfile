@@ -4,7 +4,8 @@
 #     -v /path/to/shared/data:/data:ro -v flightrisk-jobs:/var/lib/flightrisk flightrisk
 # Without API keys the server listens on loopback only, so a container needs FLIGHTRISK_API_KEYS
 # (or FLIGHTRISK_API_KEYS_FILE) to be reachable. models/ and windfields/ (campus, city) ship
-# inside the image; the external CFD map (hawkins) comes from the data volume.
+# inside the image; the external CFD map (hawkins) comes from the data volume. Vehicle packages
+# (`flightrisk vehicle fit`) in vehicles/ ship with it, or mount a folder of them there.
 
 FROM rust:1.95-slim-bookworm AS build
 WORKDIR /src
@@ -35,7 +36,8 @@ ENV FLIGHTRISK_BIND=0.0.0.0:8080 \
     FLIGHTRISK_DB=/var/lib/flightrisk/jobs.sqlite \
     FLIGHTRISK_DATA_DIR=/data \
     FLIGHTRISK_MODEL=/opt/flightrisk/models/s-tcn.json \
-    FLIGHTRISK_WINDFIELDS_DIR=/opt/flightrisk/windfields
+    FLIGHTRISK_WINDFIELDS_DIR=/opt/flightrisk/windfields \
+    FLIGHTRISK_VEHICLES_DIR=/opt/flightrisk/vehicles
 EXPOSE 8080
 HEALTHCHECK --interval=30s --timeout=3s --start-period=10s \
     CMD ["curl", "-fsS", "http://127.0.0.1:8080/healthz"]

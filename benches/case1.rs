@@ -70,11 +70,7 @@ fn main() {
             rt => format!("{} ({rt})", model.info().name),
         };
         let flops_per_step = model.info().flops_per_step;
-        let ctx = AssessContext {
-            sites: sites.clone(),
-            model,
-            limits: Limits::default(),
-        };
+        let ctx = AssessContext::new(sites.clone(), model, Limits::default());
         for threads in [1, cores] {
             let pool = rayon::ThreadPoolBuilder::new()
                 .num_threads(threads)

@@ -33,11 +33,11 @@ fn median_wall(
 
 fn main() {
     let root = Path::new(env!("CARGO_MANIFEST_DIR"));
-    let ctx = AssessContext {
-        sites: Arc::new(SiteCatalog::default()),
-        model: load_model(&root.join("models/s-tcn.json")).unwrap(),
-        limits: Limits::default(),
-    };
+    let ctx = AssessContext::new(
+        Arc::new(SiteCatalog::default()),
+        load_model(&root.join("models/s-tcn.json")).unwrap(),
+        Limits::default(),
+    );
     let full: AssessmentRequest = serde_json::from_str(
         &std::fs::read_to_string(root.join("examples/delivery-mission.json")).unwrap(),
     )

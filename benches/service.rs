@@ -38,11 +38,11 @@ fn main() {
         max_concurrent_sync: 64,
         ..Default::default()
     };
-    let ctx = AssessContext {
+    let ctx = AssessContext::new(
         sites,
-        model: flightrisk::energy::load_model(&model_path).unwrap(),
-        limits: config.limits(),
-    };
+        flightrisk::energy::load_model(&model_path).unwrap(),
+        config.limits(),
+    );
     let manifest = serde_json::from_str(&std::fs::read_to_string(&model_path).unwrap()).unwrap();
     let rt = tokio::runtime::Builder::new_multi_thread()
         .enable_all()

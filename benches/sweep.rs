@@ -75,11 +75,11 @@ fn main() {
     let req = request(root, goals);
     let mut walls = Vec::new();
     for manifest in ["liu.json", "s-tcn.json"] {
-        let ctx = AssessContext {
-            sites: sites.clone(),
-            model: load_model(&root.join("models").join(manifest)).unwrap(),
-            limits: Limits::default(),
-        };
+        let ctx = AssessContext::new(
+            sites.clone(),
+            load_model(&root.join("models").join(manifest)).unwrap(),
+            Limits::default(),
+        );
         let r = run(&ctx, &req, threads);
         report(&ctx.model.info().name, &r, threads);
         walls.push(r.timing.wall_s);

@@ -1,12 +1,13 @@
 //! `GET /v1/vehicles` and `GET /v1/vehicles/{name}`: the vehicles the service has figures for,
 //! with the envelope their energy models were fitted and validated on.
 
+use super::AppState;
 use super::problem::shared::Unauthorized;
 use super::problem::{ApiError, Problem};
 use crate::assess::dto::VehicleDto;
-use crate::vehicle::registry::{self, VehicleManifest};
-use axum::extract::Path;
+use crate::vehicle::registry::VehicleManifest;
 use axum::extract::rejection::PathRejection;
+use axum::extract::{Path, State};
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
 use utoipa::ToSchema;
@@ -113,10 +114,7 @@ impl From<&VehicleManifest> for VehicleInfo {
         Self {
             name: m.name.clone(),
             title: m.title.clone(),
-            airframe: VehicleDto {
-                name: m.name.clone(),
-                ..m.airframe.into()
-            },
+            airframe: VehicleDto::full(&m.name, m.airframe),
             flight_profile: NamedFile {
                 name: m.flight_profile.name.clone(),
                 file: m.flight_profile.file.clone(),
@@ -183,8 +181,16 @@ impl From<&VehicleManifest> for VehicleInfo {
     ),
     security(("bearer" = []), ())
 )]
-pub async fn list_vehicles() -> axum::Json<Vec<VehicleInfo>> {
-    axum::Json(registry::builtin().iter().map(VehicleInfo::from).collect())
+pub async fn list_vehicles(State(state): State<AppState>) -> axum::Json<Vec<VehicleInfo>> {
+    let vehicles = state.engine.ctx.vehicles.clone();
+    // A package another replica wrote is read from disk: off the runtime.
+    let all = tokio::task::spawn_blocking(move || {
+        vehicles.discover();
+        vehicles.all()
+    })
+    .await
+    .unwrap_or_default();
+    axum::Json(all.iter().map(|v| VehicleInfo::from(&v.manifest)).collect())
 }
 
 /// One vehicle, with its envelope and figures.
@@ -201,14 +207,21 @@ pub async fn list_vehicles() -> axum::Json<Vec<VehicleInfo>> {
     security(("bearer" = []), ())
 )]
 pub async fn get_vehicle(
+    State(state): State<AppState>,
     name: Result<Path<String>, PathRejection>,
 ) -> Result<axum::Json<VehicleInfo>, ApiError> {
     let Path(name) = name.map_err(|e| ApiError::MalformedBody {
         field: "name".into(),
         detail: e.body_text(),
     })?;
-    registry::find(&name)
-        .map(|m| axum::Json(VehicleInfo::from(m)))
+    let vehicles = state.engine.ctx.vehicles.clone();
+    let asked = name.clone();
+    // A package not loaded yet is read from disk: off the runtime.
+    tokio::task::spawn_blocking(move || vehicles.get(&asked))
+        .await
+        .ok()
+        .flatten()
+        .map(|v| axum::Json(VehicleInfo::from(&v.manifest)))
         .ok_or_else(|| {
             ApiError::NotFound(format!(
                 "no vehicle '{}' (GET /v1/vehicles lists them)",

@@ -20,6 +20,7 @@ use crate::sim::{
     run_monte_carlo_range,
 };
 use crate::site::SiteCatalog;
+use crate::vehicle::VehicleCatalog;
 use dto::{
     AdaptiveRunsReport, AssessmentRequest, AssessmentResponse, CandidateReport, ContingencyReport,
     DecisionDto, DecisionReport, LandingChargeDto, LandingReport, LimitEndDto, LimitReport,
@@ -101,8 +102,23 @@ pub fn flight_seconds_flown(out: &AssessmentResponse) -> f64 {
 #[derive(Clone)]
 pub struct AssessContext {
     pub sites: Arc<SiteCatalog>,
+    /// The process's energy model: the compiled-in Matrice 100's (a package vehicle flies
+    /// with its own).
     pub model: Arc<dyn EnergyModel>,
+    pub vehicles: Arc<VehicleCatalog>,
     pub limits: Limits,
+}
+
+impl AssessContext {
+    /// The compiled-in vehicles alone, the Matrice 100 flying with `model`.
+    pub fn new(sites: Arc<SiteCatalog>, model: Arc<dyn EnergyModel>, limits: Limits) -> Self {
+        Self {
+            vehicles: Arc::new(VehicleCatalog::builtin(model.clone())),
+            sites,
+            model,
+            limits,
+        }
+    }
 }
 
 /// Validates every route of the request, collecting all errors.
@@ -134,10 +150,9 @@ pub fn validate_request(
             detail: format!("{} must be in [1, 1000]", req.histogram_bins),
         });
     }
-    let model = ctx.model.info();
     let mut valid = Vec::new();
     for (i, r) in req.routes.iter().enumerate() {
-        match validate_route(r, i, &ctx.sites, &ctx.limits, model) {
+        match validate_route(r, i, ctx) {
             Ok(v) => valid.push(v),
             Err(e) => errors.extend(e),
         }
@@ -166,7 +181,7 @@ pub fn assess_cancellable(
     cancel: &AtomicBool,
 ) -> Result<AssessmentResponse, UseCaseError> {
     let routes = validate_request(req, ctx)?;
-    assess_validated(req, &routes, ctx, progress, cancel)
+    assess_validated(req, &routes, progress, cancel)
 }
 
 /// One route's Monte Carlo in domain terms: what an assessment's response and a sweep goal's
@@ -236,7 +251,6 @@ fn summary_of(samples: &[f64], bins: usize) -> Result<Option<EnergySummary>, Use
 /// until it is met or the budget is spent ([`adaptive`]). `progress(done_runs)`.
 pub fn run_route(
     v: &ValidRoute,
-    ctx: &AssessContext,
     progress: &(dyn Fn(usize) + Sync),
     cancel: &AtomicBool,
 ) -> Result<RouteOutcome, UseCaseError> {
@@ -252,7 +266,7 @@ pub fn run_route(
             &v.scenario,
             done..end,
             v.seed,
-            ctx.model.as_ref(),
+            v.vehicle.model.as_ref(),
             &|d| progress(done + d),
             cancel,
         )
@@ -281,7 +295,6 @@ pub fn run_route(
 pub fn assess_validated(
     req: &AssessmentRequest,
     routes: &[ValidRoute],
-    ctx: &AssessContext,
     progress: &(dyn Fn(usize, usize) + Sync),
     cancel: &AtomicBool,
 ) -> Result<AssessmentResponse, UseCaseError> {
@@ -289,7 +302,7 @@ pub fn assess_validated(
     let mut done_before = 0;
     let mut out = Vec::with_capacity(routes.len());
     for (v, r) in routes.iter().zip(&req.routes) {
-        let outcome = run_route(v, ctx, &|d| progress(done_before + d, total), cancel)?;
+        let outcome = run_route(v, &|d| progress(done_before + d, total), cancel)?;
         let decision = r
             .decision
             .as_ref()
@@ -304,7 +317,6 @@ pub fn assess_validated(
                     v,
                     rule,
                     &outcome,
-                    ctx,
                     &|d| progress(after + d, total),
                     cancel,
                 )?)
@@ -320,7 +332,6 @@ pub fn assess_validated(
                 Some(contingency_report(
                     v,
                     c,
-                    ctx,
                     &|d| progress(after + d, total),
                     cancel,
                 )?)
@@ -329,13 +340,12 @@ pub fn assess_validated(
         };
         done_before += v.budget_runs();
         let made = decision.map(|(rule, made)| decision_report(&rule, made));
-        let mut report = route_assessment(r, v, &outcome, made, limits, ctx, req.histogram_bins)?;
+        let mut report = route_assessment(r, v, &outcome, made, limits, req.histogram_bins)?;
         report.contingency = contingency;
         report.candidates = candidate_reports(
             v,
             r.decision.as_ref(),
             &outcome,
-            ctx,
             &|d| progress(candidates_at + d, total),
             cancel,
         )?;
@@ -433,7 +443,6 @@ fn what_if_report(
     v: &ValidRoute,
     rule: &DecisionRule,
     outcome: &RouteOutcome,
-    ctx: &AssessContext,
     progress: &(dyn Fn(usize) + Sync),
     cancel: &AtomicBool,
 ) -> Result<LimitsReport, UseCaseError> {
@@ -456,7 +465,7 @@ fn what_if_report(
                     _ => at(x)?,
                 };
                 let before = flown;
-                let outcome = run_route(&varied, ctx, &|d| progress(before + d), cancel)?;
+                let outcome = run_route(&varied, &|d| progress(before + d), cancel)?;
                 flown += varied.runs.get();
                 Ok::<_, UseCaseError>(probe_of(rule, &varied, &outcome))
             })?;
@@ -505,7 +514,7 @@ fn what_if_report(
             }
             Ok(found)
         };
-    let envelope = crate::vehicle::envelope::m100();
+    let envelope = &v.vehicle.envelope;
     let payload_kg = plan
         .payload_kg
         .map(|s| {
@@ -536,7 +545,6 @@ fn route_assessment(
     outcome: &RouteOutcome,
     decision: Option<DecisionReport>,
     limits: Option<LimitsReport>,
-    ctx: &AssessContext,
     bins: usize,
 ) -> Result<RouteAssessment, UseCaseError> {
     let mc = &outcome.mc;
@@ -567,7 +575,7 @@ fn route_assessment(
             a.max, a.cvar_halfwidth, a.target_cvar_halfwidth
         ));
     }
-    let info = ctx.model.info();
+    let info = v.vehicle.model.info();
     Ok(RouteAssessment {
         id: r.id.clone(),
         decision,
@@ -715,7 +723,6 @@ fn mean_p95(x: Vec<f64>) -> MeanP95 {
 fn contingency_report(
     v: &ValidRoute,
     c: &validate::Contingency,
-    ctx: &AssessContext,
     progress: &(dyn Fn(usize) + Sync),
     cancel: &AtomicBool,
 ) -> Result<ContingencyReport, UseCaseError> {
@@ -723,7 +730,7 @@ fn contingency_report(
     flight.scenario.route = c.route.clone();
     flight.scenario.payload_kg = v.scenario.route.heaviest_payload_kg(v.scenario.payload_kg);
     flight.contingency = None;
-    let outcome = run_route(&flight, ctx, progress, cancel)?;
+    let outcome = run_route(&flight, progress, cancel)?;
     let energies = outcome.mc.completed_energies_kj();
     let times = outcome.mc.completed_flight_times_s();
     Ok(ContingencyReport {
@@ -746,7 +753,6 @@ fn candidate_reports(
     v: &ValidRoute,
     decision: Option<&DecisionDto>,
     outcome: &RouteOutcome,
-    ctx: &AssessContext,
     progress: &(dyn Fn(usize) + Sync),
     cancel: &AtomicBool,
 ) -> Result<Vec<CandidateReport>, UseCaseError> {
@@ -756,7 +762,7 @@ fn candidate_reports(
         other.contingency = None;
         other.candidates = Vec::new();
         let done = k * v.runs.get();
-        let o = run_route(&other, ctx, &|d| progress(done + d), cancel)?;
+        let o = run_route(&other, &|d| progress(done + d), cancel)?;
         flown.push((payload_kg, o.mc));
     }
     v.candidates

@@ -1,13 +1,13 @@
 //! Parse, don't validate: a route request becomes a [`Scenario`] and risk settings, or a list of
 //! field errors naming the JSON path of what was wrong.
 
-use super::Limits;
 use super::adaptive::CvarTarget;
 use super::dto::{
     BatteryDto, DEFAULT_FIRST_BATCH, FlightProfileDto, NormalDto, RiskDto, RouteRequest, RunsDto,
     VehicleDto, WaypointDto, WindDto,
 };
 use super::what_if::{Search, WhatIfPlan};
+use super::{AssessContext, Limits};
 pub use crate::error::FieldError;
 use crate::math::{GeoOrigin, Vec3};
 use crate::risk::{RiskLevel, RiskProfile};
@@ -15,14 +15,17 @@ use crate::sim::{
     GroundStop, PayloadChange, PredictionError, Route, RouteError, RunCount, Scenario, SimParams,
     TurbulenceSpec, WindSpec, chunk_runs,
 };
-use crate::site::SiteCatalog;
-use crate::vehicle::envelope::{Culprit, Fit};
+use crate::vehicle::Vehicle;
+use crate::vehicle::envelope::{Culprit, Envelope, Fit};
 use crate::wind::{InletDistribution, InletError, InletNormal, MAX_MIXTURE_COMPONENTS};
+use std::sync::Arc;
 
 /// A route request turned into what the engine runs.
 #[derive(Debug, Clone)]
 pub struct ValidRoute {
     pub scenario: Scenario,
+    /// The vehicle flying it: its envelope and the energy model its runs go through.
+    pub vehicle: Arc<Vehicle>,
     /// The most runs: a fixed count, or an adaptive count's budget.
     pub runs: RunCount,
     /// Stop early once the CVaR is known this closely (adaptive runs).
@@ -70,8 +73,8 @@ pub enum Extrapolated {
 impl Extrapolation {
     /// The airframe `airframe_kg` carrying the route's payload `kg`, if its total lies in the
     /// band: named after the mass that took it there.
-    fn of_load(airframe_kg: f64, kg: f64) -> Option<Self> {
-        match crate::vehicle::envelope::m100().load(airframe_kg, kg) {
+    fn of_load(envelope: &Envelope, airframe_kg: f64, kg: f64) -> Option<Self> {
+        match envelope.load(airframe_kg, kg) {
             (Fit::Extrapolated(w), culprit) => Some(Self {
                 of: Extrapolated::RoutePayload,
                 warning: format!("{}: {w}", load_field(culprit)),
@@ -81,8 +84,8 @@ impl Extrapolation {
     }
 
     /// A mean wind of `mps`, given in `field`, if it lies in the band.
-    fn of_wind(mps: f64, field: &str) -> Option<Self> {
-        match crate::vehicle::envelope::m100().wind(mps) {
+    fn of_wind(envelope: &Envelope, mps: f64, field: &str) -> Option<Self> {
+        match envelope.wind(mps) {
             Fit::Extrapolated(w) => Some(Self::wind(field, &w)),
             _ => None,
         }
@@ -142,8 +145,11 @@ impl ValidRoute {
         v.what_if = None;
         v.extrapolations
             .retain(|e| e.of != Extrapolated::RoutePayload);
-        v.extrapolations
-            .extend(Extrapolation::of_load(v.scenario.vehicle.mass_kg, kg));
+        v.extrapolations.extend(Extrapolation::of_load(
+            &self.vehicle.envelope,
+            v.scenario.vehicle.mass_kg,
+            kg,
+        ));
         v
     }
 
@@ -154,8 +160,11 @@ impl ValidRoute {
         v.scenario.wind.inlet = self.scenario.wind.inlet.with_speed_mean_mps(mps)?;
         v.what_if = None;
         v.extrapolations.retain(|e| e.of != Extrapolated::Wind);
-        v.extrapolations
-            .extend(Extrapolation::of_wind(mps, "wind.speed_mps.mean"));
+        v.extrapolations.extend(Extrapolation::of_wind(
+            &self.vehicle.envelope,
+            mps,
+            "wind.speed_mps.mean",
+        ));
         Ok(v)
     }
 
@@ -255,7 +264,8 @@ impl<'a> FlightSettingsDto<'a> {
 /// them once and flies every goal's planned route with them.
 #[derive(Debug, Clone)]
 pub struct FlightSettings {
-    vehicle: crate::vehicle::VehicleParams,
+    vehicle: Arc<Vehicle>,
+    airframe: crate::vehicle::VehicleParams,
     profile: crate::vehicle::FlightProfile,
     payload_kg: f64,
     density_kgpm3: f64,
@@ -275,16 +285,21 @@ impl FlightSettings {
         ValidRoute {
             scenario: Scenario {
                 route,
-                vehicle: self.vehicle,
-                controller: self.profile.controller(),
-                anemometer: self.profile.anemometer(),
+                vehicle: self.airframe,
+                controller: self
+                    .profile
+                    .controller_with(&self.vehicle.calibration.waypoint),
+                anemometer: self
+                    .profile
+                    .anemometer_with(self.vehicle.calibration.anemometer),
                 payload_kg: self.payload_kg,
-                mass_scaling: crate::energy::MassScaling::m100(),
+                mass_scaling: self.vehicle.mass_scaling,
                 density_kgpm3: self.density_kgpm3,
                 wind: self.wind.clone(),
                 prediction_error: self.prediction_error,
                 sim: self.sim,
             },
+            vehicle: self.vehicle.clone(),
             runs: self.runs,
             target: self.target,
             seed,
@@ -302,7 +317,7 @@ impl FlightSettings {
     /// A cruise speed `mps` (every leg's, as a sweep flies) against the energy model's
     /// envelope: within its band a warning on these settings, beyond it why it is refused.
     pub fn cruise_speed_in_envelope(&mut self, mps: f64) -> Result<(), String> {
-        match crate::vehicle::envelope::m100().speed(mps) {
+        match self.vehicle.envelope.speed(mps) {
             Fit::Inside => Ok(()),
             Fit::Extrapolated(w) => {
                 self.extrapolations.push(Extrapolation {
@@ -330,15 +345,19 @@ impl FlightSettings {
 }
 
 /// Validates flight settings, reporting every independent field error; `at` prefixes the
-/// fields (`routes[0]`, or empty for a sweep), `site` is the wind's site.
+/// fields (`routes[0]`, or empty for a sweep), `site` is the wind's site. The vehicle is
+/// looked up first: its envelope bounds the rest.
 pub fn validate_settings(
     f: FlightSettingsDto<'_>,
     at: &str,
     site: Option<std::sync::Arc<crate::site::Site>>,
-    limits: &Limits,
-    model: &crate::energy::ModelInfo,
+    ctx: &AssessContext,
 ) -> Result<FlightSettings, Vec<FieldError>> {
-    let vehicle = vehicle_params(f.vehicle, f.payload_kg, at);
+    let vehicle = named_vehicle(f.vehicle, at, ctx).map_err(|e| vec![e])?;
+    let envelope = &vehicle.envelope;
+    let model = vehicle.model.info();
+    let limits = &ctx.limits;
+    let airframe = vehicle_params(f.vehicle, f.payload_kg, at, &vehicle);
     let density = if f.air_density_kgpm3.is_finite() && (0.5..=1.5).contains(&f.air_density_kgpm3) {
         Ok(f.air_density_kgpm3)
     } else {
@@ -352,7 +371,7 @@ pub fn validate_settings(
     // a warning within it.
     let inlet = inlet_distribution(f.wind)
         .and_then(|inlet| match strongest_wind(f.wind) {
-            Some((field, mps)) => match crate::vehicle::envelope::m100().wind(mps) {
+            Some((field, mps)) => match envelope.wind(mps) {
                 Fit::Beyond(why) => Err((field, why)),
                 Fit::Extrapolated(w) => Ok((inlet, Some(Extrapolation::wind(&field, &w)))),
                 Fit::Inside => Ok((inlet, None)),
@@ -390,9 +409,9 @@ pub fn validate_settings(
     let level = RiskLevel::new(f.risk.nu.unwrap_or(0.95)).map_err(|e| err(at, "risk.nu", &e));
     let runs = run_plan(&f.runs, limits).map_err(|(field, detail)| err(at, &field, detail));
     let flight_profile = crate::vehicle::FlightProfile::from(f.profile);
-    match (vehicle, density, inlet, turbulence, profile, level, runs) {
+    match (airframe, density, inlet, turbulence, profile, level, runs) {
         (
-            Ok((vehicle, mut extrapolations)),
+            Ok((airframe, mut extrapolations)),
             Ok(density_kgpm3),
             Ok((inlet, wind_extrapolation)),
             Ok(turbulence),
@@ -402,9 +421,7 @@ pub fn validate_settings(
         ) => Ok(FlightSettings {
             extrapolations: {
                 extrapolations.extend(wind_extrapolation);
-                if let Fit::Extrapolated(w) =
-                    crate::vehicle::envelope::m100().density(density_kgpm3)
-                {
+                if let Fit::Extrapolated(w) = envelope.density(density_kgpm3) {
                     extrapolations.push(Extrapolation {
                         of: Extrapolated::Route,
                         warning: format!("air_density_kgpm3: {w}"),
@@ -412,7 +429,7 @@ pub fn validate_settings(
                 }
                 extrapolations
             },
-            vehicle,
+            airframe,
             profile: flight_profile,
             payload_kg: f.payload_kg,
             density_kgpm3,
@@ -421,7 +438,7 @@ pub fn validate_settings(
                 inlet,
                 turbulence,
             },
-            prediction_error: PredictionError::fitted(flight_profile, &model.name),
+            prediction_error: PredictionError::of_fit(&vehicle.spread, flight_profile, &model.name),
             sim: SimParams {
                 sample_period_s: model.sample_period_s,
                 ..SimParams::default()
@@ -430,9 +447,10 @@ pub fn validate_settings(
             target,
             risk,
             level,
+            vehicle: vehicle.clone(),
         }),
-        (vehicle, density, inlet, turbulence, profile, level, runs) => Err([
-            vehicle.err(),
+        (airframe, density, inlet, turbulence, profile, level, runs) => Err([
+            airframe.err(),
             density.err(),
             inlet.err(),
             turbulence.err(),
@@ -503,14 +521,13 @@ fn run_plan(
 pub fn validate_route(
     r: &RouteRequest,
     index: usize,
-    sites: &SiteCatalog,
-    limits: &Limits,
-    model: &crate::energy::ModelInfo,
+    ctx: &AssessContext,
 ) -> Result<ValidRoute, Vec<FieldError>> {
     let at = format!("routes[{index}]");
-    let geometry = route_geometry(r, &at, sites, limits);
+    let limits = &ctx.limits;
+    let geometry = route_geometry(r, &at, &ctx.sites, limits);
     let site = geometry.as_ref().ok().and_then(|g| g.site.clone());
-    let settings = validate_settings(FlightSettingsDto::of_route(r), &at, site, limits, model);
+    let settings = validate_settings(FlightSettingsDto::of_route(r), &at, site, ctx);
     // The decision's ranges depend on the battery: checked once the settings are valid.
     let decision = match (&settings, &r.decision) {
         (Ok(s), Some(d)) => d
@@ -579,9 +596,11 @@ fn what_if_plan(
         ));
     }
     // Within what the energy model answers for, as well as what the airframe lifts.
-    let heaviest = settings.vehicle.max_payload_kg().min(
-        crate::vehicle::envelope::m100().heaviest_answered_payload_kg(settings.vehicle.mass_kg),
-    );
+    let envelope = &settings.vehicle.envelope;
+    let heaviest = settings
+        .airframe
+        .max_payload_kg()
+        .min(envelope.heaviest_answered_payload_kg(settings.airframe.mass_kg));
     let payload_kg = limits
         .payload_kg
         .map(|p| {
@@ -608,7 +627,7 @@ fn what_if_plan(
             }
             let from = r.wind.speed_mps.map_or(0.0, |s| s.mean);
             // Within what the energy model answers for.
-            let band_mps = crate::vehicle::envelope::m100().wind_mps.1;
+            let band_mps = envelope.wind_mps.1;
             search(
                 "limits.wind_speed_mps",
                 from,
@@ -702,9 +721,7 @@ fn candidates(
                     ));
                 }
                 let airframe_kg = v.scenario.vehicle.mass_kg;
-                if let (Fit::Beyond(why), _) =
-                    crate::vehicle::envelope::m100().load(airframe_kg, payload_kg)
-                {
+                if let (Fit::Beyond(why), _) = v.vehicle.envelope.load(airframe_kg, payload_kg) {
                     return Err(err(&here, "payload_kg", why));
                 }
                 // Named as the route's own payload is: the vehicle's limit, saying who asks.
@@ -725,8 +742,12 @@ fn candidates(
                 id: c.id.clone(),
                 profile,
                 payload_kg,
-                extrapolation: Extrapolation::of_load(v.scenario.vehicle.mass_kg, payload_kg)
-                    .map(|e| e.warning),
+                extrapolation: Extrapolation::of_load(
+                    &v.vehicle.envelope,
+                    v.scenario.vehicle.mass_kg,
+                    payload_kg,
+                )
+                .map(|e| e.warning),
             }),
             Err(e) => errors.push(e),
         }
@@ -800,7 +821,7 @@ struct RouteGeometry {
 fn route_geometry(
     r: &RouteRequest,
     at: &str,
-    sites: &SiteCatalog,
+    sites: &crate::site::SiteCatalog,
     limits: &Limits,
 ) -> Result<RouteGeometry, FieldError> {
     let site = match &r.site {
@@ -1121,13 +1142,33 @@ fn leg_speeds(ws: &[WaypointDto], cruise_mps: f64) -> Vec<f64> {
         .collect()
 }
 
-/// The vehicle with its payload, checked: their total mass against the energy model's envelope
-/// first (beyond its band refused naming the mass that took it there; within it, the warning),
-/// then what the airframe can lift.
+/// The vehicle a route names, from the process's catalogue.
+fn named_vehicle(
+    v: &VehicleDto,
+    at: &str,
+    ctx: &AssessContext,
+) -> Result<Arc<Vehicle>, FieldError> {
+    ctx.vehicles.get(&v.name).ok_or_else(|| {
+        err(
+            at,
+            "vehicle.name",
+            format!(
+                "no vehicle '{}': the service has figures for {} (GET /v1/vehicles)",
+                v.name.chars().take(64).collect::<String>().escape_debug(),
+                ctx.vehicles.names().join(", ")
+            ),
+        )
+    })
+}
+
+/// The vehicle's airframe with the route's overrides and its payload, checked: their total
+/// mass against the vehicle's envelope first (beyond its band refused naming the mass that
+/// took it there; within it, the warning), then what the airframe can lift.
 fn vehicle_params(
     v: &VehicleDto,
     payload_kg: f64,
     at: &str,
+    named: &Vehicle,
 ) -> Result<(crate::vehicle::VehicleParams, Vec<Extrapolation>), FieldError> {
     if !(payload_kg.is_finite() && (0.0..=50.0).contains(&payload_kg)) {
         return Err(err(
@@ -1136,23 +1177,9 @@ fn vehicle_params(
             format!("{payload_kg} kg must be in [0, 50]"),
         ));
     }
-    if crate::vehicle::registry::find(&v.name).is_none() {
-        let known: Vec<&str> = crate::vehicle::registry::builtin()
-            .iter()
-            .map(|m| m.name.as_str())
-            .collect();
-        return Err(err(
-            at,
-            "vehicle.name",
-            format!(
-                "no vehicle '{}': the service has figures for {} (GET /v1/vehicles)",
-                v.name.chars().take(64).collect::<String>().escape_debug(),
-                known.join(", ")
-            ),
-        ));
-    }
+    let vehicle = v.over(named.manifest.airframe);
     let mut extrapolations = Vec::new();
-    match crate::vehicle::envelope::m100().load(v.mass_kg, payload_kg) {
+    match named.envelope.load(vehicle.mass_kg, payload_kg) {
         (Fit::Inside, _) => {}
         (Fit::Extrapolated(w), culprit) => extrapolations.push(Extrapolation {
             of: Extrapolated::RoutePayload,
@@ -1160,7 +1187,6 @@ fn vehicle_params(
         }),
         (Fit::Beyond(why), culprit) => return Err(err(at, load_field(culprit), why)),
     }
-    let vehicle = crate::vehicle::VehicleParams::from(v);
     vehicle
         .validate(payload_kg)
         .map_err(|e| err(at, &format!("vehicle.{}", e.field), &e))?;
@@ -1173,7 +1199,11 @@ fn waypoint_payloads_in_envelope(v: &mut ValidRoute, at: &str) -> Result<(), Vec
     let mut errors = Vec::new();
     for c in v.scenario.route.payload_changes() {
         let field = format!("waypoints[{}].payload_kg", c.waypoint);
-        match crate::vehicle::envelope::m100().load(v.scenario.vehicle.mass_kg, c.payload_kg) {
+        match v
+            .vehicle
+            .envelope
+            .load(v.scenario.vehicle.mass_kg, c.payload_kg)
+        {
             (Fit::Inside, _) => {}
             (Fit::Extrapolated(w), _) => v.extrapolations.push(Extrapolation {
                 of: Extrapolated::Route,
@@ -1216,7 +1246,7 @@ fn leg_speeds_in_envelope(
                 format!("waypoints[{j}].speed_mps")
             })
     };
-    match crate::vehicle::envelope::m100().speed(fastest) {
+    match v.vehicle.envelope.speed(fastest) {
         Fit::Inside => Ok(()),
         Fit::Extrapolated(w) => {
             v.extrapolations.push(Extrapolation {

@@ -13,6 +13,7 @@ pub use windfield::{ImportCommand, WindfieldCommand, parse_direction_file, parse
 
 use crate::assess::{AssessContext, Limits};
 use crate::site::SiteCatalog;
+use crate::vehicle::VehicleCatalog;
 use anyhow::{Context, Result};
 use clap::{Args, Parser, Subcommand};
 use std::path::{Path, PathBuf};
@@ -31,7 +32,8 @@ pub struct Cli {
     pub command: Command,
 }
 
-/// Where the shared data, the site folders and the energy model are (every command).
+/// Where the shared data, the site folders, the vehicle packages and the energy model are
+/// (every command).
 #[derive(Args, Debug, Clone)]
 pub struct Paths {
     /// Folder with the shared data (m100-energy/, windfields/hawkins/).
@@ -50,7 +52,16 @@ pub struct Paths {
         default_value = "windfields"
     )]
     pub windfields_dir: PathBuf,
-    /// Energy model manifest to load.
+    /// Folder of vehicle packages (each `NAME/vehicle.json`, as `vehicle fit` writes them) to
+    /// serve besides the compiled-in Matrice 100 (whose own folder, `m100`, is skipped).
+    #[arg(
+        long,
+        global = true,
+        env = "FLIGHTRISK_VEHICLES_DIR",
+        default_value = "vehicles"
+    )]
+    pub vehicles_dir: PathBuf,
+    /// Energy model manifest to load: the Matrice 100's (a package vehicle flies its own).
     #[arg(
         long,
         global = true,
@@ -61,11 +72,13 @@ pub struct Paths {
 }
 
 impl Paths {
-    /// The sites and the model, loaded once, with `limits`.
+    /// The sites, the vehicles and the model, loaded once, with `limits`.
     pub fn context(&self, limits: Limits) -> Result<AssessContext> {
+        let model = crate::energy::load_model(&self.model)?;
         Ok(AssessContext {
             sites: Arc::new(SiteCatalog::load(&self.data_dir, &self.windfields_dir)?),
-            model: crate::energy::load_model(&self.model)?,
+            vehicles: Arc::new(VehicleCatalog::load(&self.vehicles_dir, model.clone())?),
+            model,
             limits,
         })
     }

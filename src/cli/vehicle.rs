@@ -47,7 +47,8 @@ pub struct FitArgs {
     /// Its title in the registry (default: the name).
     #[arg(long)]
     pub title: Option<String>,
-    /// The package folder (default: vehicles/NAME).
+    /// The package folder (default: vehicles/NAME, where `serve` and `assess` find it: a
+    /// package is served from a folder of its vehicles folder named as the vehicle).
     #[arg(long)]
     pub out: Option<PathBuf>,
     /// The train/validation/test split by flight id (default: the protocol's split of the
@@ -142,10 +143,11 @@ fn fit(args: &FitArgs) -> Result<()> {
         )
     })?;
     eprintln!(
-        "wrote {} ({} flights refused); its replay report: {}",
+        "wrote {} ({} flights refused); its replay report: {}; routes name it as \"vehicle\": {{\"name\": \"{}\"}}",
         out.join(vehicle_fit::MANIFEST_FILE).display(),
         outcome.refused.len(),
-        outcome.manifest.validation_report
+        out.join(&outcome.manifest.validation_report).display(),
+        outcome.manifest.name
     );
     Ok(())
 }

@@ -34,20 +34,20 @@ pub struct MassScaling {
 impl MassScaling {
     /// The Matrice 100's: 3.71 kg airframe, payloads 0 to 0.5 kg, the shipped Liu fit.
     pub fn m100() -> Self {
-        #[derive(serde::Deserialize)]
-        struct Manifest {
-            params: LiuParams,
-        }
         static M100: std::sync::OnceLock<MassScaling> = std::sync::OnceLock::new();
         *M100.get_or_init(|| {
-            let liu: Manifest = serde_json::from_str(LIU_JSON).expect("models/liu.json is valid");
-            let e = crate::vehicle::envelope::m100();
-            MassScaling {
-                fitted_airframe_kg: e.mass_kg,
-                trained_payload_kg: e.payload_kg,
-                physics: liu.params,
-            }
+            let liu = liu_params(LIU_JSON).expect("models/liu.json is valid");
+            Self::of(crate::vehicle::envelope::m100(), liu)
         })
+    }
+
+    /// A vehicle's: the airframe and payloads of its envelope, the physics of its own Liu fit.
+    pub fn of(envelope: &crate::vehicle::envelope::Envelope, physics: LiuParams) -> Self {
+        MassScaling {
+            fitted_airframe_kg: envelope.mass_kg,
+            trained_payload_kg: envelope.payload_kg,
+            physics,
+        }
     }
 
     /// The payload to put to the model for `total_kg`: the fitted airframe's payload for that
@@ -72,6 +72,15 @@ impl MassScaling {
             *p = (*p as f64 * ratio) as f32;
         }
     }
+}
+
+/// The parameters of a Liu manifest (`models/liu.json`'s layout).
+pub fn liu_params(manifest_json: &str) -> Result<LiuParams, serde_json::Error> {
+    #[derive(serde::Deserialize)]
+    struct Manifest {
+        params: LiuParams,
+    }
+    serde_json::from_str::<Manifest>(manifest_json).map(|m| m.params)
 }
 
 #[cfg(test)]

@@ -11,7 +11,7 @@ pub mod tcn;
 
 pub use features::{FeatureRow, FeatureSequence, FlightSample, features_from_samples};
 pub use liu::{LiuModel, LiuParams, LiuSample, fit_liu};
-pub use mass::MassScaling;
+pub use mass::{MassScaling, liu_params};
 
 /// Failure to evaluate a model.
 #[derive(Debug, thiserror::Error)]

@@ -186,8 +186,8 @@ impl Engine {
         progress: Progress,
         cancel: Arc<AtomicBool>,
     ) -> Result<AssessmentResponse, UseCaseError> {
-        self.run(lane, move |ctx| {
-            assess_validated(&req, &routes, ctx, &*progress, &cancel)
+        self.run(lane, move |_| {
+            assess_validated(&req, &routes, &*progress, &cancel)
         })
         .await
         .unwrap_or_else(|e| Err(UseCaseError::Task(e)))

@@ -90,7 +90,7 @@ fn run_goal(
         out.status = GoalStatus::InvalidRoute;
         return Ok(out);
     };
-    let outcome = match run_route(&goal_route, ctx, &|_| {}, cancel) {
+    let outcome = match run_route(&goal_route, &|_| {}, cancel) {
         Ok(o) => o,
         Err(UseCaseError::Cancelled) => return Err(UseCaseError::Cancelled),
         Err(e) => return Err(e),

@@ -43,7 +43,8 @@ pub struct SweepRequest {
     /// `airspeed-hold`). Default 10.
     #[serde(default = "crate::assess::dto::default_airspeed")]
     /// Past the fastest speed the vehicle's flights flew (12 m/s for the Matrice 100) with a
-    /// warning and a decision at best `uncertain`; past 18 m/s refused.
+    /// warning and a decision at best `uncertain`; past its band (18 m/s) refused. The bounds
+    /// here are the Matrice 100's; a package vehicle's are its envelope's (`GET /v1/vehicles`).
     #[schema(exclusive_minimum = 0.0, maximum = 18.0)]
     pub cruise_airspeed_mps: f64,
     /// How the vehicle flies each goal's route. Default `dji-waypoint`.

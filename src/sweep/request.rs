@@ -95,14 +95,8 @@ site '{}' from the take-off point (every goal beyond it is outside the site)",
             .validate()
             .and_then(|()| self.mission.validate_sweep_planning(self.goals))
             .map_err(|(f, d)| UseCaseError::invalid(&format!("mission.{f}"), d))?;
-        let mut settings = validate_settings(
-            self.flight_settings(),
-            "",
-            Some(site.clone()),
-            &ctx.limits,
-            ctx.model.info(),
-        )
-        .map_err(|errors| {
+        let mut settings = validate_settings(self.flight_settings(), "", Some(site.clone()), ctx)
+            .map_err(|errors| {
             let field = |e: FieldError| match e.field.as_str() {
                 "runs" => FieldError {
                     field: "runs_per_goal".into(),

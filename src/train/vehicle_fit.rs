@@ -104,6 +104,7 @@ pub fn fit(
     progress: &mut dyn FnMut(&str),
     epochs: &mut dyn FnMut(&EpochReport),
 ) -> anyhow::Result<FitOutcome> {
+    crate::vehicle::catalog::check_name(&opts.name).map_err(anyhow::Error::msg)?;
     let out = &opts.out_dir;
     std::fs::create_dir_all(out)?;
     let (split, refused) = usable_split(&opts.logs_dir, &opts.split)?;
@@ -111,7 +112,9 @@ pub fn fit(
         progress(&format!("refused {file}: {why}"));
     }
     write_json(&out.join(SPLIT_FILE), &split)?;
-    let split_shown = shown(out, SPLIT_FILE);
+    // The package's files name each other relative to its folder, so that it can be moved,
+    // uploaded and served.
+    let split_shown = SPLIT_FILE.to_string();
 
     progress("fitting the flight profile on the training and validation flights");
     let cases = crate::replay::validate::load_cases(&opts.logs_dir, &split)?;
@@ -150,8 +153,8 @@ pub fn fit(
                 crate::vehicle::FlightProfile::DjiWaypoint,
             ),
         },
-        profile_file: shown(out, PROFILE_FILE),
-        spread_file: shown(out, SPREAD_FILE),
+        profile_file: PROFILE_FILE.into(),
+        spread_file: SPREAD_FILE.into(),
     };
     progress("fitting each model's prediction error on the profile's flights");
     let spread = report::fit_spread(&replay, &cases, &opts.command)?;
@@ -170,7 +173,7 @@ pub fn fit(
         split: &split,
         split_file: &split_shown,
         files_dir: out,
-        files_shown_as: &out.display().to_string(),
+        files_shown_as: None,
         energy_models: &ENERGY_MODELS,
         airframe: profile.airframe(),
     })?;
@@ -191,11 +194,6 @@ fn append_refusals(report: &Path, refused: &[(String, Refusal)]) -> anyhow::Resu
     }
     std::fs::write(report, md)?;
     Ok(())
-}
-
-/// `file` in the package as the manifests name it.
-fn shown(out: &Path, file: &str) -> String {
-    out.join(file).display().to_string()
 }
 
 fn write_json<T: serde::Serialize>(path: &Path, value: &T) -> anyhow::Result<()> {
@@ -265,8 +263,10 @@ mod tests {
         let Some(logs_dir) = m100_dir() else {
             return;
         };
-        let out_dir =
+        // A vehicles folder with the package in it, as `vehicle fit` writes to `vehicles/NAME`.
+        let vehicles_dir =
             std::env::temp_dir().join(format!("flightrisk-vehicle-fit-{}", std::process::id()));
+        let out_dir = vehicles_dir.join("m100-refit");
         let split: Split =
             serde_json::from_str(&std::fs::read_to_string(repo("models/split.json")).unwrap())
                 .unwrap();
@@ -360,6 +360,45 @@ mod tests {
         assert_eq!(outcome.manifest.airframe, builtin.airframe);
         let written: VehicleManifest = serde_json::from_str(&read(MANIFEST_FILE)).unwrap();
         assert_eq!(written, outcome.manifest);
-        std::fs::remove_dir_all(&out_dir).unwrap();
+        verdict_of_the_package(&vehicles_dir);
+        std::fs::remove_dir_all(&vehicles_dir).unwrap();
+    }
+
+    /// From logs to a verdict: the package served from its vehicles folder answers a route
+    /// naming it with its own model, as the shipped Matrice 100 does (the same s-TCN, profile
+    /// and mass physics; a prediction-error spread within 5 %).
+    fn verdict_of_the_package(vehicles_dir: &Path) {
+        use crate::assess::{AssessContext, Limits, assess, dto::AssessmentRequest};
+        let model = crate::energy::load_model(&repo("models/s-tcn.json")).unwrap();
+        let mut ctx = AssessContext::new(Default::default(), model.clone(), Limits::default());
+        ctx.vehicles =
+            std::sync::Arc::new(crate::vehicle::VehicleCatalog::load(vehicles_dir, model).unwrap());
+        let ask = |vehicle: &str| {
+            let req: AssessmentRequest = serde_json::from_value(serde_json::json!({"routes": [{
+                "waypoints": [
+                    {"east_m": 0.0, "north_m": 0.0, "alt_m": 0.0},
+                    {"east_m": 0.0, "north_m": 0.0, "alt_m": 30.0},
+                    {"east_m": 600.0, "north_m": 0.0, "alt_m": 30.0},
+                    {"east_m": 0.0, "north_m": 0.0, "alt_m": 30.0},
+                    {"east_m": 0.0, "north_m": 0.0, "alt_m": 0.0}
+                ],
+                "vehicle": {"name": vehicle},
+                "decision": {"risk_limit": 0.9},
+                "runs": 40, "seed": 11
+            }]}))
+            .unwrap();
+            assess(&req, &ctx, &|_, _| {}).unwrap().routes.remove(0)
+        };
+        let (refit, shipped) = (ask("m100-refit"), ask("m100"));
+        assert_eq!(refit.model.name, "s-tcn");
+        let (a, b) = (
+            refit.energy_kj.unwrap().mean,
+            shipped.energy_kj.unwrap().mean,
+        );
+        assert!((a / b - 1.0).abs() < 0.01, "{a} kJ against {b} kJ");
+        assert_eq!(
+            refit.decision.unwrap().verdict,
+            shipped.decision.unwrap().verdict
+        );
     }
 }

@@ -33,7 +33,7 @@ pub fn m100(
         split,
         split_file,
         files_dir: models_dir,
-        files_shown_as: "models",
+        files_shown_as: Some("models"),
         energy_models: &[
             ("s-tcn", "s-tcn.json"),
             ("b-tcn", "b-tcn.json"),
@@ -55,8 +55,9 @@ pub struct ManifestSpec<'a> {
     /// Where the fitted files are read from (`flight-profile.json`, `replay-routes.json`,
     /// `VALIDATION.md` and each energy model's manifest).
     pub files_dir: &'a Path,
-    /// How the manifest names that folder (`models` for the built-in Matrice 100).
-    pub files_shown_as: &'a str,
+    /// How the manifest names that folder: `models` for the built-in Matrice 100 (paths
+    /// relative to the repository); none for a package (bare names, relative to its folder).
+    pub files_shown_as: Option<&'a str>,
     /// (name, manifest file), the default model first.
     pub energy_models: &'a [(&'a str, &'a str)],
     pub airframe: VehicleParams,
@@ -66,7 +67,10 @@ pub struct ManifestSpec<'a> {
 /// fitted files.
 pub fn build(spec: &ManifestSpec) -> Result<VehicleManifest, DataError> {
     let (m100_dir, split, models_dir) = (spec.flights_dir, spec.split, spec.files_dir);
-    let shown = |file: &str| format!("{}/{file}", spec.files_shown_as);
+    let shown = |file: &str| match spec.files_shown_as {
+        Some(dir) => format!("{dir}/{file}"),
+        None => file.to_string(),
+    };
     let fitted: Vec<u32> = [&split.train[..], &split.validation].concat();
     let sheet: BTreeMap<u32, data::SheetEntry> = data::load_sheet(m100_dir)?
         .into_iter()
@@ -143,6 +147,7 @@ pub fn build(spec: &ManifestSpec) -> Result<VehicleManifest, DataError> {
             name: "dji-waypoint".into(),
             file: shown("flight-profile.json"),
         },
+        prediction_error: shown("prediction-error.json"),
         energy_models,
         battery: BatterySpec {
             chemistry: "LiPo, 6 cells (DJI TB47D or TB48D)".into(),

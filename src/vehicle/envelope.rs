@@ -10,10 +10,10 @@
 use super::registry::VehicleManifest;
 
 /// The envelope of one vehicle's energy model: its manifest's (`vehicles/NAME/vehicle.json`).
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, PartialEq)]
 pub struct Envelope {
     /// The vehicle the figures are of, for messages.
-    pub vehicle: &'static str,
+    pub vehicle: String,
     /// Payloads the model was trained on, kg.
     pub payload_kg: (f64, f64),
     /// Airframe mass (with battery, without payload) the model was fitted at, kg.
@@ -30,10 +30,10 @@ pub struct Envelope {
 
 impl Envelope {
     /// The envelope of a vehicle's manifest.
-    pub fn of(v: &'static VehicleManifest) -> Self {
+    pub fn of(v: &VehicleManifest) -> Self {
         let e = &v.envelope;
         Self {
-            vehicle: &v.title,
+            vehicle: v.title.clone(),
             payload_kg: (e.payload_kg[0], e.payload_kg[1]),
             mass_kg: e.airframe_mass_kg,
             total_band_kg: (e.total_mass_band_kg[0], e.total_mass_band_kg[1]),

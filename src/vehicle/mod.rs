@@ -2,6 +2,7 @@
 //! trajectory-following controller, the named flight profiles and their fitted calibration.
 
 pub mod calibration;
+pub mod catalog;
 mod controller;
 mod dynamics;
 pub mod envelope;
@@ -10,6 +11,7 @@ mod profile;
 pub mod registry;
 
 pub use calibration::{AnemometerModel, M100Calibration};
+pub use catalog::{Vehicle, VehicleCatalog};
 pub use controller::{ControllerParams, Guidance, GuidanceState, leg_speed_mps};
 pub use dynamics::{ActuatorCommand, Attitude, Dynamics, VehicleState, drag_force_n};
 pub use params::{ParamsError, VehicleParams};

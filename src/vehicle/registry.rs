@@ -1,8 +1,10 @@
 //! The vehicles the service answers for, each a folder `vehicles/NAME/` whose `vehicle.json`
 //! says in one place what the vehicle is, what its figures were fitted and validated on, and
-//! where they come from. The Matrice 100 is the one entry: its manifest is written from the
-//! data and `models/` by `flightrisk vehicle manifest`
-//! ([`crate::train::vehicle_manifest`]) and compiled in.
+//! where they come from. The Matrice 100 is compiled in: its manifest is written from the data
+//! and `models/` by `flightrisk vehicle manifest` ([`crate::train::vehicle_manifest`]) and names
+//! its files relative to the repository. A package `flightrisk vehicle fit` writes names them
+//! relative to its own folder, and is served from the vehicles folder
+//! ([`super::catalog::VehicleCatalog`]).
 
 use super::VehicleParams;
 use serde::{Deserialize, Serialize};
@@ -27,6 +29,9 @@ pub struct VehicleManifest {
     /// The airframe's parameters: a route's defaults.
     pub airframe: VehicleParams,
     pub flight_profile: FileRef,
+    /// Each energy model's prediction-error spread (`sim::PredictionErrorFit`), fitted with
+    /// the flight profile.
+    pub prediction_error: String,
     /// The energy models fitted for it, the service's default first.
     pub energy_models: Vec<EnergyModelRef>,
     pub battery: BatterySpec,
@@ -48,7 +53,7 @@ pub struct Provenance {
     pub flights: BTreeMap<String, usize>,
 }
 
-/// A file of the vehicle's, by name and path (relative to the repository).
+/// A file of the vehicle's, by name and path (see the module doc for what it is relative to).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct FileRef {
@@ -117,6 +122,56 @@ pub struct EnvelopeSpec {
     pub flight_duration_s: [f64; 2],
 }
 
+/// Why a manifest names no file its folder can hold.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[error("{field}: '{path}' must be a file name inside the package folder")]
+pub struct OutsidePackage {
+    pub field: String,
+    pub path: String,
+}
+
+impl VehicleManifest {
+    /// The files the manifest names, by field: each must lie inside the package folder (a
+    /// relative path without `..`), since a package may come from an upload.
+    pub fn package_files(&self) -> Result<PackageFiles, OutsidePackage> {
+        let inside = |field: &str, path: &str| {
+            let p = std::path::Path::new(path);
+            let ok = !path.is_empty()
+                && p.components()
+                    .all(|c| matches!(c, std::path::Component::Normal(_)));
+            if ok {
+                Ok(p.to_path_buf())
+            } else {
+                Err(OutsidePackage {
+                    field: field.into(),
+                    path: path.into(),
+                })
+            }
+        };
+        Ok(PackageFiles {
+            flight_profile: inside("flight_profile.file", &self.flight_profile.file)?,
+            prediction_error: inside("prediction_error", &self.prediction_error)?,
+            energy_models: self
+                .energy_models
+                .iter()
+                .enumerate()
+                .map(|(i, m)| inside(&format!("energy_models[{i}].manifest"), &m.manifest))
+                .collect::<Result<_, _>>()?,
+            validation_report: inside("validation_report", &self.validation_report)?,
+        })
+    }
+}
+
+/// The files of a package, relative to its folder.
+#[derive(Debug, Clone, PartialEq)]
+pub struct PackageFiles {
+    pub flight_profile: std::path::PathBuf,
+    pub prediction_error: std::path::PathBuf,
+    /// In the manifest's order, the default first.
+    pub energy_models: Vec<std::path::PathBuf>,
+    pub validation_report: std::path::PathBuf,
+}
+
 /// The vehicles compiled in.
 pub fn builtin() -> &'static [VehicleManifest] {
     static ALL: OnceLock<Vec<VehicleManifest>> = OnceLock::new();
@@ -152,5 +207,26 @@ mod tests {
         assert_eq!(m.envelope.total_mass_band_kg, [3.21, 4.71]);
         assert_eq!(m.envelope.commanded_speed_mps, [4.0, 12.0]);
         assert!(find("m200").is_none());
+        assert_eq!(m.prediction_error, "models/prediction-error.json");
+    }
+
+    /// A package names its files inside its folder; a path that climbs out or is absolute is
+    /// refused naming the field.
+    #[test]
+    fn a_package_names_only_files_inside_its_folder() {
+        let mut m = m100().clone();
+        m.flight_profile.file = "flight-profile.json".into();
+        m.prediction_error = "prediction-error.json".into();
+        m.energy_models[0].manifest = "s-tcn.json".into();
+        m.energy_models[1].manifest = "b-tcn.json".into();
+        m.energy_models[2].manifest = "liu.json".into();
+        m.validation_report = "VALIDATION.md".into();
+        let files = m.package_files().unwrap();
+        assert_eq!(files.energy_models[0], std::path::Path::new("s-tcn.json"));
+        for bad in ["../s-tcn.json", "/etc/passwd", "a/../../b", ""] {
+            m.energy_models[1].manifest = bad.into();
+            let e = m.package_files().unwrap_err();
+            assert_eq!(e.field, "energy_models[1].manifest", "{bad}");
+        }
     }
 }

@@ -19,20 +19,20 @@ fn shipped_model() -> Arc<dyn EnergyModel> {
 }
 
 fn context(data: &Path) -> AssessContext {
-    AssessContext {
-        sites: Arc::new(SiteCatalog::load_data_dir(data).unwrap()),
-        model: shipped_model(),
-        limits: Limits::default(),
-    }
+    AssessContext::new(
+        Arc::new(SiteCatalog::load_data_dir(data).unwrap()),
+        shipped_model(),
+        Limits::default(),
+    )
 }
 
 /// A context with no site: for tests of uniform wind, which need no shared data.
 fn uniform_context() -> AssessContext {
-    AssessContext {
-        sites: Arc::new(SiteCatalog::default()),
-        model: shipped_model(),
-        limits: Limits::default(),
-    }
+    AssessContext::new(
+        Arc::new(SiteCatalog::default()),
+        shipped_model(),
+        Limits::default(),
+    )
 }
 
 fn example(name: &str, runs: u64) -> AssessmentRequest {
@@ -171,7 +171,7 @@ fn wind_beyond_the_vehicle_fails_runs_at_worst_case_risk() {
     // 14 m/s (within the envelope's band; past it is refused) on an airframe with a draggy
     // body (Cd 3 on 0.25 m^2): drag of about 90 N, beyond what the 35 degree tilt limit can
     // push against (about 27 N), however the controller speeds up through the air.
-    r0.vehicle.drag_coefficient = 3.0;
+    r0.vehicle.drag_coefficient = Some(3.0);
     r0.wind.speed_mps = Some(NormalDto {
         mean: 14.0,
         std: 0.0,
@@ -393,15 +393,15 @@ fn sharp_corner_into_the_descent_is_a_stop_not_an_overshoot() {
         "runs": 40, "seed": 3
     }]}))
     .unwrap();
-    let ctx = AssessContext {
-        sites: Arc::new(SiteCatalog::default()),
-        model: flightrisk::energy::load_model(Path::new(concat!(
+    let ctx = AssessContext::new(
+        Arc::new(SiteCatalog::default()),
+        flightrisk::energy::load_model(Path::new(concat!(
             env!("CARGO_MANIFEST_DIR"),
             "/models/liu.json"
         )))
         .unwrap(),
-        limits: Limits::default(),
-    };
+        Limits::default(),
+    );
     let out = assess(&req, &ctx, &|_, _| {}).unwrap();
     assert_eq!(out.routes[0].failed_runs, 0, "{:?}", out.routes[0].failures);
 }
@@ -632,7 +632,7 @@ fn a_what_if_evaluation_is_the_request_it_stands_for() {
     let valid = flightrisk::assess::validate_request(&req, &ctx).unwrap();
     let fly = |v: &flightrisk::assess::ValidRoute| {
         let cancel = std::sync::atomic::AtomicBool::new(false);
-        flightrisk::assess::run_route(v, &ctx, &|_| {}, &cancel)
+        flightrisk::assess::run_route(v, &|_| {}, &cancel)
             .unwrap()
             .risks
     };
@@ -671,7 +671,7 @@ fn scouts_are_the_first_runs_and_decide_nothing() {
     assert_eq!(scout.get(), 32);
     let cancel = std::sync::atomic::AtomicBool::new(false);
     let fly = |v: &flightrisk::assess::ValidRoute| {
-        flightrisk::assess::run_route(v, &ctx, &|_| {}, &cancel).unwrap()
+        flightrisk::assess::run_route(v, &|_| {}, &cancel).unwrap()
     };
     let heavier = valid[0].with_payload_kg(1.3);
     let full = fly(&heavier);

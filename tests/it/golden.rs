@@ -21,11 +21,11 @@ fn root() -> &'static Path {
 }
 
 fn context(data: &Path, model: &str) -> AssessContext {
-    AssessContext {
-        sites: Arc::new(SiteCatalog::load(data, &root().join("windfields")).unwrap()),
-        model: flightrisk::energy::load_model(&root().join("models").join(model)).unwrap(),
-        limits: Limits::default(),
-    }
+    AssessContext::new(
+        Arc::new(SiteCatalog::load(data, &root().join("windfields")).unwrap()),
+        flightrisk::energy::load_model(&root().join("models").join(model)).unwrap(),
+        Limits::default(),
+    )
 }
 
 /// Relative tolerance of every number, for every model.

@@ -17,5 +17,6 @@ mod sites_api;
 mod sweep;
 mod training_data;
 mod vehicle_logs;
+mod vehicle_packages;
 mod webhooks;
 mod windfields;

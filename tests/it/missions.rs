@@ -602,13 +602,7 @@ fn a_mission_is_limited_by_its_items_and_its_legs_fly_above_the_ground() {
         }]}))
         .unwrap();
         let ctx = context();
-        flightrisk::assess::validate_route(
-            &req.routes[0],
-            0,
-            &ctx.sites,
-            &ctx.limits,
-            ctx.model.info(),
-        )
+        flightrisk::assess::validate_route(&req.routes[0], 0, &ctx)
     };
     // 997 waypoints, a take-off, a return and home: 1000 items, 1001 route points.
     assert!(validate(wpl(997)).is_ok());
@@ -746,11 +740,11 @@ fn context() -> AssessContext {
     let text =
         std::fs::read_to_string(Path::new(env!("CARGO_MANIFEST_DIR")).join("models/liu.json"))
             .unwrap();
-    AssessContext {
-        sites: Arc::new(SiteCatalog::default()),
-        model: Arc::new(serde_json::from_str::<LiuModel>(&text).unwrap()),
-        limits: Limits::default(),
-    }
+    AssessContext::new(
+        Arc::new(SiteCatalog::default()),
+        Arc::new(serde_json::from_str::<LiuModel>(&text).unwrap()),
+        Limits::default(),
+    )
 }
 
 /// A real mission assessed end to end: the ArduPilot speed-change mission in still air flies

@@ -14,13 +14,11 @@ use std::sync::atomic::AtomicBool;
 
 fn ctx() -> AssessContext {
     let root = Path::new(env!("CARGO_MANIFEST_DIR"));
-    AssessContext {
-        sites: Arc::new(
-            SiteCatalog::load(&root.join("no-data"), &root.join("windfields")).unwrap(),
-        ),
-        model: flightrisk::energy::load_model(&root.join("models/liu.json")).unwrap(),
-        limits: Limits::default(),
-    }
+    AssessContext::new(
+        Arc::new(SiteCatalog::load(&root.join("no-data"), &root.join("windfields")).unwrap()),
+        flightrisk::energy::load_model(&root.join("models/liu.json")).unwrap(),
+        Limits::default(),
+    )
 }
 
 fn request(extra: serde_json::Value) -> SweepRequest {

@@ -61,7 +61,8 @@ pub struct RouteRequest {
     /// mission's speed setting), through the air with `airspeed-hold`. Default 10.
     #[serde(default = "default_airspeed")]
     /// Past the fastest speed the vehicle's flights flew (12 m/s for the Matrice 100) with a
-    /// warning and a decision at best `uncertain`; past 18 m/s refused.
+    /// warning and a decision at best `uncertain`; past its band (18 m/s) refused. The bounds
+    /// here are the Matrice 100's; a package vehicle's are its envelope's (`GET /v1/vehicles`).
     #[schema(exclusive_minimum = 0.0, maximum = 18.0)]
     pub cruise_airspeed_mps: f64,
     /// How the vehicle flies the route: `dji-waypoint` (default: the Matrice 100 in a DJI
@@ -878,83 +879,116 @@ pub struct Timing {
     pub inference_cpu_ms: f64,
 }
 
-/// The vehicle: which one (`GET /v1/vehicles` lists them), and its airframe's parameters (the
-/// wire form of [`VehicleParams`]; the same fields, units and defaults, the vehicle's own).
+/// The vehicle: which one (`GET /v1/vehicles` lists them), and overrides of its airframe's
+/// parameters (the wire form of [`VehicleParams`]; the same fields and units). A field left
+/// out is the named vehicle's own (`GET /v1/vehicles/{name}`, its `airframe`); the defaults
+/// below are the Matrice 100's.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
-#[serde(default, deny_unknown_fields)]
+#[serde(deny_unknown_fields)]
 pub struct VehicleDto {
-    /// The vehicle's name in the registry. Default `m100`, the DJI Matrice 100, the one the
-    /// service has figures for.
+    /// The vehicle's name in the registry. Default `m100`, the DJI Matrice 100.
     #[schema(example = "m100", min_length = 1, max_length = 64)]
+    #[serde(default = "default_vehicle_name")]
     pub name: String,
     /// Mass with battery, without payload, kg. Default 3.71 (Matrice 100). The energy models
     /// answer for the total with the payload (as `payload_kg` says): a heavier airframe is the
     /// fitted one carrying the difference, and outside the trained totals the power is scaled
-    /// by the Liu model's physics, with a warning.
+    /// by the Liu model's physics, with a warning; beyond the vehicle's
+    /// `envelope.total_mass_band_kg` with the payload refused. The bounds here are the
+    /// Matrice 100's; a package vehicle's are its envelope's (`GET /v1/vehicles`).
     #[schema(minimum = 3.21, maximum = 4.71)]
-    pub mass_kg: f64,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub mass_kg: Option<f64>,
     /// Maximum tilt of the thrust vector from vertical, degrees. Default 35.
     #[schema(exclusive_minimum = 5.0, exclusive_maximum = 80.0)]
-    pub max_tilt_deg: f64,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub max_tilt_deg: Option<f64>,
     /// Linear (rotor) drag on the air-relative velocity, N per m/s. Default: the Matrice 100
     /// fit of `models/flight-profile.json`.
     #[schema(minimum = 0.0, maximum = 10.0)]
-    pub drag_linear_kgps: f64,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub drag_linear_kgps: Option<f64>,
     /// Quadratic (airframe) drag coefficient on the air-relative velocity. Default: the same fit.
     #[schema(minimum = 0.0, maximum = 5.0)]
-    pub drag_coefficient: f64,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub drag_coefficient: Option<f64>,
     /// Reference area for drag, m^2. Default 0.25.
     #[schema(minimum = 0.0, maximum = 10.0)]
-    pub drag_area_m2: f64,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub drag_area_m2: Option<f64>,
     /// Time constant of roll and pitch following their commands, s. Default 0.2.
     #[schema(exclusive_minimum = 0.0, maximum = 5.0)]
-    pub attitude_time_constant_s: f64,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub attitude_time_constant_s: Option<f64>,
     /// Maximum yaw rate, deg/s. Default 90.
     #[schema(exclusive_minimum = 0.0, maximum = 1000.0)]
-    pub max_yaw_rate_dps: f64,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub max_yaw_rate_dps: Option<f64>,
     /// Maximum total thrust, N, at least 1.2 x the weight with payload. Default 72.8.
     #[schema(exclusive_minimum = 0.0)]
-    pub max_thrust_n: f64,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub max_thrust_n: Option<f64>,
     /// Standard deviation of the dynamics noise on each acceleration axis, m/s^2. Default 0.1.
     #[schema(minimum = 0.0, maximum = 10.0)]
-    pub accel_noise_std_mps2: f64,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub accel_noise_std_mps2: Option<f64>,
+}
+
+fn default_vehicle_name() -> String {
+    crate::vehicle::registry::DEFAULT_VEHICLE.into()
 }
 
 impl Default for VehicleDto {
+    /// The Matrice 100 as it is.
     fn default() -> Self {
-        VehicleParams::default().into()
-    }
-}
-
-impl From<VehicleParams> for VehicleDto {
-    fn from(p: VehicleParams) -> Self {
         Self {
-            name: crate::vehicle::registry::DEFAULT_VEHICLE.into(),
-            mass_kg: p.mass_kg,
-            max_tilt_deg: p.max_tilt_deg,
-            drag_linear_kgps: p.drag_linear_kgps,
-            drag_coefficient: p.drag_coefficient,
-            drag_area_m2: p.drag_area_m2,
-            attitude_time_constant_s: p.attitude_time_constant_s,
-            max_yaw_rate_dps: p.max_yaw_rate_dps,
-            max_thrust_n: p.max_thrust_n,
-            accel_noise_std_mps2: p.accel_noise_std_mps2,
+            name: default_vehicle_name(),
+            mass_kg: None,
+            max_tilt_deg: None,
+            drag_linear_kgps: None,
+            drag_coefficient: None,
+            drag_area_m2: None,
+            attitude_time_constant_s: None,
+            max_yaw_rate_dps: None,
+            max_thrust_n: None,
+            accel_noise_std_mps2: None,
         }
     }
 }
 
-impl From<&VehicleDto> for VehicleParams {
-    fn from(d: &VehicleDto) -> Self {
+impl VehicleDto {
+    /// The named vehicle `name` with every parameter given: what `GET /v1/vehicles` shows.
+    pub fn full(name: &str, p: VehicleParams) -> Self {
         Self {
-            mass_kg: d.mass_kg,
-            max_tilt_deg: d.max_tilt_deg,
-            drag_linear_kgps: d.drag_linear_kgps,
-            drag_coefficient: d.drag_coefficient,
-            drag_area_m2: d.drag_area_m2,
-            attitude_time_constant_s: d.attitude_time_constant_s,
-            max_yaw_rate_dps: d.max_yaw_rate_dps,
-            max_thrust_n: d.max_thrust_n,
-            accel_noise_std_mps2: d.accel_noise_std_mps2,
+            name: name.into(),
+            mass_kg: Some(p.mass_kg),
+            max_tilt_deg: Some(p.max_tilt_deg),
+            drag_linear_kgps: Some(p.drag_linear_kgps),
+            drag_coefficient: Some(p.drag_coefficient),
+            drag_area_m2: Some(p.drag_area_m2),
+            attitude_time_constant_s: Some(p.attitude_time_constant_s),
+            max_yaw_rate_dps: Some(p.max_yaw_rate_dps),
+            max_thrust_n: Some(p.max_thrust_n),
+            accel_noise_std_mps2: Some(p.accel_noise_std_mps2),
+        }
+    }
+
+    /// The vehicle's airframe `base` with the fields given here instead.
+    pub fn over(&self, base: VehicleParams) -> VehicleParams {
+        VehicleParams {
+            mass_kg: self.mass_kg.unwrap_or(base.mass_kg),
+            max_tilt_deg: self.max_tilt_deg.unwrap_or(base.max_tilt_deg),
+            drag_linear_kgps: self.drag_linear_kgps.unwrap_or(base.drag_linear_kgps),
+            drag_coefficient: self.drag_coefficient.unwrap_or(base.drag_coefficient),
+            drag_area_m2: self.drag_area_m2.unwrap_or(base.drag_area_m2),
+            attitude_time_constant_s: self
+                .attitude_time_constant_s
+                .unwrap_or(base.attitude_time_constant_s),
+            max_yaw_rate_dps: self.max_yaw_rate_dps.unwrap_or(base.max_yaw_rate_dps),
+            max_thrust_n: self.max_thrust_n.unwrap_or(base.max_thrust_n),
+            accel_noise_std_mps2: self
+                .accel_noise_std_mps2
+                .unwrap_or(base.accel_noise_std_mps2),
         }
     }
 }
@@ -1073,7 +1107,7 @@ pub(crate) mod schemas {
             "A normal distribution of the inlet speed, m/s, truncated at zero.",
             number(
                 &format!(
-                    "Mean speed, m/s. Up to the strongest mean wind the vehicle's flights met ({} m/s for the Matrice 100, GET /v1/vehicles) as it stands; above it, up to {} m/s, with a warning and a decision at best `uncertain`; beyond, refused.",
+                    "Mean speed, m/s. Up to the strongest mean wind the vehicle's flights met ({} m/s for the Matrice 100) as it stands; above it, up to its band ({} m/s), with a warning and a decision at best `uncertain`; beyond, refused. The maximum here is the Matrice 100's; a package vehicle's is its envelope's (GET /v1/vehicles).",
                     wind.0, wind.1
                 ),
                 0.0,
@@ -1112,7 +1146,7 @@ pub(crate) mod schemas {
             ObjectBuilder::new()
                 .schema_type(Type::Number)
                 .description(Some(
-                    "Cruise speed from this waypoint on, m/s, until a later waypoint sets another (a mission's speed change); before the first, the route's `cruise_airspeed_mps`.",
+                    "Cruise speed from this waypoint on, m/s, until a later waypoint sets another (a mission's speed change); before the first, the route's `cruise_airspeed_mps`. Checked against the vehicle's envelope as that is (the maximum here is the Matrice 100's).",
                 ))
                 .exclusive_minimum(Some(0.0))
                 .maximum(Some(18.0)),

@@ -23,11 +23,11 @@ pub const LIVENESS_S: u64 = 300;
 /// context every in-process server test runs on.
 pub fn shipped_context(config: &ServerConfig, sites: SiteCatalog) -> (AssessContext, Value) {
     let manifest = Path::new(env!("CARGO_MANIFEST_DIR")).join("models/s-tcn.json");
-    let ctx = AssessContext {
-        sites: Arc::new(sites),
-        model: flightrisk::energy::load_model(&manifest).unwrap(),
-        limits: config.limits(),
-    };
+    let ctx = AssessContext::new(
+        Arc::new(sites),
+        flightrisk::energy::load_model(&manifest).unwrap(),
+        config.limits(),
+    );
     let m = serde_json::from_str(&std::fs::read_to_string(manifest).unwrap()).unwrap();
     (ctx, m)
 }

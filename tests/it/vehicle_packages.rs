@@ -1,0 +1,285 @@
+//! Vehicle packages served beside the compiled-in Matrice 100: loaded from the vehicles folder
+//! with their own files, refused with the reason when broken, and flown by routes that name
+//! them with their own airframe defaults, envelope and energy model.
+
+use crate::common;
+
+use flightrisk::config::ServerConfig;
+use flightrisk::energy::EnergyModel;
+use flightrisk::site::SiteCatalog;
+use flightrisk::vehicle::{Vehicle, VehicleCatalog};
+use reqwest::StatusCode;
+use serde_json::{Value, json};
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+
+fn repo(file: &str) -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join(file)
+}
+
+fn temp(tag: &str) -> PathBuf {
+    let dir = std::env::temp_dir().join(format!("vehicles-{tag}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    dir
+}
+
+fn liu() -> Arc<dyn EnergyModel> {
+    flightrisk::energy::load_model(&repo("models/liu.json")).unwrap()
+}
+
+/// A package folder `root/name` made of the shipped Matrice 100 files, laid out as
+/// `vehicle fit` writes a package (files named relative to the folder), its manifest edited by
+/// `edit` first.
+fn package_of_the_m100(root: &Path, name: &str, edit: impl FnOnce(&mut Value)) -> PathBuf {
+    let dir = root.join(name);
+    std::fs::create_dir_all(&dir).unwrap();
+    for file in [
+        "flight-profile.json",
+        "prediction-error.json",
+        "s-tcn.json",
+        "s-tcn.onnx",
+        "liu.json",
+        "VALIDATION.md",
+    ] {
+        std::fs::copy(repo("models").join(file), dir.join(file)).unwrap();
+    }
+    let mut m: Value =
+        serde_json::from_str(&std::fs::read_to_string(repo("vehicles/m100/vehicle.json")).unwrap())
+            .unwrap();
+    m["name"] = name.into();
+    m["title"] = format!("{name} (the Matrice 100's files)").into();
+    m["energy_models"]
+        .as_array_mut()
+        .unwrap()
+        .retain(|e| e["name"] != "b-tcn");
+    let bare = |v: &mut Value| {
+        let s = v
+            .as_str()
+            .unwrap()
+            .trim_start_matches("models/")
+            .to_string();
+        *v = s.into();
+    };
+    bare(&mut m["flight_profile"]["file"]);
+    bare(&mut m["prediction_error"]);
+    bare(&mut m["validation_report"]);
+    for e in m["energy_models"].as_array_mut().unwrap() {
+        bare(&mut e["manifest"]);
+    }
+    edit(&mut m);
+    std::fs::write(dir.join("vehicle.json"), m.to_string()).unwrap();
+    dir
+}
+
+#[test]
+fn a_package_folder_loads_with_its_own_files_and_a_later_one_on_first_request() {
+    let root = temp("load");
+    package_of_the_m100(&root, "quad-a", |_| {});
+    // The repository's own folder of the compiled-in vehicle is not a package.
+    std::fs::create_dir_all(root.join("m100")).unwrap();
+    std::fs::copy(
+        repo("vehicles/m100/vehicle.json"),
+        root.join("m100/vehicle.json"),
+    )
+    .unwrap();
+    let cat = VehicleCatalog::load(&root, liu()).unwrap();
+    assert_eq!(cat.names(), ["m100", "quad-a"]);
+    let a = cat.get("quad-a").unwrap();
+    let m100 = cat.get("m100").unwrap();
+    assert_eq!(a.envelope.vehicle, "quad-a (the Matrice 100's files)");
+    assert_eq!(a.envelope.payload_kg, m100.envelope.payload_kg);
+    assert_eq!(a.envelope.wind_mps, m100.envelope.wind_mps);
+    assert_eq!(a.mass_scaling, m100.mass_scaling);
+    assert_eq!(a.calibration, m100.calibration);
+    assert_eq!(a.spread, m100.spread);
+    assert_eq!(a.model.info().name, "s-tcn", "the package's own model");
+    assert_eq!(m100.model.info().name, "liu2017", "the process's model");
+
+    assert!(cat.get("quad-b").is_none());
+    package_of_the_m100(&root, "quad-b", |_| {});
+    assert_eq!(cat.get("quad-b").unwrap().name(), "quad-b");
+    package_of_the_m100(&root, "quad-c", |_| {});
+    assert_eq!(cat.discover(), 1);
+    assert_eq!(cat.discover(), 0, "loaded once");
+    assert_eq!(cat.names(), ["m100", "quad-a", "quad-b", "quad-c"]);
+    assert_eq!(cat.package_dir("m100"), None, "compiled in");
+    assert_eq!(cat.package_dir("../x"), None);
+    std::fs::remove_dir_all(&root).unwrap();
+}
+
+/// A package that names files outside its folder, lacks one, misnames its folder, has no Liu
+/// fit or an envelope that is no envelope is refused with the reason; a process does not start
+/// on it.
+#[test]
+fn a_broken_package_is_refused_with_its_reason() {
+    let root = temp("broken");
+    let refusal = |name: &str, edit: &dyn Fn(&mut Value)| {
+        let dir = package_of_the_m100(&root, name, edit);
+        let e = Vehicle::load(&dir).unwrap_err().to_string();
+        std::fs::remove_dir_all(&dir).unwrap();
+        e
+    };
+    let e = refusal("p1", &|m| {
+        m["energy_models"][0]["manifest"] = "../../s-tcn.json".into()
+    });
+    assert!(e.contains("energy_models[0].manifest"), "{e}");
+    let e = refusal("p2", &|m| m["name"] = "p-other".into());
+    assert!(e.contains("folder must be named"), "{e}");
+    let e = refusal("p3", &|m| {
+        m["energy_models"]
+            .as_array_mut()
+            .unwrap()
+            .retain(|e| e["name"] != "liu2017")
+    });
+    assert!(e.contains("liu2017"), "{e}");
+    let e = refusal("p4", &|m| {
+        m["envelope"]["total_mass_band_kg"] = json!([3.8, 4.0])
+    });
+    assert!(e.contains("total_mass_band_kg"), "{e}");
+    let e = refusal("p5", &|m| m["prediction_error"] = "missing.json".into());
+    assert!(e.contains("missing.json"), "{e}");
+    let e = refusal("m100", &|_| {});
+    assert!(e.contains("compiled in"), "{e}");
+    let dir = package_of_the_m100(&root, "p6", |_| {});
+    std::fs::write(dir.join("s-tcn.onnx"), b"not onnx").unwrap();
+    let e = VehicleCatalog::load(&root, liu()).unwrap_err().to_string();
+    assert!(e.contains("p6"), "{e}");
+    std::fs::remove_dir_all(&root).unwrap();
+}
+
+/// A 1 km out-and-back at 20 m and `speed_mps`, calm, flown by `vehicle`.
+fn route(vehicle: Value, speed_mps: f64) -> Value {
+    json!({"routes": [{
+        "waypoints": [
+            {"east_m": 0.0, "north_m": 0.0, "alt_m": 0.0},
+            {"east_m": 0.0, "north_m": 0.0, "alt_m": 20.0},
+            {"east_m": 500.0, "north_m": 0.0, "alt_m": 20.0},
+            {"east_m": 0.0, "north_m": 0.0, "alt_m": 20.0},
+            {"east_m": 0.0, "north_m": 0.0, "alt_m": 0.0}
+        ],
+        "cruise_airspeed_mps": speed_mps,
+        "vehicle": vehicle,
+        "decision": {"risk_limit": 0.9},
+        "runs": 24, "seed": 5
+    }]})
+}
+
+/// Over HTTP: the list and the detail show the packages; a route naming one flies its airframe
+/// defaults (a heavier airframe: the same answer as the Matrice 100 told that mass), is checked
+/// against its envelope (a narrower speed band: a warning and `uncertain`, then 422 where the
+/// Matrice 100 flies), and goes through its own default model (Liu, on a server whose model is
+/// the s-TCN).
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn routes_naming_a_package_fly_its_defaults_envelope_and_model() {
+    let root = temp("served");
+    package_of_the_m100(&root, "heavy-slow", |m| {
+        m["airframe"]["mass_kg"] = json!(3.9);
+        m["envelope"]["commanded_speed_mps"] = json!([4.0, 8.0]);
+        m["envelope"]["commanded_speed_band_mps"] = json!(10.0);
+    });
+    package_of_the_m100(&root, "liu-first", |m| {
+        m["energy_models"].as_array_mut().unwrap().reverse();
+    });
+    let config = ServerConfig {
+        bind: "127.0.0.1:0".parse().unwrap(),
+        db: flightrisk::store::StoreLocation::Sqlite(root.join("jobs.sqlite")),
+        threads: Some(2),
+        ..Default::default()
+    };
+    let (mut ctx, manifest) = common::shipped_context(&config, SiteCatalog::default());
+    ctx.vehicles = Arc::new(VehicleCatalog::load(&root, ctx.model.clone()).unwrap());
+    let server = flightrisk::api::start(config, ctx, manifest).await.unwrap();
+    let base = format!("http://{}", server.addr);
+    let client = reqwest::Client::new();
+    let get = |path: &str| client.get(format!("{base}{path}")).send();
+    let assess = |body: Value| {
+        client
+            .post(format!("{base}/v1/assessments"))
+            .json(&body)
+            .send()
+    };
+
+    let list: Value = get("/v1/vehicles").await.unwrap().json().await.unwrap();
+    let names: Vec<&str> = list
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|v| v["name"].as_str().unwrap())
+        .collect();
+    assert_eq!(names, ["m100", "heavy-slow", "liu-first"]);
+    let heavy: Value = get("/v1/vehicles/heavy-slow")
+        .await
+        .unwrap()
+        .json()
+        .await
+        .unwrap();
+    assert_eq!(heavy["airframe"]["mass_kg"], 3.9);
+    assert_eq!(heavy["envelope"]["commanded_speed_band_mps"], 10.0);
+    assert_eq!(heavy["energy_models"][0]["manifest"], "s-tcn.json");
+
+    let answer = |resp: reqwest::Response| async move {
+        assert_eq!(resp.status(), StatusCode::OK);
+        let body: Value = resp.json().await.unwrap();
+        body["routes"][0].clone()
+    };
+    let own = answer(
+        assess(route(json!({"name": "heavy-slow"}), 8.0))
+            .await
+            .unwrap(),
+    )
+    .await;
+    let told = answer(
+        assess(route(json!({"name": "m100", "mass_kg": 3.9}), 8.0))
+            .await
+            .unwrap(),
+    )
+    .await;
+    assert_eq!(own["energy_kj"], told["energy_kj"], "its airframe's mass");
+    assert_eq!(own["model"]["name"], "s-tcn");
+    assert_eq!(own["decision"]["verdict"], "go", "{own}");
+    assert!(
+        !own["warnings"].to_string().contains("extrapolation"),
+        "inside its envelope: {own}"
+    );
+
+    let past = answer(
+        assess(route(json!({"name": "heavy-slow"}), 9.0))
+            .await
+            .unwrap(),
+    )
+    .await;
+    assert_eq!(past["decision"]["verdict"], "uncertain", "{past}");
+    let warnings = past["warnings"].to_string();
+    assert!(warnings.contains("cruise_airspeed_mps"), "{warnings}");
+    assert!(
+        warnings.contains("heavy-slow"),
+        "names the vehicle: {warnings}"
+    );
+
+    let resp = assess(route(json!({"name": "heavy-slow"}), 11.0))
+        .await
+        .unwrap();
+    assert_eq!(resp.status(), StatusCode::UNPROCESSABLE_ENTITY);
+    let problem: Value = resp.json().await.unwrap();
+    assert_eq!(
+        problem["errors"][0]["field"], "routes[0].cruise_airspeed_mps",
+        "{problem}"
+    );
+    let m100 = answer(assess(route(json!({"name": "m100"}), 11.0)).await.unwrap()).await;
+    assert_eq!(
+        m100["decision"]["verdict"], "go",
+        "inside the Matrice 100's"
+    );
+
+    let liu = answer(
+        assess(route(json!({"name": "liu-first"}), 8.0))
+            .await
+            .unwrap(),
+    )
+    .await;
+    assert_eq!(liu["model"]["name"], "liu2017");
+    assert_ne!(liu["energy_kj"], told["energy_kj"]);
+    server.stop().await.unwrap();
+    std::fs::remove_dir_all(&root).unwrap();
+}
