@@ -3,6 +3,7 @@
 
 mod assessments;
 mod auth;
+mod caching;
 mod examples;
 mod extract;
 mod jobs;
@@ -152,6 +153,11 @@ pub fn router(state: AppState, keys: ApiKeys) -> Router {
     Router::new()
         .merge(SwaggerUi::new("/docs").config(utoipa_swagger_ui::Config::from("/openapi.json")))
         .merge(api)
+        // gzip or br as the client accepts (tower-http's default predicate: not for images or
+        // event streams, nor bodies under 32 bytes); the catalogue's ETags are over what it
+        // sends, so they wrap the compression.
+        .layer(tower_http::compression::CompressionLayer::new())
+        .layer(axum::middleware::from_fn(caching::conditional_get))
         .layer(axum::middleware::from_fn_with_state(keys, auth::require_key))
         .layer(axum::middleware::from_fn_with_state(
             state.requests_in_flight.clone(),

@@ -31,7 +31,8 @@ pub struct ModelDto {
     path = "/v1/models",
     tag = "catalog",
     responses(
-        (status = 200, body = Vec<ModelDto>),
+        (status = 200, body = Vec<ModelDto>, headers(("ETag" = String, description = "Strong tag of the bytes sent (each content encoding its own): send it back as If-None-Match"), ("Cache-Control" = String, description = "no-cache: keep the copy, revalidate it"))),
+        (status = 304, description = "Not modified: the If-None-Match tag names the current representation; no body"),
         Unauthorized,
     ),
     security(("bearer" = []), ())

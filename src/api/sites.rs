@@ -127,7 +127,8 @@ fn site_dto(s: &Site) -> SiteDto {
     path = "/v1/sites",
     tag = "catalog",
     responses(
-        (status = 200, body = Vec<SiteDto>),
+        (status = 200, body = Vec<SiteDto>, headers(("ETag" = String, description = "Strong tag of the bytes sent (each content encoding its own): send it back as If-None-Match"), ("Cache-Control" = String, description = "no-cache: keep the copy, revalidate it"))),
+        (status = 304, description = "Not modified: the If-None-Match tag names the current representation; no body"),
         Unauthorized,
     ),
     security(("bearer" = []), ())
@@ -177,7 +178,8 @@ async fn find(state: &AppState, name: String) -> Result<Arc<Site>, ApiError> {
     tag = "catalog",
     params(("name" = String, Path, description = "Site name")),
     responses(
-        (status = 200, body = SiteDetailDto),
+        (status = 200, body = SiteDetailDto, headers(("ETag" = String, description = "Strong tag of the bytes sent (each content encoding its own): send it back as If-None-Match"), ("Cache-Control" = String, description = "no-cache: keep the copy, revalidate it"))),
+        (status = 304, description = "Not modified: the If-None-Match tag names the current representation; no body"),
         Unauthorized,
         (status = 404, body = Problem, content_type = "application/problem+json"),
     ),
@@ -254,7 +256,8 @@ pub struct WindMapQuery {
     tag = "catalog",
     params(("name" = String, Path, description = "Site name"), WindMapQuery),
     responses(
-        (status = 200, description = "The map", body = PngImage, content_type = "image/png"),
+        (status = 200, description = "The map", body = PngImage, content_type = "image/png", headers(("ETag" = String, description = "Strong tag of the bytes sent (each content encoding its own): send it back as If-None-Match"), ("Cache-Control" = String, description = "no-cache: keep the copy, revalidate it"))),
+        (status = 304, description = "Not modified: the If-None-Match tag names the current representation; no body"),
         (status = 400, description = "Unreadable query", body = Problem, content_type = "application/problem+json"),
         Unauthorized,
         (status = 404, body = Problem, content_type = "application/problem+json"),

@@ -176,7 +176,8 @@ impl From<&VehicleManifest> for VehicleInfo {
     path = "/v1/vehicles",
     tag = "catalog",
     responses(
-        (status = 200, body = Vec<VehicleInfo>),
+        (status = 200, body = Vec<VehicleInfo>, headers(("ETag" = String, description = "Strong tag of the bytes sent (each content encoding its own): send it back as If-None-Match"), ("Cache-Control" = String, description = "no-cache: keep the copy, revalidate it"))),
+        (status = 304, description = "Not modified: the If-None-Match tag names the current representation; no body"),
         Unauthorized,
     ),
     security(("bearer" = []), ())
@@ -200,7 +201,8 @@ pub async fn list_vehicles(State(state): State<AppState>) -> axum::Json<Vec<Vehi
     tag = "catalog",
     params(("name" = String, Path, description = "Vehicle name, as a route's `vehicle.name`")),
     responses(
-        (status = 200, body = VehicleInfo),
+        (status = 200, body = VehicleInfo, headers(("ETag" = String, description = "Strong tag of the bytes sent (each content encoding its own): send it back as If-None-Match"), ("Cache-Control" = String, description = "no-cache: keep the copy, revalidate it"))),
+        (status = 304, description = "Not modified: the If-None-Match tag names the current representation; no body"),
         Unauthorized,
         (status = 404, body = Problem, content_type = "application/problem+json"),
     ),

@@ -220,6 +220,77 @@ async fn assessment_happy_path_with_request_ids() {
     app.stop().await;
 }
 
+/// The catalogue answers conditional GETs: a strong ETag and `no-cache`, 304 with no body to an
+/// `If-None-Match` naming it (a list, or weak), 200 to another tag; bodies are gzip or br as
+/// asked, each decoding to the identity body, with its own tag; jobs carry no tag.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn the_catalogue_is_cached_conditionally_and_compressed() {
+    use std::io::Read;
+    let app = spawn_app(ServerConfig::default(), None).await;
+    let get = |path: &str, headers: &[(&str, &str)]| {
+        let mut req = app.client.get(format!("{}{path}", app.base));
+        for (k, v) in headers {
+            req = req.header(*k, *v);
+        }
+        req.send()
+    };
+    for path in [
+        "/v1/sites",
+        "/v1/models",
+        "/v1/vehicles",
+        "/v1/vehicles/m100",
+        "/openapi.json",
+    ] {
+        let first = get(path, &[]).await.unwrap();
+        assert_eq!(first.status(), StatusCode::OK, "{path}");
+        assert_eq!(first.headers()["cache-control"], "no-cache", "{path}");
+        let tag = first.headers()["etag"].to_str().unwrap().to_string();
+        assert!(tag.starts_with('"') && tag.len() == 34, "{path}: {tag}");
+        let body = first.bytes().await.unwrap();
+        let again = get(path, &[("if-none-match", &tag)]).await.unwrap();
+        assert_eq!(again.status(), StatusCode::NOT_MODIFIED, "{path}");
+        assert_eq!(again.headers()["etag"], tag.as_str());
+        assert!(again.bytes().await.unwrap().is_empty());
+        let listed = format!("\"stale\", W/{tag}");
+        let weak = get(path, &[("if-none-match", &listed)]).await.unwrap();
+        assert_eq!(weak.status(), StatusCode::NOT_MODIFIED, "{path}");
+        let other = get(path, &[("if-none-match", "\"stale\"")]).await.unwrap();
+        assert_eq!(other.status(), StatusCode::OK, "{path}");
+        assert_eq!(other.bytes().await.unwrap(), body, "{path}");
+
+        let gz = get(path, &[("accept-encoding", "gzip")]).await.unwrap();
+        assert_eq!(gz.headers()["content-encoding"], "gzip", "{path}");
+        let gz_tag = gz.headers()["etag"].to_str().unwrap().to_string();
+        assert_ne!(gz_tag, tag, "{path}: an encoding is its own representation");
+        let packed = gz.bytes().await.unwrap();
+        assert!(packed.len() < body.len(), "{path}");
+        let mut plain = Vec::new();
+        flate2::read::GzDecoder::new(&packed[..])
+            .read_to_end(&mut plain)
+            .unwrap();
+        assert_eq!(plain, body, "{path}");
+        let br = get(path, &[("accept-encoding", "br")]).await.unwrap();
+        assert_eq!(br.headers()["content-encoding"], "br", "{path}");
+        let packed = br.bytes().await.unwrap();
+        let mut plain = Vec::new();
+        brotli::Decompressor::new(&packed[..], 4096)
+            .read_to_end(&mut plain)
+            .unwrap();
+        assert_eq!(plain, body, "{path}");
+        let gz_again = get(
+            path,
+            &[("accept-encoding", "gzip"), ("if-none-match", &gz_tag)],
+        )
+        .await
+        .unwrap();
+        assert_eq!(gz_again.status(), StatusCode::NOT_MODIFIED, "{path}");
+    }
+    let jobs = get("/v1/jobs", &[]).await.unwrap();
+    assert_eq!(jobs.status(), StatusCode::OK);
+    assert!(jobs.headers().get("etag").is_none());
+    app.stop().await;
+}
+
 /// The registry lists the Matrice 100 with its envelope and figures; an unknown vehicle is a
 /// 404 there and a 422 naming `vehicle.name` in a route.
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
@@ -1187,6 +1258,11 @@ async fn sweep_jobs_answer_json_geojson_and_png() {
     assert_eq!(diff, None);
     let geo = app.get(&format!("{result}?format=geojson")).await;
     assert_eq!(geo.headers()["content-type"], "application/geo+json");
+    let vary = geo.headers()["vary"].to_str().unwrap().to_lowercase();
+    assert!(
+        vary.contains("accept"),
+        "a negotiated result varies on Accept: {vary}"
+    );
     let geo: Value = geo.json().await.unwrap();
     assert_eq!(geo["type"], "FeatureCollection");
     assert!(

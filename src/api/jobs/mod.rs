@@ -137,10 +137,15 @@ pub async fn get_job_result(
         }
     };
     Ok((
-        [(
-            header::CONTENT_TYPE,
-            HeaderValue::from_static(format.media_type()),
-        )],
+        [
+            (
+                header::CONTENT_TYPE,
+                HeaderValue::from_static(format.media_type()),
+            ),
+            // The representation follows Accept (where ?format does not choose it): caches
+            // must key on it.
+            (header::VARY, HeaderValue::from_static("accept")),
+        ],
         body,
     )
         .into_response())
