@@ -294,7 +294,10 @@ impl JobStore {
         ))
     }
 
-    /// Dismisses an accepted or running job; the job as it is afterwards.
+    /// Dismisses a job (OGC API - Processes' DELETE): an accepted or running one is cancelled
+    /// (its worker learns of it at its next write), a finished one loses its result and keeps
+    /// its finishing time (so retention purges it as before); a dismissed one stays as it is.
+    /// The job as it is afterwards.
     pub async fn dismiss(&self, id: &str) -> Result<Option<JobRecord>, StoreError> {
         let id = id.to_owned();
         on_backend!(self, |s| s.dismiss(&id))

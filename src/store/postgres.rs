@@ -504,15 +504,11 @@ impl PgStore {
         let conn = self.conn().await?;
         conn.execute(
             &format!(
-                "UPDATE jobs SET status = $2, finished_at_ms = {NOW_MS}
-                 WHERE id = $1 AND status IN ($3, $4)"
+                "UPDATE jobs SET status = $2, result = NULL,
+                        finished_at_ms = COALESCE(finished_at_ms, {NOW_MS})
+                 WHERE id = $1 AND status <> $2"
             ),
-            &[
-                &id,
-                &JobStatus::Dismissed,
-                &JobStatus::Accepted,
-                &JobStatus::Running,
-            ],
+            &[&id, &JobStatus::Dismissed],
         )
         .await?;
         drop(conn);

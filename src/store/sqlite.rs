@@ -349,11 +349,11 @@ impl SqliteStore {
     /// Dismisses an accepted or running job; returns the job as it is afterwards.
     pub fn dismiss(&self, id: &str) -> Result<Option<JobRecord>, StoreError> {
         self.conn.execute(
-            "UPDATE jobs SET status = :dismissed, finished_at_ms = :now
-             WHERE id = :id AND status IN (:accepted, :running)",
+            "UPDATE jobs SET status = :dismissed, result = NULL,
+                    finished_at_ms = COALESCE(finished_at_ms, :now)
+             WHERE id = :id AND status != :dismissed",
             named_params! {
                 ":id": id, ":now": now_ms(), ":dismissed": JobStatus::Dismissed,
-                ":accepted": JobStatus::Accepted, ":running": JobStatus::Running,
             },
         )?;
         self.get(id)

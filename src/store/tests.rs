@@ -170,16 +170,19 @@ mod behaviour {
         let done = s.get("a").await.unwrap().unwrap();
         assert_eq!(done.status, JobStatus::Successful);
         assert_eq!(done.result.as_deref(), Some("{\"r\":1}"));
-        // A finished job cannot be dismissed or finished again.
-        assert_eq!(
-            s.dismiss("a").await.unwrap().unwrap().status,
-            JobStatus::Successful
-        );
+        // A finished job cannot be finished again; dismissed, it drops its result and keeps
+        // its finishing time.
         assert!(!s.finish("a", None, Err("late".into())).await.unwrap());
         assert_eq!(
             s.get("a").await.unwrap().unwrap().status,
             JobStatus::Successful
         );
+        let dismissed = s.dismiss("a").await.unwrap().unwrap();
+        assert_eq!(dismissed.status, JobStatus::Dismissed);
+        assert_eq!(dismissed.result, None);
+        assert_eq!(dismissed.finished_at_ms, done.finished_at_ms);
+        assert_eq!(s.dismiss("a").await.unwrap().unwrap(), dismissed, "once");
+        assert!(!s.finish("a", None, Ok("{}".into())).await.unwrap());
         assert_eq!(s.purge_finished_before(now_ms() + 1).await.unwrap(), 1);
         assert!(s.get("a").await.unwrap().is_none());
     }

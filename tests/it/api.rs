@@ -974,11 +974,7 @@ async fn job_lifecycle_idempotency_cancel_and_paging() {
         .await
         .unwrap();
     assert_eq!(without_timing(from_job), without_timing(direct));
-    problem(
-        app.delete(&format!("/v1/jobs/{id}")).await,
-        StatusCode::CONFLICT,
-    )
-    .await;
+    let finished_at = done["finished_at"].clone();
     // Cancel a running job.
     let long: Value = app
         .post("/v1/assessment-jobs", &endless_request())
@@ -1048,6 +1044,24 @@ async fn job_lifecycle_idempotency_cancel_and_paging() {
         StatusCode::BAD_REQUEST,
     )
     .await;
+    // Dismissing a finished job drops its result (OGC API - Processes); again, the same.
+    let dismissed = app.delete(&format!("/v1/jobs/{id}")).await;
+    assert_eq!(dismissed.status(), StatusCode::OK);
+    let dismissed: Value = dismissed.json().await.unwrap();
+    assert_eq!(dismissed["status"], "dismissed");
+    assert_eq!(dismissed["finished_at"], finished_at);
+    problem(
+        app.get(&format!("/v1/jobs/{id}/result")).await,
+        StatusCode::CONFLICT,
+    )
+    .await;
+    let again: Value = app
+        .delete(&format!("/v1/jobs/{id}"))
+        .await
+        .json()
+        .await
+        .unwrap();
+    assert_eq!(again, dismissed);
     // Job durations and outcomes are metrics.
     let metrics = app.get("/metrics").await.text().await.unwrap();
     for series in [

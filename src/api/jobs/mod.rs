@@ -182,7 +182,10 @@ async fn render_sweep(
     .map_err(|e| ApiError::Internal(format!("render task: {e}")))?
 }
 
-/// Cancel (dismiss) an accepted or running job.
+/// Dismiss a job, as OGC API - Processes does: an accepted or running job is cancelled (its runs
+/// stop within a moment), a finished one's result is dropped (a built site stays installed); the
+/// job stays readable with status `dismissed` until the retention purges it. Dismissing a
+/// dismissed job answers it again.
 #[utoipa::path(
     delete,
     path = "/v1/jobs/{id}",
@@ -192,7 +195,6 @@ async fn render_sweep(
         (status = 200, description = "The job, now dismissed", body = JobStatusDto),
         Unauthorized,
         (status = 404, body = Problem, content_type = "application/problem+json"),
-        (status = 409, description = "Already finished", body = Problem, content_type = "application/problem+json"),
     ),
     security(("bearer" = []), ())
 )]
@@ -201,26 +203,14 @@ pub async fn delete_job(
     id: Result<Path<String>, PathRejection>,
 ) -> Result<axum::Json<JobStatusDto>, ApiError> {
     let id = job_id(id)?;
-    let before = load(&state, id.clone()).await?;
-    if before.status.is_final() {
-        return Err(ApiError::Conflict(format!(
-            "job {id} is already {}",
-            before.status.as_str()
-        )));
-    }
     let after = state
         .store
         .dismiss(&id)
         .await?
         .ok_or_else(|| ApiError::NotFound(format!("no job '{id}'")))?;
+    // A running one stops within a moment; its webhook, if any, says dismissed.
     state.runner.cancel(&id);
     state.runner.webhook_due();
-    if after.status != JobStatus::Dismissed {
-        return Err(ApiError::Conflict(format!(
-            "job {id} finished as {} before it could be cancelled",
-            after.status.as_str()
-        )));
-    }
     status_with_callback(&state, &after).await
 }
 
