@@ -182,7 +182,9 @@ impl From<&VehicleManifest> for VehicleInfo {
     ),
     security(("bearer" = []), ())
 )]
-pub async fn list_vehicles(State(state): State<AppState>) -> axum::Json<Vec<VehicleInfo>> {
+pub async fn list_vehicles(
+    State(state): State<AppState>,
+) -> Result<axum::Json<Vec<VehicleInfo>>, ApiError> {
     let vehicles = state.engine.ctx.vehicles.clone();
     // A package another replica wrote is read from disk: off the runtime.
     let all = tokio::task::spawn_blocking(move || {
@@ -190,8 +192,10 @@ pub async fn list_vehicles(State(state): State<AppState>) -> axum::Json<Vec<Vehi
         vehicles.all()
     })
     .await
-    .unwrap_or_default();
-    axum::Json(all.iter().map(|v| VehicleInfo::from(&v.manifest)).collect())
+    .map_err(|e| ApiError::Internal(format!("reading the vehicles folder: {e}")))?;
+    Ok(axum::Json(
+        all.iter().map(|v| VehicleInfo::from(&v.manifest)).collect(),
+    ))
 }
 
 /// One vehicle, with its envelope and figures.
@@ -221,8 +225,7 @@ pub async fn get_vehicle(
     // A package not loaded yet is read from disk: off the runtime.
     tokio::task::spawn_blocking(move || vehicles.get(&asked))
         .await
-        .ok()
-        .flatten()
+        .map_err(|e| ApiError::Internal(format!("reading the vehicles folder: {e}")))?
         .map(|v| axum::Json(VehicleInfo::from(&v.manifest)))
         .ok_or_else(|| {
             ApiError::NotFound(format!(
