@@ -43,6 +43,7 @@ pub mod cli;
 pub mod config;
 pub mod energy;
 pub mod error;
+mod folders;
 pub mod geometry;
 pub mod jobs;
 pub mod json_number;

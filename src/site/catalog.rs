@@ -182,19 +182,7 @@ impl SiteCatalog {
 
 /// The folders under `root` with a `site.json`, hidden ones left out, sorted.
 fn site_folders(root: &Path) -> Vec<PathBuf> {
-    let Ok(entries) = std::fs::read_dir(root) else {
-        return Vec::new();
-    };
-    let mut dirs: Vec<PathBuf> = entries
-        .filter_map(|e| e.ok().map(|e| e.path()))
-        .filter(|p| {
-            !p.file_name()
-                .is_some_and(|n| n.to_string_lossy().starts_with('.'))
-        })
-        .filter(|p| p.join("site.json").is_file())
-        .collect();
-    dirs.sort();
-    dirs
+    crate::folders::with_manifest(root, "site.json")
 }
 
 fn load_dir(dir: &Path) -> Result<Site, CatalogError> {

@@ -308,19 +308,10 @@ impl VehicleCatalog {
 /// The package folders under `root`: those with a manifest, neither hidden nor named as a
 /// compiled-in vehicle, sorted.
 fn package_folders(root: &Path) -> Vec<PathBuf> {
-    let Ok(entries) = std::fs::read_dir(root) else {
-        return Vec::new();
-    };
-    let mut dirs: Vec<PathBuf> = entries
-        .filter_map(|e| e.ok().map(|e| e.path()))
-        .filter(|p| {
-            p.file_name().is_some_and(|n| {
-                let n = n.to_string_lossy();
-                !n.starts_with('.') && registry::find(&n).is_none()
-            })
-        })
-        .filter(|p| p.join(MANIFEST_FILE).is_file())
-        .collect();
-    dirs.sort();
+    let mut dirs = crate::folders::with_manifest(root, MANIFEST_FILE);
+    dirs.retain(|p| {
+        p.file_name()
+            .is_some_and(|n| registry::find(&n.to_string_lossy()).is_none())
+    });
     dirs
 }
