@@ -3,8 +3,11 @@ integrator would: `openapi-python-client generate --path openapi/flightrisk.json
 script against a running server (argument: its base URL). Fails on any operation that the
 generated client cannot call or whose answer it cannot parse."""
 
+import io
 import json
+import os
 import sys
+import tarfile
 import time
 from pathlib import Path
 
@@ -12,6 +15,8 @@ from flightrisk_client import Client
 from flightrisk_client.api.assessments import create_assessment
 from flightrisk_client.api.catalog import (
     create_site,
+    create_vehicle,
+    delete_vehicle,
     get_site,
     get_vehicle,
     get_wind_map,
@@ -29,6 +34,7 @@ from flightrisk_client.api.jobs import (
 from flightrisk_client.api.operations import healthz, metrics_text, readyz
 from flightrisk_client.api.sweeps import create_sweep
 from flightrisk_client.models import AssessmentRequest, SiteBuildRequest, SweepRequest
+from flightrisk_client.types import File
 
 root = Path(__file__).resolve().parent.parent
 client = Client(base_url=sys.argv[1], timeout=120)
@@ -55,6 +61,21 @@ vehicles = call("list_vehicles", list_vehicles, 200)
 assert [v.name for v in vehicles] == ["m100"], vehicles
 m100 = call("get_vehicle", get_vehicle, 200, name="m100")
 assert m100.envelope.payload_kg == [0.0, 0.5] and m100.energy_models[0].name == "s-tcn", m100
+
+# An upload of real flights (the shared data's sheet and its first 12 triangle flights): checked
+# in full, then refused by this server, built without `--features train`.
+data = Path(os.environ.get("FLIGHTRISK_DATA_DIR", root.parent / "shared/data")) / "m100-energy"
+sheet = (data / "flight-sheet.csv").read_text().splitlines()[1:]
+triangle = [row.split(",")[0] for row in sheet if row.split(",")[1] == "5"]
+archive = io.BytesIO()
+with tarfile.open(fileobj=archive, mode="w:gz") as tar:
+    tar.add(data / "flight-sheet.csv", arcname="fleet/flight-sheet.csv")
+    for flight in [f for f in triangle if (data / f"flights/{f}.csv").is_file()][:12]:
+        tar.add(data / f"flights/{flight}.csv", arcname=f"fleet/flights/{flight}.csv")
+upload = File(payload=io.BytesIO(archive.getvalue()), mime_type="application/octet-stream")
+refused = call("create_vehicle", create_vehicle, 501, body=upload, name="ci-quad")
+assert "--features train" in refused.detail, refused
+assert "compiled" in call("delete_vehicle", delete_vehicle, 409, name="m100").detail
 
 request = json.loads((root / "examples/uniform-wind.json").read_text())
 request["routes"][0]["runs"] = 20

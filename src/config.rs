@@ -103,6 +103,19 @@ pub struct ServeArgs {
     /// Default 1.
     #[arg(long, env = "FLIGHTRISK_SITE_BUILD_CASES")]
     pub site_build_cases: Option<usize>,
+    /// Largest upload of flights for POST /v1/vehicles (a tar archive, gzip or not), bytes;
+    /// the archive may unpack to eight times as much. Default 67108864 (64 MiB; the Matrice
+    /// 100's 187 flights are 32 MB of CSV, 9 MB gzipped).
+    #[arg(long, env = "FLIGHTRISK_MAX_VEHICLE_UPLOAD_BYTES")]
+    pub max_vehicle_upload_bytes: Option<usize>,
+    /// Vehicle fits (POST /v1/vehicles) this process runs at once, on workers of their own,
+    /// each using every core for minutes; 0: this process neither accepts nor runs them.
+    /// Only a server built with `--features train` fits. Default 1.
+    #[arg(long, env = "FLIGHTRISK_MAX_CONCURRENT_VEHICLE_FITS")]
+    pub max_concurrent_vehicle_fits: Option<usize>,
+    /// Vehicle fits waiting to run, in a queue of their own; more get 429. Default 4.
+    #[arg(long, env = "FLIGHTRISK_MAX_QUEUED_VEHICLE_FITS")]
+    pub max_queued_vehicle_fits: Option<usize>,
     /// Cells per inlet direction a site build may mesh (estimated before it starts; more
     /// gets 422). Default 1000000 (the Helsinki extract at 5 m meshes 264000).
     #[arg(long, env = "FLIGHTRISK_MAX_SITE_CELLS")]
@@ -203,6 +216,9 @@ pub struct ServerConfig {
     pub max_concurrent_site_builds: usize,
     pub site_build_cases: usize,
     pub max_site_cells: usize,
+    pub max_vehicle_upload_bytes: usize,
+    pub max_concurrent_vehicle_fits: usize,
+    pub max_queued_vehicle_fits: usize,
     pub request_timeout_s: f64,
     pub body_timeout_s: f64,
     pub header_read_timeout_s: f64,
@@ -242,6 +258,9 @@ impl Default for ServerConfig {
             max_concurrent_site_builds: 1,
             site_build_cases: 1,
             max_site_cells: 1_000_000,
+            max_vehicle_upload_bytes: 64 << 20,
+            max_concurrent_vehicle_fits: 1,
+            max_queued_vehicle_fits: 4,
             request_timeout_s: 30.0,
             body_timeout_s: 30.0,
             header_read_timeout_s: 30.0,
@@ -384,6 +403,9 @@ impl ServerConfig {
             max_concurrent_site_builds: pick!(max_concurrent_site_builds),
             site_build_cases: pick!(site_build_cases),
             max_site_cells: pick!(max_site_cells),
+            max_vehicle_upload_bytes: pick!(max_vehicle_upload_bytes),
+            max_concurrent_vehicle_fits: pick!(max_concurrent_vehicle_fits),
+            max_queued_vehicle_fits: pick!(max_queued_vehicle_fits),
             request_timeout_s: pick!(request_timeout_s),
             body_timeout_s: pick!(body_timeout_s),
             header_read_timeout_s: pick!(header_read_timeout_s),
@@ -412,6 +434,8 @@ impl ServerConfig {
             ("max_queued_site_builds", self.max_queued_site_builds),
             ("job_workers", self.job_workers),
             ("max_site_cells", self.max_site_cells),
+            ("max_vehicle_upload_bytes", self.max_vehicle_upload_bytes),
+            ("max_queued_vehicle_fits", self.max_queued_vehicle_fits),
             ("site_build_cases", self.site_build_cases),
             ("db_pool_size", self.db_pool_size),
             ("max_connections", self.max_connections),
@@ -655,6 +679,18 @@ mod tests {
                 d.max_concurrent_site_builds.to_string(),
             ),
             ("max-site-cells", d.max_site_cells.to_string()),
+            (
+                "max-vehicle-upload-bytes",
+                d.max_vehicle_upload_bytes.to_string(),
+            ),
+            (
+                "max-concurrent-vehicle-fits",
+                d.max_concurrent_vehicle_fits.to_string(),
+            ),
+            (
+                "max-queued-vehicle-fits",
+                d.max_queued_vehicle_fits.to_string(),
+            ),
             ("request-timeout-s", d.request_timeout_s.to_string()),
             ("body-timeout-s", d.body_timeout_s.to_string()),
             ("header-read-timeout-s", d.header_read_timeout_s.to_string()),

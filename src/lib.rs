@@ -63,4 +63,5 @@ pub mod sweep;
 pub mod telemetry;
 pub mod train;
 pub mod vehicle;
+pub mod vehicle_upload;
 pub mod wind;

@@ -27,7 +27,7 @@ where
                 mime.eq_ignore_ascii_case("application/json")
             });
         if !json {
-            return Err(ApiError::UnsupportedMediaType);
+            return Err(ApiError::UnsupportedMediaType("application/json"));
         }
         let limit = req
             .extensions()

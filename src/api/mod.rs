@@ -125,8 +125,8 @@ pub fn routes() -> utoipa_axum::router::OpenApiRouter<AppState> {
         .routes(routes!(sites::get_site))
         .routes(routes!(sites::get_wind_map))
         .routes(routes!(models::list_models))
-        .routes(routes!(vehicles::list_vehicles))
-        .routes(routes!(vehicles::get_vehicle))
+        .routes(routes!(vehicles::list_vehicles, vehicles::create_vehicle))
+        .routes(routes!(vehicles::get_vehicle, vehicles::delete_vehicle))
         .routes(routes!(ops::healthz))
         .routes(routes!(ops::readyz))
         .routes(routes!(ops::metrics_text))
@@ -306,7 +306,24 @@ pub async fn start(
             "deleted site-build cases of servers that died mid-build"
         );
     }
-    let runner = JobRunner::new(store.clone(), engine.clone(), config.lease_s, site_builds);
+    if let Some(root) = engine.ctx.vehicles.root().map(std::path::Path::to_path_buf) {
+        let age = std::time::Duration::from_secs(config.job_retention_s);
+        let cleaned =
+            tokio::task::spawn_blocking(move || crate::vehicle_upload::clean_stale(&root, age))
+                .await
+                .unwrap_or(0);
+        if cleaned > 0 {
+            tracing::warn!(cleaned, "deleted stale vehicle uploads and working folders");
+        }
+    }
+    let vehicle_fits = crate::jobs::VehicleFits::new(config.max_concurrent_vehicle_fits);
+    let runner = JobRunner::new(
+        store.clone(),
+        engine.clone(),
+        config.lease_s,
+        site_builds,
+        vehicle_fits,
+    );
     let workers = runner.spawn_workers(config.job_workers);
     let leases = runner.spawn_lease_keeper();
     let retention = runner.spawn_retention(config.job_retention_s);

@@ -100,7 +100,8 @@ pub enum ApiError {
     PayloadTooLarge {
         max_bytes: usize,
     },
-    UnsupportedMediaType,
+    /// The body's Content-Type is not this one (what the endpoint takes, in words).
+    UnsupportedMediaType(&'static str),
     NotFound(String),
     MethodNotAllowed,
     /// The resource is not in a state that allows this.
@@ -121,6 +122,8 @@ pub enum ApiError {
     },
     /// Not ready (loading or shutting down).
     Unavailable(String),
+    /// This build of the server lacks the capability (a compile-time feature).
+    NotImplemented(String),
     /// The job store stayed locked by another process past its busy timeout.
     StoreBusy,
     /// The body did not arrive in full (too slow, or the connection broke).
@@ -148,7 +151,8 @@ impl ApiError {
             }
             ApiError::IdempotencyMismatch => StatusCode::UNPROCESSABLE_ENTITY,
             ApiError::PayloadTooLarge { .. } => StatusCode::PAYLOAD_TOO_LARGE,
-            ApiError::UnsupportedMediaType => StatusCode::UNSUPPORTED_MEDIA_TYPE,
+            ApiError::UnsupportedMediaType(_) => StatusCode::UNSUPPORTED_MEDIA_TYPE,
+            ApiError::NotImplemented(_) => StatusCode::NOT_IMPLEMENTED,
             ApiError::NotFound(_) => StatusCode::NOT_FOUND,
             ApiError::MethodNotAllowed => StatusCode::METHOD_NOT_ALLOWED,
             ApiError::Conflict(_) => StatusCode::CONFLICT,
@@ -206,12 +210,15 @@ impl ApiError {
                 format!("the body exceeds {max_bytes} bytes"),
                 vec![],
             ),
-            ApiError::UnsupportedMediaType => (
+            ApiError::UnsupportedMediaType(takes) => (
                 "unsupported-media-type",
                 "unsupported media type",
-                "send Content-Type: application/json".into(),
+                format!("send Content-Type: {takes}"),
                 vec![],
             ),
+            ApiError::NotImplemented(what) => {
+                ("not-implemented", "not implemented", what.clone(), vec![])
+            }
             ApiError::NotFound(what) => ("not-found", "not found", what.clone(), vec![]),
             ApiError::MethodNotAllowed => (
                 "method-not-allowed",

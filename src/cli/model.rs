@@ -213,6 +213,7 @@ pub(super) fn validate(paths: &Paths, args: &ValidateArgs) -> Result<()> {
     use crate::replay::report;
     let opts = report::ValidateOptions {
         data_dir: paths.m100_dir(),
+        data_source: report::M100_FLIGHTS.into(),
         split: read_split(&args.split)?,
         models: args.models.clone(),
         runs: args.runs,
@@ -273,7 +274,8 @@ fn train(paths: &Paths, args: &TrainArgs) -> Result<()> {
                 eprintln!(
                     "{name} epoch {:3}  train loss {:.4}  validation MAPE {:.2} %  lr {:.1e}  {:.1} s",
                     r.epoch, r.train_loss, r.validation_mape_percent, r.learning_rate, r.seconds
-                )
+                );
+                std::ops::ControlFlow::Continue(())
             },
         )?;
     }

@@ -47,6 +47,10 @@ pub struct FitArgs {
     /// Its title in the registry (default: the name).
     #[arg(long)]
     pub title: Option<String>,
+    /// What the flights are (their source and licence), as the replay report and the
+    /// manifest name them (default: "the flights in LOGS").
+    #[arg(long)]
+    pub data_source: Option<String>,
     /// The package folder (default: vehicles/NAME, where `serve` and `assess` find it: a
     /// package is served from a folder of its vehicles folder named as the vehicle).
     #[arg(long)]
@@ -116,12 +120,19 @@ fn fit(args: &FitArgs) -> Result<()> {
     if let Some(path) = &args.split {
         command += &format!(" --split {}", path.display());
     }
+    if let Some(source) = &args.data_source {
+        command += &format!(" --data-source {source:?}");
+    }
     command += &format!(
         " --seed {} --max-epochs {} --runs {} --distribution-runs {} --replay-seed {}",
         args.seed, args.max_epochs, args.runs, args.distribution_runs, args.replay_seed
     );
     let opts = vehicle_fit::FitOptions {
         logs_dir: args.logs.clone(),
+        data_source: args
+            .data_source
+            .clone()
+            .unwrap_or_else(|| format!("the flights in {}", args.logs.display())),
         name: args.name.clone(),
         title: args.title.clone().unwrap_or_else(|| args.name.clone()),
         out_dir: out.clone(),
@@ -136,12 +147,17 @@ fn fit(args: &FitArgs) -> Result<()> {
         replay_seed: args.replay_seed,
         command,
     };
-    let outcome = vehicle_fit::fit(&opts, &mut |step| eprintln!("{step}"), &mut |r| {
-        eprintln!(
-            "s-tcn epoch {:3}  train loss {:.4}  validation MAPE {:.2} %  {:.1} s",
-            r.epoch, r.train_loss, r.validation_mape_percent, r.seconds
-        )
-    })?;
+    let control = &mut vehicle_fit::FitControl {
+        cancel: &std::sync::atomic::AtomicBool::new(false),
+        on_step: &mut |_, step| eprintln!("{step}"),
+        on_epoch: &mut |r| {
+            eprintln!(
+                "s-tcn epoch {:3}  train loss {:.4}  validation MAPE {:.2} %  {:.1} s",
+                r.epoch, r.train_loss, r.validation_mape_percent, r.seconds
+            )
+        },
+    };
+    let outcome = vehicle_fit::fit(&opts, control)?;
     eprintln!(
         "wrote {} ({} flights refused); its replay report: {}; routes name it as \"vehicle\": {{\"name\": \"{}\"}}",
         out.join(vehicle_fit::MANIFEST_FILE).display(),

@@ -11,11 +11,13 @@
 mod engine;
 mod site_build;
 mod sweep;
+mod vehicle_fit;
 mod webhooks;
 
 pub use engine::{CancelOnDrop, Engine, Lane, Progress};
 pub use site_build::SiteBuilds;
 pub use sweep::chunk_ranges;
+pub use vehicle_fit::VehicleFits;
 pub use webhooks::{HttpUrl, RenderWebhook, WebhookSecret, Webhooks};
 
 use crate::assess::dto::AssessmentRequest;
@@ -74,15 +76,17 @@ pub struct JobRunner {
     /// How long a job or chunk stays claimed without renewal, ms.
     lease_ms: i64,
     engine: Engine,
-    /// Wake a general worker, and a site-build worker.
+    /// Wake a general worker, a site-build worker, and a vehicle-fit worker.
     notify: Notify,
     notify_builds: Notify,
+    notify_fits: Notify,
     /// Wake the webhook deliverer.
     notify_webhooks: Notify,
     live: Mutex<HashMap<String, Live>>,
     /// The last [`sweep::PLANS_KEPT`] sweeps' plans, by job id.
     sweep_plans: Mutex<Vec<(String, Arc<sweep::LoadedSweep>)>>,
     site_builds: SiteBuilds,
+    vehicle_fits: VehicleFits,
     stop: watch::Sender<bool>,
 }
 
@@ -94,6 +98,7 @@ impl JobRunner {
         engine: Engine,
         lease_s: f64,
         site_builds: SiteBuilds,
+        vehicle_fits: VehicleFits,
     ) -> Arc<Self> {
         let owner = process_name();
         tracing::info!(%owner, lease_s, "job runner ready");
@@ -104,10 +109,12 @@ impl JobRunner {
             engine,
             notify: Notify::new(),
             notify_builds: Notify::new(),
+            notify_fits: Notify::new(),
             notify_webhooks: Notify::new(),
             live: Mutex::new(HashMap::new()),
             sweep_plans: Mutex::new(Vec::new()),
             site_builds,
+            vehicle_fits,
             stop: watch::channel(false).0,
         })
     }
@@ -117,15 +124,21 @@ impl JobRunner {
         &self.owner
     }
 
-    /// Starts `n` workers for assessments and sweeps, and the site-build workers
-    /// ([`SiteBuilds::max_concurrent`]): a build holds its worker for up to an hour, so builds
-    /// never take the workers that sweeps need, and at most that many run here at once.
+    /// Starts `n` workers for assessments and sweeps, the site-build workers
+    /// ([`SiteBuilds::max_concurrent`]) and the vehicle-fit workers
+    /// ([`VehicleFits::max_concurrent`]): a build or a fit holds its worker for minutes to an
+    /// hour, so they never take the workers that sweeps need, and at most that many of each run
+    /// here at once.
     pub fn spawn_workers(self: &Arc<Self>, n: usize) -> Vec<tokio::task::JoinHandle<()>> {
-        let general = (0..n).map(|i| (i, KindFilter::AllBut(JobKind::SiteBuild)));
-        let builders = (n..n + self.site_builds.max_concurrent)
-            .map(|i| (i, KindFilter::Only(JobKind::SiteBuild)));
+        let general = (0..n).map(|_| KindFilter::Short);
+        let builders =
+            (0..self.site_builds.max_concurrent).map(|_| KindFilter::Only(JobKind::SiteBuild));
+        let fitters =
+            (0..self.vehicle_fits.max_concurrent).map(|_| KindFilter::Only(JobKind::VehicleFit));
         general
             .chain(builders)
+            .chain(fitters)
+            .enumerate()
             .map(|(i, filter)| {
                 let me = self.clone();
                 tokio::spawn(async move { me.worker(i, filter).await })
@@ -137,7 +150,8 @@ impl JobRunner {
     pub fn notify(&self, kind: JobKind) {
         match kind {
             JobKind::SiteBuild => self.notify_builds.notify_one(),
-            _ => self.notify.notify_one(),
+            JobKind::VehicleFit => self.notify_fits.notify_one(),
+            JobKind::Assessment | JobKind::Sweep => self.notify.notify_one(),
         }
     }
 
@@ -175,12 +189,11 @@ impl JobRunner {
 
     async fn worker(self: Arc<Self>, index: usize, filter: KindFilter) {
         let mut stop = self.stop.subscribe();
-        // Site builds have no chunks to help with.
-        let builds = filter == KindFilter::Only(JobKind::SiteBuild);
-        let notify = if builds {
-            &self.notify_builds
-        } else {
-            &self.notify
+        // Site builds and vehicle fits have no chunks to help with.
+        let (notify, long) = match filter.only() {
+            Some(JobKind::SiteBuild) => (&self.notify_builds, true),
+            Some(JobKind::VehicleFit) => (&self.notify_fits, true),
+            _ => (&self.notify, false),
         };
         while !self.stopping() {
             match self
@@ -190,7 +203,7 @@ impl JobRunner {
             {
                 Ok(Some(job)) => self.run(job).await,
                 Ok(None) => {
-                    let helped = if builds {
+                    let helped = if long {
                         Ok(false)
                     } else {
                         self.help_with_a_chunk().await
@@ -222,6 +235,7 @@ impl JobRunner {
             JobKind::Assessment => self.execute_assessment(&job, &live).await,
             JobKind::Sweep => self.execute_sweep(&job, &live).await,
             JobKind::SiteBuild => self.execute_site_build(&job, &live).await,
+            JobKind::VehicleFit => self.execute_vehicle_fit(&job, &live).await,
         };
         record_outcome(
             &job,

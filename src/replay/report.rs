@@ -7,11 +7,17 @@ use crate::sim::RunCount;
 use crate::vehicle::FlightProfile;
 use std::path::{Path, PathBuf};
 
+/// The shipped flights, as the report names them.
+pub const M100_FLIGHTS: &str =
+    "the Matrice 100 data set (Rodrigues et al. 2021, doi:10.1184/R1/12683453, CC BY 4.0)";
+
 /// What `flightrisk validate` reads and writes.
 #[derive(Debug, Clone)]
 pub struct ValidateOptions {
     /// The `m100-energy` folder.
     pub data_dir: PathBuf,
+    /// What the flights are, in the report's words ([`M100_FLIGHTS`] for the shipped data).
+    pub data_source: String,
     pub split: crate::train::split::Split,
     /// Energy model manifests to replay with.
     pub models: Vec<PathBuf>,
@@ -395,7 +401,8 @@ fn rows_table(rows: &[Row]) -> String {
     let mut md = String::from(
         "| model | profile | wind | set | flights | energy bias | energy MAPE | time bias | time MAPE | p05-p95 coverage |\n|---|---|---|---|---|---|---|---|---|---|\n",
     );
-    for r in rows {
+    // A vehicle's own logs have no random-route flights: a set without flights has no row.
+    for r in rows.iter().filter(|r| r.summary.energy.flights > 0) {
         let cov = if r.setting.wind == WindMode::Distribution {
             format!("{:.0} %", r.summary.coverage_percent)
         } else {
@@ -458,8 +465,8 @@ pub fn write_report_on(
     )?;
     writeln!(
         md,
-        "Written by `{command}`. Every flight of the Matrice 100 data set (Rodrigues et al. 2021, \
-doi:10.1184/R1/12683453, CC BY 4.0) is flown again by the engine: its route recovered from its own \
+        "Written by `{command}`. Every flight of {} is flown again by the engine: its route \
+recovered from its own \
 rows (`src/replay/reconstruct.rs`: legs from the nose heading and the anemometer, lengths = \
 commanded ground speed x time between the half-level crossings), its commanded speed, payload \
 and air density, and its wind either calm or estimated from its anemometer against the \
@@ -467,7 +474,7 @@ commanded ground velocity (`src/replay/wind.rs`). The flight profile's constants
 (`{}`) were fitted by `{}` on the training \
 and validation flights only; **test** and **random** rows are held out. Train and validation \
 rows are fits, not validations.\n",
-        opts.profile_file, opts.constants.profile.generated_by
+        opts.data_source, opts.profile_file, opts.constants.profile.generated_by
     )?;
     writeln!(
         md,
@@ -476,13 +483,16 @@ triangle (route 5) flights. Runs per flight: {} (calm, estimated: dynamics noise
 (distribution: the wind estimate and its standard error as the run-to-run distribution, \
 Dryden turbulence on, and each run's energy scaled by the model's fitted prediction error, as \
 the service answers; see *Interval coverage*). Routes and wind estimates: \
-`models/replay-routes.json`.\n",
+`{}`.\n",
         ev.cases.len(),
         replayed().count(),
         replayed().filter(|(c, _)| triangle(c)).count(),
         ev.cases.iter().filter(triangle).count(),
         opts.runs,
-        opts.distribution_runs
+        opts.distribution_runs,
+        Path::new(&opts.profile_file)
+            .with_file_name("replay-routes.json")
+            .display()
     )?;
     writeln!(md, "## Energy and flight time, by set\n")?;
     writeln!(
@@ -499,7 +509,7 @@ the service answers; see *Interval coverage*). Routes and wind estimates: \
         md,
         "| model | set | flights | energy bias | energy MAPE |\n|---|---|---|---|---|"
     )?;
-    for (name, set, e) in &ev.recorded {
+    for (name, set, e) in ev.recorded.iter().filter(|(_, _, e)| e.flights > 0) {
         writeln!(
             md,
             "| {name} | {} | {} | {:+.2} % | {:.2} % |",

@@ -43,16 +43,40 @@ pub enum JobKind {
     /// A site's wind fields computed with OpenFOAM from an operator's buildings
     /// ([`SiteBuildRequest`](crate::site_build::SiteBuildRequest)).
     SiteBuild,
+    /// A vehicle package fitted from uploaded flights
+    /// ([`VehicleFitRequest`](crate::vehicle_upload::VehicleFitRequest)).
+    VehicleFit,
 }
 
-stored_names!(JobKind { Assessment => "assessment", Sweep => "sweep", SiteBuild => "site_build" });
+stored_names!(JobKind {
+    Assessment => "assessment",
+    Sweep => "sweep",
+    SiteBuild => "site_build",
+    VehicleFit => "vehicle_fit",
+});
+
+impl JobKind {
+    /// The kinds that hold a worker for minutes to an hour: each has workers of its own, so
+    /// they never hold up assessments and sweeps.
+    pub const LONG: [Self; 2] = [Self::SiteBuild, Self::VehicleFit];
+
+    /// `'site_build', 'vehicle_fit'`: the long kinds' stored names as an SQL list.
+    pub fn long_sql_list() -> String {
+        Self::LONG
+            .iter()
+            .map(|k| format!("'{}'", k.as_str()))
+            .collect::<Vec<_>>()
+            .join(", ")
+    }
+}
 
 /// Which kinds of job a worker takes.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum KindFilter {
     Any,
     Only(JobKind),
-    AllBut(JobKind),
+    /// Every kind but the [long](JobKind::LONG) ones.
+    Short,
 }
 
 impl KindFilter {
@@ -64,12 +88,9 @@ impl KindFilter {
         }
     }
 
-    /// The kind a claim passes over, if any.
-    pub fn skip(self) -> Option<JobKind> {
-        match self {
-            Self::AllBut(k) => Some(k),
-            _ => None,
-        }
+    /// Whether a claim passes over the long kinds.
+    pub fn short(self) -> bool {
+        self == Self::Short
     }
 }
 

@@ -402,10 +402,11 @@ impl PgStore {
                                  WHERE (status = $2
                                         OR (status = $1 AND lease_until_ms < {NOW_MS}))
                                    AND ($5::text IS NULL OR kind = $5)
-                                   AND ($6::text IS NULL OR kind <> $6)
+                                   AND (NOT $6 OR kind NOT IN ({long}))
                                  ORDER BY created_at_ms, id LIMIT 1
                                  FOR UPDATE SKIP LOCKED)
-                     RETURNING {COLUMNS}"
+                     RETURNING {COLUMNS}",
+                    long = JobKind::long_sql_list()
                 ),
                 &[
                     &JobStatus::Running,
@@ -413,7 +414,7 @@ impl PgStore {
                     &owner,
                     &lease_ms,
                     &filter.only(),
-                    &filter.skip(),
+                    &filter.short(),
                 ],
             )
             .await?;

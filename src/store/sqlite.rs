@@ -269,14 +269,15 @@ impl SqliteStore {
                                  WHERE (status = :accepted
                                         OR (status = :running AND lease_until_ms < :now))
                                    AND (:only IS NULL OR kind = :only)
-                                   AND (:skip IS NULL OR kind <> :skip)
+                                   AND (NOT :short OR kind NOT IN ({long}))
                                  ORDER BY created_at_ms, id LIMIT 1)
-                     RETURNING {COLUMNS}"
+                     RETURNING {COLUMNS}",
+                    long = JobKind::long_sql_list()
                 ),
                 named_params! {
                     ":running": JobStatus::Running, ":accepted": JobStatus::Accepted,
                     ":now": now, ":owner": owner, ":until": now + lease_ms,
-                    ":only": filter.only(), ":skip": filter.skip(),
+                    ":only": filter.only(), ":short": filter.short(),
                 },
                 row_to_job,
             )

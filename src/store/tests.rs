@@ -488,8 +488,8 @@ mod behaviour {
         s.ping().await.unwrap();
     }
 
-    /// General workers pass over site builds to the next job; site-build workers take only
-    /// those.
+    /// General workers pass over site builds and vehicle fits to the next job; site-build
+    /// workers take only builds, fit workers only fits.
     pub async fn claims_take_only_the_kinds_asked_for(db: TestDb) {
         let s = db.open().await;
         s.insert(job("build", JobKind::SiteBuild, "{}"))
@@ -499,7 +499,7 @@ mod behaviour {
         s.insert(job("x-build", JobKind::SiteBuild, "{}"))
             .await
             .unwrap();
-        let general = || s.claim_next_of("w1", LEASE, KindFilter::AllBut(JobKind::SiteBuild));
+        let general = || s.claim_next_of("w1", LEASE, KindFilter::Short);
         let builder = || s.claim_next_of("w2", LEASE, KindFilter::Only(JobKind::SiteBuild));
         assert_eq!(general().await.unwrap().unwrap().id, "sweep");
         assert!(general().await.unwrap().is_none(), "only builds are left");
@@ -517,6 +517,13 @@ mod behaviour {
             s.claim_next("w3", LEASE).await.unwrap().unwrap().id,
             "y-sweep"
         );
+        s.insert(job("fit", JobKind::VehicleFit, "{}"))
+            .await
+            .unwrap();
+        assert!(general().await.unwrap().is_none(), "the fit is not theirs");
+        assert!(builder().await.unwrap().is_none(), "nor the builders'");
+        let fitter = || s.claim_next_of("w4", LEASE, KindFilter::Only(JobKind::VehicleFit));
+        assert_eq!(fitter().await.unwrap().unwrap().id, "fit");
     }
 
     /// Processes starting together on a new database each run the migrations; all of them

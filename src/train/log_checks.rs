@@ -3,6 +3,7 @@
 //! log lacks; each reader (PX4 ULog, the Matrice 100 CSV) checks its own records against it.
 
 use super::data::FlightLog;
+use super::split::Split;
 
 /// Airborne time a log needs to tell anything about a vehicle's power, s.
 pub const MIN_AIRBORNE_S: f64 = 60.0;
@@ -194,6 +195,53 @@ pub fn check_m100(log: &FlightLog) -> Result<(), Refusal> {
         });
     }
     Ok(())
+}
+
+/// Every flight of the split that passes the checks, and the refused ones with their reason.
+pub fn usable_split(
+    logs_dir: &std::path::Path,
+    split: &Split,
+) -> anyhow::Result<(Split, Vec<(String, Refusal)>)> {
+    let mut refused = Vec::new();
+    let mut keep = |ids: &[u32]| -> Vec<u32> {
+        ids.iter()
+            .copied()
+            .filter(|&id| {
+                let file = format!("flights/{id}.csv");
+                // Files are named as in the logs folder: the fit's report goes where the
+                // folder does not (a package served, an upload's job).
+                let verdict = super::data::load_log(logs_dir, id)
+                    .map_err(|e| {
+                        let shown = e.to_string();
+                        let prefix = format!("{}/", logs_dir.display());
+                        Refusal::Unreadable(shown.replace(&prefix, ""))
+                    })
+                    .and_then(|log| check_m100(&log));
+                match verdict {
+                    Ok(()) => true,
+                    Err(why) => {
+                        refused.push((file, why));
+                        false
+                    }
+                }
+            })
+            .collect()
+    };
+    let usable = Split {
+        train: keep(&split.train),
+        validation: keep(&split.validation),
+        test: keep(&split.test),
+        random: keep(&split.random),
+        seed: split.seed,
+    };
+    anyhow::ensure!(
+        !usable.train.is_empty() && !usable.validation.is_empty() && !usable.test.is_empty(),
+        "too few usable flights: {} train, {} validation, {} test (each set needs one)",
+        usable.train.len(),
+        usable.validation.len(),
+        usable.test.len()
+    );
+    Ok((usable, refused))
 }
 
 #[cfg(test)]

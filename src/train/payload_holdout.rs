@@ -62,7 +62,10 @@ pub fn run(
             .collect()
     };
     let (train, validation) = (kept("train"), kept("validation"));
-    let (net, epochs) = train_tcn(cfg, &train, &validation, progress)?;
+    let (net, epochs) = train_tcn(cfg, &train, &validation, &mut |r| {
+        progress(r);
+        std::ops::ControlFlow::Continue(())
+    })?;
     let liu = super::fit_liu_on(&train, crate::vehicle::VehicleParams::default().mass_kg);
     let scaling = MassScaling {
         fitted_airframe_kg: liu.mass_kg,

@@ -128,10 +128,12 @@ pub struct Evaluation {
 }
 
 impl Evaluation {
-    /// Mean metrics per set: {set: {mape, re, energy}}.
+    /// Mean metrics per set: {set: {mape, re, energy}}; a set without flights (a vehicle's own
+    /// logs have no random-route flights) has none.
     pub fn means(&self) -> BTreeMap<String, BTreeMap<String, f64>> {
         self.per_flight
             .iter()
+            .filter(|(_, rows)| !rows.is_empty())
             .map(|(set, rows)| {
                 let n = rows.len() as f64;
                 let mean =
@@ -219,7 +221,7 @@ pub fn train_and_ship_tcn(
     models_dir: &Path,
     split_file: &str,
     generated_by: &str,
-    progress: &mut dyn FnMut(&EpochReport),
+    progress: &mut dyn FnMut(&EpochReport) -> std::ops::ControlFlow<()>,
 ) -> anyhow::Result<Evaluation> {
     let (train, validation) = (sets.get("train"), sets.get("validation"));
     let (net, epochs) = train_tcn(cfg, &train, &validation, progress)?;

@@ -20,6 +20,7 @@ use candle_nn::{AdamW, Optimizer, ParamsAdamW};
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, StandardNormal};
+use std::ops::ControlFlow;
 use std::time::Instant;
 
 /// Training settings; defaults train the paper's s-TCN.
@@ -434,13 +435,14 @@ pub fn mean_mape(net: &Net, flights: &[&Flight]) -> candle_core::Result<f64> {
     Ok(sum / flights.len() as f64)
 }
 
-/// Trains a TCN with early stopping; `progress` receives one report per epoch. Returns the
-/// network restored to its best validation epoch, and the number of epochs run.
+/// Trains a TCN with early stopping; `progress` receives one report per epoch and may end the
+/// training there ([`ControlFlow::Break`]: a cancelled fit). Returns the network restored to
+/// its best validation epoch, and the number of epochs run.
 pub fn train_tcn(
     cfg: &TcnConfig,
     train: &[&Flight],
     validation: &[&Flight],
-    progress: &mut dyn FnMut(&EpochReport),
+    progress: &mut dyn FnMut(&EpochReport) -> ControlFlow<()>,
 ) -> Result<(Net, usize), TrainError> {
     let net = Net::new(cfg, normalisation_of(train))?;
     let warmup = 1 + cfg.dilations.iter().map(|d| 2 * d).sum::<usize>();
@@ -470,7 +472,7 @@ pub fn train_tcn(
         }
         let val = mean_mape(&net, validation)?;
         epochs = epoch;
-        progress(&EpochReport {
+        let go_on = progress(&EpochReport {
             epoch,
             train_loss: loss_sum / batches as f64,
             validation_mape_percent: val,
@@ -491,6 +493,9 @@ pub fn train_tcn(
             if epoch - best_epoch >= cfg.patience {
                 break;
             }
+        }
+        if go_on.is_break() {
+            break;
         }
     }
     restore(&net.vars(), &best_weights)?;
@@ -546,7 +551,11 @@ mod tests {
             ..Default::default()
         };
         let mut reports = Vec::new();
-        let (net, _) = train_tcn(&cfg, &refs[..3], &refs[3..], &mut |r| reports.push(*r)).unwrap();
+        let (net, _) = train_tcn(&cfg, &refs[..3], &refs[3..], &mut |r| {
+            reports.push(*r);
+            ControlFlow::Continue(())
+        })
+        .unwrap();
         assert!(
             reports.last().unwrap().train_loss < 0.5 * reports[0].train_loss,
             "{reports:?}"

@@ -10,14 +10,16 @@
 //! checked first ([`check_m100`]); a refused one is named with its reason and left out of every
 //! set. Nothing is fitted on the test or random-route flights.
 
-use super::log_checks::{Refusal, check_m100};
+use super::log_checks::{Refusal, usable_split};
 use super::pipeline;
 use super::split::Split;
 use super::tcn::{EpochReport, TcnConfig};
 use crate::replay::report::{self, ValidateOptions};
 use crate::replay::run::ReplayConstants;
 use crate::vehicle::registry::VehicleManifest;
+use std::ops::ControlFlow;
 use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicBool, Ordering};
 
 /// The package's files, in `out_dir`.
 pub const PROFILE_FILE: &str = "flight-profile.json";
@@ -32,6 +34,8 @@ pub const ENERGY_MODELS: [(&str, &str); 2] = [("s-tcn", "s-tcn.json"), ("liu2017
 pub struct FitOptions {
     /// The flights, in the Matrice 100 layout.
     pub logs_dir: PathBuf,
+    /// What they are, in the report's and the manifest's words (their source and licence).
+    pub data_source: String,
     pub name: String,
     pub title: String,
     /// The package folder (created; files in it are replaced).
@@ -56,79 +60,68 @@ pub struct FitOutcome {
     pub manifest: VehicleManifest,
 }
 
-/// Every flight of the split that passes the checks, and the refused ones with their reason.
-pub fn usable_split(
-    logs_dir: &Path,
-    split: &Split,
-) -> anyhow::Result<(Split, Vec<(String, Refusal)>)> {
-    let mut refused = Vec::new();
-    let mut keep = |ids: &[u32]| -> Vec<u32> {
-        ids.iter()
-            .copied()
-            .filter(|&id| {
-                let file = format!("flights/{id}.csv");
-                let verdict = super::data::load_log(logs_dir, id)
-                    .map_err(|e| Refusal::Unreadable(e.to_string()))
-                    .and_then(|log| check_m100(&log));
-                match verdict {
-                    Ok(()) => true,
-                    Err(why) => {
-                        refused.push((file, why));
-                        false
-                    }
-                }
-            })
-            .collect()
-    };
-    let usable = Split {
-        train: keep(&split.train),
-        validation: keep(&split.validation),
-        test: keep(&split.test),
-        random: keep(&split.random),
-        seed: split.seed,
-    };
-    anyhow::ensure!(
-        !usable.train.is_empty() && !usable.validation.is_empty() && !usable.test.is_empty(),
-        "too few usable flights in {}: {} train, {} validation, {} test",
-        logs_dir.display(),
-        usable.train.len(),
-        usable.validation.len(),
-        usable.test.len()
-    );
-    Ok((usable, refused))
+/// What a running fit reports, and the flag that stops it.
+pub struct FitControl<'a> {
+    /// Raised: the fit stops at its next step or TCN epoch with [`Cancelled`].
+    pub cancel: &'a AtomicBool,
+    /// Each step with the share of the fit done before it (the TCN's epochs run from 0.1 to
+    /// 0.6), and each refused flight.
+    pub on_step: &'a mut dyn FnMut(f64, &str),
+    pub on_epoch: &'a mut dyn FnMut(&EpochReport),
 }
 
-/// Fits the package and writes it to `opts.out_dir`; `progress` hears of each step.
-pub fn fit(
-    opts: &FitOptions,
-    progress: &mut dyn FnMut(&str),
-    epochs: &mut dyn FnMut(&EpochReport),
-) -> anyhow::Result<FitOutcome> {
+impl FitControl<'_> {
+    fn step(&mut self, done: f64, what: &str) -> Result<(), Cancelled> {
+        if self.cancel.load(Ordering::Relaxed) {
+            return Err(Cancelled);
+        }
+        (self.on_step)(done, what);
+        Ok(())
+    }
+}
+
+/// The fit stopped on its [`FitControl::cancel`] flag; the package folder is incomplete.
+#[derive(Debug, thiserror::Error)]
+#[error("the vehicle fit was cancelled")]
+pub struct Cancelled;
+
+/// Fits the package and writes it to `opts.out_dir`.
+pub fn fit(opts: &FitOptions, control: &mut FitControl) -> anyhow::Result<FitOutcome> {
     crate::vehicle::catalog::check_name(&opts.name).map_err(anyhow::Error::msg)?;
     let out = &opts.out_dir;
     std::fs::create_dir_all(out)?;
     let (split, refused) = usable_split(&opts.logs_dir, &opts.split)?;
     for (file, why) in &refused {
-        progress(&format!("refused {file}: {why}"));
+        control.step(0.0, &format!("refused {file}: {why}"))?;
     }
     write_json(&out.join(SPLIT_FILE), &split)?;
     // The package's files name each other relative to its folder, so that it can be moved,
     // uploaded and served.
     let split_shown = SPLIT_FILE.to_string();
 
-    progress("fitting the flight profile on the training and validation flights");
+    control.step(
+        0.0,
+        "fitting the flight profile on the training and validation flights",
+    )?;
     let cases = crate::replay::validate::load_cases(&opts.logs_dir, &split)?;
     let profile = report::fit_profile(&cases, &opts.command)?;
     write_json(&out.join(PROFILE_FILE), &profile)?;
 
-    progress("fitting the Liu 2017 baseline on the training flights");
+    control.step(
+        0.05,
+        "fitting the Liu 2017 baseline on the training flights",
+    )?;
     let mut liu = super::fit_liu_manifest(&opts.logs_dir, &split)?;
     liu.split_file = split_shown.clone();
     liu.generated_by = opts.command.clone();
     write_json(&out.join(ENERGY_MODELS[1].1), &liu)?;
 
-    progress("training the s-TCN on the training flights, early-stopped on the validation flights");
+    control.step(
+        0.1,
+        "training the s-TCN on the training flights, early-stopped on the validation flights",
+    )?;
     let sets = pipeline::load_sets(&opts.logs_dir, &split)?;
+    let (cancel, on_epoch) = (control.cancel, &mut *control.on_epoch);
     pipeline::train_and_ship_tcn(
         ENERGY_MODELS[0].0,
         &opts.tcn,
@@ -136,11 +129,19 @@ pub fn fit(
         out,
         &split_shown,
         &opts.command,
-        epochs,
+        &mut |r| {
+            on_epoch(r);
+            if cancel.load(Ordering::Relaxed) {
+                ControlFlow::Break(())
+            } else {
+                ControlFlow::Continue(())
+            }
+        },
     )?;
 
     let mut replay = ValidateOptions {
         data_dir: opts.logs_dir.clone(),
+        data_source: opts.data_source.clone(),
         split: split.clone(),
         models: ENERGY_MODELS.iter().map(|(_, f)| out.join(f)).collect(),
         runs: opts.runs,
@@ -156,20 +157,28 @@ pub fn fit(
         profile_file: PROFILE_FILE.into(),
         spread_file: SPREAD_FILE.into(),
     };
-    progress("fitting each model's prediction error on the profile's flights");
+    control.step(
+        0.6,
+        "fitting each model's prediction error on the profile's flights",
+    )?;
     let spread = report::fit_spread(&replay, &cases, &opts.command)?;
     write_json(&out.join(SPREAD_FILE), &spread)?;
     replay.constants.spread = spread;
 
-    progress("replaying every flight with the fitted profile, models and spread");
+    control.step(
+        0.7,
+        "replaying every flight with the fitted profile, models and spread",
+    )?;
     report::write_report_on(&replay, cases, out, &opts.command)?;
     append_refusals(&out.join("VALIDATION.md"), &refused)?;
+    control.step(0.95, "writing the manifest")?;
 
     let manifest = super::vehicle_manifest::build(&super::vehicle_manifest::ManifestSpec {
         name: &opts.name,
         title: &opts.title,
         generated_by: opts.command.clone(),
         flights_dir: &opts.logs_dir,
+        data: &opts.data_source,
         split: &split,
         split_file: &split_shown,
         files_dir: out,
@@ -272,6 +281,7 @@ mod tests {
                 .unwrap();
         let opts = FitOptions {
             logs_dir,
+            data_source: crate::replay::report::M100_FLIGHTS.into(),
             name: "m100-refit".into(),
             title: "Matrice 100, refitted".into(),
             out_dir: out_dir.clone(),
@@ -282,7 +292,12 @@ mod tests {
             replay_seed: 7,
             command: "the vehicle fit test".into(),
         };
-        let outcome = fit(&opts, &mut |_| {}, &mut |_| {}).unwrap();
+        let control = &mut FitControl {
+            cancel: &AtomicBool::new(false),
+            on_step: &mut |_, _| {},
+            on_epoch: &mut |_| {},
+        };
+        let outcome = fit(&opts, control).unwrap();
         let refused: Vec<&str> = outcome.refused.iter().map(|(f, _)| f.as_str()).collect();
         assert_eq!(refused, ["flights/278.csv"]);
         assert!(matches!(outcome.refused[0].1, Refusal::ClockGap { .. }));

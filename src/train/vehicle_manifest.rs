@@ -30,6 +30,7 @@ pub fn m100(
             "flightrisk vehicle manifest --split {split_file} --out vehicles/m100/vehicle.json"
         ),
         flights_dir: m100_dir,
+        data: M100_DATA,
         split,
         split_file,
         files_dir: models_dir,
@@ -50,6 +51,8 @@ pub struct ManifestSpec<'a> {
     pub generated_by: String,
     /// The flights (the Matrice 100 layout: `flights/`, `flight-sheet.csv`).
     pub flights_dir: &'a Path,
+    /// What they are: their source and licence ([`M100_DATA`] for the shipped ones).
+    pub data: &'a str,
     pub split: &'a Split,
     pub split_file: &'a str,
     /// Where the fitted files are read from (`flight-profile.json`, `replay-routes.json`,
@@ -129,7 +132,7 @@ pub fn build(spec: &ManifestSpec) -> Result<VehicleManifest, DataError> {
         title: spec.title.into(),
         generated_by: spec.generated_by.clone(),
         provenance: Provenance {
-            data: M100_DATA.into(),
+            data: spec.data.into(),
             data_sha256,
             split_file: spec.split_file.into(),
             flights: [

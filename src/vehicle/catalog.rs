@@ -53,6 +53,13 @@ impl std::fmt::Debug for Vehicle {
 }
 
 impl Vehicle {
+    /// Whether its package is still in its folder (a compiled-in vehicle always is).
+    fn present(&self) -> bool {
+        self.dir
+            .as_ref()
+            .is_none_or(|d| d.join(MANIFEST_FILE).is_file())
+    }
+
     /// The compiled-in Matrice 100 (the files of `models/`), flying with `model`.
     pub fn m100(model: Arc<dyn EnergyModel>) -> Self {
         Self {
@@ -190,6 +197,17 @@ fn check_envelope(m: &VehicleManifest) -> Result<(), String> {
     Ok(())
 }
 
+/// Why a vehicle was not deleted.
+#[derive(Debug, thiserror::Error)]
+pub enum DeleteError {
+    #[error("compiled into the service: it cannot be deleted")]
+    BuiltIn,
+    #[error("no such vehicle package")]
+    NotFound,
+    #[error("removing its folder: {0}")]
+    Failed(String),
+}
+
 /// The vehicles of a process. Shared behind `Arc` and changed in place like the site catalogue:
 /// a package written into the vehicles folder by another process (a replica on a shared
 /// volume) is loaded on its first request.
@@ -230,8 +248,13 @@ impl VehicleCatalog {
     /// The vehicle of that name; a package folder written since (by another process) is loaded
     /// now. One that does not load is logged and the vehicle stays unknown.
     pub fn get(&self, name: &str) -> Option<Arc<Vehicle>> {
-        if let Some(v) = self.read().get(name) {
-            return Some(v.clone());
+        let known = self.read().get(name).cloned();
+        if let Some(v) = known {
+            if v.present() {
+                return Some(v);
+            }
+            self.forget_vanished();
+            return None;
         }
         let dir = self.package_dir(name)?;
         if !dir.join(MANIFEST_FILE).is_file() {
@@ -274,8 +297,44 @@ impl VehicleCatalog {
         added
     }
 
+    /// Drops the packages whose folder is gone (deleted by another process sharing the
+    /// vehicles folder).
+    fn forget_vanished(&self) {
+        self.write().retain(|name, v| {
+            let present = v.present();
+            if !present {
+                tracing::info!(vehicle = %name, "vehicle package gone from its folder; forgotten");
+            }
+            present
+        });
+    }
+
+    /// Deletes a package: its folder is renamed to a hidden name first (no reader sees half a
+    /// package, and the name is free at once), then removed. Routes validated before keep the
+    /// vehicle they hold.
+    pub fn delete(&self, name: &str) -> Result<(), DeleteError> {
+        if registry::find(name).is_some() {
+            return Err(DeleteError::BuiltIn);
+        }
+        let dir = self
+            .get(name)
+            .and_then(|v| v.dir.clone())
+            .ok_or(DeleteError::NotFound)?;
+        let parent = dir.parent().ok_or(DeleteError::NotFound)?;
+        let doomed = parent.join(format!(".deleting-{name}-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&doomed);
+        std::fs::rename(&dir, &doomed).map_err(|e| match e.kind() {
+            // Deleted meanwhile (by another request or replica).
+            std::io::ErrorKind::NotFound => DeleteError::NotFound,
+            _ => DeleteError::Failed(e.to_string()),
+        })?;
+        self.write().remove(name);
+        std::fs::remove_dir_all(&doomed).map_err(|e| DeleteError::Failed(e.to_string()))
+    }
+
     /// Every vehicle loaded, the compiled-in ones first, then by name.
     pub fn all(&self) -> Vec<Arc<Vehicle>> {
+        self.forget_vanished();
         let mut all: Vec<Arc<Vehicle>> = self.read().values().cloned().collect();
         all.sort_by_key(|v| (v.dir.is_some(), v.name().to_string()));
         all
@@ -284,6 +343,11 @@ impl VehicleCatalog {
     /// Names, as [`Self::all`] orders them.
     pub fn names(&self) -> Vec<String> {
         self.all().iter().map(|v| v.name().to_string()).collect()
+    }
+
+    /// The vehicles folder, if this catalogue has one.
+    pub fn root(&self) -> Option<&Path> {
+        self.vehicles_dir.as_deref()
     }
 
     /// Where the package of that name is, or would be written; none without a vehicles folder,

@@ -1974,7 +1974,7 @@ async fn every_documented_operation_is_routed() {
             operations += 1;
         }
     }
-    assert_eq!(operations, 17);
+    assert_eq!(operations, 19);
     let unknown = app.get("/v1/no-such-resource").await;
     assert_eq!(unknown.status(), StatusCode::NOT_FOUND);
     app.stop().await;

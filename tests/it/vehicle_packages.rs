@@ -283,3 +283,235 @@ async fn routes_naming_a_package_fly_its_defaults_envelope_and_model() {
     server.stop().await.unwrap();
     std::fs::remove_dir_all(&root).unwrap();
 }
+
+/// A gzip-compressed tar archive of `files` (path, bytes), as `tar czf` writes one.
+fn tar_gz(files: &[(String, Vec<u8>)]) -> Vec<u8> {
+    let gz = flate2::write::GzEncoder::new(Vec::new(), flate2::Compression::fast());
+    let mut b = tar::Builder::new(gz);
+    for (path, bytes) in files {
+        let mut h = tar::Header::new_gnu();
+        h.set_size(bytes.len() as u64);
+        h.set_mode(0o644);
+        b.append_data(&mut h, path, bytes.as_slice()).unwrap();
+    }
+    b.into_inner().unwrap().finish().unwrap()
+}
+
+/// The flight sheet and the first `n` route-5 flights of the shared data, in a folder.
+fn flights_archive(data: &Path, n: usize) -> Vec<u8> {
+    let m100 = data.join("m100-energy");
+    let sheet = std::fs::read_to_string(m100.join("flight-sheet.csv")).unwrap();
+    let ids: Vec<String> = sheet
+        .lines()
+        .skip(1)
+        .filter_map(|l| {
+            let mut cols = l.split(',');
+            let (id, route) = (cols.next()?, cols.next()?);
+            (route == "5" && m100.join(format!("flights/{id}.csv")).is_file())
+                .then(|| id.to_string())
+        })
+        .take(n)
+        .collect();
+    let mut files = vec![("fleet/flight-sheet.csv".to_string(), sheet.into_bytes())];
+    for id in ids {
+        let bytes = std::fs::read(m100.join(format!("flights/{id}.csv"))).unwrap();
+        files.push((format!("fleet/flights/{id}.csv"), bytes));
+    }
+    tar_gz(&files)
+}
+
+/// `POST /v1/vehicles` checks everything before a fit becomes a job, each refusal a problem
+/// naming what is wrong: the name, the media type, the size, the archive, its flights; a
+/// fittable upload is then refused by a server that cannot fit (built without `--features
+/// train`: 501), and its unpacked flights do not stay. `DELETE /v1/vehicles/{name}` removes a
+/// package (and another replica sharing the folder forgets it), never a compiled-in vehicle.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn uploads_are_checked_at_the_edge_and_packages_deleted() {
+    let root = temp("upload");
+    package_of_the_m100(&root, "heavy", |_| {});
+    let config = ServerConfig {
+        bind: "127.0.0.1:0".parse().unwrap(),
+        db: flightrisk::store::StoreLocation::Sqlite(root.join("jobs.sqlite")),
+        threads: Some(2),
+        max_vehicle_upload_bytes: 4 << 20,
+        // A training build would fit; this test is about the edge.
+        max_concurrent_vehicle_fits: 0,
+        ..Default::default()
+    };
+    let (mut ctx, manifest) = common::shipped_context(&config, SiteCatalog::default());
+    ctx.vehicles = Arc::new(VehicleCatalog::load(&root, ctx.model.clone()).unwrap());
+    let replica = VehicleCatalog::load(&root, ctx.model.clone()).unwrap();
+    let server = flightrisk::api::start(config, ctx, manifest).await.unwrap();
+    let base = format!("http://{}", server.addr);
+    let client = reqwest::Client::new();
+    let post = |query: &str, media: &str, body: Vec<u8>| {
+        client
+            .post(format!("{base}/v1/vehicles{query}"))
+            .header("content-type", media)
+            .body(body)
+            .send()
+    };
+    let problem = |resp: reqwest::Response, status: StatusCode| async move {
+        assert_eq!(resp.status(), status);
+        assert_eq!(resp.headers()["content-type"], "application/problem+json");
+        resp.json::<Value>().await.unwrap()
+    };
+    let tiny = tar_gz(&[("flight-sheet.csv".into(), b"Flight #\n".to_vec())]);
+    let gz = "application/gzip";
+
+    let p = problem(
+        post("?name=Quad!", gz, tiny.clone()).await.unwrap(),
+        StatusCode::UNPROCESSABLE_ENTITY,
+    )
+    .await;
+    assert_eq!(p["errors"][0]["field"], "name", "{p}");
+    let detail = |p: &Value| p["errors"][0]["detail"].as_str().unwrap().to_string();
+    let p = problem(
+        post("?name=m100", gz, tiny.clone()).await.unwrap(),
+        StatusCode::UNPROCESSABLE_ENTITY,
+    )
+    .await;
+    assert!(detail(&p).contains("compiled in"), "{p}");
+    let p = problem(
+        post("?name=heavy", gz, tiny.clone()).await.unwrap(),
+        StatusCode::UNPROCESSABLE_ENTITY,
+    )
+    .await;
+    assert!(detail(&p).contains("exists"), "{p}");
+    let p = problem(
+        post("", gz, tiny.clone()).await.unwrap(),
+        StatusCode::BAD_REQUEST,
+    )
+    .await;
+    assert_eq!(p["errors"][0]["field"], "name", "{p}");
+    let p = problem(
+        post("?name=quad&title=%07", gz, tiny.clone())
+            .await
+            .unwrap(),
+        StatusCode::UNPROCESSABLE_ENTITY,
+    )
+    .await;
+    assert_eq!(p["errors"][0]["field"], "title", "{p}");
+    let p = problem(
+        post("?name=quad", "application/json", tiny.clone())
+            .await
+            .unwrap(),
+        StatusCode::UNSUPPORTED_MEDIA_TYPE,
+    )
+    .await;
+    assert!(
+        p["detail"].as_str().unwrap().contains("application/x-tar"),
+        "{p}"
+    );
+    problem(
+        post("?name=quad", gz, vec![7; 5 << 20]).await.unwrap(),
+        StatusCode::PAYLOAD_TOO_LARGE,
+    )
+    .await;
+    let p = problem(
+        post("?name=quad", "application/x-tar", b"not a tar".repeat(100))
+            .await
+            .unwrap(),
+        StatusCode::UNPROCESSABLE_ENTITY,
+    )
+    .await;
+    assert_eq!(p["errors"][0]["field"], "body", "{p}");
+    let p = problem(
+        post("?name=quad", gz, tiny).await.unwrap(),
+        StatusCode::UNPROCESSABLE_ENTITY,
+    )
+    .await;
+    assert_eq!(
+        p["errors"][0]["detail"], "no flights (flights/<id>.csv)",
+        "{p}"
+    );
+
+    if let Some(data) = common::data_dir() {
+        let resp = post(
+            "?name=quad&title=My%20quad",
+            "application/gzip; charset=binary",
+            flights_archive(&data, 12),
+        )
+        .await
+        .unwrap();
+        let (status, why) = if cfg!(feature = "train") {
+            (
+                StatusCode::SERVICE_UNAVAILABLE,
+                "max_concurrent_vehicle_fits",
+            )
+        } else {
+            (StatusCode::NOT_IMPLEMENTED, "--features train")
+        };
+        let p = problem(resp, status).await;
+        assert!(p["detail"].as_str().unwrap().contains(why), "{p}");
+        let left: Vec<_> = std::fs::read_dir(root.join(".uploads")).unwrap().collect();
+        assert!(left.is_empty(), "the refused upload stayed: {left:?}");
+    }
+
+    let delete = |name: &str| client.delete(format!("{base}/v1/vehicles/{name}")).send();
+    problem(delete("m100").await.unwrap(), StatusCode::CONFLICT).await;
+    problem(delete("nope").await.unwrap(), StatusCode::NOT_FOUND).await;
+    assert!(replica.get("heavy").is_some());
+    assert_eq!(
+        delete("heavy").await.unwrap().status(),
+        StatusCode::NO_CONTENT
+    );
+    problem(
+        client
+            .get(format!("{base}/v1/vehicles/heavy"))
+            .send()
+            .await
+            .unwrap(),
+        StatusCode::NOT_FOUND,
+    )
+    .await;
+    problem(delete("heavy").await.unwrap(), StatusCode::NOT_FOUND).await;
+    assert!(!root.join("heavy").exists());
+    assert!(
+        replica.get("heavy").is_none(),
+        "the other replica forgets it"
+    );
+    assert_eq!(replica.names(), ["m100"]);
+    server.stop().await.unwrap();
+    std::fs::remove_dir_all(&root).unwrap();
+}
+
+/// A fitted package moves in with one rename and is served at once; a second of the same name
+/// is refused, the first untouched.
+#[test]
+fn a_fitted_package_is_installed_once() {
+    use flightrisk::vehicle_upload::{InstallError, install, staging_dir};
+    let root = temp("install");
+    let catalog = VehicleCatalog::load(&root, liu()).unwrap();
+    let staging = staging_dir(&catalog, "quad").unwrap();
+    assert!(
+        staging
+            .file_name()
+            .unwrap()
+            .to_string_lossy()
+            .starts_with(".fitting-quad-")
+    );
+    package_of_the_m100(
+        staging.parent().unwrap(),
+        staging.file_name().unwrap().to_str().unwrap(),
+        |m| {
+            m["name"] = json!("quad");
+        },
+    );
+    let v = install(&staging, &catalog, "quad").unwrap();
+    assert_eq!(v.dir.as_deref(), Some(root.join("quad").as_path()));
+    assert!(!staging.exists() && catalog.get("quad").is_some());
+    package_of_the_m100(
+        staging.parent().unwrap(),
+        staging.file_name().unwrap().to_str().unwrap(),
+        |m| {
+            m["name"] = json!("quad");
+            m["title"] = json!("the second");
+        },
+    );
+    assert!(
+        matches!(install(&staging, &catalog, "quad"), Err(InstallError::Exists(n)) if n == "quad")
+    );
+    assert_ne!(catalog.get("quad").unwrap().manifest.title, "the second");
+    std::fs::remove_dir_all(&root).unwrap();
+}

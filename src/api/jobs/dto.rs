@@ -196,7 +196,8 @@ pub struct JobList {
 
 // The wire form of the store's `JobKind`.
 /// What a job computes: an assessment (`POST /v1/assessment-jobs`), a coverage sweep
-/// (`POST /v1/sweeps`) or a site's wind fields (`POST /v1/sites`).
+/// (`POST /v1/sweeps`), a site's wind fields (`POST /v1/sites`) or a vehicle package fitted
+/// from uploaded flights (`POST /v1/vehicles`).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, ToSchema)]
 #[serde(rename_all = "snake_case")]
 #[schema(as = JobKind)]
@@ -204,6 +205,7 @@ pub enum JobKindDto {
     Assessment,
     Sweep,
     SiteBuild,
+    VehicleFit,
 }
 
 impl From<JobKind> for JobKindDto {
@@ -212,6 +214,7 @@ impl From<JobKind> for JobKindDto {
             JobKind::Assessment => Self::Assessment,
             JobKind::Sweep => Self::Sweep,
             JobKind::SiteBuild => Self::SiteBuild,
+            JobKind::VehicleFit => Self::VehicleFit,
         }
     }
 }
@@ -222,6 +225,7 @@ impl From<JobKindDto> for JobKind {
             JobKindDto::Assessment => Self::Assessment,
             JobKindDto::Sweep => Self::Sweep,
             JobKindDto::SiteBuild => Self::SiteBuild,
+            JobKindDto::VehicleFit => Self::VehicleFit,
         }
     }
 }
@@ -276,13 +280,15 @@ pub(super) fn stored_status(
 }
 
 /// The body of a successful job: what `POST /v1/assessments` returns for an assessment job,
-/// the sweep's result for a sweep, the built site's figures for a site build.
+/// the sweep's result for a sweep, the built site's figures for a site build, the fitted
+/// vehicle's for a vehicle fit.
 #[derive(Debug, Clone, Serialize, Deserialize, ToSchema)]
 #[serde(untagged)]
 pub enum JobResult {
     Assessment(AssessmentResponse),
     Sweep(crate::sweep::SweepResult),
     SiteBuild(crate::site_build::SiteBuildResult),
+    VehicleFit(crate::vehicle_upload::VehicleFitResult),
 }
 
 /// A PNG image (schema only: the body is the bytes).

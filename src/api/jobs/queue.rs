@@ -44,6 +44,7 @@ pub(in crate::api) async fn enqueue<T: Serialize>(
     let id = uuid::Uuid::new_v4().simple().to_string();
     let max_queued = match kind {
         JobKind::SiteBuild => state.config.max_queued_site_builds,
+        JobKind::VehicleFit => state.config.max_queued_vehicle_fits,
         JobKind::Assessment | JobKind::Sweep => state.config.max_queued_jobs,
     };
     let outcome = state
