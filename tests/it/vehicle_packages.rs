@@ -333,7 +333,9 @@ async fn uploads_are_checked_at_the_edge_and_packages_deleted() {
         bind: "127.0.0.1:0".parse().unwrap(),
         db: flightrisk::store::StoreLocation::Sqlite(root.join("jobs.sqlite")),
         threads: Some(2),
-        max_vehicle_upload_bytes: 4 << 20,
+        // Small, so that the oversized body below is only a little over: a client still
+        // writing megabytes when the 413 comes meets a closed connection instead.
+        max_vehicle_upload_bytes: 1 << 20,
         // A training build would fit; this test is about the edge.
         max_concurrent_vehicle_fits: 0,
         ..Default::default()
@@ -404,7 +406,7 @@ async fn uploads_are_checked_at_the_edge_and_packages_deleted() {
         "{p}"
     );
     problem(
-        post("?name=quad", gz, vec![7; 5 << 20]).await.unwrap(),
+        post("?name=quad", gz, vec![7; (1 << 20) + (32 << 10)]).await.unwrap(),
         StatusCode::PAYLOAD_TOO_LARGE,
     )
     .await;
@@ -430,7 +432,7 @@ async fn uploads_are_checked_at_the_edge_and_packages_deleted() {
         let resp = post(
             "?name=quad&title=My%20quad",
             "application/gzip; charset=binary",
-            flights_archive(&data, 12),
+            flights_archive(&data, 5),
         )
         .await
         .unwrap();
