@@ -406,7 +406,9 @@ async fn uploads_are_checked_at_the_edge_and_packages_deleted() {
         "{p}"
     );
     problem(
-        post("?name=quad", gz, vec![7; (1 << 20) + (32 << 10)]).await.unwrap(),
+        post("?name=quad", gz, vec![7; (1 << 20) + (32 << 10)])
+            .await
+            .unwrap(),
         StatusCode::PAYLOAD_TOO_LARGE,
     )
     .await;
