@@ -302,6 +302,7 @@ const ARCHIVE_TYPES: &str = "application/octet-stream, application/x-tar or appl
         Unauthorized,
         (status = 408, description = "The body did not arrive in full within `body_timeout_s`", body = Problem, content_type = "application/problem+json"),
         (status = 413, description = "The archive is larger than `max_vehicle_upload_bytes`", body = Problem, content_type = "application/problem+json"),
+        (status = 414, description = "The URI (its query) is longer than `max_uri_bytes`", body = Problem, content_type = "application/problem+json"),
         (status = 415, description = "Content-Type is none of application/octet-stream, application/x-tar and application/gzip", body = Problem, content_type = "application/problem+json"),
         (status = 422, description = "A name that is invalid or in use, an archive that is not one or holds no usable flights, or Idempotency-Key reused with another body", body = Problem, content_type = "application/problem+json"),
         (status = 429, description = "Queue full; retry after `Retry-After`", body = Problem, content_type = "application/problem+json"),
