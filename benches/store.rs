@@ -60,6 +60,7 @@ async fn jobs_per_s(store: &JobStore, workers: usize, jobs: usize, tag: &str) ->
                         kind: JobKind::Assessment,
                         request: "{}".into(),
                         idempotency_key: Some(format!("{tag}-{w}-{i}")),
+                        tenant: None,
                         max_waiting: 1_000_000,
                         chunks: Vec::new(),
                         callback_url: None,

@@ -31,11 +31,14 @@ pub struct ServeArgs {
     /// statement before the operation fails (503 to a client). Default 5.
     #[arg(long, env = "FLIGHTRISK_DB_TIMEOUT_S")]
     pub db_timeout_s: Option<f64>,
-    /// Comma-separated bearer API keys (a list in the file). Without keys the server listens
-    /// on loopback only.
+    /// Comma-separated bearer API keys (a list in the file), each `KEY`, `KEY TENANT` or
+    /// `KEY TENANT admin`: a key sees its tenant's jobs only (a key without a tenant is a
+    /// tenant of its own), an admin key every job. Without keys the server listens on
+    /// loopback only and every caller sees every job.
     #[arg(long, env = "FLIGHTRISK_API_KEYS", hide_env_values = true, value_parser = List::parse)]
     pub api_keys: Option<List>,
-    /// File with one API key per line (# comments allowed), added to `--api-keys`.
+    /// File with one API key per line, `KEY [TENANT [admin]]` as in `--api-keys` (# comments
+    /// allowed), added to `--api-keys`.
     #[arg(long, env = "FLIGHTRISK_API_KEYS_FILE")]
     pub api_keys_file: Option<PathBuf>,
     /// Comma-separated origins allowed by CORS, `*` for any (a list in the file). Default:
@@ -313,6 +316,61 @@ fn read_keys_file(path: &Path) -> Result<Vec<String>, ConfigError> {
         .collect())
 }
 
+/// One API key as configured: `KEY`, `KEY TENANT` or `KEY TENANT admin` (an item of
+/// `--api-keys`, a line of the keys file).
+#[derive(Debug, Clone, PartialEq)]
+pub struct ApiKeyEntry {
+    pub key: String,
+    /// Whose jobs it makes and sees: as given, else `key-` and 12 hex digits of the key's
+    /// SHA-256 (the same at every start, so a key keeps its jobs).
+    pub tenant: String,
+    /// Sees every tenant's jobs.
+    pub admin: bool,
+}
+
+impl ApiKeyEntry {
+    /// The entry's parts; the reason (never echoing the key) when it is not one.
+    pub fn parse(entry: &str) -> Result<Self, String> {
+        let mut words = entry.split_whitespace();
+        let key = words.next().ok_or("an empty entry")?;
+        let tenant = words.next();
+        let admin = match words.next() {
+            None => false,
+            Some("admin") => true,
+            Some(_) => return Err("an entry is KEY, KEY TENANT or KEY TENANT admin".into()),
+        };
+        if words.next().is_some() {
+            return Err("an entry is KEY, KEY TENANT or KEY TENANT admin".into());
+        }
+        let tenant = match tenant {
+            Some(t) if is_tenant_name(t) => t.to_string(),
+            Some(t) => {
+                return Err(format!(
+                    "tenant '{}' must be 1 to 64 of a-z, 0-9, '-' and '_'",
+                    t.chars().take(64).collect::<String>().escape_debug()
+                ));
+            }
+            None => {
+                use sha2::Digest;
+                let digest = sha2::Sha256::digest(key.as_bytes());
+                let hex: String = digest.iter().take(6).map(|b| format!("{b:02x}")).collect();
+                format!("key-{hex}")
+            }
+        };
+        Ok(Self {
+            key: key.to_string(),
+            tenant,
+            admin,
+        })
+    }
+}
+
+fn is_tenant_name(t: &str) -> bool {
+    (1..=64).contains(&t.len())
+        && t.bytes()
+            .all(|b| b.is_ascii_lowercase() || b.is_ascii_digit() || b == b'-' || b == b'_')
+}
+
 /// The webhook settings from the allow-list and the secret's file.
 fn webhooks(
     allow: Option<List>,
@@ -422,6 +480,21 @@ impl ServerConfig {
     }
 
     fn validate(&self) -> Result<(), ConfigError> {
+        let mut seen = std::collections::HashMap::new();
+        for (i, entry) in self.api_keys.iter().enumerate() {
+            let parsed = ApiKeyEntry::parse(entry).map_err(|detail| ConfigError::Invalid {
+                field: "api_keys",
+                detail: format!("key {}: {detail}", i + 1),
+            })?;
+            if let Some(tenant) = seen.insert(parsed.key.clone(), parsed.tenant.clone())
+                && tenant != parsed.tenant
+            {
+                return Err(ConfigError::Invalid {
+                    field: "api_keys",
+                    detail: format!("key {} is given twice, with two tenants", i + 1),
+                });
+            }
+        }
         let positive = [
             ("max_body_bytes", self.max_body_bytes),
             ("max_routes", self.max_routes),
@@ -569,6 +642,58 @@ mod tests {
         let e = ServerConfig::resolve(&args).unwrap_err().to_string();
         assert!(e.contains("max_rutes"), "{e}");
         std::fs::remove_dir_all(&dir).unwrap();
+    }
+
+    /// Keys name their tenant and may be admins; a key alone is a tenant of its own, the same
+    /// at every start; a line that is none of the forms, a tenant name that is not one, or a
+    /// key given twice with two tenants stops the start, naming the key by its position only.
+    #[test]
+    fn api_keys_name_their_tenant() {
+        let e = ApiKeyEntry::parse("s3cret acme admin").unwrap();
+        assert_eq!(
+            (e.key.as_str(), e.tenant.as_str(), e.admin),
+            ("s3cret", "acme", true)
+        );
+        let e = ApiKeyEntry::parse("  s3cret\tacme ").unwrap();
+        assert_eq!((e.tenant.as_str(), e.admin), ("acme", false));
+        let lone = ApiKeyEntry::parse("s3cret").unwrap();
+        assert_eq!(lone.tenant, ApiKeyEntry::parse("s3cret").unwrap().tenant);
+        assert!(
+            lone.tenant.starts_with("key-") && lone.tenant.len() == 16,
+            "{}",
+            lone.tenant
+        );
+        assert_ne!(lone.tenant, ApiKeyEntry::parse("other").unwrap().tenant);
+        for bad in [
+            "",
+            "Zq9 Acme",
+            "Zq9 acme root",
+            "Zq9 acme admin extra",
+            "Zq9 a/b",
+        ] {
+            let why = ApiKeyEntry::parse(bad).unwrap_err();
+            assert!(!why.contains("Zq9"), "the key shown: {why}");
+        }
+        let config = |keys: &[&str]| ServerConfig {
+            api_keys: keys.iter().map(|k| k.to_string()).collect(),
+            ..Default::default()
+        };
+        let e = config(&["s3cret acme", "t0p BAD"])
+            .validate()
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("key 2") && !e.contains("t0p"), "{e}");
+        let e = config(&["s3cret acme", "s3cret bolt"])
+            .validate()
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("key 2 is given twice") && !e.contains("s3cret"),
+            "{e}"
+        );
+        config(&["s3cret acme", "s3cret acme", "other"])
+            .validate()
+            .unwrap();
     }
 
     /// Lists read the same from a flag, a TOML list and a TOML string.

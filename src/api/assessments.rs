@@ -153,6 +153,7 @@ pub async fn create_assessment(
 pub async fn create_assessment_job(
     State(state): State<AppState>,
     headers: HeaderMap,
+    axum::Extension(caller): axum::Extension<super::auth::Caller>,
     ApiJson(req): ApiJson<AssessmentRequest>,
 ) -> Result<Response, ApiError> {
     let (req, valid) = super::off_runtime(&state, req, validate_request).await?;
@@ -171,6 +172,7 @@ pub async fn create_assessment_job(
     enqueue(
         &state,
         &headers,
+        &caller,
         JobKind::Assessment,
         &req,
         callback.as_deref(),

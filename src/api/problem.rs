@@ -111,6 +111,8 @@ pub enum ApiError {
     /// An idempotency key reused with a different body.
     IdempotencyMismatch,
     Unauthorized,
+    /// A valid key that may not do this (only an admin key may).
+    Forbidden(String),
     /// Saturated: retry after the given seconds.
     TooManyRequests {
         retry_after_s: u64,
@@ -158,6 +160,7 @@ impl ApiError {
             ApiError::Conflict(_) => StatusCode::CONFLICT,
             ApiError::NotAcceptable(_) => StatusCode::NOT_ACCEPTABLE,
             ApiError::Unauthorized => StatusCode::UNAUTHORIZED,
+            ApiError::Forbidden(_) => StatusCode::FORBIDDEN,
             ApiError::TooManyRequests { .. } => StatusCode::TOO_MANY_REQUESTS,
             ApiError::Timeout { .. }
             | ApiError::Unavailable(_)
@@ -245,6 +248,7 @@ impl ApiError {
                 "send Authorization: Bearer <api key>".into(),
                 vec![],
             ),
+            ApiError::Forbidden(what) => ("forbidden", "forbidden", what.clone(), vec![]),
             ApiError::TooManyRequests { detail, .. } => (
                 "too-many-requests",
                 "too many requests",

@@ -376,6 +376,7 @@ async fn site_check_permit(
 pub async fn create_site(
     State(state): State<AppState>,
     headers: HeaderMap,
+    axum::Extension(caller): axum::Extension<super::auth::Caller>,
     ApiJson(req): ApiJson<SiteBuildRequest>,
 ) -> Result<Response, ApiError> {
     let max_cells = state.config.max_site_cells;
@@ -423,6 +424,7 @@ pub async fn create_site(
     enqueue(
         &state,
         &headers,
+        &caller,
         JobKind::SiteBuild,
         &req,
         callback,

@@ -40,6 +40,7 @@ use axum::response::Response;
 pub async fn create_sweep(
     State(state): State<AppState>,
     headers: HeaderMap,
+    axum::Extension(caller): axum::Extension<super::auth::Caller>,
     ApiJson(req): ApiJson<SweepRequest>,
 ) -> Result<Response, ApiError> {
     let (req, plan) = super::off_runtime(&state, req, |r, ctx| r.plan(ctx)).await?;
@@ -58,6 +59,7 @@ pub async fn create_sweep(
     enqueue(
         &state,
         &headers,
+        &caller,
         JobKind::Sweep,
         &req,
         callback,

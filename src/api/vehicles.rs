@@ -314,6 +314,7 @@ const ARCHIVE_TYPES: &str = "application/octet-stream, application/x-tar or appl
 pub async fn create_vehicle(
     State(state): State<AppState>,
     headers: HeaderMap,
+    axum::Extension(caller): axum::Extension<super::auth::Caller>,
     query: Result<Query<VehicleFitParams>, QueryRejection>,
     body: axum::body::Body,
 ) -> Result<Response, ApiError> {
@@ -384,6 +385,7 @@ pub async fn create_vehicle(
     enqueue(
         &state,
         &headers,
+        &caller,
         JobKind::VehicleFit,
         &req,
         callback.as_deref(),
@@ -437,6 +439,7 @@ fn is_archive(headers: &HeaderMap) -> bool {
 /// Deletes a vehicle package fitted or installed here: its folder leaves the vehicles folder
 /// (replicas sharing it forget the vehicle on their next request for it) and its name is free.
 /// Assessments already accepted keep flying it. Compiled-in vehicles cannot be deleted (409).
+/// The catalogue is every tenant's: with API keys configured, only an admin key deletes (403).
 #[utoipa::path(
     delete,
     path = "/v1/vehicles/{name}",
@@ -445,6 +448,7 @@ fn is_archive(headers: &HeaderMap) -> bool {
     responses(
         (status = 204, description = "Deleted"),
         Unauthorized,
+        (status = 403, description = "Not an admin key (the catalogue is every tenant's)", body = Problem, content_type = "application/problem+json"),
         (status = 404, body = Problem, content_type = "application/problem+json"),
         (status = 409, description = "A compiled-in vehicle", body = Problem, content_type = "application/problem+json"),
     ),
@@ -452,8 +456,14 @@ fn is_archive(headers: &HeaderMap) -> bool {
 )]
 pub async fn delete_vehicle(
     State(state): State<AppState>,
+    axum::Extension(caller): axum::Extension<super::auth::Caller>,
     name: Result<Path<String>, PathRejection>,
 ) -> Result<StatusCode, ApiError> {
+    if !caller.is_admin() {
+        return Err(ApiError::Forbidden(
+            "only an admin key deletes a vehicle: the catalogue is every tenant's".into(),
+        ));
+    }
     let Path(name) = name.map_err(|e| ApiError::MalformedBody {
         field: "name".into(),
         detail: e.body_text(),

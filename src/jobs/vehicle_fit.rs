@@ -245,6 +245,7 @@ mod tests {
                 kind: JobKind::VehicleFit,
                 request: serde_json::to_string(&req).unwrap(),
                 idempotency_key: None,
+                tenant: None,
                 max_waiting: 4,
                 chunks: Vec::new(),
                 callback_url: None,

@@ -19,7 +19,7 @@ pub mod sqlite;
 
 pub use model::{
     CallbackAttempt, CallbackRecord, CallbackStatus, ChunkClaim, ChunkProgress, ChunkStatus,
-    Insert, JobKind, JobRecord, JobStatus, KindFilter,
+    Insert, JobFilter, JobKind, JobRecord, JobStatus, KindFilter, scoped_idempotency_key,
 };
 pub use postgres::{PgStore, PoolSettings};
 pub use sqlite::SqliteStore;
@@ -88,7 +88,10 @@ pub struct NewJob {
     pub kind: JobKind,
     /// The request body, JSON.
     pub request: String,
+    /// Scoped to `tenant`: another tenant's equal key is another key.
     pub idempotency_key: Option<String>,
+    /// Whose it is (the API key's tenant); none on a server without keys.
+    pub tenant: Option<String>,
     /// Refused ([`Insert::QueueFull`]) when this many jobs of its kind already wait.
     pub max_waiting: usize,
     /// The items of each chunk, if the job is split (a sweep's goals).
@@ -229,15 +232,16 @@ impl JobStore {
         on_backend!(self, |s| s.get(&id))
     }
 
-    /// Jobs newest first, a page of `limit` from `offset`, with the total count.
+    /// Jobs newest first, a page of `limit` from `offset`, with the total count; those of
+    /// `filter`'s kind, state and tenant where given.
     pub async fn list(
         &self,
-        kind: Option<JobKind>,
-        status: Option<JobStatus>,
+        filter: &JobFilter,
         limit: usize,
         offset: usize,
     ) -> Result<(Vec<JobRecord>, usize), StoreError> {
-        on_backend!(self, |s| s.list(kind, status, limit, offset))
+        let filter = filter.clone();
+        on_backend!(self, |s| s.list(&filter, limit, offset))
     }
 
     /// Claims the next job for `owner` (see [`SqliteStore::claim_next`]).

@@ -162,6 +162,25 @@ pub struct JobRecord {
     pub attempts: i64,
     /// The worker holding it while it runs (a process name: host, pid, a random tag).
     pub lease_owner: Option<String>,
+    /// Whose it is (the API key's tenant); none on a server without keys.
+    pub tenant: Option<String>,
+}
+
+/// Which jobs a listing holds: where a field is none, any.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct JobFilter {
+    pub kind: Option<JobKind>,
+    pub status: Option<JobStatus>,
+    pub tenant: Option<String>,
+}
+
+/// An idempotency key as stored: each tenant's keys are its own (tenant names hold no line
+/// feed, header values cannot).
+pub fn scoped_idempotency_key(tenant: Option<&str>, key: &str) -> String {
+    match tenant {
+        Some(t) => format!("{t}\n{key}"),
+        None => key.to_string(),
+    }
 }
 
 /// What an insert did.

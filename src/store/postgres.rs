@@ -17,7 +17,8 @@
 
 use super::model::{CallbackAttempt, CallbackRecord, CallbackStatus};
 use super::model::{
-    ChunkClaim, ChunkProgress, ChunkStatus, Insert, JobKind, JobRecord, JobStatus, KindFilter,
+    ChunkClaim, ChunkProgress, ChunkStatus, Insert, JobFilter, JobKind, JobRecord, JobStatus,
+    KindFilter, scoped_idempotency_key,
 };
 use super::{LOST_ERROR, MAX_LOST_ATTEMPTS, NewJob, StoreError, sha256_hex};
 use deadpool_postgres::{Manager, ManagerConfig, Pool, RecyclingMethod, Runtime};
@@ -124,7 +125,7 @@ impl From<deadpool_postgres::PoolError> for StoreError {
 
 const COLUMNS: &str = "id, kind, status, request, request_sha256, idempotency_key, progress, \
                        created_at_ms, started_at_ms, finished_at_ms, result, error, attempts, \
-                       lease_owner";
+                       lease_owner, tenant";
 
 fn row_to_job(r: &Row) -> Result<JobRecord, StoreError> {
     Ok(JobRecord {
@@ -142,6 +143,7 @@ fn row_to_job(r: &Row) -> Result<JobRecord, StoreError> {
         error: r.try_get(11)?,
         attempts: r.try_get(12)?,
         lease_owner: r.try_get(13)?,
+        tenant: r.try_get(14)?,
     })
 }
 
@@ -250,7 +252,12 @@ impl PgStore {
     /// webhook in one transaction.
     pub async fn insert(&self, job: &NewJob) -> Result<Insert, StoreError> {
         let (id, kind, request) = (&job.id, job.kind, &job.request);
-        let (idempotency_key, max_waiting) = (job.idempotency_key.as_deref(), job.max_waiting);
+        let tenant = job.tenant.as_deref();
+        let idempotency_key = job
+            .idempotency_key
+            .as_deref()
+            .map(|k| scoped_idempotency_key(tenant, k));
+        let (idempotency_key, max_waiting) = (idempotency_key.as_deref(), job.max_waiting);
         let sha = sha256_hex(request.as_bytes());
         let mut conn = self.conn().await?;
         let tx = conn.transaction().await?;
@@ -283,8 +290,8 @@ impl PgStore {
             .query_one(
                 &format!(
                     "INSERT INTO jobs (id, kind, status, request, request_sha256,
-                                       idempotency_key, created_at_ms)
-                     VALUES ($1, $2, $3, $4, $5, $6, {NOW_MS})
+                                       idempotency_key, created_at_ms, tenant)
+                     VALUES ($1, $2, $3, $4, $5, $6, {NOW_MS}, $7)
                      RETURNING {COLUMNS}"
                 ),
                 &[
@@ -294,6 +301,7 @@ impl PgStore {
                     &request,
                     &sha,
                     &idempotency_key,
+                    &tenant,
                 ],
             )
             .await?;
@@ -329,30 +337,31 @@ impl PgStore {
         row.as_ref().map(row_to_job).transpose()
     }
 
-    /// Jobs newest first, `limit` from `offset`, with the total count.
+    /// Jobs newest first, `limit` from `offset`, with the total count; only those `filter`
+    /// lets through.
     pub async fn list(
         &self,
-        kind: Option<JobKind>,
-        status: Option<JobStatus>,
+        filter: &JobFilter,
         limit: usize,
         offset: usize,
     ) -> Result<(Vec<JobRecord>, usize), StoreError> {
-        const FILTER: &str =
-            "($1::text IS NULL OR kind = $1) AND ($2::text IS NULL OR status = $2)";
+        const FILTER: &str = "($1::text IS NULL OR kind = $1) AND ($2::text IS NULL OR status = $2)
+             AND ($3::text IS NULL OR tenant = $3)";
+        let (kind, status, tenant) = (filter.kind, filter.status, filter.tenant.as_deref());
         let conn = self.conn().await?;
         let rows = conn
             .query(
                 &format!(
                     "SELECT {COLUMNS} FROM jobs WHERE {FILTER}
-                     ORDER BY created_at_ms DESC, id DESC LIMIT $3 OFFSET $4"
+                     ORDER BY created_at_ms DESC, id DESC LIMIT $4 OFFSET $5"
                 ),
-                &[&kind, &status, &(limit as i64), &(offset as i64)],
+                &[&kind, &status, &tenant, &(limit as i64), &(offset as i64)],
             )
             .await?;
         let total = conn
             .query_one(
                 &format!("SELECT COUNT(*) FROM jobs WHERE {FILTER}"),
-                &[&kind, &status],
+                &[&kind, &status, &tenant],
             )
             .await?;
         let jobs = rows.iter().map(row_to_job).collect::<Result<_, _>>()?;

@@ -6,7 +6,8 @@
 
 use super::model::{CallbackAttempt, CallbackRecord, CallbackStatus};
 use super::model::{
-    ChunkClaim, ChunkProgress, ChunkStatus, Insert, JobKind, JobRecord, JobStatus, KindFilter,
+    ChunkClaim, ChunkProgress, ChunkStatus, Insert, JobFilter, JobKind, JobRecord, JobStatus,
+    KindFilter, scoped_idempotency_key,
 };
 use super::{LOST_ERROR, MAX_LOST_ATTEMPTS, NewJob, StoreError, now_ms, sha256_hex};
 use rusqlite::types::{FromSql, FromSqlError, FromSqlResult, ToSql, ToSqlOutput, ValueRef};
@@ -56,7 +57,7 @@ impl From<rusqlite::Error> for StoreError {
 
 const COLUMNS: &str = "id, kind, status, request, request_sha256, idempotency_key, progress, \
                        created_at_ms, started_at_ms, finished_at_ms, result, error, attempts, \
-                       lease_owner";
+                       lease_owner, tenant";
 
 fn row_to_job(r: &rusqlite::Row<'_>) -> rusqlite::Result<JobRecord> {
     Ok(JobRecord {
@@ -74,6 +75,7 @@ fn row_to_job(r: &rusqlite::Row<'_>) -> rusqlite::Result<JobRecord> {
         error: r.get(11)?,
         attempts: r.get(12)?,
         lease_owner: r.get(13)?,
+        tenant: r.get(14)?,
     })
 }
 
@@ -119,7 +121,12 @@ impl SqliteStore {
     /// idempotency key (a retry finds its job even when the queue is full).
     pub fn insert(&mut self, job: &NewJob) -> Result<Insert, StoreError> {
         let (id, kind, request) = (&job.id, job.kind, &job.request);
-        let (idempotency_key, max_waiting) = (job.idempotency_key.as_deref(), job.max_waiting);
+        let tenant = job.tenant.as_deref();
+        let idempotency_key = job
+            .idempotency_key
+            .as_deref()
+            .map(|k| scoped_idempotency_key(tenant, k));
+        let (idempotency_key, max_waiting) = (idempotency_key.as_deref(), job.max_waiting);
         let sha = sha256_hex(request.as_bytes());
         // IMMEDIATE: the write lock is taken (waiting up to the busy timeout) before the reads
         // it depends on. A deferred transaction upgrading its read lock gets SQLITE_BUSY at
@@ -151,11 +158,12 @@ impl SqliteStore {
         }
         tx.execute(
             "INSERT INTO jobs (id, kind, status, request, request_sha256, idempotency_key,
-                               created_at_ms)
-             VALUES (:id, :kind, :accepted, :request, :sha, :key, :now)",
+                               created_at_ms, tenant)
+             VALUES (:id, :kind, :accepted, :request, :sha, :key, :now, :tenant)",
             named_params! {
                 ":id": id, ":kind": kind, ":accepted": JobStatus::Accepted,
                 ":request": request, ":sha": sha, ":key": idempotency_key, ":now": now_ms(),
+                ":tenant": tenant,
             },
         )?;
         {
@@ -196,17 +204,18 @@ impl SqliteStore {
             .optional()?)
     }
 
-    /// Jobs newest first, `limit` from `offset`, with the total count; only those of `kind`
-    /// and in `status` where given.
+    /// Jobs newest first, `limit` from `offset`, with the total count; only those `filter`
+    /// lets through.
     pub fn list(
         &self,
-        kind: Option<JobKind>,
-        status: Option<JobStatus>,
+        filter: &JobFilter,
         limit: usize,
         offset: usize,
     ) -> Result<(Vec<JobRecord>, usize), StoreError> {
         const FILTER: &str =
-            "(:kind IS NULL OR kind = :kind) AND (:status IS NULL OR status = :status)";
+            "(:kind IS NULL OR kind = :kind) AND (:status IS NULL OR status = :status)
+             AND (:tenant IS NULL OR tenant = :tenant)";
+        let (kind, status, tenant) = (filter.kind, filter.status, filter.tenant.as_deref());
         let mut stmt = self.conn.prepare(&format!(
             "SELECT {COLUMNS} FROM jobs WHERE {FILTER}
              ORDER BY created_at_ms DESC, id DESC LIMIT :limit OFFSET :offset"
@@ -214,7 +223,7 @@ impl SqliteStore {
         let jobs = stmt
             .query_map(
                 named_params! {
-                    ":kind": kind, ":status": status,
+                    ":kind": kind, ":status": status, ":tenant": tenant,
                     ":limit": limit as i64, ":offset": offset as i64,
                 },
                 row_to_job,
@@ -222,7 +231,7 @@ impl SqliteStore {
             .collect::<Result<Vec<_>, _>>()?;
         let total: i64 = self.conn.query_row(
             &format!("SELECT COUNT(*) FROM jobs WHERE {FILTER}"),
-            named_params! { ":kind": kind, ":status": status },
+            named_params! { ":kind": kind, ":status": status, ":tenant": tenant },
             |r| r.get(0),
         )?;
         Ok((jobs, total as usize))

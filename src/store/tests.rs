@@ -103,6 +103,7 @@ fn job(id: &str, kind: JobKind, request: &str) -> NewJob {
         kind,
         request: request.into(),
         idempotency_key: None,
+        tenant: None,
         max_waiting: 10,
         chunks: Vec::new(),
         callback_url: None,
@@ -260,7 +261,14 @@ mod behaviour {
         );
         assert_eq!(a.unwrap() + b.unwrap(), 20, "room for 20 more");
         let (_, total) = s2
-            .list(None, Some(JobStatus::Accepted), 1, 0)
+            .list(
+                &JobFilter {
+                    status: Some(JobStatus::Accepted),
+                    ..Default::default()
+                },
+                1,
+                0,
+            )
             .await
             .unwrap();
         assert_eq!(total, 320);
@@ -473,7 +481,12 @@ mod behaviour {
         assert_eq!(counts.len(), JobKind::ALL.len() * JobStatus::ALL.len());
         s.insert(job("c", JobKind::Sweep, "{}")).await.unwrap();
         let ids = async |kind, status| {
-            let (jobs, total) = s.list(kind, status, 10, 0).await.unwrap();
+            let filter = JobFilter {
+                kind,
+                status,
+                tenant: None,
+            };
+            let (jobs, total) = s.list(&filter, 10, 0).await.unwrap();
             assert_eq!(jobs.len(), total);
             jobs.into_iter().map(|j| j.id).collect::<Vec<_>>()
         };
@@ -647,6 +660,64 @@ mod behaviour {
             o.await.unwrap().unwrap();
         }
     }
+
+    /// A job keeps its tenant; a listing for a tenant holds its jobs alone (and counts them
+    /// alone); one idempotency key used by two tenants is two keys, two jobs.
+    pub async fn tenants_list_their_own_jobs_and_keys(db: TestDb) {
+        let s = db.open().await;
+        let of = |id: &str, tenant: Option<&str>, key: &str| NewJob {
+            tenant: tenant.map(String::from),
+            ..keyed(id, "{}", key)
+        };
+        for (id, tenant) in [
+            ("a1", Some("acme")),
+            ("b1", Some("bolt")),
+            ("a2", Some("acme")),
+        ] {
+            let created = s.insert(of(id, tenant, &format!("k-{id}"))).await.unwrap();
+            assert!(matches!(created, Insert::Created(_)), "{created:?}");
+        }
+        s.insert(job("open", JobKind::Assessment, "{}"))
+            .await
+            .unwrap();
+        assert_eq!(
+            s.get("a1").await.unwrap().unwrap().tenant.as_deref(),
+            Some("acme")
+        );
+        assert_eq!(s.get("open").await.unwrap().unwrap().tenant, None);
+        let listed = async |tenant: Option<&str>| {
+            let filter = JobFilter {
+                tenant: tenant.map(String::from),
+                ..Default::default()
+            };
+            let (jobs, total) = s.list(&filter, 10, 0).await.unwrap();
+            assert_eq!(jobs.len(), total);
+            jobs.into_iter().map(|j| j.id).collect::<Vec<_>>()
+        };
+        assert_eq!(listed(Some("acme")).await, ["a2", "a1"]);
+        assert_eq!(listed(Some("bolt")).await, ["b1"]);
+        assert!(listed(Some("nobody")).await.is_empty());
+        assert_eq!(listed(None).await.len(), 4);
+        // The same key: the tenant's own retry finds its job, another tenant's is new.
+        let again = s
+            .insert(of("a1-retry", Some("acme"), "k-a1"))
+            .await
+            .unwrap();
+        assert!(
+            matches!(again, Insert::Existing(ref j) if j.id == "a1"),
+            "{again:?}"
+        );
+        let other = s.insert(of("b2", Some("bolt"), "k-a1")).await.unwrap();
+        assert!(
+            matches!(other, Insert::Created(ref j) if j.id == "b2"),
+            "{other:?}"
+        );
+        let open = s.insert(of("o2", None, "k-a1")).await.unwrap();
+        assert!(
+            matches!(open, Insert::Created(ref j) if j.id == "o2"),
+            "{open:?}"
+        );
+    }
 }
 
 /// One `#[tokio::test]` per behaviour and backend.
@@ -687,6 +758,7 @@ on_every_backend!(
     concurrent_first_opens_all_succeed,
     webhooks_wait_for_the_job_and_are_delivered_once,
     a_webhook_given_up_on_stays_failed,
+    tenants_list_their_own_jobs_and_keys,
 );
 
 #[test]

@@ -811,7 +811,7 @@ async fn assessment_jobs_spread_over_replicas_survive_a_kill() {
         results.push(replicas[1].get(&format!("/v1/jobs/{id}/result")).await);
     }
     let retried = store
-        .list(None, None, 100, 0)
+        .list(&Default::default(), 100, 0)
         .await
         .unwrap()
         .0

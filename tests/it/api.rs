@@ -845,6 +845,149 @@ async fn api_keys_guard_everything_but_probes_and_docs() {
     app.stop().await;
 }
 
+/// Each key sees its tenant's jobs alone: another tenant's job is a 404 to read, to fetch the
+/// result of and to dismiss (and stays as it was), and is not in its listing; an equal
+/// Idempotency-Key from two tenants makes two jobs. A key without a tenant is a tenant of its
+/// own; an admin key lists and reads every job.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_key_sees_its_tenants_jobs_alone() {
+    let config = ServerConfig {
+        api_keys: vec![
+            "key-a1 acme".into(),
+            "key-a2 acme".into(),
+            "key-b bolt".into(),
+            "key-lone".into(),
+            "key-root ops admin".into(),
+        ],
+        ..Default::default()
+    };
+    let app = spawn_app(config, None).await;
+    let call = |method: reqwest::Method, path: &str, key: &str| {
+        app.client
+            .request(method, format!("{}{path}", app.base))
+            .bearer_auth(key)
+    };
+    let submit = async |key: &str, idempotency: &str| {
+        let resp = call(reqwest::Method::POST, "/v1/assessment-jobs", key)
+            .header("idempotency-key", idempotency)
+            .json(&request(16, 3))
+            .send()
+            .await
+            .unwrap();
+        assert_eq!(resp.status(), StatusCode::ACCEPTED, "{key}");
+        resp.json::<Value>().await.unwrap()["id"]
+            .as_str()
+            .unwrap()
+            .to_string()
+    };
+    let acme = submit("key-a1", "same").await;
+    let bolt = submit("key-b", "same").await;
+    assert_ne!(acme, bolt, "one key from two tenants is two jobs");
+    let lone = submit("key-lone", "other").await;
+    let ids = async |key: &str| -> Vec<String> {
+        let list: Value = call(reqwest::Method::GET, "/v1/jobs?limit=100", key)
+            .send()
+            .await
+            .unwrap()
+            .json()
+            .await
+            .unwrap();
+        assert_eq!(
+            list["total"],
+            list["jobs"].as_array().unwrap().len(),
+            "{list}"
+        );
+        list["jobs"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|j| j["id"].as_str().unwrap().to_string())
+            .collect()
+    };
+    assert_eq!(ids("key-a1").await, [acme.as_str()]);
+    assert_eq!(
+        ids("key-a2").await,
+        [acme.as_str()],
+        "a tenant's keys share its jobs"
+    );
+    assert_eq!(ids("key-b").await, [bolt.as_str()]);
+    assert_eq!(ids("key-lone").await, [lone.as_str()]);
+    let mut all = ids("key-root").await;
+    all.sort();
+    let mut want = vec![acme.clone(), bolt.clone(), lone.clone()];
+    want.sort();
+    assert_eq!(all, want, "the admin key lists every job");
+
+    for path in [
+        format!("/v1/jobs/{acme}"),
+        format!("/v1/jobs/{acme}/result"),
+    ] {
+        let resp = call(reqwest::Method::GET, &path, "key-b")
+            .send()
+            .await
+            .unwrap();
+        let p = problem(resp, StatusCode::NOT_FOUND).await;
+        assert_eq!(
+            p["detail"],
+            format!("no job '{acme}'"),
+            "as if it did not exist: {p}"
+        );
+    }
+    let resp = call(
+        reqwest::Method::DELETE,
+        &format!("/v1/jobs/{acme}"),
+        "key-lone",
+    )
+    .send()
+    .await
+    .unwrap();
+    problem(resp, StatusCode::NOT_FOUND).await;
+    let own: Value = call(reqwest::Method::GET, &format!("/v1/jobs/{acme}"), "key-a2")
+        .send()
+        .await
+        .unwrap()
+        .json()
+        .await
+        .unwrap();
+    assert_ne!(
+        own["status"], "dismissed",
+        "another tenant's DELETE left it: {own}"
+    );
+    let admin = call(
+        reqwest::Method::GET,
+        &format!("/v1/jobs/{bolt}"),
+        "key-root",
+    )
+    .send()
+    .await
+    .unwrap();
+    assert_eq!(admin.status(), StatusCode::OK);
+    let dismissed: Value = call(
+        reqwest::Method::DELETE,
+        &format!("/v1/jobs/{bolt}"),
+        "key-b",
+    )
+    .send()
+    .await
+    .unwrap()
+    .json()
+    .await
+    .unwrap();
+    assert_eq!(dismissed["status"], "dismissed");
+    // The catalogue is every tenant's: only an admin key deletes from it.
+    let resp = call(reqwest::Method::DELETE, "/v1/vehicles/nope", "key-a1")
+        .send()
+        .await
+        .unwrap();
+    problem(resp, StatusCode::FORBIDDEN).await;
+    let resp = call(reqwest::Method::DELETE, "/v1/vehicles/nope", "key-root")
+        .send()
+        .await
+        .unwrap();
+    problem(resp, StatusCode::NOT_FOUND).await;
+    app.stop().await;
+}
+
 /// A synchronous request whose estimate (its budget of simulated flight at the cost measured on
 /// this server) would not finish in time is refused before any work, pointing to the jobs; the
 /// same body as a job is accepted.
@@ -1140,6 +1283,7 @@ async fn jobs_survive_shutdown_and_crash() {
                 kind: flightrisk::store::JobKind::Assessment,
                 request,
                 idempotency_key: None,
+                tenant: None,
                 max_waiting: 10,
                 chunks: Vec::new(),
                 callback_url: None,
@@ -2180,6 +2324,7 @@ async fn a_job_failed_by_the_crash_loop_guard_is_counted() {
             kind: JobKind::Assessment,
             request: "{}".into(),
             idempotency_key: None,
+            tenant: None,
             max_waiting: 10,
             chunks: Vec::new(),
             callback_url: None,

@@ -8,11 +8,12 @@ pub use dto::*;
 pub(in crate::api) use queue::enqueue;
 
 use super::AppState;
+use super::auth::Caller;
 use super::problem::shared::Unauthorized;
 use super::problem::{ApiError, Problem};
 use crate::store::{CallbackRecord, JobKind, JobRecord, JobStatus};
 use axum::extract::rejection::PathRejection;
-use axum::extract::{Path, Query, State};
+use axum::extract::{Extension, Path, Query, State};
 use axum::http::{HeaderMap, HeaderValue, header};
 use axum::response::{IntoResponse, Response};
 
@@ -35,11 +36,13 @@ async fn callback_of(state: &AppState, id: &str) -> Result<Option<CallbackRecord
     Ok(state.store.callbacks(vec![id.to_owned()]).await?.pop())
 }
 
-async fn load(state: &AppState, id: String) -> Result<JobRecord, ApiError> {
+/// Job `id` if `caller` may see it: another tenant's job is a 404 like a missing one.
+async fn load(state: &AppState, id: String, caller: &Caller) -> Result<JobRecord, ApiError> {
     state
         .store
         .get(&id)
         .await?
+        .filter(|job| caller.sees(job.tenant.as_deref()))
         .ok_or_else(|| ApiError::NotFound(format!("no job '{id}'")))
 }
 
@@ -58,10 +61,11 @@ async fn load(state: &AppState, id: String) -> Result<JobRecord, ApiError> {
 )]
 pub async fn get_job(
     State(state): State<AppState>,
+    Extension(caller): Extension<Caller>,
     id: Result<Path<String>, PathRejection>,
 ) -> Result<axum::Json<JobStatusDto>, ApiError> {
     let id = job_id(id)?;
-    let job = load(&state, id).await?;
+    let job = load(&state, id, &caller).await?;
     status_with_callback(&state, &job).await
 }
 
@@ -100,6 +104,7 @@ async fn status_with_callback(
 )]
 pub async fn get_job_result(
     State(state): State<AppState>,
+    Extension(caller): Extension<Caller>,
     id: Result<Path<String>, PathRejection>,
     query: Result<Query<ResultQuery>, axum::extract::rejection::QueryRejection>,
     headers: HeaderMap,
@@ -112,7 +117,7 @@ pub async fn get_job_result(
     let format = query.format.unwrap_or_else(|| {
         ResultFormat::from_accept(headers.get(header::ACCEPT).and_then(|v| v.to_str().ok()))
     });
-    let job = load(&state, id).await?;
+    let job = load(&state, id, &caller).await?;
     let result = match (job.status, job.result) {
         (JobStatus::Successful, Some(result)) => result,
         (status, _) => {
@@ -200,9 +205,12 @@ async fn render_sweep(
 )]
 pub async fn delete_job(
     State(state): State<AppState>,
+    Extension(caller): Extension<Caller>,
     id: Result<Path<String>, PathRejection>,
 ) -> Result<axum::Json<JobStatusDto>, ApiError> {
     let id = job_id(id)?;
+    // Another tenant's job is not this caller's to dismiss, nor to learn of.
+    let id = load(&state, id, &caller).await?.id;
     let after = state
         .store
         .dismiss(&id)
@@ -214,7 +222,8 @@ pub async fn delete_job(
     status_with_callback(&state, &after).await
 }
 
-/// Jobs, newest first, optionally of one kind or in one state.
+/// Jobs, newest first, optionally of one kind or in one state: the caller's tenant's (every
+/// tenant's for an admin key).
 #[utoipa::path(
     get,
     path = "/v1/jobs",
@@ -230,6 +239,7 @@ pub async fn delete_job(
 )]
 pub async fn list_jobs(
     State(state): State<AppState>,
+    Extension(caller): Extension<Caller>,
     paging: Result<Query<Paging>, axum::extract::rejection::QueryRejection>,
 ) -> Result<axum::Json<JobList>, ApiError> {
     let Query(paging) = paging.map_err(|e| ApiError::MalformedBody {
@@ -254,7 +264,12 @@ pub async fn list_jobs(
         paging.kind.map(JobKind::from),
         paging.status.map(JobStatus::from),
     );
-    let (jobs, total) = state.store.list(kind, status, limit, offset).await?;
+    let filter = crate::store::JobFilter {
+        kind,
+        status,
+        tenant: caller.listing(),
+    };
+    let (jobs, total) = state.store.list(&filter, limit, offset).await?;
     let filters: String = [
         kind.map(|k| format!("&kind={}", k.as_str())),
         status.map(|s| format!("&status={}", s.as_str())),

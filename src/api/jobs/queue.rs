@@ -3,6 +3,7 @@
 use super::super::AppState;
 use super::super::problem::ApiError;
 use super::status_with_callback;
+use crate::api::auth::Caller;
 use crate::store::{Insert, JobKind, NewJob};
 use axum::http::{HeaderMap, HeaderValue, StatusCode, header};
 use axum::response::{IntoResponse, Response};
@@ -14,6 +15,7 @@ use serde::Serialize;
 pub(in crate::api) async fn enqueue<T: Serialize>(
     state: &AppState,
     headers: &HeaderMap,
+    caller: &Caller,
     kind: JobKind,
     req: &T,
     callback_url: Option<&str>,
@@ -54,6 +56,7 @@ pub(in crate::api) async fn enqueue<T: Serialize>(
             kind,
             request: body,
             idempotency_key: key,
+            tenant: caller.tenant().map(String::from),
             max_waiting: max_queued,
             chunks,
             callback_url: callback_url.map(str::to_owned),
