@@ -188,7 +188,8 @@ pub fn router(state: AppState, keys: ApiKeys) -> Router {
                         .unwrap_or("");
                     tracing::info_span!("request", request_id = %id, method = %req.method(), path = %req.uri().path())
                 })
-                .on_response(DefaultOnResponse::new().level(tracing::Level::INFO)),
+                .on_response(DefaultOnResponse::new().level(tracing::Level::INFO))
+                .on_failure(log_failure),
         )
         .layer(PropagateRequestIdLayer::new(REQUEST_ID))
         .layer(SetRequestIdLayer::new(
@@ -199,6 +200,21 @@ pub fn router(state: AppState, keys: ApiKeys) -> Router {
             },
         ))
         .layer(cors(&state.config.cors_origins))
+}
+
+/// A 5xx or a broken response at ERROR, as tower-http does, but for 501: the answer of a build
+/// without a capability (`POST /v1/vehicles` without `--features train`), not a failure.
+fn log_failure(
+    class: tower_http::classify::ServerErrorsFailureClass,
+    latency: std::time::Duration,
+    span: &tracing::Span,
+) {
+    use tower_http::classify::ServerErrorsFailureClass;
+    use tower_http::trace::OnFailure;
+    if let ServerErrorsFailureClass::StatusCode(axum::http::StatusCode::NOT_IMPLEMENTED) = class {
+        return;
+    }
+    tower_http::trace::DefaultOnFailure::new().on_failure(class, latency, span);
 }
 
 /// 414 for a long URI on a kept-alive connection (the first request's is checked by the
