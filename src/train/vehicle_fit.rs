@@ -215,24 +215,6 @@ mod tests {
     use super::*;
     use std::collections::BTreeMap;
 
-    /// The shared data's Matrice 100 folder; `None` (said plainly) outside CI when missing.
-    fn m100_dir() -> Option<PathBuf> {
-        let dir = std::env::var_os("FLIGHTRISK_DATA_DIR")
-            .map(PathBuf::from)
-            .unwrap_or_else(|| PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../shared/data"))
-            .join("m100-energy");
-        if dir.is_dir() {
-            return Some(dir);
-        }
-        assert!(
-            std::env::var("CI").as_deref() != Ok("true"),
-            "shared data missing at {} (required with CI=true)",
-            dir.display()
-        );
-        eprintln!("SKIPPED: no Matrice 100 flights at {}", dir.display());
-        None
-    }
-
     fn repo(file: &str) -> PathBuf {
         PathBuf::from(env!("CARGO_MANIFEST_DIR")).join(file)
     }
@@ -269,7 +251,7 @@ mod tests {
     /// log sigma 5 %.
     #[test]
     fn the_m100_fitted_from_its_own_flights_gives_back_the_shipped_files_and_figures() {
-        let Some(logs_dir) = m100_dir() else {
+        let Some(logs_dir) = crate::vehicle_upload::tests::m100_dir() else {
             return;
         };
         // A vehicles folder with the package in it, as `vehicle fit` writes to `vehicles/NAME`.

@@ -136,7 +136,8 @@ fn temp(tag: &str) -> PathBuf {
     dir
 }
 
-/// The shared data's Matrice 100 folder; `None` (said plainly) outside CI when missing.
+/// The shared data's Matrice 100 folder; `None` (said plainly) outside CI when missing. The
+/// lib tests that read the real flights take it from here.
 pub(crate) fn m100_dir() -> Option<PathBuf> {
     let dir = std::env::var_os("FLIGHTRISK_DATA_DIR")
         .map(PathBuf::from)
