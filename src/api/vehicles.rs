@@ -224,10 +224,7 @@ pub async fn get_vehicle(
     State(state): State<AppState>,
     name: Result<Path<String>, PathRejection>,
 ) -> Result<axum::Json<VehicleInfo>, ApiError> {
-    let Path(name) = name.map_err(|e| ApiError::MalformedBody {
-        field: "name".into(),
-        detail: e.body_text(),
-    })?;
+    let name = vehicle_name(name)?;
     let vehicles = state.engine.ctx.vehicles.clone();
     let asked = name.clone();
     // A package not loaded yet is read from disk: off the runtime.
@@ -436,6 +433,14 @@ fn is_archive(headers: &HeaderMap) -> bool {
         })
 }
 
+/// The `{name}` of a vehicle's path; 400 naming it when unreadable.
+fn vehicle_name(name: Result<Path<String>, PathRejection>) -> Result<String, ApiError> {
+    name.map(|Path(n)| n).map_err(|e| ApiError::MalformedBody {
+        field: "name".into(),
+        detail: e.body_text(),
+    })
+}
+
 /// Deletes a vehicle package fitted or installed here: its folder leaves the vehicles folder
 /// (replicas sharing it forget the vehicle on their next request for it) and its name is free.
 /// Assessments already accepted keep flying it. Compiled-in vehicles cannot be deleted (409).
@@ -464,10 +469,7 @@ pub async fn delete_vehicle(
             "only an admin key deletes a vehicle: the catalogue is every tenant's".into(),
         ));
     }
-    let Path(name) = name.map_err(|e| ApiError::MalformedBody {
-        field: "name".into(),
-        detail: e.body_text(),
-    })?;
+    let name = vehicle_name(name)?;
     let vehicles = state.engine.ctx.vehicles.clone();
     let asked = name.clone();
     let deleted = tokio::task::spawn_blocking(move || vehicles.delete(&asked))

@@ -100,6 +100,14 @@ pub struct NewJob {
     pub callback_url: Option<String>,
 }
 
+impl NewJob {
+    /// Its idempotency key as both stores keep it: scoped to its tenant.
+    pub fn stored_idempotency_key(&self) -> Option<String> {
+        let key = self.idempotency_key.as_deref()?;
+        Some(scoped_idempotency_key(self.tenant.as_deref(), key))
+    }
+}
+
 /// Where the jobs live: `--db` is a file path (SQLite) or a `postgres://` URL.
 #[derive(Clone, PartialEq, Eq)]
 pub enum StoreLocation {

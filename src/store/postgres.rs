@@ -18,7 +18,7 @@
 use super::model::{CallbackAttempt, CallbackRecord, CallbackStatus};
 use super::model::{
     ChunkClaim, ChunkProgress, ChunkStatus, Insert, JobFilter, JobKind, JobRecord, JobStatus,
-    KindFilter, scoped_idempotency_key,
+    KindFilter,
 };
 use super::{LOST_ERROR, MAX_LOST_ATTEMPTS, NewJob, StoreError, sha256_hex};
 use deadpool_postgres::{Manager, ManagerConfig, Pool, RecyclingMethod, Runtime};
@@ -253,10 +253,7 @@ impl PgStore {
     pub async fn insert(&self, job: &NewJob) -> Result<Insert, StoreError> {
         let (id, kind, request) = (&job.id, job.kind, &job.request);
         let tenant = job.tenant.as_deref();
-        let idempotency_key = job
-            .idempotency_key
-            .as_deref()
-            .map(|k| scoped_idempotency_key(tenant, k));
+        let idempotency_key = job.stored_idempotency_key();
         let (idempotency_key, max_waiting) = (idempotency_key.as_deref(), job.max_waiting);
         let sha = sha256_hex(request.as_bytes());
         let mut conn = self.conn().await?;

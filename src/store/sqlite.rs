@@ -7,7 +7,7 @@
 use super::model::{CallbackAttempt, CallbackRecord, CallbackStatus};
 use super::model::{
     ChunkClaim, ChunkProgress, ChunkStatus, Insert, JobFilter, JobKind, JobRecord, JobStatus,
-    KindFilter, scoped_idempotency_key,
+    KindFilter,
 };
 use super::{LOST_ERROR, MAX_LOST_ATTEMPTS, NewJob, StoreError, now_ms, sha256_hex};
 use rusqlite::types::{FromSql, FromSqlError, FromSqlResult, ToSql, ToSqlOutput, ValueRef};
@@ -122,10 +122,7 @@ impl SqliteStore {
     pub fn insert(&mut self, job: &NewJob) -> Result<Insert, StoreError> {
         let (id, kind, request) = (&job.id, job.kind, &job.request);
         let tenant = job.tenant.as_deref();
-        let idempotency_key = job
-            .idempotency_key
-            .as_deref()
-            .map(|k| scoped_idempotency_key(tenant, k));
+        let idempotency_key = job.stored_idempotency_key();
         let (idempotency_key, max_waiting) = (idempotency_key.as_deref(), job.max_waiting);
         let sha = sha256_hex(request.as_bytes());
         // IMMEDIATE: the write lock is taken (waiting up to the busy timeout) before the reads
