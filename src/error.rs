@@ -59,8 +59,9 @@ pub enum UseCaseError {
     /// its goals.
     #[error("inconsistent job: {0}")]
     Inconsistent(String),
-    /// Another worker completed the job (its last chunk) first.
-    #[error("finished by another worker")]
+    /// Another worker completed the job (its last chunk) first, or holds it now: it took the
+    /// job over after this worker's lease ran out.
+    #[error("finished or taken over by another worker")]
     FinishedElsewhere,
 }
 

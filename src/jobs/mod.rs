@@ -22,7 +22,7 @@ pub use webhooks::{HttpUrl, RenderWebhook, WebhookSecret, Webhooks};
 
 use crate::assess::dto::AssessmentRequest;
 use crate::error::UseCaseError;
-use crate::store::{JobKind, JobRecord, JobStore, KindFilter, StoreError, now_ms};
+use crate::store::{JobKind, JobRecord, JobStatus, JobStore, KindFilter, StoreError, now_ms};
 use std::collections::HashMap;
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::sync::{Arc, Mutex};
@@ -237,6 +237,7 @@ impl JobRunner {
             JobKind::SiteBuild => self.execute_site_build(&job, &live).await,
             JobKind::VehicleFit => self.execute_vehicle_fit(&job, &live).await,
         };
+        let outcome = self.why_cancelled(&job.id, outcome).await;
         record_outcome(
             &job,
             &outcome,
@@ -274,7 +275,7 @@ impl JobRunner {
                 Ok(())
             }
             Err(UseCaseError::FinishedElsewhere) => {
-                tracing::info!("job finished by another worker");
+                tracing::info!("job finished or taken over by another worker");
                 Ok(())
             }
             Err(e) => {
@@ -289,6 +290,25 @@ impl JobRunner {
         self.webhook_due();
     }
 
+    /// A job cancelled without a shutdown was dismissed, or finished or taken over by another
+    /// worker (its lease or its status moved on): the store tells which, so the log and the
+    /// outcome metric do not call a takeover a dismissal.
+    async fn why_cancelled(
+        &self,
+        id: &str,
+        outcome: Result<String, UseCaseError>,
+    ) -> Result<String, UseCaseError> {
+        if !matches!(outcome, Err(UseCaseError::Cancelled)) || self.stopping() {
+            return outcome;
+        }
+        match self.store.get(id).await {
+            Ok(Some(job)) if job.status != JobStatus::Dismissed => {
+                Err(UseCaseError::FinishedElsewhere)
+            }
+            _ => outcome,
+        }
+    }
+
     /// Stores the outcome of a job this process holds, waiting out a store outage.
     async fn record(&self, id: &str, outcome: Result<String, String>) -> Result<(), StoreError> {
         let finished = self
@@ -297,7 +317,7 @@ impl JobRunner {
             })
             .await?;
         if !finished {
-            tracing::info!("outcome not stored: the job was dismissed or taken over meanwhile");
+            tracing::info!("outcome not stored: the job was dismissed or finished meanwhile");
         }
         Ok(())
     }
@@ -428,7 +448,8 @@ impl JobRunner {
 
     /// Renews the leases of the jobs this process runs, three times per lease, until shutdown;
     /// a job whose lease cannot be renewed (dismissed, or taken over after this process
-    /// stalled past its lease) is cancelled here.
+    /// stalled past its lease or could not reach the store) is cancelled here, and a takeover
+    /// is given back as a lost attempt: this process was alive.
     pub fn spawn_lease_keeper(self: &Arc<Self>) -> tokio::task::JoinHandle<()> {
         let me = self.clone();
         tokio::spawn(async move {
@@ -443,12 +464,27 @@ impl JobRunner {
                 for (id, live) in me.owned_jobs() {
                     match me.store.renew_job(&id, &me.owner, me.lease_ms).await {
                         Ok(true) => {}
-                        Ok(false) => live.cancel.store(true, Ordering::Relaxed),
+                        Ok(false) => {
+                            live.cancel.store(true, Ordering::Relaxed);
+                            me.say_alive(&id).await;
+                        }
                         Err(e) => tracing::warn!(job_id = %id, error = %e, "cannot renew a lease"),
                     }
                 }
             }
         })
+    }
+
+    /// Tells the store that this process, whose job was taken over, was alive: the takeover is
+    /// then not a lost attempt (many store outages must not add up to the crash-loop guard).
+    async fn say_alive(&self, id: &str) {
+        match self.store.alive_after_all(id, &self.owner).await {
+            Ok(true) => {
+                tracing::info!(job_id = %id, "job taken over while this process lived; not a lost attempt")
+            }
+            Ok(false) => {}
+            Err(e) => tracing::warn!(job_id = %id, error = %e, "cannot give back a lost attempt"),
+        }
     }
 
     /// The jobs (not helpers' chunks, which renew their own leases) this process runs.

@@ -165,7 +165,7 @@ impl JobRunner {
             .with_ticks(&claim.job_id, live, work, Some(claim.chunk))
             .await;
         let failure = match outcome {
-            Ok(Ok(goals)) => return self.store_chunk(&claim, goals).await,
+            Ok(Ok(goals)) => return self.store_chunk(&claim, goals, live).await,
             Ok(Err(sweep_error)) => sweep_error,
             Err(panic) => UseCaseError::Task(panic),
         };
@@ -175,19 +175,22 @@ impl JobRunner {
         Err(failure)
     }
 
-    /// Stores a finished chunk's goals.
+    /// Stores a finished chunk's goals, renewing the chunk's lease while the write waits out a
+    /// store outage (so nobody takes the chunk over and computes it again meanwhile).
     async fn store_chunk(
         &self,
         claim: &ChunkClaim,
         goals: Vec<GoalResult>,
+        live: &Live,
     ) -> Result<(), UseCaseError> {
         let runs: u64 = goals.iter().map(|g| g.runs).sum();
         let json = serde_json::to_string(&goals).map_err(UseCaseError::stored("chunk"))?;
+        let write = self.until_stored("a sweep chunk", || {
+            self.store
+                .complete_chunk(&claim.job_id, claim.chunk, &self.owner, json.clone())
+        });
         let stored = self
-            .until_stored("a sweep chunk", || {
-                self.store
-                    .complete_chunk(&claim.job_id, claim.chunk, &self.owner, json.clone())
-            })
+            .with_ticks(&claim.job_id, live, write, Some(claim.chunk))
             .await?;
         if !stored {
             // Its lease ran out while it ran and another worker finished it first.

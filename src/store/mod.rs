@@ -284,6 +284,14 @@ impl JobStore {
         on_backend!(self, |s| s.renew_job(&id, &owner, lease_ms))
     }
 
+    /// Says that `owner`, which the job was taken from when its lease ran out, is alive after
+    /// all (its lease ran out in a store outage or a stall): the takeover is not a lost
+    /// attempt, so outages never add up to the crash-loop guard. True when one was given back.
+    pub async fn alive_after_all(&self, id: &str, owner: &str) -> Result<bool, StoreError> {
+        let (id, owner) = (id.to_owned(), owner.to_owned());
+        on_backend!(self, |s| s.alive_after_all(&id, &owner))
+    }
+
     /// Stores a running job's progress; false when the job is no longer running.
     pub async fn set_progress(&self, id: &str, progress: f64) -> Result<bool, StoreError> {
         let id = id.to_owned();
@@ -291,7 +299,9 @@ impl JobStore {
     }
 
     /// Records the outcome (result JSON, or the stored failure) of `owner`'s running job
-    /// (`None`: whoever holds it); false when it was dismissed or taken over meanwhile.
+    /// (`None`: whoever holds it); false when it was dismissed or finished meanwhile. An owner
+    /// the job was last taken from may still record it: its outcome is the same (seeded), and
+    /// the worker that took over stops at its next renewal instead of computing it again.
     pub async fn finish(
         &self,
         id: &str,

@@ -403,6 +403,8 @@ impl PgStore {
                     "UPDATE jobs SET status = $1, started_at_ms = {NOW_MS}, progress = 0,
                             attempts = attempts + 1,
                             lost_attempts = lost_attempts + (status = $1)::int,
+                            taken_from = CASE WHEN status = $1 THEN lease_owner END,
+                            taken_from_alive = FALSE,
                             lease_owner = $3, lease_until_ms = {NOW_MS} + $4
                      WHERE id = (SELECT id FROM jobs
                                  WHERE (status = $2
@@ -449,6 +451,19 @@ impl PgStore {
             == 1)
     }
 
+    pub async fn alive_after_all(&self, id: &str, owner: &str) -> Result<bool, StoreError> {
+        let conn = self.conn().await?;
+        Ok(conn
+            .execute(
+                "UPDATE jobs SET lost_attempts = lost_attempts - 1, taken_from_alive = TRUE
+                 WHERE id = $1 AND taken_from = $2 AND NOT taken_from_alive
+                   AND lost_attempts > 0",
+                &[&id, &owner],
+            )
+            .await?
+            == 1)
+    }
+
     pub async fn set_progress(&self, id: &str, progress: f64) -> Result<bool, StoreError> {
         let conn = self.conn().await?;
         Ok(conn
@@ -481,7 +496,7 @@ impl PgStore {
                             finished_at_ms = {NOW_MS}, progress = GREATEST(progress, $6),
                             lease_owner = NULL, lease_until_ms = NULL
                      WHERE id = $1 AND status = $7
-                       AND ($2::text IS NULL OR lease_owner = $2)"
+                       AND ($2::text IS NULL OR lease_owner = $2 OR taken_from = $2)"
                 ),
                 &[
                     &id,

@@ -270,6 +270,8 @@ impl SqliteStore {
                     "UPDATE jobs SET status = :running, started_at_ms = :now, progress = 0,
                             attempts = attempts + 1,
                             lost_attempts = lost_attempts + (status = :running),
+                            taken_from = CASE WHEN status = :running THEN lease_owner END,
+                            taken_from_alive = 0,
                             lease_owner = :owner, lease_until_ms = :until
                      WHERE id = (SELECT id FROM jobs
                                  WHERE (status = :accepted
@@ -306,6 +308,17 @@ impl SqliteStore {
         )? == 1)
     }
 
+    /// `owner` is alive after all: if the job was taken from it when its lease ran out, that
+    /// takeover is no longer a lost attempt. True when one was given back (once per takeover).
+    pub fn alive_after_all(&self, id: &str, owner: &str) -> Result<bool, StoreError> {
+        Ok(self.conn.execute(
+            "UPDATE jobs SET lost_attempts = lost_attempts - 1, taken_from_alive = 1
+             WHERE id = :id AND taken_from = :owner AND NOT taken_from_alive
+               AND lost_attempts > 0",
+            named_params! { ":id": id, ":owner": owner },
+        )? == 1)
+    }
+
     /// Stores a running job's progress; false when the job is no longer running (dismissed,
     /// finished elsewhere, or re-queued), so whoever works on it can stop.
     pub fn set_progress(&self, id: &str, progress: f64) -> Result<bool, StoreError> {
@@ -335,7 +348,7 @@ impl SqliteStore {
                     finished_at_ms = :now, progress = MAX(progress, :progress),
                     lease_owner = NULL, lease_until_ms = NULL
              WHERE id = :id AND status = :running
-               AND (:owner IS NULL OR lease_owner = :owner)",
+               AND (:owner IS NULL OR lease_owner = :owner OR taken_from = :owner)",
             named_params! {
                 ":id": id, ":owner": owner, ":status": status, ":result": result,
                 ":error": error, ":now": now_ms(), ":progress": progress,

@@ -228,6 +228,55 @@ mod behaviour {
         assert!(LOST_ERROR.contains(&MAX_LOST_ATTEMPTS.to_string()));
     }
 
+    /// A worker that was alive when its lease ran out (a store outage, a stall) says so on
+    /// reconnecting: the takeover is given back as a lost attempt, once, so outages never add
+    /// up to the crash-loop guard; and its outcome, computed already, may still be stored (the
+    /// worker that took over then finds the job finished at its next renewal).
+    pub async fn a_live_worker_that_lost_its_lease_loses_no_attempt(db: TestDb) {
+        let s = db.open().await;
+        s.insert(job("p", JobKind::Assessment, "{}")).await.unwrap();
+        s.claim_next("w0", GONE).await.unwrap().unwrap();
+        for i in 1..=2 * MAX_LOST_ATTEMPTS {
+            let (was, now) = (format!("w{}", i - 1), format!("w{i}"));
+            let taken = s.claim_next(&now, GONE).await.unwrap();
+            assert_eq!(taken.map(|j| j.attempts), Some(i + 1), "takeover {i}");
+            assert!(!s.renew_job("p", &was, LEASE).await.unwrap());
+            assert!(s.alive_after_all("p", &was).await.unwrap(), "given back");
+            assert!(!s.alive_after_all("p", &was).await.unwrap(), "once");
+            assert!(!s.alive_after_all("p", "w-never").await.unwrap());
+        }
+        // Twice the guard's takeovers, each given back: the job still runs.
+        assert_eq!(
+            s.get("p").await.unwrap().unwrap().status,
+            JobStatus::Running
+        );
+        let last = format!("w{}", 2 * MAX_LOST_ATTEMPTS);
+        // The worker it was taken from stores its outcome; the holder's renewal then fails.
+        s.claim_next("w-next", LEASE).await.unwrap().unwrap();
+        assert!(
+            s.finish("p", Some(&last), Ok("{\"x\":1}".into()))
+                .await
+                .unwrap()
+        );
+        assert!(!s.renew_job("p", "w-next", LEASE).await.unwrap());
+        let done = s.get("p").await.unwrap().unwrap();
+        assert_eq!(done.status, JobStatus::Successful);
+        assert_eq!(done.result.as_deref(), Some("{\"x\":1}"));
+        assert!(
+            !s.finish("p", Some("w-next"), Ok("{}".into()))
+                .await
+                .unwrap()
+        );
+        // Only the worker it was last taken from: one taken from earlier has no say.
+        s.insert(job("q", JobKind::Assessment, "{}")).await.unwrap();
+        s.claim_next("v0", GONE).await.unwrap().unwrap();
+        s.claim_next("v1", GONE).await.unwrap().unwrap();
+        s.claim_next("v2", LEASE).await.unwrap().unwrap();
+        assert!(!s.alive_after_all("q", "v0").await.unwrap());
+        assert!(!s.finish("q", Some("v0"), Ok("{}".into())).await.unwrap());
+        assert!(s.finish("q", Some("v1"), Ok("{}".into())).await.unwrap());
+    }
+
     /// Two handles (as two processes would) submitting at once: every submission is stored,
     /// none answers "busy"; and the queue's capacity holds across them (exactly `max_waiting`
     /// accepted), which needs the count and the insert in one serialised transaction.
@@ -749,6 +798,7 @@ on_every_backend!(
     lifecycle_idempotency_and_requeue,
     a_vanished_workers_job_is_taken_over,
     a_job_that_keeps_killing_its_worker_fails,
+    a_live_worker_that_lost_its_lease_loses_no_attempt,
     two_writers_lose_no_submission_and_keep_the_capacity,
     chunks_are_leased_once_taken_over_after_expiry_and_kept,
     a_dismissed_running_job_stays_dismissed,

@@ -991,6 +991,68 @@ async fn an_outcome_due_during_a_store_outage_is_kept_and_written_once() {
     );
 }
 
+/// A replica cut off from PostgreSQL for longer than its lease while it computes a job: another
+/// replica takes the job over and finishes it; the first, on reaching the store again, stops
+/// and says it was alive, so the takeover is not a lost attempt (before, every such outage
+/// counted towards the crash-loop guard, and three failed the job as a crash).
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_replica_cut_off_past_its_lease_loses_no_attempt() {
+    let Some(schema) = PgSchema::new("outage_takeover").await else {
+        return;
+    };
+    let data = common::data_path();
+    let relay = Relay::start(schema.server_addr()).await;
+    let args = ["--db-timeout-s", "1", "--lease-s", "2"];
+    let cut_off = Server::start_on(&data, schema.url_via(Some(relay.port)).as_ref(), &args).await;
+    let job: Value = cut_off
+        .post("/v1/assessment-jobs", &hover_route(60.0, 4000, 5))
+        .await
+        .json()
+        .await
+        .unwrap();
+    let id = job["id"].as_str().unwrap().to_string();
+    let running = cut_off
+        .wait_for(&id, |j| j["status"] == "running", 60)
+        .await;
+    assert_eq!(running["status"], "running", "{running}");
+    // The other replica starts once the first holds the job.
+    let taker = Server::start_on(&data, schema.url_via(None).as_ref(), &args).await;
+    relay.cut();
+    let taken = taker.wait_for(&id, |j| j["attempts"] == 2, 60).await;
+    assert_eq!(taken["attempts"], 2, "taken over: {taken}");
+    assert!(
+        !cut_off.log().contains("job successful"),
+        "the job must still be computing on the cut-off replica: make it longer"
+    );
+    relay.restore();
+    let deadline = Instant::now() + Duration::from_secs(LIVENESS_S);
+    while !cut_off.log().contains("not a lost attempt") {
+        assert!(
+            Instant::now() < deadline,
+            "the cut-off replica did not say it lived: {}",
+            cut_off.log()
+        );
+        tokio::time::sleep(Duration::from_millis(100)).await;
+    }
+    let done = taker
+        .wait_for(&id, |j| j["status"] == "successful", 300)
+        .await;
+    assert_eq!(done["status"], "successful", "{done}");
+    assert!(
+        cut_off.log().contains("taken over by another worker")
+            && !cut_off.log().contains("job successful"),
+        "the cut-off replica stopped: {}",
+        cut_off.log()
+    );
+    // The crash-loop guard's count: nothing lost (a statement that fails otherwise).
+    let check = format!(
+        "DO $$ BEGIN IF (SELECT lost_attempts FROM {}.jobs WHERE id = '{id}') <> 0 \
+         THEN RAISE EXCEPTION 'counted as a lost attempt'; END IF; END $$",
+        schema.name
+    );
+    execute_once(&schema.admin_url, &check).await.unwrap();
+}
+
 /// A connection cap the process's open-file limit cannot hold is refused at start-up, naming
 /// what it needs and the limit, instead of failing `accept`s under load (512 connections, the
 /// default, with `ulimit -n 256`).
