@@ -51,7 +51,7 @@ pub struct ServeArgs {
     /// Routes per request. Default 100.
     #[arg(long, env = "FLIGHTRISK_MAX_ROUTES")]
     pub max_routes: Option<usize>,
-    /// Waypoints per route. Default 1000.
+    /// Waypoints per route (a mission's items). Default 1000 (at most 10000).
     #[arg(long, env = "FLIGHTRISK_MAX_WAYPOINTS")]
     pub max_waypoints: Option<usize>,
     /// Runs per route. Default 100000.
@@ -521,6 +521,15 @@ impl ServerConfig {
                     detail: "must be at least 1".into(),
                 });
             }
+        }
+        if self.max_waypoints > crate::mission::MAX_ITEMS {
+            return Err(ConfigError::Invalid {
+                field: "max_waypoints",
+                detail: format!(
+                    "at most {}: mission files are read up to that many items",
+                    crate::mission::MAX_ITEMS
+                ),
+            });
         }
         if self.max_runs_per_route > crate::sim::RunCount::MAX {
             return Err(ConfigError::Invalid {

@@ -46,6 +46,7 @@ pub mod error;
 mod folders;
 pub mod geometry;
 pub mod jobs;
+pub mod json_budget;
 pub mod json_number;
 pub mod math;
 pub mod mission;

@@ -16,6 +16,15 @@ pub struct StrictJsonError {
     pub detail: String,
 }
 
+impl StrictJsonError {
+    /// A file inside the body (a mission, buildings) past its reading budget
+    /// ([`crate::json_budget`]): well-formed as far as it was read, refused for its size, so a
+    /// refused field rather than a malformed body.
+    pub fn is_over_budget(&self) -> bool {
+        crate::json_budget::is_over_budget(&self.detail)
+    }
+}
+
 fn refuse(field: impl Into<String>, detail: impl Into<String>) -> StrictJsonError {
     StrictJsonError {
         field: field.into(),

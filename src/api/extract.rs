@@ -1,6 +1,7 @@
 //! A JSON body extractor whose every rejection is a problem response naming the field.
 
 use super::problem::ApiError;
+use crate::assess::FieldError;
 use axum::extract::{FromRequest, Request};
 use axum::http::header;
 use serde::Serialize;
@@ -42,9 +43,18 @@ where
                     ApiError::BodyNotReceived
                 }
             })?;
-        let value = crate::strict_json::parse(&bytes).map_err(|e| ApiError::MalformedBody {
-            field: e.field,
-            detail: e.detail,
+        let value = crate::strict_json::parse(&bytes).map_err(|e| {
+            if e.is_over_budget() {
+                ApiError::Invalid(vec![FieldError {
+                    field: e.field,
+                    detail: e.detail,
+                }])
+            } else {
+                ApiError::MalformedBody {
+                    field: e.field,
+                    detail: e.detail,
+                }
+            }
         })?;
         Ok(ApiJson(value))
     }

@@ -7,17 +7,19 @@
 //! number sets it for the whole route).
 
 use super::{MissionError, MissionSource, MissionWaypoint, Source};
-use crate::plain_words::for_people;
+use crate::json_budget;
 use geojson::{GeoJson, GeometryValue, JsonObject};
 use serde::Deserialize;
 use serde_json::Value;
 
 pub fn parse(source: MissionSource<'_>) -> Result<Vec<MissionWaypoint>, MissionError> {
     let g = match source {
-        MissionSource::Text(t) => t.parse::<GeoJson>(),
+        MissionSource::Text(t) => json_budget::parse_str(t, json_budget::MAX_MISSION_VALUES)
+            .and_then(GeoJson::deserialize)
+            .map_err(geojson::Error::from),
         MissionSource::Json(v) => GeoJson::deserialize(v).map_err(geojson::Error::from),
     }
-    .map_err(|e| MissionError::whole(format!("not GeoJSON: {}", for_people(&e.to_string()))))?;
+    .map_err(|e| MissionError::whole(json_budget::refusal("not GeoJSON", &e)))?;
     let (geometry, properties) = match g {
         GeoJson::Geometry(g) => (Some(g), None),
         GeoJson::Feature(f) => (f.geometry, f.properties),

@@ -11,6 +11,11 @@ pub mod mavlink;
 mod qgc_plan;
 mod wpl;
 
+/// Items a mission file is read up to (a text file's lines; a JSON file is bounded by
+/// [`crate::json_budget::MAX_MISSION_VALUES`], some 20 values an item): ten times the default
+/// waypoint limit, and the most the server's `max_waypoints` may be set to.
+pub const MAX_ITEMS: usize = 10_000;
+
 /// A mission's route, and the items it flew through without a change (for warnings).
 #[derive(Debug, Clone, PartialEq)]
 pub struct Mission {

@@ -5,6 +5,7 @@
 
 use super::mavlink::{Autopilot, Home, MissionItem, route_of_items};
 use super::{Mission, MissionError, MissionSource};
+use crate::json_budget;
 use crate::plain_words::for_people;
 use serde::Deserialize;
 use serde_json::Value;
@@ -39,15 +40,11 @@ const MULTIROTORS: [u32; 7] = [2, 3, 13, 14, 15, 29, 44];
 
 pub fn parse(source: MissionSource<'_>) -> Result<Mission, MissionError> {
     let plan: PlanFile = match source {
-        MissionSource::Text(t) => serde_json::from_str(t),
+        MissionSource::Text(t) => json_budget::parse_str(t, json_budget::MAX_MISSION_VALUES)
+            .and_then(PlanFile::deserialize),
         MissionSource::Json(v) => PlanFile::deserialize(v),
     }
-    .map_err(|e| {
-        MissionError::whole(format!(
-            "not a QGroundControl plan: {}",
-            for_people(&e.to_string())
-        ))
-    })?;
+    .map_err(|e| MissionError::whole(json_budget::refusal("not a QGroundControl plan", &e)))?;
     if plan.file_type != "Plan" {
         return Err(MissionError::whole(format!(
             "fileType is '{}', not 'Plan'",

@@ -4,7 +4,7 @@
 //! Lines starting with `#` are comments, as ArduPilot, pymavlink and MAVSDK read them.
 
 use super::mavlink::{Autopilot, Home, MissionItem, route_of_items};
-use super::{Mission, MissionError};
+use super::{MAX_ITEMS, Mission, MissionError};
 
 const HEADER: &str = "QGC WPL 110";
 
@@ -27,7 +27,16 @@ pub fn parse(text: &str) -> Result<Mission, MissionError> {
             )));
         }
     }
+    // Counted before any item is read: memory stays bounded by the limit, not the file.
+    let lines: Vec<&str> = lines.take(MAX_ITEMS + 1).collect();
+    if lines.len() > MAX_ITEMS {
+        return Err(MissionError::whole(format!(
+            "more than {MAX_ITEMS} items; {}",
+            crate::json_budget::NOT_READ
+        )));
+    }
     let items = lines
+        .iter()
         .enumerate()
         .map(|(index, line)| item(index, line))
         .collect::<Result<Vec<_>, _>>()?;

@@ -14,12 +14,15 @@
 //! resolves (its shorter side below `min_size_m`) is dropped. Refused: a self-intersecting
 //! ring, coordinates that are not WGS84 degrees (projected coordinates, a GeoJSON `crs` other
 //! than WGS84), a file with no buildings left, and a file beyond [`MAX_BUILDINGS`],
-//! [`MAX_RING_CORNERS`] or [`MAX_TOTAL_CORNERS`], before any geometry is done.
+//! [`MAX_RING_CORNERS`] or [`MAX_TOTAL_CORNERS`], before any geometry is done. A file is read
+//! only up to [`json_budget::MAX_BUILDINGS_VALUES`] JSON values or [`MAX_OSM_XML_NODES`]
+//! XML nodes, so its memory is bounded by these limits whatever the body limit.
 
 use crate::geometry::Prism;
 use crate::geometry::planar::{
     edge_aligned_rectangle_short_side_m, first_self_crossing, interior_point, point_in_polygon,
 };
+use crate::json_budget;
 use crate::math::GeoOrigin;
 use crate::plain_words::for_people;
 use i_overlay::core::fill_rule::FillRule;
@@ -42,6 +45,11 @@ pub const MAX_RING_CORNERS: usize = 5_000;
 pub const MAX_BUILDINGS: usize = 20_000;
 /// Most corners of all footprints of one file together.
 pub const MAX_TOTAL_CORNERS: usize = 200_000;
+/// XML nodes (elements, and the text between them) an OpenStreetMap file may hold; reading
+/// stops there. A corner takes a `<node>` and an `<nd>` with the line breaks after them, four
+/// nodes, so [`MAX_TOTAL_CORNERS`] take 800,000, and each of [`MAX_BUILDINGS`] ways 60 more for
+/// its tags, leaving room for an extract's other features.
+pub const MAX_OSM_XML_NODES: u32 = 2_500_000;
 
 /// One building as read: an outer ring of `(lon, lat)` degrees and its height tags.
 #[derive(Debug, Clone, PartialEq)]
@@ -397,8 +405,8 @@ fn ring_of(id: &str, points: Vec<(f64, f64)>) -> Result<(Vec<(f64, f64)>, bool),
 /// MultiPolygons (one building per polygon), heights from `height`, `height_m` or
 /// `building:levels` properties.
 pub fn read_geojson(text: &str) -> Result<Vec<RawBuilding>, FootprintError> {
-    let value: serde_json::Value = serde_json::from_str(text)
-        .map_err(|e| refuse("", format!("not JSON: {}", for_people(&e.to_string()))))?;
+    let value = json_budget::parse_str(text, json_budget::MAX_BUILDINGS_VALUES)
+        .map_err(|e| refuse("", json_budget::refusal("not JSON", &e)))?;
     if let Some(crs) = value.get("crs") {
         let name = crs["properties"]["name"].as_str().unwrap_or("");
         if !(name.contains("CRS84") || name.ends_with("4326")) {
@@ -410,7 +418,7 @@ pub fn read_geojson(text: &str) -> Result<Vec<RawBuilding>, FootprintError> {
             ));
         }
     }
-    let features: Vec<geojson::Feature> = match geojson::GeoJson::from_reader(text.as_bytes())
+    let features: Vec<geojson::Feature> = match serde_json::from_value::<geojson::GeoJson>(value)
         .map_err(|e| refuse("", format!("not GeoJSON: {}", for_people(&e.to_string()))))?
     {
         geojson::GeoJson::FeatureCollection(c) => c.features,
@@ -482,8 +490,20 @@ pub fn read_geojson(text: &str) -> Result<Vec<RawBuilding>, FootprintError> {
 /// a ring is split over several ways; inner ways are courtyards). `building:part` outlines are
 /// not read. A way whose nodes the extract lacks is refused.
 pub fn read_osm(text: &str) -> Result<Vec<RawBuilding>, FootprintError> {
-    let doc = roxmltree::Document::parse(text)
-        .map_err(|e| refuse("", format!("not OpenStreetMap XML: {e}")))?;
+    let options = roxmltree::ParsingOptions {
+        nodes_limit: MAX_OSM_XML_NODES,
+        ..Default::default()
+    };
+    let doc = roxmltree::Document::parse_with_options(text, options).map_err(|e| match e {
+        roxmltree::Error::NodesLimitReached => refuse(
+            "",
+            format!(
+                "more than {MAX_OSM_XML_NODES} XML nodes; {}",
+                crate::json_budget::NOT_READ
+            ),
+        ),
+        e => refuse("", format!("not OpenStreetMap XML: {e}")),
+    })?;
     let osm = doc.root_element();
     if osm.tag_name().name() != "osm" {
         return Err(refuse("", "the root element is not <osm>"));

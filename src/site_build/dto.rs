@@ -67,6 +67,7 @@ pub struct BuildingsDto {
     pub format: BuildingsFormatDto,
     /// The file's text; for `geojson` also the JSON document itself.
     #[schema(schema_with = crate::assess::dto::schemas::buildings_content)]
+    #[serde(deserialize_with = "crate::json_budget::buildings_content")]
     pub content: serde_json::Value,
 }
 

@@ -2399,3 +2399,46 @@ async fn a_fleet_query_runs_as_a_job() {
     );
     app.stop().await;
 }
+
+/// A mission file inside the body is read only up to its budget: past it, the request's own
+/// parse stops and the answer is a 422 naming the field where reading stopped (a refused
+/// file, not a malformed body), inline JSON and text alike.
+#[tokio::test]
+async fn a_mission_past_its_reading_budget_is_a_422_naming_the_field() {
+    let app = spawn_app(ServerConfig::default(), None).await;
+    let values = flightrisk::json_budget::MAX_MISSION_VALUES;
+    let with_mission = |mission: Value| {
+        let mut r = request(10, 1);
+        let route = r["routes"][0].as_object_mut().unwrap();
+        route.remove("waypoints");
+        route.insert("mission".into(), mission);
+        r
+    };
+    let inline = with_mission(json!({"format": "qgc-plan", "content": vec![0; values]}));
+    let lines = format!(
+        "QGC WPL 110\n{}",
+        "0\t1\t0\t16\t0\t0\t0\t0\t40\t-80\t300\t1\n".repeat(10_001)
+    );
+    let text = with_mission(json!({"format": "qgc-wpl", "content": lines}));
+    for (body, field, detail) in [
+        (
+            inline,
+            "routes[0].mission.content[",
+            format!("more than {values} JSON values"),
+        ),
+        (
+            text,
+            "routes[0].mission",
+            "more than 10000 items".to_string(),
+        ),
+    ] {
+        let p = problem(
+            app.post("/v1/assessments", &body).await,
+            StatusCode::UNPROCESSABLE_ENTITY,
+        )
+        .await;
+        let error = &p["errors"][0];
+        assert!(error["field"].as_str().unwrap().starts_with(field), "{p}");
+        assert!(error["detail"].as_str().unwrap().contains(&detail), "{p}");
+    }
+}

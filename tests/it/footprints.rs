@@ -1,9 +1,10 @@
 //! An operator's buildings into a site: a real OpenStreetMap extract (examples/sites, ODbL)
 //! and every kind of bad geometry, each repaired as documented or refused with its message.
 
+use flightrisk::json_budget::MAX_BUILDINGS_VALUES;
 use flightrisk::site::footprints::{
-    DEFAULT_HEIGHT_M, ImportRules, MAX_BUILDINGS, MAX_RING_CORNERS, MAX_TOTAL_CORNERS, RawBuilding,
-    STOREY_M, read_geojson, read_osm, site_buildings,
+    DEFAULT_HEIGHT_M, ImportRules, MAX_BUILDINGS, MAX_OSM_XML_NODES, MAX_RING_CORNERS,
+    MAX_TOTAL_CORNERS, RawBuilding, STOREY_M, read_geojson, read_osm, site_buildings,
 };
 use serde_json::json;
 use std::path::Path;
@@ -283,6 +284,71 @@ fn files_beyond_the_limits_are_refused_before_any_geometry() {
             && e.detail.contains(&format!("at most {MAX_TOTAL_CORNERS}")),
         "{e}"
     );
+}
+
+/// A buildings file is read only up to its budget (JSON values, XML nodes), so a file past the
+/// limits is refused while it is read, its tail never built; one at the limits (every corner
+/// the limits allow, and tags on every building) still reads.
+#[test]
+fn a_buildings_file_is_read_only_up_to_its_budget() {
+    // At the limits: 40 footprints of 5,000 corners, and 19,960 squares with 20 tags each.
+    let ring = |k: usize, corners: usize| {
+        let (lat, lon) = (
+            60.0 + 0.01 * (k / 200) as f64,
+            25.0 + 0.01 * (k % 200) as f64,
+        );
+        let mut c: Vec<[f64; 2]> = (0..corners)
+            .map(|i| {
+                let a = std::f64::consts::TAU * i as f64 / corners as f64;
+                [lon + 0.001 * a.cos(), lat + 0.001 * a.sin()]
+            })
+            .collect();
+        c.push(c[0]);
+        c
+    };
+    let big = MAX_TOTAL_CORNERS / MAX_RING_CORNERS;
+    let tags: serde_json::Map<String, serde_json::Value> =
+        (0..20).map(|t| (format!("tag{t}"), json!("x"))).collect();
+    let features: Vec<serde_json::Value> = (0..MAX_BUILDINGS)
+        .map(|k| {
+            let corners = if k < big { MAX_RING_CORNERS - 1 } else { 4 };
+            let mut props = tags.clone();
+            props.insert("height".into(), json!(10));
+            json!({"type": "Feature", "properties": props,
+                   "geometry": {"type": "Polygon", "coordinates": [ring(k, corners)]}})
+        })
+        .collect();
+    let at_limits = json!({"type": "FeatureCollection", "features": features}).to_string();
+    assert_eq!(read_geojson(&at_limits).unwrap().len(), MAX_BUILDINGS);
+
+    // Past the budget: an array of numbers with garbage after it; the refusal is the budget's,
+    // at the value past it, not the syntax error at the end.
+    let past = format!(
+        r#"{{"type": "FeatureCollection", "features": [{}x"#,
+        "0,".repeat(MAX_BUILDINGS_VALUES)
+    );
+    let e = read_geojson(&past).unwrap_err();
+    assert!(
+        e.detail
+            .contains(&format!("more than {MAX_BUILDINGS_VALUES} JSON values")),
+        "{e}"
+    );
+
+    // OpenStreetMap: nodes past the limit (two XML nodes a line), then a broken tail.
+    let lines = MAX_OSM_XML_NODES as usize / 2 + 1;
+    let mut osm = String::from("<osm version=\"0.6\">\n");
+    for id in 0..lines {
+        osm.push_str(&format!("<node id=\"{id}\" lat=\"60\" lon=\"25\"/>\n"));
+    }
+    osm.push_str("<broken");
+    let e = read_osm(&osm).unwrap_err();
+    assert!(
+        e.detail
+            .contains(&format!("more than {MAX_OSM_XML_NODES} XML nodes")),
+        "{e}"
+    );
+    // The shipped extract is far inside the limit.
+    assert!(!read_osm(&extract()).unwrap().is_empty());
 }
 
 /// An area across the antimeridian (Taveuni, Fiji: one building at 179.9990 E, one at

@@ -576,8 +576,8 @@ fn wpl_comment_lines_are_skipped() {
 }
 
 /// A mission's point limit counts its items, whatever points its take-offs and landings add;
-/// a file beyond 65,535 items meets that limit, not a number parse; a leg left at 0 m above
-/// home is refused naming its item.
+/// a file beyond what is read at all is refused as it is read; a leg left at 0 m above home is
+/// refused naming its item.
 #[test]
 fn a_mission_is_limited_by_its_items_and_its_legs_fly_above_the_ground() {
     let wpl = |waypoints: usize| {
@@ -609,8 +609,13 @@ fn a_mission_is_limited_by_its_items_and_its_legs_fly_above_the_ground() {
     let errors = validate(wpl(998)).unwrap_err();
     assert_eq!(errors[0].field, "routes[0].mission");
     assert_eq!(errors[0].detail, "1001 items; at most 1000 are accepted");
-    let errors = validate(wpl(65_540)).unwrap_err();
-    assert_eq!(errors[0].detail, "65543 items; at most 1000 are accepted");
+    // A file past what is read at all is refused as it is read (its items never built).
+    let errors = validate(wpl(flightrisk::mission::MAX_ITEMS)).unwrap_err();
+    assert_eq!(errors[0].field, "routes[0].mission");
+    assert_eq!(
+        errors[0].detail,
+        "more than 10000 items; a file this size is not read"
+    );
     // A waypoint at 1 m after the take-off: the leg to it runs along the ground.
     let low = |alt: &str| {
         format!(
@@ -632,6 +637,55 @@ fn a_mission_is_limited_by_its_items_and_its_legs_fly_above_the_ground() {
     let v = validate(low("0")).unwrap();
     let z: Vec<f64> = v.scenario.route.points_m().iter().map(|p| p.z).collect();
     assert_eq!(z, vec![0.0, 20.0, 20.0, 0.0]);
+}
+
+/// A mission file is read only up to its budget: a plan of 300,000 items (37 MB, once built in
+/// full, 818 MB, before its items were counted) is refused as it is read, as text and inline
+/// in a request (the request's own parse stops there, naming the field), and so is a GeoJSON
+/// line; a plan of 9,000 items, far past the default waypoint limit, still reads.
+#[test]
+fn a_mission_file_is_read_only_up_to_its_budget() {
+    use flightrisk::json_budget::MAX_MISSION_VALUES;
+    let plan_of = |n: usize| {
+        let takeoff = r#"{"type":"SimpleItem","command":22,"frame":3,"params":[0,0,0,null,40,-80,20],"autoContinue":true,"doJumpId":1}"#;
+        let waypoint = |k: usize| {
+            let lat = 40.0 + 1e-4 * (k % 2) as f64;
+            format!(
+                r#"{{"type":"SimpleItem","command":16,"frame":3,"params":[0,0,0,null,{lat},-80.0,20],"autoContinue":true,"doJumpId":1}}"#
+            )
+        };
+        let items = std::iter::once(takeoff.to_string())
+            .chain((1..n).map(waypoint))
+            .collect::<Vec<_>>()
+            .join(",");
+        format!(
+            r#"{{"fileType":"Plan","version":1,"mission":{{"version":2,"items":[{items}],"plannedHomePosition":[40,-80,300]}}}}"#
+        )
+    };
+    let budget = format!("more than {MAX_MISSION_VALUES} JSON values");
+    let read = parse(MissionFormat::QgcPlan, MissionSource::Text(&plan_of(9_000))).unwrap();
+    assert!(
+        read.waypoints.len() > 9_000,
+        "every item: {}",
+        read.waypoints.len()
+    );
+    let huge = plan_of(300_000);
+    let e = parse(MissionFormat::QgcPlan, MissionSource::Text(&huge)).unwrap_err();
+    assert!(e.detail.contains(&budget), "{e}");
+
+    let body = format!(
+        r#"{{"routes": [{{"runs": 1, "mission": {{"format": "qgc-plan", "content": {huge}}}}}]}}"#
+    );
+    let e = flightrisk::strict_json::parse::<AssessmentRequest>(body.as_bytes()).unwrap_err();
+    assert!(e.field.starts_with("routes[0].mission.content"), "{e}");
+    assert!(e.detail.contains(&budget), "{e}");
+
+    let line: Vec<[f64; 3]> = (0..MAX_MISSION_VALUES / 4 + 1)
+        .map(|k| [-80.0, 40.0 + 1e-6 * k as f64, 20.0])
+        .collect();
+    let geojson = json!({"type": "LineString", "coordinates": line}).to_string();
+    let e = parse(MissionFormat::GeoJson, MissionSource::Text(&geojson)).unwrap_err();
+    assert!(e.detail.contains(&budget), "{e}");
 }
 
 /// ArduCopter's reading (a WPL file, or a plan with `firmwareType` 3): altitude 0 is the

@@ -130,6 +130,7 @@ pub struct MissionDto {
     pub format: MissionFormatDto,
     /// The file's content as a string; for `qgc-plan` and `geojson` also the JSON itself.
     #[schema(schema_with = schemas::mission_content)]
+    #[serde(deserialize_with = "crate::json_budget::mission_content")]
     pub content: serde_json::Value,
     /// What each release in the mission (`DO_GRIPPER` release, `DO_WINCH`,
     /// `NAV_PAYLOAD_PLACE`) drops, kg; default the whole payload carried.
