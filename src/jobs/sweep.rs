@@ -165,7 +165,7 @@ impl JobRunner {
             .with_ticks(&claim.job_id, live, work, Some(claim.chunk))
             .await;
         let failure = match outcome {
-            Ok(Ok(goals)) => return self.store_chunk(&claim, goals, live).await,
+            Ok(Ok(goals)) => return self.store_chunk(&claim, goals).await,
             Ok(Err(sweep_error)) => sweep_error,
             Err(panic) => UseCaseError::Task(panic),
         };
@@ -175,22 +175,36 @@ impl JobRunner {
         Err(failure)
     }
 
-    /// Stores a finished chunk's goals, renewing the chunk's lease while the write waits out a
-    /// store outage (so nobody takes the chunk over and computes it again meanwhile).
+    /// Stores a finished chunk's goals. A write that waits out a store outage renews the
+    /// chunk's lease before each retry, so nobody takes the chunk over and computes it again
+    /// meanwhile. (Not through [`Self::with_ticks`]: a renewal that lands just after the write
+    /// finds the chunk done, and would cancel the work, the sweep's owner's whole job.)
     async fn store_chunk(
         &self,
         claim: &ChunkClaim,
         goals: Vec<GoalResult>,
-        live: &Live,
     ) -> Result<(), UseCaseError> {
         let runs: u64 = goals.iter().map(|g| g.runs).sum();
         let json = serde_json::to_string(&goals).map_err(UseCaseError::stored("chunk"))?;
-        let write = self.until_stored("a sweep chunk", || {
-            self.store
-                .complete_chunk(&claim.job_id, claim.chunk, &self.owner, json.clone())
-        });
+        let retrying = std::sync::atomic::AtomicBool::new(false);
         let stored = self
-            .with_ticks(&claim.job_id, live, write, Some(claim.chunk))
+            .until_stored("a sweep chunk", || {
+                let retry = retrying.swap(true, Ordering::Relaxed);
+                let json = json.clone();
+                async move {
+                    if retry {
+                        // Its answer does not matter: a chunk taken over meanwhile is still
+                        // stored by whoever finishes it first.
+                        let _ = self
+                            .store
+                            .renew_chunk(&claim.job_id, claim.chunk, &self.owner, self.lease_ms)
+                            .await;
+                    }
+                    self.store
+                        .complete_chunk(&claim.job_id, claim.chunk, &self.owner, json)
+                        .await
+                }
+            })
             .await?;
         if !stored {
             // Its lease ran out while it ran and another worker finished it first.
