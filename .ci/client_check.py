@@ -1,5 +1,6 @@
 """Calls every operation of the OpenAPI document through a client generated from it, as a UTM
-integrator would: `openapi-python-client generate --path openapi/flightrisk.json`, then this
+integrator would: `openapi-python-client generate --path openapi/flightrisk.json --config
+openapi/python-client.yaml` (PNGs read as bytes), then this
 script against a running server (argument: its base URL). Fails on any operation that the
 generated client cannot call or whose answer it cannot parse."""
 
@@ -28,12 +29,21 @@ from flightrisk_client.api.jobs import (
     create_assessment_job,
     delete_job,
     get_job,
+    get_job_map_geojson,
+    get_job_map_png,
     get_job_result,
     list_jobs,
 )
 from flightrisk_client.api.operations import healthz, metrics_text, readyz
 from flightrisk_client.api.sweeps import create_sweep
-from flightrisk_client.models import AssessmentRequest, SiteBuildRequest, SweepRequest
+from flightrisk_client.models import (
+    AssessmentRequest,
+    AssessmentResponse,
+    SiteBuildRequest,
+    SiteBuildResult,
+    SweepRequest,
+    SweepResult,
+)
 from flightrisk_client.types import File
 
 root = Path(__file__).resolve().parent.parent
@@ -103,6 +113,12 @@ buildings = json.loads((root / "examples/sites/campus-corner.geojson").read_text
 build = {"name": "ci-corner", "buildings": {"format": "geojson", "content": buildings}, "tiny": True}
 site_job = call("create_site", create_site, 202, body=SiteBuildRequest.from_dict(build))
 
+# Each result comes back typed (JobResult is a union on `kind`), with its figures.
+typed = {
+    job.id: (AssessmentResponse, lambda r: r.routes[0].completed_runs == 20 and r.routes[0].energy_kj.mean > 0),
+    sweep_job.id: (SweepResult, lambda r: r.site == "campus" and len(r.goals) == 3 and r.coverage_km2 >= 0),
+    site_job.id: (SiteBuildResult, lambda r: r.site == "ci-corner" and r.cells > 0),
+}
 for j in (job, sweep_job, site_job):
     deadline = time.time() + 300
     while True:
@@ -112,7 +128,17 @@ for j in (job, sweep_job, site_job):
         time.sleep(0.5)
     assert status.status.value == "successful", status
     result = call("get_job_result", get_job_result, 200, id=j.id)
-    assert result is not None
+    kind, figures = typed[j.id]
+    assert isinstance(result, kind) and result.kind.value == status.kind.value, (kind, result)
+    assert figures(result), result
+# The sweep's map: GeoJSON typed (a point per goal, the take-off, the contour), PNG as bytes.
+geojson = call("get_job_map_geojson", get_job_map_geojson, 200, id=sweep_job.id)
+kinds = [f.properties.kind.value for f in geojson.features]
+assert geojson.type_.value == "FeatureCollection" and kinds.count("goal") == 3, kinds
+assert "takeoff" in kinds and "coverage_contour" in kinds, kinds
+png = call("get_job_map_png", get_job_map_png, 200, id=sweep_job.id)
+assert png.payload.read().startswith(b"\x89PNG")
+assert call("get_job_map_png", get_job_map_png, 406, id=job.id).status == 406
 
 site = call("get_site", get_site, 200, name="ci-corner")
 assert site.site.name == "ci-corner" and len(site.convergence) == 2, site

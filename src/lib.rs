@@ -16,7 +16,7 @@
 //! * [`risk`]: risk profile, VaR/CVaR, histograms, summaries (pure functions).
 //! * [`train`]: the Matrice 100 flight data, the fixed split, model fitting.
 //! * [`replay`]: the real flights flown again (recovered routes, wind estimates), the
-//!   calibration of the `dji-waypoint` profile, `models/VALIDATION.md`.
+//!   calibration of the `dji_waypoint` profile, `models/VALIDATION.md`.
 //! * [`sweep`]: coverage sweeps: out-and-back missions to many goals, CVaR maps, coverage.
 //! * [`assess`]: the request/response schema shared by the CLI and the HTTP API, and the
 //!   assessment use case that ties the above together.
@@ -54,6 +54,7 @@ pub mod plain_words;
 pub mod plan;
 pub mod plotting;
 pub mod replay;
+pub mod result_kind;
 pub mod risk;
 pub mod sim;
 pub mod site;

@@ -121,6 +121,8 @@ pub fn routes() -> utoipa_axum::router::OpenApiRouter<AppState> {
         .routes(routes!(jobs::list_jobs))
         .routes(routes!(jobs::get_job, jobs::delete_job))
         .routes(routes!(jobs::get_job_result))
+        .routes(routes!(jobs::get_job_map_geojson))
+        .routes(routes!(jobs::get_job_map_png))
         .routes(routes!(sites::list_sites, sites::create_site))
         .routes(routes!(sites::get_site))
         .routes(routes!(sites::get_wind_map))

@@ -13,6 +13,7 @@ use utoipa::ToSchema;
     "manifest": {"name": "s-tcn", "onnx_file": "s-tcn.onnx", "parameters": 5225,
                  "metrics": {"test": {"mape": 7.56, "re": 2.6}}}
 }))]
+#[schema(as = Model)]
 pub struct ModelDto {
     pub name: String,
     pub version: String,

@@ -30,6 +30,7 @@ use utoipa::{IntoParams, ToSchema};
     "buildings": [{"footprint_m": [[-20.0, -10.0], [20.0, -10.0], [20.0, 10.0], [-20.0, 10.0]],
                    "height_m": 25.0}]
 }))]
+#[schema(as = Site)]
 pub struct SiteDto {
     pub name: String,
     pub description: String,
@@ -49,6 +50,7 @@ pub struct SiteDto {
 
 /// WGS84 reference point.
 #[derive(Debug, Clone, Serialize, Deserialize, ToSchema)]
+#[schema(as = GeoOrigin)]
 pub struct GeoOriginDto {
     pub lat_deg: f64,
     pub lon_deg: f64,
@@ -57,6 +59,7 @@ pub struct GeoOriginDto {
 
 /// A building: footprint polygon (ENU m, [east, north]) extruded from the ground.
 #[derive(Debug, Clone, Serialize, Deserialize, ToSchema)]
+#[schema(as = Building)]
 pub struct BuildingDto {
     pub footprint_m: Vec<[f64; 2]>,
     pub height_m: f64,
@@ -64,6 +67,7 @@ pub struct BuildingDto {
 
 /// A site's details: its summary, the manifest of its folder, and how well its CFD converged.
 #[derive(Debug, Clone, Serialize, Deserialize, ToSchema)]
+#[schema(as = SiteDetail)]
 pub struct SiteDetailDto {
     pub site: SiteDto,
     /// The folder's `site.json`: grid, field files, and provenance (what produced the fields,
@@ -81,6 +85,7 @@ pub struct SiteDetailDto {
 
 /// How one inlet direction's solution converged.
 #[derive(Debug, Clone, Serialize, Deserialize, ToSchema)]
+#[schema(as = DirectionConvergence)]
 pub struct DirectionConvergenceDto {
     pub direction_from_deg: f64,
     pub cells: usize,

@@ -351,7 +351,10 @@ pub fn assess_validated(
         )?;
         out.push(report);
     }
-    Ok(AssessmentResponse { routes: out })
+    Ok(AssessmentResponse {
+        kind: Default::default(),
+        routes: out,
+    })
 }
 
 /// The rule a route's decision block gives (checked by validation) and its verdict on

@@ -48,8 +48,11 @@ pub struct SweepArgs {
 
 /// A mission file's format on the command line.
 #[derive(clap::ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
+#[value(rename_all = "snake_case")]
 pub enum MissionFormatArg {
+    #[value(alias = "qgc-plan")]
     QgcPlan,
+    #[value(alias = "qgc-wpl")]
     QgcWpl,
     Geojson,
 }
@@ -284,7 +287,7 @@ mod tests {
         );
         let plan = repo("tests/data/missions/qgc-simple-square.plan");
         let forced =
-            assess_request(&args(&["--mission", &plan, "--mission-format", "qgc-wpl"])).unwrap();
+            assess_request(&args(&["--mission", &plan, "--mission-format", "qgc_wpl"])).unwrap();
         assert_eq!(
             forced.routes[0].mission.as_ref().unwrap().format,
             MissionFormatDto::QgcWpl

@@ -219,6 +219,7 @@ fn result_of(
     let quality = crate::cfd::QualityFigures::of_site(&installed.dir, &installed.manifest)
         .ok_or_else(|| UseCaseError::Inconsistent("a built site without quality figures".into()))?;
     Ok(SiteBuildResult {
+        kind: Default::default(),
         site: spec.name.clone(),
         inlet_directions_from_deg: spec.directions_from_deg.clone(),
         cells,

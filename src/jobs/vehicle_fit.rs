@@ -119,6 +119,7 @@ mod fit {
         let (vehicle, refused) = installed?;
         let m = &vehicle.manifest;
         Ok(VehicleFitResult {
+            kind: Default::default(),
             vehicle: m.name.clone(),
             title: m.title.clone(),
             flights: m.provenance.flights.clone(),
@@ -379,7 +380,7 @@ mod tests {
         assert!(
             report.contains("Every flight of the upload of `POST /v1/vehicles (job fit-quad)`")
         );
-        assert!(report.contains("| s-tcn | dji-waypoint | estimated | test |"));
+        assert!(report.contains("| s-tcn | dji_waypoint | estimated | test |"));
         assert!(!report.contains("| random |"), "{report}");
         assert!(!report.contains(&*root.to_string_lossy()), "{report}");
         assert!(report.contains(&format!("- flights/{}.csv: not a readable log", ids[1])));

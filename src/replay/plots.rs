@@ -27,7 +27,7 @@ pub fn plot_flight(
                 power_w: measured.1,
             },
             PowerTrace {
-                label: "simulated (dji-waypoint)",
+                label: "simulated (dji_waypoint)",
                 colour: RED,
                 time_s: simulated.0,
                 power_w: simulated.1,

@@ -106,7 +106,7 @@ pub fn write_spread_calibration(opts: &ValidateOptions, out: &Path) -> anyhow::R
 }
 
 /// The prediction error of each of `opts.models` on the flights the profile is fitted on, with
-/// `opts.constants`' profile. Each flight is replayed with the dji-waypoint profile in its
+/// `opts.constants`' profile. Each flight is replayed with the dji_waypoint profile in its
 /// estimated wind (the residual) and in its wind distribution without the prediction error
 /// (what the simulation already spreads).
 pub fn fit_spread(
@@ -173,7 +173,7 @@ const SETS: [FlightSet; 4] = [
 ];
 
 /// Both profiles in calm and estimated wind at `opts.runs`, and with `distribution` the
-/// dji-waypoint profile in the wind distribution at `opts.distribution_runs`.
+/// dji_waypoint profile in the wind distribution at `opts.distribution_runs`.
 fn settings(opts: &ValidateOptions, distribution: bool) -> anyhow::Result<Vec<Setting>> {
     let mut settings = Vec::new();
     for profile in FlightProfile::ALL {
@@ -204,7 +204,7 @@ struct Evaluation {
     recorded: Vec<(String, FlightSet, super::validate::ErrorStats)>,
     /// The first model's test errors by condition (markdown).
     breakdown: String,
-    /// The test flight of median absolute energy error (first model, dji-waypoint, estimated
+    /// The test flight of median absolute energy error (first model, dji_waypoint, estimated
     /// wind), and that error.
     typical: Option<(u32, f64)>,
     /// The first model, which `typical` was chosen with (and is plotted with).
@@ -286,7 +286,7 @@ fn evaluate(
     })
 }
 
-/// The test flight whose absolute energy error (dji-waypoint, estimated wind) is the median.
+/// The test flight whose absolute energy error (dji_waypoint, estimated wind) is the median.
 fn typical_test_flight(res: &[super::run::ReplayResult]) -> Option<(u32, f64)> {
     let mut test: Vec<(u32, f64)> = res
         .iter()
@@ -338,7 +338,7 @@ fn write_figures(
         writeln!(
             md,
             "A typical test flight, {id} (median absolute energy error of the test flights, \
-{:+.1} % over its runs; dji-waypoint, estimated wind), measured against one simulated run:\n\n\
+{:+.1} % over its runs; dji_waypoint, estimated wind), measured against one simulated run:\n\n\
 ![flight {id}]({TYPICAL_FLIGHT_PNG})\n",
             100.0 * err
         )?;
@@ -377,7 +377,7 @@ it (the energy model, the battery, the day) is a per-run lognormal factor of mea
 fitted per model by `{}` on the same training and validation \
 flights as the profile: `log_sigma = sqrt(residual_rms^2 - wind_spread_rms^2)`, the residual \
 being ln(measured / predicted) in the estimated wind (`{}`). Rows \
-*distribution* carry it, as the service does for every dji-waypoint assessment (reported as \
+*distribution* carry it, as the service does for every dji_waypoint assessment (reported as \
 `model.prediction_error_log_sigma`).\n\n\
 | model | log_sigma | residual RMS | simulated spread RMS | flights |\n|---|---|---|---|---|\n",
         fit.generated_by, opts.spread_file
@@ -546,7 +546,7 @@ the service answers; see *Interval coverage*). Routes and wind estimates: \
     Ok(())
 }
 
-/// Errors of the first model's dji-waypoint replays in estimated wind on the test flights, by
+/// Errors of the first model's dji_waypoint replays in estimated wind on the test flights, by
 /// commanded speed, altitude and payload.
 fn breakdown_tables(cases: &[&ReplayCase], res: &[super::run::ReplayResult]) -> String {
     use std::fmt::Write;
@@ -574,7 +574,7 @@ fn breakdown_tables(cases: &[&ReplayCase], res: &[super::run::ReplayResult]) -> 
     ];
     let _ = writeln!(
         md,
-        "## Test flights by condition ({}, dji-waypoint, estimated wind)\n",
+        "## Test flights by condition ({}, dji_waypoint, estimated wind)\n",
         test.first().map_or("", |r| r.model.as_str())
     );
     for (label, key) in keys {

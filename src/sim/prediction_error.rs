@@ -29,7 +29,7 @@ impl PredictionError {
     pub const NONE: Self = Self { log_sigma: 0.0 };
 
     /// The committed fit for `model` (its manifest name) flown with `profile`; [`Self::NONE`]
-    /// where none was fitted (the airspeed-hold profile, models added later).
+    /// where none was fitted (the airspeed_hold profile, models added later).
     pub fn fitted(profile: FlightProfile, model: &str) -> Self {
         Self::of_fit(committed(), profile, model)
     }

@@ -63,6 +63,7 @@ fn default_resolution() -> f64 {
 /// repairs and refusals are in the README's "Your own area".
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
 #[serde(deny_unknown_fields)]
+#[schema(as = BuildingsFile)]
 pub struct BuildingsDto {
     pub format: BuildingsFormatDto,
     /// The file's text; for `geojson` also the JSON document itself.
@@ -74,6 +75,7 @@ pub struct BuildingsDto {
 /// A buildings file's format.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, ToSchema)]
 #[serde(rename_all = "lowercase")]
+#[schema(as = BuildingsFormat)]
 pub enum BuildingsFormatDto {
     /// GeoJSON FeatureCollection or Feature of Polygon / MultiPolygon footprints, WGS84.
     Geojson,
@@ -93,6 +95,7 @@ impl From<BuildingsFormatDto> for BuildingsFormat {
 /// A WGS84 point.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, ToSchema)]
 #[serde(deny_unknown_fields)]
+#[schema(as = GeoPoint)]
 pub struct GeoPointDto {
     pub lat_deg: f64,
     pub lon_deg: f64,
@@ -104,6 +107,7 @@ pub struct GeoPointDto {
 /// A latitude/longitude box, degrees.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, ToSchema)]
 #[serde(deny_unknown_fields)]
+#[schema(as = Area)]
 pub struct AreaDto {
     pub south_deg: f64,
     pub west_deg: f64,
@@ -113,6 +117,7 @@ pub struct AreaDto {
 
 /// A site's quality figures: the worst over its inlet directions.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, ToSchema)]
+#[schema(as = SiteQuality)]
 pub struct QualityDto {
     /// Largest initial residual of any field at the last iteration.
     pub max_residual: f64,
@@ -135,6 +140,10 @@ impl From<crate::cfd::QualityFigures> for QualityDto {
 /// What a finished `site_build` job made.
 #[derive(Debug, Clone, Serialize, Deserialize, ToSchema)]
 pub struct SiteBuildResult {
+    /// What this result is: the job's kind (`JobResult` is told apart by it).
+    #[serde(default)]
+    #[schema(required = true)]
+    pub kind: crate::result_kind::SiteBuildKind,
     /// The site's name, usable in routes and sweeps now.
     pub site: String,
     pub inlet_directions_from_deg: Vec<f64>,

@@ -174,6 +174,7 @@ pub fn assemble(
         [lat, lon]
     });
     SweepResult {
+        kind: Default::default(),
         site: req.site.clone(),
         warnings: plan.settings.extrapolation_warnings(),
         takeoff_m: plan.takeoff_m,

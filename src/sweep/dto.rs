@@ -39,15 +39,15 @@ pub struct SweepRequest {
     pub goal_layout: GoalLayout,
     #[serde(default)]
     pub mission: MissionSpec,
-    /// Cruise speed, m/s (over the ground with `dji-waypoint`, through the air with
-    /// `airspeed-hold`). Default 10.
+    /// Cruise speed, m/s (over the ground with `dji_waypoint`, through the air with
+    /// `airspeed_hold`). Default 10.
     #[serde(default = "crate::assess::dto::default_airspeed")]
     /// Past the fastest speed the vehicle's flights flew (12 m/s for the Matrice 100) with a
     /// warning and a decision at best `uncertain`; past its band (18 m/s) refused. The bounds
     /// here are the Matrice 100's; a package vehicle's are its envelope's (`GET /v1/vehicles`).
     #[schema(exclusive_minimum = 0.0, maximum = 18.0)]
     pub cruise_airspeed_mps: f64,
-    /// How the vehicle flies each goal's route. Default `dji-waypoint`.
+    /// How the vehicle flies each goal's route. Default `dji_waypoint`.
     #[serde(default)]
     pub profile: FlightProfileDto,
     #[serde(default)]
@@ -352,6 +352,10 @@ pub struct SweepTiming {
 /// The sweep's answer.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
 pub struct SweepResult {
+    /// What this result is: the job's kind (`JobResult` is told apart by it).
+    #[serde(default)]
+    #[schema(required = true)]
+    pub kind: crate::result_kind::SweepKind,
     pub site: String,
     /// What the answer should carry besides its figures: settings outside the energy model's
     /// envelope (its extrapolation band).

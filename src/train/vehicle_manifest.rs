@@ -147,7 +147,7 @@ pub fn build(spec: &ManifestSpec) -> Result<VehicleManifest, DataError> {
         },
         airframe,
         flight_profile: FileRef {
-            name: "dji-waypoint".into(),
+            name: "dji_waypoint".into(),
             file: shown("flight-profile.json"),
         },
         prediction_error: shown("prediction-error.json"),

@@ -34,7 +34,7 @@ pub struct Vehicle {
     pub dir: Option<PathBuf>,
     pub envelope: Envelope,
     pub mass_scaling: MassScaling,
-    /// How it flies its routes (the dji-waypoint profile's fit).
+    /// How it flies its routes (the dji_waypoint profile's fit).
     pub calibration: M100Calibration,
     pub spread: PredictionErrorFit,
     /// The energy model its routes fly with: a package's default, or for the compiled-in
@@ -95,7 +95,12 @@ impl Vehicle {
         check_envelope(&manifest).map_err(&fail)?;
         let files = manifest.package_files().map_err(|e| fail(e.to_string()))?;
         let profile = crate::vehicle::FlightProfile::DjiWaypoint;
-        if manifest.flight_profile.name != profile.as_str() {
+        // Packages fitted before the wire names became snake_case say `dji-waypoint`.
+        let named: Option<crate::vehicle::FlightProfile> = serde_json::from_value(
+            serde_json::Value::String(manifest.flight_profile.name.clone()),
+        )
+        .ok();
+        if named != Some(profile) {
             return Err(fail(format!(
                 "flight_profile.name: '{}'; packages are fitted for {}",
                 manifest.flight_profile.name,

@@ -5,16 +5,18 @@ use super::calibration::{self, AnemometerModel, WaypointFit};
 
 /// Named flight profiles: how the autopilot flies a route.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
-#[serde(rename_all = "kebab-case")]
+#[serde(rename_all = "snake_case")]
 pub enum FlightProfile {
     /// A DJI Matrice 100 in a DJI waypoint mission, calibrated on the real flights
     /// (`models/flight-profile.json`): ground speed held, acceleration and braking limits, a
     /// stop and a yaw in place at corners, a slow-down at the top of the climb, a descent that
     /// slows near the ground; the anemometer modelled as the energy models saw it.
     #[default]
+    #[serde(alias = "dji-waypoint")]
     DjiWaypoint,
     /// Airspeed held, no turn in place, one descent rate, an ideal anemometer: the simulator
     /// of the CVaR paper, kept to compare with its case study.
+    #[serde(alias = "airspeed-hold")]
     AirspeedHold,
 }
 
@@ -24,8 +26,8 @@ impl FlightProfile {
     /// The profile's name on the wire.
     pub fn as_str(self) -> &'static str {
         match self {
-            FlightProfile::DjiWaypoint => "dji-waypoint",
-            FlightProfile::AirspeedHold => "airspeed-hold",
+            FlightProfile::DjiWaypoint => "dji_waypoint",
+            FlightProfile::AirspeedHold => "airspeed_hold",
         }
     }
 
@@ -35,7 +37,7 @@ impl FlightProfile {
     }
 
     /// The controller settings of the profile with waypoint constants `w` (a vehicle fitted
-    /// from its own flights flies its own; the airspeed-hold profile ignores them).
+    /// from its own flights flies its own; the airspeed_hold profile ignores them).
     pub fn controller_with(self, w: &WaypointFit) -> ControllerParams {
         match self {
             FlightProfile::AirspeedHold => ControllerParams::default(),

@@ -59,6 +59,10 @@ pub struct VehicleFitRequest {
 /// A fitted vehicle: the job's result. Its figures are `GET /v1/vehicles/{name}`'s.
 #[derive(Debug, Clone, Serialize, Deserialize, ToSchema)]
 pub struct VehicleFitResult {
+    /// What this result is: the job's kind (`JobResult` is told apart by it).
+    #[serde(default)]
+    #[schema(required = true)]
+    pub kind: crate::result_kind::VehicleFitKind,
     /// What routes name it by (`"vehicle": {"name": ...}`), served from now on.
     pub vehicle: String,
     pub title: String,

@@ -620,7 +620,7 @@ async fn every_kind_of_bad_input_gets_a_problem_naming_the_field() {
         .as_object_mut()
         .unwrap()
         .remove("waypoints");
-    gimbal["routes"][0]["mission"] = json!({"format": "qgc-wpl", "content":
+    gimbal["routes"][0]["mission"] = json!({"format": "qgc_wpl", "content":
         include_str!("../data/missions/ardupilot-nav-delay.txt").replacen("\t93\t", "\t177\t", 1)});
     let p = problem(
         app.post("/v1/assessments", &gimbal).await,
@@ -1444,6 +1444,14 @@ async fn sweep_jobs_answer_json_geojson_and_png() {
         StatusCode::BAD_REQUEST,
     )
     .await;
+    // The map's own operations give the same bytes, each one type.
+    let map = result.replace("/result", "/map");
+    let geo_op = app.get(&format!("{map}.geojson")).await;
+    assert_eq!(geo_op.headers()["content-type"], "application/geo+json");
+    assert_eq!(geo_op.json::<Value>().await.unwrap(), geo);
+    let png_op = app.get(&format!("{map}.png")).await;
+    assert_eq!(png_op.headers()["content-type"], "image/png");
+    assert_eq!(&png_op.bytes().await.unwrap()[1..4], b"PNG");
     // Assessment results are JSON only.
     let a: Value = app
         .post("/v1/assessment-jobs", &request(16, 1))
@@ -1458,6 +1466,23 @@ async fn sweep_jobs_answer_json_geojson_and_png() {
         StatusCode::NOT_ACCEPTABLE,
     )
     .await;
+    problem(
+        app.get(&format!("/v1/jobs/{a_id}/map.png")).await,
+        StatusCode::NOT_ACCEPTABLE,
+    )
+    .await;
+    // Every result names its kind first.
+    let body = app
+        .get(&format!("/v1/jobs/{a_id}/result"))
+        .await
+        .text()
+        .await
+        .unwrap();
+    assert!(
+        body.starts_with(r#"{"kind":"assessment","#),
+        "{}",
+        &body[..80]
+    );
     // Bad sweeps are refused before they become jobs, naming the field.
     let mut bad = sweep_request(20, 20);
     bad["radius_m"] = json!(f64::MAX);
@@ -1993,7 +2018,7 @@ fn the_documented_ranges_are_what_validation_accepts() {
                 .as_object_mut()
                 .unwrap()
                 .remove("waypoints");
-            req["routes"][0]["mission"] = json!({"format": "qgc-wpl", "content":
+            req["routes"][0]["mission"] = json!({"format": "qgc_wpl", "content":
                 "QGC WPL 110\n0\t1\t0\t16\t0\t0\t0\t0\t40\t-80\t300\t1\n1\t0\t3\t22\t0\t0\t0\t0\t0\t0\t20\t1\n2\t0\t3\t21\t0\t0\t0\t0\t40.001\t-80\t0\t1\n"});
         }
         let pointer = &pointer;
@@ -2118,7 +2143,7 @@ async fn every_documented_operation_is_routed() {
             operations += 1;
         }
     }
-    assert_eq!(operations, 19);
+    assert_eq!(operations, 21);
     let unknown = app.get("/v1/no-such-resource").await;
     assert_eq!(unknown.status(), StatusCode::NOT_FOUND);
     app.stop().await;
@@ -2414,12 +2439,12 @@ async fn a_mission_past_its_reading_budget_is_a_422_naming_the_field() {
         route.insert("mission".into(), mission);
         r
     };
-    let inline = with_mission(json!({"format": "qgc-plan", "content": vec![0; values]}));
+    let inline = with_mission(json!({"format": "qgc_plan", "content": vec![0; values]}));
     let lines = format!(
         "QGC WPL 110\n{}",
         "0\t1\t0\t16\t0\t0\t0\t0\t40\t-80\t300\t1\n".repeat(10_001)
     );
-    let text = with_mission(json!({"format": "qgc-wpl", "content": lines}));
+    let text = with_mission(json!({"format": "qgc_wpl", "content": lines}));
     for (body, field, detail) in [
         (
             inline,

@@ -293,7 +293,7 @@ fn px4s_delivery_plan_is_assessed_as_two_sorties() {
     )
     .unwrap();
     let mission = |release: Option<f64>| {
-        let mut m = json!({"format": "qgc-plan", "content": content});
+        let mut m = json!({"format": "qgc_plan", "content": content});
         if let Some(kg) = release {
             m["release_kg"] = json!(kg);
         }
@@ -391,6 +391,7 @@ fn a_fleet_query_shares_the_flights_and_answers_each_pack() {
     // heavier candidate's, about as long.
     let flown =
         flightrisk::assess::flight_seconds_flown(&flightrisk::assess::dto::AssessmentResponse {
+            kind: Default::default(),
             routes: vec![r.clone()],
         });
     let route_s = RUNS as f64 * r.flight_time_s.as_ref().unwrap().mean;

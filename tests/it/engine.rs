@@ -406,8 +406,8 @@ fn sharp_corner_into_the_descent_is_a_stop_not_an_overshoot() {
     assert_eq!(out.routes[0].failed_runs, 0, "{:?}", out.routes[0].failures);
 }
 
-/// In still air a dji-waypoint assessment still spreads its energy by the fitted prediction
-/// error (a lognormal factor per run: p95 / p05 = exp(2 x 1.645 sigma)); airspeed-hold, with
+/// In still air a dji_waypoint assessment still spreads its energy by the fitted prediction
+/// error (a lognormal factor per run: p95 / p05 = exp(2 x 1.645 sigma)); airspeed_hold, with
 /// none fitted, spreads by the dynamics noise alone.
 #[test]
 fn the_fitted_prediction_error_spreads_a_still_air_assessment() {
@@ -443,7 +443,7 @@ fn the_fitted_prediction_error_spreads_a_still_air_assessment() {
         (dji - fitted).abs() < 0.25 * fitted,
         "log spread {dji:.4} against the fitted {fitted:.4}"
     );
-    assert!(hold < 0.25 * fitted, "airspeed-hold log spread {hold:.4}");
+    assert!(hold < 0.25 * fitted, "airspeed_hold log spread {hold:.4}");
 }
 
 /// The uniform-wind example with an adaptive run count.

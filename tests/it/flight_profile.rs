@@ -1,6 +1,6 @@
 //! Behaviours of the flight profiles, each against the calibrated constant it comes from: the
 //! turn in place at a corner, the descent rate by height, ground speed held in head and tail
-//! winds (dji-waypoint) against airspeed held (airspeed-hold).
+//! winds (dji_waypoint) against airspeed held (airspeed_hold).
 
 use crate::common::still_air;
 
@@ -89,7 +89,7 @@ fn dji_waypoint_descends_fast_up_high_and_slowly_near_the_ground() {
         (low - w.descent_slow_mps).abs() < 0.15,
         "{low} m/s near the ground"
     );
-    // airspeed-hold: one rate at every height.
+    // airspeed_hold: one rate at every height.
     let out = fly(&pts, 8.0, FlightProfile::AirspeedHold, 0.0, 0.0);
     let mid = out.samples.iter().find(|s| s.p_m.z < 12.0).unwrap();
     assert!((-mid.v_mps.z - 2.5).abs() < 0.15);
@@ -114,7 +114,7 @@ fn dji_waypoint_holds_ground_speed_in_head_and_tail_wind_airspeed_hold_holds_air
         let v = cruise_ground_speed(FlightProfile::DjiWaypoint, from);
         assert!(
             (v - 8.0).abs() < 0.2,
-            "dji-waypoint, wind from {from}: {v} m/s"
+            "dji_waypoint, wind from {from}: {v} m/s"
         );
     }
     let head = cruise_ground_speed(FlightProfile::AirspeedHold, 90.0);

@@ -598,7 +598,7 @@ fn a_mission_is_limited_by_its_items_and_its_legs_fly_above_the_ground() {
     };
     let validate = |content: String| {
         let req: AssessmentRequest = serde_json::from_value(json!({"routes": [{
-            "mission": {"format": "qgc-wpl", "content": content}, "runs": 1
+            "mission": {"format": "qgc_wpl", "content": content}, "runs": 1
         }]}))
         .unwrap();
         let ctx = context();
@@ -674,7 +674,7 @@ fn a_mission_file_is_read_only_up_to_its_budget() {
     assert!(e.detail.contains(&budget), "{e}");
 
     let body = format!(
-        r#"{{"routes": [{{"runs": 1, "mission": {{"format": "qgc-plan", "content": {huge}}}}}]}}"#
+        r#"{{"routes": [{{"runs": 1, "mission": {{"format": "qgc_plan", "content": {huge}}}}}]}}"#
     );
     let e = flightrisk::strict_json::parse::<AssessmentRequest>(body.as_bytes()).unwrap_err();
     assert!(e.field.starts_with("routes[0].mission.content"), "{e}");
@@ -815,7 +815,7 @@ fn a_real_mission_is_assessed_and_a_refused_one_names_its_item() {
         .unwrap()
     };
     let out = assess(
-        &request("qgc-wpl", "ardupilot-do-change-speed.txt"),
+        &request("qgc_wpl", "ardupilot-do-change-speed.txt"),
         &ctx,
         &|_, _| {},
     )
@@ -851,7 +851,7 @@ fn a_real_mission_is_assessed_and_a_refused_one_names_its_item() {
     // MAVSDK's sample commands 25 m/s (its first item, DO_CHANGE_SPEED), past what the
     // Matrice 100's energy model answers for: refused, naming the mission.
     let sample = "mavsdk-qgroundcontrol-sample.plan";
-    let Err(UseCaseError::Invalid(errors)) = assess(&request("qgc-plan", sample), &ctx, &|_, _| {})
+    let Err(UseCaseError::Invalid(errors)) = assess(&request("qgc_plan", sample), &ctx, &|_, _| {})
     else {
         panic!("25 m/s was accepted");
     };
@@ -863,7 +863,7 @@ fn a_real_mission_is_assessed_and_a_refused_one_names_its_item() {
     // At 10 m/s it flies its gimbal items through, and the answer says so.
     let mut plan: serde_json::Value = serde_json::from_str(&file(sample)).unwrap();
     plan["mission"]["items"][0]["params"][1] = json!(10);
-    let mut slower = request("qgc-plan", sample);
+    let mut slower = request("qgc_plan", sample);
     slower.routes[0].mission.as_mut().unwrap().content = json!(plan.to_string());
     let gimbal = assess(&slower, &ctx, &|_, _| {}).unwrap();
     let w = &gimbal.routes[0].warnings;
@@ -874,7 +874,7 @@ fn a_real_mission_is_assessed_and_a_refused_one_names_its_item() {
         "{w:?}"
     );
     // A jump is refused, naming the item.
-    let mut bad = request("qgc-wpl", "ardupilot-nav-delay.txt");
+    let mut bad = request("qgc_wpl", "ardupilot-nav-delay.txt");
     bad.routes[0].mission = Some(MissionDto {
         format: MissionFormatDto::QgcWpl,
         content: json!(file("ardupilot-nav-delay.txt").replacen("\t93\t", "\t177\t", 1)),
@@ -889,13 +889,13 @@ fn a_real_mission_is_assessed_and_a_refused_one_names_its_item() {
     );
     assert!(errors[0].detail.contains("177 (DO_JUMP)"), "{errors:?}");
     // A mission and waypoints together, or a format that is not its content.
-    let mut both = request("qgc-wpl", "ardupilot-nav-delay.txt");
+    let mut both = request("qgc_wpl", "ardupilot-nav-delay.txt");
     both.routes[0].waypoints = request_waypoints();
     let Err(UseCaseError::Invalid(errors)) = assess(&both, &ctx, &|_, _| {}) else {
         panic!("waypoints and a mission were accepted");
     };
     assert_eq!(errors[0].field, "routes[0].mission", "{errors:?}");
-    let mut wrong = request("qgc-plan", "ardupilot-nav-delay.txt");
+    let mut wrong = request("qgc_plan", "ardupilot-nav-delay.txt");
     wrong.routes[0].mission = Some(MissionDto {
         format: MissionFormatDto::QgcPlan,
         content: json!(file("ardupilot-nav-delay.txt")),
@@ -938,7 +938,7 @@ fn a_geofence_breach_is_caught_on_px4s_geofence_mission() {
     assert!((r - 111.05).abs() < 2.0, "{r} m from the centre");
     let ctx = context();
     let mut request: AssessmentRequest = serde_json::from_value(json!({"routes": [{
-        "mission": {"format": "qgc-plan", "content": file(name)}, "runs": 8, "seed": 1
+        "mission": {"format": "qgc_plan", "content": file(name)}, "runs": 8, "seed": 1
     }]}))
     .unwrap();
     let Err(UseCaseError::Invalid(errors)) = assess(&request, &ctx, &|_, _| {}) else {
@@ -1017,7 +1017,7 @@ fn rally_points_give_the_energy_to_the_nearest_from_the_farthest_point() {
     p["rallyPoints"] =
         json!({"points": [[40.0018, -79.9986, 25], [40.0, -79.99, 25]], "version": 2});
     let req: AssessmentRequest = serde_json::from_value(json!({"routes": [{
-        "mission": {"format": "qgc-plan", "content": p}, "runs": 32, "seed": 2
+        "mission": {"format": "qgc_plan", "content": p}, "runs": 32, "seed": 2
     }]}))
     .unwrap();
     let out = assess(&req, &context(), &|_, _| {}).unwrap();

@@ -14,7 +14,7 @@ use flightrisk::train::data::{Flight, FlightLog, load_sheet};
 use flightrisk::vehicle::{FlightProfile, VehicleParams};
 use rand::SeedableRng;
 
-/// A flight simulated with the dji-waypoint profile and its anemometer, written as the data
+/// A flight simulated with the dji_waypoint profile and its anemometer, written as the data
 /// set's columns (heading = yaw - 90 degrees: counter-clockwise from North), rows from 7 m up.
 fn synthetic_log(points: &[[f64; 3]], speed: f64) -> FlightLog {
     let scn = common::still_air::scenario(

@@ -61,6 +61,7 @@ pub struct JobErrorDto {
     "links": {"self": "/v1/jobs/6f1c0d1e8a0b4c6e9d2f3a4b5c6d7e8f",
               "result": "/v1/jobs/6f1c0d1e8a0b4c6e9d2f3a4b5c6d7e8f/result"}
 }))]
+#[schema(as = Job)]
 pub struct JobStatusDto {
     pub id: String,
     pub kind: JobKindDto,
@@ -88,6 +89,7 @@ pub struct JobStatusDto {
 /// job is final, then with backoff: 5 s, tripling, at most 1 h apart, 12 attempts),
 /// `delivered`, or `failed` (given up; `last_error` says why).
 #[derive(Debug, Clone, Serialize, Deserialize, ToSchema)]
+#[schema(as = Callback)]
 pub struct CallbackDto {
     pub url: String,
     pub status: CallbackState,
@@ -281,9 +283,15 @@ pub(super) fn stored_status(
 
 /// The body of a successful job: what `POST /v1/assessments` returns for an assessment job,
 /// the sweep's result for a sweep, the built site's figures for a site build, the fitted
-/// vehicle's for a vehicle fit.
+/// vehicle's for a vehicle fit; `kind` says which (the job's kind).
 #[derive(Debug, Clone, Serialize, Deserialize, ToSchema)]
 #[serde(untagged)]
+#[schema(discriminator(property_name = "kind", mapping(
+    ("assessment" = "#/components/schemas/AssessmentResponse"),
+    ("sweep" = "#/components/schemas/SweepResult"),
+    ("site_build" = "#/components/schemas/SiteBuildResult"),
+    ("vehicle_fit" = "#/components/schemas/VehicleFitResult"),
+)))]
 pub enum JobResult {
     Assessment(AssessmentResponse),
     Sweep(crate::sweep::SweepResult),
@@ -297,11 +305,83 @@ pub enum JobResult {
 #[expect(dead_code, reason = "an OpenAPI schema, never built")]
 pub struct PngImage(Vec<u8>);
 
-/// An RFC 7946 FeatureCollection in WGS84 (schema only).
-#[derive(ToSchema)]
-#[schema(value_type = Object)]
+/// A sweep's map as an RFC 7946 FeatureCollection in WGS84 (`[lon, lat]` degrees): a Point
+/// per goal (`properties.kind` `goal`), one for the take-off (`takeoff`), and a MultiPolygon of
+/// the area within the risk limit (`coverage_contour`). Schema only: `sweep::sweep_geojson`
+/// writes it.
+#[derive(Serialize, ToSchema)]
+pub struct GeoJson {
+    #[serde(rename = "type")]
+    collection: GeoJsonCollectionType,
+    features: Vec<GeoJsonFeature>,
+}
+
+#[derive(Serialize, ToSchema)]
 #[expect(dead_code, reason = "an OpenAPI schema, never built")]
-pub struct GeoJson(serde_json::Value);
+enum GeoJsonCollectionType {
+    FeatureCollection,
+}
+
+/// One feature of a sweep's map.
+#[derive(Serialize, ToSchema)]
+pub struct GeoJsonFeature {
+    #[serde(rename = "type")]
+    feature: GeoJsonFeatureType,
+    geometry: GeoJsonGeometry,
+    properties: GeoJsonProperties,
+}
+
+#[derive(Serialize, ToSchema)]
+#[expect(dead_code, reason = "an OpenAPI schema, never built")]
+enum GeoJsonFeatureType {
+    Feature,
+}
+
+/// A Point (`[lon, lat]`) or a MultiPolygon (polygons of rings of `[lon, lat]`).
+#[derive(Serialize, ToSchema)]
+pub struct GeoJsonGeometry {
+    #[serde(rename = "type")]
+    geometry: GeoJsonGeometryType,
+    #[schema(value_type = Vec<Object>)]
+    coordinates: Vec<serde_json::Value>,
+}
+
+#[derive(Serialize, ToSchema)]
+#[expect(dead_code, reason = "an OpenAPI schema, never built")]
+enum GeoJsonGeometryType {
+    Point,
+    MultiPolygon,
+}
+
+/// What a feature is, and its figures (each kind has its own; the others are absent).
+#[derive(Serialize, ToSchema)]
+pub struct GeoJsonProperties {
+    kind: GeoJsonFeatureKind,
+    /// A goal's index in the sweep's `goals`.
+    index: Option<usize>,
+    /// A goal's status (`GoalStatus`).
+    status: Option<String>,
+    /// A goal's CVaR (absent where it was not assessed).
+    cvar: Option<f64>,
+    mean_energy_kj: Option<f64>,
+    failed_runs: Option<u64>,
+    runs: Option<u64>,
+    /// Whether a goal's CVaR is within the risk limit.
+    covered: Option<bool>,
+    /// The contour's risk limit, its area and the sweep's coverage, km².
+    risk_limit: Option<f64>,
+    contour_area_km2: Option<f64>,
+    coverage_km2: Option<f64>,
+}
+
+#[derive(Serialize, ToSchema)]
+#[serde(rename_all = "snake_case")]
+#[expect(dead_code, reason = "an OpenAPI schema, never built")]
+enum GeoJsonFeatureKind {
+    Goal,
+    Takeoff,
+    CoverageContour,
+}
 
 /// Representations of a job's result.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize, ToSchema)]

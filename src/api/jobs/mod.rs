@@ -80,24 +80,20 @@ async fn status_with_callback(
 
 /// A finished job's result.
 ///
-/// JSON for every job; a sweep's also as GeoJSON (goal points and the contour of the area
-/// within the risk limit, WGS84; geo-referenced sites) or as a PNG heatmap, chosen by
-/// `?format=` or the `Accept` header.
+/// JSON for every job, its `kind` first (`JobResult` is a union on it). A sweep's map, as
+/// GeoJSON or a PNG, has operations of its own (`/v1/jobs/{id}/map.geojson`, `.../map.png`),
+/// so that a generated client returns each typed; `?format=geojson|png` and an `Accept` of
+/// those types still choose them here, for clients of earlier releases.
 #[utoipa::path(
     get,
     path = "/v1/jobs/{id}/result",
     tag = "jobs",
-    params(("id" = String, Path, description = "Job id"), ResultQuery),
+    params(("id" = String, Path, description = "Job id")),
     responses(
-        (status = 200, description = "The result", content(
-            (JobResult = "application/json", example = json!(super::examples::example_response())),
-            (GeoJson = "application/geo+json"),
-            (PngImage = "image/png"),
-        )),
-        (status = 400, description = "Unreadable query", body = Problem, content_type = "application/problem+json"),
+        (status = 200, description = "The result", body = JobResult,
+         example = json!(super::examples::example_response())),
         Unauthorized,
         (status = 404, body = Problem, content_type = "application/problem+json"),
-        (status = 406, description = "This job's result has no such representation", body = Problem, content_type = "application/problem+json"),
         (status = 409, description = "Not successful (yet)", body = Problem, content_type = "application/problem+json"),
     ),
     security(("bearer" = []), ())
@@ -117,7 +113,71 @@ pub async fn get_job_result(
     let format = query.format.unwrap_or_else(|| {
         ResultFormat::from_accept(headers.get(header::ACCEPT).and_then(|v| v.to_str().ok()))
     });
-    let job = load(&state, id, &caller).await?;
+    let mut response = job_result_as(&state, id, &caller, format).await?;
+    // The representation follows Accept (where ?format does not choose it): caches must key
+    // on it.
+    response
+        .headers_mut()
+        .insert(header::VARY, HeaderValue::from_static("accept"));
+    Ok(response)
+}
+
+/// A finished sweep's map as GeoJSON: a point per goal with its CVaR, the take-off, and the
+/// area within the risk limit (WGS84; sweeps on a geo-referenced site).
+#[utoipa::path(
+    get,
+    path = "/v1/jobs/{id}/map.geojson",
+    tag = "jobs",
+    params(("id" = String, Path, description = "Job id")),
+    responses(
+        (status = 200, description = "The sweep's map", body = GeoJson, content_type = "application/geo+json"),
+        Unauthorized,
+        (status = 404, body = Problem, content_type = "application/problem+json"),
+        (status = 406, description = "Not a sweep, or its site has no geo reference", body = Problem, content_type = "application/problem+json"),
+        (status = 409, description = "Not successful (yet)", body = Problem, content_type = "application/problem+json"),
+    ),
+    security(("bearer" = []), ())
+)]
+pub async fn get_job_map_geojson(
+    State(state): State<AppState>,
+    Extension(caller): Extension<Caller>,
+    id: Result<Path<String>, PathRejection>,
+) -> Result<Response, ApiError> {
+    job_result_as(&state, job_id(id)?, &caller, ResultFormat::Geojson).await
+}
+
+/// A finished sweep's map as a PNG heatmap of CVaR over the site, with its buildings.
+#[utoipa::path(
+    get,
+    path = "/v1/jobs/{id}/map.png",
+    tag = "jobs",
+    params(("id" = String, Path, description = "Job id")),
+    responses(
+        (status = 200, description = "The sweep's map", body = PngImage, content_type = "image/png"),
+        Unauthorized,
+        (status = 404, body = Problem, content_type = "application/problem+json"),
+        (status = 406, description = "Not a sweep", body = Problem, content_type = "application/problem+json"),
+        (status = 409, description = "Not successful (yet)", body = Problem, content_type = "application/problem+json"),
+    ),
+    security(("bearer" = []), ())
+)]
+pub async fn get_job_map_png(
+    State(state): State<AppState>,
+    Extension(caller): Extension<Caller>,
+    id: Result<Path<String>, PathRejection>,
+) -> Result<Response, ApiError> {
+    job_result_as(&state, job_id(id)?, &caller, ResultFormat::Png).await
+}
+
+/// A caller's successful job's result in `format`: JSON for every kind, GeoJSON and PNG for
+/// sweeps.
+async fn job_result_as(
+    state: &AppState,
+    id: String,
+    caller: &Caller,
+    format: ResultFormat,
+) -> Result<Response, ApiError> {
+    let job = load(state, id, caller).await?;
     let result = match (job.status, job.result) {
         (JobStatus::Successful, Some(result)) => result,
         (status, _) => {
@@ -133,8 +193,8 @@ pub async fn get_job_result(
         }
     };
     let body = match (format, job.kind) {
-        (ResultFormat::Json, _) => result.into_bytes(),
-        (_, JobKind::Sweep) => render_sweep(&state, result, format).await?,
+        (ResultFormat::Json, kind) => with_kind(result, kind),
+        (_, JobKind::Sweep) => render_sweep(state, result, format).await?,
         (_, kind) => {
             return Err(ApiError::NotAcceptable(format!(
                 "{kind} results are JSON only; GeoJSON and PNG exist for sweeps"
@@ -142,18 +202,30 @@ pub async fn get_job_result(
         }
     };
     Ok((
-        [
-            (
-                header::CONTENT_TYPE,
-                HeaderValue::from_static(format.media_type()),
-            ),
-            // The representation follows Accept (where ?format does not choose it): caches
-            // must key on it.
-            (header::VARY, HeaderValue::from_static("accept")),
-        ],
+        [(
+            header::CONTENT_TYPE,
+            HeaderValue::from_static(format.media_type()),
+        )],
         body,
     )
         .into_response())
+}
+
+/// A stored result as served: one stored before results carried their `kind` gets it, spliced
+/// in front rather than re-parsed (a sweep's result runs to megabytes).
+fn with_kind(result: String, kind: JobKind) -> Vec<u8> {
+    let Some(rest) = result.strip_prefix('{') else {
+        return result.into_bytes();
+    };
+    if rest.starts_with("\"kind\":") {
+        return result.into_bytes();
+    }
+    let comma = if rest.trim_start().starts_with('}') {
+        ""
+    } else {
+        ","
+    };
+    format!("{{\"kind\":\"{}\"{comma}{rest}", kind.as_str()).into_bytes()
 }
 
 /// A stored sweep result as GeoJSON or PNG, rendered off the async runtime.
@@ -305,4 +377,25 @@ pub async fn list_jobs(
 fn job_id(path: Result<Path<String>, PathRejection>) -> Result<String, ApiError> {
     path.map(|Path(id)| id)
         .map_err(|_| ApiError::NotFound("no such job (the id does not decode)".into()))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A result stored before results carried `kind` is served with it; one that has it, as
+    /// stored; either way the body is the stored result's fields.
+    #[test]
+    fn stored_results_are_served_with_their_kind() {
+        let old = with_kind(r#"{"routes":[{"seed":7}]}"#.into(), JobKind::Assessment);
+        let v: serde_json::Value = serde_json::from_slice(&old).unwrap();
+        assert_eq!(
+            v,
+            serde_json::json!({"kind": "assessment", "routes": [{"seed": 7}]})
+        );
+        let new = r#"{"kind":"sweep","site":"campus"}"#;
+        assert_eq!(with_kind(new.into(), JobKind::Sweep), new.as_bytes());
+        let empty = with_kind("{}".into(), JobKind::SiteBuild);
+        assert_eq!(empty, br#"{"kind":"site_build"}"#);
+    }
 }

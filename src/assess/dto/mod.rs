@@ -57,16 +57,16 @@ pub struct RouteRequest {
     /// `waypoints`.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub mission: Option<MissionDto>,
-    /// Cruise speed, m/s: over the ground with the `dji-waypoint` profile (as a DJI waypoint
-    /// mission's speed setting), through the air with `airspeed-hold`. Default 10.
+    /// Cruise speed, m/s: over the ground with the `dji_waypoint` profile (as a DJI waypoint
+    /// mission's speed setting), through the air with `airspeed_hold`. Default 10.
     #[serde(default = "default_airspeed")]
     /// Past the fastest speed the vehicle's flights flew (12 m/s for the Matrice 100) with a
     /// warning and a decision at best `uncertain`; past its band (18 m/s) refused. The bounds
     /// here are the Matrice 100's; a package vehicle's are its envelope's (`GET /v1/vehicles`).
     #[schema(exclusive_minimum = 0.0, maximum = 18.0)]
     pub cruise_airspeed_mps: f64,
-    /// How the vehicle flies the route: `dji-waypoint` (default: the Matrice 100 in a DJI
-    /// waypoint mission, calibrated on real flights) or `airspeed-hold` (the CVaR paper's
+    /// How the vehicle flies the route: `dji_waypoint` (default: the Matrice 100 in a DJI
+    /// waypoint mission, calibrated on real flights) or `airspeed_hold` (the CVaR paper's
     /// simulator: airspeed held, no turn in place, one descent rate, an ideal anemometer).
     #[serde(default)]
     pub profile: FlightProfileDto,
@@ -125,10 +125,11 @@ pub struct RouteRequest {
 /// naming it (`routes[0].mission.items[3]`) and its command.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
 #[serde(deny_unknown_fields)]
-#[schema(example = json!({"format": "qgc-wpl", "content": "QGC WPL 110\n0\t1\t0\t16\t0\t0\t0\t0\t40.4406\t-79.9959\t250\t1\n1\t0\t3\t22\t0\t0\t0\t0\t0\t0\t30\t1\n2\t0\t3\t16\t0\t0\t0\t0\t40.4436\t-79.9959\t30\t1\n3\t0\t3\t20\t0\t0\t0\t0\t0\t0\t0\t1\n"}))]
+#[schema(example = json!({"format": "qgc_wpl", "content": "QGC WPL 110\n0\t1\t0\t16\t0\t0\t0\t0\t40.4406\t-79.9959\t250\t1\n1\t0\t3\t22\t0\t0\t0\t0\t0\t0\t30\t1\n2\t0\t3\t16\t0\t0\t0\t0\t40.4436\t-79.9959\t30\t1\n3\t0\t3\t20\t0\t0\t0\t0\t0\t0\t0\t1\n"}))]
+#[schema(as = MissionFile)]
 pub struct MissionDto {
     pub format: MissionFormatDto,
-    /// The file's content as a string; for `qgc-plan` and `geojson` also the JSON itself.
+    /// The file's content as a string; for `qgc_plan` and `geojson` also the JSON itself.
     #[schema(schema_with = schemas::mission_content)]
     #[serde(deserialize_with = "crate::json_budget::mission_content")]
     pub content: serde_json::Value,
@@ -141,11 +142,14 @@ pub struct MissionDto {
 
 /// A mission file's format.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, ToSchema)]
-#[serde(rename_all = "kebab-case")]
+#[serde(rename_all = "snake_case")]
+#[schema(as = MissionFormat)]
 pub enum MissionFormatDto {
     /// QGroundControl's `.plan` (JSON, mission version 2).
+    #[serde(alias = "qgc-plan")]
     QgcPlan,
     /// MAVLink's `QGC WPL 110` text (`.waypoints`), item 0 home.
+    #[serde(alias = "qgc-wpl")]
     QgcWpl,
     /// A GeoJSON LineString (or a Feature of one) of `[lon, lat, height]`, heights above the
     /// first position (`properties.altitude_reference`: `take-off`, default, or `amsl`);
@@ -188,6 +192,7 @@ impl MissionDto {
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, ToSchema)]
 #[serde(deny_unknown_fields)]
 #[schema(example = json!({"payload_kg": {"tolerance": 0.05}, "wind_speed_mps": {"max": 15.0}}))]
+#[schema(as = Limits)]
 pub struct LimitsDto {
     /// The heaviest payload, kg, from the route's own `payload_kg` up to `max` (default: the
     /// heaviest the vehicle can lift, thrust 1.2 x weight, or the energy model's band, a total
@@ -206,6 +211,7 @@ pub struct LimitsDto {
 /// One margin's search range and precision, in the margin's unit.
 #[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize, ToSchema)]
 #[serde(deny_unknown_fields)]
+#[schema(as = LimitSearch)]
 pub struct LimitSearchDto {
     /// Top of the search range: above the route's own value, at most the heaviest payload
     /// the vehicle lifts and its envelope answers for, or the envelope's strongest wind.
@@ -261,6 +267,7 @@ pub struct LimitReport {
 /// How a margin's search ended.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, ToSchema)]
 #[serde(rename_all = "snake_case")]
+#[schema(as = LimitEnd)]
 pub enum LimitEndDto {
     /// The bracket is within the tolerance.
     Found,
@@ -288,6 +295,7 @@ impl From<super::what_if::SearchEnd> for LimitEndDto {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
 #[serde(deny_unknown_fields)]
 #[schema(example = json!({"risk_limit": 0.5, "reserve_share": 0.2}))]
+#[schema(as = DecisionRule)]
 pub struct DecisionDto {
     /// Largest acceptable CVaR of the risk.
     #[schema(exclusive_minimum = 0.0)]
@@ -321,6 +329,7 @@ pub struct DecisionReport {
 
 /// Share of the usable battery energy left at landing.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, ToSchema)]
+#[schema(as = LandingCharge)]
 pub struct LandingChargeDto {
     pub mean: f64,
     pub p05: f64,
@@ -329,6 +338,7 @@ pub struct LandingChargeDto {
 /// The wire form of [`crate::risk::Verdict`].
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, ToSchema)]
 #[serde(rename_all = "snake_case")]
+#[schema(as = Verdict)]
 pub enum VerdictDto {
     Go,
     NoGo,
@@ -394,15 +404,18 @@ impl DecisionDto {
 
 /// How the vehicle flies the route (the wire form of [`FlightProfile`]).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize, ToSchema)]
-#[serde(rename_all = "kebab-case")]
+#[serde(rename_all = "snake_case")]
+#[schema(as = FlightProfile)]
 pub enum FlightProfileDto {
     /// The Matrice 100 in a DJI waypoint mission, calibrated on real flights: ground speed
     /// held, stop and yaw in place at corners, acceleration and braking limits, a descent that
     /// slows near the ground, the anemometer as the energy models saw it.
     #[default]
+    #[serde(alias = "dji-waypoint")]
     DjiWaypoint,
     /// The CVaR paper's simulator: airspeed held, no turn in place, one descent rate, an ideal
     /// anemometer.
+    #[serde(alias = "airspeed-hold")]
     AirspeedHold,
 }
 
@@ -461,6 +474,7 @@ pub struct WaypointDto {
 /// A candidate of a fleet query: a pack (its battery) and what it carries.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
 #[serde(deny_unknown_fields)]
+#[schema(as = Candidate)]
 pub struct CandidateDto {
     pub id: String,
     /// Its battery; a candidate without one gets the default (369.36 kJ usable).
@@ -499,6 +513,7 @@ pub struct CandidateReport {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
 #[serde(deny_unknown_fields)]
 #[schema(example = json!({"capacity_wh": 129.96, "state_of_charge": 0.95}))]
+#[schema(as = Battery)]
 pub struct BatteryDto {
     /// Usable energy b, kJ (369.36 is the paper's Matrice 100 case study).
     #[serde(default, skip_serializing_if = "Option::is_none")]
@@ -604,6 +619,7 @@ pub struct NormalDto {
 /// width / sqrt(12) as the std). Calm when neither is given.
 #[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize, ToSchema)]
 #[serde(deny_unknown_fields)]
+#[schema(as = Wind)]
 pub struct WindDto {
     /// Compass bearing the wind blows FROM, degrees (0 = from North, 90 = from East). Default
     /// N(0, 0).
@@ -626,6 +642,7 @@ pub struct WindDto {
 /// One weighted inlet component of a wind mixture.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, ToSchema)]
 #[serde(deny_unknown_fields)]
+#[schema(as = WindComponent)]
 pub struct WindComponentDto {
     /// Relative weight (> 0; weights are normalised), e.g. the share of the year.
     #[schema(exclusive_minimum = 0.0)]
@@ -641,6 +658,7 @@ pub struct WindComponentDto {
 /// Dryden turbulence (MIL-F-8785C low altitude).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
 #[serde(deny_unknown_fields)]
+#[schema(as = Turbulence)]
 pub struct TurbulenceDto {
     /// Default true.
     #[serde(default = "yes")]
@@ -667,6 +685,7 @@ impl Default for TurbulenceDto {
 /// Risk profile `G(e, b) = exp(gamma / max(b - e, lambda)) - 1` and CVaR level.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default, ToSchema)]
 #[serde(deny_unknown_fields)]
+#[schema(as = RiskProfile)]
 pub struct RiskDto {
     /// gamma, kJ, at most 600 lambda (the worst-case risk stays finite). Default `lambda ln 2`
     /// (risk 1 at the reserve).
@@ -697,6 +716,10 @@ impl RiskDto {
 /// Result for all routes, in request order.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
 pub struct AssessmentResponse {
+    /// What this result is: the job's kind (`JobResult` is told apart by it).
+    #[serde(default)]
+    #[schema(required = true)]
+    pub kind: crate::result_kind::AssessmentKind,
     pub routes: Vec<RouteAssessment>,
 }
 
@@ -839,7 +862,7 @@ pub struct ModelRef {
     /// Log standard deviation of the lognormal factor (mean 1) that scales each run's energy:
     /// how far the real flights scatter from this model and flight profile beyond what the
     /// simulated wind draws, fitted on the training and validation flights
-    /// (`models/prediction-error.json`). 0 where none was fitted (the airspeed-hold profile).
+    /// (`models/prediction-error.json`). 0 where none was fitted (the airspeed_hold profile).
     #[serde(default)]
     pub prediction_error_log_sigma: f64,
 }
@@ -886,6 +909,7 @@ pub struct Timing {
 /// below are the Matrice 100's.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
 #[serde(deny_unknown_fields)]
+#[schema(as = Vehicle)]
 pub struct VehicleDto {
     /// The vehicle's name in the registry. Default `m100`, the DJI Matrice 100.
     #[schema(example = "m100", min_length = 1, max_length = 64)]
@@ -996,6 +1020,7 @@ impl VehicleDto {
 
 /// Distribution of a per-run quantity over the completed runs.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
+#[schema(as = Distribution)]
 pub struct DistributionDto {
     pub mean: f64,
     /// Sample standard deviation (N - 1 denominator; 0 for one sample).
@@ -1008,6 +1033,7 @@ pub struct DistributionDto {
 
 /// Quantiles by linear interpolation between order statistics (NumPy's default).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
+#[schema(as = Quantiles)]
 pub struct QuantilesDto {
     pub p05: f64,
     pub p25: f64,
@@ -1020,6 +1046,7 @@ pub struct QuantilesDto {
 /// Equal-width histogram: `counts[i]` samples in `[edges[i], edges[i + 1])` (the last bin
 /// closed).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
+#[schema(as = Histogram)]
 pub struct HistogramDto {
     pub edges: Vec<f64>,
     pub counts: Vec<u64>,
@@ -1201,7 +1228,7 @@ pub(crate) mod schemas {
     /// A mission file's content: text, or JSON.
     pub fn mission_content() -> Schema {
         text_or_json(
-            "The mission file's content: its text as a string (every format), or the JSON document itself (`qgc-plan`, `geojson`).",
+            "The mission file's content: its text as a string (every format), or the JSON document itself (`qgc_plan`, `geojson`).",
         )
     }
 
