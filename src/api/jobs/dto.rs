@@ -342,7 +342,7 @@ enum GeoJsonFeatureType {
 pub struct GeoJsonGeometry {
     #[serde(rename = "type")]
     geometry: GeoJsonGeometryType,
-    #[schema(value_type = Vec<Object>)]
+    /// Numbers for a Point, nested arrays of positions for a MultiPolygon.
     coordinates: Vec<serde_json::Value>,
 }
 
