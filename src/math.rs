@@ -107,6 +107,50 @@ pub struct GeoOrigin {
     pub height_m: f64,
 }
 
+/// Standard normal CDF, `P(Z <= x)`; accurate in both tails (through `erfc`).
+pub fn normal_cdf(x: f64) -> f64 {
+    0.5 * libm::erfc(-x / std::f64::consts::SQRT_2)
+}
+
+/// Standard normal survival function, `P(Z > x)`: [`normal_cdf`]`(-x)`, kept apart so the
+/// upper tail is computed without cancellation.
+pub fn normal_sf(x: f64) -> f64 {
+    normal_cdf(-x)
+}
+
+/// Standard normal quantile: the `x` with `normal_cdf(x) = p`, to the last bits of `f64`
+/// (bisection on the CDF, or on the survival function above the median, which keeps the upper
+/// tail's precision); -inf at 0 and +inf at 1.
+pub fn normal_quantile(p: f64) -> f64 {
+    if p <= 0.0 {
+        return f64::NEG_INFINITY;
+    }
+    if p >= 1.0 {
+        return f64::INFINITY;
+    }
+    if p > 0.5 {
+        return -normal_quantile_lower(1.0 - p);
+    }
+    normal_quantile_lower(p)
+}
+
+/// [`normal_quantile`] for `p` in (0, 0.5]: bisection on [-40, 0], where the CDF is monotone.
+fn normal_quantile_lower(p: f64) -> f64 {
+    let (mut lo, mut hi) = (-40.0_f64, 0.0_f64);
+    for _ in 0..200 {
+        let mid = 0.5 * (lo + hi);
+        if mid <= lo || mid >= hi {
+            break;
+        }
+        if normal_cdf(mid) < p {
+            lo = mid;
+        } else {
+            hi = mid;
+        }
+    }
+    0.5 * (lo + hi)
+}
+
 const WGS84_A_M: f64 = 6_378_137.0;
 const WGS84_F: f64 = 1.0 / 298.257_223_563;
 
@@ -201,6 +245,43 @@ mod tests {
         }
     }
     use approx::assert_abs_diff_eq;
+
+    #[test]
+    fn the_normal_distribution_has_its_tabled_values() {
+        assert_abs_diff_eq!(normal_cdf(0.0), 0.5, epsilon = 1e-15);
+        assert_abs_diff_eq!(normal_cdf(1.959_963_984_540_054), 0.975, epsilon = 1e-15);
+        assert_abs_diff_eq!(normal_sf(5.0), 2.866_515_718_791_939e-7, epsilon = 1e-19);
+        assert_abs_diff_eq!(
+            normal_quantile(0.975),
+            1.959_963_984_540_054,
+            epsilon = 1e-12
+        );
+        assert_abs_diff_eq!(
+            normal_quantile(0.05),
+            -1.644_853_626_951_472_7,
+            epsilon = 1e-12
+        );
+        assert_abs_diff_eq!(
+            normal_quantile(1.0 - 1e-9),
+            5.997_807_015_007_686,
+            epsilon = 1e-7
+        );
+        assert_eq!(normal_quantile(0.0), f64::NEG_INFINITY);
+        assert_eq!(normal_quantile(1.0), f64::INFINITY);
+        for p in [1e-300, 1e-12, 0.01, 0.3, 0.5] {
+            let x = normal_quantile(p);
+            assert!((normal_cdf(x) / p - 1.0).abs() < 1e-12, "{p}: {x}");
+        }
+        for p in [1e-12, 0.01, 0.3] {
+            // 1 - p as the float it is.
+            let tail = 1.0 - (1.0 - p);
+            let upper = normal_quantile(1.0 - p);
+            assert!(
+                (normal_sf(upper) / tail - 1.0).abs() < 1e-12,
+                "1 - {p}: {upper}"
+            );
+        }
+    }
 
     #[test]
     fn bearing_east_points_along_positive_x() {

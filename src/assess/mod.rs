@@ -14,10 +14,12 @@ pub use validate::{
 use crate::energy::EnergyModel;
 pub use crate::error::UseCaseError;
 use crate::risk::{Decision, DecisionRule, RiskLevel, Verdict};
-use crate::risk::{EnergySummary, Histogram, RiskSummary, summarise_risk};
+use crate::risk::{
+    EnergySummary, Histogram, RiskProfile, RiskSummary, StratifiedRisks, summarise_stratified_risk,
+};
 use crate::sim::{
-    MonteCarloError, MonteCarloResult, RunOutcome, chunk_runs, ground_wait_energy_kj,
-    run_monte_carlo_range,
+    FactorStrata, MonteCarloError, MonteCarloResult, RunOutcome, Scenario, chunk_runs,
+    ground_wait_energy_kj, run_monte_carlo_range,
 };
 use crate::site::SiteCatalog;
 use crate::vehicle::VehicleCatalog;
@@ -189,8 +191,9 @@ pub fn assess_cancellable(
 #[derive(Debug, Clone)]
 pub struct RouteOutcome {
     pub mc: MonteCarloResult,
-    /// Risk of every run, failed runs at the profile's maximum.
-    pub risks: Vec<f64>,
+    /// Risk of every run at each stratum of its prediction error, failed runs at the
+    /// profile's maximum ([`run_risks`]).
+    pub risks: StratifiedRisks,
     /// Mean, VaR and CVaR of `risks` at the route's level.
     pub risk: RiskSummary,
 }
@@ -198,15 +201,25 @@ pub struct RouteOutcome {
 impl RouteOutcome {
     /// The outcome of the first `runs` runs alone, summarised at `level`.
     pub fn prefix(&self, runs: usize, level: RiskLevel) -> Result<Self, UseCaseError> {
-        let risks = self.risks[..runs].to_vec();
+        let risks = self.risks.prefix(runs);
         Ok(Self {
             mc: MonteCarloResult {
                 runs: self.mc.runs[..runs].to_vec(),
                 ..MonteCarloResult::default()
             },
-            risk: summarise_risk(&risks, level)?,
+            risk: summarise_stratified_risk(&risks, level)?,
             risks,
         })
+    }
+
+    /// Each run's risk at its drawn energy (failed runs at the maximum): one value per run,
+    /// what the risk histogram counts.
+    pub fn drawn_risks(&self, profile: &RiskProfile) -> Vec<f64> {
+        self.mc
+            .runs
+            .iter()
+            .map(|r| r.energy_kj.map_or(profile.max_risk(), |e| profile.risk(e)))
+            .collect()
     }
 
     /// Failed runs by reason.
@@ -259,7 +272,8 @@ pub fn run_route(
         adaptive::first_batch_end(t, v.runs, chunk)
     });
     let mut mc = MonteCarloResult::default();
-    let mut risks = Vec::new();
+    let strata = v.scenario.prediction_error.strata();
+    let mut risks = StratifiedRisks::new(strata.weights.clone());
     loop {
         let done = mc.runs.len();
         let batch = run_monte_carlo_range(
@@ -274,12 +288,9 @@ pub fn run_route(
             MonteCarloError::Cancelled => UseCaseError::Cancelled,
             MonteCarloError::Energy(e) => UseCaseError::Energy(e),
         })?;
-        risks.extend(batch.runs.iter().map(|r| {
-            r.energy_kj
-                .map_or(v.profile.max_risk(), |e| v.profile.risk(e))
-        }));
+        add_run_risks(&mut risks, &v.scenario, &strata, &v.profile, &batch.runs);
         mc.append(batch);
-        let risk = summarise_risk(&risks, v.level)?;
+        let risk = summarise_stratified_risk(&risks, v.level)?;
         let next = v.target.as_ref().and_then(|t| {
             adaptive::next_batch_end(end, risk.interval.cvar_halfwidth(), t, v.runs, chunk)
         });
@@ -288,6 +299,33 @@ pub fn run_route(
             None => return Ok(RouteOutcome { mc, risks, risk }),
         }
     }
+}
+
+/// Adds `runs`' risks under `profile` to `risks`: each completed run's risk at every stratum
+/// of its prediction-error factor (`strata`, the scenario's), integrated over it rather than
+/// read at the run's one draw; a failed run's at the profile's maximum.
+fn add_run_risks(
+    risks: &mut StratifiedRisks,
+    scn: &Scenario,
+    strata: &FactorStrata,
+    profile: &RiskProfile,
+    runs: &[RunOutcome],
+) {
+    let ground_kj = scn.ground_wait_energy_kj();
+    for r in runs {
+        match r.energy_strata_kj(strata, ground_kj) {
+            Some(energies) => risks.push_run(energies.map(|e| profile.risk(e))),
+            None => risks.push_certain(profile.max_risk()),
+        }
+    }
+}
+
+/// [`add_run_risks`] of every run of `mc`, flown on `scn`.
+fn run_risks(scn: &Scenario, profile: &RiskProfile, mc: &MonteCarloResult) -> StratifiedRisks {
+    let strata = scn.prediction_error.strata();
+    let mut risks = StratifiedRisks::new(strata.weights.clone());
+    add_run_risks(&mut risks, scn, &strata, profile, &mc.runs);
+    risks
 }
 
 /// Runs routes [`validate_request`] already turned into scenarios (`routes[i]` from
@@ -616,7 +654,7 @@ fn route_assessment(
             lambda_kj: v.profile.lambda_kj(),
             battery_kj: v.profile.battery_kj(),
             tail_samples: summary.tail_samples,
-            histogram: (&Histogram::new(&outcome.risks, bins)).into(),
+            histogram: (&Histogram::new(&outcome.drawn_risks(&v.profile), bins)).into(),
         },
         route_length_m: v.scenario.route.length_m(),
         segments: segment_reports(v, &outcome.mc),
@@ -782,11 +820,8 @@ fn candidate_reports(
                     .1
             };
             let energies: Vec<Option<f64>> = mc.runs.iter().map(|r| r.energy_kj).collect();
-            let risks: Vec<f64> = energies
-                .iter()
-                .map(|e| e.map_or(c.profile.max_risk(), |e| c.profile.risk(e)))
-                .collect();
-            let summary = summarise_risk(&risks, v.level)?;
+            let risks = run_risks(&v.scenario, &c.profile, mc);
+            let summary = summarise_stratified_risk(&risks, v.level)?;
             let i = &summary.interval;
             let decision = match decision {
                 Some(d) => {

@@ -8,6 +8,7 @@ mod error;
 mod histogram;
 mod profile;
 mod stats;
+mod stratified;
 mod tail;
 
 pub use decision::{Decision, DecisionRule, Verdict, decide, wilson_95};
@@ -15,6 +16,7 @@ pub use error::RiskError;
 pub use histogram::Histogram;
 pub use profile::{RiskLevel, RiskProfile};
 pub use stats::{EnergySummary, Quantiles, quantile_sorted};
+pub use stratified::{StratifiedRisks, summarise_stratified_risk};
 pub use tail::{
     MIN_TAIL_SAMPLES, RiskSummary, TailEstimate, TailInterval, summarise_risk, tail_interval,
     tail_of,

@@ -67,7 +67,7 @@ impl TailInterval {
 }
 
 /// The 97.5 % standard normal quantile.
-const Z_95: f64 = 1.959_963_984_540_054;
+pub(super) const Z_95: f64 = 1.959_963_984_540_054;
 
 /// 95 % intervals around [`tail_of`]'s estimates of `samples`.
 pub fn tail_interval(samples: &[f64], level: RiskLevel) -> Result<TailInterval, RiskError> {
@@ -110,7 +110,7 @@ fn interval_of_sorted(sorted: &[f64], tail: TailEstimate, level: RiskLevel) -> T
     }
 }
 
-fn check_finite(samples: &[f64]) -> Result<(), RiskError> {
+pub(super) fn check_finite(samples: &[f64]) -> Result<(), RiskError> {
     if samples.is_empty() {
         return Err(RiskError::Empty);
     }
@@ -150,14 +150,7 @@ pub fn summarise_risk(risks: &[f64], level: RiskLevel) -> Result<RiskSummary, Ri
     let interval = interval_of_sorted(&sorted, tail, level);
     let n = risks.len() as f64;
     let tail_samples = n * (1.0 - level.get());
-    let warning = (tail_samples < MIN_TAIL_SAMPLES).then(|| {
-        format!(
-            "only {tail_samples:.1} of {n} runs lie in the {:.0}% tail; CVaR is a noisy estimate, \
-             use at least {} runs",
-            (1.0 - level.get()) * 100.0,
-            (MIN_TAIL_SAMPLES / (1.0 - level.get())).ceil()
-        )
-    });
+    let warning = thin_tail_warning(risks.len(), level);
     Ok(RiskSummary {
         nu: level.get(),
         mean: risks.iter().sum::<f64>() / n,
@@ -166,6 +159,20 @@ pub fn summarise_risk(risks: &[f64], level: RiskLevel) -> Result<RiskSummary, Ri
         tail_samples,
         interval,
         warning,
+    })
+}
+
+/// The warning of a tail of fewer than [`MIN_TAIL_SAMPLES`] of `runs` runs.
+pub(super) fn thin_tail_warning(runs: usize, level: RiskLevel) -> Option<String> {
+    let n = runs as f64;
+    let tail_samples = n * (1.0 - level.get());
+    (tail_samples < MIN_TAIL_SAMPLES).then(|| {
+        format!(
+            "only {tail_samples:.1} of {n} runs lie in the {:.0}% tail; CVaR is a noisy estimate, \
+             use at least {} runs",
+            (1.0 - level.get()) * 100.0,
+            (MIN_TAIL_SAMPLES / (1.0 - level.get())).ceil()
+        )
     })
 }
 

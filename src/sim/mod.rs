@@ -14,8 +14,8 @@ pub use monte_carlo::{
     run_monte_carlo_range, run_rng,
 };
 pub use prediction_error::{
-    ModelSpread, PREDICTION_ERROR_FILE, PredictionError, PredictionErrorFit,
-    committed as committed_prediction_error,
+    FACTOR_STRATA, FactorStrata, ModelSpread, PREDICTION_ERROR_FILE, PredictionError,
+    PredictionErrorFit, committed as committed_prediction_error,
 };
 pub use route::{GroundStop, MAX_GROUND_WAIT_S, PayloadChange, PlannedSegment, Route, RouteError};
 pub use scenario::{Scenario, SimParams, TurbulenceSpec, WindSpec};

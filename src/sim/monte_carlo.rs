@@ -9,7 +9,7 @@
 //! simulated flight-hour with the features and the model's activations), so a chunk holds at
 //! most [`CHUNK_FLIGHT_S`] of nominal flight: 32 short runs, or one long one.
 
-use super::{FailureKind, FlightOutcome, Scenario, simulate_flight};
+use super::{FactorStrata, FailureKind, FlightOutcome, Scenario, simulate_flight};
 use crate::energy::{EnergyError, EnergyModel, FeatureSequence, energy_kj, features_from_samples};
 use crate::wind::InletCondition;
 use rand::SeedableRng;
@@ -72,7 +72,31 @@ pub struct RunOutcome {
     /// empty for failed runs. With the waits on the ground ([`ground_wait_energy_kj`]) they add
     /// up to `energy_kj`.
     pub segment_energies_kj: Vec<f64>,
+    /// A completed run's airborne energy as the energy model gives it, before the run's
+    /// prediction-error factor, kJ: what its risk is integrated over that factor from
+    /// ([`Self::energy_strata_kj`]). `None` for failed runs.
+    pub model_airborne_kj: Option<f64>,
     pub failure: Option<FailureKind>,
+}
+
+impl RunOutcome {
+    /// A completed run's energy at each stratum of its prediction-error factor, kJ: the
+    /// airborne energy scaled by the stratum's factor, the waits on the ground
+    /// (`ground_wait_kj`, [`Scenario::ground_wait_energy_kj`]) as they are. `None` for a failed
+    /// run.
+    pub fn energy_strata_kj<'a>(
+        &self,
+        strata: &'a FactorStrata,
+        ground_wait_kj: f64,
+    ) -> Option<impl Iterator<Item = f64> + 'a> {
+        let airborne_kj = self.model_airborne_kj?;
+        Some(
+            strata
+                .factors
+                .iter()
+                .map(move |k| k * airborne_kj + ground_wait_kj),
+        )
+    }
 }
 
 /// What the battery gives while the vehicle waits on the ground with its motors off (the
@@ -243,35 +267,32 @@ fn run_chunk(
         scn.mass_scaling.scale_power(seq, total_kg, p);
     }
     let dt = scn.sim.sample_period_s;
-    let ground_kj: f64 = scn
-        .route
-        .ground_stops()
-        .iter()
-        .map(|g| ground_wait_energy_kj(g.wait_s))
-        .sum();
+    let ground_kj = scn.ground_wait_energy_kj();
     let mut powers = powers.iter();
     let runs = flights
         .iter()
         .zip(factors)
         .map(|(f, k)| {
-            let segment_energies_kj: Vec<f64> = if f.failure.is_none() {
+            let model_kj: Vec<f64> = if f.failure.is_none() {
                 f.segments
                     .iter()
                     .map(|seg| {
                         let p = powers.next().expect("one sequence per segment");
                         let rows = seg.samples.start - seg.sortie_start..p.len();
-                        energy_kj(&p[rows], dt) * k
+                        energy_kj(&p[rows], dt)
                     })
                     .collect()
             } else {
                 Vec::new()
             };
+            let segment_energies_kj: Vec<f64> = model_kj.iter().map(|e| e * k).collect();
             RunOutcome {
                 inlet: f.inlet,
                 flight_time_s: f.flight_time_s,
                 energy_kj: (f.failure.is_none())
                     .then(|| segment_energies_kj.iter().sum::<f64>() + ground_kj),
                 segment_energies_kj,
+                model_airborne_kj: (f.failure.is_none()).then(|| model_kj.iter().sum()),
                 failure: f.failure,
             }
         })

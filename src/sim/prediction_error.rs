@@ -6,6 +6,7 @@
 //! per energy model on the training and validation flights (`models/prediction-error.json`,
 //! compiled in: rebuild after refitting).
 
+use crate::math::{normal_cdf, normal_quantile, normal_sf};
 use crate::vehicle::FlightProfile;
 use rand::Rng;
 use rand_distr::{Distribution, StandardNormal};
@@ -52,6 +53,73 @@ impl PredictionError {
         }
         let z: f64 = StandardNormal.sample(rng);
         (self.log_sigma * z - 0.5 * self.log_sigma * self.log_sigma).exp()
+    }
+}
+
+/// Strata the factor's distribution is cut into when a run's risk is integrated over it
+/// (conditional Monte Carlo: the factor is independent of the flight and its law is known, so
+/// each run's risk is averaged over the strata instead of read at one draw).
+pub const FACTOR_STRATA: usize = 32;
+
+/// The factor's distribution as [`FACTOR_STRATA`] strata, finer towards the top, where the
+/// CVaR's tail lies: stratum `j` holds the probabilities between `1 - (1 - j/M)^3` and
+/// `1 - (1 - (j+1)/M)^3` (the top one 1/32768 of the mass, those around the 95 % quantile about
+/// 1/80 each), and is represented by the factor's mean within it, so the strata keep the
+/// factor's mean, 1, exactly.
+#[derive(Debug, Clone, PartialEq)]
+pub struct FactorStrata {
+    /// Each stratum's probability; they add up to 1.
+    pub weights: Vec<f64>,
+    /// The factor's conditional mean in each stratum, ascending.
+    pub factors: Vec<f64>,
+}
+
+impl FactorStrata {
+    /// One stratum of weight 1 at factor 1: no spread.
+    pub fn none() -> Self {
+        Self {
+            weights: vec![1.0],
+            factors: vec![1.0],
+        }
+    }
+
+    pub fn len(&self) -> usize {
+        self.weights.len()
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.weights.is_empty()
+    }
+}
+
+impl PredictionError {
+    /// The factor's strata ([`FactorStrata`]); one stratum at 1 without a spread. With
+    /// `z = ln(factor) / log_sigma + log_sigma / 2` standard normal, `E[factor; a < z < b] =
+    /// P(a - log_sigma < Z < b - log_sigma)`.
+    pub fn strata(&self) -> FactorStrata {
+        if self.log_sigma == 0.0 {
+            return FactorStrata::none();
+        }
+        let m = FACTOR_STRATA as f64;
+        // Upper-tail probability at each boundary, 1 at the bottom, 0 at the top.
+        let above: Vec<f64> = (0..=FACTOR_STRATA)
+            .map(|j| (1.0 - j as f64 / m).powi(3))
+            .collect();
+        let z: Vec<f64> = above.iter().map(|&q| -normal_quantile(q)).collect();
+        let mass = |a: f64, b: f64| {
+            if b <= 0.0 {
+                normal_cdf(b) - normal_cdf(a)
+            } else {
+                normal_sf(a) - normal_sf(b)
+            }
+        };
+        let weights: Vec<f64> = above.windows(2).map(|w| w[0] - w[1]).collect();
+        let factors = z
+            .windows(2)
+            .zip(&weights)
+            .map(|(b, w)| mass(b[0] - self.log_sigma, b[1] - self.log_sigma) / w)
+            .collect();
+        FactorStrata { weights, factors }
     }
 }
 
@@ -137,6 +205,35 @@ mod tests {
         let sd = (logs.iter().map(|l| (l - mu).powi(2)).sum::<f64>() / logs.len() as f64).sqrt();
         assert_abs_diff_eq!(mean, 1.0, epsilon = 1e-3);
         assert_abs_diff_eq!(sd, 0.05, epsilon = 1e-3);
+    }
+
+    /// The strata keep the factor's mean (1) and its log spread, ascend, and put the mass
+    /// above a quantile where the lognormal does.
+    #[test]
+    fn the_strata_are_the_factors_distribution() {
+        let e = PredictionError { log_sigma: 0.05 };
+        let s = e.strata();
+        assert_eq!(s.len(), FACTOR_STRATA);
+        assert_abs_diff_eq!(s.weights.iter().sum::<f64>(), 1.0, epsilon = 1e-15);
+        let mean: f64 = s.weights.iter().zip(&s.factors).map(|(w, k)| w * k).sum();
+        assert_abs_diff_eq!(mean, 1.0, epsilon = 1e-14);
+        assert!(s.factors.windows(2).all(|k| k[0] < k[1]));
+        assert!(s.weights.windows(2).all(|w| w[0] > w[1]));
+        // The variance is short only of the spread inside the strata: 1.5 % of it.
+        let second: f64 = s
+            .weights
+            .iter()
+            .zip(&s.factors)
+            .map(|(w, k)| w * k * k)
+            .sum();
+        let exact = (0.05f64 * 0.05).exp();
+        assert!((second - 1.0) / (exact - 1.0) > 0.98, "{second} vs {exact}");
+        // The top stratum is the top 1/32768 of the mass, its mean above that quantile.
+        let top = s.factors[FACTOR_STRATA - 1];
+        let q = (0.05 * -normal_quantile(1.0 / 32768.0) - 0.5 * 0.05 * 0.05).exp();
+        assert_abs_diff_eq!(s.weights[FACTOR_STRATA - 1], 1.0 / 32768.0, epsilon = 1e-18);
+        assert!(top > q && top < q * 1.02, "{top} vs {q}");
+        assert_eq!(PredictionError::NONE.strata(), FactorStrata::none());
     }
 
     #[test]

@@ -98,6 +98,16 @@ impl Scenario {
         self.sortie_nominal_duration_s(0..=self.route.points_m().len() - 1)
     }
 
+    /// Energy of the waits on the ground, motors off, kJ: the same in every run, and not
+    /// scaled by the prediction error.
+    pub fn ground_wait_energy_kj(&self) -> f64 {
+        self.route
+            .ground_stops()
+            .iter()
+            .map(|g| super::ground_wait_energy_kj(g.wait_s))
+            .sum()
+    }
+
     /// Nominal duration of the route's waypoints `waypoints` (a sortie), hovers included, s.
     pub fn sortie_nominal_duration_s(&self, waypoints: std::ops::RangeInclusive<usize>) -> f64 {
         let (a, b) = (*waypoints.start(), *waypoints.end());

@@ -548,11 +548,11 @@ fn changes_on_grid(
 /// The heaviest payload and the highest mean wind at which the route stays `go`, by the
 /// what-if search, agree with brute-force scans of their ranges at the tolerance's step (the
 /// same seed, so the same runs). Both ends of each answer's bracket are evaluated again as
-/// requests of their own: `go` at the answer, not `go` at most a tolerance above it. The
-/// payload's verdict changes once on the scan, and the answer lies within the tolerance of that
-/// change. The wind's, with only 32 runs (a tail of 1.6 runs), changes back and forth near its
-/// margin (as documented), also between the scan's points: the answer is a change inside the
-/// band where the scan's verdicts mix, from its first change to a step past its last.
+/// requests of their own: `go` at the answer, not `go` at most a tolerance above it. Each
+/// verdict changes once on its scan, and the answer lies within the tolerance of that change.
+/// With only 32 runs (a tail of 1.6 runs) and one draw of the prediction error per run, the
+/// wind's verdict changed back and forth near its margin; with the error integrated over its
+/// strata the CVaR's interval is narrow enough that it no longer does.
 #[test]
 fn the_margins_agree_with_a_brute_force_scan() {
     let ctx = uniform_context();
@@ -575,10 +575,7 @@ fn the_margins_agree_with_a_brute_force_scan() {
         changes_on_grid(&req, &ctx, payload.range, payload.tolerance, set_payload);
     assert_eq!(payload_changes.len(), 1, "{payload_changes:?}");
     let wind_changes = changes_on_grid(&req, &ctx, wind.range, wind.tolerance, set_wind);
-    assert!(
-        wind_changes.len() > 1,
-        "the wind's verdict changes once: {wind_changes:?}"
-    );
+    assert_eq!(wind_changes.len(), 1, "{wind_changes:?}");
     let bracketed =
         |found: &flightrisk::assess::dto::LimitReport,
          set: &dyn Fn(&mut flightrisk::assess::dto::RouteRequest, f64)| {
@@ -608,10 +605,9 @@ fn the_margins_agree_with_a_brute_force_scan() {
         payload.tolerance
     );
     let value = bracketed(&wind, &set_wind);
-    let (first, last) = (wind_changes[0], wind_changes[wind_changes.len() - 1]);
     assert!(
-        first - wind.tolerance < value && value < last + 2.0 * wind.tolerance,
-        "search {value}, scan's changes {wind_changes:?} (step {})",
+        (value - wind_changes[0]).abs() < wind.tolerance,
+        "search {value}, scan's change {wind_changes:?} (step {})",
         wind.tolerance
     );
     // The search is reproducible: the same request, the same margins.
@@ -676,7 +672,7 @@ fn scouts_are_the_first_runs_and_decide_nothing() {
     let heavier = valid[0].with_payload_kg(1.3);
     let full = fly(&heavier);
     let scouted = fly(&heavier.with_runs(scout));
-    assert_eq!(scouted.risks, full.risks[..32]);
+    assert_eq!(scouted.risks, full.risks.prefix(32));
     assert_eq!(scouted.mc.runs, full.mc.runs[..32]);
     let limits = assess(&req, &ctx, &|_, _| {}).unwrap().routes[0]
         .limits

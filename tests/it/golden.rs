@@ -113,7 +113,7 @@ fn assess_example(ctx: &AssessContext, name: &str) -> Value {
 }
 
 /// Case 1 of the paper on the hawkins map with the s-TCN; the README's headline Case 1 figures
-/// (45.24 kJ, CVaR 0.2207) come from this run.
+/// (45.24 kJ, CVaR 0.2208) come from this run.
 #[test]
 fn case1_with_the_s_tcn_matches_its_golden() {
     let Some(data) = common::data_dir() else {
@@ -130,7 +130,7 @@ fn case1_with_the_s_tcn_matches_its_golden() {
     let cvar = r["risk"]["cvar"].as_f64().unwrap();
     assert_eq!(
         format!("{mean_kj:.2} {cvar:.4}"),
-        "45.24 0.2207",
+        "45.24 0.2208",
         "README's Case 1"
     );
 }

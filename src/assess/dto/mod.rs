@@ -867,21 +867,28 @@ pub struct ModelRef {
     pub prediction_error_log_sigma: f64,
 }
 
-/// Risk statistics over all runs (failed runs at `max_risk`).
+/// Risk statistics over all runs (failed runs at `max_risk`). Where the model has a
+/// prediction error (`model.prediction_error_log_sigma` above 0), each completed run's risk is
+/// integrated over that error's distribution (32 strata) instead of read at one draw of it:
+/// `mean`, `var` and `cvar` are those of the mixture, and their intervals count the runs as the
+/// independent units. The histogram shows one draw per run.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
 pub struct RiskReport {
     pub nu: f64,
     pub mean: f64,
     pub var: f64,
     pub cvar: f64,
-    /// 95 % confidence interval of `var` from the runs: distribution-free, between the order
-    /// statistics whose ranks are `N nu -/+ 1.96 sqrt(N nu (1 - nu))`.
+    /// 95 % confidence interval of `var` from the runs. With one draw per run: distribution-
+    /// free, between the order statistics whose ranks are `N nu -/+ 1.96 sqrt(N nu (1 - nu))`;
+    /// with strata: the mixture's quantiles at `nu -/+ 1.96 s / sqrt(N)`, `s` the spread over
+    /// runs of each run's share of mass at or below `var`.
     pub var_ci95: [f64; 2],
-    /// Standard error of `cvar` (asymptotic: the standard deviation of
-    /// `VaR + (risk - VaR)+ / (1 - nu)` over the runs, divided by `sqrt(N)`).
+    /// Standard error of `cvar` (asymptotic: the standard deviation over the runs of each
+    /// run's mean of `VaR + (risk - VaR)+ / (1 - nu)` over its strata, divided by `sqrt(N)`).
     pub cvar_se: f64,
     /// 95 % confidence interval of `cvar`, `cvar -/+ 1.96 cvar_se` (its coverage, measured on
-    /// a known distribution with 2000 runs: 93.5 %).
+    /// known distributions: 93.5 % with 2000 runs of one draw, 93.9 and 94.5 % with 1000 runs
+    /// of strata).
     pub cvar_ci95: [f64; 2],
     /// Risk at or below the reserve, `exp(gamma / lambda) - 1`.
     pub max_risk: f64,
