@@ -13,9 +13,7 @@ use std::time::Instant;
 
 type Engine = Box<dyn Fn(&[FeatureSequence]) + Sync>;
 
-#[path = "case1.rs"]
-#[allow(dead_code)]
-mod case1;
+mod common;
 
 fn sequence(len: usize, k: usize) -> FeatureSequence {
     FeatureSequence {
@@ -38,7 +36,7 @@ fn sequence(len: usize, k: usize) -> FeatureSequence {
 
 fn main() {
     let root = Path::new(env!("CARGO_MANIFEST_DIR"));
-    let peak = case1::matmul_gflops();
+    let peak = common::matmul_gflops();
     println!("f32 matmul 512^3 (1 thread): {peak:.1} GFLOP/s");
     let steps = 1024;
     for manifest in ["s-tcn.json", "b-tcn.json"] {

@@ -86,7 +86,8 @@ pub fn summarise_stratified_risk(
     let mixture = Mixture::of(r);
     let var = mixture.quantile(nu);
     let mean = mixture.mean();
-    let cvar = var + mixture.excess_over(var) / (1.0 - nu);
+    // No more than the largest value (the probabilities' rounding could put it a bit above).
+    let cvar = (var + mixture.excess_over(var) / (1.0 - nu)).min(mixture.max());
     // Per run: its mean influence on the CVaR, and its mass at or below the VaR.
     let (influence, below): (Vec<f64>, Vec<f64>) = (0..n)
         .map(|i| {
@@ -167,6 +168,10 @@ impl Mixture {
         self.values[k.min(self.values.len() - 1)]
     }
 
+    fn max(&self) -> f64 {
+        self.values[self.values.len() - 1]
+    }
+
     fn mean(&self) -> f64 {
         self.weighted().map(|(x, w)| x * w).sum()
     }
@@ -243,6 +248,13 @@ mod tests {
         c.push_run([1.0, 3.0]);
         let s = summarise_stratified_risk(&c, level(0.5)).unwrap();
         assert_eq!((s.var, s.cvar), (3.0, 7.0));
+        // The CVaR is never above the largest risk, whatever the probabilities' rounding.
+        let mut thirds = StratifiedRisks::new(vec![0.1, 0.3, 0.6]);
+        for _ in 0..7 {
+            thirds.push_run([0.3, 0.9, 1.0]);
+        }
+        let s = summarise_stratified_risk(&thirds, level(0.95)).unwrap();
+        assert_eq!((s.var, s.cvar), (1.0, 1.0));
         assert_eq!(c.prefix(1).runs(), 1);
         assert!(
             summarise_stratified_risk(&c.prefix(1), level(0.5))
