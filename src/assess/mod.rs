@@ -192,7 +192,7 @@ pub fn assess_cancellable(
 pub struct RouteOutcome {
     pub mc: MonteCarloResult,
     /// Risk of every run at each stratum of its prediction error, failed runs at the
-    /// profile's maximum ([`run_risks`]).
+    /// profile's maximum ([`crate::sim::PredictionError::strata`]).
     pub risks: StratifiedRisks,
     /// Mean, VaR and CVaR of `risks` at the route's level.
     pub risk: RiskSummary,
