@@ -5,7 +5,10 @@
 //!
 //! `cargo bench --bench inference`
 
-use flightrisk::energy::tcn::{Isa, NativeTcn, OnnxEnergyModel, Runtime, weights_from_onnx};
+use flightrisk::energy::tcn::{
+    BLOCK_STEPS, Isa, MAX_TILE_STEPS, NativeTcn, OnnxEnergyModel, Runtime, TcnWeights,
+    weights_from_onnx,
+};
 use flightrisk::energy::{EnergyModel, FeatureRow, FeatureSequence};
 use rayon::prelude::*;
 use std::path::Path;
@@ -32,6 +35,37 @@ fn sequence(len: usize, k: usize) -> FeatureSequence {
         density_kgpm3: 1.2,
         payload_kg: 0.0,
     }
+}
+
+/// A 30-minute flight's sequence (18,000 steps) on one thread, whole (every layer over the
+/// whole flight, as before time blocks) and in time blocks of [`BLOCK_STEPS`] (what `forward`
+/// does), alternated three times: the same bits, and what staying in cache is worth.
+fn long_flight(name: &str, weights: &TcnWeights, flops: f64, peak: f64) {
+    let net = NativeTcn::new(weights);
+    let seq = sequence(18_000, 0);
+    let whole = seq.rows.len().next_multiple_of(MAX_TILE_STEPS);
+    assert_eq!(
+        net.forward_in_blocks(&seq, whole),
+        net.forward_in_blocks(&seq, BLOCK_STEPS)
+    );
+    let mut best = [f64::INFINITY; 2];
+    for _ in 0..3 {
+        for (b, block) in best.iter_mut().zip([whole, BLOCK_STEPS]) {
+            let t = Instant::now();
+            drop(net.forward_in_blocks(&seq, block));
+            *b = b.min(t.elapsed().as_secs_f64());
+        }
+    }
+    let rate = |s: f64| flops * seq.rows.len() as f64 / s / 1e9;
+    println!(
+        "{name:6} | native-{} | 1 thread | one 18,000-step flight | whole {:.1} GFLOP/s ({:.0} % of matmul), blocks of {BLOCK_STEPS} {:.1} GFLOP/s ({:.0} %): {:.2} x",
+        net.isa().as_str(),
+        rate(best[0]),
+        100.0 * rate(best[0]) / peak,
+        rate(best[1]),
+        100.0 * rate(best[1]) / peak,
+        best[0] / best[1]
+    );
 }
 
 fn main() {
@@ -64,6 +98,7 @@ fn main() {
                 ));
             }
         }
+        long_flight(&m.name, &weights, flops, peak);
         for threads in [1usize, 2] {
             let pool = rayon::ThreadPoolBuilder::new()
                 .num_threads(threads)

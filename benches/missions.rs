@@ -119,7 +119,10 @@ fn main() {
     let mut rows = Vec::new();
     for manifest in ["liu.json", "s-tcn.json", "b-tcn.json"] {
         let model: Arc<dyn EnergyModel> = load_model(&root.join("models").join(manifest)).unwrap();
-        let name = model.info().name.clone();
+        let name = match model.info().runtime.as_str() {
+            "" => model.info().name.clone(),
+            rt => format!("{} ({rt})", model.info().name),
+        };
         let flops_per_step = model.info().flops_per_step;
         let ctx = AssessContext::new(sites.clone(), model, Limits::default());
         for (label, req) in &missions {
@@ -140,7 +143,7 @@ fn main() {
             let steps = flown_s / 0.1;
             let gflops = flops_per_step.map(|f| f * steps / (inf_ms / 1e3) / 1e9);
             let line = format!(
-                "{label:26} | {name:8} | {:.0} s flight | {:.3} s per 1000 runs | {:.2} us CPU per flight-second (simulation {:.2}, inference {:.2}) | simulation {:.0} % / inference {:.0} %",
+                "{label:26} | {name:28} | {:.0} s flight | {:.3} s per 1000 runs | {:.2} us CPU per flight-second (simulation {:.2}, inference {:.2}) | simulation {:.0} % / inference {:.0} %",
                 flight_s,
                 wall * 1000.0 / r.runs as f64,
                 (sim_ms + inf_ms) * 1e3 / flown_s,

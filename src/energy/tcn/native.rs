@@ -21,6 +21,10 @@ pub const LANES: usize = 16;
 /// Most time steps in one register tile; activations are padded to a multiple of it.
 pub const MAX_TILE_STEPS: usize = 8;
 
+/// Time steps [`NativeTcn::forward`] takes through every layer at once (25.6 s of flight): the
+/// b-TCN's activations of a block, some 1 MB, stay in cache however long the flight.
+pub const BLOCK_STEPS: usize = 256;
+
 /// The instruction set a [`NativeTcn`] runs with.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Isa {
@@ -202,53 +206,104 @@ impl NativeTcn {
         self.isa
     }
 
-    /// Power, W, at every step of `seq`.
+    /// Power, W, at every step of `seq`: in time blocks of [`BLOCK_STEPS`].
     pub fn forward(&self, seq: &FeatureSequence) -> Vec<f32> {
+        self.forward_in_blocks(seq, BLOCK_STEPS)
+    }
+
+    /// [`Self::forward`] in time blocks of `block_steps` (a multiple of [`MAX_TILE_STEPS`]):
+    /// each block goes through every layer before the next starts, every layer's input keeping
+    /// the last `history` rows of the block before (the causal convolutions reach no further
+    /// back). Each output is the same chain of operations on the same inputs whatever the
+    /// block size, so the bits are the same; the activations held are the block's, so they stay
+    /// in cache on a long flight instead of growing with it.
+    pub fn forward_in_blocks(&self, seq: &FeatureSequence, block_steps: usize) -> Vec<f32> {
+        assert!(block_steps > 0 && block_steps.is_multiple_of(MAX_TILE_STEPS));
         let t_len = seq.rows.len();
+        let mut power = Vec::with_capacity(t_len);
         if t_len == 0 {
-            return Vec::new();
+            return power;
         }
         let norm = &self.weights.norm;
-        let rows = self.history + t_len.next_multiple_of(MAX_TILE_STEPS);
+        let rows = self.history + block_steps.min(t_len.next_multiple_of(MAX_TILE_STEPS));
         let new = |channels: usize| Activations {
             data: vec![0.0; rows * row_width(channels)],
             width: row_width(channels),
         };
-        let mut x = new(5);
-        for (t, r) in seq.rows.iter().enumerate() {
-            let at = (self.history + t) * x.width;
-            x.data[at..at + 5].copy_from_slice(&norm.time_varying(r));
-        }
         let c = self.weights.channels();
-        let (mut h1, mut h2, mut short, mut skip) = (new(c), new(c), new(c), new(c));
-        for b in &self.blocks {
-            if h1.width != row_width(c) {
-                h1 = new(c); // the first block's input buffer came back narrower
-            }
-            self.conv(&b.conv1, &b.conv1.b, &x, &mut h1, t_len);
-            self.conv(&b.conv2, &b.conv2.b, &h1, &mut h2, t_len);
-            let short = match &b.shortcut {
-                Some(sc) => {
-                    self.conv(sc, &sc.b, &x, &mut short, t_len);
-                    &short
+        // Kept across blocks: each TCN block's input (the features for the first) and its first
+        // convolution's output, the two a dilated convolution reads back from.
+        let mut inputs: Vec<Activations> = std::iter::once(new(5))
+            .chain(self.blocks.iter().skip(1).map(|_| new(c)))
+            .collect();
+        let mut mids: Vec<Activations> = self.blocks.iter().map(|_| new(c)).collect();
+        let (mut h2, mut short, mut skip, mut hid) =
+            (new(c), new(c), new(c), new(self.weights.hidden()));
+        let bias = self.hidden_bias(seq);
+        for (k, block) in seq.rows.chunks(block_steps).enumerate() {
+            if k > 0 {
+                for a in inputs.iter_mut().chain(mids.iter_mut()) {
+                    let w = a.width;
+                    a.data
+                        .copy_within(block_steps * w..(block_steps + self.history) * w, 0);
                 }
-                None => &x,
-            };
-            // Block output relu(h2 + shortcut) goes into h1 (free after conv2); skip += h2.
-            let live = self.history * h2.width..(self.history + t_len) * h2.width;
-            for (((n, s), &h), &r) in h1.data[live.clone()]
-                .iter_mut()
-                .zip(&mut skip.data[live.clone()])
-                .zip(&h2.data[live.clone()])
-                .zip(&short.data[live])
-            {
-                *s += h;
-                *n = (h + r).max(0.0);
             }
-            std::mem::swap(&mut x, &mut h1);
+            let len = block.len();
+            let x = &mut inputs[0];
+            for (t, r) in block.iter().enumerate() {
+                let at = (self.history + t) * x.width;
+                x.data[at..at + 5].copy_from_slice(&norm.time_varying(r));
+            }
+            let live = |w: usize| self.history * w..(self.history + len) * w;
+            skip.data[live(skip.width)].fill(0.0);
+            for (i, b) in self.blocks.iter().enumerate() {
+                let (done, later) = inputs.split_at_mut(i + 1);
+                let input = &done[i];
+                self.conv(&b.conv1, &b.conv1.b, input, &mut mids[i], len);
+                self.conv(&b.conv2, &b.conv2.b, &mids[i], &mut h2, len);
+                let short = match &b.shortcut {
+                    Some(sc) => {
+                        self.conv(sc, &sc.b, input, &mut short, len);
+                        &short
+                    }
+                    None => input,
+                };
+                let live = live(h2.width);
+                for (s, &h) in skip.data[live.clone()]
+                    .iter_mut()
+                    .zip(&h2.data[live.clone()])
+                {
+                    *s += h;
+                }
+                // The block's output, relu(h2 + shortcut), is the next block's input; the last
+                // block's goes nowhere (the head reads the skip sum).
+                if let Some(next) = later.first_mut() {
+                    for ((n, &h), &r) in next.data[live.clone()]
+                        .iter_mut()
+                        .zip(&h2.data[live.clone()])
+                        .zip(&short.data[live])
+                    {
+                        *n = (h + r).max(0.0);
+                    }
+                }
+            }
+            self.conv(&self.dense, &bias, &skip, &mut hid, len);
+            power.extend((0..len).map(|t| {
+                let h = &hid.row(self.history + t)[..self.out_w.len()];
+                let y =
+                    h.iter().zip(&self.out_w).map(|(a, b)| a * b).sum::<f32>() + self.weights.out_b;
+                y * norm.power_std_w + norm.power_mean_w
+            }));
         }
-        // Hidden layer: its bias is the static features' share, constant over the sequence.
-        let st = norm.static_features(seq.density_kgpm3, seq.payload_kg);
+        power
+    }
+
+    /// The hidden layer's bias: the static features' share, constant over the sequence.
+    fn hidden_bias(&self, seq: &FeatureSequence) -> Vec<f32> {
+        let st = self
+            .weights
+            .norm
+            .static_features(seq.density_kgpm3, seq.payload_kg);
         let hidden = self.weights.hidden();
         let mut bias = self.dense.b.clone();
         for (j, b) in bias.iter_mut().enumerate().take(hidden) {
@@ -256,16 +311,7 @@ impl NativeTcn {
                 + st[0] * self.dense_static[j]
                 + st[1] * self.dense_static[hidden + j];
         }
-        let mut hid = new(hidden);
-        self.conv(&self.dense, &bias, &skip, &mut hid, t_len);
-        (0..t_len)
-            .map(|t| {
-                let h = &hid.row(self.history + t)[..self.out_w.len()];
-                let y =
-                    h.iter().zip(&self.out_w).map(|(a, b)| a * b).sum::<f32>() + self.weights.out_b;
-                y * norm.power_std_w + norm.power_mean_w
-            })
-            .collect()
+        bias
     }
 
     /// `out = c(x)` over the first `t_len` steps, with `bias` in place of the packed one.
@@ -535,6 +581,33 @@ mod tests {
                         "{} channels, {isa:?}, {len} steps",
                         w.channels()
                     );
+                }
+            }
+        }
+    }
+
+    /// Time blocks change no bit: blocks of 8 and 256 steps against one block holding the
+    /// whole sequence, on every kernel this CPU runs, for lengths on and off the blocks' edges.
+    #[test]
+    fn time_blocks_give_the_same_bits() {
+        for w in [random_tcn(16, 4), random_tcn(64, 6)] {
+            for isa in [Isa::Portable, Isa::Avx2Fma, Isa::Avx512]
+                .into_iter()
+                .filter(|i| i.is_supported())
+            {
+                let net = NativeTcn::with_isa(&w, isa);
+                for len in [1, 8, 255, 256, 257, 700] {
+                    let seq = random_sequence(len, 11 + len as u64);
+                    let whole = net.forward_in_blocks(&seq, len.next_multiple_of(MAX_TILE_STEPS));
+                    let bits = |v: &[f32]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+                    for block in [8, BLOCK_STEPS] {
+                        assert_eq!(
+                            bits(&net.forward_in_blocks(&seq, block)),
+                            bits(&whole),
+                            "{} channels, {isa:?}, {len} steps in blocks of {block}",
+                            w.channels()
+                        );
+                    }
                 }
             }
         }
