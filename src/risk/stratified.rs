@@ -206,6 +206,7 @@ fn sample_variance(x: &[f64]) -> f64 {
 
 #[cfg(test)]
 mod tests {
+    use super::super::tail::tests::assert_covers_95;
     use super::*;
     use crate::math::{normal_quantile, normal_sf};
     use crate::sim::PredictionError;
@@ -323,16 +324,7 @@ mod tests {
                 share(cvar_hits),
                 plain_width / width
             );
-            assert!(
-                (0.93..=0.97).contains(&share(var_hits)),
-                "VaR {}",
-                share(var_hits)
-            );
-            assert!(
-                (0.93..=0.97).contains(&share(cvar_hits)),
-                "CVaR {}",
-                share(cvar_hits)
-            );
+            assert_covers_95(share(var_hits), share(cvar_hits));
             assert!(plain_width / width > narrower, "{}", plain_width / width);
         }
     }

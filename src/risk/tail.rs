@@ -177,7 +177,7 @@ pub(super) fn thin_tail_warning(runs: usize, level: RiskLevel) -> Option<String>
 }
 
 #[cfg(test)]
-mod tests {
+pub(super) mod tests {
     use super::*;
     use crate::risk::RiskProfile;
     use approx::assert_relative_eq;
@@ -302,16 +302,13 @@ mod tests {
             share(var_hits),
             share(cvar_hits)
         );
-        assert!(
-            (0.93..=0.97).contains(&share(var_hits)),
-            "VaR {}",
-            share(var_hits)
-        );
-        assert!(
-            (0.93..=0.97).contains(&share(cvar_hits)),
-            "CVaR {}",
-            share(cvar_hits)
-        );
+        assert_covers_95(share(var_hits), share(cvar_hits));
+    }
+
+    /// Shares of repetitions whose VaR and CVaR intervals held the truth: 93 to 97 % each.
+    pub(in crate::risk) fn assert_covers_95(var_share: f64, cvar_share: f64) {
+        assert!((0.93..=0.97).contains(&var_share), "VaR {var_share}");
+        assert!((0.93..=0.97).contains(&cvar_share), "CVaR {cvar_share}");
     }
 
     #[test]
