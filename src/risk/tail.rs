@@ -38,7 +38,8 @@ fn tail_of_sorted(sorted: &[f64], level: RiskLevel) -> TailEstimate {
     let k = ((nu * n - 1e-9).ceil() as usize).clamp(1, sorted.len());
     let var = sorted[k - 1];
     let excess: f64 = sorted[k..].iter().map(|x| x - var).sum();
-    let cvar = var + excess / (n * (1.0 - nu));
+    // No more than the largest sample (rounding could put it a bit above).
+    let cvar = (var + excess / (n * (1.0 - nu))).min(sorted[sorted.len() - 1]);
     TailEstimate { var, cvar }
 }
 

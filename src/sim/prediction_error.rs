@@ -100,12 +100,7 @@ impl PredictionError {
         if self.log_sigma == 0.0 {
             return FactorStrata::none();
         }
-        let m = FACTOR_STRATA as f64;
-        // Upper-tail probability at each boundary, 1 at the bottom, 0 at the top.
-        let above: Vec<f64> = (0..=FACTOR_STRATA)
-            .map(|j| (1.0 - j as f64 / m).powi(3))
-            .collect();
-        let z: Vec<f64> = above.iter().map(|&q| -normal_quantile(q)).collect();
+        let (above, z) = strata_bounds();
         let mass = |a: f64, b: f64| {
             if b <= 0.0 {
                 normal_cdf(b) - normal_cdf(a)
@@ -121,6 +116,21 @@ impl PredictionError {
             .collect();
         FactorStrata { weights, factors }
     }
+}
+
+/// The strata's bounds, whatever the spread: the upper-tail probability at each (1 at the
+/// bottom, 0 at the top) and its standard normal quantile. Computed once: each quantile is a
+/// bisection, and every route's risk asks for the strata.
+fn strata_bounds() -> &'static (Vec<f64>, Vec<f64>) {
+    static BOUNDS: OnceLock<(Vec<f64>, Vec<f64>)> = OnceLock::new();
+    BOUNDS.get_or_init(|| {
+        let m = FACTOR_STRATA as f64;
+        let above: Vec<f64> = (0..=FACTOR_STRATA)
+            .map(|j| (1.0 - j as f64 / m).powi(3))
+            .collect();
+        let z = above.iter().map(|&q| -normal_quantile(q)).collect();
+        (above, z)
+    })
 }
 
 /// `models/prediction-error.json`.
