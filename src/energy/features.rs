@@ -26,7 +26,7 @@
 
 use crate::math::Vec3;
 use crate::vehicle::calibration::AnemometerReader;
-use crate::vehicle::{AnemometerModel, Attitude};
+use crate::vehicle::{AnemometerModel, Attitude, AttitudeTrig};
 
 /// One recorded instant of a simulated flight.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -82,20 +82,15 @@ impl FeatureRow {
 
     /// Features of one simulated instant, the air-relative velocity read through `anemometer`.
     pub fn from_sample(s: &FlightSample, anemometer: &AnemometerReader) -> Self {
-        Self::from_sample_sc(s, anemometer, s.attitude.yaw_rad.sin_cos())
+        Self::from_trig(s, anemometer, &s.attitude.trig())
     }
 
-    /// [`Self::from_sample`] with `(sin, cos)` of the sample's yaw already known (consecutive
-    /// samples mostly share a heading).
-    fn from_sample_sc(
-        s: &FlightSample,
-        anemometer: &AnemometerReader,
-        (sy, cy): (f64, f64),
-    ) -> Self {
+    /// [`Self::from_sample`] with the trigonometry of the sample's attitude already known
+    /// (the dynamics computed it for the thrust axis).
+    pub fn from_trig(s: &FlightSample, anemometer: &AnemometerReader, trig: &AttitudeTrig) -> Self {
         // Columns of R = Rz(yaw) Ry(pitch) Rx(roll) (body FLU to ENU): the nose's vertical
         // part, the left axis and the up axis.
-        let (sr, cr) = s.attitude.roll_rad.sin_cos();
-        let (sp, cp) = s.attitude.pitch_rad.sin_cos();
+        let ((sr, cr), (sp, cp), (sy, cy)) = (trig.roll, trig.pitch, trig.yaw);
         let nose_z = -sp;
         let (lx, ly) = (sp * sr, cr);
         let left = (cy * lx - sy * ly, sy * lx + cy * ly);
@@ -131,7 +126,10 @@ pub fn features_from_samples(
     FeatureSequence {
         rows: samples
             .iter()
-            .map(|s| FeatureRow::from_sample_sc(s, &reader, yaw.of(s.attitude.yaw_rad)))
+            .map(|s| {
+                let trig = s.attitude.trig_with_yaw(yaw.of(s.attitude.yaw_rad));
+                FeatureRow::from_trig(s, &reader, &trig)
+            })
             .collect(),
         density_kgpm3: density_kgpm3 as f32,
         payload_kg: payload_kg as f32,

@@ -202,6 +202,38 @@ impl EnergyModel for LiuModel {
             })
             .collect())
     }
+
+    fn stream(&self) -> Box<dyn super::PowerStream + '_> {
+        Box::new(LiuStream(self.params))
+    }
+}
+
+/// Liu's power is pointwise in time: a stream needs nothing of the rows before.
+struct LiuStream(LiuParams);
+
+impl super::PowerStream for LiuStream {
+    fn start(&mut self, _density_kgpm3: f32) {}
+
+    fn advance(
+        &mut self,
+        rows: &[FeatureRow],
+        parts: &[super::StreamPart],
+    ) -> Result<Vec<Vec<f32>>, EnergyError> {
+        Ok(parts
+            .iter()
+            .map(|p| {
+                let payload = p.payload_kg as f64;
+                rows[p.rows.clone()]
+                    .iter()
+                    .map(|r| self.0.power_of_row(r, payload) as f32)
+                    .collect()
+            })
+            .collect())
+    }
+
+    fn block_rows(&self) -> usize {
+        1
+    }
 }
 
 #[cfg(test)]

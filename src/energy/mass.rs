@@ -15,7 +15,7 @@
 //!    parasitic power does not. Energy then rises with mass whatever side of the span it lies,
 //!    and the envelope ([`crate::vehicle::envelope`]) bounds how far this is trusted.
 
-use super::{FeatureSequence, LiuParams};
+use super::{FeatureRow, FeatureSequence, LiuParams};
 
 /// The Liu fit the scaling uses: the shipped baseline, fitted on the training flights.
 const LIU_JSON: &str = include_str!("../../models/liu.json");
@@ -60,13 +60,19 @@ impl MassScaling {
     /// The model's input sequence `seq` (at [`Self::model_payload_kg`]) and its power output,
     /// scaled in place to `total_kg` where that lies outside the trained span.
     pub fn scale_power(&self, seq: &FeatureSequence, total_kg: f64, power_w: &mut [f32]) {
+        self.scale_rows(&seq.rows, total_kg, power_w);
+    }
+
+    /// [`Self::scale_power`] for the power at `rows`, wherever they lie in their sequence (the
+    /// scaling is pointwise in time).
+    pub fn scale_rows(&self, rows: &[FeatureRow], total_kg: f64, power_w: &mut [f32]) {
         let model_payload = self.model_payload_kg(total_kg);
         let payload = total_kg - self.physics.mass_kg;
         let at_model = model_payload + self.fitted_airframe_kg - self.physics.mass_kg;
         if payload == at_model {
             return;
         }
-        for (p, r) in power_w.iter_mut().zip(&seq.rows) {
+        for (p, r) in power_w.iter_mut().zip(rows) {
             let ratio =
                 self.physics.power_of_row(r, payload) / self.physics.power_of_row(r, at_model);
             *p = (*p as f64 * ratio) as f32;

@@ -7,11 +7,13 @@
 mod features;
 mod liu;
 mod mass;
+mod stream;
 pub mod tcn;
 
 pub use features::{FeatureRow, FeatureSequence, FlightSample, features_from_samples};
 pub use liu::{LiuModel, LiuParams, LiuSample, fit_liu};
 pub use mass::{MassScaling, liu_params};
+pub use stream::{BufferedStream, EnergySum, PowerStream, StreamPart};
 
 /// Failure to evaluate a model.
 #[derive(Debug, thiserror::Error)]
@@ -46,6 +48,13 @@ pub trait EnergyModel: Send + Sync {
     /// Electrical power (W) at every step of every sequence; output `i` has the length of
     /// `batch[i].rows`.
     fn predict_power_w(&self, batch: &[FeatureSequence]) -> Result<Vec<Vec<f32>>, EnergyError>;
+
+    /// A stream over sequences taken a stretch at a time, one per worker (it holds buffers
+    /// reused from one sequence to the next). Models that can hold their receptive field give
+    /// their own; the default keeps each sequence whole ([`BufferedStream`]).
+    fn stream(&self) -> Box<dyn PowerStream + '_> {
+        Box::new(BufferedStream::new(self))
+    }
 }
 
 /// Loads a model from its manifest: a TCN manifest (it names an `onnx_file`) or a Liu manifest.

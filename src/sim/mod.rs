@@ -5,9 +5,13 @@ mod flight;
 mod monte_carlo;
 mod prediction_error;
 mod route;
+mod run_energy;
 mod scenario;
 
-pub use flight::{FailureKind, FlightOutcome, Segment, simulate_flight};
+pub use flight::{
+    FailureKind, FlightEnd, FlightOutcome, FlightRecorder, Segment, simulate_flight,
+    simulate_flight_into,
+};
 pub use monte_carlo::{
     CHUNK_FLIGHT_S, CHUNK_RUNS, MOTORS_OFF_POWER_W, MonteCarloError, MonteCarloResult, RunCount,
     RunCountError, RunOutcome, chunk_runs, ground_wait_energy_kj, run_monte_carlo,
@@ -18,4 +22,5 @@ pub use prediction_error::{
     PredictionErrorFit, committed as committed_prediction_error,
 };
 pub use route::{GroundStop, MAX_GROUND_WAIT_S, PayloadChange, PlannedSegment, Route, RouteError};
+pub use run_energy::{RunEnergy, STREAM_ROWS};
 pub use scenario::{Scenario, SimParams, TurbulenceSpec, WindSpec};

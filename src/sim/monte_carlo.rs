@@ -9,8 +9,8 @@
 //! simulated flight-hour with the features and the model's activations), so a chunk holds at
 //! most [`CHUNK_FLIGHT_S`] of nominal flight: 32 short runs, or one long one.
 
-use super::{FactorStrata, FailureKind, FlightOutcome, Scenario, simulate_flight};
-use crate::energy::{EnergyError, EnergyModel, FeatureSequence, energy_kj, features_from_samples};
+use super::{FactorStrata, FailureKind, RunEnergy, Scenario, simulate_flight_into};
+use crate::energy::{EnergyError, EnergyModel};
 use crate::wind::InletCondition;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
@@ -229,103 +229,39 @@ fn run_chunk(
     model: &dyn EnergyModel,
 ) -> Result<ChunkResult, EnergyError> {
     let t0 = Instant::now();
-    // The prediction error is drawn after the flight, from the run's own stream.
-    let (flights, factors): (Vec<_>, Vec<f64>) = range
+    let mut stream = model.stream();
+    let mut inference = Duration::ZERO;
+    let ground_kj = scn.ground_wait_energy_kj();
+    let runs = range
         .map(|i| {
             let mut rng = run_rng(seed, i as u64);
-            let flight = simulate_flight(scn, &mut rng);
-            let factor = scn.prediction_error.factor(&mut rng);
-            (flight, factor)
-        })
-        .unzip();
-    let completed: Vec<&FlightOutcome> = flights.iter().filter(|f| f.failure.is_none()).collect();
-    let batch = energy_batch(scn, &completed);
-    let t1 = Instant::now();
-    let mut powers = if batch.is_empty() {
-        Vec::new()
-    } else {
-        model.predict_power_w(&batch)?
-    };
-    let t2 = Instant::now();
-    if powers.len() != batch.len()
-        || powers
-            .iter()
-            .zip(&batch)
-            .any(|(p, f)| p.len() != f.rows.len())
-    {
-        return Err(EnergyError::Inference {
-            model: model.info().name.clone(),
-            reason: "output shape does not match the input batch".into(),
-        });
-    }
-    let totals_kg = completed.iter().flat_map(|f| {
-        f.segments
-            .iter()
-            .map(|seg| scn.vehicle.mass_kg + seg.payload_kg)
-    });
-    for ((p, seq), total_kg) in powers.iter_mut().zip(&batch).zip(totals_kg) {
-        scn.mass_scaling.scale_power(seq, total_kg, p);
-    }
-    let dt = scn.sim.sample_period_s;
-    let ground_kj = scn.ground_wait_energy_kj();
-    let mut powers = powers.iter();
-    let runs = flights
-        .iter()
-        .zip(factors)
-        .map(|(f, k)| {
-            let model_kj: Vec<f64> = if f.failure.is_none() {
-                f.segments
-                    .iter()
-                    .map(|seg| {
-                        let p = powers.next().expect("one sequence per segment");
-                        let rows = seg.samples.start - seg.sortie_start..p.len();
-                        energy_kj(&p[rows], dt)
-                    })
-                    .collect()
-            } else {
-                Vec::new()
+            let mut energy = RunEnergy::new(scn, &model.info().name, stream.as_mut());
+            let end = simulate_flight_into(scn, &mut rng, &mut energy);
+            // The prediction error is drawn after the flight, from the run's own stream.
+            let k = scn.prediction_error.factor(&mut rng);
+            inference += energy.inference();
+            let model_kj = match end.failure {
+                None => energy.finish()?,
+                Some(_) if energy.failed() => return Err(energy.finish().unwrap_err()),
+                Some(_) => Vec::new(),
             };
+            let completed = end.failure.is_none();
             let segment_energies_kj: Vec<f64> = model_kj.iter().map(|e| e * k).collect();
-            RunOutcome {
-                inlet: f.inlet,
-                flight_time_s: f.flight_time_s,
-                energy_kj: (f.failure.is_none())
-                    .then(|| segment_energies_kj.iter().sum::<f64>() + ground_kj),
+            Ok(RunOutcome {
+                inlet: end.inlet,
+                flight_time_s: end.flight_time_s,
+                energy_kj: completed.then(|| segment_energies_kj.iter().sum::<f64>() + ground_kj),
                 segment_energies_kj,
-                model_airborne_kj: (f.failure.is_none()).then(|| model_kj.iter().sum()),
-                failure: f.failure,
-            }
-        })
-        .collect();
-    Ok(ChunkResult {
-        runs,
-        simulation: t1 - t0,
-        inference: t2 - t1,
-    })
-}
-
-/// The sequences the energy model evaluates for `flights`: one per segment, each its sortie's
-/// samples from the sortie's start to the segment's end, with the segment's total mass put as
-/// the model's payload ([`crate::energy::MassScaling`]). The
-/// models read the payload pointwise in time (the TCNs in their dense layer after the causal
-/// convolutions, Liu in each row's power), so a segment's rows get exactly the power of a
-/// sortie whose payload changed at the segment's start, and its sortie's earlier rows give the
-/// causal history.
-fn energy_batch(scn: &Scenario, flights: &[&FlightOutcome]) -> Vec<FeatureSequence> {
-    flights
-        .iter()
-        .flat_map(|f| {
-            f.segments.iter().map(|seg| {
-                features_from_samples(
-                    &f.samples[seg.sortie_start..seg.samples.end],
-                    scn.density_kgpm3,
-                    scn.mass_scaling
-                        .model_payload_kg(scn.vehicle.mass_kg + seg.payload_kg),
-                    &scn.anemometer,
-                )
+                model_airborne_kj: completed.then(|| model_kj.iter().sum()),
+                failure: end.failure,
             })
         })
-        .collect()
+        .collect::<Result<Vec<_>, EnergyError>>()?;
+    Ok(ChunkResult {
+        runs,
+        simulation: t0.elapsed().saturating_sub(inference),
+        inference,
+    })
 }
 
 #[cfg(test)]

@@ -25,15 +25,21 @@ pub struct Attitude {
 impl Attitude {
     /// Thrust direction (body z) in the world frame.
     pub fn thrust_axis(&self) -> Vec3 {
-        self.thrust_axis_sc(self.yaw_rad.sin_cos())
+        self.trig().thrust_axis()
     }
 
-    /// [`Self::thrust_axis`] with `(sin, cos)` of the yaw already known.
-    pub fn thrust_axis_sc(&self, (sy, cy): (f64, f64)) -> Vec3 {
-        let (sr, cr) = self.roll_rad.sin_cos();
-        let (sp, cp) = self.pitch_rad.sin_cos();
-        let (x, y) = (sp * cr, -sr);
-        Vec3::new(cy * x - sy * y, sy * x + cy * y, cp * cr)
+    /// The sines and cosines of the three angles.
+    pub fn trig(&self) -> AttitudeTrig {
+        self.trig_with_yaw(self.yaw_rad.sin_cos())
+    }
+
+    /// [`Self::trig`] with `(sin, cos)` of the yaw already known.
+    pub fn trig_with_yaw(&self, yaw: (f64, f64)) -> AttitudeTrig {
+        AttitudeTrig {
+            roll: self.roll_rad.sin_cos(),
+            pitch: self.pitch_rad.sin_cos(),
+            yaw,
+        }
     }
 
     /// Roll and pitch that point the thrust axis along `dir` (world) at heading `yaw_rad`.
@@ -60,6 +66,24 @@ impl Attitude {
         let rx = crate::math::Mat3::new(1.0, 0.0, 0.0, 0.0, cr, -sr, 0.0, sr, cr);
         let ry = crate::math::Mat3::new(cp, 0.0, sp, 0.0, 1.0, 0.0, -sp, 0.0, cp);
         rot_z(self.yaw_rad) * ry * rx
+    }
+}
+
+/// `(sin, cos)` of each angle of an [`Attitude`]: the dynamics need them for the thrust axis
+/// and the energy features for the body axes, so a step computes them once for both.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct AttitudeTrig {
+    pub roll: (f64, f64),
+    pub pitch: (f64, f64),
+    pub yaw: (f64, f64),
+}
+
+impl AttitudeTrig {
+    /// Thrust direction (body z) in the world frame.
+    pub fn thrust_axis(&self) -> Vec3 {
+        let ((sr, cr), (sp, cp), (sy, cy)) = (self.roll, self.pitch, self.yaw);
+        let (x, y) = (sp * cr, -sr);
+        Vec3::new(cy * x - sy * y, sy * x + cy * y, cp * cr)
     }
 }
 
@@ -119,6 +143,8 @@ pub struct Dynamics<'a> {
     lag: f64,
     max_dyaw_rad: f64,
     yaw_sin_cos: SinCosCache,
+    /// The trigonometry of the attitude of the state [`Self::step`] returned last.
+    trig: AttitudeTrig,
 }
 
 impl<'a> Dynamics<'a> {
@@ -131,7 +157,13 @@ impl<'a> Dynamics<'a> {
             lag: 1.0 - (-dt_s / params.attitude_time_constant_s).exp(),
             max_dyaw_rad: params.max_yaw_rate_dps.to_radians() * dt_s,
             yaw_sin_cos: SinCosCache::default(),
+            trig: Attitude::default().trig(),
         }
+    }
+
+    /// `(sin, cos)` of the angles of the attitude [`Self::step`] returned last.
+    pub fn trig(&self) -> AttitudeTrig {
+        self.trig
     }
 
     /// The mass from the next step on (a parcel dropped), kg.
@@ -156,7 +188,8 @@ impl<'a> Dynamics<'a> {
             yaw_rad: wrap_pi(s.attitude.yaw_rad + dyaw),
         };
         let thrust_n = cmd.thrust_n.clamp(0.0, self.params.max_thrust_n);
-        let force = attitude.thrust_axis_sc(self.yaw_sin_cos.of(attitude.yaw_rad)) * thrust_n
+        self.trig = attitude.trig_with_yaw(self.yaw_sin_cos.of(attitude.yaw_rad));
+        let force = self.trig.thrust_axis() * thrust_n
             + drag_force_n(self.params, self.rho_kgpm3, &(s.v_mps - wind_mps));
         let accel = force / m - Vec3::new(0.0, 0.0, GRAVITY_MPS2) + noise_mps2;
         let mut v = s.v_mps + accel * dt_s;

@@ -13,6 +13,6 @@ pub mod registry;
 pub use calibration::{AnemometerModel, M100Calibration};
 pub use catalog::{Vehicle, VehicleCatalog};
 pub use controller::{ControllerParams, Guidance, GuidanceState, leg_speed_mps};
-pub use dynamics::{ActuatorCommand, Attitude, Dynamics, VehicleState, drag_force_n};
+pub use dynamics::{ActuatorCommand, Attitude, AttitudeTrig, Dynamics, VehicleState, drag_force_n};
 pub use params::{ParamsError, VehicleParams};
 pub use profile::FlightProfile;

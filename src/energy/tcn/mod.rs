@@ -15,7 +15,7 @@ mod onnx_import;
 mod onnx_model;
 mod weights;
 
-pub use native::{BLOCK_STEPS, Isa, MAX_TILE_STEPS, NativeTcn};
+pub use native::{BLOCK_STEPS, Isa, MAX_TILE_STEPS, NativeStream, NativeTcn};
 pub use onnx_export::export_onnx;
 pub use onnx_import::weights_from_onnx;
 pub use onnx_model::{FeatureSpec, OnnxEnergyModel, Runtime, TcnManifest};

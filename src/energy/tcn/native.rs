@@ -14,7 +14,8 @@
 //! across kernels in tests, and against tract on every load.
 
 use super::TcnWeights;
-use crate::energy::FeatureSequence;
+use crate::energy::{EnergyError, FeatureRow, FeatureSequence, PowerStream, StreamPart};
+use std::ops::Range;
 
 /// Output channels per register tile (one AVX-512 register of f32).
 pub const LANES: usize = 16;
@@ -218,92 +219,56 @@ impl NativeTcn {
     /// block size, so the bits are the same; the activations held are the block's, so they stay
     /// in cache on a long flight instead of growing with it.
     pub fn forward_in_blocks(&self, seq: &FeatureSequence, block_steps: usize) -> Vec<f32> {
+        let rows = seq.rows.len();
+        let mut stream = self.stream_in_blocks(
+            block_steps
+                .min(rows.next_multiple_of(MAX_TILE_STEPS))
+                .max(MAX_TILE_STEPS),
+        );
+        stream.start(seq.density_kgpm3);
+        let part = StreamPart {
+            rows: 0..rows,
+            payload_kg: seq.payload_kg,
+        };
+        stream
+            .take(&seq.rows, std::slice::from_ref(&part))
+            .swap_remove(0)
+    }
+
+    /// A stream in time blocks of [`BLOCK_STEPS`].
+    pub fn stream(&self) -> NativeStream<'_> {
+        self.stream_in_blocks(BLOCK_STEPS)
+    }
+
+    /// A stream in time blocks of `block_steps` (a multiple of [`MAX_TILE_STEPS`]).
+    fn stream_in_blocks(&self, block_steps: usize) -> NativeStream<'_> {
         assert!(block_steps > 0 && block_steps.is_multiple_of(MAX_TILE_STEPS));
-        let t_len = seq.rows.len();
-        let mut power = Vec::with_capacity(t_len);
-        if t_len == 0 {
-            return power;
-        }
-        let norm = &self.weights.norm;
-        let rows = self.history + block_steps.min(t_len.next_multiple_of(MAX_TILE_STEPS));
+        let rows = self.history + block_steps;
         let new = |channels: usize| Activations {
             data: vec![0.0; rows * row_width(channels)],
             width: row_width(channels),
         };
         let c = self.weights.channels();
-        // Kept across blocks: each TCN block's input (the features for the first) and its first
-        // convolution's output, the two a dilated convolution reads back from.
-        let mut inputs: Vec<Activations> = std::iter::once(new(5))
-            .chain(self.blocks.iter().skip(1).map(|_| new(c)))
-            .collect();
-        let mut mids: Vec<Activations> = self.blocks.iter().map(|_| new(c)).collect();
-        let (mut h2, mut short, mut skip, mut hid) =
-            (new(c), new(c), new(c), new(self.weights.hidden()));
-        let bias = self.hidden_bias(seq);
-        for (k, block) in seq.rows.chunks(block_steps).enumerate() {
-            if k > 0 {
-                for a in inputs.iter_mut().chain(mids.iter_mut()) {
-                    let w = a.width;
-                    a.data
-                        .copy_within(block_steps * w..(block_steps + self.history) * w, 0);
-                }
-            }
-            let len = block.len();
-            let x = &mut inputs[0];
-            for (t, r) in block.iter().enumerate() {
-                let at = (self.history + t) * x.width;
-                x.data[at..at + 5].copy_from_slice(&norm.time_varying(r));
-            }
-            let live = |w: usize| self.history * w..(self.history + len) * w;
-            skip.data[live(skip.width)].fill(0.0);
-            for (i, b) in self.blocks.iter().enumerate() {
-                let (done, later) = inputs.split_at_mut(i + 1);
-                let input = &done[i];
-                self.conv(&b.conv1, &b.conv1.b, input, &mut mids[i], len);
-                self.conv(&b.conv2, &b.conv2.b, &mids[i], &mut h2, len);
-                let short = match &b.shortcut {
-                    Some(sc) => {
-                        self.conv(sc, &sc.b, input, &mut short, len);
-                        &short
-                    }
-                    None => input,
-                };
-                let live = live(h2.width);
-                for (s, &h) in skip.data[live.clone()]
-                    .iter_mut()
-                    .zip(&h2.data[live.clone()])
-                {
-                    *s += h;
-                }
-                // The block's output, relu(h2 + shortcut), is the next block's input; the last
-                // block's goes nowhere (the head reads the skip sum).
-                if let Some(next) = later.first_mut() {
-                    for ((n, &h), &r) in next.data[live.clone()]
-                        .iter_mut()
-                        .zip(&h2.data[live.clone()])
-                        .zip(&short.data[live])
-                    {
-                        *n = (h + r).max(0.0);
-                    }
-                }
-            }
-            self.conv(&self.dense, &bias, &skip, &mut hid, len);
-            power.extend((0..len).map(|t| {
-                let h = &hid.row(self.history + t)[..self.out_w.len()];
-                let y =
-                    h.iter().zip(&self.out_w).map(|(a, b)| a * b).sum::<f32>() + self.weights.out_b;
-                y * norm.power_std_w + norm.power_mean_w
-            }));
+        NativeStream {
+            net: self,
+            block_steps,
+            density_kgpm3: 0.0,
+            inputs: std::iter::once(new(5))
+                .chain(self.blocks.iter().skip(1).map(|_| new(c)))
+                .collect(),
+            mids: self.blocks.iter().map(|_| new(c)).collect(),
+            h2: new(c),
+            short: new(c),
+            skip: new(c),
+            hid: new(self.weights.hidden()),
+            blocks_done: 0,
+            ended: false,
         }
-        power
     }
 
-    /// The hidden layer's bias: the static features' share, constant over the sequence.
-    fn hidden_bias(&self, seq: &FeatureSequence) -> Vec<f32> {
-        let st = self
-            .weights
-            .norm
-            .static_features(seq.density_kgpm3, seq.payload_kg);
+    /// The hidden layer's bias: the static features' share, constant over a sequence.
+    fn hidden_bias(&self, density_kgpm3: f32, payload_kg: f32) -> Vec<f32> {
+        let st = self.weights.norm.static_features(density_kgpm3, payload_kg);
         let hidden = self.weights.hidden();
         let mut bias = self.dense.b.clone();
         for (j, b) in bias.iter_mut().enumerate().take(hidden) {
@@ -334,6 +299,141 @@ impl NativeTcn {
             Isa::Avx2Fma => unsafe { conv_avx2(c, bias, x, out, h, t_len) },
             _ => conv_tiles(c, bias, x, out, h, t_len),
         }
+    }
+}
+
+/// A [`NativeTcn`] taking sequences a block at a time: each TCN block's input (the features
+/// for the first) and its first convolution's output keep the last `history` rows of the block
+/// before, the most any dilated convolution reads back, so memory is one block's whatever the
+/// sequence's length. Buffers are reused from one sequence to the next.
+pub struct NativeStream<'a> {
+    net: &'a NativeTcn,
+    block_steps: usize,
+    density_kgpm3: f32,
+    inputs: Vec<Activations>,
+    mids: Vec<Activations>,
+    h2: Activations,
+    short: Activations,
+    skip: Activations,
+    hid: Activations,
+    /// Blocks of this sequence taken so far.
+    blocks_done: usize,
+    /// Whether the last block was short (the sequence's end: nothing may follow).
+    ended: bool,
+}
+
+impl NativeStream<'_> {
+    /// [`PowerStream::advance`], infallible.
+    fn take(&mut self, rows: &[FeatureRow], parts: &[StreamPart]) -> Vec<Vec<f32>> {
+        let mut out: Vec<Vec<f32>> = parts
+            .iter()
+            .map(|p| Vec::with_capacity(p.rows.len()))
+            .collect();
+        for (k, block) in rows.chunks(self.block_steps).enumerate() {
+            self.convolve(block);
+            let at = k * self.block_steps;
+            for (part, o) in parts.iter().zip(&mut out) {
+                let (lo, hi) = (part.rows.start.max(at), part.rows.end.min(at + block.len()));
+                if lo < hi {
+                    self.head(part.payload_kg, lo - at..hi - at, o);
+                }
+            }
+        }
+        out
+    }
+
+    /// Takes `block` (at most a block of rows) through the convolutions; the skip sum of its
+    /// rows is left in `skip`.
+    fn convolve(&mut self, block: &[FeatureRow]) {
+        assert!(!self.ended, "a short block ends the sequence");
+        let net = self.net;
+        let (history, len) = (net.history, block.len());
+        if self.blocks_done > 0 {
+            for a in self.inputs.iter_mut().chain(self.mids.iter_mut()) {
+                let w = a.width;
+                a.data
+                    .copy_within(self.block_steps * w..(self.block_steps + history) * w, 0);
+            }
+        }
+        self.blocks_done += 1;
+        self.ended = len < self.block_steps;
+        let norm = &net.weights.norm;
+        let x = &mut self.inputs[0];
+        for (t, r) in block.iter().enumerate() {
+            let at = (history + t) * x.width;
+            x.data[at..at + 5].copy_from_slice(&norm.time_varying(r));
+        }
+        let live = |w: usize| history * w..(history + len) * w;
+        self.skip.data[live(self.skip.width)].fill(0.0);
+        for (i, b) in net.blocks.iter().enumerate() {
+            let (done, later) = self.inputs.split_at_mut(i + 1);
+            let input = &done[i];
+            net.conv(&b.conv1, &b.conv1.b, input, &mut self.mids[i], len);
+            net.conv(&b.conv2, &b.conv2.b, &self.mids[i], &mut self.h2, len);
+            let short = match &b.shortcut {
+                Some(sc) => {
+                    net.conv(sc, &sc.b, input, &mut self.short, len);
+                    &self.short
+                }
+                None => input,
+            };
+            let live = live(self.h2.width);
+            for (s, &h) in self.skip.data[live.clone()]
+                .iter_mut()
+                .zip(&self.h2.data[live.clone()])
+            {
+                *s += h;
+            }
+            // The block's output, relu(h2 + shortcut), is the next block's input; the last
+            // block's goes nowhere (the head reads the skip sum).
+            if let Some(next) = later.first_mut() {
+                for ((n, &h), &r) in next.data[live.clone()]
+                    .iter_mut()
+                    .zip(&self.h2.data[live.clone()])
+                    .zip(&short.data[live])
+                {
+                    *n = (h + r).max(0.0);
+                }
+            }
+        }
+    }
+
+    /// Power at `rows` of the block last convolved for `payload_kg`, appended to `out`, W.
+    fn head(&mut self, payload_kg: f32, rows: Range<usize>, out: &mut Vec<f32>) {
+        let net = self.net;
+        let bias = net.hidden_bias(self.density_kgpm3, payload_kg);
+        net.conv(&net.dense, &bias, &self.skip, &mut self.hid, rows.end);
+        let norm = &net.weights.norm;
+        out.extend(rows.map(|t| {
+            let h = &self.hid.row(net.history + t)[..net.out_w.len()];
+            let y = h.iter().zip(&net.out_w).map(|(a, b)| a * b).sum::<f32>() + net.weights.out_b;
+            y * norm.power_std_w + norm.power_mean_w
+        }));
+    }
+}
+
+impl PowerStream for NativeStream<'_> {
+    fn start(&mut self, density_kgpm3: f32) {
+        self.density_kgpm3 = density_kgpm3;
+        self.blocks_done = 0;
+        self.ended = false;
+        // The rows before the sequence read as zeros (causal padding).
+        let history = self.net.history;
+        for a in self.inputs.iter_mut().chain(self.mids.iter_mut()) {
+            a.data[..history * a.width].fill(0.0);
+        }
+    }
+
+    fn advance(
+        &mut self,
+        rows: &[FeatureRow],
+        parts: &[StreamPart],
+    ) -> Result<Vec<Vec<f32>>, EnergyError> {
+        Ok(self.take(rows, parts))
+    }
+
+    fn block_rows(&self) -> usize {
+        self.block_steps
     }
 }
 

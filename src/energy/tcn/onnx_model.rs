@@ -266,6 +266,13 @@ impl EnergyModel for OnnxEnergyModel {
         }
         Ok(out)
     }
+
+    fn stream(&self) -> Box<dyn crate::energy::PowerStream + '_> {
+        match &self.native {
+            Some(native) => Box::new(native.stream()),
+            None => Box::new(crate::energy::BufferedStream::new(self)),
+        }
+    }
 }
 
 /// A deterministic 40 s flight-like sequence (take-off, cruise with a turn, descent) that
