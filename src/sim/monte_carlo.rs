@@ -1,13 +1,14 @@
 //! The seeded, parallel Monte Carlo over runs.
 //!
 //! Determinism: run `i` draws all its randomness from ChaCha8 stream `i` of the request's seed,
-//! and runs are grouped into fixed chunks by index (not by thread; [`chunk_runs`] depends only
-//! on the scenario), so the energy model sees identical batches: the result is bit-identical
-//! for any thread count.
+//! and its energy depends on its own flight only, so the result is bit-identical for any thread
+//! count and any grouping of runs into chunks.
 //!
-//! Memory: a chunk's flights are kept, every sample, until its inference (about 17 MB per
-//! simulated flight-hour with the features and the model's activations), so a chunk holds at
-//! most [`CHUNK_FLIGHT_S`] of nominal flight: 32 short runs, or one long one.
+//! Memory: each run's energy is taken as it flies ([`RunEnergy`]): it holds at most
+//! [`super::STREAM_ROWS`] feature rows (an hour of flight, some 740 kB) and the model's
+//! receptive field, whatever the flight's length, and the runs of a chunk fly one after
+//! another. Chunks hold at most [`CHUNK_FLIGHT_S`] of nominal flight, so that tasks stay of
+//! similar length and progress comes often on long routes.
 
 use super::{FactorStrata, FailureKind, RunEnergy, Scenario, simulate_flight_into};
 use crate::energy::{EnergyError, EnergyModel};
@@ -18,11 +19,11 @@ use rayon::prelude::*;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
 
-/// Most runs simulated and inferred together, one rayon task each.
+/// Most runs in one rayon task.
 pub const CHUNK_RUNS: usize = 32;
 
-/// Nominal flight time one chunk may hold, s (4 h: about 70 MB per worker thread; routes up to
-/// 7.5 minutes keep full chunks).
+/// Nominal flight time one chunk may hold, s (4 h, some 20 to 90 CPU-seconds; routes up to 7.5
+/// minutes keep full chunks).
 pub const CHUNK_FLIGHT_S: f64 = 14_400.0;
 
 /// Runs per chunk of a route lasting `nominal_duration_s`: [`CHUNK_RUNS`], fewer for long
@@ -177,9 +178,8 @@ pub fn run_monte_carlo(
 }
 
 /// Runs `range` of a Monte Carlo's run indices: what [`run_monte_carlo`] of `range.end` runs
-/// gives for them, bit for bit, when `range.start` is a multiple of [`chunk_runs`] (chunks are
-/// cut at multiples of it from index 0, so the energy model sees the same batches). `progress`
-/// counts the runs of this range.
+/// gives for them, bit for bit (chunks are cut at multiples of [`chunk_runs`] from index 0).
+/// `progress` counts the runs of this range.
 pub fn run_monte_carlo_range(
     scn: &Scenario,
     range: std::ops::Range<usize>,
@@ -239,12 +239,12 @@ fn run_chunk(
             let end = simulate_flight_into(scn, &mut rng, &mut energy);
             // The prediction error is drawn after the flight, from the run's own stream.
             let k = scn.prediction_error.factor(&mut rng);
-            inference += energy.inference();
             let model_kj = match end.failure {
                 None => energy.finish()?,
                 Some(_) if energy.failed() => return Err(energy.finish().unwrap_err()),
                 Some(_) => Vec::new(),
             };
+            inference += energy.inference();
             let completed = end.failure.is_none();
             let segment_energies_kj: Vec<f64> = model_kj.iter().map(|e| e * k).collect();
             Ok(RunOutcome {

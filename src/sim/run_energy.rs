@@ -82,10 +82,11 @@ impl<'a> RunEnergy<'a> {
     }
 
     /// The energy of each segment of a completed flight, kJ, after the stream has taken the
-    /// last rows; the model's error, if any call failed.
-    pub fn finish(mut self) -> Result<Vec<f64>, EnergyError> {
+    /// last rows; the model's error, if any call failed. [`Self::inference`] counts the last
+    /// rows' time after it.
+    pub fn finish(&mut self) -> Result<Vec<f64>, EnergyError> {
         self.flush();
-        if let Some(e) = self.error {
+        if let Some(e) = self.error.take() {
             return Err(e);
         }
         let dt = self.scn.sim.sample_period_s;
