@@ -66,7 +66,7 @@ pub struct Segment {
 }
 
 /// What a flight's samples go to as it is flown: [`FlightOutcome`] keeps them all; the Monte
-/// Carlo takes each run's energy from them as they come ([`crate::sim::monte_carlo`]).
+/// Carlo takes each run's energy from them as they come ([`crate::sim::RunEnergy`]).
 pub trait FlightRecorder {
     /// A sortie starts at rest; its first segment, at `payload_kg`, starts with the next sample.
     fn start_sortie(&mut self, payload_kg: f64);

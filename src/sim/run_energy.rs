@@ -54,15 +54,17 @@ pub struct RunEnergy<'a> {
 
 impl<'a> RunEnergy<'a> {
     pub fn new(scn: &'a Scenario, model: &'a str, stream: &'a mut dyn PowerStream) -> Self {
+        let stream_rows = STREAM_ROWS.next_multiple_of(stream.block_rows());
+        let nominal_rows = (scn.nominal_airborne_s() / scn.sim.sample_period_s) as usize + 64;
         Self {
             scn,
             model,
             reader: scn.anemometer.reader(),
-            rows: Vec::new(),
+            rows: Vec::with_capacity(nominal_rows.min(stream_rows)),
             taken: 0,
             segments: Vec::new(),
             energies: Vec::new(),
-            stream_rows: STREAM_ROWS.next_multiple_of(stream.block_rows()),
+            stream_rows,
             stream,
             inference: Duration::ZERO,
             error: None,
