@@ -7,6 +7,7 @@ generated client cannot call or whose answer it cannot parse."""
 import io
 import json
 import os
+import re
 import sys
 import tarfile
 import time
@@ -45,6 +46,11 @@ from flightrisk_client.models import (
     SweepResult,
 )
 from flightrisk_client.types import File
+import flightrisk_client.models as models
+
+# Every form of a oneOf is a named schema, so no class is numbered (`...Type0`, `...Type1`).
+anonymous = [name for name in dir(models) if re.search(r"Type\d+$", name)]
+assert not anonymous, f"generated classes without a schema's name: {anonymous}"
 
 root = Path(__file__).resolve().parent.parent
 client = Client(base_url=sys.argv[1], timeout=120)
@@ -89,6 +95,10 @@ assert "compiled" in call("delete_vehicle", delete_vehicle, 409, name="m100").de
 
 request = json.loads((root / "examples/uniform-wind.json").read_text())
 request["routes"][0]["runs"] = 20
+typed = AssessmentRequest.from_dict(request).routes[0]
+assert isinstance(typed.waypoints[0], models.LocalWaypoint), type(typed.waypoints[0])
+adaptive = dict(request["routes"][0], runs={"target_cvar_halfwidth": 0.01, "max": 2000})
+assert isinstance(AssessmentRequest.from_dict({"routes": [adaptive]}).routes[0].runs, models.AdaptiveRuns)
 answer = call("create_assessment", create_assessment, 200, body=AssessmentRequest.from_dict(request))
 route = answer.routes[0]
 assert route.completed_runs == 20 and route.energy_kj.mean > 0, route

@@ -17,7 +17,7 @@ use utoipa::openapi::security::{Http, HttpAuthScheme, SecurityScheme};
     // The query parameters' enums, which no body references, and the webhook's body, which
     // only the operations' `callbacks` (added in `document`) reference.
     components(schemas(super::jobs::JobKindDto, super::jobs::ResultFormat, super::jobs::WebhookEvent)),
-    modifiers(&BearerAuth),
+    modifiers(&BearerAuth, &RequestForms),
     tags(
         (name = "assessments", description = "Synchronous risk assessment of routes"),
         (name = "sweeps", description = "Coverage sweeps: CVaR maps of what a take-off point can reach and return from"),
@@ -29,6 +29,18 @@ use utoipa::openapi::security::{Http, HttpAuthScheme, SecurityScheme};
 pub struct ApiDoc;
 
 struct BearerAuth;
+
+/// The named forms of the request schemas' `oneOf`s (`assess::dto::schemas::forms`).
+struct RequestForms;
+
+impl Modify for RequestForms {
+    fn modify(&self, api: &mut utoipa::openapi::OpenApi) {
+        let components = api.components.get_or_insert_with(Default::default);
+        for (name, schema) in crate::assess::dto::schemas::forms() {
+            components.schemas.insert(name.to_string(), schema);
+        }
+    }
+}
 
 impl Modify for BearerAuth {
     fn modify(&self, api: &mut utoipa::openapi::OpenApi) {

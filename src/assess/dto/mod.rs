@@ -1097,6 +1097,38 @@ pub(crate) mod schemas {
         AdditionalProperties, ArrayBuilder, KnownFormat, ObjectBuilder, OneOfBuilder, Schema,
         SchemaFormat, Type,
     };
+    use utoipa::openapi::{Ref, RefOr};
+
+    /// The forms the `oneOf`s below offer, each a named component (registered by
+    /// `api::openapi`), so that generated clients name their classes after what they are
+    /// instead of numbering anonymous ones (`...Type0`, `...Type1`).
+    pub fn forms() -> Vec<(&'static str, RefOr<Schema>)> {
+        vec![
+            ("LocalWaypoint", local_waypoint().into()),
+            ("GeoWaypoint", geo_waypoint().into()),
+            (
+                "LocalTakeoff",
+                point("A take-off point in the site's local ENU frame, m.", local_horizontal())
+                    .into(),
+            ),
+            ("GeoTakeoff", point("A WGS84 take-off point.", geo_horizontal()).into()),
+            ("AdaptiveRuns", adaptive_runs().into()),
+            (
+                "JsonDocument",
+                Schema::from(
+                    ObjectBuilder::new()
+                        .schema_type(Type::Object)
+                        .description(Some("A JSON document, as the file holds it."))
+                        .additional_properties(Some(AdditionalProperties::FreeForm(true))),
+                )
+                .into(),
+            ),
+        ]
+    }
+
+    fn form(name: &str) -> Ref {
+        Ref::from_schema_name(name)
+    }
 
     fn number(description: &str, min: f64, max: f64) -> ObjectBuilder {
         ObjectBuilder::new()
@@ -1189,19 +1221,20 @@ pub(crate) mod schemas {
         .into()
     }
 
+    fn point(description: &str, horizontal: [(&str, ObjectBuilder); 2]) -> Schema {
+        let mut p = closed(ObjectBuilder::new()).description(Some(description));
+        for (name, schema) in horizontal {
+            p = p.property(name, schema).required(name);
+        }
+        p.into()
+    }
+
     /// A take-off point on the ground: local or WGS84.
     pub fn takeoff_point() -> Schema {
-        let point = |description: &str, horizontal: [(&str, ObjectBuilder); 2]| -> Schema {
-            let mut p = closed(ObjectBuilder::new()).description(Some(description));
-            for (name, schema) in horizontal {
-                p = p.property(name, schema).required(name);
-            }
-            p.into()
-        };
         OneOfBuilder::new()
             .description(Some("Take-off point on the ground: local ENU metres, or WGS84 on a geo-referenced site."))
-            .item(point("A point in the site's local ENU frame, m.", local_horizontal()))
-            .item(point("A WGS84 point.", geo_horizontal()))
+            .item(form("LocalTakeoff"))
+            .item(form("GeoTakeoff"))
             .into()
     }
 
@@ -1250,13 +1283,12 @@ pub(crate) mod schemas {
         OneOfBuilder::new()
             .description(Some(description))
             .item(ObjectBuilder::new().schema_type(Type::String))
-            .item(ObjectBuilder::new().schema_type(Type::Object))
+            .item(form("JsonDocument"))
             .into()
     }
 
-    /// A fixed run count, or an adaptive one.
-    pub fn runs() -> Schema {
-        let adaptive = closed(ObjectBuilder::new())
+    fn adaptive_runs() -> Schema {
+        closed(ObjectBuilder::new())
             .description(Some(
                 "Batches of runs in index order until the half-width of the CVaR's 95 % interval is at most `target_cvar_halfwidth`, or `max` runs are spent. Seeded: the same answer for any thread count, and the runs a fixed count of the same number would fly.",
             ))
@@ -1281,32 +1313,47 @@ pub(crate) mod schemas {
                 "min",
                 count("Runs of the first batch, before the interval is first looked at; at most `max`. Default 1000 (or `max` if smaller).")
                     .default(Some(super::DEFAULT_FIRST_BATCH.into())),
-            );
+            )
+            .into()
+    }
+
+    /// A fixed run count, or an adaptive one.
+    pub fn runs() -> Schema {
         OneOfBuilder::new()
             .description(Some(
                 "Monte Carlo runs: a whole number, or an adaptive count. Default 1000; at most the server's `max_runs_per_route` (default 100000, the maximum given here; a deployment may raise it to 1000000).",
             ))
             .item(count("A fixed number of runs.").default(Some(1000.into())))
-            .item(adaptive)
+            .item(form("AdaptiveRuns"))
             .into()
+    }
+
+    fn local_waypoint() -> Schema {
+        waypoint(
+            "A waypoint in the site's local ENU frame (east, north, up), m.",
+            local_horizontal(),
+        )
+    }
+
+    fn geo_waypoint() -> Schema {
+        waypoint(
+            "A WGS84 waypoint (on a geo-referenced site, or placed relative to the first waypoint without a site).",
+            geo_horizontal(),
+        )
     }
 
     /// The waypoints of a route: at least two, each local (`east_m`, `north_m` in the site's
     /// ENU frame) or WGS84 (`lat_deg`, `lon_deg`); one route uses one form.
     pub fn waypoints() -> Schema {
-        let local = waypoint(
-            "A waypoint in the site's local ENU frame (east, north, up), m.",
-            local_horizontal(),
-        );
-        let geo = waypoint(
-            "A WGS84 waypoint (on a geo-referenced site, or placed relative to the first waypoint without a site).",
-            geo_horizontal(),
-        );
         ArrayBuilder::new()
             .description(Some(
                 "Waypoints, either all local (`east_m`, `north_m`) or all WGS84 (`lat_deg`, `lon_deg`); at most the server's `max_waypoints` (default 1000).",
             ))
-            .items(OneOfBuilder::new().item(local).item(geo))
+            .items(
+                OneOfBuilder::new()
+                    .item(form("LocalWaypoint"))
+                    .item(form("GeoWaypoint")),
+            )
             .min_items(Some(2))
             .max_items(Some(1000))
             .into()
