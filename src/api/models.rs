@@ -22,7 +22,7 @@ pub struct ModelDto {
     /// Period of the feature rows, s.
     pub sample_period_s: f64,
     /// The model's manifest (`models/<name>.json`): contract, provenance and metrics.
-    #[schema(value_type = Object)]
+    #[schema(value_type = crate::assess::dto::schemas::JsonDocument)]
     pub manifest: serde_json::Value,
 }
 

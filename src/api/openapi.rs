@@ -60,8 +60,80 @@ pub fn document() -> serde_json::Value {
     let mut doc = serde_json::to_value(super::routes().into_openapi())
         .expect("the OpenAPI document serialises");
     unwrap_single_one_of(&mut doc);
+    defaults_in_descriptions(&mut doc);
+    security_at_the_top(&mut doc);
     add_webhook_callbacks(&mut doc);
     doc
+}
+
+/// The optional bearer key (required only where a deployment configures API keys) is declared
+/// once, for the whole API, instead of on each operation: the same meaning, and generators
+/// that read an operation's own list as "needs a key" (openapi-python-client then asks for an
+/// `AuthenticatedClient` only) type the operations for a plain client too. Operations that take
+/// no key at all (`[{}]`) say so with `[]`.
+fn security_at_the_top(doc: &mut serde_json::Value) {
+    let optional_bearer = serde_json::json!([{"bearer": []}, {}]);
+    let Some(paths) = doc.get_mut("paths").and_then(|p| p.as_object_mut()) else {
+        return;
+    };
+    for op in paths
+        .values_mut()
+        .filter_map(|item| item.as_object_mut())
+        .flat_map(|item| item.values_mut())
+        .filter_map(|op| op.as_object_mut())
+    {
+        match op.get("security") {
+            Some(s) if *s == optional_bearer => {
+                op.remove("security");
+            }
+            Some(s) if *s == serde_json::json!([{}]) => {
+                op.insert("security".into(), serde_json::json!([]));
+            }
+            _ => {}
+        }
+    }
+    doc["security"] = optional_bearer;
+}
+
+/// Moves every property's `default` into its description ("Default 100."). The server applies
+/// each default itself, so a client may leave the field out; generators that read `default`
+/// as "always present" (openapi-typescript's defaults make such a property required, in
+/// requests too) would otherwise make every client send it.
+fn defaults_in_descriptions(v: &mut serde_json::Value) {
+    match v {
+        serde_json::Value::Object(map) => {
+            if let Some(serde_json::Value::Object(props)) = map.get_mut("properties") {
+                for prop in props.values_mut() {
+                    let Some(p) = prop.as_object_mut() else {
+                        continue;
+                    };
+                    let Some(default) = p.remove("default") else {
+                        continue;
+                    };
+                    let stated = p
+                        .get("description")
+                        .and_then(|d| d.as_str())
+                        .is_some_and(|d| d.contains("Default"));
+                    if !stated && !default.is_null() {
+                        let text = p.get("description").and_then(|d| d.as_str()).unwrap_or("");
+                        let sep = if text.is_empty() || text.ends_with('.') {
+                            ""
+                        } else {
+                            "."
+                        };
+                        let space = if text.is_empty() { "" } else { " " };
+                        p.insert(
+                            "description".into(),
+                            format!("{text}{sep}{space}Default {default}.").into(),
+                        );
+                    }
+                }
+            }
+            map.values_mut().for_each(defaults_in_descriptions);
+        }
+        serde_json::Value::Array(items) => items.iter_mut().for_each(defaults_in_descriptions),
+        _ => {}
+    }
 }
 
 /// The POSTs that create jobs (each takes a `callback_url`), and what the server POSTs there.

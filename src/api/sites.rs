@@ -73,7 +73,7 @@ pub struct SiteDetailDto {
     /// The folder's `site.json`: grid, field files, and provenance (what produced the fields,
     /// the command, the mesh, the buildings import, per-direction convergence). Absent for a
     /// site without a folder (the data directory's hawkins map).
-    #[schema(value_type = Option<Object>)]
+    #[schema(value_type = Option<crate::assess::dto::schemas::JsonDocument>)]
     pub manifest: Option<serde_json::Value>,
     /// The worst figures over the inlet directions, for sites this service's CFD built
     /// (recorded at the build, or computed from the manifest's per-direction reports).

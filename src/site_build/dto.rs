@@ -154,7 +154,7 @@ pub struct SiteBuildResult {
     /// Whether the build was held to the quality gate (not for `tiny` builds).
     pub quality_gate_applied: bool,
     /// What importing the buildings repaired: counts, and heights refused by building.
-    #[schema(value_type = Object)]
+    #[schema(value_type = crate::assess::dto::schemas::JsonDocument)]
     pub import: serde_json::Value,
     /// Wall time of the build, s.
     pub wall_time_s: f64,

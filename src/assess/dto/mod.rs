@@ -1108,26 +1108,49 @@ pub(crate) mod schemas {
             ("GeoWaypoint", geo_waypoint().into()),
             (
                 "LocalTakeoff",
-                point("A take-off point in the site's local ENU frame, m.", local_horizontal())
-                    .into(),
+                point(
+                    "A take-off point in the site's local ENU frame, m.",
+                    local_horizontal(),
+                )
+                .into(),
             ),
-            ("GeoTakeoff", point("A WGS84 take-off point.", geo_horizontal()).into()),
+            (
+                "GeoTakeoff",
+                point("A WGS84 take-off point.", geo_horizontal()).into(),
+            ),
             ("AdaptiveRuns", adaptive_runs().into()),
             (
                 "JsonDocument",
-                Schema::from(
-                    ObjectBuilder::new()
-                        .schema_type(Type::Object)
-                        .description(Some("A JSON document, as the file holds it."))
-                        .additional_properties(Some(AdditionalProperties::FreeForm(true))),
-                )
-                .into(),
+                <JsonDocument as utoipa::PartialSchema>::schema(),
             ),
         ]
     }
 
     fn form(name: &str) -> Ref {
         Ref::from_schema_name(name)
+    }
+
+    /// A JSON document as a file or a manifest holds it: the one schema every free-form object
+    /// of the contract refers to (`#[schema(value_type = JsonDocument)]`), open to any key, so
+    /// that generated clients type it as a map instead of an empty object.
+    pub struct JsonDocument;
+
+    impl utoipa::PartialSchema for JsonDocument {
+        fn schema() -> RefOr<Schema> {
+            Schema::from(
+                ObjectBuilder::new()
+                    .schema_type(Type::Object)
+                    .description(Some("A JSON document, as the file holds it."))
+                    .additional_properties(Some(AdditionalProperties::FreeForm(true))),
+            )
+            .into()
+        }
+    }
+
+    impl utoipa::ToSchema for JsonDocument {
+        fn name() -> std::borrow::Cow<'static, str> {
+            "JsonDocument".into()
+        }
     }
 
     fn number(description: &str, min: f64, max: f64) -> ObjectBuilder {
