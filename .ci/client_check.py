@@ -46,10 +46,10 @@ from flightrisk_client.models import (
     SweepResult,
 )
 from flightrisk_client.types import File
-import flightrisk_client.models as models
+import flightrisk_client.models as generated
 
 # Every form of a oneOf is a named schema, so no class is numbered (`...Type0`, `...Type1`).
-anonymous = [name for name in dir(models) if re.search(r"Type\d+$", name)]
+anonymous = [name for name in dir(generated) if re.search(r"Type\d+$", name)]
 assert not anonymous, f"generated classes without a schema's name: {anonymous}"
 
 root = Path(__file__).resolve().parent.parent
@@ -96,9 +96,9 @@ assert "compiled" in call("delete_vehicle", delete_vehicle, 409, name="m100").de
 request = json.loads((root / "examples/uniform-wind.json").read_text())
 request["routes"][0]["runs"] = 20
 typed = AssessmentRequest.from_dict(request).routes[0]
-assert isinstance(typed.waypoints[0], models.LocalWaypoint), type(typed.waypoints[0])
+assert isinstance(typed.waypoints[0], generated.LocalWaypoint), type(typed.waypoints[0])
 adaptive = dict(request["routes"][0], runs={"target_cvar_halfwidth": 0.01, "max": 2000})
-assert isinstance(AssessmentRequest.from_dict({"routes": [adaptive]}).routes[0].runs, models.AdaptiveRuns)
+assert isinstance(AssessmentRequest.from_dict({"routes": [adaptive]}).routes[0].runs, generated.AdaptiveRuns)
 answer = call("create_assessment", create_assessment, 200, body=AssessmentRequest.from_dict(request))
 route = answer.routes[0]
 assert route.completed_runs == 20 and route.energy_kj.mean > 0, route

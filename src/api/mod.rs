@@ -4,6 +4,7 @@
 mod assessments;
 mod auth;
 mod caching;
+pub mod contract;
 mod examples;
 mod extract;
 mod jobs;

@@ -1602,6 +1602,51 @@ async fn a_sweep_resumes_after_restart_without_redoing_finished_goals() {
     let _ = std::fs::remove_file(db);
 }
 
+/// The contract's version follows its changes against the last released contract
+/// (`openapi/released/flightrisk-VERSION.json`, the highest version there): the same content
+/// keeps the version, any change raises it, and a change that breaks clients
+/// (`api::contract::breaking_changes`) raises the major.
+#[test]
+fn the_contract_version_follows_its_changes() {
+    use flightrisk::api::contract::{breaking_changes, semver};
+    let dir = concat!(env!("CARGO_MANIFEST_DIR"), "/openapi/released");
+    let (released_version, released) = std::fs::read_dir(dir)
+        .unwrap()
+        .filter_map(|e| {
+            let path = e.unwrap().path();
+            let name = path.file_name()?.to_str()?;
+            let version = semver(name.strip_prefix("flightrisk-")?.strip_suffix(".json")?)?;
+            Some((version, path))
+        })
+        .max()
+        .expect("a released contract");
+    let released: Value =
+        serde_json::from_str(&std::fs::read_to_string(released).unwrap()).unwrap();
+    let current = api::openapi::document();
+    let version = semver(current["info"]["version"].as_str().unwrap()).expect("a semver");
+    let without_version = |d: &Value| {
+        let mut d = d.clone();
+        d["info"]["version"] = Value::Null;
+        d
+    };
+    if without_version(&current) == without_version(&released) {
+        assert!(
+            version >= released_version,
+            "{version:?} is below the released {released_version:?}"
+        );
+        return;
+    }
+    assert!(
+        version > released_version,
+        "the contract changed since the released {released_version:?}: raise info.version in src/api/openapi.rs"
+    );
+    let breaking = breaking_changes(&released, &current);
+    assert!(
+        breaking.is_empty() || version.0 > released_version.0,
+        "these changes break clients of {released_version:?}, so the major must rise: {breaking:#?}"
+    );
+}
+
 /// The committed contract is the one the code generates (`flightrisk openapi`).
 #[test]
 fn committed_openapi_matches_the_code() {
