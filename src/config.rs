@@ -72,7 +72,7 @@ pub struct ServeArgs {
     #[arg(long, env = "FLIGHTRISK_JOB_MAX_FLIGHT_HOURS")]
     pub job_max_flight_hours: Option<f64>,
     /// Longest flight of one run (its route at its commanded speeds, hovers included), hours;
-    /// a run keeps its samples until inference, so this bounds its memory. Default 4.
+    /// what one run may cost in CPU (its memory does not grow with it). Default 4.
     #[arg(long, env = "FLIGHTRISK_MAX_RUN_HOURS")]
     pub max_run_hours: Option<f64>,
     /// Lowest height above home at which a mission's legs with a horizontal part may fly, m

@@ -39,8 +39,8 @@ pub struct Limits {
     pub max_routes: usize,
     pub max_waypoints: usize,
     pub max_runs_per_route: usize,
-    /// Longest nominal duration of one run, s: a run keeps its samples until inference, so
-    /// this bounds the memory of one run.
+    /// Longest nominal duration of one run, s: what one run may cost in CPU (its memory does
+    /// not grow with it: the energy is taken as it flies, `sim::RunEnergy`).
     pub max_run_duration_s: f64,
     /// Lowest height above home of a mission's legs with a horizontal part, m.
     pub min_leg_height_m: f64,

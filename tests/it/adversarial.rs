@@ -194,9 +194,9 @@ fn hover_route(hover_s: f64, runs: u64, seed: u64) -> Value {
     }]})
 }
 
-/// A run keeps its samples until inference, so one run's flight is capped (max_run_hours, 4 by
-/// default): a 100 h route is refused before any work (it once took 1.8 GB), and a job of
-/// 3.4 h runs stays under 400 MB (measured: 159 MB for 12 runs on 2 threads).
+/// One run's flight is capped (max_run_hours, 4 by default): a 100 h route is refused before
+/// any work (it once took 1.8 GB, when runs kept their samples until inference), and a job of
+/// 3.4 h runs stays under 400 MB (each run's energy is taken as it flies).
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn long_flights_keep_memory_bounded() {
     let data = common::data_path();

@@ -562,8 +562,8 @@ async fn every_kind_of_bad_input_gets_a_problem_naming_the_field() {
             "{body}: a number written out in full: {p}"
         );
     }
-    // One run longer than max_run_hours (4 h of hovers; a run's samples are kept until
-    // inference, 17 MB per flight-hour): refused, naming the waypoints, on both endpoints.
+    // One run longer than max_run_hours (4 h of hovers): refused, naming the waypoints, on
+    // both endpoints.
     let mut long_run = request(10, 1);
     for w in long_run["routes"][0]["waypoints"].as_array_mut().unwrap() {
         w["hover_s"] = json!(3600.0);
