@@ -4,6 +4,7 @@ openapi/python-client.yaml` (PNGs read as bytes), then this
 script against a running server (argument: its base URL). Fails on any operation that the
 generated client cannot call or whose answer it cannot parse."""
 
+import copy
 import io
 import json
 import os
@@ -12,6 +13,8 @@ import sys
 import tarfile
 import time
 from pathlib import Path
+
+from geojson_rewind import rewind
 
 from flightrisk_client import Client
 from flightrisk_client.api.assessments import create_assessment
@@ -145,7 +148,13 @@ for j in (job, sweep_job, site_job):
 geojson = call("get_job_map_geojson", get_job_map_geojson, 200, id=sweep_job.id)
 kinds = [f.properties.kind.value for f in geojson.features]
 assert geojson.type_.value == "FeatureCollection" and kinds.count("goal") == 3, kinds
-assert "takeoff" in kinds and "coverage_contour" in kinds, kinds
+assert "takeoff" in kinds and "coverage_contour" in kinds and "planned_path" in kinds, kinds
+# As a GIS reads it: every feature an id of its own, and the rings as RFC 7946's right-hand
+# rule says (geojson-rewind, a third party's winding check: rewinding changes nothing).
+raw = json.loads(get_job_map_geojson.sync_detailed(client=client, id=sweep_job.id).content)
+ids = [f["id"] for f in raw["features"]]
+assert len(set(ids)) == len(ids) == len(raw["features"]), ids
+assert rewind(copy.deepcopy(raw)) == raw, "the contour's rings do not follow the right-hand rule"
 png = call("get_job_map_png", get_job_map_png, 200, id=sweep_job.id)
 assert png.payload.read().startswith(b"\x89PNG")
 assert call("get_job_map_png", get_job_map_png, 406, id=job.id).status == 406

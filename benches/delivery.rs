@@ -1,4 +1,4 @@
-//! The README's flagship dispatcher example end to end (`examples/delivery-mission.json`: a
+//! docs/api.md's flagship dispatcher example end to end (`examples/delivery-mission.json`: a
 //! QGroundControl delivery plan, 300 runs, a go / no-go decision and both what-if limits) on the
 //! s-TCN, beside the route's own assessment in the same run: what the limits cost in
 //! assessments of the route, and how many Monte Carlos each search flew against what bisection

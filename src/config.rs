@@ -779,9 +779,9 @@ mod tests {
         }
     }
 
-    /// The defaults live in `ServerConfig::default()`; the flags' help and the README's table
-    /// repeat them for people. This holds both to it: every flag has a README row, and where
-    /// the help or the row states a default, it is the one the code uses.
+    /// The defaults live in `ServerConfig::default()`; the flags' help and the settings table of
+    /// docs/deployment.md repeat them for people. This holds both to it: every flag has a row
+    /// there, and where the help or the row states a default, it is the one the code uses.
     #[test]
     fn readme_and_flag_help_state_the_real_defaults() {
         use clap::Args;
@@ -834,7 +834,7 @@ mod tests {
             ("lease-s", d.lease_s.to_string()),
             ("job-retention-s", d.job_retention_s.to_string()),
         ];
-        let readme = include_str!("../README.md");
+        let readme = include_str!("../docs/deployment.md");
         let rows: Vec<&str> = readme.lines().filter(|l| l.starts_with("| `--")).collect();
         let command = ServeArgs::augment_args(clap::Command::new("serve"));
         for arg in command.get_arguments() {
@@ -845,7 +845,9 @@ mod tests {
             let row = rows
                 .iter()
                 .find(|r| r.contains(&format!("`--{flag}`")))
-                .unwrap_or_else(|| panic!("--{flag} has no row in the README's settings table"));
+                .unwrap_or_else(|| {
+                    panic!("--{flag} has no row in docs/deployment.md's settings table")
+                });
             let Some((_, value)) = defaults.iter().find(|(f, _)| *f == flag) else {
                 continue;
             };
@@ -857,7 +859,7 @@ mod tests {
                 .position(|f| f.contains(&format!("--{flag}`")))
                 .unwrap();
             let stated = cells[2].split(", ").nth(position).unwrap();
-            assert_eq!(stated, value, "README default of --{flag}");
+            assert_eq!(stated, value, "docs/deployment.md default of --{flag}");
             let help = arg.get_help().map(ToString::to_string).unwrap_or_default();
             if let Some(i) = help.find("Default ") {
                 let said = help[i + 8..]

@@ -75,12 +75,11 @@ impl Compare<'_> {
                 self.out.push(format!("{at}: the {name} is newly required"));
             }
         }
-        let json = |v: &Value| v["content"]["application/json"]["schema"].clone();
         if old.get("requestBody").is_some() {
-            self.schema(
+            self.media(
                 &format!("{at} request"),
-                &json(&old["requestBody"]),
-                &json(&new["requestBody"]),
+                &old["requestBody"],
+                &new["requestBody"],
                 Side::Request,
             );
         }
@@ -92,9 +91,36 @@ impl Compare<'_> {
                 }
                 continue;
             };
-            let (o, n) = (json(old_resp), json(new_resp));
-            if !o.is_null() {
-                self.schema(&format!("{at} {status}"), &o, &n, Side::Response);
+            self.media(
+                &format!("{at} {status}"),
+                old_resp,
+                new_resp,
+                Side::Response,
+            );
+        }
+    }
+
+    /// Each media type's schema (`application/json`, `application/geo+json`, ...), named by
+    /// its type where there are several.
+    fn media(&mut self, at: &str, old: &Value, new: &Value, side: Side) {
+        let content = old["content"].as_object().into_iter().flatten();
+        let several = old["content"].as_object().is_some_and(|c| c.len() > 1);
+        for (media, old_media) in content {
+            let at = if several || media != "application/json" {
+                format!("{at} {media}")
+            } else {
+                at.to_string()
+            };
+            if old_media["schema"].is_null() {
+                continue;
+            }
+            match new["content"].get(media) {
+                Some(new_media) => {
+                    self.schema(&at, &old_media["schema"], &new_media["schema"], side);
+                }
+                None => self
+                    .out
+                    .push(format!("{at}: the media type is no longer offered")),
             }
         }
     }
@@ -458,6 +484,39 @@ mod tests {
         assert_eq!(
             breaking_changes(&before, &gone),
             vec!["POST /v1/things: the operation was removed"]
+        );
+    }
+
+    /// Every media type is compared, not only JSON: a GeoJSON response that may now hold a
+    /// geometry type it did not is a break, and so is a media type no longer offered.
+    #[test]
+    fn other_media_types_are_compared_too() {
+        let geo = |types: &[&str]| {
+            let mut d = doc(json!({"type": "object"}), json!({"type": "object"}));
+            d["paths"]["/v1/things"]["post"]["responses"]["200"]["content"] = json!({
+                "application/geo+json": {"schema": object(
+                    json!({"type": {"type": "string", "enum": types}}),
+                    &["type"],
+                )}
+            });
+            d
+        };
+        let before = geo(&["Point", "MultiPolygon"]);
+        assert!(breaking_changes(&before, &before).is_empty());
+        let found = breaking_changes(&before, &geo(&["Point", "LineString", "MultiPolygon"]));
+        assert_finds(
+            &found,
+            &[
+                "200 application/geo+json",
+                "value \"LineString\" may now be returned",
+            ],
+        );
+        let mut json_only = before.clone();
+        json_only["paths"]["/v1/things"]["post"]["responses"]["200"]["content"] =
+            json!({"application/json": {"schema": {"type": "object"}}});
+        assert_finds(
+            &breaking_changes(&before, &json_only),
+            &["application/geo+json: the media type is no longer offered"],
         );
     }
 

@@ -13,7 +13,7 @@ use utoipa::openapi::security::{Http, HttpAuthScheme, SecurityScheme};
         // The contract's own semver, not the crate's: a breaking change (`api::contract`) bumps
         // the major; any other change the minor or patch; a release copies the document to
         // openapi/released/flightrisk-VERSION.json, which the next changes are checked against.
-        version = "1.0.0",
+        version = "2.0.0",
         description = "Flight energy risk (CVaR) of multirotor routes: Monte Carlo flight simulation in CFD wind fields, a deep energy model trained on real Matrice 100 flights, and CVaR of a battery risk profile. SI units are named in every field.",
         license(name = "MIT", identifier = "MIT")
     ),

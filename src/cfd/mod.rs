@@ -12,6 +12,7 @@ pub mod plot;
 pub mod process;
 
 use crate::geometry::Prism;
+use crate::geometry::planar::{oriented, signed_area_m2};
 use crate::math::{GeoOrigin, bearing_to_enu_unit};
 use crate::site::format::{GridSpec, SiteManifest, obstacle_mask, write_site_dir};
 use crate::wind::{DirectionalField, VectorGrid};
@@ -280,7 +281,7 @@ pub fn estimated_cells(spec: &SiteSpec) -> usize {
     let solid: f64 = spec
         .buildings
         .iter()
-        .map(|b| signed_area(&b.footprint_m).abs() * b.height_m)
+        .map(|b| signed_area_m2(&b.footprint_m).abs() * b.height_m)
         .sum();
     let background = (volume(case.domain_min, case.domain_max) - boxed) / c.powi(3)
         + (boxed - solid) / c.powi(3) * split(m.box_level);
@@ -297,7 +298,7 @@ pub fn estimated_cells(spec: &SiteSpec) -> usize {
                         (q[0] - p[0]).hypot(q[1] - p[1])
                     })
                     .sum();
-                perimeter * b.height_m + signed_area(&b.footprint_m).abs()
+                perimeter * b.height_m + signed_area_m2(&b.footprint_m).abs()
             })
             .sum();
         SURFACE_SHELL_CELLS * surface / coarse.powi(2)
@@ -574,16 +575,9 @@ fn case_for(spec: &SiteSpec, from_deg: f64) -> CaseSpec {
             .buildings
             .iter()
             .map(|b| {
-                let mut footprint: Vec<[f64; 2]> = b
-                    .footprint_m
-                    .iter()
-                    .map(|&p| to_case(p, centre, rot))
-                    .collect();
-                if signed_area(&footprint) < 0.0 {
-                    footprint.reverse();
-                }
+                let footprint = b.footprint_m.iter().map(|&p| to_case(p, centre, rot));
                 Prism {
-                    footprint_m: footprint,
+                    footprint_m: oriented(footprint.collect(), true),
                     height_m: b.height_m,
                 }
             })
@@ -594,16 +588,6 @@ fn case_for(spec: &SiteSpec, from_deg: f64) -> CaseSpec {
         iterations: m.iterations,
         sample_points,
     }
-}
-
-fn signed_area(p: &[[f64; 2]]) -> f64 {
-    (0..p.len())
-        .map(|i| {
-            let (a, b) = (p[i], p[(i + 1) % p.len()]);
-            a[0] * b[1] - b[0] * a[1]
-        })
-        .sum::<f64>()
-        / 2.0
 }
 
 /// Per direction, what the run and the sampled field look like.

@@ -1,12 +1,18 @@
-//! PNG map of a site's horizontal wind at one height for one inlet direction: speed as colour,
-//! arrows every few nodes, buildings outlined (plotters; text needs a registered font, see
-//! [`crate::plotting::use_font`]).
+//! PNG map of a site's horizontal wind at one height for one inlet direction: speed on
+//! viridis (perceptually uniform, colour-blind safe), arrows every few nodes, buildings filled
+//! grey (their interiors are no wind, not calm air), a scale bar and a north arrow (plotters;
+//! text needs a registered font, see [`crate::plotting::use_font`]).
 
+use crate::geometry::planar::point_in_polygon;
 use crate::math::Vec3;
 use crate::site::Site;
 use crate::wind::{InletCondition, WindField};
 use plotters::prelude::*;
+use plotters::style::colors::colormaps::{ColorMap, ViridisRGB};
 use std::path::Path;
+
+/// Buildings at least as tall as the map's height, filled.
+const BUILDING: RGBColor = RGBColor(150, 150, 155);
 
 /// Writes [`wind_png`] to `path`.
 pub fn plot_wind(path: &Path, site: &Site, from_deg: f64, height_m: f64) -> anyhow::Result<()> {
@@ -24,12 +30,7 @@ pub fn wind_png(site: &Site, from_deg: f64, height_m: f64) -> anyhow::Result<Vec
     let size = (px + 140, py);
     let mut rgb = vec![255u8; (size.0 * size.1 * 3) as usize];
     draw(&mut rgb, size, px, site, from_deg, height_m)?;
-    let mut out = Vec::new();
-    let mut encoder = png::Encoder::new(&mut out, size.0, size.1);
-    encoder.set_color(png::ColorType::Rgb);
-    encoder.set_depth(png::BitDepth::Eight);
-    encoder.write_header()?.write_image_data(&rgb)?;
-    Ok(out)
+    Ok(crate::plotting::encode_png(&rgb, size)?)
 }
 
 fn draw(
@@ -53,6 +54,13 @@ fn draw(
     let n = 120usize;
     let cell = w / n as f64;
     let rows = (h / cell).ceil() as usize;
+    // Inside a building at least as tall as the map's height there is no air: those samples
+    // get no arrow, and the building is drawn over them.
+    let in_building = |p: &Vec3| {
+        site.buildings
+            .iter()
+            .any(|b| b.height_m >= p.z && point_in_polygon([p.x, p.y], &b.footprint_m))
+    };
     let mut speeds = Vec::new();
     for j in 0..rows {
         for i in 0..n {
@@ -61,13 +69,12 @@ fn draw(
                 lo.y + (j as f64 + 0.5) * cell,
                 height_m,
             );
-            let v = field.velocity_at(&p);
-            speeds.push((p, v));
+            speeds.push(((i, j), p, field.velocity_at(&p)));
         }
     }
     let vmax = speeds
         .iter()
-        .map(|(_, v)| v.xy().norm())
+        .map(|(_, _, v)| v.xy().norm())
         .fold(0.0, f64::max)
         .max(1e-6);
     let caption = format!(
@@ -76,11 +83,8 @@ fn draw(
         site.field.reference_speed_mps()
     );
     let mut chart = crate::plotting::enu_chart(&map, &caption, lo.x..hi.x, lo.y..hi.y)?;
-    let colour = |s: f64| {
-        let t = (s / vmax).clamp(0.0, 1.0);
-        HSLColor(0.66 * (1.0 - t), 0.85, 0.5)
-    };
-    chart.draw_series(speeds.iter().map(|(p, v)| {
+    let colour = |s: f64| ViridisRGB.get_color((s / vmax).clamp(0.0, 1.0) as f32);
+    chart.draw_series(speeds.iter().map(|(_, p, v)| {
         Rectangle::new(
             [
                 (p.x - cell / 2.0, p.y - cell / 2.0),
@@ -90,9 +94,8 @@ fn draw(
         )
     }))?;
     let step = 6;
-    for (k, (p, v)) in speeds.iter().enumerate() {
-        let (i, j) = (k % n, k / n);
-        if i % step != step / 2 || j % step != step / 2 || v.xy().norm() < 1e-6 {
+    for &((i, j), p, v) in &speeds {
+        if i % step != step / 2 || j % step != step / 2 || v.xy().norm() < 1e-6 || in_building(&p) {
             continue;
         }
         let tip = (
@@ -107,12 +110,20 @@ fn draw(
     }
     for b in &site.buildings {
         let mut ring: Vec<(f64, f64)> = b.footprint_m.iter().map(|p| (p[0], p[1])).collect();
+        // A building lower than the map's height is outlined only: there is wind over it.
+        if b.height_m >= height_m {
+            chart.draw_series(std::iter::once(Polygon::new(
+                ring.clone(),
+                BUILDING.filled(),
+            )))?;
+        }
         ring.push(ring[0]);
         chart.draw_series(std::iter::once(PathElement::new(
             ring,
-            BLACK.stroke_width(2),
+            BLACK.stroke_width(1),
         )))?;
     }
+    crate::plotting::draw_map_furniture(&chart)?;
     // Colour bar.
     let bar = ChartBuilder::on(&legend)
         .margin(20)

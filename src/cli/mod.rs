@@ -87,6 +87,38 @@ impl Paths {
     pub fn m100_dir(&self) -> PathBuf {
         self.data_dir.join("m100-energy")
     }
+
+    /// Each expected data set that is not where these paths say, with what its absence
+    /// costs: `serve` starts without them, and says so rather than answering 422 later.
+    pub fn missing_data(&self) -> Vec<String> {
+        let hawkins = crate::wind::hawkins::dir_in(&self.data_dir);
+        let flights = self.m100_dir().join("flight-sheet.csv");
+        let mut missing = Vec::new();
+        if !crate::wind::hawkins::holds_map(&hawkins) {
+            missing.push(format!(
+                "no hawkins wind map at {} (--data-dir, FLIGHTRISK_DATA_DIR): site 'hawkins' \
+                 and the examples that fly it are unavailable; docs/data.md says where to get it",
+                hawkins.display()
+            ));
+        }
+        if !flights.is_file() {
+            missing.push(format!(
+                "no Matrice 100 flights at {} (--data-dir, FLIGHTRISK_DATA_DIR): the service \
+                 runs, but `validate` and `vehicle fit` on them do not; docs/data.md says where \
+                 to get them",
+                flights.display()
+            ));
+        }
+        if !self.windfields_dir.is_dir() {
+            missing.push(format!(
+                "no site folders at {} (--windfields-dir, FLIGHTRISK_WINDFIELDS_DIR; the \
+                 repository's windfields/ when started from its root): the shipped sites \
+                 campus, city and helsinki-erottaja are unavailable",
+                self.windfields_dir.display()
+            ));
+        }
+        missing
+    }
 }
 
 #[derive(Subcommand)]
@@ -186,5 +218,35 @@ mod tests {
             panic!("not assess")
         };
         assert_eq!(a.request.as_deref(), Some(Path::new("req.json")));
+    }
+
+    /// Every expected data set that is missing is named with the path looked at; none is
+    /// named where all are present (the data folder and the repository's windfields/).
+    #[test]
+    fn missing_data_sets_are_each_named() {
+        let empty = std::env::temp_dir().join(format!("flightrisk-no-data-{}", std::process::id()));
+        std::fs::create_dir_all(&empty).unwrap();
+        let paths = |data: &Path, windfields: &Path| {
+            let cli = Cli::try_parse_from(["flightrisk", "serve"]).unwrap();
+            Paths {
+                data_dir: data.to_path_buf(),
+                windfields_dir: windfields.to_path_buf(),
+                ..cli.paths
+            }
+        };
+        let none = paths(&empty, &empty.join("windfields")).missing_data();
+        assert_eq!(none.len(), 3, "{none:#?}");
+        for (said, what) in none.iter().zip(["hawkins", "m100-energy", "windfields"]) {
+            assert!(
+                said.contains(what) && said.contains(&empty.display().to_string()),
+                "{said}"
+            );
+        }
+        std::fs::remove_dir_all(&empty).unwrap();
+        if let Some(m100) = crate::vehicle_upload::tests::m100_dir() {
+            let repo = Path::new(env!("CARGO_MANIFEST_DIR"));
+            let all = paths(m100.parent().unwrap(), &repo.join("windfields")).missing_data();
+            assert!(all.is_empty(), "{all:#?}");
+        }
     }
 }

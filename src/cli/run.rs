@@ -222,6 +222,9 @@ pub fn serve(paths: &Paths, args: &crate::config::ServeArgs) -> Result<()> {
         std::fs::read_to_string(model).with_context(|| format!("reading {}", model.display()))?;
     let manifest: serde_json::Value =
         serde_json::from_str(&text).with_context(|| format!("parsing {}", model.display()))?;
+    for missing in paths.missing_data() {
+        tracing::warn!("{missing}");
+    }
     let ctx = paths.context(config.limits())?;
     tracing::info!(
         model = %ctx.model.info().name,

@@ -21,6 +21,25 @@ fn cross(a: P2, b: P2) -> f64 {
     a[0] * b[1] - a[1] * b[0]
 }
 
+/// Signed area of a ring (open or closed: a repeated first corner adds nothing), m^2:
+/// positive when its corners run counterclockwise (x East, y North: seen from above).
+pub fn signed_area_m2(ring: &[P2]) -> f64 {
+    (0..ring.len())
+        .map(|i| cross(ring[i], ring[(i + 1) % ring.len()]))
+        .sum::<f64>()
+        / 2.0
+}
+
+/// The ring with its corners counterclockwise (`ccw`) or clockwise: reversed if it runs the
+/// other way. A ring without area is left as it is.
+pub fn oriented(mut ring: Vec<P2>, ccw: bool) -> Vec<P2> {
+    let area = signed_area_m2(&ring);
+    if area != 0.0 && (area > 0.0) != ccw {
+        ring.reverse();
+    }
+    ring
+}
+
 /// Whether `p` is inside the polygon (even-odd rule; the boundary may go either way, callers
 /// add a distance test for it).
 pub fn point_in_polygon(p: P2, poly: &[P2]) -> bool {
@@ -245,11 +264,55 @@ pub fn interior_point(ring: &[P2]) -> P2 {
     }
 }
 
+/// The part of a polygon inside the axis-aligned box `lo`..`hi` (Sutherland-Hodgman; the box
+/// is convex, so one pass per edge is exact); empty when none of it is inside.
+pub fn clip_to_box(polygon: &[P2], lo: P2, hi: P2) -> Vec<P2> {
+    let mut pts = polygon.to_vec();
+    // (axis, bound, keep the side above the bound)
+    for (axis, bound, above) in [
+        (0, lo[0], true),
+        (0, hi[0], false),
+        (1, lo[1], true),
+        (1, hi[1], false),
+    ] {
+        let keep = |p: P2| (p[axis] >= bound) == above || p[axis] == bound;
+        let mut out = Vec::with_capacity(pts.len() + 2);
+        for (i, &p) in pts.iter().enumerate() {
+            let q = pts[(i + 1) % pts.len()];
+            if keep(p) {
+                out.push(p);
+            }
+            if keep(p) != keep(q) {
+                let t = (bound - p[axis]) / (q[axis] - p[axis]);
+                out.push([p[0] + t * (q[0] - p[0]), p[1] + t * (q[1] - p[1])]);
+            }
+        }
+        pts = out;
+        if pts.is_empty() {
+            break;
+        }
+    }
+    pts
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
 
     const SQUARE: [P2; 4] = [[0.0, 0.0], [2.0, 0.0], [2.0, 2.0], [0.0, 2.0]];
+
+    #[test]
+    fn polygons_are_clipped_to_a_box() {
+        let square = [[-5.0, -5.0], [5.0, -5.0], [5.0, 5.0], [-5.0, 5.0]];
+        assert_eq!(clip_to_box(&square, [-10.0, -10.0], [10.0, 10.0]), square);
+        let half = clip_to_box(&square, [0.0, -10.0], [10.0, 10.0]);
+        assert!(half.iter().all(|p| p[0] >= 0.0), "{half:?}");
+        assert!(
+            (signed_area_m2(&half).abs() - 50.0).abs() < 1e-9,
+            "{half:?}"
+        );
+        assert!(clip_to_box(&square, [20.0, 20.0], [30.0, 30.0]).is_empty());
+    }
 
     #[test]
     fn point_in_square() {

@@ -43,8 +43,8 @@ impl SiteCatalog {
     /// catalogue; a present but broken one is an error.
     pub fn load_data_dir(data_dir: &Path) -> Result<Self, CatalogError> {
         let cat = Self::default();
-        let dir = data_dir.join("windfields").join("hawkins");
-        if dir.join("dataset_hawkins.npy").is_file() {
+        let dir = hawkins::dir_in(data_dir);
+        if hawkins::holds_map(&dir) {
             let map = hawkins::read_hawkins(&dir).map_err(|e| CatalogError::Load {
                 name: "hawkins".into(),
                 path: dir.clone(),

@@ -23,7 +23,7 @@ pub enum ImportError {
 
 /// The hawkins map of a data directory (`windfields/hawkins/` under it) as site `hawkins`.
 pub fn import_hawkins(data_dir: &Path, out: &Path) -> Result<SiteManifest, ImportError> {
-    let dir = data_dir.join("windfields/hawkins");
+    let dir = hawkins::dir_in(data_dir);
     let map = hawkins::read_hawkins(&dir)?;
     Ok(write_site_dir(
         out,

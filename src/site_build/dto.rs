@@ -60,7 +60,7 @@ fn default_resolution() -> f64 {
 }
 
 /// A buildings file. Heights: `height` (m), else `building:levels` x 3 m, else 9 m; the
-/// repairs and refusals are in the README's "Your own area".
+/// repairs and refusals are in docs/sites.md's "Your own area".
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
 #[serde(deny_unknown_fields)]
 #[schema(as = BuildingsFile)]

@@ -158,10 +158,7 @@ pub fn assemble(
         .flatten()
         .filter(|&&c| c <= req.risk_limit)
         .count();
-    let covered_goals = goals
-        .iter()
-        .filter(|g| g.cvar.is_some_and(|c| c <= req.risk_limit))
-        .count();
+    let covered_goals = goals.iter().filter(|g| g.within(req.risk_limit)).count();
     let sum = |f: fn(&GoalTiming) -> f64| goals.iter().map(|g| f(&g.timing)).sum::<f64>();
     let timing = SweepTiming {
         wall_s,

@@ -293,6 +293,11 @@ pub struct GoalResult {
 }
 
 impl GoalResult {
+    /// Whether the goal was assessed with a CVaR within `risk_limit` (counts as covered).
+    pub fn within(&self, risk_limit: f64) -> bool {
+        self.cvar.is_some_and(|c| c <= risk_limit)
+    }
+
     pub(super) fn unassessed(index: usize, goal: [f64; 2], status: GoalStatus) -> Self {
         Self {
             index,

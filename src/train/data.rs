@@ -134,30 +134,44 @@ pub struct SheetEntry {
 /// Reads `flight-sheet.csv` (by column position: its header carries units and odd characters);
 /// rows without a flight number, speed or altitude are skipped.
 pub fn load_sheet(dir: &Path) -> Result<Vec<SheetEntry>, DataError> {
-    let path = dir.join("flight-sheet.csv");
-    let read = |e: &dyn std::fmt::Display| DataError::Read {
-        path: path.clone(),
-        reason: e.to_string(),
-    };
-    let mut rdr = csv::ReaderBuilder::new()
-        .flexible(true)
-        .from_path(&path)
-        .map_err(|e| read(&e))?;
-    let mut out = Vec::new();
-    for rec in rdr.records() {
-        let r = rec.map_err(|e| read(&e))?;
-        let num = |i: usize| r.get(i).and_then(|s| s.trim().parse::<f64>().ok());
-        if let (Some(flight), Some(altitude_m), Some(speed_mps)) = (num(0), num(5), num(6)) {
-            out.push(SheetEntry {
+    Ok(sheet_rows(dir)?
+        .into_iter()
+        .filter_map(|r| {
+            let num = |i: usize| r.get(i).and_then(|s| s.trim().parse::<f64>().ok());
+            let (flight, altitude_m, speed_mps) = (num(0)?, num(5)?, num(6)?);
+            Some(SheetEntry {
                 flight: flight as u32,
                 route: r.get(1).unwrap_or("").trim().to_string(),
                 altitude_m,
                 speed_mps,
                 payload_kg: num(7).unwrap_or(0.0) / 1000.0,
-            });
-        }
-    }
-    Ok(out)
+            })
+        })
+        .collect())
+}
+
+/// Every flight the sheet has a row for, commanded altitude and speed one number or not
+/// (a test flight at `25-50-100-25` m has a row, but no [`SheetEntry`]).
+pub fn sheet_flights(dir: &Path) -> Result<Vec<u32>, DataError> {
+    Ok(sheet_rows(dir)?
+        .iter()
+        .filter_map(|r| r.get(0)?.trim().parse().ok())
+        .collect())
+}
+
+fn sheet_rows(dir: &Path) -> Result<Vec<csv::StringRecord>, DataError> {
+    let path = dir.join("flight-sheet.csv");
+    let read = |e: &dyn std::fmt::Display| DataError::Read {
+        path: path.clone(),
+        reason: e.to_string(),
+    };
+    csv::ReaderBuilder::new()
+        .flexible(true)
+        .from_path(&path)
+        .map_err(|e| read(&e))?
+        .records()
+        .map(|r| r.map_err(|e| read(&e)))
+        .collect()
 }
 
 /// Ids of all flights present under the data folder, ascending.

@@ -294,7 +294,7 @@ fn layout_file(path: &Path) -> Option<LayoutFile> {
 pub fn check_flights(dir: &Path) -> Result<(Split, Vec<RefusedFlight>), String> {
     let shown = |e: &dyn std::fmt::Display| shown_in(dir, e);
     let ids = crate::train::data::flight_ids(dir).map_err(|e| shown(&e))?;
-    let sheet = crate::train::data::load_sheet(dir).map_err(|e| shown(&e))?;
+    let sheet = crate::train::data::sheet_flights(dir).map_err(|e| shown(&e))?;
     let split = match std::fs::read(dir.join(SPLIT_FILE)) {
         Ok(bytes) => serde_json::from_slice::<Split>(&bytes)
             .map_err(|e| format!("{SPLIT_FILE} is not a split: {e}"))?,
@@ -307,7 +307,7 @@ pub fn check_flights(dir: &Path) -> Result<(Split, Vec<RefusedFlight>), String> 
                 "{SPLIT_FILE} names flight {id}, which has no {FLIGHTS_DIR}/{id}.csv"
             ));
         }
-        if !sheet.iter().any(|e| e.flight == id) {
+        if !sheet.contains(&id) {
             return Err(format!("flight {id} has no row in {SHEET_FILE}"));
         }
     }

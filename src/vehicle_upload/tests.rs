@@ -221,6 +221,36 @@ fn an_upload_unpacks_once_and_its_flights_are_checked() {
     );
     let other = prepare(&catalog, "quad-2", &archive, LIMITS_BIG).unwrap();
     assert_ne!(other.dir, prepared.dir);
+    // A flight whose sheet row commands no single altitude (flight 278, a test at
+    // 25-50-100-25 m) has its row: it is split (with the flights off route 5) and checked
+    // like the others, not refused as unsheeted.
+    let mut files: Vec<(String, Vec<u8>)> = ids
+        .iter()
+        .chain([&278])
+        .map(|id| {
+            let bytes = std::fs::read(data.join(format!("flights/{id}.csv"))).unwrap();
+            (format!("flights/{id}.csv"), bytes)
+        })
+        .collect();
+    files.push((
+        SHEET_FILE.into(),
+        std::fs::read(data.join(SHEET_FILE)).unwrap(),
+    ));
+    let entries: Vec<(&str, &[u8])> = files
+        .iter()
+        .map(|(p, b)| (p.as_str(), b.as_slice()))
+        .collect();
+    let staged = prepare(&catalog, "quad-6", &tar_of(&entries), LIMITS_BIG).unwrap();
+    assert_eq!(staged.split.random, [278], "{:?}", staged.split);
+    // Then refused for its own reason, as `vehicle fit` refuses it.
+    assert!(
+        staged
+            .refused
+            .iter()
+            .any(|r| r.file == "flights/278.csv" && r.reason.starts_with("clock gap")),
+        "{:?}",
+        staged.refused
+    );
 
     let invalid = |r: Result<Prepared, PrepareError>| match r.unwrap_err() {
         PrepareError::Invalid { field, detail } => (field, detail),

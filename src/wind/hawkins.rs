@@ -16,7 +16,7 @@
 
 use super::{DirectionalField, VectorGrid};
 use crate::math::{Vec3, wrap_deg_360};
-use std::path::Path;
+use std::path::{Path, PathBuf};
 
 /// Inlet speed the hawkins magnitudes were computed for, m/s.
 pub const REFERENCE_SPEED_MPS: f64 = 10.0;
@@ -82,6 +82,16 @@ fn read_npy(path: &Path) -> Result<Raw, HawkinsError> {
         shape: [shape[0], shape[1], shape[2]],
         data,
     })
+}
+
+/// Where a data directory (the layout of `../shared/data`) keeps the hawkins map.
+pub fn dir_in(data_dir: &Path) -> PathBuf {
+    data_dir.join("windfields").join("hawkins")
+}
+
+/// Whether `dir` holds a hawkins map (its direction file; [`read_hawkins`] checks the rest).
+pub fn holds_map(dir: &Path) -> bool {
+    dir.join("dataset_hawkins.npy").is_file()
 }
 
 /// Reads `dataset_hawkins.npy` and `dataset_hawkins_mag.npy` from `dir`.

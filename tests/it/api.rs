@@ -2324,7 +2324,8 @@ async fn the_dispatch_example_gets_a_verdict() {
         "{battery_kj}"
     );
     let d = &route["decision"];
-    // CVaR 0.344 against a limit of 0.5 (README): far from it, whatever the runtime's rounding.
+    // CVaR about 0.35 against a limit of 0.5 (docs/api.md): far from it, whatever the
+    // runtime's rounding.
     assert_eq!(d["verdict"], "go", "{d}");
     assert!((d["reserve_kj"].as_f64().unwrap() - 0.25 * battery_kj).abs() < 1e-9);
     app.stop().await;
@@ -2333,7 +2334,7 @@ async fn the_dispatch_example_gets_a_verdict() {
 /// The dispatcher's mission example (`examples/delivery-mission.json`: `examples/delivery.plan`
 /// inline, a decision and both margins) is answered synchronously: go, with both margins found:
 /// the payload at its own 0.5 kg, the heaviest the energy model was trained on (past it a
-/// verdict is at best uncertain), the wind inside its range (README: 5.8 m/s).
+/// verdict is at best uncertain), the wind inside its range (docs/api.md: about 6 m/s).
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn the_delivery_mission_example_gets_a_verdict_and_its_margins() {
     let body: Value =

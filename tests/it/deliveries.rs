@@ -421,9 +421,9 @@ fn a_fleet_query_shares_the_flights_and_answers_each_pack() {
     );
 }
 
-/// The README's dispatcher path: `examples/fleet-dispatch.json` (the drop-off plan, five
+/// docs/api.md's dispatcher path: `examples/fleet-dispatch.json` (the drop-off plan, five
 /// packs) answers two sorties, the battery at the drop-off, and a verdict per pack ordered by
-/// charge. Fewer runs than the README's 300; the shape and the ordering do not depend on them.
+/// charge. Fewer runs than docs/api.md's 300; the shape and the ordering do not depend on them.
 #[test]
 fn the_fleet_dispatch_example_answers_per_pack() {
     let text = std::fs::read_to_string(

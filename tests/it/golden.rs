@@ -112,8 +112,8 @@ fn assess_example(ctx: &AssessContext, name: &str) -> Value {
     serde_json::to_value(assess(&req, ctx, &|_, _| {}).unwrap()).unwrap()
 }
 
-/// Case 1 of the paper on the hawkins map with the s-TCN; the README's headline Case 1 figures
-/// (45.24 kJ, CVaR 0.2208) come from this run.
+/// Case 1 of the paper on the hawkins map with the s-TCN; the headline Case 1 figures of the
+/// README and docs/validation.md (45.24 kJ, CVaR 0.2208) come from this run.
 #[test]
 fn case1_with_the_s_tcn_matches_its_golden() {
     let Some(data) = common::data_dir() else {
@@ -131,7 +131,7 @@ fn case1_with_the_s_tcn_matches_its_golden() {
     assert_eq!(
         format!("{mean_kj:.2} {cvar:.4}"),
         "45.24 0.2208",
-        "README's Case 1"
+        "Case 1 of the README and docs/validation.md"
     );
 }
 

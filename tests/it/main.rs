@@ -6,6 +6,7 @@ mod common;
 mod adversarial;
 mod api;
 mod deliveries;
+mod docs;
 mod engine;
 mod flight_profile;
 mod footprints;

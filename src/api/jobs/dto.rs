@@ -305,10 +305,11 @@ pub enum JobResult {
 #[expect(dead_code, reason = "an OpenAPI schema, never built")]
 pub struct PngImage(Vec<u8>);
 
-/// A sweep's map as an RFC 7946 FeatureCollection in WGS84 (`[lon, lat]` degrees): a Point
-/// per goal (`properties.kind` `goal`), one for the take-off (`takeoff`), and a MultiPolygon of
-/// the area within the risk limit (`coverage_contour`). Schema only: `sweep::sweep_geojson`
-/// writes it.
+/// A sweep's map as an RFC 7946 FeatureCollection in WGS84 (`[lon, lat]` degrees, 7
+/// decimals): a Point per goal (`properties.kind` `goal`), a LineString of each planned round
+/// trip with its goal's CVaR (`planned_path`), a Point for the take-off (`takeoff`), and a
+/// MultiPolygon of the area within the risk limit (`coverage_contour`: exterior rings
+/// counterclockwise, holes clockwise). Schema only: `sweep::sweep_geojson` writes it.
 #[derive(Serialize, ToSchema)]
 pub struct GeoJson {
     #[serde(rename = "type")]
@@ -327,6 +328,8 @@ enum GeoJsonCollectionType {
 pub struct GeoJsonFeature {
     #[serde(rename = "type")]
     feature: GeoJsonFeatureType,
+    /// Unique in the collection: `goal-INDEX`, `path-INDEX`, `takeoff`, `coverage_contour`.
+    id: String,
     geometry: GeoJsonGeometry,
     properties: GeoJsonProperties,
 }
@@ -337,12 +340,14 @@ enum GeoJsonFeatureType {
     Feature,
 }
 
-/// A Point (`[lon, lat]`) or a MultiPolygon (polygons of rings of `[lon, lat]`).
+/// A Point (`[lon, lat]`), a LineString (positions) or a MultiPolygon (polygons of rings of
+/// positions).
 #[derive(Serialize, ToSchema)]
 pub struct GeoJsonGeometry {
     #[serde(rename = "type")]
     geometry: GeoJsonGeometryType,
-    /// Numbers for a Point, nested arrays of positions for a MultiPolygon.
+    /// Numbers for a Point, positions for a LineString, nested arrays of positions for a
+    /// MultiPolygon.
     coordinates: Vec<serde_json::Value>,
 }
 
@@ -350,6 +355,7 @@ pub struct GeoJsonGeometry {
 #[expect(dead_code, reason = "an OpenAPI schema, never built")]
 enum GeoJsonGeometryType {
     Point,
+    LineString,
     MultiPolygon,
 }
 
@@ -357,17 +363,19 @@ enum GeoJsonGeometryType {
 #[derive(Serialize, ToSchema)]
 pub struct GeoJsonProperties {
     kind: GeoJsonFeatureKind,
-    /// A goal's index in the sweep's `goals`.
+    /// A goal's (or its path's) index in the sweep's `goals`.
     index: Option<usize>,
     /// A goal's status (`GoalStatus`).
     status: Option<String>,
-    /// A goal's CVaR (absent where it was not assessed).
+    /// A goal's CVaR, on its point and its path (absent where it was not assessed).
     cvar: Option<f64>,
     mean_energy_kj: Option<f64>,
     failed_runs: Option<u64>,
     runs: Option<u64>,
     /// Whether a goal's CVaR is within the risk limit.
     covered: Option<bool>,
+    /// A planned path's round-trip length, m.
+    route_length_m: Option<f64>,
     /// The contour's risk limit, its area and the sweep's coverage, km².
     risk_limit: Option<f64>,
     contour_area_km2: Option<f64>,
@@ -379,6 +387,7 @@ pub struct GeoJsonProperties {
 #[expect(dead_code, reason = "an OpenAPI schema, never built")]
 enum GeoJsonFeatureKind {
     Goal,
+    PlannedPath,
     Takeoff,
     CoverageContour,
 }
