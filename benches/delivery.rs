@@ -86,6 +86,14 @@ fn main() {
         full_s / route_s,
         (full_s - route_s) / route_s
     );
+    // What a synchronous request is admitted by: the typical runs against the half timeout,
+    // the budget's against the whole.
+    let worth = |runs: usize| runs as f64 / r.runs as f64;
+    println!(
+        "admission estimate | typical {:.2} Monte Carlos' worth of runs (the route's included), budget {:.2}",
+        worth(valid[0].typical_runs()),
+        worth(valid[0].budget_runs())
+    );
     // One seed is one draw of the margins' noise: the searches' cost over a few more.
     let seeds = 12..=15;
     let ratios: Vec<(f64, f64)> = seeds

@@ -58,29 +58,42 @@ impl Default for Limits {
     }
 }
 
-/// Simulated flight time the routes ask for, runs x nominal duration, hours: the work of a
-/// request, whatever its mix of runs and route lengths.
+/// Simulated flight time the routes may ask for, their budgets' runs x nominal duration, hours:
+/// the most work of a request, whatever its mix of runs and route lengths.
 pub fn simulated_flight_hours(routes: &[ValidRoute]) -> f64 {
+    flight_hours(routes, ValidRoute::budget_runs)
+}
+
+/// Simulated flight time the routes typically take, hours: [`simulated_flight_hours`] with
+/// each what-if search at its typical evaluations instead of its most.
+pub fn typical_flight_hours(routes: &[ValidRoute]) -> f64 {
+    flight_hours(routes, ValidRoute::typical_runs)
+}
+
+fn flight_hours(routes: &[ValidRoute], runs: fn(&ValidRoute) -> usize) -> f64 {
     routes
         .iter()
-        .map(|v| v.budget_runs() as f64 * v.scenario.nominal_airborne_s())
+        .map(|v| runs(v) as f64 * v.scenario.nominal_airborne_s())
         .sum::<f64>()
         / 3600.0
 }
 
 /// Simulated flight-seconds an assessment flew: every route's runs times their mean flight
-/// time, once for the route and once per what-if evaluation (whose flights last about as long).
+/// time, once for the route and once per what-if evaluation (whose flights last about as long),
+/// and the scouts' runs.
 pub fn flight_seconds_flown(out: &AssessmentResponse) -> f64 {
     out.routes
         .iter()
         .map(|r| {
-            let evaluations: u64 = r.limits.map_or(0, |l| {
-                [l.payload_kg, l.wind_speed_mps]
-                    .iter()
-                    .flatten()
-                    .map(|s| s.evaluations)
-                    .sum()
-            });
+            let searches = r
+                .limits
+                .map_or([None, None], |l| [l.payload_kg, l.wind_speed_mps]);
+            let evaluations: u64 = searches.iter().flatten().map(|s| s.evaluations).sum();
+            let scout_runs: u64 = searches
+                .iter()
+                .flatten()
+                .map(|s| s.scout_evaluations * s.scout_runs)
+                .sum();
             let mean_s = r.flight_time_s.as_ref().map_or(0.0, |t| t.mean);
             // A fleet query flies one more Monte Carlo per other payload (about as long), and a
             // contingency flight its own.
@@ -95,6 +108,7 @@ pub fn flight_seconds_flown(out: &AssessmentResponse) -> f64 {
                 .as_ref()
                 .map_or(0.0, |c| r.runs as f64 * c.flight_time_s_mean.unwrap_or(0.0));
             r.runs as f64 * mean_s * (1 + evaluations + payloads.len() as u64) as f64
+                + scout_runs as f64 * mean_s
                 + contingency_s
         })
         .sum()

@@ -202,6 +202,19 @@ impl ValidRoute {
     /// Most runs the route flies: its run budget times its Monte Carlos (its own and every
     /// what-if evaluation), and the scouts' runs. What budgets are checked against.
     pub fn budget_runs(&self) -> usize {
+        self.runs_with(WhatIfPlan::max_evaluations)
+    }
+
+    /// The runs the route typically flies: [`Self::budget_runs`] with each what-if search at
+    /// its [`Search::typical_evaluations`]. What a
+    /// synchronous request's expected time is estimated from.
+    pub fn typical_runs(&self) -> usize {
+        let scouted = self.scout_runs().is_some();
+        self.runs_with(|plan| plan.typical_evaluations(scouted))
+    }
+
+    /// The route's runs with `evaluations` full what-if Monte Carlos.
+    fn runs_with(&self, evaluations: impl Fn(&WhatIfPlan) -> usize) -> usize {
         // A contingency flight is one more Monte Carlo of the route's runs, and so is each
         // candidate payload other than the route's.
         let contingency = (usize::from(self.contingency.is_some())
@@ -213,7 +226,7 @@ impl ValidRoute {
         let scouts = self.scout_runs().map_or(0, |n| n.get() * plan.max_scouts());
         self.runs
             .get()
-            .saturating_mul(1 + plan.max_evaluations())
+            .saturating_mul(1 + evaluations(&plan))
             .saturating_add(scouts)
             .saturating_add(contingency)
     }

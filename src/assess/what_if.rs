@@ -70,6 +70,19 @@ impl Search {
         }
     }
 
+    /// Full evaluations the search takes where the margin is about linear in the value, as it
+    /// is for payload and wind speed (energy is smooth in both): with scouts, one look past
+    /// their crossing and one secant step; without, the top of the range first
+    /// (`scouts_aim_the_full_looks`). What a request's expected cost counts; its budget counts
+    /// [`Self::max_evaluations`].
+    pub fn typical_evaluations(&self, scouted: bool) -> usize {
+        match halvings(self.to - self.from, self.tolerance) {
+            0 => 1,
+            _ if scouted => 2,
+            _ => 3,
+        }
+    }
+
     /// What plain bisection flies when it finds the limit inside the range (the baseline the
     /// benches compare with).
     pub fn bisection_evaluations(&self) -> usize {
@@ -98,6 +111,15 @@ impl WhatIfPlan {
 }
 
 impl WhatIfPlan {
+    /// Full evaluations all the searches typically fly ([`Search::typical_evaluations`]).
+    pub fn typical_evaluations(&self, scouted: bool) -> usize {
+        [self.payload_kg, self.wind_speed_mps]
+            .iter()
+            .flatten()
+            .map(|s| s.typical_evaluations(scouted))
+            .sum()
+    }
+
     /// Most scout evaluations all the searches fly.
     pub fn max_scouts(&self) -> usize {
         [self.payload_kg, self.wind_speed_mps]
@@ -476,6 +498,8 @@ mod tests {
         assert_eq!(search_with_scouts(&s, linear, 0.4, 0.0, true).0, 2);
         assert_eq!(search_with_scouts(&s, linear, 0.4, 0.02, true).0, 2);
         assert_eq!(search_with_scouts(&s, linear, 0.4, 0.0, false).0, 3);
+        assert_eq!(s.typical_evaluations(true), 2);
+        assert_eq!(s.typical_evaluations(false), 3);
         let bends: [fn(f64) -> f64; 2] = [|x| 3.0 * (x - 0.5).powi(2) + x, |x| 4.0 * x.sqrt()];
         for shape in bends {
             let (_, scouted) = search_with_scouts(&s, shape, 0.4, 0.02, true);

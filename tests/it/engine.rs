@@ -610,6 +610,24 @@ fn the_margins_agree_with_a_brute_force_scan() {
         "search {value}, scan's change {wind_changes:?} (step {})",
         wind.tolerance
     );
+    // What a synchronous request is admitted by counts these searches' full evaluations at
+    // their typical number (32 runs fly no scouts): not fewer than they flew here, and well
+    // below the budget the request is checked against.
+    let valid = &flightrisk::assess::validate_request(&req, &ctx).unwrap()[0];
+    let plan = valid.what_if.unwrap();
+    assert!(valid.scout_runs().is_none());
+    let flown = (payload.evaluations + wind.evaluations) as usize;
+    assert!(
+        flown <= plan.typical_evaluations(false)
+            && plan.typical_evaluations(false) < plan.max_evaluations() / 2,
+        "flew {flown}, typical {}, most {}",
+        plan.typical_evaluations(false),
+        plan.max_evaluations()
+    );
+    assert_eq!(
+        valid.typical_runs(),
+        32 * (1 + plan.typical_evaluations(false))
+    );
     // The search is reproducible: the same request, the same margins.
     let again = assess(&req, &ctx, &|_, _| {}).unwrap();
     let repeated = again.routes[0].limits.unwrap();
