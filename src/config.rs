@@ -295,6 +295,34 @@ pub enum ConfigError {
     Invalid { field: &'static str, detail: String },
 }
 
+/// An allowed CORS origin is matched byte for byte against the `Origin` header browsers send,
+/// `scheme://host[:port]`: one with a path, a trailing slash or capitals would never match, so
+/// it is refused at start-up instead of leaving cross-origin calls failing unexplained.
+fn check_origin(origin: &str) -> Result<(), String> {
+    const FORM: &str = "an origin is scheme://host[:port] in lower case, as browsers send it";
+    let uri: axum::http::Uri = origin
+        .parse()
+        .map_err(|e| format!("not a URL ({e}); {FORM}"))?;
+    let (Some(scheme), Some(authority)) = (uri.scheme_str(), uri.authority()) else {
+        return Err(format!("no scheme or host; {FORM}"));
+    };
+    if !matches!(scheme, "http" | "https") {
+        return Err(format!("scheme {scheme:?} is not http or https"));
+    }
+    if authority.as_str().contains('@') {
+        return Err(format!(
+            "user information has no place in an origin; {FORM}"
+        ));
+    }
+    if origin != format!("{scheme}://{authority}") || origin.bytes().any(|b| b.is_ascii_uppercase())
+    {
+        return Err(format!(
+            "not an origin (a path, a trailing slash or capitals?); {FORM}"
+        ));
+    }
+    Ok(())
+}
+
 fn split_list(s: &str) -> Vec<String> {
     s.split(',')
         .map(str::trim)
@@ -582,6 +610,12 @@ impl ServerConfig {
                 detail: "must be at least 1".into(),
             });
         }
+        for origin in self.cors_origins.iter().filter(|o| *o != "*") {
+            check_origin(origin).map_err(|detail| ConfigError::Invalid {
+                field: "cors_origins",
+                detail: format!("{origin:?}: {detail}"),
+            })?;
+        }
         Ok(())
     }
 
@@ -776,6 +810,46 @@ mod tests {
                 ),
                 "{t}"
             );
+        }
+    }
+
+    /// Browsers send `Origin: scheme://host[:port]`; an allowed origin written otherwise would
+    /// never match, so it stops the start instead of being dropped.
+    #[test]
+    fn cors_origins_must_be_origins() {
+        let resolve = |origins: &str| {
+            ServerConfig::resolve(&ServeArgs {
+                cors_origins: Some(List(split_list(origins))),
+                ..Default::default()
+            })
+        };
+        for good in [
+            "*",
+            "https://dispatch.example",
+            "http://127.0.0.1:3000, https://b.example",
+        ] {
+            assert!(resolve(good).is_ok(), "{good}");
+        }
+        for bad in [
+            "https://dispatch.example/",
+            "https://dispatch.example/app",
+            "dispatch.example",
+            "https://Dispatch.example",
+            "ftp://dispatch.example",
+            "https://user@dispatch.example",
+            "https://a.example, https://b.example?x=1",
+            "https://a.example\u{7f}",
+        ] {
+            match resolve(bad) {
+                Err(ConfigError::Invalid {
+                    field: "cors_origins",
+                    detail,
+                }) => {
+                    let named = format!("{:?}", bad.rsplit(", ").next().unwrap());
+                    assert!(detail.starts_with(&named), "{bad}: {detail}")
+                }
+                other => panic!("{bad}: {other:?}"),
+            }
         }
     }
 

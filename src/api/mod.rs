@@ -93,6 +93,8 @@ pub(crate) async fn off_runtime<R: Send + 'static, T: Send + 'static>(
     .map_err(|e| problem::ApiError::Internal(format!("validation task failed: {e}")))
 }
 
+/// The CORS layer for `origins` (checked at start-up: each is `*` or an origin as browsers send
+/// it, so none is dropped here).
 fn cors(origins: &[String]) -> CorsLayer {
     let allow = if origins.iter().any(|o| o == "*") {
         AllowOrigin::any()
