@@ -306,28 +306,20 @@ fn legacy(bytes: &[u8], array: Option<&str>) -> Result<Structured, String> {
     })
 }
 
-/// The value of `name="..."` in a tag.
-fn attr<'a>(tag: &'a str, name: &str) -> Option<&'a str> {
-    let key = format!(" {name}=\"");
-    let start = tag.find(&key)? + key.len();
-    let end = tag[start..].find('"')? + start;
-    Some(&tag[start..end])
-}
-
 fn floats(s: &str) -> Result<Vec<f64>, String> {
     s.split_whitespace()
         .map(|t| t.parse::<f64>().map_err(|_| format!("bad number '{t}'")))
         .collect()
 }
 
-/// Decoded values of one `<DataArray>` (its opening tag and the text up to `</DataArray>`).
+/// Decoded values of one `<DataArray>`.
 fn data_array(
-    tag: &str,
-    body: &str,
+    node: roxmltree::Node<'_, '_>,
     appended: Option<&Appended<'_>>,
     header64: bool,
 ) -> Result<Vec<f64>, String> {
-    let ty = attr(tag, "type").ok_or("DataArray without type")?;
+    let body = node.text().unwrap_or("");
+    let ty = node.attribute("type").ok_or("DataArray without type")?;
     let size = match ty {
         "Float32" => 4,
         "Float64" => 8,
@@ -353,7 +345,7 @@ fn data_array(
             u32::from_le_bytes(h.try_into().expect("4")) as usize
         })
     };
-    match attr(tag, "format").unwrap_or("ascii") {
+    match node.attribute("format").unwrap_or("ascii") {
         "ascii" => floats(body),
         "binary" => {
             let raw = base64_decode(body.trim())?;
@@ -364,7 +356,8 @@ fn data_array(
         }
         "appended" => {
             let app = appended.ok_or("appended array without AppendedData")?;
-            let offset: usize = attr(tag, "offset")
+            let offset: usize = node
+                .attribute("offset")
                 .and_then(|o| o.parse().ok())
                 .ok_or("bad offset")?;
             let block = app.data.get(offset..).ok_or("offset beyond AppendedData")?;
@@ -407,95 +400,85 @@ struct Appended<'a> {
     base64: bool,
 }
 
+/// A VTK XML file: its head (everything before the raw appended bytes, closed) read by
+/// roxmltree, the arrays decoded from it or from the appended section.
 fn xml(bytes: &[u8], array: Option<&str>) -> Result<Structured, String> {
-    // The XML part ends where raw appended data starts (after `<AppendedData ...>` and `_`).
-    let (text_end, appended) = match find(bytes, b"<AppendedData") {
+    // The XML part ends where raw appended data starts (after `<AppendedData ...>` and `_`);
+    // closed there, the head is a document of its own.
+    let (head, appended_at) = match find(bytes, b"<AppendedData") {
         Some(a) => {
             let tag_end = a + find(&bytes[a..], b">").ok_or("unterminated AppendedData")?;
-            let tag = std::str::from_utf8(&bytes[a..tag_end]).map_err(|e| e.to_string())?;
             let us = tag_end + find(&bytes[tag_end..], b"_").ok_or("AppendedData without '_'")?;
-            let app = Appended {
-                data: &bytes[us + 1..],
-                base64: attr(tag, "encoding") == Some("base64"),
-            };
-            (a, Some(app))
+            let tag = std::str::from_utf8(&bytes[..=tag_end]).map_err(|e| e.to_string())?;
+            (format!("{tag}</AppendedData></VTKFile>"), Some(us + 1))
         }
-        None => (bytes.len(), None),
+        None => (
+            std::str::from_utf8(bytes)
+                .map_err(|e| e.to_string())?
+                .to_owned(),
+            None,
+        ),
     };
-    let text = std::str::from_utf8(&bytes[..text_end]).map_err(|e| e.to_string())?;
-    let root_start = text.find("<VTKFile").ok_or("no VTKFile")?;
-    let root = &text[root_start..root_start + text[root_start..].find('>').ok_or("bad VTKFile")?];
-    if attr(root, "compressor").is_some() {
+    let doc = roxmltree::Document::parse(&head).map_err(|e| format!("XML: {e}"))?;
+    let root = doc.root_element();
+    if !root.has_tag_name("VTKFile") {
+        return Err("no VTKFile".into());
+    }
+    if root.attribute("compressor").is_some() {
         return Err("compressed VTK XML is not supported; save uncompressed".into());
     }
-    let header64 = attr(root, "header_type") == Some("UInt64");
-    let kind = attr(root, "type").ok_or("VTKFile without type")?;
-    let open = |name: &str| -> Option<&str> {
-        let s = text.find(&format!("<{name}"))?;
-        Some(&text[s..s + text[s..].find('>')?])
-    };
-    let dataset = open(kind).ok_or(format!("no <{kind}> element"))?;
-    let extent = floats(attr(dataset, "WholeExtent").ok_or("no WholeExtent")?)?;
+    let header64 = root.attribute("header_type") == Some("UInt64");
+    let kind = root.attribute("type").ok_or("VTKFile without type")?;
+    let appended = appended_at.map(|at| Appended {
+        data: &bytes[at..],
+        base64: child(root, "AppendedData").and_then(|a| a.attribute("encoding")) == Some("base64"),
+    });
+    if !matches!(kind, "ImageData" | "RectilinearGrid") {
+        return Err(format!(
+            "{kind} is not supported (ImageData or RectilinearGrid only)"
+        ));
+    }
+    let dataset = child(root, kind).ok_or(format!("no <{kind}> element"))?;
+    let extent = floats(dataset.attribute("WholeExtent").ok_or("no WholeExtent")?)?;
     if extent.len() != 6 {
         return Err("WholeExtent needs 6 numbers".into());
     }
     let dims: Vec<usize> = (0..3)
         .map(|a| (extent[2 * a + 1] - extent[2 * a]) as usize + 1)
         .collect();
-    if text.matches("<Piece").count() != 1 {
+    let mut pieces = dataset.children().filter(|c| c.has_tag_name("Piece"));
+    let (Some(piece), None) = (pieces.next(), pieces.next()) else {
         return Err("only single-piece files are supported".into());
-    }
-    // All DataArrays: (tag, body).
-    let mut arrays = Vec::new();
-    let mut rest = text;
-    while let Some(s) = rest.find("<DataArray") {
-        let after = &rest[s..];
-        let tag_end = after.find('>').ok_or("bad DataArray")?;
-        let tag = &after[..tag_end];
-        let (body, next) = if tag.ends_with('/') {
-            ("", tag_end + 1)
-        } else {
-            let close = after.find("</DataArray>").ok_or("unclosed DataArray")?;
-            (&after[tag_end + 1..close], close + 12)
-        };
-        arrays.push((tag, body));
-        rest = &after[next..];
-    }
-    let point_data_start = text.find("<PointData").ok_or("no PointData")?;
-    let point_data_end = text.find("</PointData>").unwrap_or(text.len());
-    let decode = |tag: &str, body: &str| data_array(tag, body, appended.as_ref(), header64);
-    let mut vectors = None;
+    };
+    let decode = |node| data_array(node, appended.as_ref(), header64);
+    let point_data = child(piece, "PointData").ok_or("no PointData")?;
+    let chosen = arrays(Some(point_data)).find(|a| {
+        a.attribute("NumberOfComponents") == Some("3")
+            && array.is_none_or(|name| a.attribute("Name") == Some(name))
+    });
+    let vectors = match chosen {
+        Some(a) => decode(a)?
+            .chunks_exact(3)
+            .map(|c| [c[0], c[1], c[2]])
+            .collect(),
+        None => return Err("no 3-component point array found".into()),
+    };
     let mut coords: [Vec<f64>; 3] = Default::default();
-    let mut coord_axis = 0;
-    for (tag, body) in &arrays {
-        let at = tag.as_ptr() as usize - text.as_ptr() as usize;
-        let in_points = at > point_data_start && at < point_data_end;
-        if in_points {
-            let name = attr(tag, "Name").unwrap_or("");
-            let comps: usize = attr(tag, "NumberOfComponents")
-                .and_then(|c| c.parse().ok())
-                .unwrap_or(1);
-            if comps == 3 && vectors.is_none() && array.is_none_or(|a| a == name) {
-                let v = decode(tag, body)?;
-                vectors = Some(v.chunks_exact(3).map(|c| [c[0], c[1], c[2]]).collect());
-            }
-        } else if kind == "RectilinearGrid" && coord_axis < 3 {
-            coords[coord_axis] = decode(tag, body)?;
-            coord_axis += 1;
-        }
-    }
     if kind == "ImageData" {
-        let origin = floats(attr(dataset, "Origin").unwrap_or("0 0 0"))?;
-        let spacing = floats(attr(dataset, "Spacing").unwrap_or("1 1 1"))?;
+        let origin = floats(dataset.attribute("Origin").unwrap_or("0 0 0"))?;
+        let spacing = floats(dataset.attribute("Spacing").unwrap_or("1 1 1"))?;
+        if origin.len() != 3 || spacing.len() != 3 {
+            return Err("Origin and Spacing need 3 numbers each".into());
+        }
         for a in 0..3 {
             coords[a] = (0..dims[a])
                 .map(|i| origin[a] + (extent[2 * a] + i as f64) * spacing[a])
                 .collect();
         }
-    } else if kind != "RectilinearGrid" {
-        return Err(format!(
-            "{kind} is not supported (ImageData or RectilinearGrid only)"
-        ));
+    } else {
+        for (axis, a) in coords.iter_mut().zip(arrays(child(piece, "Coordinates"))) {
+            *axis = decode(a)?;
+        }
     }
     for a in 0..3 {
         if coords[a].len() != dims[a] {
@@ -506,10 +489,20 @@ fn xml(bytes: &[u8], array: Option<&str>) -> Result<Structured, String> {
             ));
         }
     }
-    Ok(Structured {
-        coords,
-        vectors: vectors.ok_or("no 3-component point array found")?,
-    })
+    Ok(Structured { coords, vectors })
+}
+
+/// The first child element of `node` named `name`.
+fn child<'a, 'i>(node: roxmltree::Node<'a, 'i>, name: &str) -> Option<roxmltree::Node<'a, 'i>> {
+    node.children().find(|c| c.has_tag_name(name))
+}
+
+/// The `<DataArray>` children of `node`, in order (none without a node).
+fn arrays<'a, 'i>(
+    node: Option<roxmltree::Node<'a, 'i>>,
+) -> impl Iterator<Item = roxmltree::Node<'a, 'i>> {
+    node.into_iter()
+        .flat_map(|n| n.children().filter(|c| c.has_tag_name("DataArray")))
 }
 
 fn find(hay: &[u8], needle: &[u8]) -> Option<usize> {
@@ -612,6 +605,53 @@ mod tests {
         c.extend_from_slice(&raw);
         c.extend_from_slice(b"\n</AppendedData>\n</VTKFile>\n");
         check(&read_vtk(&temp("c.vti", &c), None).unwrap());
+    }
+
+    /// As ParaView writes a rectilinear grid by default: base64 appended data with 64-bit
+    /// block headers, a scalar before the vector, the coordinates after the point data.
+    #[test]
+    fn xml_rectilinear_base64_appended_with_64_bit_headers() {
+        let xs = [0.0, 4.0, 15.0];
+        let mut u = Vec::new();
+        for k in 0..3 {
+            for j in 0..3 {
+                for x in xs {
+                    u.extend(field(x, 2.5 * j as f64, k as f64));
+                }
+            }
+        }
+        // Each array's tag, its data appended to `data` as VTK writes it: header and values
+        // as two base64 runs, the offset counted in encoded characters.
+        let mut data = String::new();
+        let mut array = |name: &str, comps: usize, values: &[f64]| {
+            let bytes: Vec<u8> = values.iter().flat_map(|v| v.to_le_bytes()).collect();
+            let tag = format!(
+                "<DataArray type=\"Float64\" Name=\"{name}\" NumberOfComponents=\"{comps}\" format=\"appended\" offset=\"{}\"/>\n",
+                data.len()
+            );
+            data += &base64_encode(&(bytes.len() as u64).to_le_bytes());
+            data += &base64_encode(&bytes);
+            tag
+        };
+        let point_data = array("p", 1, &[0.0; 27]) + &array("U", 3, &u);
+        let arrays = array("x", 1, &xs)
+            + &array("y", 1, &[0.0, 2.5, 5.0])
+            + &array("z", 1, &[0.0, 1.0, 2.0]);
+        let file = format!(
+            "<?xml version=\"1.0\"?>\n<!-- written as ParaView does -->\n<VTKFile type=\"RectilinearGrid\" version=\"1.0\" byte_order=\"LittleEndian\" header_type=\"UInt64\">\n<RectilinearGrid WholeExtent=\"0 2 0 2 0 2\">\n<Piece Extent=\"0 2 0 2 0 2\">\n<PointData Vectors=\"U\">\n{point_data}</PointData>\n<CellData>\n</CellData>\n<Coordinates>\n{arrays}</Coordinates>\n</Piece>\n</RectilinearGrid>\n<AppendedData encoding=\"base64\">\n_{data}\n</AppendedData>\n</VTKFile>\n"
+        );
+        let g = read_vtk(&temp("r.vtr", file.as_bytes()), None).unwrap();
+        assert_eq!(g.dims(), [3, 3, 3]);
+        check(&g);
+        let e = read_vtk(&temp("r2.vtr", file.as_bytes()), Some("V"))
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("no 3-component point array"), "{e}");
+        let broken = file.replace("</Piece>", "");
+        let e = read_vtk(&temp("r3.vtr", broken.as_bytes()), None)
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("XML"), "{e}");
     }
 
     #[test]
