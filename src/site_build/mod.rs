@@ -113,26 +113,29 @@ pub enum BuildError {
     /// resolve this area well enough.
     #[error("the wind fields miss the quality gate: {0}")]
     Quality(cfd::QualityMiss),
-    /// OpenFOAM failed, or the folder could not be written or loaded.
-    #[error("{0:#}")]
-    Failed(anyhow::Error),
+    /// OpenFOAM failed, or the folder could not be written.
+    #[error("{0}")]
+    Failed(cfd::BuildFailure),
+    /// The built folder could not be moved into place.
+    #[error("moving the site into {dir}: {source}")]
+    Install {
+        dir: PathBuf,
+        #[source]
+        source: std::io::Error,
+    },
+    /// The installed folder does not load (a bug: it was just written).
+    #[error("loading the built site: {0}")]
+    Load(crate::site::format::FormatError),
 }
 
-/// What a failed [`cfd::build_site`] means for the caller: a cancel (the flag, or a killed
-/// step), the quality gate missed (the client's to act on), or a failure of the machinery.
-fn classify(e: anyhow::Error, cancelled: bool) -> BuildError {
-    let killed = e.chain().any(|c| {
-        matches!(
-            c.downcast_ref::<cfd::openfoam::CaseError>(),
-            Some(cfd::openfoam::CaseError::Cancelled)
-        )
-    });
-    if cancelled || killed {
-        return BuildError::Cancelled;
-    }
-    match e.chain().find_map(|c| c.downcast_ref::<cfd::QualityMiss>()) {
-        Some(miss) => BuildError::Quality(miss.clone()),
-        None => BuildError::Failed(e),
+impl From<cfd::BuildFailure> for BuildError {
+    /// A cancel and a missed quality gate are the caller's to act on; the rest failed.
+    fn from(e: cfd::BuildFailure) -> Self {
+        match e {
+            cfd::BuildFailure::Cancelled => Self::Cancelled,
+            cfd::BuildFailure::Quality { miss, .. } => Self::Quality(miss),
+            other => Self::Failed(other),
+        }
     }
 }
 
@@ -168,8 +171,7 @@ pub fn install(
         Ok(m) => m,
         Err(e) => {
             let _ = std::fs::remove_dir_all(&staging);
-            let cancelled = control.cancel.load(std::sync::atomic::Ordering::Relaxed);
-            return Err(classify(e, cancelled));
+            return Err(e.into());
         }
     };
     // rename(2) onto an existing non-empty folder fails: of two builds of one name, the
@@ -179,14 +181,10 @@ pub fn install(
         return Err(if dir.join("site.json").is_file() {
             BuildError::Exists(spec.name.clone())
         } else {
-            BuildError::Failed(anyhow::anyhow!(
-                "moving the site into {}: {e}",
-                dir.display()
-            ))
+            BuildError::Install { dir, source: e }
         });
     }
-    let site = crate::site::format::load_site_dir(&dir)
-        .map_err(|e| BuildError::Failed(anyhow::anyhow!("loading the built site: {e}")))?;
+    let site = crate::site::format::load_site_dir(&dir).map_err(BuildError::Load)?;
     catalog.insert(site, Some(dir.clone()));
     Ok(Installed {
         dir,
@@ -215,23 +213,37 @@ mod tests {
 
     #[test]
     fn a_failed_build_is_told_apart_by_its_cause() {
-        let miss = || {
-            anyhow::Error::new(cfd::QualityMiss {
+        let miss = cfd::BuildFailure::Quality {
+            site: "x".into(),
+            miss: cfd::QualityMiss {
                 misses: vec!["relative divergence 0.200 (at most 0.05)".into()],
-            })
-            .context("x: the wind fields miss the quality gate")
+            },
+            cases_kept_in: None,
         };
-        let e = classify(miss(), false);
+        let e = BuildError::from(miss);
         assert!(
             matches!(&e, BuildError::Quality(m) if m.misses.len() == 1),
             "{e}"
         );
         assert!(e.to_string().contains("relative divergence 0.200"), "{e}");
-        assert!(matches!(classify(miss(), true), BuildError::Cancelled));
-        let killed = anyhow::Error::new(cfd::openfoam::CaseError::Cancelled).context("90 deg");
-        assert!(matches!(classify(killed, false), BuildError::Cancelled));
-        let crashed = anyhow::anyhow!("snappyHexMesh failed").context("0 deg");
-        assert!(matches!(classify(crashed, false), BuildError::Failed(_)));
+        assert!(matches!(
+            BuildError::from(cfd::BuildFailure::Cancelled),
+            BuildError::Cancelled
+        ));
+        let crashed = cfd::BuildFailure::Direction {
+            from_deg: 0.0,
+            source: cfd::openfoam::CaseError::Step {
+                step: "snappyHexMesh".into(),
+                log: "log.snappyHexMesh".into(),
+                tail: "FOAM FATAL ERROR".into(),
+            },
+        };
+        let e = BuildError::from(crashed);
+        assert!(matches!(e, BuildError::Failed(_)), "{e}");
+        assert_eq!(
+            e.to_string(),
+            "0 deg: snappyHexMesh failed (see log.snappyHexMesh): FOAM FATAL ERROR"
+        );
     }
 
     #[test]
