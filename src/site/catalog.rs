@@ -10,13 +10,21 @@ pub const HAWKINS_DESCRIPTION: &str = "external CFD map of the CVaR energy-risk 
 
 /// Failure to load a site that was asked for.
 #[derive(Debug, thiserror::Error)]
-pub enum CatalogError {
-    #[error("site '{name}' at {path}: {reason}")]
-    Load {
-        name: String,
-        path: PathBuf,
-        reason: String,
-    },
+#[error("site '{name}' at {}: {source}", .path.display())]
+pub struct CatalogError {
+    pub name: String,
+    pub path: PathBuf,
+    #[source]
+    pub source: LoadError,
+}
+
+/// Why a site's folder did not load.
+#[derive(Debug, thiserror::Error)]
+pub enum LoadError {
+    #[error(transparent)]
+    Hawkins(#[from] hawkins::HawkinsError),
+    #[error(transparent)]
+    Site(#[from] super::format::FormatError),
 }
 
 /// A loaded site and the folder it came from (none for the data directory's hawkins map).
@@ -45,10 +53,10 @@ impl SiteCatalog {
         let cat = Self::default();
         let dir = hawkins::dir_in(data_dir);
         if hawkins::holds_map(&dir) {
-            let map = hawkins::read_hawkins(&dir).map_err(|e| CatalogError::Load {
+            let map = hawkins::read_hawkins(&dir).map_err(|e| CatalogError {
                 name: "hawkins".into(),
                 path: dir.clone(),
-                reason: e.to_string(),
+                source: e.into(),
             })?;
             cat.insert(
                 Site {
@@ -186,12 +194,12 @@ fn site_folders(root: &Path) -> Vec<PathBuf> {
 }
 
 fn load_dir(dir: &Path) -> Result<Site, CatalogError> {
-    super::format::load_site_dir(dir).map_err(|e| CatalogError::Load {
+    super::format::load_site_dir(dir).map_err(|e| CatalogError {
         name: dir
             .file_name()
             .map_or(String::new(), |n| n.to_string_lossy().into_owned()),
         path: dir.to_path_buf(),
-        reason: e.to_string(),
+        source: e.into(),
     })
 }
 
