@@ -295,6 +295,32 @@ pub fn clip_to_box(polygon: &[P2], lo: P2, hi: P2) -> Vec<P2> {
     pts
 }
 
+/// The parts of `polygon` inside `area`, as outer rings (none where they do not meet).
+pub fn intersection(polygon: &[P2], area: &[P2]) -> Vec<Vec<P2>> {
+    use i_overlay::core::{fill_rule::FillRule, overlay_rule::OverlayRule};
+    use i_overlay::float::single::SingleFloatOverlay;
+    polygon
+        .to_vec()
+        .overlay(&area.to_vec(), OverlayRule::Intersect, FillRule::NonZero)
+        .into_iter()
+        .filter_map(|shape| shape.into_iter().next())
+        .filter(|ring| ring.len() >= 3)
+        .collect()
+}
+
+/// The outer rings of the union of `polygons`: overlapping or touching ones become one, holes
+/// of the union dropped.
+pub fn union_outers(polygons: &[Vec<P2>]) -> Vec<Vec<P2>> {
+    use i_overlay::core::{fill_rule::FillRule, overlay_rule::OverlayRule};
+    use i_overlay::float::single::SingleFloatOverlay;
+    let none: Vec<Vec<P2>> = Vec::new();
+    polygons
+        .overlay(&none, OverlayRule::Subject, FillRule::NonZero)
+        .into_iter()
+        .filter_map(|shape| shape.into_iter().next())
+        .collect()
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

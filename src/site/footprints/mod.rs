@@ -15,22 +15,24 @@
 //! ring, coordinates that are not WGS84 degrees (projected coordinates, a GeoJSON `crs` other
 //! than WGS84), a file with no buildings left, and a file beyond [`MAX_BUILDINGS`],
 //! [`MAX_RING_CORNERS`] or [`MAX_TOTAL_CORNERS`], before any geometry is done. A file is read
-//! only up to [`json_budget::MAX_BUILDINGS_VALUES`] JSON values or [`MAX_OSM_XML_NODES`]
+//! only up to [`crate::json_budget::MAX_BUILDINGS_VALUES`] JSON values or [`MAX_OSM_XML_NODES`]
 //! XML nodes, so its memory is bounded by these limits whatever the body limit.
 
 use crate::geometry::Prism;
 use crate::geometry::planar::{
-    edge_aligned_rectangle_short_side_m, first_self_crossing, interior_point, point_in_polygon,
+    edge_aligned_rectangle_short_side_m, first_self_crossing, interior_point, intersection,
+    point_in_polygon, union_outers,
 };
-use crate::json_budget;
 use crate::math::GeoOrigin;
-use crate::plain_words::for_people;
-use i_overlay::core::fill_rule::FillRule;
-use i_overlay::core::overlay_rule::OverlayRule;
-use i_overlay::float::single::SingleFloatOverlay;
 use rstar::primitives::{GeomWithData, Rectangle};
 use rstar::{AABB, RTree};
 use std::collections::HashMap;
+
+mod geojson;
+mod osm;
+
+pub use geojson::read_geojson;
+pub use osm::read_osm;
 
 /// Height of a storey when only `building:levels` is given, m.
 pub const STOREY_M: f64 = 3.0;
@@ -323,13 +325,7 @@ fn clip_to_area(
     if inside {
         return vec![footprint.to_vec()];
     }
-    let parts: Vec<Vec<[f64; 2]>> = footprint
-        .to_vec()
-        .overlay(&area, OverlayRule::Intersect, FillRule::NonZero)
-        .into_iter()
-        .filter_map(|shape| shape.into_iter().next())
-        .filter(|ring| ring.len() >= 3)
-        .collect();
+    let parts = intersection(footprint, &area);
     if parts.is_empty() {
         report.dropped_outside_area += 1;
     } else {
@@ -342,13 +338,8 @@ fn clip_to_area(
 /// height among them, holes of the union filled.
 fn merge(pieces: &[Prism]) -> Vec<Prism> {
     let contours: Vec<Vec<[f64; 2]>> = pieces.iter().map(|p| p.footprint_m.clone()).collect();
-    let none: Vec<Vec<[f64; 2]>> = Vec::new();
-    let union = contours.overlay(&none, OverlayRule::Subject, FillRule::NonZero);
     let mut heights: HashMap<usize, f64> = HashMap::new();
-    let outers: Vec<Vec<[f64; 2]>> = union
-        .into_iter()
-        .filter_map(|shape| shape.into_iter().next())
-        .collect();
+    let outers = union_outers(&contours);
     // The first outer holding each piece's interior point, found among those whose box
     // holds it (an R-tree), not by testing every outer.
     let boxes = outers
@@ -399,262 +390,4 @@ fn ring_of(id: &str, points: Vec<(f64, f64)>) -> Result<(Vec<(f64, f64)>, bool),
         points.pop();
     }
     Ok((points, !closed))
-}
-
-/// Building footprints from a GeoJSON FeatureCollection (or one Feature) of Polygons and
-/// MultiPolygons (one building per polygon), heights from `height`, `height_m` or
-/// `building:levels` properties.
-pub fn read_geojson(text: &str) -> Result<Vec<RawBuilding>, FootprintError> {
-    let value = json_budget::parse_str(text, json_budget::MAX_BUILDINGS_VALUES)
-        .map_err(|e| refuse("", json_budget::refusal("not JSON", &e)))?;
-    if let Some(crs) = value.get("crs") {
-        let name = crs["properties"]["name"].as_str().unwrap_or("");
-        if !(name.contains("CRS84") || name.ends_with("4326")) {
-            return Err(refuse(
-                "crs",
-                format!(
-                    "'{name}' is not WGS84; reproject to EPSG:4326 (RFC 7946 has no crs member)"
-                ),
-            ));
-        }
-    }
-    let features: Vec<geojson::Feature> = match serde_json::from_value::<geojson::GeoJson>(value)
-        .map_err(|e| refuse("", format!("not GeoJSON: {}", for_people(&e.to_string()))))?
-    {
-        geojson::GeoJson::FeatureCollection(c) => c.features,
-        geojson::GeoJson::Feature(f) => vec![f],
-        geojson::GeoJson::Geometry(_) => {
-            return Err(refuse(
-                "",
-                "a bare geometry has no heights; give Features with height properties",
-            ));
-        }
-    };
-    let mut out = Vec::new();
-    for (i, f) in features.iter().enumerate() {
-        let id = format!("feature {i}");
-        let props = f.properties.clone().unwrap_or_default();
-        let text_of = |k: &str| match props.get(k) {
-            Some(serde_json::Value::String(s)) => Some(s.clone()),
-            Some(serde_json::Value::Number(n)) => Some(n.to_string()),
-            _ => None,
-        };
-        let height = text_of("height").or_else(|| text_of("height_m"));
-        let levels = text_of("building:levels");
-        let polygons = match f.geometry.as_ref().map(|g| &g.value) {
-            Some(geojson::GeometryValue::Polygon { coordinates }) => vec![coordinates.clone()],
-            Some(geojson::GeometryValue::MultiPolygon { coordinates }) => coordinates.clone(),
-            Some(other) => {
-                return Err(refuse(
-                    id,
-                    format!(
-                        "a {}; a footprint is a Polygon or MultiPolygon",
-                        other.type_name()
-                    ),
-                ));
-            }
-            None => return Err(refuse(id, "no geometry")),
-        };
-        for (k, rings) in polygons.into_iter().enumerate() {
-            let id = if k == 0 {
-                id.clone()
-            } else {
-                format!("{id} polygon {k}")
-            };
-            let Some(outer) = rings.first() else {
-                return Err(refuse(id, "a polygon without rings"));
-            };
-            let points = outer
-                .iter()
-                .map(|p| match p.as_slice() {
-                    [lon, lat, ..] => Ok((*lon, *lat)),
-                    _ => Err(refuse(&id, "a position needs longitude and latitude")),
-                })
-                .collect::<Result<Vec<_>, _>>()?;
-            let (outer, unclosed) = ring_of(&id, points)?;
-            out.push(RawBuilding {
-                id,
-                outer,
-                holes: rings.len() - 1,
-                unclosed,
-                height: height.clone(),
-                levels: levels.clone(),
-            });
-        }
-    }
-    Ok(out)
-}
-
-/// Buildings from an OpenStreetMap XML extract (`.osm`): ways tagged `building=*` (not `no`)
-/// and multipolygon relations tagged `building=*` (their outer ways, joined into rings where
-/// a ring is split over several ways; inner ways are courtyards). `building:part` outlines are
-/// not read. A way whose nodes the extract lacks is refused.
-pub fn read_osm(text: &str) -> Result<Vec<RawBuilding>, FootprintError> {
-    let options = roxmltree::ParsingOptions {
-        nodes_limit: MAX_OSM_XML_NODES,
-        ..Default::default()
-    };
-    let doc = roxmltree::Document::parse_with_options(text, options).map_err(|e| match e {
-        roxmltree::Error::NodesLimitReached => refuse(
-            "",
-            format!(
-                "more than {MAX_OSM_XML_NODES} XML nodes; {}",
-                crate::json_budget::NOT_READ
-            ),
-        ),
-        e => refuse("", format!("not OpenStreetMap XML: {e}")),
-    })?;
-    let osm = doc.root_element();
-    if osm.tag_name().name() != "osm" {
-        return Err(refuse("", "the root element is not <osm>"));
-    }
-    let mut nodes: HashMap<i64, (f64, f64)> = HashMap::new();
-    let mut ways: HashMap<i64, (Vec<i64>, HashMap<String, String>)> = HashMap::new();
-    let mut relations = Vec::new();
-    let tags = |e: roxmltree::Node| -> HashMap<String, String> {
-        e.children()
-            .filter(|c| c.has_tag_name("tag"))
-            .filter_map(|t| Some((t.attribute("k")?.to_string(), t.attribute("v")?.to_string())))
-            .collect()
-    };
-    let number = |e: roxmltree::Node, a: &str| -> Result<f64, FootprintError> {
-        e.attribute(a)
-            .and_then(|v| v.parse::<f64>().ok())
-            .ok_or_else(|| {
-                refuse(
-                    format!(
-                        "{} {}",
-                        e.tag_name().name(),
-                        e.attribute("id").unwrap_or("?")
-                    ),
-                    format!("no number in '{a}'"),
-                )
-            })
-    };
-    for e in osm.children().filter(|c| c.is_element()) {
-        let id = number(e, "id")? as i64;
-        match e.tag_name().name() {
-            "node" => {
-                nodes.insert(id, (number(e, "lon")?, number(e, "lat")?));
-            }
-            "way" => {
-                let refs = e
-                    .children()
-                    .filter(|c| c.has_tag_name("nd"))
-                    .filter_map(|c| c.attribute("ref")?.parse::<i64>().ok())
-                    .collect();
-                ways.insert(id, (refs, tags(e)));
-            }
-            "relation" => {
-                let members: Vec<(String, i64, String)> = e
-                    .children()
-                    .filter(|c| c.has_tag_name("member"))
-                    .filter_map(|m| {
-                        Some((
-                            m.attribute("type")?.to_string(),
-                            m.attribute("ref")?.parse().ok()?,
-                            m.attribute("role").unwrap_or("").to_string(),
-                        ))
-                    })
-                    .collect();
-                relations.push((id, members, tags(e)));
-            }
-            _ => {}
-        }
-    }
-    let is_building = |t: &HashMap<String, String>| t.get("building").is_some_and(|v| v != "no");
-    let coords = |id: &str, refs: &[i64]| -> Result<Vec<(f64, f64)>, FootprintError> {
-        refs.iter()
-            .map(|r| {
-                nodes.get(r).copied().ok_or_else(|| {
-                    refuse(
-                        id,
-                        format!(
-                            "node {r} is not in the extract (cut the extract with complete ways)"
-                        ),
-                    )
-                })
-            })
-            .collect()
-    };
-    let mut out = Vec::new();
-    let mut outer_of_relation = std::collections::HashSet::new();
-    relations.sort_by_key(|r| r.0);
-    for (rid, members, rtags) in &relations {
-        if !(is_building(rtags) && rtags.get("type").is_some_and(|t| t == "multipolygon")) {
-            continue;
-        }
-        let id = format!("relation {rid}");
-        let member_ways = |role: &str| -> Vec<i64> {
-            members
-                .iter()
-                .filter(|(t, _, r)| t == "way" && r == role)
-                .map(|(_, w, _)| *w)
-                .collect()
-        };
-        let outer_ways = member_ways("outer");
-        let holes = member_ways("inner").len();
-        outer_of_relation.extend(outer_ways.iter().copied());
-        let mut parts = Vec::new();
-        for w in &outer_ways {
-            let (refs, _) = ways
-                .get(w)
-                .ok_or_else(|| refuse(&id, format!("outer way {w} is not in the extract")))?;
-            parts.push(refs.clone());
-        }
-        for ring in join_rings(parts) {
-            let (outer, unclosed) = ring_of(&id, coords(&id, &ring)?)?;
-            out.push(RawBuilding {
-                id: id.clone(),
-                outer,
-                holes,
-                unclosed,
-                height: rtags.get("height").cloned(),
-                levels: rtags.get("building:levels").cloned(),
-            });
-        }
-    }
-    let mut way_ids: Vec<&i64> = ways.keys().collect();
-    way_ids.sort();
-    for wid in way_ids {
-        let (refs, t) = &ways[wid];
-        if !is_building(t) || outer_of_relation.contains(wid) {
-            continue;
-        }
-        let id = format!("way {wid}");
-        let (outer, unclosed) = ring_of(&id, coords(&id, refs)?)?;
-        out.push(RawBuilding {
-            id,
-            outer,
-            holes: 0,
-            unclosed,
-            height: t.get("height").cloned(),
-            levels: t.get("building:levels").cloned(),
-        });
-    }
-    Ok(out)
-}
-
-/// Ways (node id lists) joined end to end into rings; a way that closes on itself is a ring.
-/// What cannot be joined is returned as it is (and closed later as an unclosed ring).
-fn join_rings(mut parts: Vec<Vec<i64>>) -> Vec<Vec<i64>> {
-    let mut rings = Vec::new();
-    while let Some(mut ring) = parts.pop() {
-        while ring.len() > 1 && ring.first() != ring.last() {
-            let end = *ring.last().expect("not empty");
-            let Some(k) = parts
-                .iter()
-                .position(|p| p.first() == Some(&end) || p.last() == Some(&end))
-            else {
-                break;
-            };
-            let mut next = parts.swap_remove(k);
-            if next.first() != Some(&end) {
-                next.reverse();
-            }
-            ring.extend(next.into_iter().skip(1));
-        }
-        rings.push(ring);
-    }
-    rings
 }
