@@ -8,7 +8,7 @@
 use super::dto::{
     CvarMap, GoalEnergy, GoalResult, GoalStatus, GoalTiming, SweepRequest, SweepResult, SweepTiming,
 };
-use super::mission::{MissionError, plan_out_and_back};
+use super::mission::MissionError;
 use super::request::SweepPlan;
 use crate::assess::{AssessContext, ValidRoute, run_route, within_duration};
 use crate::error::UseCaseError;
@@ -61,7 +61,7 @@ fn run_goal(
         return Ok(GoalResult::unassessed(index, goal, GoalStatus::OutsideSite));
     }
     let t = Instant::now();
-    let mission = plan_out_and_back(&plan.site, plan.takeoff_m, goal, &req.mission, cancel);
+    let mission = plan.missions.plan(plan.takeoff_m, goal, cancel);
     let planning_s = t.elapsed().as_secs_f64();
     let status = match mission {
         Err(MissionError::TakeoffBlocked) => {

@@ -8,11 +8,10 @@ use crate::plan::{
     Bounds, EuclideanCost, PlanError, PrismWorld, Validity, plan_cancellable, shortcut,
 };
 use crate::site::Site;
+use std::sync::Arc;
 use std::sync::atomic::AtomicBool;
 
 impl MissionSpec {
-    /// The field (relative to the mission) at fault and why, for settings that are out of range
-    /// or would make planning unbounded.
     /// The planner's samples for `goals` goals, at most [`MAX_PLANNER_SAMPLES_PER_SWEEP`]: the
     /// planning work of a sweep, bounded before it is accepted.
     pub fn validate_sweep_planning(&self, goals: usize) -> Result<(), (&'static str, String)> {
@@ -29,6 +28,8 @@ impl MissionSpec {
         Ok(())
     }
 
+    /// The field (relative to the mission) at fault and why, for settings that are out of range
+    /// or would make planning unbounded.
     pub fn validate(&self) -> Result<(), (&'static str, String)> {
         let range = |v: f64, lo: f64, hi: f64| v.is_finite() && v >= lo && v <= hi;
         if !(self.cruise_alt_m.is_finite()
@@ -106,68 +107,90 @@ pub enum MissionError {
     Cancelled,
 }
 
-/// Plans the round trip from `takeoff` to `goal` (ENU, ground level) on `site`.
-pub fn plan_out_and_back(
-    site: &Site,
-    takeoff: [f64; 2],
-    goal: [f64; 2],
-    spec: &MissionSpec,
-    cancel: &AtomicBool,
-) -> Result<Mission, MissionError> {
-    spec.validate()
-        .map_err(|(field, detail)| MissionError::Invalid(format!("{field}: {detail}")))?;
-    let (lo, hi) = site.bounds_m();
-    let bounds = Bounds::new(
-        Vec3::new(lo.x, lo.y, spec.cruise_alt_m - spec.band_m),
-        Vec3::new(hi.x, hi.y, spec.cruise_alt_m + spec.band_m),
-    )
-    .map_err(|e| MissionError::Invalid(e.to_string()))?;
-    let world = PrismWorld::new(site.buildings.clone(), spec.margin_m, bounds)
+/// A site's buildings as the planner's world, for one validated mission spec: built once per
+/// sweep (the spec checked, the buildings inflated by its margin) and asked for every goal's
+/// round trip.
+#[derive(Debug, Clone)]
+pub struct MissionPlanner {
+    site: Arc<Site>,
+    spec: MissionSpec,
+    world: PrismWorld,
+}
+
+impl MissionPlanner {
+    /// The planner of `spec` on `site`; [`MissionError::Invalid`] for a spec out of its ranges.
+    pub fn new(site: Arc<Site>, spec: &MissionSpec) -> Result<Self, MissionError> {
+        spec.validate()
+            .map_err(|(field, detail)| MissionError::Invalid(format!("{field}: {detail}")))?;
+        let (lo, hi) = site.bounds_m();
+        let bounds = Bounds::new(
+            Vec3::new(lo.x, lo.y, spec.cruise_alt_m - spec.band_m),
+            Vec3::new(hi.x, hi.y, spec.cruise_alt_m + spec.band_m),
+        )
         .map_err(|e| MissionError::Invalid(e.to_string()))?;
-    let at_alt = |p: [f64; 2]| Vec3::new(p[0], p[1], spec.cruise_alt_m);
-    let ground = |p: [f64; 2]| Vec3::new(p[0], p[1], 0.0);
-    // The climb and the landing are vertical: clear of buildings from the ground up.
-    let clear_column = |p: [f64; 2]| {
-        site.first_building_hit(&ground(p), &at_alt(p)).is_none() && world.point_valid(&at_alt(p))
-    };
-    if !clear_column(takeoff) {
-        return Err(MissionError::TakeoffBlocked);
+        let world = PrismWorld::new(site.buildings.clone(), spec.margin_m, bounds)
+            .map_err(|e| MissionError::Invalid(e.to_string()))?;
+        Ok(Self {
+            site,
+            spec: spec.clone(),
+            world,
+        })
     }
-    if !clear_column(goal) {
-        return Err(MissionError::GoalBlocked);
-    }
-    let (start, end) = (at_alt(takeoff), at_alt(goal));
-    let path = plan_cancellable(
-        &start,
-        &end,
-        &world,
-        &EuclideanCost,
-        &(&spec.planner).into(),
-        cancel,
-    )
-    .map_err(|e| match e {
-        PlanError::GoalInvalid => MissionError::GoalBlocked,
-        PlanError::StartInvalid => MissionError::TakeoffBlocked,
-        PlanError::Cancelled => MissionError::Cancelled,
-        other => MissionError::Unreachable(other),
-    })?;
-    let path = shortcut(&path, &world);
-    let mut waypoints = vec![(ground(takeoff), 0.0)];
-    let n = path.waypoints.len();
-    for (i, p) in path.waypoints.iter().enumerate() {
-        let hover = if i + 1 == n {
-            spec.hover_at_goal_s
-        } else {
-            0.0
+
+    /// Plans the round trip from `takeoff` to `goal` (ENU, ground level).
+    pub fn plan(
+        &self,
+        takeoff: [f64; 2],
+        goal: [f64; 2],
+        cancel: &AtomicBool,
+    ) -> Result<Mission, MissionError> {
+        let (site, spec, world) = (&*self.site, &self.spec, &self.world);
+        let at_alt = |p: [f64; 2]| Vec3::new(p[0], p[1], spec.cruise_alt_m);
+        let ground = |p: [f64; 2]| Vec3::new(p[0], p[1], 0.0);
+        // The climb and the landing are vertical: clear of buildings from the ground up.
+        let clear_column = |p: [f64; 2]| {
+            site.first_building_hit(&ground(p), &at_alt(p)).is_none()
+                && world.point_valid(&at_alt(p))
         };
-        waypoints.push((*p, hover));
+        if !clear_column(takeoff) {
+            return Err(MissionError::TakeoffBlocked);
+        }
+        if !clear_column(goal) {
+            return Err(MissionError::GoalBlocked);
+        }
+        let (start, end) = (at_alt(takeoff), at_alt(goal));
+        let path = plan_cancellable(
+            &start,
+            &end,
+            world,
+            &EuclideanCost,
+            &(&spec.planner).into(),
+            cancel,
+        )
+        .map_err(|e| match e {
+            PlanError::GoalInvalid => MissionError::GoalBlocked,
+            PlanError::StartInvalid => MissionError::TakeoffBlocked,
+            PlanError::Cancelled => MissionError::Cancelled,
+            other => MissionError::Unreachable(other),
+        })?;
+        let path = shortcut(&path, world);
+        let mut waypoints = vec![(ground(takeoff), 0.0)];
+        let n = path.waypoints.len();
+        for (i, p) in path.waypoints.iter().enumerate() {
+            let hover = if i + 1 == n {
+                spec.hover_at_goal_s
+            } else {
+                0.0
+            };
+            waypoints.push((*p, hover));
+        }
+        waypoints.extend(path.waypoints.iter().rev().skip(1).map(|p| (*p, 0.0)));
+        waypoints.push((ground(takeoff), 0.0));
+        Ok(Mission {
+            waypoints,
+            outbound_m: spec.cruise_alt_m + path.length_m,
+        })
     }
-    waypoints.extend(path.waypoints.iter().rev().skip(1).map(|p| (*p, 0.0)));
-    waypoints.push((ground(takeoff), 0.0));
-    Ok(Mission {
-        waypoints,
-        outbound_m: spec.cruise_alt_m + path.length_m,
-    })
 }
 
 #[cfg(test)]
@@ -175,7 +198,17 @@ mod tests {
     use super::*;
     use crate::geometry::Prism;
     use crate::wind::{DirectionalField, VectorGrid};
-    use std::sync::Arc;
+
+    /// The round trip from `takeoff` to `goal` on `site`, planned as a sweep plans it.
+    fn plan_out_and_back(
+        site: &Site,
+        takeoff: [f64; 2],
+        goal: [f64; 2],
+        spec: &MissionSpec,
+        cancel: &AtomicBool,
+    ) -> Result<Mission, MissionError> {
+        MissionPlanner::new(Arc::new(site.clone()), spec)?.plan(takeoff, goal, cancel)
+    }
 
     fn site_with_wall() -> Site {
         let grid = |v: f32| {

@@ -18,5 +18,5 @@ pub use dto::{
 };
 pub use geojson::{contour_polygons, sweep_geojson};
 pub use heatmap::sweep_png;
-pub use mission::{Mission, MissionError, plan_out_and_back};
+pub use mission::{Mission, MissionError, MissionPlanner};
 pub use request::{SweepPlan, grid_goals, sample_goals};

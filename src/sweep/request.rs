@@ -2,6 +2,7 @@
 //! first goal is flown, so a job never fails half-way on a bad field.
 
 use super::dto::{GoalLayout, PointDto, SweepRequest};
+use super::mission::MissionPlanner;
 use crate::assess::{
     AssessContext, FieldError, FlightSettings, FlightSettingsDto, validate_settings,
 };
@@ -41,6 +42,9 @@ pub struct SweepPlan {
     /// Vehicle, wind, battery, risk and runs, validated once; every goal's round trip is flown
     /// with them.
     pub settings: FlightSettings,
+    /// The mission spec on the site's buildings, validated and built once; every goal's round
+    /// trip is planned by it.
+    pub missions: MissionPlanner,
 }
 
 impl SweepPlan {
@@ -95,6 +99,8 @@ site '{}' from the take-off point (every goal beyond it is outside the site)",
             .validate()
             .and_then(|()| self.mission.validate_sweep_planning(self.goals))
             .map_err(|(f, d)| UseCaseError::invalid(&format!("mission.{f}"), d))?;
+        let missions = MissionPlanner::new(site.clone(), &self.mission)
+            .map_err(|e| UseCaseError::invalid("mission", e))?;
         let mut settings = validate_settings(self.flight_settings(), "", Some(site.clone()), ctx)
             .map_err(|errors| {
             let field = |e: FieldError| match e.field.as_str() {
@@ -131,6 +137,7 @@ site '{}' from the take-off point (every goal beyond it is outside the site)",
             goals,
             cell_m,
             settings,
+            missions,
         })
     }
 
