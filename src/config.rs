@@ -381,8 +381,7 @@ impl ApiKeyEntry {
             None => {
                 use sha2::Digest;
                 let digest = sha2::Sha256::digest(key.as_bytes());
-                let hex: String = digest.iter().take(6).map(|b| format!("{b:02x}")).collect();
-                format!("key-{hex}")
+                format!("key-{}", hex::encode(&digest[..6]))
             }
         };
         Ok(Self {

@@ -54,7 +54,7 @@ pub async fn conditional_get(req: Request<Body>, next: axum::middleware::Next) -
 /// `"` + the first 128 bits of the SHA-256 of `bytes` in hex + `"`.
 fn strong_etag(bytes: &[u8]) -> HeaderValue {
     let digest = Sha256::digest(bytes);
-    let hex: String = digest[..16].iter().map(|b| format!("{b:02x}")).collect();
+    let hex = hex::encode(&digest[..16]);
     HeaderValue::from_str(&format!("\"{hex}\"")).expect("hex is a valid header value")
 }
 

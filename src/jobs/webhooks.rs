@@ -58,8 +58,7 @@ impl WebhookSecret {
             .expect("HMAC takes a key of any length");
         mac.update(body);
         let digest = mac.finalize().into_bytes();
-        let hex: String = digest.iter().map(|b| format!("{b:02x}")).collect();
-        format!("sha256={hex}")
+        format!("sha256={}", hex::encode(digest))
     }
 }
 

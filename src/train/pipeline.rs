@@ -92,11 +92,7 @@ pub fn load_sets(flights_dir: &Path, split: &Split) -> Result<Sets, data::DataEr
             ("test", load(&split.test)?),
             ("random", load(&split.random)?),
         ],
-        data_sha256: hasher
-            .finalize()
-            .iter()
-            .map(|b| format!("{b:02x}"))
-            .collect(),
+        data_sha256: hex::encode(hasher.finalize()),
     })
 }
 

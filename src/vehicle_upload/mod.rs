@@ -160,7 +160,7 @@ pub fn upload_key(name: &str, archive: &[u8]) -> String {
     h.update(name.as_bytes());
     h.update([0]);
     h.update(archive);
-    h.finalize().iter().map(|b| format!("{b:02x}")).collect()
+    hex::encode(h.finalize())
 }
 
 /// Reads a tar archive (gzip-compressed if it starts with gzip's magic bytes). Only regular
