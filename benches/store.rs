@@ -64,6 +64,7 @@ async fn jobs_per_s(store: &JobStore, workers: usize, jobs: usize, tag: &str) ->
                         max_waiting: 1_000_000,
                         chunks: Vec::new(),
                         callback_url: None,
+                        payload_version: flightrisk::store::PAYLOAD_VERSION,
                     };
                     store.insert(job).await.unwrap();
                     // Any accepted job, not necessarily this one: workers compete.

@@ -250,6 +250,7 @@ mod tests {
                 max_waiting: 4,
                 chunks: Vec::new(),
                 callback_url: None,
+                payload_version: crate::store::PAYLOAD_VERSION,
             })
             .await
             .unwrap();

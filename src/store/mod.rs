@@ -78,6 +78,13 @@ fn record_crash_loop_failures(kinds: &[JobKind]) {
     }
 }
 
+/// The format of the job payloads this build writes and reads: the stored request, a sweep's
+/// chunk results and the result. Raise it when a stored format changes in a way an older build
+/// cannot read (a request field it would refuse, a result it could not parse). A build claims
+/// only jobs, and chunks of jobs, stored in a format up to its own, so during a rolling upgrade
+/// the older replicas leave the newer ones' jobs to them instead of failing them.
+pub const PAYLOAD_VERSION: i64 = 1;
+
 /// A job to store.
 #[derive(Debug, Clone)]
 pub struct NewJob {
@@ -95,6 +102,9 @@ pub struct NewJob {
     pub chunks: Vec<Range<usize>>,
     /// Where to POST the job's webhook once it is final.
     pub callback_url: Option<String>,
+    /// The format its payloads are written in: [`PAYLOAD_VERSION`] (another only where a test
+    /// plays a replica of another build).
+    pub payload_version: i64,
 }
 
 impl NewJob {

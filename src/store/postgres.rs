@@ -20,7 +20,7 @@ use super::model::{
     ChunkClaim, ChunkProgress, ChunkStatus, Insert, JobFilter, JobKind, JobRecord, JobStatus,
     KindFilter,
 };
-use super::{LOST_ERROR, MAX_LOST_ATTEMPTS, NewJob, StoreError, sha256_hex};
+use super::{LOST_ERROR, MAX_LOST_ATTEMPTS, NewJob, PAYLOAD_VERSION, StoreError, sha256_hex};
 use deadpool_postgres::{Manager, ManagerConfig, Pool, RecyclingMethod, Runtime};
 use std::time::Duration;
 use tokio_postgres::types::{FromSql, IsNull, ToSql, Type, to_sql_checked};
@@ -287,8 +287,8 @@ impl PgStore {
             .query_one(
                 &format!(
                     "INSERT INTO jobs (id, kind, status, request, request_sha256,
-                                       idempotency_key, created_at_ms, tenant)
-                     VALUES ($1, $2, $3, $4, $5, $6, {NOW_MS}, $7)
+                                       idempotency_key, created_at_ms, tenant, payload_version)
+                     VALUES ($1, $2, $3, $4, $5, $6, {NOW_MS}, $7, $8)
                      RETURNING {COLUMNS}"
                 ),
                 &[
@@ -299,6 +299,7 @@ impl PgStore {
                     &sha,
                     &idempotency_key,
                     &tenant,
+                    &job.payload_version,
                 ],
             )
             .await?;
@@ -411,6 +412,7 @@ impl PgStore {
                                         OR (status = $1 AND lease_until_ms < {NOW_MS}))
                                    AND ($5::text IS NULL OR kind = $5)
                                    AND (NOT $6 OR kind NOT IN ({long}))
+                                   AND payload_version <= {PAYLOAD_VERSION}
                                  ORDER BY created_at_ms, id LIMIT 1
                                  FOR UPDATE SKIP LOCKED)
                      RETURNING {COLUMNS}",
@@ -675,6 +677,7 @@ impl PgStore {
                      WHERE (job_id, chunk) = (
                         SELECT c.job_id, c.chunk FROM job_chunks c JOIN jobs j ON j.id = c.job_id
                         WHERE j.status = $5 AND ($4::text IS NULL OR c.job_id = $4)
+                          AND j.payload_version <= {PAYLOAD_VERSION}
                           AND (c.status = $6
                                OR (c.status = $1 AND c.lease_until_ms < {NOW_MS}))
                         ORDER BY j.created_at_ms, c.job_id, c.chunk LIMIT 1

@@ -9,7 +9,9 @@ use super::model::{
     ChunkClaim, ChunkProgress, ChunkStatus, Insert, JobFilter, JobKind, JobRecord, JobStatus,
     KindFilter,
 };
-use super::{LOST_ERROR, MAX_LOST_ATTEMPTS, NewJob, StoreError, now_ms, sha256_hex};
+use super::{
+    LOST_ERROR, MAX_LOST_ATTEMPTS, NewJob, PAYLOAD_VERSION, StoreError, now_ms, sha256_hex,
+};
 use rusqlite::types::{FromSql, FromSqlError, FromSqlResult, ToSql, ToSqlOutput, ValueRef};
 use rusqlite::{Connection, OptionalExtension, named_params, params};
 use std::path::Path;
@@ -155,12 +157,12 @@ impl SqliteStore {
         }
         tx.execute(
             "INSERT INTO jobs (id, kind, status, request, request_sha256, idempotency_key,
-                               created_at_ms, tenant)
-             VALUES (:id, :kind, :accepted, :request, :sha, :key, :now, :tenant)",
+                               created_at_ms, tenant, payload_version)
+             VALUES (:id, :kind, :accepted, :request, :sha, :key, :now, :tenant, :version)",
             named_params! {
                 ":id": id, ":kind": kind, ":accepted": JobStatus::Accepted,
                 ":request": request, ":sha": sha, ":key": idempotency_key, ":now": now_ms(),
-                ":tenant": tenant,
+                ":tenant": tenant, ":version": job.payload_version,
             },
         )?;
         {
@@ -278,6 +280,7 @@ impl SqliteStore {
                                         OR (status = :running AND lease_until_ms < :now))
                                    AND (:only IS NULL OR kind = :only)
                                    AND (NOT :short OR kind NOT IN ({long}))
+                                   AND payload_version <= {PAYLOAD_VERSION}
                                  ORDER BY created_at_ms, id LIMIT 1)
                      RETURNING {COLUMNS}",
                     long = JobKind::long_sql_list()
@@ -434,6 +437,7 @@ impl SqliteStore {
                  WHERE rowid = (
                     SELECT c.rowid FROM job_chunks c JOIN jobs j ON j.id = c.job_id
                     WHERE j.status = :job_running AND (:job IS NULL OR c.job_id = :job)
+                      AND j.payload_version <= :version
                       AND (c.status = :pending
                            OR (c.status = :running AND c.lease_until_ms < :now))
                     ORDER BY j.created_at_ms, c.job_id, c.chunk LIMIT 1)
@@ -441,7 +445,7 @@ impl SqliteStore {
                 named_params! {
                     ":lease_until": now + lease_ms, ":job": job_id, ":now": now, ":owner": owner,
                     ":running": ChunkStatus::Running, ":pending": ChunkStatus::Pending,
-                    ":job_running": JobStatus::Running,
+                    ":job_running": JobStatus::Running, ":version": PAYLOAD_VERSION,
                 },
                 |r| {
                     Ok(ChunkClaim {

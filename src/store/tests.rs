@@ -107,6 +107,7 @@ fn job(id: &str, kind: JobKind, request: &str) -> NewJob {
         max_waiting: 10,
         chunks: Vec::new(),
         callback_url: None,
+        payload_version: PAYLOAD_VERSION,
     }
 }
 
@@ -321,6 +322,25 @@ mod behaviour {
             .await
             .unwrap();
         assert_eq!(total, 320);
+    }
+
+    /// A replica of a newer build stored a job this build cannot read: it is left waiting for
+    /// the replicas that can (visible, not failed), and the jobs behind it are taken as usual.
+    pub async fn a_job_in_a_newer_payload_format_is_left_to_the_builds_that_read_it(db: TestDb) {
+        let s = db.open().await;
+        let newer = NewJob {
+            payload_version: PAYLOAD_VERSION + 1,
+            ..job("newer", JobKind::Assessment, "{\"from\":\"the future\"}")
+        };
+        s.insert(newer).await.unwrap();
+        s.insert(job("current", JobKind::Assessment, "{}"))
+            .await
+            .unwrap();
+        let claimed = s.claim_next("w1", LEASE).await.unwrap().unwrap();
+        assert_eq!(claimed.id, "current");
+        assert!(s.claim_next("w1", LEASE).await.unwrap().is_none());
+        let left = s.get("newer").await.unwrap().unwrap();
+        assert_eq!((left.status, left.attempts), (JobStatus::Accepted, 0));
     }
 
     pub async fn chunks_are_leased_once_taken_over_after_expiry_and_kept(db: TestDb) {
@@ -796,6 +816,7 @@ macro_rules! on_every_backend {
 
 on_every_backend!(
     lifecycle_idempotency_and_requeue,
+    a_job_in_a_newer_payload_format_is_left_to_the_builds_that_read_it,
     a_vanished_workers_job_is_taken_over,
     a_job_that_keeps_killing_its_worker_fails,
     a_live_worker_that_lost_its_lease_loses_no_attempt,
@@ -860,6 +881,45 @@ fn a_file_from_the_old_migration_ladder_opens_with_its_jobs() {
         .unwrap();
     let refused = SqliteStore::open(path).err().unwrap().to_string();
     assert!(refused.contains("schema version 2"), "{refused}");
+}
+
+/// A newer build's sweep, running on its replica: this build helps with no chunk of it (it
+/// could not read the request the chunks are flown from).
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn chunks_of_a_newer_builds_job_are_left_to_it() {
+    let db = TestDb::sqlite();
+    let TestDb::Sqlite(path) = &db else {
+        unreachable!()
+    };
+    let s = db.open().await;
+    let newer = NewJob {
+        chunks: vec![0..10, 10..20],
+        payload_version: PAYLOAD_VERSION + 1,
+        ..job("newer", JobKind::Sweep, "{}")
+    };
+    s.insert(newer).await.unwrap();
+    // What the newer replica's claim did.
+    rusqlite::Connection::open(path)
+        .unwrap()
+        .execute_batch(
+            "UPDATE jobs SET status = 'running', lease_owner = 'newer-build', lease_until_ms = 1e15",
+        )
+        .unwrap();
+    assert!(s.claim_chunk(None, "w1", LEASE).await.unwrap().is_none());
+    assert!(
+        s.claim_chunk(Some("newer"), "w1", LEASE)
+            .await
+            .unwrap()
+            .is_none()
+    );
+    rusqlite::Connection::open(path)
+        .unwrap()
+        .execute_batch(&format!(
+            "UPDATE jobs SET payload_version = {PAYLOAD_VERSION}"
+        ))
+        .unwrap();
+    let c = s.claim_chunk(None, "w1", LEASE).await.unwrap().unwrap();
+    assert_eq!((c.job_id.as_str(), c.chunk), ("newer", 0));
 }
 
 /// A row whose status no build knows is an error naming it, not a panic or a guess.

@@ -1287,6 +1287,7 @@ async fn jobs_survive_shutdown_and_crash() {
                 max_waiting: 10,
                 chunks: Vec::new(),
                 callback_url: None,
+                payload_version: flightrisk::store::PAYLOAD_VERSION,
             })
             .unwrap();
         store
@@ -2399,6 +2400,7 @@ async fn a_job_failed_by_the_crash_loop_guard_is_counted() {
             max_waiting: 10,
             chunks: Vec::new(),
             callback_url: None,
+            payload_version: flightrisk::store::PAYLOAD_VERSION,
         })
         .await
         .unwrap();

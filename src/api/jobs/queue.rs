@@ -60,6 +60,7 @@ pub(in crate::api) async fn enqueue<T: Serialize>(
             max_waiting: max_queued,
             chunks,
             callback_url: callback_url.map(str::to_owned),
+            payload_version: crate::store::PAYLOAD_VERSION,
         })
         .await?;
     let (job, status) = match outcome {
