@@ -206,8 +206,8 @@ impl ValidRoute {
     }
 
     /// The runs the route typically flies: [`Self::budget_runs`] with each what-if search at
-    /// its [`Search::typical_evaluations`]. What a
-    /// synchronous request's expected time is estimated from.
+    /// its [`Search::typical_evaluations`]. What a synchronous request's expected time is
+    /// estimated from.
     pub fn typical_runs(&self) -> usize {
         let scouted = self.scout_runs().is_some();
         self.runs_with(|plan| plan.typical_evaluations(scouted))

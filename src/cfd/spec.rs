@@ -35,7 +35,7 @@ pub struct SiteSpec {
     pub layout: String,
     /// What importing the operator's buildings repaired (own-area sites).
     pub import: Option<crate::site::footprints::ImportReport>,
-    /// Whether a build whose figures miss [`QUALITY`] fails (off for `--tiny` smoke cases,
+    /// Whether a build whose figures miss [`QUALITY`](super::QUALITY) fails (off for `--tiny` smoke cases,
     /// which stop after a few iterations by design).
     pub quality_gate: bool,
 }
