@@ -8,137 +8,16 @@ use common::LIVENESS_S;
 use flightrisk::api;
 use flightrisk::assess::AssessContext;
 use flightrisk::config::ServerConfig;
-use flightrisk::site::SiteCatalog;
 use reqwest::StatusCode;
 use serde_json::{Value, json};
-use std::path::{Path, PathBuf};
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 
-pub(crate) struct App {
-    base: String,
-    client: reqwest::Client,
-    server: api::Server,
-    db: PathBuf,
-}
+pub(crate) use common::app::{App, spawn_app};
 
-fn temp_db(tag: &str) -> PathBuf {
-    static N: std::sync::atomic::AtomicUsize = std::sync::atomic::AtomicUsize::new(0);
-    let n = N.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
-    std::env::temp_dir().join(format!(
-        "flightrisk-api-{}-{tag}-{n}.sqlite",
-        std::process::id()
-    ))
-}
-
-/// The shipped sites and, where it is there, the shared data's.
-fn sites() -> SiteCatalog {
-    let windfields = Path::new(env!("CARGO_MANIFEST_DIR")).join("windfields");
-    SiteCatalog::load(&common::data_path(), &windfields).unwrap()
-}
-
-/// The shipped model on [`sites`].
+/// The shipped model on the shipped sites.
 fn context(config: &ServerConfig) -> (AssessContext, Value) {
-    common::shipped_context(config, sites())
-}
-
-/// Starts a server on an ephemeral loopback port; `db` reuses a database (restart tests).
-pub(crate) async fn spawn_app(config: ServerConfig, db: Option<PathBuf>) -> App {
-    let db = db.unwrap_or_else(|| temp_db("app"));
-    let server = common::start_server(config, &db, sites()).await;
-    App {
-        base: format!("http://{}", server.addr),
-        client: reqwest::Client::new(),
-        server,
-        db,
-    }
-}
-
-impl App {
-    pub(crate) async fn post(&self, path: &str, body: &Value) -> reqwest::Response {
-        self.client
-            .post(format!("{}{path}", self.base))
-            .json(body)
-            .send()
-            .await
-            .unwrap()
-    }
-
-    async fn post_job_with_key(&self, body: &Value, key: &str) -> reqwest::Response {
-        self.client
-            .post(format!("{}/v1/assessment-jobs", self.base))
-            .header("idempotency-key", key)
-            .json(body)
-            .send()
-            .await
-            .unwrap()
-    }
-
-    pub(crate) async fn get(&self, path: &str) -> reqwest::Response {
-        self.client
-            .get(format!("{}{path}", self.base))
-            .send()
-            .await
-            .unwrap()
-    }
-
-    pub(crate) async fn delete(&self, path: &str) -> reqwest::Response {
-        self.client
-            .delete(format!("{}{path}", self.base))
-            .send()
-            .await
-            .unwrap()
-    }
-
-    /// Polls a job until `done(status)` or the deadline.
-    pub(crate) async fn wait_for(&self, id: &str, done: impl Fn(&str) -> bool, secs: u64) -> Value {
-        self.wait_for_job(id, |j| done(j["status"].as_str().unwrap()), secs)
-            .await
-    }
-
-    /// Polls a job until `done(its status document)` or the deadline.
-    pub(crate) async fn wait_for_job(
-        &self,
-        id: &str,
-        done: impl Fn(&Value) -> bool,
-        secs: u64,
-    ) -> Value {
-        let deadline = Instant::now() + Duration::from_secs(secs);
-        loop {
-            let s: Value = self
-                .get(&format!("/v1/jobs/{id}"))
-                .await
-                .json()
-                .await
-                .unwrap();
-            if done(&s) || Instant::now() > deadline {
-                return s;
-            }
-            tokio::time::sleep(Duration::from_millis(50)).await;
-        }
-    }
-
-    /// Polls `/metrics` until a line reads `line` (a state, not a time, is what a test waits
-    /// for); fails after [`LIVENESS_S`](common::LIVENESS_S).
-    async fn wait_for_metric(&self, line: &str) {
-        let deadline = Instant::now() + Duration::from_secs(LIVENESS_S);
-        loop {
-            let text = self.get("/metrics").await.text().await.unwrap();
-            if text.lines().any(|l| l == line) {
-                return;
-            }
-            assert!(
-                Instant::now() < deadline,
-                "no `{line}` in /metrics:\n{text}"
-            );
-            tokio::time::sleep(Duration::from_millis(50)).await;
-        }
-    }
-
-    pub(crate) async fn stop(self) -> PathBuf {
-        self.server.stop().await.unwrap();
-        self.db
-    }
+    common::shipped_context(config, common::shipped_sites())
 }
 
 /// A short out-and-back in a uniform wind; `runs` sets the cost.
@@ -2388,7 +2267,7 @@ async fn the_delivery_mission_example_gets_a_verdict_and_its_margins() {
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn a_job_failed_by_the_crash_loop_guard_is_counted() {
     use flightrisk::store::{Insert, JobKind, JobStore, MAX_LOST_ATTEMPTS, NewJob};
-    let db = temp_db("crash-loop");
+    let db = common::app::temp_path("crash-loop").with_extension("sqlite");
     let store = JobStore::open_sqlite(&db).unwrap();
     let inserted = store
         .insert(NewJob {

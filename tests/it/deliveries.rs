@@ -5,13 +5,12 @@ use crate::common;
 
 use flightrisk::assess::dto::{AssessmentRequest, RouteAssessment};
 use flightrisk::assess::{AssessContext, assess};
-use flightrisk::config::ServerConfig;
 use flightrisk::error::UseCaseError;
 use flightrisk::site::SiteCatalog;
 use serde_json::{Value, json};
 
 fn context() -> AssessContext {
-    common::shipped_context(&ServerConfig::default(), SiteCatalog::default()).0
+    common::context("s-tcn.json", SiteCatalog::default())
 }
 
 const RUNS: u64 = 200;

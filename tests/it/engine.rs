@@ -5,34 +5,18 @@ use crate::common;
 use flightrisk::assess::dto::{
     AdaptiveRunsDto, AssessmentRequest, NormalDto, RunsDto, WindComponentDto, WindDto,
 };
-use flightrisk::assess::{AssessContext, Limits, assess};
-use flightrisk::energy::{EnergyModel, LiuModel};
+use flightrisk::assess::{AssessContext, assess};
 use flightrisk::site::SiteCatalog;
 use std::path::Path;
-use std::sync::Arc;
 
-fn shipped_model() -> Arc<dyn EnergyModel> {
-    let text =
-        std::fs::read_to_string(Path::new(env!("CARGO_MANIFEST_DIR")).join("models/liu.json"))
-            .unwrap();
-    Arc::new(serde_json::from_str::<LiuModel>(&text).unwrap())
-}
-
+/// The shipped Liu model on the shared data's hawkins site.
 fn context(data: &Path) -> AssessContext {
-    AssessContext::new(
-        Arc::new(SiteCatalog::load_data_dir(data).unwrap()),
-        shipped_model(),
-        Limits::default(),
-    )
+    common::context("liu.json", SiteCatalog::load_data_dir(data).unwrap())
 }
 
 /// A context with no site: for tests of uniform wind, which need no shared data.
 fn uniform_context() -> AssessContext {
-    AssessContext::new(
-        Arc::new(SiteCatalog::default()),
-        shipped_model(),
-        Limits::default(),
-    )
+    common::context("liu.json", SiteCatalog::default())
 }
 
 fn example(name: &str, runs: u64) -> AssessmentRequest {
@@ -393,16 +377,7 @@ fn sharp_corner_into_the_descent_is_a_stop_not_an_overshoot() {
         "runs": 40, "seed": 3
     }]}))
     .unwrap();
-    let ctx = AssessContext::new(
-        Arc::new(SiteCatalog::default()),
-        flightrisk::energy::load_model(Path::new(concat!(
-            env!("CARGO_MANIFEST_DIR"),
-            "/models/liu.json"
-        )))
-        .unwrap(),
-        Limits::default(),
-    );
-    let out = assess(&req, &ctx, &|_, _| {}).unwrap();
+    let out = assess(&req, &uniform_context(), &|_, _| {}).unwrap();
     assert_eq!(out.routes[0].failed_runs, 0, "{:?}", out.routes[0].failures);
 }
 

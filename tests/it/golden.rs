@@ -9,22 +9,20 @@
 
 use crate::common;
 
-use flightrisk::assess::{AssessContext, Limits, assess, dto::AssessmentRequest};
+use flightrisk::assess::{AssessContext, assess, dto::AssessmentRequest};
 use flightrisk::site::SiteCatalog;
 use flightrisk::sweep::{SweepRequest, run_sweep};
 use serde_json::Value;
 use std::path::Path;
-use std::sync::Arc;
 
 fn root() -> &'static Path {
     Path::new(env!("CARGO_MANIFEST_DIR"))
 }
 
 fn context(data: &Path, model: &str) -> AssessContext {
-    AssessContext::new(
-        Arc::new(SiteCatalog::load(data, &root().join("windfields")).unwrap()),
-        flightrisk::energy::load_model(&root().join("models").join(model)).unwrap(),
-        Limits::default(),
+    common::context(
+        model,
+        SiteCatalog::load(data, &root().join("windfields")).unwrap(),
     )
 }
 

@@ -3,14 +3,12 @@
 //! the item and its command.
 
 use flightrisk::assess::dto::{AssessmentRequest, MissionDto, MissionFormatDto};
-use flightrisk::assess::{AssessContext, Limits, assess};
-use flightrisk::energy::LiuModel;
+use flightrisk::assess::{AssessContext, assess};
 use flightrisk::error::UseCaseError;
 use flightrisk::mission::{MissionFormat, MissionSource, MissionWaypoint, Source, parse};
 use flightrisk::site::SiteCatalog;
 use serde_json::json;
 use std::path::Path;
-use std::sync::Arc;
 
 fn file(name: &str) -> String {
     let path = Path::new(env!("CARGO_MANIFEST_DIR"))
@@ -791,14 +789,7 @@ fn a_geojson_line_is_a_route() {
 }
 
 fn context() -> AssessContext {
-    let text =
-        std::fs::read_to_string(Path::new(env!("CARGO_MANIFEST_DIR")).join("models/liu.json"))
-            .unwrap();
-    AssessContext::new(
-        Arc::new(SiteCatalog::default()),
-        Arc::new(serde_json::from_str::<LiuModel>(&text).unwrap()),
-        Limits::default(),
-    )
+    crate::common::context("liu.json", SiteCatalog::default())
 }
 
 /// A real mission assessed end to end: the ArduPilot speed-change mission in still air flies

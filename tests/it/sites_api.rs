@@ -5,77 +5,18 @@
 
 use crate::common;
 
+use common::app::App;
 use common::{LIVENESS_S, openfoam, wait_for_solvers};
-use flightrisk::api;
 use flightrisk::config::ServerConfig;
 use flightrisk::site::SiteCatalog;
 use reqwest::StatusCode;
 use serde_json::{Value, json};
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::time::{Duration, Instant};
 
-struct App {
-    base: String,
-    client: reqwest::Client,
-    server: api::Server,
-    /// The server's windfields folder (a temporary one, empty at start).
-    windfields: PathBuf,
-}
-
-fn temp_dir(tag: &str) -> PathBuf {
-    static N: std::sync::atomic::AtomicUsize = std::sync::atomic::AtomicUsize::new(0);
-    let n = N.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
-    let dir =
-        std::env::temp_dir().join(format!("flightrisk-sites-{}-{tag}-{n}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
-    std::fs::create_dir_all(&dir).unwrap();
-    dir
-}
-
+/// A server whose windfields folder is empty and its own.
 async fn spawn_app(config: ServerConfig, tag: &str) -> App {
-    let dir = temp_dir(tag);
-    let windfields = dir.join("windfields");
-    std::fs::create_dir_all(&windfields).unwrap();
-    let sites = SiteCatalog::load(&dir.join("no-data"), &windfields).unwrap();
-    let server = common::start_server(config, &dir.join("jobs.sqlite"), sites).await;
-    App {
-        base: format!("http://{}", server.addr),
-        client: reqwest::Client::new(),
-        server,
-        windfields,
-    }
-}
-
-impl App {
-    async fn post(&self, path: &str, body: &Value) -> reqwest::Response {
-        let url = format!("{}{path}", self.base);
-        self.client.post(url).json(body).send().await.unwrap()
-    }
-
-    async fn get(&self, path: &str) -> reqwest::Response {
-        let url = format!("{}{path}", self.base);
-        self.client.get(url).send().await.unwrap()
-    }
-
-    async fn status(&self, id: &str) -> Value {
-        self.get(&format!("/v1/jobs/{id}"))
-            .await
-            .json()
-            .await
-            .unwrap()
-    }
-
-    /// Polls a job until `done(status)` or the deadline.
-    async fn wait_for(&self, id: &str, done: impl Fn(&Value) -> bool, secs: u64) -> Value {
-        let deadline = Instant::now() + Duration::from_secs(secs);
-        loop {
-            let s = self.status(id).await;
-            if done(&s) || Instant::now() > deadline {
-                return s;
-            }
-            tokio::time::sleep(Duration::from_millis(100)).await;
-        }
-    }
+    App::with_empty_windfields(config, tag).await
 }
 
 fn helsinki_build(name: &str, tiny: bool) -> Value {
@@ -121,7 +62,7 @@ async fn a_site_built_through_the_api_serves_assessments_without_restart() {
     );
     let id = job["id"].as_str().unwrap();
     let done = app
-        .wait_for(
+        .wait_for_job(
             id,
             |s| s["status"] != "accepted" && s["status"] != "running",
             300,
@@ -232,7 +173,7 @@ async fn a_site_built_through_the_api_serves_assessments_without_restart() {
     assert!(leftovers.is_empty(), "{leftovers:?}");
     let reloaded = SiteCatalog::load(Path::new("no-data"), &app.windfields).unwrap();
     assert_eq!(reloaded.names(), ["erottaja-tiny"]);
-    app.server.stop().await.unwrap();
+    app.stop().await;
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
@@ -330,7 +271,7 @@ async fn site_build_limits_and_bad_requests_are_422s_naming_the_field() {
         p["detail"].as_str().unwrap().contains("shp") || p["errors"].to_string().contains("format"),
         "{p}"
     );
-    app.server.stop().await.unwrap();
+    app.stop().await;
 
     // A server that builds no sites says so, after checking the request.
     let off = ServerConfig {
@@ -344,7 +285,7 @@ async fn site_build_limits_and_bad_requests_are_422s_naming_the_field() {
         StatusCode::SERVICE_UNAVAILABLE,
     )
     .await;
-    app.server.stop().await.unwrap();
+    app.stop().await;
 }
 
 /// Two full builds with room for one: the second waits, an assessment job still runs, and
@@ -387,7 +328,7 @@ async fn builds_wait_for_their_slot_and_a_cancel_kills_the_solver() {
         .unwrap();
     assert!(job["id"].is_string(), "{job}");
     let assessed = app
-        .wait_for(
+        .wait_for_job(
             job["id"].as_str().unwrap(),
             |s| s["status"] == "successful",
             LIVENESS_S,
@@ -425,5 +366,5 @@ async fn builds_wait_for_their_slot_and_a_cancel_kills_the_solver() {
     }
     let left: Vec<_> = std::fs::read_dir(&app.windfields).unwrap().collect();
     assert!(left.is_empty(), "no site folder, no staging folder");
-    app.server.stop().await.unwrap();
+    app.stop().await;
 }

@@ -1,7 +1,7 @@
 //! A small coverage sweep on the shipped campus site, end to end: missions around the buildings,
 //! Monte Carlo per goal, the CVaR map and the coverable area.
 
-use flightrisk::assess::{AssessContext, Limits};
+use flightrisk::assess::AssessContext;
 use flightrisk::error::UseCaseError;
 use flightrisk::site::SiteCatalog;
 use flightrisk::sweep::{
@@ -9,16 +9,13 @@ use flightrisk::sweep::{
     sweep_png,
 };
 use std::path::Path;
-use std::sync::Arc;
 use std::sync::atomic::AtomicBool;
 
+/// The shipped sites without the shared data's, and the Liu model.
 fn ctx() -> AssessContext {
     let root = Path::new(env!("CARGO_MANIFEST_DIR"));
-    AssessContext::new(
-        Arc::new(SiteCatalog::load(&root.join("no-data"), &root.join("windfields")).unwrap()),
-        flightrisk::energy::load_model(&root.join("models/liu.json")).unwrap(),
-        Limits::default(),
-    )
+    let sites = SiteCatalog::load(&root.join("no-data"), &root.join("windfields")).unwrap();
+    crate::common::context("liu.json", sites)
 }
 
 fn request(extra: serde_json::Value) -> SweepRequest {

@@ -1,8 +1,9 @@
 //! Shared test helpers: where the shared data lives, skipping when it is absent, and the
-//! in-process server every API test starts.
+//! in-process server every API test starts ([`app::App`]).
 // Each test module uses a part of it.
 #![allow(dead_code)]
 
+pub mod app;
 pub mod still_air;
 pub mod webhook_receiver;
 
@@ -19,6 +20,19 @@ use std::sync::Arc;
 /// it. Tests bound waits, never assert how fast something was.
 pub const LIVENESS_S: u64 = 300;
 
+/// The shipped model `models/<model>` (`s-tcn.json`, `liu.json`, ...) on `sites`, with the
+/// default limits: the context every engine-level test runs on.
+pub fn context(model: &str, sites: SiteCatalog) -> AssessContext {
+    let manifest = Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("models")
+        .join(model);
+    AssessContext::new(
+        Arc::new(sites),
+        flightrisk::energy::load_model(&manifest).unwrap(),
+        flightrisk::assess::Limits::default(),
+    )
+}
+
 /// The shipped s-TCN with `sites`, under `config`'s limits, and the model's manifest: the
 /// context every in-process server test runs on.
 pub fn shipped_context(config: &ServerConfig, sites: SiteCatalog) -> (AssessContext, Value) {
@@ -30,6 +44,12 @@ pub fn shipped_context(config: &ServerConfig, sites: SiteCatalog) -> (AssessCont
     );
     let m = serde_json::from_str(&std::fs::read_to_string(manifest).unwrap()).unwrap();
     (ctx, m)
+}
+
+/// The shipped sites (`windfields/`) and, where it is there, the shared data's hawkins.
+pub fn shipped_sites() -> SiteCatalog {
+    let windfields = Path::new(env!("CARGO_MANIFEST_DIR")).join("windfields");
+    SiteCatalog::load(&data_path(), &windfields).unwrap()
 }
 
 /// A real server on an ephemeral loopback port with two threads, `sites` and its jobs in the
