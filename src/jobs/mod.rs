@@ -422,8 +422,18 @@ impl JobRunner {
         job: &JobRecord,
         live: &Live,
     ) -> Result<String, UseCaseError> {
-        let req: AssessmentRequest =
-            serde_json::from_str(&job.request).map_err(UseCaseError::stored("request"))?;
+        // Parsed and validated again (limits or sites may have changed since the job was
+        // accepted) off the async runtime: a mission file and its legs against every building
+        // take CPU time.
+        let (request, ctx) = (job.request.clone(), self.engine.ctx.clone());
+        let (req, routes) = tokio::task::spawn_blocking(move || {
+            let req: AssessmentRequest =
+                serde_json::from_str(&request).map_err(UseCaseError::stored("request"))?;
+            let routes = crate::assess::validate_request(&req, &ctx)?;
+            Ok::<_, UseCaseError>((req, routes))
+        })
+        .await
+        .map_err(|e| UseCaseError::Task(format!("assessment validation: {e}")))??;
         let p = live.progress.clone();
         let report: Progress = Arc::new(move |done, total| {
             p.store(
@@ -431,8 +441,6 @@ impl JobRunner {
                 Ordering::Relaxed,
             );
         });
-        // Validated again: limits or sites may have changed since the job was accepted.
-        let routes = crate::assess::validate_request(&req, &self.engine.ctx)?;
         let run = self.engine.assess(
             Lane::Batch,
             Arc::new(req),
