@@ -3,6 +3,7 @@
 
 mod assessments;
 mod auth;
+mod budgets;
 mod caching;
 pub mod contract;
 mod examples;

@@ -5,7 +5,6 @@ use super::extract::ApiJson;
 use super::jobs::{JobStatusDto, enqueue};
 use super::problem::shared::{JsonBodyProblems, Unauthorized};
 use super::problem::{ApiError, Problem};
-use crate::assess::FieldError;
 use crate::jobs::chunk_ranges;
 use crate::store::JobKind;
 use crate::sweep::SweepRequest;
@@ -45,16 +44,7 @@ pub async fn create_sweep(
 ) -> Result<Response, ApiError> {
     let (req, plan) = super::off_runtime(&state, req, |r, ctx| r.plan(ctx)).await?;
     let goals = plan?.goals.len();
-    let runs = (goals as u128) * u128::from(req.runs_per_goal);
-    if runs > state.config.sweep_max_runs as u128 {
-        return Err(ApiError::Invalid(vec![FieldError {
-            field: "runs_per_goal".into(),
-            detail: format!(
-                "{goals} goals x {} runs = {runs} runs; a sweep may ask for at most {}",
-                req.runs_per_goal, state.config.sweep_max_runs
-            ),
-        }]));
-    }
+    super::budgets::sweep(&state.config, goals, req.runs_per_goal)?;
     let callback = req.callback_url.as_deref();
     enqueue(
         &state,
