@@ -641,11 +641,14 @@ impl PgStore {
         Ok(conn
             .execute(
                 &format!(
+                    // One clock reading for the three times: clock_timestamp() advances
+                    // within a statement, so a backoff could come out a millisecond short.
                     "UPDATE job_callbacks SET status = $3, attempts = attempts + 1,
-                            last_attempt_at_ms = {NOW_MS}, last_error = $4,
-                            next_attempt_at_ms = {NOW_MS} + $5,
-                            delivered_at_ms = CASE WHEN $6 THEN {NOW_MS} END,
+                            last_attempt_at_ms = t.now_ms, last_error = $4,
+                            next_attempt_at_ms = t.now_ms + $5,
+                            delivered_at_ms = CASE WHEN $6 THEN t.now_ms END,
                             lease_owner = NULL, lease_until_ms = NULL
+                     FROM (SELECT {NOW_MS} AS now_ms) t
                      WHERE job_id = $1 AND lease_owner = $2 AND status = $7"
                 ),
                 &[
