@@ -13,7 +13,7 @@ use serde_json::{Value, json};
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 
-pub(crate) use common::app::{App, spawn_app};
+pub(crate) use common::app::App;
 
 /// The shipped model on the shipped sites.
 fn context(config: &ServerConfig) -> (AssessContext, Value) {
@@ -71,7 +71,7 @@ pub(crate) async fn problem(resp: reqwest::Response, status: StatusCode) -> Valu
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn assessment_happy_path_with_request_ids() {
-    let app = spawn_app(ServerConfig::default(), None).await;
+    let app = App::start(ServerConfig::default(), None).await;
     let resp = app
         .client
         .post(format!("{}/v1/assessments", app.base))
@@ -105,7 +105,7 @@ async fn assessment_happy_path_with_request_ids() {
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn the_catalogue_is_cached_conditionally_and_compressed() {
     use std::io::Read;
-    let app = spawn_app(ServerConfig::default(), None).await;
+    let app = App::start(ServerConfig::default(), None).await;
     let get = |path: &str, headers: &[(&str, &str)]| {
         let mut req = app.client.get(format!("{}{path}", app.base));
         for (k, v) in headers {
@@ -174,7 +174,7 @@ async fn the_catalogue_is_cached_conditionally_and_compressed() {
 /// 404 there and a 422 naming `vehicle.name` in a route.
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn the_vehicle_registry_lists_the_m100_and_routes_name_it() {
-    let app = spawn_app(ServerConfig::default(), None).await;
+    let app = App::start(ServerConfig::default(), None).await;
     let list: Value = app.get("/v1/vehicles").await.json().await.unwrap();
     assert_eq!(list.as_array().unwrap().len(), 1, "{list}");
     let m100: Value = app.get("/v1/vehicles/m100").await.json().await.unwrap();
@@ -225,7 +225,7 @@ async fn every_kind_of_bad_input_gets_a_problem_naming_the_field() {
         max_body_bytes: 64 * 1024,
         ..Default::default()
     };
-    let app = spawn_app(config, None).await;
+    let app = App::start(config, None).await;
     let with = |path: &str, v: Value| {
         let mut r = request(10, 1);
         let mut cur = &mut r;
@@ -683,7 +683,7 @@ async fn api_keys_guard_everything_but_probes_and_docs() {
         api_keys: vec!["s3cret".into()],
         ..Default::default()
     };
-    let app = spawn_app(config, None).await;
+    let app = App::start(config, None).await;
     let resp = app.get("/v1/sites").await;
     assert_eq!(resp.headers()["www-authenticate"], "Bearer");
     problem(resp, StatusCode::UNAUTHORIZED).await;
@@ -740,7 +740,7 @@ async fn a_key_sees_its_tenants_jobs_alone() {
         ],
         ..Default::default()
     };
-    let app = spawn_app(config, None).await;
+    let app = App::start(config, None).await;
     let call = |method: reqwest::Method, path: &str, key: &str| {
         app.client
             .request(method, format!("{}{path}", app.base))
@@ -877,7 +877,7 @@ async fn a_request_that_cannot_finish_in_time_is_sent_to_the_jobs() {
         request_timeout_s: 1e-9,
         ..Default::default()
     };
-    let app = spawn_app(config, None).await;
+    let app = App::start(config, None).await;
     let p = problem(
         app.post("/v1/assessments", &request(10, 1)).await,
         StatusCode::UNPROCESSABLE_ENTITY,
@@ -905,7 +905,7 @@ async fn saturation_answers_429_with_retry_after() {
         max_queued_jobs: 1,
         ..Default::default()
     };
-    let app = Arc::new(spawn_app(config, None).await);
+    let app = Arc::new(App::start(config, None).await);
     // Synchronous: a request that holds the one slot for as long as its client waits.
     let holder = {
         let app = app.clone();
@@ -958,7 +958,7 @@ async fn saturation_answers_429_with_retry_after() {
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn job_lifecycle_idempotency_cancel_and_paging() {
-    let app = spawn_app(ServerConfig::default(), None).await;
+    let app = App::start(ServerConfig::default(), None).await;
     let body = request(96, 5);
     let resp = app.post_job_with_key(&body, "order-1").await;
     assert_eq!(resp.status(), StatusCode::ACCEPTED);
@@ -1119,7 +1119,7 @@ async fn job_lifecycle_idempotency_cancel_and_paging() {
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn jobs_survive_shutdown_and_crash() {
     // Graceful shutdown mid-run: the job goes back to the queue and the next process runs it.
-    let app = spawn_app(ServerConfig::default(), None).await;
+    let app = App::start(ServerConfig::default(), None).await;
     let job: Value = app
         .post("/v1/assessment-jobs", &endless_request())
         .await
@@ -1136,7 +1136,7 @@ async fn jobs_survive_shutdown_and_crash() {
     let db = tokio::time::timeout(Duration::from_secs(LIVENESS_S), app.stop())
         .await
         .expect("the stop waited for the running job");
-    let app = spawn_app(ServerConfig::default(), Some(db)).await;
+    let app = App::start(ServerConfig::default(), Some(db)).await;
     let resumed = app
         .wait_for_job(
             &id,
@@ -1174,7 +1174,7 @@ async fn jobs_survive_shutdown_and_crash() {
             .unwrap()
             .unwrap();
     }
-    let app = spawn_app(ServerConfig::default(), Some(db)).await;
+    let app = App::start(ServerConfig::default(), Some(db)).await;
     let done = app
         .wait_for("crashed", |s| s == "successful", LIVENESS_S)
         .await;
@@ -1188,7 +1188,7 @@ async fn hawkins_case_study_through_http() {
     if common::data_dir().is_none() {
         return;
     }
-    let app = spawn_app(ServerConfig::default(), None).await;
+    let app = App::start(ServerConfig::default(), None).await;
     let mut body: Value = serde_json::from_str(
         &std::fs::read_to_string(concat!(
             env!("CARGO_MANIFEST_DIR"),
@@ -1272,7 +1272,7 @@ async fn sweep_jobs_answer_json_geojson_and_png() {
         job_workers: 2,
         ..Default::default()
     };
-    let app = spawn_app(config.clone(), None).await;
+    let app = App::start(config.clone(), None).await;
     let body = sweep_request(70, 20);
     let resp = app.post("/v1/sweeps", &body).await;
     assert_eq!(resp.status(), StatusCode::ACCEPTED);
@@ -1428,7 +1428,7 @@ async fn sweep_jobs_answer_json_geojson_and_png() {
 /// chunk.
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn a_sweep_resumes_after_restart_without_redoing_finished_goals() {
-    let app = spawn_app(ServerConfig::default(), None).await;
+    let app = App::start(ServerConfig::default(), None).await;
     let job: Value = app
         .post("/v1/sweeps", &sweep_request(160, 100))
         .await
@@ -1460,7 +1460,7 @@ async fn a_sweep_resumes_after_restart_without_redoing_finished_goals() {
         progress.done_chunks >= 1 && progress.done_chunks < progress.chunks,
         "stopped between chunks: {progress:?}"
     );
-    let app = spawn_app(ServerConfig::default(), Some(db)).await;
+    let app = App::start(ServerConfig::default(), Some(db)).await;
     let done = app.wait_for(&id, |s| s == "successful", LIVENESS_S).await;
     assert_eq!(done["status"], "successful", "{done}");
     assert_eq!(done["attempts"], 2);
@@ -1560,7 +1560,7 @@ fn committed_openapi_matches_the_code() {
 /// chunk for `job_retention_s`, so the single job worker is free for the next job.
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn a_sweep_failed_by_a_helper_frees_its_owner() {
-    let app = spawn_app(ServerConfig::default(), None).await;
+    let app = App::start(ServerConfig::default(), None).await;
     let job: Value = app
         .post("/v1/sweeps", &sweep_request(48, 300))
         .await
@@ -1625,7 +1625,7 @@ async fn a_stalled_body_times_out_with_408() {
         body_timeout_s: 1.0,
         ..Default::default()
     };
-    let app = spawn_app(config, None).await;
+    let app = App::start(config, None).await;
     let mut s = stalled_request(&app);
     let head = tokio::task::spawn_blocking(move || {
         use std::io::Read;
@@ -1650,7 +1650,7 @@ async fn shutdown_does_not_wait_past_its_deadline() {
         shutdown_deadline_s: 1.0,
         ..Default::default()
     };
-    let app = spawn_app(config, None).await;
+    let app = App::start(config, None).await;
     let _stalled = stalled_request(&app);
     // The stalled request and this scrape.
     app.wait_for_metric("flightrisk_http_requests_in_flight 2")
@@ -1689,7 +1689,7 @@ async fn silent_trickling_and_idle_connections_are_closed() {
         header_read_timeout_s: 1.0,
         ..Default::default()
     };
-    let app = spawn_app(config, None).await;
+    let app = App::start(config, None).await;
     let addr = app.base.trim_start_matches("http://").to_string();
     let started = Instant::now();
     let silent = std::net::TcpStream::connect(&addr).unwrap();
@@ -1731,7 +1731,7 @@ async fn a_head_trickled_from_its_first_byte_gets_one_deadline() {
         header_read_timeout_s: timeout_s,
         ..Default::default()
     };
-    let app = spawn_app(config, None).await;
+    let app = App::start(config, None).await;
     let addr = app.base.trim_start_matches("http://").to_string();
     let got = tokio::task::spawn_blocking(move || {
         let mut s = std::net::TcpStream::connect(&addr).unwrap();
@@ -1784,7 +1784,7 @@ async fn connections_past_the_cap_get_503_and_open_ones_are_served() {
         max_connections: 4,
         ..Default::default()
     };
-    let app = spawn_app(config, None).await;
+    let app = App::start(config, None).await;
     let addr = app.base.trim_start_matches("http://").to_string();
     let send = |request: &'static [u8]| {
         let mut s = std::net::TcpStream::connect(&addr).unwrap();
@@ -1837,7 +1837,7 @@ async fn connections_past_the_cap_get_503_and_open_ones_are_served() {
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn a_long_uri_is_a_414_problem() {
     use std::io::Write;
-    let app = spawn_app(ServerConfig::default(), None).await;
+    let app = App::start(ServerConfig::default(), None).await;
     let addr = app.base.trim_start_matches("http://").to_string();
     let long = format!("/v1/jobs/{}", "a".repeat(100_000));
     let mut first = std::net::TcpStream::connect(&addr).unwrap();
@@ -2041,7 +2041,7 @@ fn set_pointer(root: &mut Value, pointer: &str, value: Value) {
 /// and the router serves no /v1 operation the document lacks: both come from `api::routes()`.
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn every_documented_operation_is_routed() {
-    let app = spawn_app(ServerConfig::default(), None).await;
+    let app = App::start(ServerConfig::default(), None).await;
     let doc = api::openapi::document();
     let mut operations = 0;
     for (path, item) in doc["paths"].as_object().unwrap() {
@@ -2078,7 +2078,7 @@ async fn every_documented_operation_is_routed() {
 /// the usable energy it amounts to: 100 Wh at 90 % is 324 kJ.
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn a_battery_by_capacity_and_charge_equals_its_energy() {
-    let app = spawn_app(ServerConfig::default(), None).await;
+    let app = App::start(ServerConfig::default(), None).await;
     let mut by_energy = request(64, 4);
     by_energy["routes"][0]["battery"] = json!({"usable_energy_kj": 324.0});
     let mut by_charge = request(64, 4);
@@ -2113,7 +2113,7 @@ async fn a_battery_by_capacity_and_charge_equals_its_energy() {
 /// statistics are shares of the battery; bad rules are 422s naming the field.
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn a_decision_block_gets_a_verdict() {
-    let app = spawn_app(ServerConfig::default(), None).await;
+    let app = App::start(ServerConfig::default(), None).await;
     let assess = async |battery_kj: f64, decision: Value| -> Value {
         let mut body = request(200, 7);
         body["routes"][0]["battery"] = json!({"usable_energy_kj": battery_kj});
@@ -2188,7 +2188,7 @@ async fn a_decision_block_gets_a_verdict() {
 /// TB48D pack at 90 % charge, 90 % usable, and a decision block) answers with a verdict.
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn the_dispatch_example_gets_a_verdict() {
-    let app = spawn_app(ServerConfig::default(), None).await;
+    let app = App::start(ServerConfig::default(), None).await;
     let body: Value =
         serde_json::from_str(include_str!("../../examples/dispatch-decision.json")).unwrap();
     let out: Value = app
@@ -2231,7 +2231,7 @@ async fn the_delivery_mission_example_gets_a_verdict_and_its_margins() {
         request_timeout_s: 1e6,
         ..ServerConfig::default()
     };
-    let app = spawn_app(config, None).await;
+    let app = App::start(config, None).await;
     let resp = app.post("/v1/assessments", &body).await;
     assert_eq!(resp.status(), StatusCode::OK);
     let out: Value = resp.json().await.unwrap();
@@ -2288,7 +2288,7 @@ async fn a_job_failed_by_the_crash_loop_guard_is_counted() {
         assert!(store.claim_next("vanished", -1000).await.unwrap().is_some());
     }
     drop(store);
-    let app = spawn_app(ServerConfig::default(), Some(db)).await;
+    let app = App::start(ServerConfig::default(), Some(db)).await;
     app.wait_for_metric(
         "flightrisk_job_outcomes_total{kind=\"assessment\",outcome=\"failed_crash_loop\"} 1",
     )
@@ -2305,7 +2305,7 @@ async fn a_job_failed_by_the_crash_loop_guard_is_counted() {
 /// runs).
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn a_fleet_query_runs_as_a_job() {
-    let app = spawn_app(ServerConfig::default(), None).await;
+    let app = App::start(ServerConfig::default(), None).await;
     let mut body = request(32, 4);
     body["routes"][0]["decision"] = json!({"risk_limit": 0.5});
     body["routes"][0]["candidates"] = json!([
@@ -2357,7 +2357,7 @@ async fn a_fleet_query_runs_as_a_job() {
 /// file, not a malformed body), inline JSON and text alike.
 #[tokio::test]
 async fn a_mission_past_its_reading_budget_is_a_422_naming_the_field() {
-    let app = spawn_app(ServerConfig::default(), None).await;
+    let app = App::start(ServerConfig::default(), None).await;
     let values = flightrisk::json_budget::MAX_MISSION_VALUES;
     let with_mission = |mission: Value| {
         let mut r = request(10, 1);

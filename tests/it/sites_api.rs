@@ -14,11 +14,6 @@ use serde_json::{Value, json};
 use std::path::Path;
 use std::time::{Duration, Instant};
 
-/// A server whose windfields folder is empty and its own.
-async fn spawn_app(config: ServerConfig, tag: &str) -> App {
-    App::with_empty_windfields(config, tag).await
-}
-
 fn helsinki_build(name: &str, tiny: bool) -> Value {
     let root = Path::new(env!("CARGO_MANIFEST_DIR"));
     let osm = std::fs::read_to_string(root.join("examples/sites/helsinki-erottaja.osm")).unwrap();
@@ -48,7 +43,7 @@ async fn a_site_built_through_the_api_serves_assessments_without_restart() {
     if !openfoam() {
         return;
     }
-    let app = spawn_app(ServerConfig::default(), "build").await;
+    let app = App::with_empty_windfields(ServerConfig::default(), "build").await;
     let resp = app
         .post("/v1/sites", &helsinki_build("erottaja-tiny", true))
         .await;
@@ -182,7 +177,7 @@ async fn site_build_limits_and_bad_requests_are_422s_naming_the_field() {
         max_site_cells: 100_000,
         ..ServerConfig::default()
     };
-    let app = spawn_app(config, "limits").await;
+    let app = App::with_empty_windfields(config, "limits").await;
     // The full build of the extract meshes about 260,000 cells per direction.
     let p = problem(
         app.post("/v1/sites", &helsinki_build("erottaja", false))
@@ -278,7 +273,7 @@ async fn site_build_limits_and_bad_requests_are_422s_naming_the_field() {
         max_concurrent_site_builds: 0,
         ..ServerConfig::default()
     };
-    let app = spawn_app(off, "off").await;
+    let app = App::with_empty_windfields(off, "off").await;
     problem(
         app.post("/v1/sites", &helsinki_build("erottaja", true))
             .await,
@@ -295,7 +290,7 @@ async fn builds_wait_for_their_slot_and_a_cancel_kills_the_solver() {
     if !openfoam() {
         return;
     }
-    let app = spawn_app(ServerConfig::default(), "cancel").await;
+    let app = App::with_empty_windfields(ServerConfig::default(), "cancel").await;
     let first: Value = app
         .post("/v1/sites", &helsinki_build("first", false))
         .await

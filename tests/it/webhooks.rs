@@ -3,7 +3,7 @@
 //! refused at submission where the server's allow-list does not hold the URL. The survival of
 //! a SIGKILL is `adversarial::a_webhook_due_when_the_server_is_killed_is_delivered_after_restart`.
 
-use crate::api::{App, endless_request, problem, request, spawn_app};
+use crate::api::{App, endless_request, problem, request};
 use crate::common::LIVENESS_S;
 use crate::common::webhook_receiver::{Receiver, SECRET, allowing, signed_by};
 use flightrisk::config::ServerConfig;
@@ -27,7 +27,7 @@ async fn a_finished_job_calls_back_signed_and_retries_until_answered() {
         webhooks: allowing(&format!("{}/hooks", receiver.base)),
         ..ServerConfig::default()
     };
-    let app = spawn_app(config, None).await;
+    let app = App::start(config, None).await;
     let mut body = request(32, 4);
     let url = format!("{}/hooks/dispatch?order=42", receiver.base);
     body["callback_url"] = json!(url);
@@ -112,7 +112,7 @@ async fn a_callback_url_the_server_may_not_post_to_is_a_422() {
         webhooks: allowing("http://127.0.0.1:9/hooks/"),
         ..ServerConfig::default()
     };
-    let app = spawn_app(config, None).await;
+    let app = App::start(config, None).await;
     let refused = |url: &str, path: &'static str| {
         let mut body = request(8, 1);
         body["callback_url"] = json!(url);
@@ -153,7 +153,7 @@ async fn a_callback_url_the_server_may_not_post_to_is_a_422() {
     assert_eq!(jobs["total"], 0, "no job was stored: {jobs}");
     app.stop().await;
 
-    let plain = spawn_app(ServerConfig::default(), None).await;
+    let plain = App::start(ServerConfig::default(), None).await;
     let mut body = request(8, 1);
     body["callback_url"] = json!("http://127.0.0.1:9/hooks/x");
     let p = problem(

@@ -28,12 +28,6 @@ pub fn temp_path(tag: &str) -> PathBuf {
     std::env::temp_dir().join(format!("flightrisk-it-{}-{tag}-{n}", std::process::id()))
 }
 
-/// [`App::start`]: the shipped sites (and the shared data's hawkins where it is there); `db`
-/// reuses a database (restart tests).
-pub async fn spawn_app(config: ServerConfig, db: Option<PathBuf>) -> App {
-    App::start(config, db).await
-}
-
 impl App {
     /// A server on the shipped sites (and the shared data's hawkins where it is there); `db`
     /// reuses a database (restart tests).
