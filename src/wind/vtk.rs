@@ -410,12 +410,13 @@ fn xml(bytes: &[u8], array: Option<&str>) -> Result<Structured, String> {
             let tag_end = a + find(&bytes[a..], b">").ok_or("unterminated AppendedData")?;
             let us = tag_end + find(&bytes[tag_end..], b"_").ok_or("AppendedData without '_'")?;
             let tag = std::str::from_utf8(&bytes[..=tag_end]).map_err(|e| e.to_string())?;
-            (format!("{tag}</AppendedData></VTKFile>"), Some(us + 1))
+            let head = format!("{tag}</AppendedData></VTKFile>");
+            (std::borrow::Cow::Owned(head), Some(us + 1))
         }
+        // Without appended data the file is its own document: read in place, not copied
+        // (an ASCII field of a fine grid is hundreds of megabytes).
         None => (
-            std::str::from_utf8(bytes)
-                .map_err(|e| e.to_string())?
-                .to_owned(),
+            std::borrow::Cow::Borrowed(std::str::from_utf8(bytes).map_err(|e| e.to_string())?),
             None,
         ),
     };
