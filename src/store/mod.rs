@@ -40,12 +40,46 @@ pub const LOST_ERROR: &str =
 /// A store failure; never the caller's fault.
 #[derive(Debug, thiserror::Error)]
 pub enum StoreError {
-    /// Another process held the database past the busy timeout: worth retrying.
+    /// Another process held the database past the busy timeout, or PostgreSQL's connection
+    /// gave out or its pool had none free in time: worth retrying.
     #[error("job store busy: {0}")]
-    Busy(String),
+    Busy(#[source] StoreFault),
     /// I/O, corruption, a schema from a newer build.
     #[error("job store: {0}")]
-    Failed(String),
+    Failed(#[source] StoreFault),
+}
+
+/// What failed beneath the store, its source kept.
+#[derive(Debug, thiserror::Error)]
+pub enum StoreFault {
+    #[error(transparent)]
+    Sqlite(#[from] rusqlite::Error),
+    /// tokio-postgres says "db error" and keeps the server's message in its source.
+    #[error("{error}{detail}", error = .0, detail = postgres::source_detail(.0))]
+    Postgres(#[from] tokio_postgres::Error),
+    #[error("the PostgreSQL URL: {0}")]
+    PostgresUrl(#[source] tokio_postgres::Error),
+    #[error("PostgreSQL connection pool: {0}")]
+    Pool(#[from] deadpool_postgres::PoolError),
+    #[error("PostgreSQL connection pool: {0}")]
+    PoolBuild(#[from] deadpool_postgres::BuildError),
+    #[error("migrating {target}: {source}")]
+    Migration {
+        /// The SQLite file, or "PostgreSQL".
+        target: String,
+        source: refinery::Error,
+    },
+    /// Files of builds before refinery that stopped part-way up their ladder.
+    #[error(
+        "{} has schema version {version} of an early build, which this one cannot upgrade; \
+         move it away and start with a new file",
+        path.display()
+    )]
+    EarlySchema { path: PathBuf, version: i64 },
+    #[error("store task: {0}")]
+    Task(#[from] tokio::task::JoinError),
+    #[error("store lock poisoned")]
+    Poisoned,
 }
 
 fn sha256_hex(bytes: &[u8]) -> String {
@@ -187,11 +221,11 @@ where
     tokio::task::spawn_blocking(move || {
         let mut store = db
             .lock()
-            .map_err(|_| StoreError::Failed("store lock poisoned".into()))?;
+            .map_err(|_| StoreError::Failed(StoreFault::Poisoned))?;
         f(&mut store)
     })
     .await
-    .map_err(|e| StoreError::Failed(format!("store task: {e}")))?
+    .map_err(|e| StoreError::Failed(e.into()))?
 }
 
 /// One operation on whichever backend: both backends have the method `$call` names, with the
@@ -214,7 +248,7 @@ impl JobStore {
                 let path = path.clone();
                 tokio::task::spawn_blocking(move || Self::open_sqlite(&path))
                     .await
-                    .map_err(|e| StoreError::Failed(format!("store task: {e}")))?
+                    .map_err(|e| StoreError::Failed(e.into()))?
             }
             StoreLocation::Postgres(url) => Ok(Self {
                 backend: Backend::Postgres(PgStore::connect(url, pool).await?),

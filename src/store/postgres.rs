@@ -20,7 +20,9 @@ use super::model::{
     ChunkClaim, ChunkProgress, ChunkStatus, Insert, JobFilter, JobKind, JobRecord, JobStatus,
     KindFilter,
 };
-use super::{LOST_ERROR, MAX_LOST_ATTEMPTS, NewJob, PAYLOAD_VERSION, StoreError, sha256_hex};
+use super::{
+    LOST_ERROR, MAX_LOST_ATTEMPTS, NewJob, PAYLOAD_VERSION, StoreError, StoreFault, sha256_hex,
+};
 use deadpool_postgres::{Manager, ManagerConfig, Pool, RecyclingMethod, Runtime};
 use std::time::Duration;
 use tokio_postgres::types::{FromSql, IsNull, ToSql, Type, to_sql_checked};
@@ -102,14 +104,14 @@ impl From<tokio_postgres::Error> for StoreError {
             }
         };
         if transient {
-            StoreError::Busy(e.to_string())
+            StoreError::Busy(e.into())
         } else {
-            StoreError::Failed(format!("{e}{}", source_detail(&e)))
+            StoreError::Failed(e.into())
         }
     }
 }
 
-fn source_detail(e: &tokio_postgres::Error) -> String {
+pub(super) fn source_detail(e: &tokio_postgres::Error) -> String {
     std::error::Error::source(e).map_or(String::new(), |s| format!(": {s}"))
 }
 
@@ -118,7 +120,7 @@ impl From<deadpool_postgres::PoolError> for StoreError {
         match e {
             deadpool_postgres::PoolError::Backend(e) => e.into(),
             // Timeouts waiting for a free or a new connection: the database is slow or gone.
-            other => StoreError::Busy(format!("PostgreSQL connection pool: {other}")),
+            other => StoreError::Busy(other.into()),
         }
     }
 }
@@ -197,7 +199,7 @@ impl PgStore {
     pub async fn connect(url: &str, settings: PoolSettings) -> Result<Self, StoreError> {
         let mut config: tokio_postgres::Config = url
             .parse()
-            .map_err(|e| StoreError::Failed(format!("the PostgreSQL URL: {e}")))?;
+            .map_err(|e| StoreError::Failed(StoreFault::PostgresUrl(e)))?;
         let timeout_ms = settings.timeout.as_millis().max(1);
         let options = [
             config.get_options().unwrap_or_default().to_string(),
@@ -222,7 +224,7 @@ impl PgStore {
             .create_timeout(Some(settings.timeout))
             .recycle_timeout(Some(settings.timeout))
             .build()
-            .map_err(|e| StoreError::Failed(format!("PostgreSQL connection pool: {e}")))?;
+            .map_err(|e| StoreError::Failed(e.into()))?;
         let store = Self { pool };
         store.migrate().await?;
         Ok(store)
@@ -238,7 +240,12 @@ impl PgStore {
         let migrated = embedded::migrations::runner()
             .run_async(client)
             .await
-            .map_err(|e| StoreError::Failed(format!("migrating PostgreSQL: {e}")));
+            .map_err(|source| {
+                StoreError::Failed(StoreFault::Migration {
+                    target: "PostgreSQL".into(),
+                    source,
+                })
+            });
         conn.execute("SELECT pg_advisory_unlock($1)", &[&MIGRATION_LOCK])
             .await?;
         migrated.map(|_| ())

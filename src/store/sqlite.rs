@@ -10,7 +10,8 @@ use super::model::{
     KindFilter,
 };
 use super::{
-    LOST_ERROR, MAX_LOST_ATTEMPTS, NewJob, PAYLOAD_VERSION, StoreError, now_ms, sha256_hex,
+    LOST_ERROR, MAX_LOST_ATTEMPTS, NewJob, PAYLOAD_VERSION, StoreError, StoreFault, now_ms,
+    sha256_hex,
 };
 use rusqlite::types::{FromSql, FromSqlError, FromSqlResult, ToSql, ToSqlOutput, ValueRef};
 use rusqlite::{Connection, OptionalExtension, named_params, params};
@@ -51,8 +52,8 @@ impl From<rusqlite::Error> for StoreError {
     fn from(e: rusqlite::Error) -> Self {
         use rusqlite::ErrorCode::{DatabaseBusy, DatabaseLocked};
         match e.sqlite_error_code() {
-            Some(DatabaseBusy | DatabaseLocked) => StoreError::Busy(e.to_string()),
-            _ => StoreError::Failed(e.to_string()),
+            Some(DatabaseBusy | DatabaseLocked) => StoreError::Busy(e.into()),
+            _ => StoreError::Failed(e.into()),
         }
     }
 }
@@ -113,8 +114,12 @@ impl SqliteStore {
         conn.pragma_update(None, "synchronous", "NORMAL")?;
         refuse_partial_ladder(&conn, path)?;
         let runner = embedded::migrations::runner();
-        retry_contended(|| runner.run(&mut conn))
-            .map_err(|e| StoreError::Failed(format!("migrating {}: {e}", path.display())))?;
+        retry_contended(|| runner.run(&mut conn)).map_err(|source| {
+            StoreError::Failed(StoreFault::Migration {
+                target: path.display().to_string(),
+                source,
+            })
+        })?;
         Ok(Self { conn })
     }
 
@@ -685,11 +690,10 @@ fn refuse_partial_ladder(conn: &Connection, path: &Path) -> Result<(), StoreErro
     let version: i64 = conn.pragma_query_value(None, "user_version", |r| r.get(0))?;
     match version {
         0 | 3 => Ok(()),
-        v => Err(StoreError::Failed(format!(
-            "{} has schema version {v} of an early build, which this one cannot upgrade; \
-             move it away and start with a new file",
-            path.display()
-        ))),
+        version => Err(StoreError::Failed(StoreFault::EarlySchema {
+            path: path.to_owned(),
+            version,
+        })),
     }
 }
 

@@ -879,8 +879,18 @@ fn a_file_from_the_old_migration_ladder_opens_with_its_jobs() {
         .unwrap()
         .pragma_update(None, "user_version", 2)
         .unwrap();
-    let refused = SqliteStore::open(path).err().unwrap().to_string();
-    assert!(refused.contains("schema version 2"), "{refused}");
+    let refused = SqliteStore::open(path).err().unwrap();
+    assert!(
+        matches!(
+            refused,
+            StoreError::Failed(StoreFault::EarlySchema { version: 2, .. })
+        ),
+        "{refused:?}"
+    );
+    assert!(
+        refused.to_string().contains("schema version 2"),
+        "{refused}"
+    );
 }
 
 /// A newer build's sweep, running on its replica: this build helps with no chunk of it (it
