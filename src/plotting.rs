@@ -20,6 +20,11 @@ pub enum PlotError {
     Draw(String),
     #[error("PNG encoding: {0}")]
     Encode(#[from] png::EncodingError),
+    #[error("writing {path}: {source}")]
+    Write {
+        path: String,
+        source: std::io::Error,
+    },
 }
 
 impl<E: std::error::Error + Send + Sync> From<DrawingAreaErrorKind<E>> for PlotError {
@@ -71,6 +76,25 @@ pub fn encode_png(rgb: &[u8], size: (u32, u32)) -> Result<Vec<u8>, PlotError> {
     encoder.set_adaptive_filter(png::AdaptiveFilterType::Adaptive);
     encoder.write_header()?.write_image_data(rgb)?;
     Ok(out)
+}
+
+/// Draws a bitmap of `size` (width, height) with `draw` and writes it to `path` as PNG (by
+/// [`encode_png`]; plotters' own file encoder would bring the `image` crate into the build).
+pub fn write_png(
+    path: &Path,
+    size: (u32, u32),
+    draw: impl FnOnce(&DrawingArea<BitMapBackend<'_>, Shift>) -> Result<(), PlotError>,
+) -> Result<(), PlotError> {
+    let mut rgb = vec![0u8; size.0 as usize * size.1 as usize * 3];
+    {
+        let root = BitMapBackend::with_buffer(&mut rgb, size).into_drawing_area();
+        draw(&root)?;
+        root.present()?;
+    }
+    std::fs::write(path, encode_png(&rgb, size)?).map_err(|source| PlotError::Write {
+        path: path.display().to_string(),
+        source,
+    })
 }
 
 /// A round length near a fifth of `span_m`: 1, 2 or 5 times a power of ten, m.
@@ -182,7 +206,31 @@ pub fn use_font(path: Option<&Path>) -> Result<(), PlotError> {
 
 #[cfg(test)]
 mod tests {
-    use super::scale_bar_length_m;
+    use super::*;
+
+    /// A chart drawn by `write_png` reads back as a PNG of its size, with the drawing in it.
+    #[test]
+    fn write_png_writes_what_was_drawn() {
+        let path = std::env::temp_dir().join(format!("flightrisk-plot-{}.png", std::process::id()));
+        write_png(&path, (120, 80), |root| {
+            root.fill(&WHITE)?;
+            root.draw(&Rectangle::new([(10, 10), (50, 40)], RED.filled()))?;
+            Ok(())
+        })
+        .unwrap();
+        let decoder =
+            png::Decoder::new(std::io::BufReader::new(std::fs::File::open(&path).unwrap()));
+        let mut reader = decoder.read_info().unwrap();
+        let mut rgb = vec![0; reader.output_buffer_size()];
+        let frame = reader.next_frame(&mut rgb).unwrap();
+        std::fs::remove_file(&path).unwrap();
+        assert_eq!((frame.width, frame.height), (120, 80));
+        let pixel = |x: usize, y: usize| &rgb[3 * (y * 120 + x)..3 * (y * 120 + x) + 3];
+        assert_eq!(pixel(30, 25), [255, 0, 0], "inside the rectangle");
+        assert_eq!(pixel(100, 70), [255, 255, 255], "outside it");
+        let e = write_png(Path::new("/nonexistent-dir/x.png"), (4, 4), |_| Ok(())).unwrap_err();
+        assert!(e.to_string().contains("/nonexistent-dir/x.png"), "{e}");
+    }
 
     /// The bar is a round length, at most a fifth of the span and more than a twelfth of it.
     #[test]

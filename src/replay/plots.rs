@@ -50,27 +50,28 @@ pub fn plot_routes(path: &Path, title: &str, routes: &[&ReconstructedRoute]) -> 
     let (w, h) = (hi[0] - lo[0] + 2.0 * pad, hi[1] - lo[1] + 2.0 * pad);
     let px = 800u32;
     let py = (px as f64 * h / w).round() as u32 + 40;
-    let root = BitMapBackend::new(path, (px, py)).into_drawing_area();
-    root.fill(&WHITE)?;
-    let mut chart = crate::plotting::enu_chart(
-        &root,
-        title,
-        lo[0] - pad..hi[0] + pad,
-        lo[1] - pad..hi[1] + pad,
-    )?;
-    let line = BLUE.mix(0.25);
-    for r in routes {
-        chart.draw_series(LineSeries::new(
-            r.waypoints_m.iter().map(|p| (p[0], p[1])),
-            line.stroke_width(1),
-        ))?;
-    }
-    chart.draw_series(std::iter::once(Circle::new((0.0, 0.0), 5, BLACK.filled())))?;
-    chart.draw_series(std::iter::once(Text::new(
-        "take-off",
-        (4.0, -8.0),
-        ("sans-serif", 14),
-    )))?;
-    root.present()?;
+    crate::plotting::write_png(path, (px, py), |root| {
+        root.fill(&WHITE)?;
+        let mut chart = crate::plotting::enu_chart(
+            root,
+            title,
+            lo[0] - pad..hi[0] + pad,
+            lo[1] - pad..hi[1] + pad,
+        )?;
+        let line = BLUE.mix(0.25);
+        for r in routes {
+            chart.draw_series(LineSeries::new(
+                r.waypoints_m.iter().map(|p| (p[0], p[1])),
+                line.stroke_width(1),
+            ))?;
+        }
+        chart.draw_series(std::iter::once(Circle::new((0.0, 0.0), 5, BLACK.filled())))?;
+        chart.draw_series(std::iter::once(Text::new(
+            "take-off",
+            (4.0, -8.0),
+            ("sans-serif", 14),
+        )))?;
+        Ok(())
+    })?;
     Ok(())
 }

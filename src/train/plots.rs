@@ -45,47 +45,48 @@ pub fn plot_power_traces(
     x_desc: &str,
     traces: &[PowerTrace],
 ) -> anyhow::Result<()> {
-    let root = BitMapBackend::new(path, (1200, 500)).into_drawing_area();
-    root.fill(&WHITE)?;
-    let t_end = traces
-        .iter()
-        .filter_map(|t| t.time_s.last())
-        .copied()
-        .fold(1.0, f64::max);
-    let hi = traces
-        .iter()
-        .flat_map(|t| t.power_w)
-        .copied()
-        .fold(0.0, f64::max)
-        * 1.05;
-    let mut chart = ChartBuilder::on(&root)
-        .caption(title, ("sans-serif", 22))
-        .margin(12)
-        .x_label_area_size(40)
-        .y_label_area_size(60)
-        .build_cartesian_2d(0.0..t_end, 0.0..hi.max(1.0))?;
-    chart
-        .configure_mesh()
-        .x_desc(x_desc)
-        .y_desc("electrical power (W)")
-        .label_style(("sans-serif", 15))
-        .draw()?;
-    for t in traces {
-        let colour = t.colour;
+    crate::plotting::write_png(path, (1200, 500), |root| {
+        root.fill(&WHITE)?;
+        let t_end = traces
+            .iter()
+            .filter_map(|t| t.time_s.last())
+            .copied()
+            .fold(1.0, f64::max);
+        let hi = traces
+            .iter()
+            .flat_map(|t| t.power_w)
+            .copied()
+            .fold(0.0, f64::max)
+            * 1.05;
+        let mut chart = ChartBuilder::on(root)
+            .caption(title, ("sans-serif", 22))
+            .margin(12)
+            .x_label_area_size(40)
+            .y_label_area_size(60)
+            .build_cartesian_2d(0.0..t_end, 0.0..hi.max(1.0))?;
         chart
-            .draw_series(LineSeries::new(
-                t.time_s.iter().copied().zip(t.power_w.iter().copied()),
-                &colour,
-            ))?
-            .label(t.label)
-            .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], colour));
-    }
-    chart
-        .configure_series_labels()
-        .background_style(WHITE.mix(0.8))
-        .border_style(BLACK)
-        .label_font(("sans-serif", 15))
-        .draw()?;
-    root.present()?;
+            .configure_mesh()
+            .x_desc(x_desc)
+            .y_desc("electrical power (W)")
+            .label_style(("sans-serif", 15))
+            .draw()?;
+        for t in traces {
+            let colour = t.colour;
+            chart
+                .draw_series(LineSeries::new(
+                    t.time_s.iter().copied().zip(t.power_w.iter().copied()),
+                    &colour,
+                ))?
+                .label(t.label)
+                .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], colour));
+        }
+        chart
+            .configure_series_labels()
+            .background_style(WHITE.mix(0.8))
+            .border_style(BLACK)
+            .label_font(("sans-serif", 15))
+            .draw()?;
+        Ok(())
+    })?;
     Ok(())
 }
