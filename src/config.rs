@@ -1,8 +1,12 @@
 //! Service settings from flags, environment variables and an optional TOML file, in that order
-//! of precedence, over documented defaults.
+//! of precedence, over documented defaults. The layers are merged by figment: each source gives
+//! the settings it sets, and the merged whole is read into [`ServerConfig`] once.
 
 use crate::store::{PoolSettings, StoreLocation};
-use serde::Deserialize;
+use figment::Figment;
+use figment::providers::Serialized;
+use figment::value::{Dict, Value};
+use serde::{Deserialize, Serialize};
 use std::net::SocketAddr;
 use std::path::{Path, PathBuf};
 
@@ -10,7 +14,7 @@ use std::path::{Path, PathBuf};
 /// variable it names) and, with the same type, the TOML file of `--config` (the same names in
 /// snake_case). Each setting is declared once, here; unset ones fall back from the flags to
 /// the file, then to [`ServerConfig::default`], which holds every default.
-#[derive(Debug, Clone, Default, clap::Args, Deserialize)]
+#[derive(Debug, Clone, Default, clap::Args, Deserialize, Serialize)]
 #[serde(deny_unknown_fields)]
 pub struct ServeArgs {
     /// TOML file with any of the settings below (snake_case keys, e.g. `bind = "0.0.0.0:8080"`).
@@ -177,6 +181,22 @@ impl List {
     }
 }
 
+impl Serialize for List {
+    fn serialize<S: serde::Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        self.0.serialize(s)
+    }
+}
+
+/// A list setting read into its items.
+fn list_items<'de, D: serde::Deserializer<'de>>(d: D) -> Result<Vec<String>, D::Error> {
+    List::deserialize(d).map(|l| l.0)
+}
+
+/// `db` as given: a file path or a `postgres://` URL.
+fn store_location<'de, D: serde::Deserializer<'de>>(d: D) -> Result<StoreLocation, D::Error> {
+    String::deserialize(d).map(|db| StoreLocation::parse(&db))
+}
+
 impl<'de> Deserialize<'de> for List {
     fn deserialize<D: serde::Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
         #[derive(Deserialize)]
@@ -192,15 +212,21 @@ impl<'de> Deserialize<'de> for List {
     }
 }
 
-/// Resolved settings of the service.
-#[derive(Debug, Clone, PartialEq)]
+/// Resolved settings of the service, read from the merged layers (a setting no layer gives
+/// keeps its default). The keys file, the webhook allow-list and its secret are read into
+/// `api_keys` and `webhooks` afterwards.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(default)]
 pub struct ServerConfig {
     pub bind: SocketAddr,
+    #[serde(deserialize_with = "store_location")]
     pub db: StoreLocation,
     pub db_pool_size: usize,
     pub db_timeout_s: f64,
     /// Bearer keys; empty means no authentication (and loopback only).
+    #[serde(deserialize_with = "list_items")]
     pub api_keys: Vec<String>,
+    #[serde(deserialize_with = "list_items")]
     pub cors_origins: Vec<String>,
     pub max_body_bytes: usize,
     pub max_routes: usize,
@@ -231,6 +257,7 @@ pub struct ServerConfig {
     pub lease_s: f64,
     pub job_retention_s: u64,
     /// Where job webhooks may go, and their signing secret.
+    #[serde(skip)]
     pub webhooks: crate::jobs::Webhooks,
     pub threads: Option<usize>,
 }
@@ -293,6 +320,9 @@ pub enum ConfigError {
     },
     #[error("{field}: {detail}")]
     Invalid { field: &'static str, detail: String },
+    /// The merged settings do not read as settings (a value of the wrong form).
+    #[error("settings: {0}")]
+    Merge(#[from] Box<figment::Error>),
 }
 
 /// An allowed CORS origin is matched byte for byte against the `Origin` header browsers send,
@@ -427,6 +457,18 @@ fn webhooks(
     })
 }
 
+/// The settings one layer gives, as figment's dictionary: the unset ones are left out, so that
+/// they do not hide a lower layer's.
+fn given(layer: &ServeArgs) -> Result<Dict, ConfigError> {
+    match Value::serialize(layer).map_err(Box::new)? {
+        Value::Dict(_, settings) => Ok(settings
+            .into_iter()
+            .filter(|(_, v)| !matches!(v, Value::Empty(..)))
+            .collect()),
+        other => unreachable!("a struct serialises to a dictionary, not {other:?}"),
+    }
+}
+
 /// Longest accepted `request_timeout_s`, `body_timeout_s`, `header_read_timeout_s`,
 /// `shutdown_deadline_s`, `lease_s` and `db_timeout_s`, s.
 pub const MAX_REQUEST_TIMEOUT_S: f64 = 86_400.0;
@@ -447,61 +489,21 @@ impl ServerConfig {
             }
             None => ServeArgs::default(),
         };
-        let d = Self::default();
-        // Flag or environment, else the file.
-        macro_rules! given {
-            ($f:ident) => {
-                args.$f.clone().or(file.$f.clone())
-            };
+        let layers = Figment::new()
+            .merge(Serialized::defaults(given(&file)?))
+            .merge(Serialized::defaults(given(args)?));
+        let mut c: Self = layers.extract().map_err(Box::new)?;
+        // The settings that name files, read here (flag or environment, else the file).
+        let api_keys_file = args.api_keys_file.clone().or(file.api_keys_file);
+        let webhook_allow = args.webhook_allow.clone().or(file.webhook_allow);
+        let webhook_secret_file = args
+            .webhook_secret_file
+            .clone()
+            .or(file.webhook_secret_file);
+        if let Some(path) = api_keys_file {
+            c.api_keys.extend(read_keys_file(&path)?);
         }
-        // ... else the default.
-        macro_rules! pick {
-            ($f:ident) => {
-                given!($f).unwrap_or(d.$f)
-            };
-        }
-        let mut api_keys = given!(api_keys).map_or(d.api_keys, |l| l.0);
-        if let Some(path) = given!(api_keys_file) {
-            api_keys.extend(read_keys_file(&path)?);
-        }
-        let c = Self {
-            bind: pick!(bind),
-            db: given!(db).map_or(d.db, |db| StoreLocation::parse(&db)),
-            db_pool_size: pick!(db_pool_size),
-            db_timeout_s: pick!(db_timeout_s),
-            api_keys,
-            cors_origins: given!(cors_origins).map_or(d.cors_origins, |l| l.0),
-            max_body_bytes: pick!(max_body_bytes),
-            max_routes: pick!(max_routes),
-            max_waypoints: pick!(max_waypoints),
-            max_runs_per_route: pick!(max_runs_per_route),
-            sync_max_runs: pick!(sync_max_runs),
-            sync_max_flight_hours: pick!(sync_max_flight_hours),
-            job_max_flight_hours: pick!(job_max_flight_hours),
-            max_run_hours: pick!(max_run_hours),
-            min_leg_height_m: pick!(min_leg_height_m),
-            max_concurrent_sync: pick!(max_concurrent_sync),
-            sweep_max_runs: pick!(sweep_max_runs),
-            max_queued_jobs: pick!(max_queued_jobs),
-            max_queued_site_builds: pick!(max_queued_site_builds),
-            job_workers: pick!(job_workers),
-            max_concurrent_site_builds: pick!(max_concurrent_site_builds),
-            site_build_cases: pick!(site_build_cases),
-            max_site_cells: pick!(max_site_cells),
-            max_vehicle_upload_bytes: pick!(max_vehicle_upload_bytes),
-            max_concurrent_vehicle_fits: pick!(max_concurrent_vehicle_fits),
-            max_queued_vehicle_fits: pick!(max_queued_vehicle_fits),
-            request_timeout_s: pick!(request_timeout_s),
-            body_timeout_s: pick!(body_timeout_s),
-            header_read_timeout_s: pick!(header_read_timeout_s),
-            max_connections: pick!(max_connections),
-            max_uri_bytes: pick!(max_uri_bytes),
-            shutdown_deadline_s: pick!(shutdown_deadline_s),
-            lease_s: pick!(lease_s),
-            job_retention_s: pick!(job_retention_s),
-            webhooks: webhooks(given!(webhook_allow), given!(webhook_secret_file))?,
-            threads: given!(threads),
-        };
+        c.webhooks = webhooks(webhook_allow, webhook_secret_file)?;
         c.validate()?;
         Ok(c)
     }
@@ -666,7 +668,8 @@ mod tests {
         let file = dir.join("c.toml");
         std::fs::write(
             &file,
-            "max_routes = 7\nsync_max_runs = 500\napi_keys = [\"k1\"]\nbind = \"0.0.0.0:9000\"\n",
+            "max_routes = 7\nsync_max_runs = 500\napi_keys = [\"k1\"]\nbind = \"0.0.0.0:9000\"\n\
+             request_timeout_s = 12\ndb = \"postgres://u:pw@db.internal/jobs\"\n",
         )
         .unwrap();
         let args = ServeArgs {
@@ -680,6 +683,12 @@ mod tests {
         assert_eq!(c.api_keys, ["k1"]);
         assert_eq!(c.max_waypoints, ServerConfig::default().max_waypoints);
         assert_eq!(c.effective_bind(), "0.0.0.0:9000".parse().unwrap());
+        assert_eq!(
+            c.request_timeout_s, 12.0,
+            "an integer in the file reads as seconds"
+        );
+        assert_eq!(c.db.to_string(), "postgres://u:***@db.internal/jobs");
+        assert_eq!(c.threads, None, "unset everywhere: the default");
         std::fs::write(&file, "max_rutes = 7\n").unwrap();
         let e = ServerConfig::resolve(&args).unwrap_err().to_string();
         assert!(e.contains("max_rutes"), "{e}");
