@@ -78,20 +78,28 @@ pub fn encode_png(rgb: &[u8], size: (u32, u32)) -> Result<Vec<u8>, PlotError> {
     Ok(out)
 }
 
-/// Draws a bitmap of `size` (width, height) with `draw` and writes it to `path` as PNG (by
-/// [`encode_png`]; plotters' own file encoder would bring the `image` crate into the build).
+/// A bitmap of `size` (width, height) drawn by `draw`, as PNG bytes (by [`encode_png`]).
+pub fn render_png<E: From<PlotError>>(
+    size: (u32, u32),
+    draw: impl FnOnce(&DrawingArea<BitMapBackend<'_>, Shift>) -> Result<(), E>,
+) -> Result<Vec<u8>, E> {
+    let mut rgb = vec![0u8; size.0 as usize * size.1 as usize * 3];
+    {
+        let root = BitMapBackend::with_buffer(&mut rgb, size).into_drawing_area();
+        draw(&root)?;
+        root.present().map_err(PlotError::from)?;
+    }
+    Ok(encode_png(&rgb, size)?)
+}
+
+/// [`render_png`] written to `path` (plotters' own file encoder would bring the `image` crate
+/// into the build).
 pub fn write_png(
     path: &Path,
     size: (u32, u32),
     draw: impl FnOnce(&DrawingArea<BitMapBackend<'_>, Shift>) -> Result<(), PlotError>,
 ) -> Result<(), PlotError> {
-    let mut rgb = vec![0u8; size.0 as usize * size.1 as usize * 3];
-    {
-        let root = BitMapBackend::with_buffer(&mut rgb, size).into_drawing_area();
-        draw(&root)?;
-        root.present()?;
-    }
-    std::fs::write(path, encode_png(&rgb, size)?).map_err(|source| PlotError::Write {
+    std::fs::write(path, render_png(size, draw)?).map_err(|source| PlotError::Write {
         path: path.display().to_string(),
         source,
     })

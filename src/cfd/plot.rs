@@ -7,6 +7,7 @@ use crate::geometry::planar::point_in_polygon;
 use crate::math::Vec3;
 use crate::site::Site;
 use crate::wind::{InletCondition, WindField};
+use plotters::coord::Shift;
 use plotters::prelude::*;
 use plotters::style::colors::colormaps::{ColorMap, ViridisRGB};
 use std::path::Path;
@@ -28,14 +29,11 @@ pub fn wind_png(site: &Site, from_deg: f64, height_m: f64) -> anyhow::Result<Vec
     let px = 900u32;
     let py = ((px as f64) * h / w).round() as u32 + 60;
     let size = (px + 140, py);
-    let mut rgb = vec![255u8; (size.0 * size.1 * 3) as usize];
-    draw(&mut rgb, size, px, site, from_deg, height_m)?;
-    Ok(crate::plotting::encode_png(&rgb, size)?)
+    crate::plotting::render_png(size, |root| draw(root, px, site, from_deg, height_m))
 }
 
 fn draw(
-    rgb: &mut [u8],
-    size: (u32, u32),
+    root: &DrawingArea<BitMapBackend<'_>, Shift>,
     px: u32,
     site: &Site,
     from_deg: f64,
@@ -44,7 +42,6 @@ fn draw(
     let (lo, hi) = site.bounds_m();
     let w = hi.x - lo.x;
     let h = hi.y - lo.y;
-    let root = BitMapBackend::with_buffer(rgb, size).into_drawing_area();
     root.fill(&WHITE)?;
     let (map, legend) = root.split_horizontally(px);
     let field = site.field.at_inlet(InletCondition {
@@ -140,6 +137,5 @@ fn draw(
         let s = vmax * k as f64 / 100.0;
         Rectangle::new([(0.0, s), (1.0, s + vmax / 100.0)], colour(s).filled())
     }))?;
-    root.present()?;
     Ok(())
 }

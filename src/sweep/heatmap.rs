@@ -8,6 +8,7 @@ use super::geojson::contour_polygons;
 use crate::geometry::planar::clip_to_box;
 use crate::plotting::{PlotError, draw_map_furniture};
 use crate::site::Site;
+use plotters::coord::Shift;
 use plotters::element::DashedPathElement;
 use plotters::prelude::*;
 use plotters::style::colors::colormaps::{ColorMap, DerivedColorMap};
@@ -86,13 +87,14 @@ impl RiskScale {
 pub fn sweep_png(result: &SweepResult, site: &Site) -> Result<Vec<u8>, PlotError> {
     crate::plotting::use_font(None)?;
     let (w, h) = (MAP_PX + LEGEND_PX, MAP_PX + 40);
-    let mut rgb = vec![255u8; (w * h * 3) as usize];
-    draw(&mut rgb, (w, h), result, site)?;
-    crate::plotting::encode_png(&rgb, (w, h))
+    crate::plotting::render_png((w, h), |root| draw(root, result, site))
 }
 
-fn draw(rgb: &mut [u8], size: (u32, u32), r: &SweepResult, site: &Site) -> Result<(), PlotError> {
-    let root = BitMapBackend::with_buffer(rgb, size).into_drawing_area();
+fn draw(
+    root: &DrawingArea<BitMapBackend<'_>, Shift>,
+    r: &SweepResult,
+    site: &Site,
+) -> Result<(), PlotError> {
     root.fill(&WHITE)?;
     let (map_area, legend) = root.split_horizontally(MAP_PX);
     let m = &r.map;
@@ -187,7 +189,6 @@ fn draw(rgb: &mut [u8], size: (u32, u32), r: &SweepResult, site: &Site) -> Resul
     chart.draw_series(std::iter::once(TriangleMarker::new(t, 9, TAKEOFF.filled())))?;
     draw_map_furniture(&chart)?;
     draw_legend(&legend, scale)?;
-    root.present()?;
     Ok(())
 }
 
