@@ -2,7 +2,8 @@
 //! wall time, runs/s, the split between simulation and inference, and the inference rate in
 //! GFLOP/s beside the machine's f32 matrix-multiply rate measured in the same run.
 //!
-//! `cargo bench --bench case1` (needs ../shared/data or FLIGHTRISK_DATA_DIR).
+//! `cargo bench --bench case1` (needs ../shared/data or FLIGHTRISK_DATA_DIR); with
+//! `--features tract`, each TCN through tract too.
 
 use flightrisk::assess::{AssessContext, Limits, assess, dto::AssessmentRequest};
 use flightrisk::energy::tcn::{OnnxEnergyModel, Runtime};
@@ -28,15 +29,18 @@ fn main() {
     let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
     let peak = matmul_gflops();
     println!("machine: {cores} cores; f32 matmul 512^3 (1 thread): {peak:.1} GFLOP/s");
-    // Each TCN twice: with the runtime the service uses, and through tract as the baseline.
-    let runs = [
+    // Each TCN with the runtime the service uses and, with `--features tract`, through tract as
+    // the baseline.
+    let runs: &[(&str, Option<Runtime>)] = &[
         ("liu.json", None),
         ("s-tcn.json", None),
+        #[cfg(feature = "tract")]
         ("s-tcn.json", Some(Runtime::Tract)),
         ("b-tcn.json", None),
+        #[cfg(feature = "tract")]
         ("b-tcn.json", Some(Runtime::Tract)),
     ];
-    for (manifest, runtime) in runs {
+    for &(manifest, runtime) in runs {
         let path = root.join("models").join(manifest);
         if !path.exists() {
             println!("{manifest}: not present, skipped");

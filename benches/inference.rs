@@ -3,7 +3,7 @@
 //! (independent batches in parallel), the speed-up over tract at the same batch, and GFLOP/s
 //! beside the machine's f32 matrix-multiply rate measured in the same run.
 //!
-//! `cargo bench --bench inference`
+//! `cargo bench --bench inference --features tract` (tract is the baseline).
 
 use flightrisk::energy::tcn::{
     BLOCK_STEPS, Isa, MAX_TILE_STEPS, NativeTcn, OnnxEnergyModel, Runtime, TcnWeights,

@@ -9,7 +9,7 @@ use super::metrics::{
 use super::resample::{resample, unwrap};
 use super::split::Split;
 use super::tcn::{EpochReport, TcnConfig, train_tcn};
-use crate::energy::tcn::{OnnxEnergyModel, TcnManifest, TcnWeights, export_onnx};
+use crate::energy::tcn::{OnnxEnergyModel, Runtime, TcnManifest, TcnWeights, export_onnx};
 use crate::energy::{EnergyModel, FeatureSequence, ModelInfo};
 use sha2::{Digest, Sha256};
 use std::collections::BTreeMap;
@@ -235,7 +235,7 @@ pub fn train_and_ship_tcn(
         flops_per_step: None,
         runtime: String::new(),
     };
-    let runtime = OnnxEnergyModel::from_onnx_bytes(&onnx, info)?;
+    let runtime = OnnxEnergyModel::from_onnx_bytes_with(&onnx, info, Runtime::Tract)?;
     verify_export(&runtime, &net, &validation)?;
     let eval = evaluate(name, weights.parameter_count(), sets, &|f| {
         net.predict_flight_w(f).expect("forward")

@@ -1,4 +1,4 @@
-//! ONNX export of a [`TcnWeights`], written with tract-onnx's protobuf types.
+//! ONNX export of a [`TcnWeights`], written with the messages of [`super::onnx_proto`].
 //!
 //! Contract: inputs `time_varying` f32 `[N, T, 5]` and `static` f32 `[N, 2]` in physical units
 //! (order: [`super::TIME_VARYING_FEATURES`], [`super::STATIC_FEATURES`]), output `power_w` f32
@@ -6,13 +6,13 @@
 //! padding `d` (causal); the dense layer on `[embedding, static]` is two MatMuls added, which
 //! keeps the graph free of Concat/Expand on a symbolic T.
 
+use super::onnx_proto::{
+    AttributeProto, AttributeType, DataType, Dimension, DimensionValue, GraphProto, ModelProto,
+    NodeProto, OperatorSetIdProto, TensorProto, TensorShapeProto, TensorTypeProto, TypeProto,
+    ValueInfoProto,
+};
 use super::{ConvWeights, TcnWeights};
 use prost::Message;
-use tract_onnx::pb::{
-    AttributeProto, GraphProto, ModelProto, NodeProto, OperatorSetIdProto, TensorProto,
-    TensorShapeProto, TypeProto, ValueInfoProto, attribute_proto::AttributeType,
-    tensor_proto::DataType, tensor_shape_proto, type_proto,
-};
 
 /// Serialised ONNX model of the network.
 pub fn export_onnx(w: &TcnWeights, doc: &str) -> Vec<u8> {
@@ -85,7 +85,6 @@ pub fn export_onnx(w: &TcnWeights, doc: &str) -> Vec<u8> {
         ],
         output: vec![value_info("power_w", &[Dim::N, Dim::T])],
         doc_string: doc.into(),
-        ..Default::default()
     };
     ModelProto {
         ir_version: 8,
@@ -96,7 +95,6 @@ pub fn export_onnx(w: &TcnWeights, doc: &str) -> Vec<u8> {
         producer_name: "flightrisk".into(),
         producer_version: env!("CARGO_PKG_VERSION").into(),
         graph: Some(graph),
-        ..Default::default()
     }
     .encode_to_vec()
 }
@@ -110,25 +108,22 @@ enum Dim {
 fn value_info(name: &str, dims: &[Dim]) -> ValueInfoProto {
     let dim = dims
         .iter()
-        .map(|d| tensor_shape_proto::Dimension {
+        .map(|d| Dimension {
             value: Some(match d {
-                Dim::N => tensor_shape_proto::dimension::Value::DimParam("N".into()),
-                Dim::T => tensor_shape_proto::dimension::Value::DimParam("T".into()),
-                Dim::Fixed(v) => tensor_shape_proto::dimension::Value::DimValue(*v),
+                Dim::N => DimensionValue::DimParam("N".into()),
+                Dim::T => DimensionValue::DimParam("T".into()),
+                Dim::Fixed(v) => DimensionValue::DimValue(*v),
             }),
-            ..Default::default()
         })
         .collect();
     ValueInfoProto {
         name: name.into(),
         r#type: Some(TypeProto {
-            value: Some(type_proto::Value::TensorType(type_proto::Tensor {
+            tensor_type: Some(TensorTypeProto {
                 elem_type: DataType::Float as i32,
                 shape: Some(TensorShapeProto { dim }),
-            })),
-            ..Default::default()
+            }),
         }),
-        ..Default::default()
     }
 }
 

@@ -1,12 +1,15 @@
 //! Reads a [`TcnWeights`] back out of an ONNX file written by [`super::export_onnx`], so the
-//! native kernel runs the very weights that tract runs. A file of any other layout is not
-//! recognised (`None`) and stays with tract; a recognised one is still checked against tract
-//! numerically when a model is loaded.
+//! native kernel runs the weights the file holds. A file is recognised only when its graph is
+//! the one the exporter writes for those weights (the same nodes, attributes, inputs, outputs,
+//! and weight names and shapes), so the weights mean what the reference forward pass makes of
+//! them; any other layout gives `None` (and runs on tract where the build has it).
 
+use super::onnx_proto::{
+    DataType, GraphProto, ModelProto, NodeProto, OperatorSetIdProto, TensorProto,
+};
 use super::{BlockWeights, ConvWeights, Normalisation, TcnWeights};
 use prost::Message;
 use std::collections::HashMap;
-use tract_onnx::pb::{ModelProto, NodeProto, TensorProto, tensor_proto::DataType};
 
 /// The network in `bytes`, when it has the exporter's layout.
 pub fn weights_from_onnx(bytes: &[u8]) -> Option<TcnWeights> {
@@ -97,7 +100,31 @@ pub fn weights_from_onnx(bytes: &[u8]) -> Option<TcnWeights> {
             power_std_w: p_std[0],
         },
     };
-    is_consistent(&w).then_some(w)
+    (is_consistent(&w) && is_exported_layout(&model.opset_import, &graph, &w)).then_some(w)
+}
+
+/// Whether `graph` is what the exporter writes for `w`, weight values aside (the stored ones are
+/// the reciprocals of what `w` holds, so they are not compared bit for bit).
+fn is_exported_layout(opsets: &[OperatorSetIdProto], graph: &GraphProto, w: &TcnWeights) -> bool {
+    let Some(want) = ModelProto::decode(&super::export_onnx(w, "")[..]).ok() else {
+        return false;
+    };
+    let Some(want_graph) = &want.graph else {
+        return false;
+    };
+    let layout = |ts: &[TensorProto]| -> Vec<TensorProto> {
+        ts.iter()
+            .map(|t| TensorProto {
+                float_data: Vec::new(),
+                ..t.clone()
+            })
+            .collect()
+    };
+    opsets == want.opset_import
+        && graph.node == want_graph.node
+        && graph.input == want_graph.input
+        && graph.output == want_graph.output
+        && layout(&graph.initializer) == layout(&want_graph.initializer)
 }
 
 /// The `dilations` of the Conv node whose weight input is `weight`.
@@ -161,6 +188,15 @@ mod tests {
         let mut m = ModelProto::decode(&export_onnx(&random_tcn(16, 2), "t")[..]).unwrap();
         let g = m.graph.as_mut().unwrap();
         g.initializer.retain(|t| t.name != "dense_bias");
+        assert!(weights_from_onnx(&m.encode_to_vec()).is_none());
+        // Every weight in place, but a graph that computes something else.
+        let mut m = ModelProto::decode(&export_onnx(&random_tcn(16, 2), "t")[..]).unwrap();
+        let g = m.graph.as_mut().unwrap();
+        let relu = g.node.iter_mut().find(|n| n.op_type == "Relu").unwrap();
+        relu.op_type = "Sigmoid".into();
+        assert!(weights_from_onnx(&m.encode_to_vec()).is_none());
+        let mut m = ModelProto::decode(&export_onnx(&random_tcn(16, 2), "t")[..]).unwrap();
+        m.opset_import[0].version = 7;
         assert!(weights_from_onnx(&m.encode_to_vec()).is_none());
     }
 }

@@ -1,29 +1,17 @@
-//! The ONNX TCN. tract-onnx loads every file: one shared decluttered graph with symbolic N and
-//! T, and plans optimised per concrete batch shape, cached behind a mutex and shared through
-//! `Arc`, so rayon workers can call it concurrently. When the file has our exporter's layout its
-//! weights also go to the [`NativeTcn`] kernel, which is checked against tract on a probe flight
-//! at load and then runs the inference (several times faster; `cargo bench --bench inference`).
-//! [`Runtime::Tract`] keeps tract for everything.
+//! The ONNX TCN. The default build runs files of our exporter's layout: the reader
+//! ([`super::weights_from_onnx`]) takes the weights out and checks that the graph is the one the
+//! exporter writes for them, and the [`NativeTcn`] kernel runs them, checked at load against the
+//! reference forward pass on a probe flight. With `--features tract` (which `train` turns on),
+//! tract-onnx checks the kernel too and runs files of any other layout; `Runtime::Tract` keeps
+//! tract for everything (the benches' baseline).
 
 use super::native::NativeTcn;
+#[cfg(feature = "tract")]
+use super::onnx_tract::TractTcn;
 use super::{STATIC_FEATURES, TIME_VARYING_FEATURES};
 use crate::energy::{EnergyError, EnergyModel, FeatureSequence, ModelInfo};
-use std::collections::{BTreeMap, HashMap};
+use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
-use std::sync::{Arc, Mutex};
-use tract_onnx::prelude::*;
-
-/// Batches are padded to a multiple of this many steps so a handful of plans serves all route
-/// lengths. Padding goes at the end, where a causal model cannot see it.
-pub const T_BUCKET_STEPS: usize = 128;
-
-/// Sequences per tract call. Measured with `cargo bench --bench inference`: batches of 1 to 4
-/// keep the activations in cache (b-TCN: 3.1e5 steps/s at 1, 1.5e5 at 64), so larger batches
-/// are cut into runs of this size (a fixed partition, so results do not depend on threads).
-pub const SUB_BATCH: usize = 4;
-
-/// Most plans kept; beyond this the cache is cleared (plans are rebuilt in milliseconds).
-const MAX_PLANS: usize = 64;
 
 /// A feature's name and unit, in input order.
 #[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
@@ -73,24 +61,55 @@ impl TcnManifest {
     }
 }
 
-/// Largest relative difference between the native kernel and tract on the load-time probe.
+/// Largest relative difference between the native kernel and the reference (or tract) on the
+/// load-time probe.
 const NATIVE_TOLERANCE: f32 = 1e-4;
 
 /// Which engine runs the inference.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Runtime {
-    /// The native kernel where the file has our layout and agrees with tract, else tract.
+    /// The native kernel where the file has our layout (and, with tract, agrees with it).
     Fastest,
     /// tract for everything.
+    #[cfg(feature = "tract")]
     Tract,
+}
+
+/// Why an ONNX file could not become a model.
+#[derive(Debug, thiserror::Error)]
+pub enum OnnxError {
+    #[error(
+        "the graph is not the layout flightrisk's exporter writes, the only one this build runs \
+         (a build with `--features tract` runs other ONNX files through tract)"
+    )]
+    ForeignLayout,
+    #[error(
+        "the native TCN kernel ({isa}) disagrees with the reference forward pass on the probe \
+         flight: worst relative difference {worst:.1e}"
+    )]
+    KernelDisagrees { isa: &'static str, worst: f32 },
+    #[cfg(feature = "tract")]
+    #[error("tract: {0:#}")]
+    Tract(tract_onnx::prelude::TractError),
+}
+
+#[cfg(feature = "tract")]
+impl From<tract_onnx::prelude::TractError> for OnnxError {
+    fn from(e: tract_onnx::prelude::TractError) -> Self {
+        Self::Tract(e)
+    }
+}
+
+enum Engine {
+    Native(NativeTcn),
+    #[cfg(feature = "tract")]
+    Tract(TractTcn),
 }
 
 /// An ONNX power model.
 pub struct OnnxEnergyModel {
     info: ModelInfo,
-    graph: TypedModel,
-    plans: Mutex<HashMap<(usize, usize), Arc<TypedSimplePlan>>>,
-    native: Option<NativeTcn>,
+    engine: Engine,
 }
 
 impl std::fmt::Debug for OnnxEnergyModel {
@@ -148,104 +167,77 @@ impl OnnxEnergyModel {
         Ok((model, manifest))
     }
 
-    /// Builds the model from ONNX bytes (symbolic N and T kept until a batch shape is known).
-    pub fn from_onnx_bytes(bytes: &[u8], info: ModelInfo) -> TractResult<Self> {
+    /// Builds the model from ONNX bytes.
+    pub fn from_onnx_bytes(bytes: &[u8], info: ModelInfo) -> Result<Self, OnnxError> {
         Self::from_onnx_bytes_with(bytes, info, Runtime::Fastest)
     }
 
     /// [`Self::from_onnx_bytes`] with a choice of runtime.
     pub fn from_onnx_bytes_with(
         bytes: &[u8],
-        mut info: ModelInfo,
+        info: ModelInfo,
         runtime: Runtime,
-    ) -> TractResult<Self> {
-        let graph = tract_onnx::onnx()
-            .model_for_read(&mut &bytes[..])?
-            .into_typed()?
-            .into_decluttered()?;
-        info.runtime = "tract".into();
-        let mut model = Self {
-            info,
-            graph,
-            plans: Mutex::new(HashMap::new()),
-            native: None,
+    ) -> Result<Self, OnnxError> {
+        match runtime {
+            Runtime::Fastest => {}
+            #[cfg(feature = "tract")]
+            Runtime::Tract => return Ok(Self::on_tract(TractTcn::new(bytes)?, info)),
+        }
+        let Some(weights) = super::onnx_import::weights_from_onnx(bytes) else {
+            #[cfg(feature = "tract")]
+            return Ok(Self::on_tract(TractTcn::new(bytes)?, info));
+            #[cfg(not(feature = "tract"))]
+            return Err(OnnxError::ForeignLayout);
         };
-        if runtime == Runtime::Fastest
-            && let Some(w) = super::onnx_import::weights_from_onnx(bytes)
+        let native = NativeTcn::new(&weights);
+        let probe = probe_sequence();
+        let got = native.forward(&probe);
+        let worst = worst_relative(&got, &weights.forward(&probe));
+        if worst > NATIVE_TOLERANCE {
+            return Err(OnnxError::KernelDisagrees {
+                isa: native.isa().as_str(),
+                worst,
+            });
+        }
+        #[cfg(feature = "tract")]
         {
-            let native = NativeTcn::new(&w);
-            let probe = [probe_sequence()];
-            let want = model.run(&probe)?;
-            let got = native.forward(&probe[0]);
-            let worst = got
-                .iter()
-                .zip(&want[0])
-                .map(|(a, b)| (a - b).abs() / b.abs().max(1.0))
-                .fold(0.0f32, f32::max);
-            if worst <= NATIVE_TOLERANCE {
-                model.info.runtime = format!("native-{}", native.isa().as_str());
-                model.native = Some(native);
-            } else {
+            let tract = TractTcn::new(bytes)?;
+            let want = tract.predict_power_w(std::slice::from_ref(&probe))?;
+            let worst = worst_relative(&got, &want[0]);
+            if worst > NATIVE_TOLERANCE {
                 tracing::warn!(
-                    model = %model.info.name,
+                    model = %info.name,
                     worst,
                     "native TCN kernel disagrees with tract on the probe; using tract"
                 );
+                return Ok(Self::on_tract(tract, info));
             }
         }
-        Ok(model)
+        let runtime = format!("native-{}", native.isa().as_str());
+        Ok(Self {
+            info: ModelInfo { runtime, ..info },
+            engine: Engine::Native(native),
+        })
     }
 
-    /// The plan for batches of `n` sequences of `t` steps, optimised for that shape.
-    fn plan(&self, n: usize, t: usize) -> TractResult<Arc<TypedSimplePlan>> {
-        if let Some(p) = self.plans.lock().expect("plan cache").get(&(n, t)) {
-            return Ok(p.clone());
+    #[cfg(feature = "tract")]
+    fn on_tract(tract: TractTcn, info: ModelInfo) -> Self {
+        Self {
+            info: ModelInfo {
+                runtime: "tract".into(),
+                ..info
+            },
+            engine: Engine::Tract(tract),
         }
-        let subs: HashMap<Symbol, TDim> = [
-            (self.graph.sym("N"), (n as i64).into()),
-            (self.graph.sym("T"), (t as i64).into()),
-        ]
-        .into_iter()
-        .collect();
-        let plan = self
-            .graph
-            .set_symbols(&subs)?
-            .into_optimized()?
-            .into_runnable()?;
-        let mut cache = self.plans.lock().expect("plan cache");
-        if cache.len() >= MAX_PLANS {
-            cache.clear();
-        }
-        cache.insert((n, t), plan.clone());
-        Ok(plan)
     }
+}
 
-    fn run(&self, batch: &[FeatureSequence]) -> TractResult<Vec<Vec<f32>>> {
-        let n = batch.len();
-        let longest = batch.iter().map(|s| s.rows.len()).max().unwrap_or(0).max(1);
-        let t = longest.div_ceil(T_BUCKET_STEPS) * T_BUCKET_STEPS;
-        let mut tv = vec![0.0f32; n * t * 5];
-        let mut st = vec![0.0f32; n * 2];
-        for (i, s) in batch.iter().enumerate() {
-            for k in 0..t {
-                let Some(r) = s.rows.get(k).or(s.rows.last()) else {
-                    break;
-                };
-                tv[(i * t + k) * 5..(i * t + k) * 5 + 5].copy_from_slice(&r.to_array());
-            }
-            st[i * 2] = s.density_kgpm3;
-            st[i * 2 + 1] = s.payload_kg;
-        }
-        let tv = tract_ndarray::Array3::from_shape_vec((n, t, 5), tv)?.into_tensor();
-        let st = tract_ndarray::Array2::from_shape_vec((n, 2), st)?.into_tensor();
-        let out = self.plan(n, t)?.run(tvec!(tv.into(), st.into()))?;
-        let power = out[0].to_plain_array_view::<f32>()?;
-        Ok(batch
-            .iter()
-            .enumerate()
-            .map(|(i, s)| (0..s.rows.len()).map(|k| power[[i, k]]).collect())
-            .collect())
-    }
+/// Largest difference of `got` from `want`, relative to `want` (or to 1 W below 1 W).
+fn worst_relative(got: &[f32], want: &[f32]) -> f32 {
+    got.iter()
+        .zip(want)
+        .map(|(a, b)| (a - b).abs() / b.abs().max(1.0))
+        .fold(0.0f32, f32::max)
 }
 
 impl EnergyModel for OnnxEnergyModel {
@@ -254,23 +246,25 @@ impl EnergyModel for OnnxEnergyModel {
     }
 
     fn predict_power_w(&self, batch: &[FeatureSequence]) -> Result<Vec<Vec<f32>>, EnergyError> {
-        if let Some(native) = &self.native {
-            return Ok(batch.iter().map(|s| native.forward(s)).collect());
+        match &self.engine {
+            Engine::Native(native) => Ok(batch.iter().map(|s| native.forward(s)).collect()),
+            #[cfg(feature = "tract")]
+            Engine::Tract(tract) => {
+                tract
+                    .predict_power_w(batch)
+                    .map_err(|e| EnergyError::Inference {
+                        model: self.info.name.clone(),
+                        reason: e.to_string(),
+                    })
+            }
         }
-        let mut out = Vec::with_capacity(batch.len());
-        for part in batch.chunks(SUB_BATCH) {
-            out.extend(self.run(part).map_err(|e| EnergyError::Inference {
-                model: self.info.name.clone(),
-                reason: e.to_string(),
-            })?);
-        }
-        Ok(out)
     }
 
     fn stream(&self) -> Box<dyn crate::energy::PowerStream + '_> {
-        match &self.native {
-            Some(native) => Box::new(native.stream()),
-            None => Box::new(crate::energy::BufferedStream::new(self)),
+        match &self.engine {
+            Engine::Native(native) => Box::new(native.stream()),
+            #[cfg(feature = "tract")]
+            Engine::Tract(_) => Box::new(crate::energy::BufferedStream::new(self)),
         }
     }
 }
@@ -315,18 +309,29 @@ mod tests {
         }
     }
 
+    /// The runtimes this build has.
+    fn runtimes() -> Vec<Runtime> {
+        vec![
+            Runtime::Fastest,
+            #[cfg(feature = "tract")]
+            Runtime::Tract,
+        ]
+    }
+
     /// Export, load with each runtime, and compare with the reference forward pass, for a batch
-    /// of sequences of different lengths (so padding and plan caching are exercised).
+    /// of sequences of different lengths (so padding and plan caching are exercised). Through
+    /// tract, this is the check that the exported graph means what the reference computes.
     #[test]
     fn onnx_round_trip_matches_reference_forward() {
         for (filters, runtime) in [16, 64]
             .into_iter()
-            .flat_map(|f| [(f, Runtime::Tract), (f, Runtime::Fastest)])
+            .flat_map(|f| runtimes().into_iter().map(move |r| (f, r)))
         {
             let w = random_tcn(filters, 11);
             let bytes = export_onnx(&w, "test");
             let model = OnnxEnergyModel::from_onnx_bytes_with(&bytes, info(), runtime).unwrap();
             match runtime {
+                #[cfg(feature = "tract")]
                 Runtime::Tract => assert_eq!(model.info().runtime, "tract"),
                 Runtime::Fastest => assert!(model.info().runtime.starts_with("native-")),
             }
@@ -351,6 +356,67 @@ mod tests {
             for (a, b) in single[0].iter().zip(&out[1]) {
                 assert!((a - b).abs() <= 1e-4 * b.abs().max(1.0));
             }
+        }
+    }
+
+    /// A file of another layout is refused by name without tract, and run by tract with it.
+    #[test]
+    fn a_foreign_layout_is_refused_or_run_by_tract() {
+        use super::super::onnx_proto::ModelProto;
+        use prost::Message;
+        let w = random_tcn(16, 3);
+        let mut m = ModelProto::decode(&export_onnx(&w, "t")[..]).unwrap();
+        // Another graph: the block's first ReLU doubled (still valid ONNX, not our layout).
+        let g = m.graph.as_mut().unwrap();
+        let relu = g.node.iter().position(|n| n.op_type == "Relu").unwrap();
+        let out = g.node[relu].output[0].clone();
+        for n in &mut g.node {
+            for i in &mut n.input {
+                if *i == out {
+                    *i = "relu_again".into();
+                }
+            }
+        }
+        let mut again = g.node[relu].clone();
+        again.input = vec![out];
+        again.output = vec!["relu_again".into()];
+        again.name = "relu_again".into();
+        g.node.insert(relu + 1, again);
+        let bytes = m.encode_to_vec();
+        let loaded = OnnxEnergyModel::from_onnx_bytes(&bytes, info());
+        #[cfg(not(feature = "tract"))]
+        {
+            let e = loaded.unwrap_err();
+            assert!(matches!(e, OnnxError::ForeignLayout), "{e}");
+            assert!(e.to_string().contains("--features tract"), "{e}");
+        }
+        #[cfg(feature = "tract")]
+        {
+            let model = loaded.unwrap();
+            assert_eq!(model.info().runtime, "tract");
+            // ReLU is idempotent: the same power as the reference.
+            let seq = random_sequence(90, 4);
+            let p = model.predict_power_w(std::slice::from_ref(&seq)).unwrap();
+            for (a, b) in p[0].iter().zip(&w.forward(&seq)) {
+                assert!((a - b).abs() <= 1e-4 * b.abs().max(1.0), "{a} vs {b}");
+            }
+        }
+    }
+
+    /// The shipped models run on the native kernel, which tract confirms on the probe.
+    #[cfg(feature = "tract")]
+    #[test]
+    fn the_shipped_models_agree_with_tract() {
+        let models = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("models");
+        for name in ["s-tcn.json", "b-tcn.json"] {
+            let (model, _) = OnnxEnergyModel::load(&models.join(name)).unwrap();
+            assert!(model.info().runtime.starts_with("native-"), "{name}");
+            let (tract, _) =
+                OnnxEnergyModel::load_with(&models.join(name), Runtime::Tract).unwrap();
+            let seq = random_sequence(700, 9);
+            let a = model.predict_power_w(std::slice::from_ref(&seq)).unwrap();
+            let b = tract.predict_power_w(std::slice::from_ref(&seq)).unwrap();
+            assert!(worst_relative(&a[0], &b[0]) <= NATIVE_TOLERANCE, "{name}");
         }
     }
 }
