@@ -16,6 +16,11 @@ use prost::Message;
 
 /// Serialised ONNX model of the network.
 pub fn export_onnx(w: &TcnWeights, doc: &str) -> Vec<u8> {
+    export_model(w, doc).encode_to_vec()
+}
+
+/// The ONNX model of the network, as messages (what [`export_onnx`] encodes).
+pub(super) fn export_model(w: &TcnWeights, doc: &str) -> ModelProto {
     let mut g = Graph::default();
     let n = &w.norm;
     let inv = |v: &[f32]| v.iter().map(|s| 1.0 / s).collect::<Vec<_>>();
@@ -96,7 +101,6 @@ pub fn export_onnx(w: &TcnWeights, doc: &str) -> Vec<u8> {
         producer_version: env!("CARGO_PKG_VERSION").into(),
         graph: Some(graph),
     }
-    .encode_to_vec()
 }
 
 enum Dim {

@@ -106,9 +106,7 @@ pub fn weights_from_onnx(bytes: &[u8]) -> Option<TcnWeights> {
 /// Whether `graph` is what the exporter writes for `w`, weight values aside (the stored ones are
 /// the reciprocals of what `w` holds, so they are not compared bit for bit).
 fn is_exported_layout(opsets: &[OperatorSetIdProto], graph: &GraphProto, w: &TcnWeights) -> bool {
-    let Some(want) = ModelProto::decode(&super::export_onnx(w, "")[..]).ok() else {
-        return false;
-    };
+    let want = super::onnx_export::export_model(w, "");
     let Some(want_graph) = &want.graph else {
         return false;
     };
